@@ -1,0 +1,157 @@
+//! Real DFTs of one trial length, planned once and run on reused buffers.
+
+use std::sync::Arc;
+
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use rustfft::num_complex::Complex64;
+
+use crate::Error;
+
+/// Forward and inverse real FFTs of length `n`, with their scratch space.
+///
+/// The forward transform is unnormalised, X(k) = Σ x(t)·e^{−2πjkt/n}; the inverse divides
+/// by `n`, so `inverse(forward(x)) == x`.
+pub struct Spectrum {
+    n: usize,
+    forward: Arc<dyn RealToComplex<f64>>,
+    inverse: Arc<dyn ComplexToReal<f64>>,
+    time: Vec<f64>,
+    freq: Vec<Complex64>,
+    scratch: Vec<Complex64>,
+}
+
+impl Spectrum {
+    pub fn new(n: usize) -> Self {
+        let mut planner = RealFftPlanner::<f64>::new();
+        Self::with_planner(n, &mut planner)
+    }
+
+    /// Shares plans between laws of the same length (a server with many axes).
+    pub fn with_planner(n: usize, planner: &mut RealFftPlanner<f64>) -> Self {
+        let forward = planner.plan_fft_forward(n);
+        let inverse = planner.plan_fft_inverse(n);
+        let scratch_len = forward.get_scratch_len().max(inverse.get_scratch_len());
+        Spectrum {
+            n,
+            time: forward.make_input_vec(),
+            freq: forward.make_output_vec(),
+            scratch: vec![Complex64::default(); scratch_len],
+            forward,
+            inverse,
+        }
+    }
+
+    /// Samples per trial.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Always false: a spectrum has at least one sample.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Number of non-negative-frequency bins, n/2 + 1.
+    pub fn bins(&self) -> usize {
+        self.n / 2 + 1
+    }
+
+    /// X(k) for k = 0…n/2 of the real signal `x` into `out`.
+    pub fn forward(&mut self, x: &[f64], out: &mut [Complex64]) -> Result<(), Error> {
+        self.time.copy_from_slice(x);
+        self.forward
+            .process_with_scratch(&mut self.time, out, &mut self.scratch)
+            .map_err(|e| Error::Fft(e.to_string()))
+    }
+
+    /// The real signal whose half spectrum is `spec`, into `out`.
+    ///
+    /// The imaginary parts of the DC bin and (for even n) the Nyquist bin are dropped: a real
+    /// signal has none, and rounding in an update must not break Hermitian symmetry.
+    pub fn inverse(&mut self, spec: &[Complex64], out: &mut [f64]) -> Result<(), Error> {
+        self.freq.copy_from_slice(spec);
+        self.freq[0].im = 0.0;
+        if self.n % 2 == 0 {
+            let last = self.freq.len() - 1;
+            self.freq[last].im = 0.0;
+        }
+        self.inverse
+            .process_with_scratch(&mut self.freq, out, &mut self.scratch)
+            .map_err(|e| Error::Fft(e.to_string()))?;
+        let scale = 1.0 / self.n as f64;
+        out.iter_mut().for_each(|v| *v *= scale);
+        Ok(())
+    }
+}
+
+/// Weight of bin k in Parseval's sum over the half spectrum: 1 for DC and Nyquist, else 2.
+pub fn bin_weight(k: usize, n: usize) -> f64 {
+    if k == 0 || (n % 2 == 0 && k == n / 2) {
+        1.0
+    } else {
+        2.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn signal(n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|t| (0.37 * t as f64).sin() + 0.5 * (t as f64 * 1.3).cos() + 0.1)
+            .collect()
+    }
+
+    #[test]
+    fn inverse_undoes_forward() {
+        for n in [1, 2, 7, 2000, 2001] {
+            let mut s = Spectrum::new(n);
+            let x = signal(n);
+            let mut spec = vec![Complex64::default(); s.bins()];
+            let mut back = vec![0.0; n];
+            s.forward(&x, &mut spec).unwrap();
+            s.inverse(&spec, &mut back).unwrap();
+            for (a, b) in x.iter().zip(&back) {
+                assert!((a - b).abs() < 1e-12, "n={n}: {a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn dc_bin_is_the_sum_and_parseval_holds() {
+        let n = 2000;
+        let mut s = Spectrum::new(n);
+        let x = signal(n);
+        let mut spec = vec![Complex64::default(); s.bins()];
+        s.forward(&x, &mut spec).unwrap();
+        let sum: f64 = x.iter().sum();
+        assert!((spec[0].re - sum).abs() < 1e-9);
+        let energy_time: f64 = x.iter().map(|v| v * v).sum();
+        let energy_freq: f64 = spec
+            .iter()
+            .enumerate()
+            .map(|(k, c)| bin_weight(k, n) * c.norm_sqr())
+            .sum::<f64>()
+            / n as f64;
+        assert!((energy_time - energy_freq).abs() < 1e-9 * energy_time);
+    }
+
+    #[test]
+    fn a_pure_tone_lands_in_its_bin() {
+        let n = 64;
+        let mut s = Spectrum::new(n);
+        let x: Vec<f64> = (0..n)
+            .map(|t| (2.0 * std::f64::consts::PI * 5.0 * t as f64 / n as f64).cos())
+            .collect();
+        let mut spec = vec![Complex64::default(); s.bins()];
+        s.forward(&x, &mut spec).unwrap();
+        for (k, c) in spec.iter().enumerate() {
+            let expect = if k == 5 { n as f64 / 2.0 } else { 0.0 };
+            assert!(
+                (c.re - expect).abs() < 1e-9 && c.im.abs() < 1e-9,
+                "bin {k}: {c}"
+            );
+        }
+    }
+}

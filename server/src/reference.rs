@@ -1,0 +1,151 @@
+//! Reference trajectories: the chirp of the paper's study, or samples from a CSV file.
+
+use std::path::Path;
+
+use ilc_proto::ReferenceSpec;
+
+use crate::law::check_finite;
+use crate::Error;
+
+/// The samples r(0…N−1) a reference spec describes.
+pub fn samples(spec: &ReferenceSpec) -> Result<Vec<f64>, Error> {
+    let bad = |m: String| Err(Error::InvalidReference(m));
+    match spec {
+        ReferenceSpec::Chirp {
+            amplitude,
+            f0,
+            f1,
+            n,
+            sample_period,
+        } => {
+            if *n < 2 {
+                return bad(format!("a chirp needs at least 2 samples, got {n}"));
+            }
+            if !(sample_period.is_finite() && *sample_period > 0.0) {
+                return bad(format!("sample period must be > 0, got {sample_period}"));
+            }
+            if ![amplitude, f0, f1].iter().all(|v| v.is_finite()) {
+                return bad("chirp amplitude and frequencies must be finite".into());
+            }
+            Ok(chirp(*amplitude, *f0, *f1, *n, *sample_period))
+        }
+        ReferenceSpec::Samples {
+            sample_period,
+            values,
+        } => {
+            if values.len() < 2 {
+                return bad(format!(
+                    "a reference needs at least 2 samples, got {}",
+                    values.len()
+                ));
+            }
+            if !(sample_period.is_finite() && *sample_period > 0.0) {
+                return bad(format!("sample period must be > 0, got {sample_period}"));
+            }
+            check_finite("reference", values)?;
+            Ok(values.clone())
+        }
+    }
+}
+
+/// r(t) = a·cos(2π(f0·t + (f1 − f0)·t²/(2·t_end))) at t = kT, t_end = (n−1)T.
+///
+/// The instantaneous frequency sweeps linearly from f0 at t = 0 to f1 at t_end. Nothing here
+/// guards against f1 above the Nyquist rate: the paper's 1 and 10 kHz chirps at 1 kHz alias,
+/// and are reproduced as stated.
+pub fn chirp(amplitude: f64, f0: f64, f1: f64, n: usize, sample_period: f64) -> Vec<f64> {
+    let t_end = (n - 1) as f64 * sample_period;
+    (0..n)
+        .map(|k| {
+            let t = k as f64 * sample_period;
+            let phase = f0 * t + (f1 - f0) * t * t / (2.0 * t_end);
+            amplitude * (2.0 * std::f64::consts::PI * phase).cos()
+        })
+        .collect()
+}
+
+/// Reads a reference from CSV: one value per row, in the last column (so both `r` and
+/// `t,r` files work). A first row that does not parse as numbers is taken as a header.
+pub fn read_csv(path: &Path, sample_period: f64) -> Result<ReferenceSpec, Error> {
+    let file_err = |message: String| Error::File {
+        path: path.display().to_string(),
+        message,
+    };
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .trim(csv::Trim::All)
+        .from_path(path)
+        .map_err(|e| file_err(e.to_string()))?;
+    let mut values = Vec::new();
+    for (row, record) in reader.records().enumerate() {
+        let record = record.map_err(|e| file_err(e.to_string()))?;
+        let Some(cell) = record.iter().last() else {
+            continue;
+        };
+        match cell.parse::<f64>() {
+            Ok(v) => values.push(v),
+            Err(_) if row == 0 => continue,
+            Err(_) => {
+                return Err(file_err(format!(
+                    "row {}: `{cell}` is not a number",
+                    row + 1
+                )))
+            }
+        }
+    }
+    let spec = ReferenceSpec::Samples {
+        sample_period,
+        values,
+    };
+    samples(&spec).map_err(|e| file_err(e.to_string()))?;
+    Ok(spec)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chirp_starts_at_amplitude_and_sweeps_linearly() {
+        let r = chirp(2.0, 0.0, 100.0, 2000, 1e-3);
+        assert_eq!(r.len(), 2000);
+        assert!((r[0] - 2.0).abs() < 1e-15);
+        // Phase at t: f1·t²/(2·t_end); at t_end the phase is f1·t_end/2 cycles.
+        let t_end = 1.999;
+        let expect = 2.0 * (2.0 * std::f64::consts::PI * 100.0 * t_end / 2.0).cos();
+        assert!((r[1999] - expect).abs() < 1e-9);
+    }
+
+    #[test]
+    fn bad_specs_are_refused() {
+        let c = |n, t| ReferenceSpec::Chirp {
+            amplitude: 1.0,
+            f0: 0.0,
+            f1: 10.0,
+            n,
+            sample_period: t,
+        };
+        assert!(samples(&c(1, 1e-3)).is_err());
+        assert!(samples(&c(10, 0.0)).is_err());
+        let nan = ReferenceSpec::Samples {
+            sample_period: 1e-3,
+            values: vec![0.0, f64::NAN, 1.0],
+        };
+        assert!(matches!(
+            samples(&nan),
+            Err(Error::NonFinite { index: 1, .. })
+        ));
+    }
+
+    #[test]
+    fn csv_with_header_and_time_column() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("r.csv");
+        std::fs::write(&path, "t,r\n0,1.5\n0.001,-2\n0.002,0.25\n").unwrap();
+        let spec = read_csv(&path, 1e-3).unwrap();
+        assert_eq!(samples(&spec).unwrap(), vec![1.5, -2.0, 0.25]);
+        std::fs::write(&path, "1\n2\nx\n").unwrap();
+        let err = read_csv(&path, 1e-3).unwrap_err().to_string();
+        assert!(err.contains("row 3"), "{err}");
+    }
+}
