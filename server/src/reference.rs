@@ -79,7 +79,7 @@ pub fn read_csv(path: &Path, sample_period: f64) -> Result<ReferenceSpec, Error>
     let mut values = Vec::new();
     for (row, record) in reader.records().enumerate() {
         let record = record.map_err(|e| file_err(e.to_string()))?;
-        let Some(cell) = record.iter().last() else {
+        let Some(cell) = record.iter().next_back() else {
             continue;
         };
         match cell.parse::<f64>() {

@@ -71,7 +71,7 @@ impl Spectrum {
     pub fn inverse(&mut self, spec: &[Complex64], out: &mut [f64]) -> Result<(), Error> {
         self.freq.copy_from_slice(spec);
         self.freq[0].im = 0.0;
-        if self.n % 2 == 0 {
+        if self.n.is_multiple_of(2) {
             let last = self.freq.len() - 1;
             self.freq[last].im = 0.0;
         }
@@ -86,7 +86,7 @@ impl Spectrum {
 
 /// Weight of bin k in Parseval's sum over the half spectrum: 1 for DC and Nyquist, else 2.
 pub fn bin_weight(k: usize, n: usize) -> f64 {
-    if k == 0 || (n % 2 == 0 && k == n / 2) {
+    if k == 0 || (n.is_multiple_of(2) && k == n / 2) {
         1.0
     } else {
         2.0
