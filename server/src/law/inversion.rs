@@ -178,7 +178,7 @@ mod tests {
         }
         let err = law.step(&r, &nan, 1, &mut next).unwrap_err().to_string();
         assert!(err.contains("y[4]") && err.contains("NaN"), "{err}");
-        assert!(law.step(&r, &y, 1, &mut vec![0.0; 3]).is_err());
+        assert!(law.step(&r, &y, 1, &mut [0.0; 3]).is_err());
         assert!(law.step(&r, &y, 1, &mut next).is_ok());
     }
 }
