@@ -117,7 +117,12 @@ impl LawSpec {
 
     /// MFIIC (paper eq. 2): ρ = 1.
     pub fn mfiic() -> Self {
-        Self::preset("mfiic", InverseSpec::SingleTrial, Schedule::Constant { c: 1.0 }, None)
+        Self::preset(
+            "mfiic",
+            InverseSpec::SingleTrial,
+            Schedule::Constant { c: 1.0 },
+            None,
+        )
     }
 
     /// NLIIC (paper eq. 3): ρ(k) = raised cosine of |Y_i(k)| below ε.
@@ -132,7 +137,12 @@ impl LawSpec {
 
     /// AG-MFIIC (paper eq. 10): ρ_i = 1/i.
     pub fn ag_mfiic() -> Self {
-        Self::preset("ag-mfiic", InverseSpec::SingleTrial, Schedule::Harmonic, None)
+        Self::preset(
+            "ag-mfiic",
+            InverseSpec::SingleTrial,
+            Schedule::Harmonic,
+            None,
+        )
     }
 
     /// AG-FRF: least-squares frequency response over all trials, ρ_i = 1/i.
@@ -245,7 +255,10 @@ mod tests {
         let json = serde_json::to_value(&reference).unwrap();
         assert_eq!(json["kind"], "chirp");
         assert_eq!(json["n"], 2000);
-        assert_eq!(serde_json::from_value::<ReferenceSpec>(json).unwrap(), reference);
+        assert_eq!(
+            serde_json::from_value::<ReferenceSpec>(json).unwrap(),
+            reference
+        );
     }
 
     #[test]

@@ -1,0 +1,677 @@
+//! Bytes ⇄ [`Message`]. The only module that knows about bincode.
+//!
+//! Layout of every payload (all integers little-endian):
+//!
+//! | offset | size | content                                                   |
+//! |--------|------|-----------------------------------------------------------|
+//! | 0      | 4    | [`MAGIC`] `49 4c 43 00` (`"ILC\0"`)                       |
+//! | 4      | 2    | [`PROTOCOL_VERSION`] as u16                                |
+//! | 6      | …    | bincode 2 body, standard config, fixed-width ints          |
+//!
+//! README.md spells out the body encoding for non-Rust peers.
+
+use bincode::config::{self, Config};
+use bincode::error::DecodeError;
+
+use crate::error::ProtoError;
+use crate::limits::MAX_MESSAGE_BYTES;
+use crate::messages::Message;
+
+/// First four bytes of every payload.
+pub const MAGIC: [u8; 4] = *b"ILC\0";
+
+/// Bumped on any change to the layout of any message.
+pub const PROTOCOL_VERSION: u16 = 1;
+
+/// Magic plus version.
+pub const HEADER_LEN: usize = 6;
+
+/// Fixed-width ints keep the layout easy to write by hand in other languages; the limit
+/// stops a forged length prefix from allocating more than a whole payload could hold.
+fn bincode_config() -> impl Config {
+    config::standard()
+        .with_little_endian()
+        .with_fixed_int_encoding()
+        .with_limit::<MAX_MESSAGE_BYTES>()
+}
+
+/// Header plus body. Fails with [`ProtoError::Oversize`] past [`MAX_MESSAGE_BYTES`], since
+/// the peer would reject it anyway.
+pub fn encode(msg: &Message) -> Result<Vec<u8>, ProtoError> {
+    let mut out = Vec::with_capacity(HEADER_LEN + 64);
+    out.extend_from_slice(&MAGIC);
+    out.extend_from_slice(&PROTOCOL_VERSION.to_le_bytes());
+    bincode::serde::encode_into_std_write(msg, &mut out, bincode_config()).map_err(|e| {
+        ProtoError::Encode {
+            message: msg.name(),
+            reason: e.to_string(),
+        }
+    })?;
+    if out.len() > MAX_MESSAGE_BYTES {
+        return Err(ProtoError::Oversize {
+            len: out.len(),
+            max: MAX_MESSAGE_BYTES,
+        });
+    }
+    Ok(out)
+}
+
+/// Checks size, magic and version, then decodes the body, which must use every byte.
+pub fn decode(bytes: &[u8]) -> Result<Message, ProtoError> {
+    if bytes.len() > MAX_MESSAGE_BYTES {
+        return Err(ProtoError::Oversize {
+            len: bytes.len(),
+            max: MAX_MESSAGE_BYTES,
+        });
+    }
+    if bytes.len() < HEADER_LEN {
+        return Err(ProtoError::Malformed(format!(
+            "payload of {} bytes is shorter than the {HEADER_LEN}-byte header",
+            bytes.len()
+        )));
+    }
+    let (header, body) = bytes.split_at(HEADER_LEN);
+    if header[..4] != MAGIC {
+        return Err(ProtoError::BadMagic {
+            found: [header[0], header[1], header[2], header[3]],
+            expected: MAGIC,
+        });
+    }
+    let theirs = u16::from_le_bytes([header[4], header[5]]);
+    if theirs != PROTOCOL_VERSION {
+        return Err(ProtoError::Version {
+            ours: PROTOCOL_VERSION,
+            theirs,
+        });
+    }
+    let (msg, used): (Message, usize) = bincode::serde::decode_from_slice(body, bincode_config())
+        .map_err(|e| ProtoError::Malformed(describe(&e)))?;
+    if used != body.len() {
+        return Err(ProtoError::Malformed(format!(
+            "{} trailing bytes after a {}",
+            body.len() - used,
+            msg.name()
+        )));
+    }
+    Ok(msg)
+}
+
+/// [`decode`], then insist on one message type: `decode_as::<NextInput>(reply)`.
+/// An [`ErrorReply`](crate::messages::ErrorReply) comes back as [`ProtoError::Remote`].
+pub fn decode_as<T: TryFrom<Message, Error = ProtoError>>(bytes: &[u8]) -> Result<T, ProtoError> {
+    T::try_from(decode(bytes)?)
+}
+
+/// bincode's own Display is its Debug output; say the common cases in words.
+fn describe(err: &DecodeError) -> String {
+    match err {
+        DecodeError::UnexpectedEnd { additional } => {
+            format!("body ends early, at least {additional} more bytes needed")
+        }
+        DecodeError::LimitExceeded => {
+            format!("a length prefix claims more than {MAX_MESSAGE_BYTES} bytes")
+        }
+        DecodeError::Utf8 { inner } => format!("string is not UTF-8: {inner}"),
+        DecodeError::InvalidBooleanValue(v) => format!("bool byte is {v}, not 0 or 1"),
+        DecodeError::UnexpectedVariant {
+            found, type_name, ..
+        } => format!("unknown variant {found} of {type_name}"),
+        DecodeError::OtherString(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::limits::{MAX_AXIS_ID_LEN, MAX_HISTORY_RECORDS, MAX_SAMPLES};
+    use crate::messages::tests::all_error_codes;
+    use crate::messages::*;
+    use crate::spec::{InverseSpec, LawSpec, ReferenceSpec, Schedule, StageBounds};
+
+    const README: &str = include_str!("../README.md");
+
+    /// Wire index of each variant. Exhaustive, so a new variant does not compile until it
+    /// is given an index here (and a sample below, and a row in README.md).
+    fn variant_index(msg: &Message) -> u32 {
+        match msg {
+            Message::TrialReport(_) => 0,
+            Message::InputRequest(_) => 1,
+            Message::NextInput(_) => 2,
+            Message::ErrorReply(_) => 3,
+            Message::StatusRequest(_) => 4,
+            Message::AxisStatus(_) => 5,
+            Message::HistoryRequest(_) => 6,
+            Message::History(_) => 7,
+            Message::ExportRequest(_) => 8,
+            Message::CreateAxis(_) => 9,
+            Message::ResetAxis(_) => 10,
+            Message::Progress(_) => 11,
+        }
+    }
+
+    fn gain() -> GainSummary {
+        GainSummary {
+            iteration_gain: 0.5,
+            min: 0.1,
+            mean: 0.4,
+            max: 0.5,
+            bins_updated: 999,
+        }
+    }
+
+    fn record(iteration: u64) -> TrialRecord {
+        TrialRecord {
+            iteration,
+            e_rms: 0.25 / iteration as f64,
+            e_rms_noise_free: Some(0.125),
+            gain: gain(),
+            unix_ms: 1_700_000_000_000 + iteration,
+        }
+    }
+
+    fn config(law: LawSpec, reference: ReferenceSpec) -> AxisConfig {
+        AxisConfig {
+            id: "axis-1".into(),
+            law,
+            reference,
+            stages: StageBounds::default(),
+            stop: StopRule {
+                max_trials: Some(1000),
+                target_rms: None,
+            },
+        }
+    }
+
+    /// One or more of every variant, in index order, exercising every spec enum variant.
+    fn samples() -> Vec<Message> {
+        let mut law = LawSpec::nliic(0.05);
+        law.schedule = Schedule::Power { alpha: 0.7 };
+        law.inverse = InverseSpec::Frf { forgetting: 0.99 };
+        law.floor = 0.01;
+        vec![
+            TrialReport {
+                axis: "x".into(),
+                iteration: 3,
+                y: vec![0.5, -1.0, 2.25],
+                y_clean: Some(vec![0.5, -1.0, 2.0]),
+            }
+            .into(),
+            InputRequest { axis: "x".into() }.into(),
+            NextInput {
+                axis: "x".into(),
+                iteration: 4,
+                u: vec![1.0, 2.0, 3.0],
+                gain: gain(),
+                e_rms: Some(0.3),
+            }
+            .into(),
+            ErrorReply {
+                code: ErrorCode::FutureIteration,
+                message: "iteration 9 > current 4".into(),
+            }
+            .into(),
+            StatusRequest {
+                axis: Some("x".into()),
+            }
+            .into(),
+            AxisStatus {
+                id: "x".into(),
+                law: "ag-mfiic".into(),
+                n: 2000,
+                iteration: 4,
+                trials_done: 3,
+                last_e_rms: Some(0.3),
+                best_e_rms: Some(0.2),
+                last_e_rms_noise_free: None,
+                stages: StageMeans {
+                    e1: Some(0.4),
+                    e2: None,
+                    e3: None,
+                },
+                plant_online: true,
+                last_seen_unix_ms: Some(1_700_000_000_000),
+                stopped: Some("max-trials".into()),
+            }
+            .into(),
+            HistoryRequest {
+                axis: "x".into(),
+                from: 1,
+                to: Some(10),
+            }
+            .into(),
+            History {
+                axis: "x".into(),
+                records: vec![record(1), record(2)],
+            }
+            .into(),
+            ExportRequest { axis: "x".into() }.into(),
+            config(LawSpec::ag_mfiic(), ReferenceSpec::paper_chirp(100.0)).into(),
+            config(
+                law,
+                ReferenceSpec::Samples {
+                    sample_period: 1e-3,
+                    values: vec![0.0, 1.0],
+                },
+            )
+            .into(),
+            config(LawSpec::mfiic(), ReferenceSpec::paper_chirp(50.0)).into(),
+            ResetAxis { axis: "x".into() }.into(),
+            Progress {
+                axis: "x".into(),
+                record: record(7),
+            }
+            .into(),
+        ]
+    }
+
+    #[test]
+    fn every_message_round_trips() {
+        for msg in samples() {
+            let bytes = encode(&msg).unwrap();
+            assert_eq!(decode(&bytes).unwrap(), msg);
+        }
+    }
+
+    #[test]
+    fn body_starts_with_variant_index_listed_in_readme() {
+        let samples = samples();
+        let mut seen: Vec<u32> = samples.iter().map(variant_index).collect();
+        seen.dedup();
+        assert_eq!(seen, (0..=11).collect::<Vec<_>>(), "samples miss a variant");
+        for msg in &samples {
+            let bytes = encode(msg).unwrap();
+            let index = variant_index(msg);
+            assert_eq!(bytes[6..10], index.to_le_bytes(), "{}", msg.name());
+            let row = format!("| {index} | `{}` |", msg.name());
+            assert!(README.contains(&row), "README lacks {row:?}");
+        }
+    }
+
+    #[test]
+    fn error_codes_have_indices_listed_in_readme() {
+        for (index, code) in all_error_codes().into_iter().enumerate() {
+            let reply = Message::from(ErrorReply {
+                code,
+                message: String::new(),
+            });
+            let bytes = encode(&reply).unwrap();
+            assert_eq!(bytes[10..14], (index as u32).to_le_bytes(), "{code}");
+            let row = format!("| {index} | `{code}` |");
+            assert!(README.contains(&row), "README lacks {row:?}");
+        }
+    }
+
+    /// Pins the layout documented in README.md, byte by byte.
+    #[test]
+    fn trial_report_layout() {
+        let msg = Message::from(TrialReport {
+            axis: "x".into(),
+            iteration: 3,
+            y: vec![0.5, -1.0],
+            y_clean: None,
+        });
+        #[rustfmt::skip]
+        let expected: Vec<u8> = vec![
+            0x49, 0x4c, 0x43, 0x00,                         // magic "ILC\0"
+            0x01, 0x00,                                     // version 1
+            0x00, 0x00, 0x00, 0x00,                         // variant 0 = TrialReport
+            0x01, 0, 0, 0, 0, 0, 0, 0,                      // axis: length 1
+            b'x',                                           //       "x"
+            0x03, 0, 0, 0, 0, 0, 0, 0,                      // iteration 3
+            0x02, 0, 0, 0, 0, 0, 0, 0,                      // y: length 2
+            0, 0, 0, 0, 0, 0, 0xe0, 0x3f,                   //    0.5
+            0, 0, 0, 0, 0, 0, 0xf0, 0xbf,                   //    -1.0
+            0x00,                                           // y_clean: None
+        ];
+        let bytes = encode(&msg).unwrap();
+        assert_eq!(bytes, expected);
+        let dump = hex_dump(&bytes);
+        assert!(
+            README.contains(&dump),
+            "README hex example is stale; want:\n{dump}"
+        );
+    }
+
+    fn hex_dump(bytes: &[u8]) -> String {
+        bytes
+            .chunks(16)
+            .map(hex_line)
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+
+    /// The reply example in README.md, which its Python snippet parses.
+    #[test]
+    fn next_input_example_in_readme() {
+        let msg = Message::from(NextInput {
+            axis: "x".into(),
+            iteration: 4,
+            u: vec![0.25],
+            gain: GainSummary {
+                iteration_gain: 0.5,
+                min: 0.5,
+                mean: 0.5,
+                max: 0.5,
+                bins_updated: 1,
+            },
+            e_rms: Some(0.75),
+        });
+        let bytes = encode(&msg).unwrap();
+        assert_eq!(bytes.len(), HEADER_LEN + 4 + 9 + 8 + 16 + 36 + 9);
+        let dump = hex_dump(&bytes);
+        assert!(
+            README.contains(&dump),
+            "README NextInput example is stale; want:\n{dump}"
+        );
+    }
+
+    #[test]
+    fn readme_states_the_message_limit() {
+        assert_eq!(MAX_MESSAGE_BYTES, 16_842_752);
+        assert!(README.contains("`MAX_MESSAGE_BYTES` = 16,842,752"));
+    }
+
+    /// Pins the spec enums' binary form (variant index, not the `kind` tag).
+    #[test]
+    fn create_axis_layout() {
+        let msg = Message::from(AxisConfig {
+            id: "a".into(),
+            law: LawSpec {
+                name: "l".into(),
+                inverse: InverseSpec::Frf { forgetting: 0.5 },
+                schedule: Schedule::Power { alpha: 2.0 },
+                floor: 0.0,
+                raised_cosine_eps: None,
+                threshold_rel: 1.0,
+            },
+            reference: ReferenceSpec::Samples {
+                sample_period: 0.5,
+                values: vec![1.0],
+            },
+            stages: StageBounds {
+                e1: (1, 2),
+                e2: (3, 4),
+                e3: (5, 6),
+            },
+            stop: StopRule {
+                max_trials: Some(9),
+                target_rms: None,
+            },
+        });
+        let u64le = |v: u64| v.to_le_bytes().to_vec();
+        let f64le = |v: f64| v.to_le_bytes().to_vec();
+        let expected: Vec<u8> = [
+            vec![0x49, 0x4c, 0x43, 0x00, 0x01, 0x00],
+            vec![9, 0, 0, 0], // CreateAxis
+            u64le(1),
+            b"a".to_vec(),
+            u64le(1),
+            b"l".to_vec(),
+            vec![1, 0, 0, 0], // InverseSpec::Frf
+            f64le(0.5),
+            vec![2, 0, 0, 0], // Schedule::Power
+            f64le(2.0),
+            f64le(0.0),
+            vec![0], // raised_cosine_eps: None
+            f64le(1.0),
+            vec![1, 0, 0, 0], // ReferenceSpec::Samples
+            f64le(0.5),
+            u64le(1),
+            f64le(1.0),
+            [1, 2, 3, 4, 5, 6].into_iter().flat_map(u64le).collect(),
+            vec![1],
+            u64le(9),
+            vec![0],
+        ]
+        .concat();
+        assert_eq!(encode(&msg).unwrap(), expected);
+    }
+
+    fn hex_line(chunk: &[u8]) -> String {
+        chunk
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    #[test]
+    fn version_mismatch_names_both_versions() {
+        let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
+        bytes[4..6].copy_from_slice(&7u16.to_le_bytes());
+        let err = decode(&bytes).unwrap_err();
+        assert_eq!(err, ProtoError::Version { ours: 1, theirs: 7 });
+        assert_eq!(err.code(), ErrorCode::BadVersion);
+        let text = err.to_string();
+        assert!(
+            text.contains("ours is 1") && text.contains("theirs is 7"),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn garbage_is_bad_magic() {
+        let err = decode(b"hello world").unwrap_err();
+        assert_eq!(
+            err,
+            ProtoError::BadMagic {
+                found: *b"hell",
+                expected: MAGIC
+            }
+        );
+    }
+
+    #[test]
+    fn short_payloads_are_malformed() {
+        for bytes in [&b""[..], b"I", b"ILC\0\x01"] {
+            let err = decode(bytes).unwrap_err();
+            assert!(
+                matches!(&err, ProtoError::Malformed(m) if m.contains("header")),
+                "{err}"
+            );
+        }
+    }
+
+    #[test]
+    fn every_truncation_fails() {
+        for msg in samples() {
+            let bytes = encode(&msg).unwrap();
+            for cut in 0..bytes.len() {
+                assert!(
+                    decode(&bytes[..cut]).is_err(),
+                    "{} cut at {cut} decoded",
+                    msg.name()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn truncated_body_says_so() {
+        let bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
+        let err = decode(&bytes[..bytes.len() - 1]).unwrap_err();
+        assert!(
+            matches!(&err, ProtoError::Malformed(m) if m.contains("ends early")),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn trailing_bytes_are_rejected() {
+        let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
+        bytes.extend_from_slice(&[0, 0]);
+        let err = decode(&bytes).unwrap_err();
+        assert_eq!(
+            err,
+            ProtoError::Malformed("2 trailing bytes after a InputRequest".into())
+        );
+    }
+
+    #[test]
+    fn unknown_variant_is_malformed() {
+        let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
+        bytes[6..10].copy_from_slice(&99u32.to_le_bytes());
+        let err = decode(&bytes).unwrap_err();
+        assert!(
+            matches!(&err, ProtoError::Malformed(m) if m.contains("99")),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn bad_bool_and_utf8_are_malformed() {
+        let status = samples().remove(5);
+        let mut bytes = encode(&status).unwrap();
+        // The bool follows the stage means; find it from the end: stopped = Some("max-trials")
+        // is 1 + 8 + 10 bytes, last_seen = Some(u64) is 9 bytes.
+        let at = bytes.len() - 19 - 9 - 1;
+        assert_eq!(bytes[at], 1);
+        bytes[at] = 2;
+        assert!(matches!(decode(&bytes), Err(ProtoError::Malformed(m)) if m.contains("bool")));
+
+        let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
+        *bytes.last_mut().unwrap() = 0xff;
+        assert!(matches!(decode(&bytes), Err(ProtoError::Malformed(m)) if m.contains("UTF-8")));
+    }
+
+    #[test]
+    fn oversize_payload_is_rejected_before_decoding() {
+        let mut bytes = vec![0u8; MAX_MESSAGE_BYTES + 1];
+        bytes[..4].copy_from_slice(&MAGIC);
+        let err = decode(&bytes).unwrap_err();
+        assert_eq!(
+            err,
+            ProtoError::Oversize {
+                len: MAX_MESSAGE_BYTES + 1,
+                max: MAX_MESSAGE_BYTES
+            }
+        );
+    }
+
+    #[test]
+    fn huge_length_prefixes_fail_without_allocating() {
+        // InputRequest whose axis string claims u64::MAX and then 2^40 bytes.
+        for len in [u64::MAX, 1 << 40, MAX_MESSAGE_BYTES as u64 + 1] {
+            let mut bytes = encode(&InputRequest { axis: "".into() }.into()).unwrap();
+            bytes[10..18].copy_from_slice(&len.to_le_bytes());
+            assert!(
+                matches!(decode(&bytes), Err(ProtoError::Malformed(_))),
+                "{len}"
+            );
+        }
+        // TrialReport whose y claims 2^40 samples but carries one.
+        let mut bytes = encode(
+            &TrialReport {
+                axis: String::new(),
+                iteration: 1,
+                y: vec![1.0],
+                y_clean: None,
+            }
+            .into(),
+        )
+        .unwrap();
+        bytes[26..34].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        assert!(matches!(decode(&bytes), Err(ProtoError::Malformed(m)) if m.contains("early")));
+    }
+
+    #[test]
+    fn encode_refuses_oversize() {
+        let msg = Message::from(TrialReport {
+            axis: "x".into(),
+            iteration: 1,
+            y: vec![0.0; MAX_MESSAGE_BYTES / 8],
+            y_clean: None,
+        });
+        assert!(matches!(encode(&msg), Err(ProtoError::Oversize { .. })));
+    }
+
+    #[test]
+    fn largest_legal_messages_fit() {
+        let id = "a".repeat(MAX_AXIS_ID_LEN);
+        let full = vec![1.0; MAX_SAMPLES];
+        let report = TrialReport {
+            axis: id.clone(),
+            iteration: u64::MAX,
+            y: full.clone(),
+            y_clean: Some(full.clone()),
+        };
+        let history = History {
+            axis: id.clone(),
+            records: vec![record(1); MAX_HISTORY_RECORDS],
+        };
+        let mut cfg = config(
+            LawSpec::ag_frf(),
+            ReferenceSpec::Samples {
+                sample_period: 1e-3,
+                values: full,
+            },
+        );
+        cfg.law.name = id.clone();
+        cfg.id = id;
+        for msg in [report.into(), history.into(), cfg.into()] {
+            let bytes = encode(&msg).unwrap();
+            assert_eq!(decode(&bytes).unwrap(), msg);
+        }
+    }
+
+    #[test]
+    fn decode_as_checks_the_type() {
+        let bytes = encode(&StatusRequest { axis: None }.into()).unwrap();
+        assert_eq!(
+            decode_as::<StatusRequest>(&bytes),
+            Ok(StatusRequest { axis: None })
+        );
+        assert_eq!(
+            decode_as::<TrialReport>(&bytes),
+            Err(ProtoError::Unexpected {
+                expected: "TrialReport",
+                got: "StatusRequest"
+            })
+        );
+    }
+
+    /// xorshift64*, so the test needs no RNG crate and is reproducible.
+    struct Rng(u64);
+
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+        }
+    }
+
+    #[test]
+    fn random_and_mutated_bytes_never_panic() {
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        let encoded: Vec<Vec<u8>> = samples().iter().map(|m| encode(m).unwrap()).collect();
+        let mut decoded_mutants = 0;
+        for round in 0..20_000 {
+            let mut bytes = if round % 4 == 0 {
+                // Pure noise behind a valid header, so it reaches the body decoder.
+                let len = (rng.next() % 200) as usize;
+                let mut b = MAGIC.to_vec();
+                b.extend_from_slice(&PROTOCOL_VERSION.to_le_bytes());
+                b.extend((0..len).map(|_| rng.next() as u8));
+                b
+            } else {
+                encoded[(rng.next() as usize) % encoded.len()].clone()
+            };
+            for _ in 0..1 + rng.next() % 4 {
+                let i = (rng.next() as usize) % bytes.len();
+                bytes[i] = rng.next() as u8;
+            }
+            if decode(&bytes).is_ok() {
+                decoded_mutants += 1;
+            }
+        }
+        // Most single-byte flips inside f64s still decode; the point is that nothing panicked
+        // and that errors are actually being produced.
+        assert!(
+            decoded_mutants > 0 && decoded_mutants < 20_000,
+            "{decoded_mutants}"
+        );
+    }
+}

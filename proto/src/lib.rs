@@ -1,0 +1,18 @@
+//! Wire contract of the ILC trial server: messages, their byte encoding, the Zenoh key space
+//! and size limits. See README.md for the layout in language-neutral terms.
+
+pub mod codec;
+pub mod error;
+pub mod keys;
+pub mod limits;
+pub mod messages;
+pub mod spec;
+
+pub use codec::{decode, decode_as, encode, HEADER_LEN, MAGIC, PROTOCOL_VERSION};
+pub use error::ProtoError;
+pub use keys::{Keys, DEFAULT_NAMESPACE};
+pub use limits::{
+    validate_axis_id, MAX_AXIS_ID_LEN, MAX_HISTORY_RECORDS, MAX_MESSAGE_BYTES, MAX_SAMPLES,
+};
+pub use messages::*;
+pub use spec::*;

@@ -1,0 +1,69 @@
+//! Size limits shared by both ends, so a peer can reject a payload before decoding it.
+
+use crate::error::ProtoError;
+
+/// Most samples in one trial (one array of `y`, `y_clean` or `u`).
+pub const MAX_SAMPLES: usize = 1 << 20;
+
+/// Largest encoded payload: a `TrialReport` carrying `y` and `y_clean` at [`MAX_SAMPLES`]
+/// each, plus slack for the header, ids and scalars.
+pub const MAX_MESSAGE_BYTES: usize = 2 * MAX_SAMPLES * size_of::<f64>() + 64 * 1024;
+
+/// Longest axis id, in bytes.
+pub const MAX_AXIS_ID_LEN: usize = 64;
+
+/// Most records in one `History` reply; clients page with `from` for more.
+pub const MAX_HISTORY_RECORDS: usize = 10_000;
+
+/// Checks that `id` can name an axis: 1..=[`MAX_AXIS_ID_LEN`] ASCII letters, digits, `-`
+/// or `_`. Anything else could break the key expressions the id is embedded in.
+pub fn validate_axis_id(id: &str) -> Result<(), ProtoError> {
+    let reason = if id.is_empty() {
+        "is empty"
+    } else if id.len() > MAX_AXIS_ID_LEN {
+        "is longer than 64 bytes"
+    } else if !id
+        .bytes()
+        .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+    {
+        "may only contain ASCII letters, digits, '-' and '_'"
+    } else {
+        return Ok(());
+    };
+    Err(ProtoError::InvalidAxisId {
+        // Enough to recognise the id without echoing a huge one into logs and replies.
+        id: id.chars().take(MAX_AXIS_ID_LEN + 8).collect(),
+        reason,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn accepts_plain_ids() {
+        for id in ["x", "axis-1", "Stage_2", "0", &"a".repeat(MAX_AXIS_ID_LEN)] {
+            assert_eq!(validate_axis_id(id), Ok(()), "{id}");
+        }
+    }
+
+    #[test]
+    fn rejects_ids_that_would_break_keys() {
+        let long = "a".repeat(MAX_AXIS_ID_LEN + 1);
+        for id in [
+            "", "a/b", "*", "**", "a$b", "a?", "#", "a b", "é", "a.b", "a\n", &long,
+        ] {
+            assert!(
+                matches!(validate_axis_id(id), Err(ProtoError::InvalidAxisId { .. })),
+                "{id:?} accepted"
+            );
+        }
+    }
+
+    #[test]
+    fn rejection_names_the_id_and_reason() {
+        let msg = validate_axis_id("a/b").unwrap_err().to_string();
+        assert!(msg.contains("\"a/b\"") && msg.contains("'-'"), "{msg}");
+    }
+}

@@ -1,0 +1,376 @@
+//! Every payload exchanged with the server, wrapped in one self-describing [`Message`].
+//!
+//! Field order is wire order (see README.md): append new fields at the end of a struct and new
+//! variants at the end of an enum, and bump the protocol version when doing either.
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ProtoError;
+use crate::spec::{LawSpec, ReferenceSpec, StageBounds};
+
+/// Measured output of one trial, sent by a plant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialReport {
+    pub axis: String,
+    /// 1-based; trial `iteration` was driven with the input the server sent for `iteration`.
+    pub iteration: u64,
+    /// Measured output y_i, one sample per reference sample.
+    pub y: Vec<f64>,
+    /// Noise-free output, sent only by simulators so the server can record the clean error.
+    pub y_clean: Option<Vec<f64>>,
+}
+
+/// Sent by a plant that (re)starts and needs the current input.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct InputRequest {
+    pub axis: String,
+}
+
+/// How the last update changed the input; all zero for the initial input.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct GainSummary {
+    /// Iteration-axis gain ρ_i.
+    pub iteration_gain: f64,
+    /// Smallest, mean and largest per-bin gain over the updated bins.
+    pub min: f64,
+    pub mean: f64,
+    pub max: f64,
+    /// DFT bins that were updated (the rest were below the threshold).
+    pub bins_updated: u32,
+}
+
+/// The input to drive trial `iteration` with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NextInput {
+    pub axis: String,
+    pub iteration: u64,
+    pub u: Vec<f64>,
+    pub gain: GainSummary,
+    /// Measured RMS error of trial `iteration − 1`; `None` for iteration 1.
+    pub e_rms: Option<f64>,
+}
+
+/// Why a request failed. The wire carries the variant index, JSON the [`as_str`](Self::as_str) name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ErrorCode {
+    BadVersion,
+    Malformed,
+    Oversize,
+    UnknownAxis,
+    /// A sample array does not have the axis's length N.
+    WrongLength,
+    /// NaN or infinity in a sample array.
+    NonFinite,
+    /// A trial report for an iteration whose input was not sent yet.
+    FutureIteration,
+    AxisExists,
+    AxisStopped,
+    InvalidConfig,
+    Storage,
+    Internal,
+    /// A valid message that does not belong on this key.
+    UnexpectedMessage,
+}
+
+impl ErrorCode {
+    /// Stable kebab-case name, for logs and scripts.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ErrorCode::BadVersion => "bad-version",
+            ErrorCode::Malformed => "malformed",
+            ErrorCode::Oversize => "oversize",
+            ErrorCode::UnknownAxis => "unknown-axis",
+            ErrorCode::WrongLength => "wrong-length",
+            ErrorCode::NonFinite => "non-finite",
+            ErrorCode::FutureIteration => "future-iteration",
+            ErrorCode::AxisExists => "axis-exists",
+            ErrorCode::AxisStopped => "axis-stopped",
+            ErrorCode::InvalidConfig => "invalid-config",
+            ErrorCode::Storage => "storage",
+            ErrorCode::Internal => "internal",
+            ErrorCode::UnexpectedMessage => "unexpected-message",
+        }
+    }
+}
+
+impl fmt::Display for ErrorCode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A failed request: the reply in place of the expected one.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ErrorReply {
+    pub code: ErrorCode,
+    pub message: String,
+}
+
+impl fmt::Display for ErrorReply {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.code, self.message)
+    }
+}
+
+/// When an axis stops learning. The default never stops.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct StopRule {
+    /// Stop after this many trials.
+    pub max_trials: Option<u64>,
+    /// Stop once a trial's measured RMS error is at or below this.
+    pub target_rms: Option<f64>,
+}
+
+/// Everything needed to create an axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AxisConfig {
+    pub id: String,
+    pub law: LawSpec,
+    pub reference: ReferenceSpec,
+    pub stages: StageBounds,
+    pub stop: StopRule,
+}
+
+/// Mean RMS error over each stage's trials; `None` until the stage has a trial.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct StageMeans {
+    pub e1: Option<f64>,
+    pub e2: Option<f64>,
+    pub e3: Option<f64>,
+}
+
+/// Snapshot of one axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AxisStatus {
+    pub id: String,
+    /// [`LawSpec::name`].
+    pub law: String,
+    /// Samples per trial.
+    pub n: u32,
+    /// Iteration whose input is current.
+    pub iteration: u64,
+    /// `iteration − 1`.
+    pub trials_done: u64,
+    pub last_e_rms: Option<f64>,
+    pub best_e_rms: Option<f64>,
+    pub last_e_rms_noise_free: Option<f64>,
+    pub stages: StageMeans,
+    /// A plant liveliness token for the axis is present.
+    pub plant_online: bool,
+    pub last_seen_unix_ms: Option<u64>,
+    /// Why the axis stopped learning, if it has.
+    pub stopped: Option<String>,
+}
+
+/// One row of per-trial history.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    pub iteration: u64,
+    pub e_rms: f64,
+    pub e_rms_noise_free: Option<f64>,
+    /// Gain of the update made from this trial.
+    pub gain: GainSummary,
+    pub unix_ms: u64,
+}
+
+/// Published after every trial.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    pub axis: String,
+    pub record: TrialRecord,
+}
+
+/// Ask for one axis's status, or every axis's when `axis` is `None`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct StatusRequest {
+    pub axis: Option<String>,
+}
+
+/// Ask for records of iterations `from..=to` (`to = None`: to the latest), at most
+/// [`MAX_HISTORY_RECORDS`](crate::limits::MAX_HISTORY_RECORDS) per reply.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HistoryRequest {
+    pub axis: String,
+    pub from: u64,
+    pub to: Option<u64>,
+}
+
+/// Reply to a [`HistoryRequest`], in iteration order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct History {
+    pub axis: String,
+    pub records: Vec<TrialRecord>,
+}
+
+/// Ask for the learned (current) input of an axis; the reply is a [`NextInput`].
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ExportRequest {
+    pub axis: String,
+}
+
+/// Forget an axis's learning and start again from iteration 1; the reply is an [`AxisStatus`].
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ResetAxis {
+    pub axis: String,
+}
+
+/// Declares [`Message`] with one variant per payload, plus the conversions to and from it.
+macro_rules! messages {
+    ($($(#[$doc:meta])* $variant:ident($ty:ty),)*) => {
+        /// Every payload on the wire. The variant index (declaration order) is the wire tag.
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub enum Message {
+            $($(#[$doc])* $variant($ty),)*
+        }
+
+        impl Message {
+            /// Variant name, for errors and logs.
+            pub fn name(&self) -> &'static str {
+                match self {
+                    $(Message::$variant(_) => stringify!($variant),)*
+                }
+            }
+        }
+
+        $(
+            impl From<$ty> for Message {
+                fn from(payload: $ty) -> Self {
+                    Message::$variant(payload)
+                }
+            }
+
+            impl TryFrom<Message> for $ty {
+                type Error = ProtoError;
+
+                fn try_from(msg: Message) -> Result<Self, ProtoError> {
+                    match msg {
+                        Message::$variant(payload) => Ok(payload),
+                        other => Err(other.mismatch(stringify!($variant))),
+                    }
+                }
+            }
+        )*
+    };
+}
+
+messages! {
+    /// Plant → server on the trial key.
+    TrialReport(TrialReport),
+    /// Plant → server on the trial key.
+    InputRequest(InputRequest),
+    /// Server → plant, reply on the trial key; also the reply to [`ExportRequest`].
+    NextInput(NextInput),
+    /// Server → anyone, in place of the expected reply.
+    ErrorReply(ErrorReply),
+    /// Client → server on the status keys.
+    StatusRequest(StatusRequest),
+    /// Server → client, reply to [`StatusRequest`], [`CreateAxis`](Message::CreateAxis)
+    /// and [`ResetAxis`].
+    AxisStatus(AxisStatus),
+    /// Client → server on the history key.
+    HistoryRequest(HistoryRequest),
+    /// Server → client, reply to [`HistoryRequest`].
+    History(History),
+    /// Client → server on the export key.
+    ExportRequest(ExportRequest),
+    /// Client → server on the admin key.
+    CreateAxis(AxisConfig),
+    /// Client → server on the admin key.
+    ResetAxis(ResetAxis),
+    /// Server publication on the progress keys.
+    Progress(Progress),
+}
+
+impl Message {
+    /// The error for wanting `expected` and getting `self`; an [`ErrorReply`] becomes
+    /// [`ProtoError::Remote`] so the peer's reason is not lost.
+    fn mismatch(self, expected: &'static str) -> ProtoError {
+        match self {
+            Message::ErrorReply(reply) => ProtoError::Remote(reply),
+            other => ProtoError::Unexpected {
+                expected,
+                got: other.name(),
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    #[test]
+    fn error_code_names_are_kebab_case_and_match_serde() {
+        for code in all_error_codes() {
+            let json = serde_json::to_string(&code).unwrap();
+            assert_eq!(json, format!("\"{}\"", code.as_str()));
+            assert_eq!(code.to_string(), code.as_str());
+            assert!(code
+                .as_str()
+                .bytes()
+                .all(|b| b.is_ascii_lowercase() || b == b'-'));
+        }
+    }
+
+    #[test]
+    fn conversions_name_both_sides() {
+        let msg = Message::from(StatusRequest { axis: None });
+        assert_eq!(msg.name(), "StatusRequest");
+        let err = TrialReport::try_from(msg).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "expected a TrialReport, got a StatusRequest"
+        );
+    }
+
+    #[test]
+    fn error_reply_converts_to_remote_error() {
+        let reply = ErrorReply {
+            code: ErrorCode::WrongLength,
+            message: "y has 3 samples, axis has 4".into(),
+        };
+        let err = NextInput::try_from(Message::from(reply.clone())).unwrap_err();
+        assert_eq!(err, ProtoError::Remote(reply.clone()));
+        assert_eq!(
+            ErrorReply::try_from(Message::ErrorReply(reply.clone())),
+            Ok(reply)
+        );
+    }
+
+    #[test]
+    fn create_axis_wraps_axis_config() {
+        let cfg = AxisConfig {
+            id: "x".into(),
+            law: LawSpec::mfiic(),
+            reference: ReferenceSpec::paper_chirp(100.0),
+            stages: StageBounds::default(),
+            stop: StopRule::default(),
+        };
+        let msg = Message::from(cfg.clone());
+        assert_eq!(msg.name(), "CreateAxis");
+        assert_eq!(AxisConfig::try_from(msg), Ok(cfg));
+    }
+
+    /// Every code in declaration (wire index) order.
+    pub(crate) fn all_error_codes() -> Vec<ErrorCode> {
+        use ErrorCode::*;
+        vec![
+            BadVersion,
+            Malformed,
+            Oversize,
+            UnknownAxis,
+            WrongLength,
+            NonFinite,
+            FutureIteration,
+            AxisExists,
+            AxisStopped,
+            InvalidConfig,
+            Storage,
+            Internal,
+            UnexpectedMessage,
+        ]
+    }
+}
