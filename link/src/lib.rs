@@ -1,1 +1,14 @@
-//! placeholder
+//! Zenoh session setup and request/reply shared by the ILC server, plants and client.
+//!
+//! Every process builds a [`LinkConfig`] (usually from [`LinkArgs`] on top of its own
+//! defaults), opens a [`Link`] and speaks [`ilc_proto`] messages through it.
+
+mod args;
+mod config;
+mod error;
+mod link;
+
+pub use args::LinkArgs;
+pub use config::{LinkConfig, Mode, DEFAULT_TIMEOUT};
+pub use error::Error;
+pub use link::Link;

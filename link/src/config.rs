@@ -1,0 +1,77 @@
+//! What a [`Link`](crate::Link) needs to know: namespace, Zenoh mode and endpoints, timeout.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use ilc_proto::DEFAULT_NAMESPACE;
+use serde::{Deserialize, Serialize};
+
+/// Per-request timeout when none is configured.
+pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// Zenoh session mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// Talks to other peers directly; the server's usual mode.
+    Peer,
+    /// Connects to one peer or router and routes everything through it.
+    Client,
+}
+
+impl Mode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::Peer => "peer",
+            Mode::Client => "client",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkConfig {
+    /// First chunk(s) of every key, e.g. `ilc` or `lab2/ilc`.
+    pub namespace: String,
+    pub mode: Mode,
+    /// Zenoh endpoints to connect to, e.g. `tcp/127.0.0.1:7447`.
+    pub connect: Vec<String>,
+    /// Zenoh endpoints to listen on; port 0 is replaced by a free port at open.
+    pub listen: Vec<String>,
+    /// Zenoh's own json5 configuration file, applied first; the fields above override it.
+    pub zenoh_config: Option<PathBuf>,
+    /// How long a request waits for its reply (and a client for its first connection).
+    pub timeout: Duration,
+}
+
+impl Default for LinkConfig {
+    /// Namespace `ilc`, peer mode, no endpoints, 5 s timeout.
+    fn default() -> Self {
+        LinkConfig {
+            namespace: DEFAULT_NAMESPACE.to_string(),
+            mode: Mode::Peer,
+            connect: Vec::new(),
+            listen: Vec::new(),
+            zenoh_config: None,
+            timeout: DEFAULT_TIMEOUT,
+        }
+    }
+}
+
+impl LinkConfig {
+    /// A client session connecting to `endpoint`.
+    pub fn client(endpoint: impl Into<String>) -> Self {
+        LinkConfig {
+            mode: Mode::Client,
+            connect: vec![endpoint.into()],
+            ..LinkConfig::default()
+        }
+    }
+
+    /// A peer session listening on `endpoint`.
+    pub fn listener(endpoint: impl Into<String>) -> Self {
+        LinkConfig {
+            listen: vec![endpoint.into()],
+            ..LinkConfig::default()
+        }
+    }
+}

@@ -1,0 +1,62 @@
+//! The crate's one error type.
+
+use ilc_proto::{ErrorCode, ProtoError};
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum Error {
+    /// The link configuration cannot work (bad namespace, bad endpoint, bad Zenoh key).
+    #[error("invalid link configuration: {0}")]
+    Config(String),
+    /// The Zenoh json5 file given with `--zenoh-config` could not be loaded.
+    #[error("zenoh config file {path}: {reason}")]
+    ZenohFile { path: String, reason: String },
+    /// The Zenoh session did not open, typically because no endpoint answered.
+    #[error(
+        "cannot open a zenoh {mode} session (connect {connect:?}, listen {listen:?}): {reason}"
+    )]
+    Open {
+        mode: &'static str,
+        connect: Vec<String>,
+        listen: Vec<String>,
+        reason: String,
+    },
+    /// Nobody answered a request in time.
+    #[error("no reply on {key} within {timeout_ms} ms (endpoints {endpoints:?}); is the server running?")]
+    NoReply {
+        key: String,
+        endpoints: Vec<String>,
+        timeout_ms: u128,
+    },
+    /// The server answered with an `ErrorReply`.
+    #[error("server refused: {code}: {message}")]
+    Refused { code: ErrorCode, message: String },
+    /// A reply (or a message to send) is not valid wire data.
+    #[error(transparent)]
+    Proto(ProtoError),
+    /// Zenoh failed an operation other than opening.
+    #[error("zenoh failed to {what}: {reason}")]
+    Zenoh { what: String, reason: String },
+}
+
+impl Error {
+    pub(crate) fn zenoh(what: impl Into<String>, err: impl std::fmt::Display) -> Self {
+        Error::Zenoh {
+            what: what.into(),
+            reason: err.to_string(),
+        }
+    }
+}
+
+impl From<ProtoError> for Error {
+    /// A remote `ErrorReply` becomes [`Error::Refused`], anything else stays a codec error.
+    fn from(err: ProtoError) -> Self {
+        match err {
+            ProtoError::Remote(reply) => Error::Refused {
+                code: reply.code,
+                message: reply.message,
+            },
+            other => Error::Proto(other),
+        }
+    }
+}

@@ -1,0 +1,262 @@
+//! An open Zenoh session bound to one namespace, with request/reply in ILC messages.
+
+use std::net::TcpListener;
+use std::time::Duration;
+
+use ilc_proto::{codec, Keys, Message};
+use zenoh::query::{ConsolidationMode, QueryTarget};
+
+use crate::config::{LinkConfig, Mode};
+use crate::error::Error;
+
+/// Grace on top of Zenoh's own query timeout before we give up on the reply channel.
+const CHANNEL_GRACE: Duration = Duration::from_millis(200);
+
+pub struct Link {
+    session: zenoh::Session,
+    keys: Keys,
+    config: LinkConfig,
+}
+
+impl Link {
+    /// Opens the session. Multicast scouting is always off and gossip is off unless a Zenoh
+    /// file turns it on, so peers only meet through the endpoints given. A client that
+    /// reaches none of its endpoints within `timeout` fails with [`Error::Open`].
+    pub async fn open(mut config: LinkConfig) -> Result<Link, Error> {
+        let keys = Keys::new(&config.namespace).map_err(|e| Error::Config(e.to_string()))?;
+        config.listen = config
+            .listen
+            .iter()
+            .map(|e| with_free_port(e))
+            .collect::<Result<_, _>>()?;
+        let zenoh_config = zenoh_config(&config)?;
+        tracing::debug!(mode = config.mode.as_str(), connect = ?config.connect, listen = ?config.listen, "opening zenoh session");
+        let session = zenoh::open(zenoh_config).await.map_err(|e| Error::Open {
+            mode: config.mode.as_str(),
+            connect: config.connect.clone(),
+            listen: config.listen.clone(),
+            reason: e.to_string(),
+        })?;
+        Ok(Link {
+            session,
+            keys,
+            config,
+        })
+    }
+
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
+    }
+
+    pub fn keys(&self) -> &Keys {
+        &self.keys
+    }
+
+    pub fn config(&self) -> &LinkConfig {
+        &self.config
+    }
+
+    /// Where this session listens, with any port 0 already replaced by the real port.
+    ///
+    /// Zenoh only reports its locators through an unstable API, so [`Link::open`] picks the
+    /// free port itself (bind to port 0, read it back, release it) before handing the
+    /// endpoint to Zenoh; the window in between is the usual free-port race.
+    pub fn locators(&self) -> Vec<String> {
+        self.config.listen.clone()
+    }
+
+    /// Sends `msg` to the queryable on `key` and decodes the first reply. An `ErrorReply`
+    /// comes back as [`Error::Refused`].
+    pub async fn request(&self, key: &str, msg: &Message) -> Result<Message, Error> {
+        let replies = self.query(key, msg, QueryTarget::BestMatching).await?;
+        let reply = tokio::time::timeout(self.config.timeout + CHANNEL_GRACE, replies.recv_async())
+            .await
+            .ok()
+            .and_then(Result::ok)
+            .ok_or_else(|| self.no_reply(key))?;
+        decode_reply(reply)
+    }
+
+    /// Sends `msg` to every queryable matching `key` (a wildcard status key, say) and decodes
+    /// every reply that arrives within the timeout. Any `ErrorReply` fails the whole call.
+    pub async fn request_all(&self, key: &str, msg: &Message) -> Result<Vec<Message>, Error> {
+        let replies = self.query(key, msg, QueryTarget::All).await?;
+        let deadline = tokio::time::Instant::now() + self.config.timeout + CHANNEL_GRACE;
+        let mut out = Vec::new();
+        while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
+            out.push(decode_reply(reply)?);
+        }
+        Ok(out)
+    }
+
+    async fn query(
+        &self,
+        key: &str,
+        msg: &Message,
+        target: QueryTarget,
+    ) -> Result<zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>, Error> {
+        let payload = codec::encode(msg)?;
+        self.session
+            .get(key)
+            .payload(payload)
+            .target(target)
+            // Replies for distinct keys all count; the server sends one per axis.
+            .consolidation(ConsolidationMode::None)
+            .timeout(self.config.timeout)
+            .await
+            .map_err(|e| Error::zenoh(format!("query {key}"), e))
+    }
+
+    fn no_reply(&self, key: &str) -> Error {
+        let endpoints = if self.config.connect.is_empty() {
+            self.config.listen.clone()
+        } else {
+            self.config.connect.clone()
+        };
+        Error::NoReply {
+            key: key.to_string(),
+            endpoints,
+            timeout_ms: self.config.timeout.as_millis(),
+        }
+    }
+
+    /// Closes the session, undeclaring everything declared on it.
+    pub async fn close(self) -> Result<(), Error> {
+        self.session
+            .close()
+            .await
+            .map_err(|e| Error::zenoh("close the session", e))
+    }
+}
+
+fn decode_reply(reply: zenoh::query::Reply) -> Result<Message, Error> {
+    match reply.into_result() {
+        Ok(sample) => match codec::decode(&sample.payload().to_bytes())? {
+            Message::ErrorReply(e) => Err(Error::Refused {
+                code: e.code,
+                message: e.message,
+            }),
+            msg => Ok(msg),
+        },
+        Err(err) => Err(Error::Zenoh {
+            what: "answer the query".into(),
+            reason: String::from_utf8_lossy(&err.payload().to_bytes()).into_owned(),
+        }),
+    }
+}
+
+/// Builds the Zenoh configuration: the file if any, then our fields on top.
+fn zenoh_config(config: &LinkConfig) -> Result<zenoh::Config, Error> {
+    let mut z = match &config.zenoh_config {
+        Some(path) => zenoh::Config::from_file(path).map_err(|e| Error::ZenohFile {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?,
+        None => {
+            let mut z = zenoh::Config::default();
+            insert(&mut z, "scouting/gossip/enabled", "false")?;
+            z
+        }
+    };
+    insert(&mut z, "scouting/multicast/enabled", "false")?;
+    let file_sets_mode =
+        config.zenoh_config.is_some() && z.get_json("mode").ok().as_deref() != Some("\"peer\"");
+    // A file's own mode stands unless the caller asked for client mode explicitly.
+    if !file_sets_mode || config.mode == Mode::Client {
+        insert(&mut z, "mode", &json(config.mode.as_str()))?;
+    }
+    if !config.connect.is_empty() {
+        insert(&mut z, "connect/endpoints", &json_list(&config.connect))?;
+    }
+    if !config.listen.is_empty() {
+        insert(&mut z, "listen/endpoints", &json_list(&config.listen))?;
+    } else if config.zenoh_config.is_none() {
+        // Zenoh's default peer listens on every interface; we listen only where told to.
+        insert(&mut z, "listen/endpoints", "[]")?;
+    }
+    if config.mode == Mode::Client {
+        // Keep trying the endpoints for one request timeout, then fail instead of hanging.
+        let ms = config.timeout.as_millis().to_string();
+        insert(&mut z, "connect/timeout_ms", &ms)?;
+        insert(&mut z, "connect/exit_on_failure", "true")?;
+    }
+    Ok(z)
+}
+
+fn insert(z: &mut zenoh::Config, key: &str, value: &str) -> Result<(), Error> {
+    z.insert_json5(key, value)
+        .map_err(|e| Error::Config(format!("zenoh `{key}` = {value}: {e}")))
+}
+
+fn json(s: &str) -> String {
+    format!("{s:?}")
+}
+
+fn json_list(items: &[String]) -> String {
+    let items: Vec<String> = items.iter().map(|s| json(s)).collect();
+    format!("[{}]", items.join(","))
+}
+
+/// `tcp/HOST:0` (optionally followed by `#…` options) with 0 replaced by a port that is free
+/// now; any other endpoint unchanged.
+fn with_free_port(endpoint: &str) -> Result<String, Error> {
+    let (address, options) = match endpoint.split_once('#') {
+        Some((a, o)) => (a, Some(o)),
+        None => (endpoint, None),
+    };
+    let Some(socket) = address.strip_prefix("tcp/") else {
+        return Ok(endpoint.to_string());
+    };
+    let Some((host, "0")) = socket.rsplit_once(':') else {
+        return Ok(endpoint.to_string());
+    };
+    let port = TcpListener::bind((host.trim_matches(['[', ']']), 0))
+        .and_then(|l| l.local_addr())
+        .map_err(|e| Error::Config(format!("cannot find a free port for {endpoint}: {e}")))?
+        .port();
+    let mut out = format!("tcp/{host}:{port}");
+    if let Some(options) = options {
+        out.push('#');
+        out.push_str(options);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn port_zero_becomes_a_real_port() {
+        let e = with_free_port("tcp/127.0.0.1:0").unwrap();
+        let port: u16 = e.strip_prefix("tcp/127.0.0.1:").unwrap().parse().unwrap();
+        assert_ne!(port, 0);
+        let e = with_free_port("tcp/[::1]:0#iface=lo").unwrap();
+        assert!(
+            e.starts_with("tcp/[::1]:") && e.ends_with("#iface=lo"),
+            "{e}"
+        );
+        assert!(!e.contains(":0#"), "{e}");
+        assert_eq!(
+            with_free_port("tcp/127.0.0.1:7447").unwrap(),
+            "tcp/127.0.0.1:7447"
+        );
+    }
+
+    #[test]
+    fn config_turns_scouting_off_and_sets_endpoints() {
+        let config = LinkConfig {
+            mode: Mode::Client,
+            connect: vec!["tcp/127.0.0.1:9".into()],
+            ..LinkConfig::default()
+        };
+        let z = zenoh_config(&config).unwrap();
+        assert_eq!(z.get_json("scouting/multicast/enabled").unwrap(), "false");
+        assert_eq!(z.get_json("scouting/gossip/enabled").unwrap(), "false");
+        assert_eq!(z.get_json("mode").unwrap(), "\"client\"");
+        assert_eq!(
+            z.get_json("connect/endpoints").unwrap(),
+            "[\"tcp/127.0.0.1:9\"]"
+        );
+    }
+}

@@ -1,0 +1,133 @@
+//! Two links on loopback with scouting off: request/reply, no reply, dead endpoint.
+
+use std::time::Duration;
+
+use ilc_link::{Error, Link, LinkConfig};
+use ilc_proto::{codec, ErrorCode, ErrorReply, GainSummary, InputRequest, Message, NextInput};
+
+fn short(mut config: LinkConfig) -> LinkConfig {
+    config.timeout = Duration::from_millis(500);
+    config
+}
+
+/// A peer that answers InputRequest on `ilc/axis/*/trial` with a NextInput of its axis, and
+/// anything else with an ErrorReply.
+async fn responder() -> Link {
+    let link = Link::open(short(LinkConfig::listener("tcp/127.0.0.1:0")))
+        .await
+        .unwrap();
+    let queryable = link
+        .session()
+        .declare_queryable(link.keys().trial("*"))
+        .await
+        .unwrap();
+    tokio::spawn(async move {
+        while let Ok(query) = queryable.recv_async().await {
+            let bytes = query.payload().map(|p| p.to_bytes().into_owned());
+            let reply: Message = match bytes.as_deref().map(codec::decode) {
+                Some(Ok(Message::InputRequest(r))) => NextInput {
+                    axis: r.axis,
+                    iteration: 7,
+                    u: vec![1.5],
+                    gain: GainSummary::default(),
+                    e_rms: None,
+                }
+                .into(),
+                _ => ErrorReply {
+                    code: ErrorCode::UnexpectedMessage,
+                    message: "only InputRequest here".into(),
+                }
+                .into(),
+            };
+            let key = query.key_expr().clone();
+            query
+                .reply(key, codec::encode(&reply).unwrap())
+                .await
+                .unwrap();
+        }
+    });
+    link
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn request_reaches_a_queryable_and_decodes_the_reply() {
+    let server = responder().await;
+    let endpoint = server.locators()[0].clone();
+    assert!(!endpoint.ends_with(":0"), "{endpoint}");
+    let client = Link::open(short(LinkConfig::client(endpoint)))
+        .await
+        .unwrap();
+
+    let key = client.keys().trial("a1");
+    let msg = Message::from(InputRequest { axis: "a1".into() });
+    match client.request(&key, &msg).await.unwrap() {
+        Message::NextInput(n) => assert_eq!((n.axis.as_str(), n.iteration), ("a1", 7)),
+        other => panic!("unexpected reply {other:?}"),
+    }
+
+    let wrong = Message::from(ilc_proto::ResetAxis { axis: "a1".into() });
+    match client.request(&key, &wrong).await {
+        Err(Error::Refused { code, message }) => {
+            assert_eq!(code, ErrorCode::UnexpectedMessage);
+            assert_eq!(message, "only InputRequest here");
+        }
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+
+    let all = client
+        .request_all(&client.keys().trial("*"), &msg)
+        .await
+        .unwrap();
+    assert_eq!(all.len(), 1);
+    client.close().await.unwrap();
+    server.close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn request_nobody_answers_is_no_reply_naming_the_key() {
+    let server = responder().await;
+    let endpoint = server.locators()[0].clone();
+    let client = Link::open(short(LinkConfig::client(endpoint.clone())))
+        .await
+        .unwrap();
+    let key = client.keys().status("a1");
+    let msg = Message::from(InputRequest { axis: "a1".into() });
+    match client.request(&key, &msg).await {
+        Err(Error::NoReply {
+            key: k, endpoints, ..
+        }) => {
+            assert_eq!(k, key);
+            assert_eq!(endpoints, vec![endpoint]);
+        }
+        other => panic!("expected NoReply, got {other:?}"),
+    }
+    client.close().await.unwrap();
+    server.close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn client_to_a_dead_endpoint_fails_naming_it() {
+    // Bind and release a port so that nothing listens on it.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    match Link::open(short(LinkConfig::client(endpoint.clone()))).await {
+        Err(err @ Error::Open { .. }) => {
+            assert!(err.to_string().contains(&endpoint), "{err}");
+        }
+        Err(other) => panic!("expected Error::Open, got {other}"),
+        Ok(_) => panic!("a client opened with nothing listening on {endpoint}"),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn bad_namespace_is_a_config_error() {
+    let config = LinkConfig {
+        namespace: "a/*".into(),
+        ..LinkConfig::default()
+    };
+    assert!(matches!(Link::open(config).await, Err(Error::Config(_))));
+}
