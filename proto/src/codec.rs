@@ -102,6 +102,29 @@ pub fn decode_as<T: TryFrom<Message, Error = ProtoError>>(bytes: &[u8]) -> Resul
     T::try_from(decode(bytes)?)
 }
 
+/// Any serde value in the body encoding, without header or message tag: lets the server's
+/// state store persist wire types without a second serialisation library.
+pub fn encode_value<T: serde::Serialize>(value: &T) -> Result<Vec<u8>, ProtoError> {
+    bincode::serde::encode_to_vec(value, bincode_config()).map_err(|e| ProtoError::Encode {
+        message: std::any::type_name::<T>(),
+        reason: e.to_string(),
+    })
+}
+
+/// Inverse of [`encode_value`]; the bytes must be used up exactly.
+pub fn decode_value<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, ProtoError> {
+    let (value, used): (T, usize) = bincode::serde::decode_from_slice(bytes, bincode_config())
+        .map_err(|e| ProtoError::Malformed(describe(&e)))?;
+    if used != bytes.len() {
+        return Err(ProtoError::Malformed(format!(
+            "{} trailing bytes after a {}",
+            bytes.len() - used,
+            std::any::type_name::<T>()
+        )));
+    }
+    Ok(value)
+}
+
 /// bincode's own Display is its Debug output; say the common cases in words.
 fn describe(err: &DecodeError) -> String {
     match err {

@@ -150,9 +150,10 @@ pub struct AxisStatus {
     pub law: String,
     /// Samples per trial.
     pub n: u32,
-    /// Iteration whose input is current.
+    /// Number of the last accepted trial (0 before the first); the current input is for
+    /// `iteration + 1`.
     pub iteration: u64,
-    /// `iteration − 1`.
+    /// Trials accepted since the axis was created or last reset (equals `iteration`).
     pub trials_done: u64,
     pub last_e_rms: Option<f64>,
     pub best_e_rms: Option<f64>,
