@@ -49,7 +49,13 @@ impl Gain {
 
     /// The iteration-axis gain of trial `i` (1-based).
     pub fn at_iteration(&self, i: u64) -> f64 {
-        let i = i.max(1) as f64;
+        self.at_count(i as f64)
+    }
+
+    /// The schedule at a fractional trial count (at least 1): for laws that count a trial by
+    /// how much of it they learned.
+    pub fn at_count(&self, trials: f64) -> f64 {
+        let i = trials.max(1.0);
         let rho = match self.schedule {
             Schedule::Constant { c } => c,
             Schedule::Harmonic => 1.0 / i,

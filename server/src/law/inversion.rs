@@ -66,6 +66,10 @@ impl Law for InversionLaw {
     fn restore(&mut self, state: &LawState) -> Result<(), Error> {
         match state {
             LawState::Stateless => Ok(()),
+            _ => Err(Error::LawState(format!(
+                "`{}` keeps no state between trials",
+                self.bins.name
+            ))),
         }
     }
 }

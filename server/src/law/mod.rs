@@ -9,12 +9,14 @@ pub mod spectrum;
 
 mod bins;
 pub(crate) use bins::check_finite;
+mod frf;
 mod inversion;
 
 use ilc_proto::{GainSummary, InverseSpec, LawSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
+pub use frf::FrfLaw;
 pub use inversion::InversionLaw;
 
 /// What one learning step reports besides the next input.
@@ -31,6 +33,23 @@ pub struct StepInfo {
 pub enum LawState {
     /// The law keeps nothing between trials but the input it is handed.
     Stateless,
+    /// [`FrfLaw`]'s least-squares sums; per-bin vectors have one entry per bin k = 0…N/2.
+    Frf {
+        /// Iteration number of the last trial learned (0: none yet).
+        last_iteration: u64,
+        /// Σ_j λ^{i−j}, the effective number of trials.
+        weight: f64,
+        /// Σ_j λ^{i−j}·|U_j(k)|².
+        s_uu: Vec<f64>,
+        /// Σ_j λ^{2(i−j)}·|U_j(k)|².
+        s_uu2: Vec<f64>,
+        /// Σ_j λ^{i−j}·Y_j(k)·conj(U_j(k)) as [re, im].
+        s_yu: Vec<[f64; 2]>,
+        /// Σ_j λ^{i−j}·|Y_j(k) − Ĝ_i(k)·U_j(k)|², the residual sum.
+        rss: Vec<f64>,
+        /// Σ_j c_j(k), the confidence-weighted count of trials learned: the gain's clock.
+        learned: Vec<f64>,
+    },
 }
 
 /// One iterative learning law.
@@ -70,10 +89,7 @@ pub trait Law: Send {
 pub fn build(spec: &LawSpec, reference: &[f64]) -> Result<Box<dyn Law>, Error> {
     match spec.inverse {
         InverseSpec::SingleTrial => Ok(Box::new(InversionLaw::new(spec, reference)?)),
-        InverseSpec::Frf { .. } => Err(Error::InvalidLaw(format!(
-            "law `{}`: the frequency-response inverse is not available yet",
-            spec.name
-        ))),
+        InverseSpec::Frf { forgetting } => Ok(Box::new(FrfLaw::new(spec, forgetting, reference)?)),
     }
 }
 

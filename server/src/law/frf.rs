@@ -1,0 +1,637 @@
+//! Frequency-response inversion (`ag-frf`): U_{i+1}(k) = U_i(k) + ρ_i(k)·E_i(k)/Ĝ_i(k), where
+//! Ĝ_i(k) is the least-squares frequency response over every trial so far,
+//!
+//!   Ĝ_i(k) = Σ_j λ^{i−j}·Y_j(k)·conj(U_j(k)) / Σ_j λ^{i−j}·|U_j(k)|².
+//!
+//! The single-trial inverse U_i/Y_i carries the whole noise of one trial; this one averages it
+//! out of the plant estimate as ρ_i = 1/i averages it out of the input.
+//!
+//! Safeguard. While Ĝ rests on a few trials, a bin whose output G·U is below the noise (u_1 = r,
+//! so wherever |G·R| is small) can have |Ĝ| ≪ |G|, and 1/Ĝ overshoots many times over. The
+//! residuals Y_j − Ĝ·U_j measure the estimate's variance P(k), and the step is weighted by the
+//! confidence c = |Ĝ|²/(|Ĝ|² + P): ρ·c/Ĝ = ρ·conj(Ĝ)/(|Ĝ|² + P) is the inverse that minimises
+//! the expected error when G is only known as Ĝ ± √P. P falls as 1/i wherever the input excites
+//! the bin, so c → 1 and the law becomes the plain one.
+//!
+//! The schedule runs on each bin's own clock, Σ_j c_j(k): a trial learned at confidence c counts
+//! as c trials. Without it, steps held back early would spend the schedule's large early gains,
+//! and with ρ_i = 1/i the error left behind would only fade as i^{−c}, lifting E3.
+
+use ilc_proto::LawSpec;
+use rustfft::num_complex::Complex64;
+
+use super::bins::{check_len, Bins};
+use super::{Law, LawState, StepInfo};
+use crate::Error;
+
+pub struct FrfLaw {
+    bins: Bins,
+    /// λ ∈ (0, 1].
+    forgetting: f64,
+    est: Estimate,
+}
+
+/// The least-squares sums of every trial learned so far: O(bins), no per-trial history.
+#[derive(Debug, Clone, PartialEq)]
+struct Estimate {
+    /// Iteration number of the last trial learned; 0 before the first.
+    last_iteration: u64,
+    /// Σ λ^{i−j}: the effective number of trials.
+    weight: f64,
+    /// Σ λ^{i−j}·|U_j(k)|².
+    s_uu: Vec<f64>,
+    /// Σ λ^{2(i−j)}·|U_j(k)|²: what the weighted sum's variance and degrees of freedom need.
+    s_uu2: Vec<f64>,
+    /// Σ λ^{i−j}·Y_j(k)·conj(U_j(k)).
+    s_yu: Vec<Complex64>,
+    /// Σ λ^{i−j}·|Y_j(k) − Ĝ_i(k)·U_j(k)|², updated recursively (no cancellation).
+    rss: Vec<f64>,
+    /// Σ_j c_j(k): trials learned, each counted by the confidence it was applied with. The
+    /// gain schedule runs on this clock.
+    learned: Vec<f64>,
+}
+
+impl Estimate {
+    fn new(bins: usize) -> Self {
+        Estimate {
+            last_iteration: 0,
+            weight: 0.0,
+            s_uu: vec![0.0; bins],
+            s_uu2: vec![0.0; bins],
+            s_yu: vec![Complex64::default(); bins],
+            rss: vec![0.0; bins],
+            learned: vec![0.0; bins],
+        }
+    }
+
+    /// Adds one trial's U(k), Y(k) with weight 1, the past decayed by λ.
+    fn absorb(&mut self, lambda: f64, u: &[Complex64], y: &[Complex64]) {
+        for k in 0..u.len() {
+            let past = lambda * self.s_uu[k];
+            let uu = u[k].norm_sqr();
+            let total = past + uu;
+            // Recursive least squares: the new residual sum is the old one plus the a-priori
+            // error of the old estimate, scaled by the old estimate's share of the information.
+            self.rss[k] *= lambda;
+            if past > 0.0 {
+                let before = self.s_yu[k] / self.s_uu[k];
+                self.rss[k] += (y[k] - before * u[k]).norm_sqr() * (past / total);
+            }
+            self.s_yu[k] = self.s_yu[k] * lambda + y[k] * u[k].conj();
+            self.s_uu[k] = total;
+            self.s_uu2[k] = lambda * lambda * self.s_uu2[k] + uu;
+        }
+        self.weight = lambda * self.weight + 1.0;
+    }
+
+    /// Ĝ(k), or `None` where no trial has excited the bin.
+    fn response(&self, k: usize) -> Option<Complex64> {
+        let g = self.s_yu[k] / self.s_uu[k];
+        (self.s_uu[k] > 0.0 && g.norm_sqr() > 0.0).then_some(g)
+    }
+
+    /// The variance of Ĝ(k) that the residuals measure; 0 while they have no degree of freedom.
+    fn variance(&self, k: usize) -> f64 {
+        let (s, s2) = (self.s_uu[k], self.s_uu2[k]);
+        // E[rss] = σ²·(Σw − Σw²|U|²/Σw|U|²) and Var Ĝ = σ²·Σw²|U|²/(Σw|U|²)².
+        let dof = self.weight - s2 / s;
+        if dof > 0.0 {
+            self.rss[k] / dof * s2 / (s * s)
+        } else {
+            0.0
+        }
+    }
+
+    fn to_state(&self) -> LawState {
+        LawState::Frf {
+            last_iteration: self.last_iteration,
+            weight: self.weight,
+            s_uu: self.s_uu.clone(),
+            s_uu2: self.s_uu2.clone(),
+            s_yu: self.s_yu.iter().map(|c| [c.re, c.im]).collect(),
+            rss: self.rss.clone(),
+            learned: self.learned.clone(),
+        }
+    }
+
+    fn from_state(state: &LawState, bins: usize) -> Result<Self, Error> {
+        let LawState::Frf {
+            last_iteration,
+            weight,
+            s_uu,
+            s_uu2,
+            s_yu,
+            rss,
+            learned,
+        } = state
+        else {
+            return Err(Error::LawState(
+                "the frequency-response law needs its accumulators, got none".into(),
+            ));
+        };
+        let bad = |m: String| Err(Error::LawState(m));
+        for (what, len) in [
+            ("s_uu", s_uu.len()),
+            ("s_uu2", s_uu2.len()),
+            ("s_yu", s_yu.len()),
+            ("rss", rss.len()),
+            ("learned", learned.len()),
+        ] {
+            if len != bins {
+                return bad(format!("{what} has {len} bins, this law has {bins}"));
+            }
+        }
+        let sums = || {
+            s_uu.iter()
+                .chain(s_uu2)
+                .chain(rss)
+                .chain(learned)
+                .chain([weight])
+        };
+        if sums().chain(s_yu.iter().flatten()).any(|v| !v.is_finite()) {
+            return bad("the accumulators must be finite".into());
+        }
+        if sums().any(|v| *v < 0.0) {
+            return bad("weights and sums of squares must be >= 0".into());
+        }
+        if (*last_iteration == 0) != (*weight == 0.0) {
+            return bad(format!(
+                "{last_iteration} trials learned but total weight {weight}"
+            ));
+        }
+        Ok(Estimate {
+            last_iteration: *last_iteration,
+            weight: *weight,
+            s_uu: s_uu.clone(),
+            s_uu2: s_uu2.clone(),
+            s_yu: s_yu.iter().map(|c| Complex64::new(c[0], c[1])).collect(),
+            rss: rss.clone(),
+            learned: learned.clone(),
+        })
+    }
+}
+
+impl FrfLaw {
+    pub fn new(spec: &LawSpec, forgetting: f64, reference: &[f64]) -> Result<Self, Error> {
+        if !(forgetting > 0.0 && forgetting <= 1.0) {
+            return Err(Error::InvalidLaw(format!(
+                "law `{}`: forgetting factor must be in (0, 1], got {forgetting}",
+                spec.name
+            )));
+        }
+        let bins = Bins::new(spec, reference)?;
+        let est = Estimate::new(bins.u.len());
+        Ok(FrfLaw {
+            bins,
+            forgetting,
+            est,
+        })
+    }
+}
+
+impl Law for FrfLaw {
+    fn name(&self) -> &str {
+        &self.bins.name
+    }
+
+    fn len(&self) -> usize {
+        self.bins.len()
+    }
+
+    fn step(
+        &mut self,
+        u: &[f64],
+        y: &[f64],
+        iteration: u64,
+        u_next: &mut [f64],
+    ) -> Result<StepInfo, Error> {
+        check_len("u_next", u_next, self.len())?;
+        let last = self.est.last_iteration;
+        if iteration != 0 && iteration <= last {
+            // Learning a trial twice would count its noise twice.
+            return Err(Error::LawState(format!(
+                "trial {iteration} is not after trial {last}, the last one learned"
+            )));
+        }
+        let e_rms = self.bins.load(u, y, iteration)?;
+        let b = &mut self.bins;
+        let est = &mut self.est;
+        est.absorb(self.forgetting, &b.u, &b.y);
+        est.last_iteration = iteration;
+        for k in 0..b.u.len() {
+            let g = match est.response(k) {
+                Some(g) if b.active(k) => g,
+                _ => {
+                    b.gains[k] = 0.0;
+                    continue;
+                }
+            };
+            let confidence = g.norm_sqr() / (g.norm_sqr() + est.variance(k));
+            est.learned[k] += confidence;
+            let rho =
+                b.gain.at_count(est.learned[k]) * b.gain.bin_factor(b.y[k].norm()) * confidence;
+            let e = b.error(k);
+            b.u[k] += rho * e / g;
+            b.gains[k] = rho;
+        }
+        self.bins.finish(iteration, e_rms, u_next)
+    }
+
+    fn bin_gains(&self) -> &[f64] {
+        &self.bins.gains
+    }
+
+    fn state(&self) -> LawState {
+        self.est.to_state()
+    }
+
+    fn restore(&mut self, state: &LawState) -> Result<(), Error> {
+        self.est = Estimate::from_state(state, self.bins.u.len())?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::law::testing::{circular_plant, tone};
+    use ilc_proto::{InverseSpec, Schedule};
+
+    /// G(e^{jω_k}) of [`circular_plant`].
+    fn plant_response(k: usize, n: usize) -> Complex64 {
+        [0.0, 0.6, 0.25, -0.1]
+            .iter()
+            .enumerate()
+            .map(|(d, g)| {
+                let w = -2.0 * std::f64::consts::PI * (k * d) as f64 / n as f64;
+                Complex64::from_polar(*g, w)
+            })
+            .sum()
+    }
+
+    /// Seeded white Gaussian noise (SplitMix64 and Box–Muller): the server has no RNG of its own.
+    struct Noise(u64);
+
+    impl Noise {
+        fn next_unit(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            (((z ^ (z >> 31)) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        }
+
+        fn add(&mut self, std: f64, y: &mut [f64]) {
+            for v in y.iter_mut() {
+                let (a, b) = (self.next_unit(), self.next_unit());
+                *v += std * (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos();
+            }
+        }
+    }
+
+    fn rms(x: &[f64]) -> f64 {
+        (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt()
+    }
+
+    fn error_rms(r: &[f64], y: &[f64]) -> f64 {
+        let e: Vec<f64> = r.iter().zip(y).map(|(a, b)| a - b).collect();
+        rms(&e)
+    }
+
+    /// A chirp through every bin of an `n`-sample trial.
+    fn sweep(n: usize) -> Vec<f64> {
+        crate::reference::chirp(1.0, 0.0, 500.0, n, 1e-3)
+    }
+
+    fn spec_with(schedule: Schedule, forgetting: f64) -> LawSpec {
+        LawSpec {
+            inverse: InverseSpec::Frf { forgetting },
+            schedule,
+            ..LawSpec::ag_frf()
+        }
+    }
+
+    fn frf(spec: &LawSpec, r: &[f64]) -> FrfLaw {
+        let InverseSpec::Frf { forgetting } = spec.inverse else {
+            unreachable!("an frf spec")
+        };
+        FrfLaw::new(spec, forgetting, r).unwrap()
+    }
+
+    /// Runs trials `from..=to` on the circular plant with seeded noise, returning the last input.
+    fn run(law: &mut dyn Law, mut u: Vec<f64>, from: u64, to: u64, std: f64) -> Vec<f64> {
+        let mut next = vec![0.0; u.len()];
+        for i in from..=to {
+            let mut y = circular_plant(&u);
+            Noise(i).add(std, &mut y);
+            law.step(&u, &y, i, &mut next).unwrap();
+            std::mem::swap(&mut u, &mut next);
+        }
+        u
+    }
+
+    #[test]
+    fn noise_free_with_an_exact_plant_it_tracks_after_one_update_and_stays() {
+        let n = 2000;
+        let r = crate::reference::chirp(1.0, 0.0, 100.0, n, 1e-3);
+        let mut law = super::super::build(&LawSpec::ag_frf(), &r).unwrap();
+        assert_eq!(law.name(), "ag-frf");
+        let mut u = r.clone();
+        let mut next = vec![0.0; n];
+        for i in 1..=5 {
+            let y = circular_plant(&u);
+            let info = law.step(&u, &y, i, &mut next).unwrap();
+            if i == 1 {
+                assert!(info.e_rms > 0.1, "the first trial does not track yet");
+                assert_eq!(info.gain.max, 1.0);
+            } else {
+                assert!(info.e_rms < 1e-9, "trial {i}: {}", info.e_rms);
+            }
+            std::mem::swap(&mut u, &mut next);
+        }
+        assert!(error_rms(&r, &circular_plant(&u)) < 1e-9);
+    }
+
+    #[test]
+    fn with_noise_the_estimate_approaches_g_as_one_over_root_i() {
+        let (n, std) = (256, 0.05);
+        let r = sweep(n);
+        let mut law = frf(&LawSpec::ag_frf(), &r);
+        let sigma2 = std * std * n as f64; // E|D(k)|² of the unnormalised DFT
+                                           // Mean over bins of |Ĝ − G|² (relative to |G|²) and of |Ĝ − G|²·Σ|U|²/σ², which the
+                                           // least-squares variance σ²/Σ|U|² makes 1.
+        let errors = |law: &FrfLaw| {
+            let bins = law.est.s_uu.len();
+            let (mut rel, mut normalised) = (0.0, 0.0);
+            for k in 0..bins {
+                let g = plant_response(k, n);
+                let d = (law.est.s_yu[k] / law.est.s_uu[k] - g).norm_sqr();
+                rel += d / g.norm_sqr();
+                normalised += d * law.est.s_uu[k] / sigma2;
+            }
+            (rel / bins as f64, normalised / bins as f64)
+        };
+        let u = run(&mut law, r.clone(), 1, 25, std);
+        let (early, normalised_early) = errors(&law);
+        run(&mut law, u, 26, 400, std);
+        let (late, normalised_late) = errors(&law);
+        // Sixteen times the trials: a quarter of the RMS error.
+        let ratio = (early / late).sqrt();
+        assert!((3.3..4.8).contains(&ratio), "RMS error ratio {ratio}");
+        for v in [normalised_early, normalised_late] {
+            assert!((0.75..1.3).contains(&v), "normalised error {v}");
+        }
+    }
+
+    #[test]
+    fn a_gain_one_law_with_the_true_inverse_settles_at_root_two_a() {
+        let (n, std) = (2000, 0.1);
+        let r = sweep(n);
+        let spec = spec_with(Schedule::Constant { c: 1.0 }, 1.0);
+        let mut law = frf(&spec, &r);
+        // One noise-free trial gives Ĝ = G exactly; weighting it like 10^12 trials keeps the
+        // noise that follows from moving it. Then u_{i+1} = G⁻¹(R − D_i), e_{i+1} = D_i − D_{i+1}.
+        let mut u = vec![0.0; n];
+        law.step(&r, &circular_plant(&r), 1, &mut u).unwrap();
+        let LawState::Frf {
+            last_iteration,
+            weight,
+            mut s_uu,
+            mut s_uu2,
+            mut s_yu,
+            rss,
+            learned,
+        } = law.state()
+        else {
+            panic!("an frf state")
+        };
+        s_uu.iter_mut().chain(&mut s_uu2).for_each(|v| *v *= 1e12);
+        s_yu.iter_mut().flatten().for_each(|v| *v *= 1e12);
+        let primed = LawState::Frf {
+            last_iteration,
+            weight,
+            s_uu,
+            s_uu2,
+            s_yu,
+            rss,
+            learned,
+        };
+        law.restore(&primed).unwrap();
+        let mut next = vec![0.0; n];
+        let mut sum = 0.0;
+        let trials = 300;
+        for i in 2..=trials + 2 {
+            let mut y = circular_plant(&u);
+            Noise(i).add(std, &mut y);
+            let info = law.step(&u, &y, i, &mut next).unwrap();
+            if i > 2 {
+                sum += info.e_rms;
+            }
+            std::mem::swap(&mut u, &mut next);
+        }
+        let settled = sum / trials as f64 / std;
+        assert!(
+            (settled - 2f64.sqrt()).abs() < 0.02 * 2f64.sqrt(),
+            "E_rms/A = {settled}"
+        );
+    }
+
+    #[test]
+    fn an_estimate_its_residuals_show_uncertain_is_trusted_less() {
+        let n = 64;
+        let r = tone(n, 5, 1.0);
+        let y = circular_plant(&r);
+        let mut sure = super::super::build(&LawSpec::ag_frf(), &r).unwrap();
+        let mut next = vec![0.0; n];
+        // The same trial twice: Σ|U|² = 2|R|², two trials on the clock, no residual.
+        sure.step(&r, &y, 1, &mut next).unwrap();
+        sure.step(&r, &y, 2, &mut next).unwrap();
+        let LawState::Frf {
+            last_iteration,
+            weight,
+            s_uu,
+            s_uu2,
+            s_yu,
+            mut rss,
+            learned,
+        } = sure.state()
+        else {
+            panic!("an frf state")
+        };
+        let (r5, g5) = (n as f64 / 2.0, plant_response(5, n));
+        let p = 5.0 * g5.norm_sqr(); // Var Ĝ = rss/dof·Σ|U|²/(Σ|U|²)² with dof = 1
+        rss[5] = p * 2.0 * r5 * r5;
+        let mut unsure = super::super::build(&LawSpec::ag_frf(), &r).unwrap();
+        unsure
+            .restore(&LawState::Frf {
+                last_iteration,
+                weight,
+                s_uu,
+                s_uu2,
+                s_yu,
+                rss,
+                learned,
+            })
+            .unwrap();
+        // A third trial with the measured output off: both laws take a step at bin 5.
+        let half: Vec<f64> = y.iter().map(|v| 0.5 * v).collect();
+        let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
+        sure.step(&r, &half, 3, &mut a).unwrap();
+        unsure.step(&r, &half, 3, &mut b).unwrap();
+        // Trial 3 adds |Y_3 − Ĝ_2·U_3|²·(2/3) to both residual sums and leaves 2 degrees of
+        // freedom; c = |Ĝ|²/(|Ĝ|² + P), and the clock turns the schedule's 1/3 into c/(2 + c).
+        let g3 = g5 * (2.0 + 0.5) / 3.0;
+        let added = (0.5 * g5 * r5).norm_sqr() * 2.0 / 3.0;
+        let gain = |rss: f64| {
+            let var = rss / 2.0 / (3.0 * r5 * r5);
+            let c = g3.norm_sqr() / (g3.norm_sqr() + var);
+            c / (2.0 + c)
+        };
+        let (expect_sure, expect_unsure) = (gain(added), gain(added + p * 2.0 * r5 * r5));
+        let ga = sure.bin_gains()[5];
+        let gb = unsure.bin_gains()[5];
+        assert!((ga - expect_sure).abs() < 1e-12, "{ga} vs {expect_sure}");
+        assert!(
+            (gb - expect_unsure).abs() < 1e-12,
+            "{gb} vs {expect_unsure}"
+        );
+        assert!(gb < 0.5 * ga);
+        // The step in u is the gain times the same E/Ĝ.
+        let step = |x: &[f64]| error_rms(x, &r);
+        assert!((step(&b) / step(&a) - gb / ga).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_restored_law_continues_exactly_like_an_uninterrupted_one() {
+        let (n, std) = (512, 0.2);
+        let r = sweep(n);
+        let spec = LawSpec::ag_frf();
+        let mut whole = super::super::build(&spec, &r).unwrap();
+        let end = run(whole.as_mut(), r.clone(), 1, 40, std);
+
+        let mut first = super::super::build(&spec, &r).unwrap();
+        let u = run(first.as_mut(), r.clone(), 1, 17, std);
+        let stored = toml::to_string(&first.state()).unwrap();
+        drop(first);
+        let state: LawState = toml::from_str(&stored).unwrap();
+        let mut resumed = super::super::build(&spec, &r).unwrap();
+        resumed.restore(&state).unwrap();
+        let resumed_end = run(resumed.as_mut(), u, 18, 40, std);
+
+        assert_eq!(resumed_end, end);
+        assert_eq!(resumed.state(), whole.state());
+        assert_eq!(resumed.bin_gains(), whole.bin_gains());
+    }
+
+    #[test]
+    fn state_that_does_not_fit_is_refused_and_changes_nothing() {
+        let n = 64;
+        let r = sweep(n);
+        let mut law = super::super::build(&LawSpec::ag_frf(), &r).unwrap();
+        run(law.as_mut(), r.clone(), 1, 3, 0.1);
+        let before = law.state();
+        let LawState::Frf {
+            last_iteration,
+            weight,
+            s_uu,
+            s_uu2,
+            s_yu,
+            rss,
+            learned,
+        } = before.clone()
+        else {
+            panic!("an frf state")
+        };
+        let with = |s_uu: Vec<f64>, rss: Vec<f64>, weight: f64| LawState::Frf {
+            last_iteration,
+            weight,
+            s_uu,
+            s_uu2: s_uu2.clone(),
+            s_yu: s_yu.clone(),
+            rss,
+            learned: learned.clone(),
+        };
+        let mut nan = rss.clone();
+        nan[3] = f64::NAN;
+        let mut negative = s_uu.clone();
+        negative[0] = -1.0;
+        let bad = [
+            LawState::Stateless,
+            with(s_uu[1..].to_vec(), rss.clone(), weight),
+            with(s_uu.clone(), nan, weight),
+            with(negative, rss.clone(), weight),
+            with(s_uu.clone(), rss.clone(), f64::INFINITY),
+            with(s_uu.clone(), rss.clone(), 0.0),
+        ];
+        for state in &bad {
+            assert!(
+                matches!(law.restore(state), Err(Error::LawState(_))),
+                "{state:?}"
+            );
+            assert_eq!(law.state(), before);
+        }
+        // Nor does a stateless law take these accumulators.
+        let mut single = super::super::build(&LawSpec::ag_mfiic(), &r).unwrap();
+        assert!(single.restore(&before).is_err());
+    }
+
+    #[test]
+    fn a_trial_already_learned_or_malformed_is_refused_and_changes_nothing() {
+        let n = 64;
+        let r = sweep(n);
+        let mut law = super::super::build(&LawSpec::ag_frf(), &r).unwrap();
+        let u = run(law.as_mut(), r.clone(), 1, 4, 0.1);
+        let before = law.state();
+        let y = circular_plant(&u);
+        let mut nan = y.clone();
+        nan[7] = f64::NAN;
+        let mut next = vec![3.0; n];
+        for (y, i) in [(&y, 4), (&y, 2), (&y, 0), (&nan, 5)] {
+            assert!(law.step(&u, y, i, &mut next).is_err(), "trial {i}");
+            assert!(law.step(&u[1..], &y[1..], 9, &mut next).is_err());
+            assert_eq!(law.state(), before);
+            assert!(next.iter().all(|v| *v == 3.0), "u_next was written");
+        }
+        let err = law.step(&u, &y, 3, &mut next).unwrap_err().to_string();
+        assert!(err.contains("trial 3") && err.contains("trial 4"), "{err}");
+        // A later trial, even after a gap, is learned.
+        assert!(law.step(&u, &y, 7, &mut next).is_ok());
+    }
+
+    #[test]
+    fn forgetting_follows_a_plant_that_changes() {
+        let n = 128;
+        let r = sweep(n);
+        let drift = |lambda: f64| {
+            let mut law = frf(&spec_with(Schedule::Harmonic, lambda), &r);
+            let mut u = r.clone();
+            let mut next = vec![0.0; n];
+            for i in 1..=60 {
+                // The plant's gain rises by half at trial 10.
+                let scale = if i < 10 { 1.0 } else { 1.5 };
+                let y: Vec<f64> = circular_plant(&u).iter().map(|v| scale * v).collect();
+                law.step(&u, &y, i, &mut next).unwrap();
+                std::mem::swap(&mut u, &mut next);
+            }
+            (0..law.est.s_uu.len())
+                .map(|k| {
+                    let g = 1.5 * plant_response(k, n);
+                    (law.est.s_yu[k] / law.est.s_uu[k] - g).norm() / g.norm()
+                })
+                .fold(0.0, f64::max)
+        };
+        assert!(drift(0.7) < 1e-6, "λ = 0.7: {}", drift(0.7));
+        assert!(drift(1.0) > 0.01, "λ = 1 keeps the old plant in the sum");
+    }
+
+    #[test]
+    fn the_forgetting_factor_must_lie_in_zero_one() {
+        let r = sweep(64);
+        for bad in [0.0, -0.5, 1.01, f64::NAN, f64::INFINITY] {
+            let spec = spec_with(Schedule::Harmonic, bad);
+            let err = super::super::build(&spec, &r).err().expect("refused");
+            assert!(err.to_string().contains("forgetting"), "{err}");
+        }
+        assert!(super::super::build(&spec_with(Schedule::Harmonic, 0.9), &r).is_ok());
+    }
+}
