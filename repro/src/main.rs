@@ -1,0 +1,95 @@
+//! `ilc-repro`: runs the paper's study (or a scenario file) and writes tables, CSVs and figures.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use ilc_repro::scenario::Scenario;
+use ilc_repro::{figures, output, study, tables};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Reproduce the paper's study: laws × chirps × noise levels on the simulated linear motor.
+///
+/// With no arguments: eq. 19 in periodic mode, chirps to 100/1000/10000 Hz, A ∈ {0.02, 0.1,
+/// 0.5, 1}, MFIIC, NLIIC (ε = 3·A·√N) and AG-MFIIC, 1000 trials, one seed.
+#[derive(Debug, Parser)]
+#[command(version)]
+struct Args {
+    /// Folder for mrms.csv, mrms_seeds.csv, rms.csv, gains.csv, the SVG figures and the
+    /// scenario.toml that was run.
+    #[arg(long, default_value = "repro-out")]
+    out: PathBuf,
+    /// A TOML study description (see repro/scenarios/); default: the paper's study.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Noise realisations per setting; tables show the seed mean and spread.
+    #[arg(long)]
+    seeds: Option<u32>,
+    /// Trials per run (stages reaching past it end there).
+    #[arg(long)]
+    trials: Option<u64>,
+    /// Laws to run, by name: the scenario's own, or presets mfiic, nliic, ag-mfiic, ag-frf.
+    #[arg(long, value_delimiter = ',')]
+    laws: Option<Vec<String>>,
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    let started = Instant::now();
+    let mut scenario = match &args.scenario {
+        Some(path) => Scenario::load(path)?,
+        None => Scenario::paper(),
+    };
+    if let Some(seeds) = args.seeds {
+        scenario.seeds = seeds;
+    }
+    if let Some(trials) = args.trials {
+        for note in scenario.set_trials(trials)? {
+            eprintln!("note: {note}");
+        }
+    }
+    if let Some(laws) = &args.laws {
+        scenario.select_laws(laws)?;
+    }
+    scenario.validate()?;
+
+    let settings = scenario.settings()?.len() as u64;
+    let total = settings * scenario.laws.len() as u64 * u64::from(scenario.seeds) * scenario.trials;
+    let bar = ProgressBar::new(total).with_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {human_pos}/{human_len} trials ({eta} left)",
+        )
+        .context("progress bar template")?,
+    );
+    let study = study::run_study(&scenario, &|trials| bar.inc(trials))?;
+    bar.finish_and_clear();
+    let study_time = started.elapsed();
+
+    let rows = study.rows();
+    let mut written = vec![output::write_scenario(&scenario, &args.out)?];
+    written.extend(output::write_csvs(&study, &rows, &args.out)?);
+    written.extend(figures::write_figures(&study, &args.out)?);
+
+    println!(
+        "scenario `{}`: {} settings × {} laws × {} seed(s) × {} trials, {:?} mode",
+        scenario.name,
+        settings,
+        scenario.laws.len(),
+        scenario.seeds,
+        scenario.trials,
+        scenario.mode
+    );
+    print!("{}", tables::render(&study));
+    println!("\nwrote:");
+    for path in &written {
+        println!("  {}", path.display());
+    }
+    println!(
+        "wall time: {:.2} s ({:.2} s running trials on {} threads)",
+        started.elapsed().as_secs_f64(),
+        study_time.as_secs_f64(),
+        rayon::current_num_threads()
+    );
+    Ok(())
+}

@@ -1,0 +1,95 @@
+//! The offline trial loop: one law against one simulated plant.
+//!
+//! Trial i = 1, 2, … drives the plant with u_i (u_1 = r), measures y_i, and hands (u_i, y_i, i)
+//! to the law for u_{i+1}. The networked server runs the same steps, so its E_rms sequence
+//! must equal this one bit for bit.
+
+use ilc_plant_sim::sim::SimulatedPlant;
+use ilc_server::law::Law;
+
+use crate::Error;
+
+/// What one run records.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Run {
+    /// E_rms,i of the measured error r − y_i (noise included), i = 1…trials.
+    pub e_rms: Vec<f64>,
+    /// E_rms,i of the noise-free error r − G·u_i.
+    pub e_rms_noise_free: Vec<f64>,
+    /// ρ(k) per non-negative-frequency bin as applied at trial [`RunOptions::gains_at`].
+    pub gains: Option<Vec<f64>>,
+}
+
+/// Optional recording in [`run_with`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RunOptions {
+    /// Trial whose per-bin gains are kept in [`Run::gains`] (none if `None` or past the run).
+    pub gains_at: Option<u64>,
+}
+
+/// Runs `trials` trials of `law` on `plant` tracking `reference`, starting from u_1 = r.
+pub fn run(
+    law: &mut dyn Law,
+    plant: &SimulatedPlant,
+    reference: &[f64],
+    trials: u64,
+) -> Result<Run, Error> {
+    run_with(law, plant, reference, trials, RunOptions::default())
+}
+
+/// [`run`] with the per-bin gains of one trial recorded.
+pub fn run_with(
+    law: &mut dyn Law,
+    plant: &SimulatedPlant,
+    reference: &[f64],
+    trials: u64,
+    options: RunOptions,
+) -> Result<Run, Error> {
+    if trials == 0 {
+        return Err(Error::NoTrials);
+    }
+    if law.len() != reference.len() {
+        return Err(Error::LengthMismatch {
+            reference: reference.len(),
+            law: law.len(),
+        });
+    }
+    let capacity = usize::try_from(trials).unwrap_or(usize::MAX);
+    let mut out = Run {
+        e_rms: Vec::with_capacity(capacity),
+        e_rms_noise_free: Vec::with_capacity(capacity),
+        gains: None,
+    };
+    let mut u = reference.to_vec();
+    let mut u_next = vec![0.0; u.len()];
+    for trial in 1..=trials {
+        let measured = plant.run(trial, &u);
+        // The law computes E_rms from r − y itself (the figure the server reports); the
+        // last trial's step is kept too so that the law ends in the same state as a server's.
+        let info = law
+            .step(&u, &measured.y, trial, &mut u_next)
+            .map_err(|source| Error::Law {
+                law: law.name().to_string(),
+                trial,
+                source,
+            })?;
+        out.e_rms.push(info.e_rms);
+        out.e_rms_noise_free
+            .push(rms_error(reference, &measured.y_clean));
+        if options.gains_at == Some(trial) {
+            out.gains = Some(law.bin_gains().to_vec());
+        }
+        std::mem::swap(&mut u, &mut u_next);
+    }
+    Ok(out)
+}
+
+/// RMS of r − y over the trial.
+pub fn rms_error(reference: &[f64], y: &[f64]) -> f64 {
+    let sq: f64 = reference
+        .iter()
+        .zip(y)
+        .map(|(r, y)| (r - y) * (r - y))
+        .sum();
+    (sq / reference.len() as f64).sqrt()
+}

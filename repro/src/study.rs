@@ -1,0 +1,232 @@
+//! The study: every setting × law × seed, run in parallel.
+//!
+//! Noise is common across laws: within a setting and seed index every law sees the same noise
+//! realisation (common random numbers), so law differences are not noise luck. Each setting
+//! and seed index has its own seed, derived from the setting's values rather than its position,
+//! so a scenario with fewer settings reproduces the same runs as the full study.
+
+use ilc_plant_sim::noise::OutputNoise;
+use ilc_plant_sim::sim::SimulatedPlant;
+use ilc_proto::LawSpec;
+use ilc_server::law;
+use rayon::prelude::*;
+
+use crate::metrics::{across_seeds, Mrms, Spread};
+use crate::run::{run_with, Run, RunOptions};
+use crate::scenario::{Scenario, Setting};
+use crate::Error;
+
+/// One run of the study.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeedRun {
+    pub setting: usize,
+    pub law: usize,
+    pub seed_index: u32,
+    /// The noise seed the plant used: `OutputNoise::new(A, noise_seed)` replays the run.
+    pub noise_seed: u64,
+    pub run: Run,
+}
+
+/// A finished study.
+#[derive(Debug, Clone)]
+pub struct Study {
+    pub scenario: Scenario,
+    pub settings: Vec<Setting>,
+    /// Law names in scenario order.
+    pub laws: Vec<String>,
+    /// Setting-major, then law, then seed index.
+    pub runs: Vec<SeedRun>,
+}
+
+/// The M-RMS of one setting × law: per seed and over seeds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    pub setting: usize,
+    pub freq_hz: f64,
+    pub noise_std: f64,
+    pub law: String,
+    pub per_seed: Vec<Mrms>,
+    pub spread: Spread,
+}
+
+/// The noise seed of seed index `seed_index` in the setting (`freq_hz`, `noise_std`).
+pub fn noise_seed(base_seed: u64, seed_index: u32, freq_hz: f64, noise_std: f64) -> u64 {
+    [
+        u64::from(seed_index),
+        freq_hz.to_bits(),
+        noise_std.to_bits(),
+    ]
+    .iter()
+    .fold(splitmix64(base_seed), |h, v| splitmix64(h ^ v))
+}
+
+/// SplitMix64's finaliser: a cheap bijective mix so nearby inputs give unrelated seeds.
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Runs `scenario` on all cores. `progress` is called with the trial count of each finished run.
+pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result<Study, Error> {
+    scenario.validate()?;
+    let settings = scenario.settings()?;
+    let plant = scenario.plant.build()?;
+    // Specs depend on the setting (NLIIC's ε follows A); build each law once up front so a
+    // law that cannot run fails before any work is done.
+    let specs: Vec<Vec<LawSpec>> = settings
+        .iter()
+        .map(|s| {
+            scenario
+                .laws
+                .iter()
+                .map(|entry| {
+                    let spec = entry.spec(s.noise_std, s.reference.len())?;
+                    build(&spec, &s.reference)?;
+                    Ok(spec)
+                })
+                .collect::<Result<_, Error>>()
+        })
+        .collect::<Result<_, Error>>()?;
+    let jobs: Vec<(usize, usize, u32)> = (0..settings.len())
+        .flat_map(|s| {
+            (0..scenario.laws.len()).flat_map(move |l| (0..scenario.seeds).map(move |k| (s, l, k)))
+        })
+        .collect();
+    let runs = jobs
+        .par_iter()
+        .map(|&(s, l, seed_index)| {
+            let setting = &settings[s];
+            let seed = noise_seed(
+                scenario.base_seed,
+                seed_index,
+                setting.freq_hz,
+                setting.noise_std,
+            );
+            let sim = SimulatedPlant::new(
+                plant.clone(),
+                scenario.mode,
+                OutputNoise::new(setting.noise_std, seed),
+            );
+            let mut law = build(&specs[s][l], &setting.reference)?;
+            let options = RunOptions {
+                gains_at: scenario.gains_at,
+            };
+            let run = run_with(
+                law.as_mut(),
+                &sim,
+                &setting.reference,
+                scenario.trials,
+                options,
+            )
+            .map_err(|e| in_setting(e, setting))?;
+            progress(scenario.trials);
+            Ok(SeedRun {
+                setting: s,
+                law: l,
+                seed_index,
+                noise_seed: seed,
+                run,
+            })
+        })
+        .collect::<Result<Vec<_>, Error>>()?;
+    Ok(Study {
+        scenario: scenario.clone(),
+        settings,
+        laws: scenario.laws.iter().map(|l| l.name.clone()).collect(),
+        runs,
+    })
+}
+
+fn build(spec: &LawSpec, reference: &[f64]) -> Result<Box<dyn law::Law>, Error> {
+    law::build(spec, reference).map_err(|source| Error::BuildLaw {
+        law: spec.name.clone(),
+        source,
+    })
+}
+
+/// Names the study point in a run's error: which setting did the law fail in?
+fn in_setting(e: Error, setting: &Setting) -> Error {
+    Error::InSetting {
+        freq_hz: setting.freq_hz,
+        noise_std: setting.noise_std,
+        source: Box::new(e),
+    }
+}
+
+impl Study {
+    /// The runs of one setting × law, by seed index.
+    pub fn seed_runs(&self, setting: usize, law: usize) -> &[SeedRun] {
+        let k = self.scenario.seeds as usize;
+        let start = (setting * self.laws.len() + law) * k;
+        &self.runs[start..start + k]
+    }
+
+    /// M-RMS rows, setting-major then law.
+    pub fn rows(&self) -> Vec<Row> {
+        let stages = &self.scenario.stages;
+        let mut rows = Vec::with_capacity(self.settings.len() * self.laws.len());
+        for (s, setting) in self.settings.iter().enumerate() {
+            for (l, law) in self.laws.iter().enumerate() {
+                let per_seed: Vec<Mrms> = self
+                    .seed_runs(s, l)
+                    .iter()
+                    .map(|r| Mrms::of(&r.run, stages))
+                    .collect();
+                rows.push(Row {
+                    setting: s,
+                    freq_hz: setting.freq_hz,
+                    noise_std: setting.noise_std,
+                    law: law.clone(),
+                    spread: across_seeds(&per_seed),
+                    per_seed,
+                });
+            }
+        }
+        rows
+    }
+
+    /// E_rms per trial of one setting × law, averaged over seeds.
+    pub fn mean_curve(&self, setting: usize, law: usize) -> Vec<f64> {
+        let runs = self.seed_runs(setting, law);
+        let mut mean = vec![0.0; self.scenario.trials as usize];
+        for r in runs {
+            for (m, v) in mean.iter_mut().zip(&r.run.e_rms) {
+                *m += v;
+            }
+        }
+        mean.iter_mut().for_each(|m| *m /= runs.len() as f64);
+        mean
+    }
+}
+
+/// For each law, the number of settings in which its seed-mean E3 is the lowest (ties count
+/// for none).
+pub fn lowest_e3_counts(rows: &[Row]) -> Vec<(String, usize)> {
+    let mut laws: Vec<(String, usize)> = Vec::new();
+    for row in rows {
+        if !laws.iter().any(|(n, _)| *n == row.law) {
+            laws.push((row.law.clone(), 0));
+        }
+    }
+    let mut settings: Vec<usize> = rows.iter().map(|r| r.setting).collect();
+    settings.dedup();
+    for s in settings {
+        let of_setting: Vec<&Row> = rows.iter().filter(|r| r.setting == s).collect();
+        let best = of_setting
+            .iter()
+            .map(|r| r.spread.mean.e3)
+            .fold(f64::INFINITY, f64::min);
+        let winners: Vec<&&Row> = of_setting
+            .iter()
+            .filter(|r| r.spread.mean.e3 == best)
+            .collect();
+        if let [winner] = winners.as_slice() {
+            if let Some(entry) = laws.iter_mut().find(|(n, _)| *n == winner.law) {
+                entry.1 += 1;
+            }
+        }
+    }
+    laws
+}
