@@ -1,0 +1,317 @@
+//! One axis's learning state machine: pure code (no network, no runtime, no clock).
+//!
+//! A trial report is checked completely before anything changes. An accepted report yields a
+//! [`Prepared`] update that becomes the axis's state only through [`Axis::apply`], after the
+//! store has committed it; [`Axis::rollback`] undoes the law's side of a failed commit.
+
+use ilc_proto::{
+    AxisConfig, AxisStatus, GainSummary, NextInput, StageMeans, TrialRecord, TrialReport,
+    MAX_SAMPLES,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::law::{self, Law, LawState};
+use crate::reference;
+use crate::Error;
+
+/// Running figures of merit, kept so status needs no history scan.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Stats {
+    pub trials_done: u64,
+    pub last_e_rms: Option<f64>,
+    pub best_e_rms: Option<f64>,
+    pub last_e_rms_noise_free: Option<f64>,
+    /// (sum of E_rms, trial count) over each of the stages E1, E2, E3.
+    pub stage_sums: [(f64, u64); 3],
+    /// Why learning stopped, if it has.
+    pub stopped: Option<String>,
+}
+
+/// Everything about an axis that survives a restart.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AxisState {
+    pub config: AxisConfig,
+    /// The input for trial `current.iteration`.
+    pub current: NextInput,
+    pub law: LawState,
+    pub stats: Stats,
+}
+
+/// An accepted trial, computed but not yet in effect.
+pub struct Prepared {
+    pub state: AxisState,
+    pub record: TrialRecord,
+    prior_law: LawState,
+}
+
+/// What to do with a trial report.
+pub enum Outcome {
+    /// The report is for an iteration already learned (a resend, or a plant behind): answer
+    /// with the current input and change nothing.
+    Current(NextInput),
+    /// A new trial: commit it, then [`Axis::apply`].
+    Update(Box<Prepared>),
+}
+
+pub struct Axis {
+    state: AxisState,
+    law: Box<dyn Law>,
+    reference: Vec<f64>,
+}
+
+impl Axis {
+    /// A fresh axis at iteration 1, whose first input is the reference itself (u_1 = r).
+    pub fn create(config: AxisConfig) -> Result<Axis, Error> {
+        ilc_proto::validate_axis_id(&config.id)?;
+        let reference = reference::samples(&config.reference)?;
+        if reference.len() > MAX_SAMPLES {
+            return Err(Error::InvalidAxis(format!(
+                "axis {:?}: {} samples per trial is more than the limit of {MAX_SAMPLES}",
+                config.id,
+                reference.len()
+            )));
+        }
+        check_config(&config)?;
+        let law = law::build(&config.law, &reference)?;
+        let state = AxisState {
+            current: NextInput {
+                axis: config.id.clone(),
+                iteration: 1,
+                u: reference.clone(),
+                gain: GainSummary::default(),
+                e_rms: None,
+            },
+            law: law.state(),
+            stats: Stats::default(),
+            config,
+        };
+        Ok(Axis {
+            state,
+            law,
+            reference,
+        })
+    }
+
+    /// Resumes a stored axis.
+    pub fn restore(state: AxisState) -> Result<Axis, Error> {
+        let mut axis = Axis::create(state.config.clone())?;
+        if state.current.u.len() != axis.reference.len() {
+            return Err(Error::LawState(format!(
+                "axis {:?}: stored input has {} samples, reference has {}",
+                state.config.id,
+                state.current.u.len(),
+                axis.reference.len()
+            )));
+        }
+        axis.law.restore(&state.law)?;
+        axis.state = state;
+        Ok(axis)
+    }
+
+    pub fn id(&self) -> &str {
+        &self.state.config.id
+    }
+
+    pub fn state(&self) -> &AxisState {
+        &self.state
+    }
+
+    pub fn config(&self) -> &AxisConfig {
+        &self.state.config
+    }
+
+    pub fn current(&self) -> &NextInput {
+        &self.state.current
+    }
+
+    /// Checks `report` in full, then either answers from the current state or computes the
+    /// update. Any error leaves the axis exactly as it was.
+    pub fn handle_report(&mut self, report: &TrialReport, unix_ms: u64) -> Result<Outcome, Error> {
+        self.check_report(report)?;
+        let current = self.state.current.iteration;
+        if report.iteration < current {
+            return Ok(Outcome::Current(self.state.current.clone()));
+        }
+        if let Some(reason) = &self.state.stats.stopped {
+            return Err(Error::AxisStopped {
+                axis: self.id().to_string(),
+                reason: reason.clone(),
+            });
+        }
+        let prior_law = self.law.state();
+        let mut u_next = vec![0.0; self.reference.len()];
+        let step = self
+            .law
+            .step(&self.state.current.u, &report.y, current, &mut u_next);
+        let info = match step {
+            Ok(info) => info,
+            Err(e) => {
+                // step refuses before changing anything, but be sure.
+                self.law.restore(&prior_law)?;
+                return Err(e);
+            }
+        };
+        let e_rms_noise_free = report
+            .y_clean
+            .as_deref()
+            .map(|y| rms_error(&self.reference, y));
+        let record = TrialRecord {
+            iteration: current,
+            e_rms: info.e_rms,
+            e_rms_noise_free,
+            gain: info.gain,
+            unix_ms,
+        };
+        let mut stats = self.state.stats.clone();
+        self.account(&mut stats, &record);
+        let state = AxisState {
+            config: self.state.config.clone(),
+            current: NextInput {
+                axis: self.id().to_string(),
+                iteration: current + 1,
+                u: u_next,
+                gain: info.gain,
+                e_rms: Some(info.e_rms),
+            },
+            law: self.law.state(),
+            stats,
+        };
+        Ok(Outcome::Update(Box::new(Prepared {
+            state,
+            record,
+            prior_law,
+        })))
+    }
+
+    /// Makes a committed update the axis's state.
+    pub fn apply(&mut self, prepared: Prepared) {
+        self.state = prepared.state;
+    }
+
+    /// Returns the law to where it was before `prepared` was computed.
+    pub fn rollback(&mut self, prepared: Prepared) -> Result<(), Error> {
+        self.law.restore(&prepared.prior_law)
+    }
+
+    /// The axis as [`Axis::create`] would make it from the same configuration.
+    pub fn reset_state(&self) -> Result<Axis, Error> {
+        Axis::create(self.state.config.clone())
+    }
+
+    /// Status without the plant's presence, which the axis does not know.
+    pub fn status(&self) -> AxisStatus {
+        let s = &self.state.stats;
+        let mean = |(sum, count): (f64, u64)| (count > 0).then(|| sum / count as f64);
+        AxisStatus {
+            id: self.id().to_string(),
+            law: self.state.config.law.name.clone(),
+            n: self.reference.len() as u32,
+            iteration: self.state.current.iteration - 1,
+            trials_done: s.trials_done,
+            last_e_rms: s.last_e_rms,
+            best_e_rms: s.best_e_rms,
+            last_e_rms_noise_free: s.last_e_rms_noise_free,
+            stages: StageMeans {
+                e1: mean(s.stage_sums[0]),
+                e2: mean(s.stage_sums[1]),
+                e3: mean(s.stage_sums[2]),
+            },
+            plant_online: false,
+            last_seen_unix_ms: None,
+            stopped: s.stopped.clone(),
+        }
+    }
+
+    fn check_report(&self, report: &TrialReport) -> Result<(), Error> {
+        if report.axis != self.id() {
+            return Err(Error::Unexpected(format!(
+                "report names axis {:?} but was sent to axis {:?}",
+                report.axis,
+                self.id()
+            )));
+        }
+        let n = self.reference.len();
+        check_samples("y", &report.y, n)?;
+        if let Some(y_clean) = &report.y_clean {
+            check_samples("y_clean", y_clean, n)?;
+        }
+        if report.iteration == 0 {
+            return Err(Error::BadIteration(0));
+        }
+        let current = self.state.current.iteration;
+        if report.iteration > current {
+            return Err(Error::FutureIteration {
+                axis: self.id().to_string(),
+                got: report.iteration,
+                current,
+            });
+        }
+        Ok(())
+    }
+
+    fn account(&self, stats: &mut Stats, record: &TrialRecord) {
+        let i = record.iteration;
+        stats.trials_done = i;
+        stats.last_e_rms = Some(record.e_rms);
+        stats.best_e_rms = Some(
+            stats
+                .best_e_rms
+                .map_or(record.e_rms, |b| b.min(record.e_rms)),
+        );
+        stats.last_e_rms_noise_free = record.e_rms_noise_free;
+        let st = &self.state.config.stages;
+        for (k, (lo, hi)) in [st.e1, st.e2, st.e3].into_iter().enumerate() {
+            if (lo..=hi).contains(&i) {
+                stats.stage_sums[k].0 += record.e_rms;
+                stats.stage_sums[k].1 += 1;
+            }
+        }
+        let stop = &self.state.config.stop;
+        if stop.max_trials.is_some_and(|max| i >= max) {
+            stats.stopped = Some(format!("max-trials: {i} trials done"));
+        } else if stop.target_rms.is_some_and(|t| record.e_rms <= t) {
+            stats.stopped = Some(format!(
+                "target-rms: E_rms {:.3e} at trial {i}",
+                record.e_rms
+            ));
+        }
+    }
+}
+
+fn check_config(config: &AxisConfig) -> Result<(), Error> {
+    let bad = |m: String| Err(Error::InvalidAxis(format!("axis {:?}: {m}", config.id)));
+    let st = &config.stages;
+    for (name, (lo, hi)) in [("e1", st.e1), ("e2", st.e2), ("e3", st.e3)] {
+        if lo == 0 || lo > hi {
+            return bad(format!(
+                "stage {name} = ({lo}, {hi}) is not a 1-based range"
+            ));
+        }
+    }
+    if config.stop.max_trials == Some(0) {
+        return bad("max_trials must be at least 1".into());
+    }
+    if let Some(t) = config.stop.target_rms {
+        if !(t.is_finite() && t >= 0.0) {
+            return bad(format!("target_rms must be finite and >= 0, got {t}"));
+        }
+    }
+    Ok(())
+}
+
+fn check_samples(what: &'static str, x: &[f64], n: usize) -> Result<(), Error> {
+    if x.len() != n {
+        return Err(Error::WrongLength {
+            what,
+            expected: n,
+            got: x.len(),
+        });
+    }
+    law::check_finite(what, x)
+}
+
+/// rms(r − y).
+fn rms_error(r: &[f64], y: &[f64]) -> f64 {
+    let sq: f64 = r.iter().zip(y).map(|(r, y)| (r - y) * (r - y)).sum();
+    (sq / r.len() as f64).sqrt()
+}

@@ -1,0 +1,286 @@
+//! The server's TOML configuration file.
+//!
+//! ```toml
+//! namespace = "ilc"
+//! state_dir = "./ilc-state"
+//! durability = "immediate"          # or "relaxed" (simulation studies only)
+//!
+//! [zenoh]
+//! mode = "peer"
+//! listen = ["tcp/127.0.0.1:7447"]
+//!
+//! [[axis]]
+//! id = "x"
+//! law = { name = "nliic", eps = 268.0 }      # or law = "ag-mfiic", or a full LawSpec
+//! reference = { kind = "chirp", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000, sample_period = 0.001 }
+//! max_trials = 1000
+//! ```
+//!
+//! `server/ilc-server.example.toml` documents every field.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use ilc_link::{LinkConfig, Mode};
+use ilc_proto::{
+    AxisConfig, InverseSpec, LawSpec, ReferenceSpec, Schedule, StageBounds, StopRule,
+    DEFAULT_NAMESPACE,
+};
+use serde::Deserialize;
+
+use crate::committer::Durability;
+use crate::reference::read_csv;
+use crate::Error;
+
+/// The configuration used when no file is given.
+pub const DEFAULT_CONFIG: &str = r#"
+namespace = "ilc"
+state_dir = "./ilc-state"
+
+[zenoh]
+mode = "peer"
+listen = ["tcp/127.0.0.1:7447"]
+"#;
+
+/// A loaded configuration, ready to start a server with.
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    pub link: LinkConfig,
+    pub state_dir: PathBuf,
+    pub durability: Durability,
+    /// Axes to create at start-up unless the store already has them.
+    pub axes: Vec<AxisConfig>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileConfig {
+    #[serde(default = "default_namespace")]
+    namespace: String,
+    state_dir: PathBuf,
+    #[serde(default)]
+    durability: Durability,
+    #[serde(default)]
+    zenoh: ZenohSection,
+    #[serde(default)]
+    axis: Vec<AxisSection>,
+}
+
+fn default_namespace() -> String {
+    DEFAULT_NAMESPACE.to_string()
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct ZenohSection {
+    mode: Option<Mode>,
+    #[serde(default)]
+    listen: Vec<String>,
+    #[serde(default)]
+    connect: Vec<String>,
+    /// Zenoh's own json5 file, relative to this file.
+    config_file: Option<PathBuf>,
+    timeout_ms: Option<u64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AxisSection {
+    id: String,
+    law: toml::Value,
+    reference: toml::Value,
+    stages: Option<StageBounds>,
+    max_trials: Option<u64>,
+    target_rms: Option<f64>,
+}
+
+/// A law given as a preset name plus overrides, or in full.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LawTable {
+    name: String,
+    /// NLIIC's ε (sets `raised_cosine_eps`).
+    eps: Option<f64>,
+    /// Constant gain c (sets `schedule = constant`).
+    c: Option<f64>,
+    /// Power-law exponent (sets `schedule = power`).
+    alpha: Option<f64>,
+    /// FRF forgetting factor λ (sets `inverse = frf`).
+    forgetting: Option<f64>,
+    floor: Option<f64>,
+    threshold_rel: Option<f64>,
+    raised_cosine_eps: Option<f64>,
+    inverse: Option<InverseSpec>,
+    schedule: Option<Schedule>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CsvReference {
+    csv: PathBuf,
+    sample_period: f64,
+}
+
+impl ServerConfig {
+    /// Reads and checks `path`. Errors name the file and the field.
+    pub fn load(path: &Path) -> Result<ServerConfig, Error> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::File {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        ServerConfig::parse(&text, base).map_err(|message| Error::File {
+            path: path.display().to_string(),
+            message,
+        })
+    }
+
+    /// The embedded default: namespace `ilc`, listen on tcp/127.0.0.1:7447, state in
+    /// `./ilc-state`, no axes.
+    pub fn embedded_default() -> ServerConfig {
+        ServerConfig::parse(DEFAULT_CONFIG, Path::new(".")).expect("the default config parses")
+    }
+
+    /// Parses TOML text; relative paths are taken from `base`.
+    pub fn parse(text: &str, base: &Path) -> Result<ServerConfig, String> {
+        let file: FileConfig = toml::from_str(text).map_err(|e| e.to_string())?;
+        let z = file.zenoh;
+        let link = LinkConfig {
+            namespace: file.namespace,
+            mode: z.mode.unwrap_or(Mode::Peer),
+            connect: z.connect,
+            listen: z.listen,
+            zenoh_config: z.config_file.map(|p| base.join(p)),
+            timeout: z
+                .timeout_ms
+                .map_or(ilc_link::DEFAULT_TIMEOUT, Duration::from_millis),
+        };
+        let axes = file
+            .axis
+            .into_iter()
+            .enumerate()
+            .map(|(i, a)| {
+                let id = a.id.clone();
+                a.into_config(base)
+                    .map_err(|m| format!("axis[{i}] ({id:?}): {m}"))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        for (i, a) in axes.iter().enumerate() {
+            if axes[..i].iter().any(|b| b.id == a.id) {
+                return Err(format!("axis id {:?} appears twice", a.id));
+            }
+        }
+        Ok(ServerConfig {
+            link,
+            state_dir: base.join(file.state_dir),
+            durability: file.durability,
+            axes,
+        })
+    }
+}
+
+impl AxisSection {
+    fn into_config(self, base: &Path) -> Result<AxisConfig, String> {
+        ilc_proto::validate_axis_id(&self.id).map_err(|e| format!("id: {e}"))?;
+        let law = law_spec(self.law).map_err(|m| format!("law: {m}"))?;
+        let reference =
+            reference_spec(self.reference, base).map_err(|m| format!("reference: {m}"))?;
+        Ok(AxisConfig {
+            id: self.id,
+            law,
+            reference,
+            stages: self.stages.unwrap_or_default(),
+            stop: StopRule {
+                max_trials: self.max_trials,
+                target_rms: self.target_rms,
+            },
+        })
+    }
+}
+
+fn law_spec(value: toml::Value) -> Result<LawSpec, String> {
+    let table: LawTable = match value {
+        toml::Value::String(name) => LawTable {
+            name,
+            eps: None,
+            c: None,
+            alpha: None,
+            forgetting: None,
+            floor: None,
+            threshold_rel: None,
+            raised_cosine_eps: None,
+            inverse: None,
+            schedule: None,
+        },
+        other => other
+            .try_into()
+            .map_err(|e: toml::de::Error| e.message().to_string())?,
+    };
+    let mut spec = match table.name.as_str() {
+        "mfiic" => LawSpec::mfiic(),
+        "nliic" => {
+            let eps = table
+                .eps
+                .or(table.raised_cosine_eps)
+                .ok_or("nliic needs `eps`, e.g. law = { name = \"nliic\", eps = 268.0 }")?;
+            LawSpec::nliic(eps)
+        }
+        "ag-mfiic" => LawSpec::ag_mfiic(),
+        "ag-frf" => LawSpec::ag_frf(),
+        other => match (table.inverse, table.schedule) {
+            (Some(inverse), Some(schedule)) => LawSpec {
+                name: other.to_string(),
+                inverse,
+                schedule,
+                floor: 0.0,
+                raised_cosine_eps: None,
+                threshold_rel: ilc_proto::DEFAULT_THRESHOLD_REL,
+            },
+            _ => {
+                return Err(format!(
+                    "unknown preset {other:?} (presets: mfiic, nliic, ag-mfiic, ag-frf); \
+                     a custom law needs both `inverse` and `schedule`"
+                ))
+            }
+        },
+    };
+    if let Some(inverse) = table.inverse {
+        spec.inverse = inverse;
+    }
+    if let Some(schedule) = table.schedule {
+        spec.schedule = schedule;
+    }
+    if let Some(c) = table.c {
+        spec.schedule = Schedule::Constant { c };
+    }
+    if let Some(alpha) = table.alpha {
+        spec.schedule = Schedule::Power { alpha };
+    }
+    if let Some(forgetting) = table.forgetting {
+        spec.inverse = InverseSpec::Frf { forgetting };
+    }
+    if let Some(eps) = table.eps.or(table.raised_cosine_eps) {
+        spec.raised_cosine_eps = Some(eps);
+    }
+    if let Some(floor) = table.floor {
+        spec.floor = floor;
+    }
+    if let Some(t) = table.threshold_rel {
+        spec.threshold_rel = t;
+    }
+    Ok(spec)
+}
+
+fn reference_spec(value: toml::Value, base: &Path) -> Result<ReferenceSpec, String> {
+    let is_csv = value.as_table().is_some_and(|t| t.contains_key("csv"));
+    if is_csv {
+        let csv: CsvReference = value
+            .try_into()
+            .map_err(|e: toml::de::Error| e.message().to_string())?;
+        read_csv(&base.join(&csv.csv), csv.sample_period).map_err(|e| e.to_string())
+    } else {
+        value
+            .try_into()
+            .map_err(|e: toml::de::Error| e.message().to_string())
+    }
+}

@@ -1,0 +1,180 @@
+//! The Zenoh front: queryables on the trial, status, history, export and admin keys. Each
+//! query is checked (size, then decoding) and answered in its own task, routed by the axis id
+//! in its key, so a slow axis or a broken plant never holds up anyone else.
+
+use std::sync::Arc;
+
+use ilc_proto::{
+    codec, ErrorReply, History, Keys, Message, ProtoError, StatusRequest, MAX_MESSAGE_BYTES,
+};
+use tokio::sync::watch;
+use tokio::task::{JoinHandle, JoinSet};
+use zenoh::query::Query;
+
+use crate::registry::Registry;
+use crate::Error;
+
+#[derive(Debug, Clone, Copy)]
+enum Leaf {
+    Trial,
+    Status,
+    History,
+    Export,
+    Admin,
+}
+
+/// Declares the queryables and serves them until `stop` turns true; then undeclares them and
+/// waits for the queries in flight.
+pub async fn start(
+    session: &zenoh::Session,
+    registry: Arc<Registry>,
+    stop: watch::Receiver<bool>,
+) -> Result<Vec<JoinHandle<()>>, Error> {
+    let keys = registry.shared.keys.clone();
+    let routes = [
+        (Leaf::Trial, keys.trial("*")),
+        (Leaf::Status, keys.status_all()),
+        (Leaf::History, keys.history("*")),
+        (Leaf::Export, keys.export("*")),
+        (Leaf::Admin, keys.admin()),
+    ];
+    let mut loops = Vec::new();
+    for (leaf, key) in routes {
+        let queryable = session.declare_queryable(&key).await.map_err(|e| {
+            Error::Link(ilc_link::Error::Zenoh {
+                what: format!("declare queryable {key}"),
+                reason: e.to_string(),
+            })
+        })?;
+        let registry = registry.clone();
+        let mut stop = stop.clone();
+        loops.push(tokio::spawn(async move {
+            let mut in_flight = JoinSet::new();
+            loop {
+                tokio::select! {
+                    query = queryable.recv_async() => match query {
+                        Ok(query) => {
+                            in_flight.spawn(answer(registry.clone(), leaf, query));
+                        }
+                        Err(_) => break,
+                    },
+                    _ = stop.wait_for(|s| *s) => break,
+                    Some(_) = in_flight.join_next(), if !in_flight.is_empty() => {}
+                }
+            }
+            if let Err(e) = queryable.undeclare().await {
+                tracing::warn!("undeclaring {key}: {e}");
+            }
+            while in_flight.join_next().await.is_some() {}
+        }));
+    }
+    Ok(loops)
+}
+
+async fn answer(registry: Arc<Registry>, leaf: Leaf, query: Query) {
+    let key = query.key_expr().as_str().to_string();
+    let replies = match decode(&query) {
+        Ok(msg) => route(&registry, leaf, &key, msg).await,
+        Err(e) => Err(Error::Proto(e)),
+    };
+    let replies = replies.unwrap_or_else(|e| {
+        tracing::debug!(key, "refused: {e}");
+        vec![(key.clone(), ErrorReply::from(&e).into())]
+    });
+    for (reply_key, msg) in replies {
+        let bytes = match codec::encode(&msg) {
+            Ok(b) => b,
+            Err(e) => {
+                tracing::error!(key, "cannot encode the reply: {e}");
+                continue;
+            }
+        };
+        if let Err(e) = query.reply(reply_key, bytes).await {
+            tracing::debug!(key, "reply not sent: {e}");
+        }
+    }
+}
+
+/// The payload's size is checked before a single byte is decoded.
+fn decode(query: &Query) -> Result<Message, ProtoError> {
+    let Some(payload) = query.payload() else {
+        return Err(ProtoError::Malformed("query carries no payload".into()));
+    };
+    if payload.len() > MAX_MESSAGE_BYTES {
+        return Err(ProtoError::Oversize {
+            len: payload.len(),
+            max: MAX_MESSAGE_BYTES,
+        });
+    }
+    codec::decode(&payload.to_bytes())
+}
+
+type Replies = Vec<(String, Message)>;
+
+async fn route(registry: &Registry, leaf: Leaf, key: &str, msg: Message) -> Result<Replies, Error> {
+    let keys = &registry.shared.keys;
+    let one = |m: Message| Ok(vec![(key.to_string(), m)]);
+    match (leaf, msg) {
+        (Leaf::Trial, Message::TrialReport(report)) => {
+            let axis = concrete_axis(keys, key, &report.axis)?;
+            one(registry.get(axis)?.trial(report).await?.into())
+        }
+        (Leaf::Trial, Message::InputRequest(r)) => {
+            let axis = concrete_axis(keys, key, &r.axis)?;
+            one(registry.get(axis)?.current().await?.into())
+        }
+        (Leaf::Export, Message::ExportRequest(r)) => {
+            let axis = concrete_axis(keys, key, &r.axis)?;
+            one(registry.get(axis)?.current().await?.into())
+        }
+        (Leaf::History, Message::HistoryRequest(r)) => {
+            let axis = concrete_axis(keys, key, &r.axis)?.to_string();
+            let records = registry.history(r).await?;
+            one(History { axis, records }.into())
+        }
+        (Leaf::Status, Message::StatusRequest(r)) => status(registry, key, r).await,
+        (Leaf::Admin, Message::CreateAxis(config)) => one(registry.create(config).await?.into()),
+        (Leaf::Admin, Message::ResetAxis(r)) => one(registry.get(&r.axis)?.reset().await?.into()),
+        (leaf, msg) => Err(Error::Unexpected(format!(
+            "a {} does not belong on the {leaf:?} key {key}",
+            msg.name()
+        ))),
+    }
+}
+
+/// The axis a per-axis key names, which must be the one the message names.
+fn concrete_axis<'a>(keys: &Keys, key: &str, named: &'a str) -> Result<&'a str, Error> {
+    match keys.axis_of(key) {
+        Some(id) if id == named => Ok(named),
+        Some(id) => Err(Error::Unexpected(format!(
+            "message names axis {named:?} but was sent to the key of axis {id:?}"
+        ))),
+        None => Err(Error::Unexpected(format!(
+            "{key} is not the key of a single axis"
+        ))),
+    }
+}
+
+/// One axis (a concrete key, or `axis` set), or every axis on the wildcard key with
+/// `axis = None`; each reply on that axis's own status key.
+async fn status(registry: &Registry, key: &str, r: StatusRequest) -> Result<Replies, Error> {
+    let keys = &registry.shared.keys;
+    let targets = match (keys.axis_of(key), r.axis) {
+        (Some(id), Some(named)) if id != named => {
+            return Err(Error::Unexpected(format!(
+                "request names axis {named:?} but was sent to the key of axis {id:?}"
+            )))
+        }
+        (Some(id), _) => vec![(id.to_string(), registry.get(id)?)],
+        (None, Some(named)) => {
+            let handle = registry.get(&named)?;
+            vec![(named, handle)]
+        }
+        (None, None) => registry.all(),
+    };
+    let mut replies = Vec::with_capacity(targets.len());
+    for (id, handle) in targets {
+        replies.push((keys.status(&id), handle.status().await?.into()));
+    }
+    Ok(replies)
+}

@@ -1,0 +1,67 @@
+//! `ilc-server`: runs the learning server until SIGINT or SIGTERM.
+
+use std::io::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Parser;
+use ilc_link::LinkArgs;
+use ilc_server::{Server, ServerConfig};
+use tracing_subscriber::EnvFilter;
+
+/// ILC trial server: learns a better input for every axis after every trial.
+#[derive(Parser)]
+#[command(version)]
+struct Cli {
+    /// TOML configuration file (see server/ilc-server.example.toml); without one, an
+    /// embedded default: namespace ilc, listen on tcp/127.0.0.1:7447, state in ./ilc-state
+    #[arg(long, env = "ILC_SERVER_CONFIG", value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Directory of the state store (overrides the file's `state_dir`)
+    #[arg(long, env = "ILC_STATE_DIR", value_name = "DIR")]
+    state_dir: Option<PathBuf>,
+    #[command(flatten)]
+    link: LinkArgs,
+}
+
+#[tokio::main(flavor = "multi_thread")]
+async fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let mut config = match &cli.config {
+        Some(path) => ServerConfig::load(path)?,
+        None => ServerConfig::embedded_default(),
+    };
+    config.link = cli.link.into_config(config.link);
+    if let Some(dir) = cli.state_dir {
+        config.state_dir = dir;
+    }
+
+    let server = Server::start(config).await.context("starting ilc-server")?;
+    {
+        let mut out = std::io::stdout().lock();
+        for locator in server.locators() {
+            writeln!(out, "ilc-server listening on {locator}")?;
+        }
+        out.flush()?;
+    }
+    shutdown_signal().await?;
+    tracing::info!("shutting down");
+    server.shutdown().await.context("shutting down")?;
+    Ok(())
+}
+
+async fn shutdown_signal() -> anyhow::Result<()> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut term = signal(SignalKind::terminate())?;
+    tokio::select! {
+        r = tokio::signal::ctrl_c() => r?,
+        _ = term.recv() => {}
+    }
+    Ok(())
+}
