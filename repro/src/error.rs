@@ -9,13 +9,13 @@ pub enum Error {
         law: String,
         trial: u64,
         #[source]
-        source: ilc_server::Error,
+        source: Box<ilc_server::Error>,
     },
     #[error("cannot build law `{law}`: {source}")]
     BuildLaw {
         law: String,
         #[source]
-        source: ilc_server::Error,
+        source: Box<ilc_server::Error>,
     },
     #[error("setting f1 = {freq_hz} Hz, A = {noise_std}: {source}")]
     InSetting {
@@ -25,9 +25,9 @@ pub enum Error {
         source: Box<Error>,
     },
     #[error("reference: {0}")]
-    Reference(#[source] ilc_server::Error),
+    Reference(#[source] Box<ilc_server::Error>),
     #[error("plant: {0}")]
-    Plant(#[from] ilc_plant_sim::Error),
+    Plant(#[source] Box<ilc_plant_sim::Error>),
     #[error("reference has {reference} samples but the law expects {law}")]
     LengthMismatch { reference: usize, law: usize },
     #[error("a run needs at least one trial")]
@@ -41,10 +41,20 @@ pub enum Error {
 }
 
 impl Error {
+    pub(crate) fn reference(e: ilc_server::Error) -> Self {
+        Error::Reference(Box::new(e))
+    }
+
     pub(crate) fn file(path: &std::path::Path, message: impl ToString) -> Self {
         Error::File {
             path: path.display().to_string(),
             message: message.to_string(),
         }
+    }
+}
+
+impl From<ilc_plant_sim::Error> for Error {
+    fn from(e: ilc_plant_sim::Error) -> Self {
+        Error::Plant(Box::new(e))
     }
 }

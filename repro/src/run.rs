@@ -71,7 +71,7 @@ pub fn run_with(
             .map_err(|source| Error::Law {
                 law: law.name().to_string(),
                 trial,
-                source,
+                source: Box::new(source),
             })?;
         out.e_rms.push(info.e_rms);
         out.e_rms_noise_free

@@ -13,9 +13,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::Error;
 
-/// The laws of the paper's study, in table order. Add `"ag-frf"` here (and to
-/// `scenarios/paper.toml`) once `law::build` accepts the FRF inverse.
-pub const PAPER_LAWS: &[&str] = &["mfiic", "nliic", "ag-mfiic"];
+/// The laws of the default study, in table order: the paper's three and our AG-FRF.
+pub const PAPER_LAWS: &[&str] = &["mfiic", "nliic", "ag-mfiic", "ag-frf"];
 
 /// NLIIC's ε in units of the RMS magnitude A·√N of one noise DFT bin. The paper gives no value;
 /// three times the noise level puts ε above almost every pure-noise bin, so the raised cosine
@@ -376,7 +375,7 @@ impl Scenario {
                         n: *n,
                         sample_period: *sample_period,
                     };
-                    let r = ilc_server::reference::samples(&spec).map_err(Error::Reference)?;
+                    let r = ilc_server::reference::samples(&spec).map_err(Error::reference)?;
                     Ok((f1, *sample_period, r.into()))
                 })
                 .collect::<Result<_, Error>>()?,
@@ -385,8 +384,8 @@ impl Scenario {
                 sample_period,
             } => {
                 let spec = ilc_server::reference::read_csv(path, *sample_period)
-                    .map_err(Error::Reference)?;
-                let r = ilc_server::reference::samples(&spec).map_err(Error::Reference)?;
+                    .map_err(Error::reference)?;
+                let r = ilc_server::reference::samples(&spec).map_err(Error::reference)?;
                 vec![(0.0, *sample_period, r.into())]
             }
         };

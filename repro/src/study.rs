@@ -142,7 +142,7 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
 fn build(spec: &LawSpec, reference: &[f64]) -> Result<Box<dyn law::Law>, Error> {
     law::build(spec, reference).map_err(|source| Error::BuildLaw {
         law: spec.name.clone(),
-        source,
+        source: Box::new(source),
     })
 }
 

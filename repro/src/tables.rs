@@ -4,6 +4,9 @@ use std::fmt::Write;
 
 use crate::paper;
 use crate::scenario::PAPER_F1_HZ;
+
+/// The laws of the paper's Tables 1–3.
+const PAPER_TABLE_LAWS: [&str; 3] = ["mfiic", "nliic", "ag-mfiic"];
 use crate::study::{lowest_e3_counts, Row, Study};
 
 /// The tables of `study` (one per reference), the E3 win counts, as text.
@@ -82,8 +85,29 @@ pub fn render(study: &Study) -> String {
     for (law, wins) in lowest_e3_counts(&rows) {
         let _ = writeln!(out, "  {law:<10} {wins:>2} of {settings}");
     }
-    if comparable {
-        let _ = writeln!(out, "  (paper: ag-mfiic 11 of 12, nliic 1 of 12)");
+    let papers: Vec<Row> = rows
+        .iter()
+        .filter(|r| PAPER_TABLE_LAWS.contains(&r.law.as_str()))
+        .cloned()
+        .collect();
+    let all_three = PAPER_TABLE_LAWS
+        .iter()
+        .all(|law| study.laws.iter().any(|l| l == law));
+    if comparable && all_three {
+        let _ = writeln!(out, "Among the paper's three laws only:");
+        for (law, wins) in lowest_e3_counts(&papers) {
+            let theirs = if law == "ag-mfiic" {
+                11
+            } else if law == "nliic" {
+                1
+            } else {
+                0
+            };
+            let _ = writeln!(
+                out,
+                "  {law:<10} {wins:>2} of {settings}  (paper: {theirs} of 12)"
+            );
+        }
     }
     out
 }

@@ -8,11 +8,17 @@ use ilc_repro::scenario::Scenario;
 use ilc_repro::study::{lowest_e3_counts, noise_seed, run_study, Study};
 use ilc_repro::{figures, output, tables};
 
+/// The paper's three laws (AG-FRF is ours, and the claim under test is the paper's).
+fn paper_laws() -> Vec<String> {
+    ["mfiic", "nliic", "ag-mfiic"].map(String::from).to_vec()
+}
+
 fn short_study() -> &'static Study {
     static STUDY: OnceLock<Study> = OnceLock::new();
     STUDY.get_or_init(|| {
         let mut s = Scenario::paper();
         s.set_trials(300).unwrap();
+        s.select_laws(&paper_laws()).unwrap();
         run_study(&s, &|_| {}).unwrap()
     })
 }
@@ -66,6 +72,7 @@ fn a_setting_run_alone_reproduces_its_runs_in_the_full_study() {
     let study = short_study();
     let mut one = Scenario::paper();
     one.set_trials(300).unwrap();
+    one.select_laws(&paper_laws()).unwrap();
     one.noise_std = vec![0.5];
     if let ilc_repro::scenario::ReferenceSource::Chirp { f1, .. } = &mut one.reference {
         *f1 = vec![1000.0];
@@ -100,7 +107,12 @@ fn seeds_give_a_mean_and_a_spread() {
         done.fetch_add(t, std::sync::atomic::Ordering::Relaxed);
     })
     .unwrap();
-    assert_eq!(done.into_inner(), 3 * 3 * 40, "progress counts every trial");
+    let laws = s.laws.len() as u64;
+    assert_eq!(
+        done.into_inner(),
+        3 * laws * 40,
+        "progress counts every trial"
+    );
     for row in study.rows() {
         assert_eq!(row.per_seed.len(), 3);
         let mean = row.per_seed.iter().map(|m| m.e3).sum::<f64>() / 3.0;
