@@ -15,7 +15,11 @@
 //!
 //! The schedule runs on each bin's own clock, Σ_j c_j(k): a trial learned at confidence c counts
 //! as c trials. Without it, steps held back early would spend the schedule's large early gains,
-//! and with ρ_i = 1/i the error left behind would only fade as i^{−c}, lifting E3.
+//! and with ρ_i = 1/i the error left behind would only fade as i^{−c}, lifting E3. The first
+//! trial has no residuals, so its step is the plain one and counts 1 provisionally; at the second
+//! trial it is recounted by the confidence its estimate turns out to have deserved. A first step
+//! that overshot on a bad Ĝ_1 then weighs little, and the next step undoes it at once instead
+//! of at the schedule's rate.
 
 use ilc_proto::LawSpec;
 use rustfft::num_complex::Complex64;
@@ -64,24 +68,33 @@ impl Estimate {
         }
     }
 
-    /// Adds one trial's U(k), Y(k) with weight 1, the past decayed by λ.
-    fn absorb(&mut self, lambda: f64, u: &[Complex64], y: &[Complex64]) {
-        for k in 0..u.len() {
-            let past = lambda * self.s_uu[k];
-            let uu = u[k].norm_sqr();
-            let total = past + uu;
-            // Recursive least squares: the new residual sum is the old one plus the a-priori
-            // error of the old estimate, scaled by the old estimate's share of the information.
-            self.rss[k] *= lambda;
-            if past > 0.0 {
-                let before = self.s_yu[k] / self.s_uu[k];
-                self.rss[k] += (y[k] - before * u[k]).norm_sqr() * (past / total);
-            }
-            self.s_yu[k] = self.s_yu[k] * lambda + y[k] * u[k].conj();
-            self.s_uu[k] = total;
-            self.s_uu2[k] = lambda * lambda * self.s_uu2[k] + uu;
+    /// Adds bin k of a trial with weight 1, the past decayed by λ (`past_weight` is Σλ^{i−j}
+    /// before this trial). Returns the estimate the bin had before, and its variance per unit
+    /// noise, when that rested on exactly one trial.
+    fn absorb(
+        &mut self,
+        k: usize,
+        lambda: f64,
+        past_weight: f64,
+        u: Complex64,
+        y: Complex64,
+    ) -> Option<(Complex64, f64)> {
+        let (s, s2) = (self.s_uu[k], self.s_uu2[k]);
+        let before = (s > 0.0).then(|| self.s_yu[k] / s);
+        let single = before.filter(|_| past_weight - s2 / s == 0.0);
+        let past = lambda * s;
+        let uu = u.norm_sqr();
+        let total = past + uu;
+        // Recursive least squares: the new residual sum is the old one plus the a-priori error
+        // of the old estimate, scaled by the old estimate's share of the information.
+        self.rss[k] *= lambda;
+        if let Some(g) = before {
+            self.rss[k] += (y - g * u).norm_sqr() * (past / total);
         }
-        self.weight = lambda * self.weight + 1.0;
+        self.s_yu[k] = self.s_yu[k] * lambda + y * u.conj();
+        self.s_uu[k] = total;
+        self.s_uu2[k] = lambda * lambda * s2 + uu;
+        single.map(|g| (g, s2 / (s * s)))
     }
 
     /// Ĝ(k), or `None` where no trial has excited the bin.
@@ -90,16 +103,20 @@ impl Estimate {
         (self.s_uu[k] > 0.0 && g.norm_sqr() > 0.0).then_some(g)
     }
 
-    /// The variance of Ĝ(k) that the residuals measure; 0 while they have no degree of freedom.
-    fn variance(&self, k: usize) -> f64 {
-        let (s, s2) = (self.s_uu[k], self.s_uu2[k]);
-        // E[rss] = σ²·(Σw − Σw²|U|²/Σw|U|²) and Var Ĝ = σ²·Σw²|U|²/(Σw|U|²)².
-        let dof = self.weight - s2 / s;
+    /// The noise variance σ²(k) the residuals measure; 0 while they have no degree of freedom.
+    fn noise(&self, k: usize) -> f64 {
+        // E[rss] = σ²·(Σw − Σw²|U|²/Σw|U|²).
+        let dof = self.weight - self.s_uu2[k] / self.s_uu[k];
         if dof > 0.0 {
-            self.rss[k] / dof * s2 / (s * s)
+            self.rss[k] / dof
         } else {
             0.0
         }
+    }
+
+    /// Var Ĝ(k) per unit noise: Σw²|U|²/(Σw|U|²)².
+    fn unit_variance(&self, k: usize) -> f64 {
+        self.s_uu2[k] / (self.s_uu[k] * self.s_uu[k])
     }
 
     fn to_state(&self) -> LawState {
@@ -171,6 +188,11 @@ impl Estimate {
     }
 }
 
+/// c = |Ĝ|²/(|Ĝ|² + Var Ĝ): the weight of a step by 1/Ĝ.
+fn confidence(g: Complex64, variance: f64) -> f64 {
+    g.norm_sqr() / (g.norm_sqr() + variance)
+}
+
 impl FrfLaw {
     pub fn new(spec: &LawSpec, forgetting: f64, reference: &[f64]) -> Result<Self, Error> {
         if !(forgetting > 0.0 && forgetting <= 1.0) {
@@ -216,9 +238,18 @@ impl Law for FrfLaw {
         let e_rms = self.bins.load(u, y, iteration)?;
         let b = &mut self.bins;
         let est = &mut self.est;
-        est.absorb(self.forgetting, &b.u, &b.y);
+        let lambda = self.forgetting;
+        let past_weight = est.weight;
+        est.weight = lambda * past_weight + 1.0;
         est.last_iteration = iteration;
         for k in 0..b.u.len() {
+            let first = est.absorb(k, lambda, past_weight, b.u[k], b.y[k]);
+            let noise = est.noise(k);
+            // The first trial's step had no residuals to weigh it and counted as a whole trial;
+            // now that they exist, it counts by the confidence it deserved.
+            if let Some((g1, unit1)) = first.filter(|_| est.learned[k] > 0.0) {
+                est.learned[k] = confidence(g1, noise * unit1);
+            }
             let g = match est.response(k) {
                 Some(g) if b.active(k) => g,
                 _ => {
@@ -226,10 +257,9 @@ impl Law for FrfLaw {
                     continue;
                 }
             };
-            let confidence = g.norm_sqr() / (g.norm_sqr() + est.variance(k));
-            est.learned[k] += confidence;
-            let rho =
-                b.gain.at_count(est.learned[k]) * b.gain.bin_factor(b.y[k].norm()) * confidence;
+            let c = confidence(g, noise * est.unit_variance(k));
+            est.learned[k] += c;
+            let rho = b.gain.at_count(est.learned[k]) * b.gain.bin_factor(b.y[k].norm()) * c;
             let e = b.error(k);
             b.u[k] += rho * e / g;
             b.gains[k] = rho;
@@ -254,6 +284,7 @@ impl Law for FrfLaw {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::law::spectrum::Spectrum;
     use crate::law::testing::{circular_plant, tone};
     use ilc_proto::{InverseSpec, Schedule};
 
@@ -502,6 +533,41 @@ mod tests {
     }
 
     #[test]
+    fn a_first_step_on_a_bad_estimate_is_recounted_once_residuals_exist() {
+        let n = 64;
+        let r = tone(n, 5, 1.0);
+        let mut law = super::super::build(&LawSpec::ag_frf(), &r).unwrap();
+        // Trial 1: noise cancels 95% of the output, so Ĝ_1 = G/20 and the step overshoots 20×.
+        let y1: Vec<f64> = circular_plant(&r).iter().map(|v| 0.05 * v).collect();
+        let mut u2 = vec![0.0; n];
+        law.step(&r, &y1, 1, &mut u2).unwrap();
+        // Trial 2 measures the true plant; the residual of Ĝ_1 reveals how wrong it was.
+        let mut u3 = vec![0.0; n];
+        law.step(&u2, &circular_plant(&u2), 2, &mut u3).unwrap();
+
+        let mut spectrum = Spectrum::new(n);
+        let mut x = vec![Complex64::default(); spectrum.bins()];
+        spectrum.forward(&u2, &mut x).unwrap();
+        let (g, r5, v2) = (plant_response(5, n), n as f64 / 2.0, x[5]);
+        let (a, b) = (r5 * r5, v2.norm_sqr());
+        let g1 = 0.05 * g;
+        let rss = ((g - g1) * v2).norm_sqr() * a / (a + b);
+        let g2 = (g1 * a + g * b) / (a + b);
+        let c1 = g1.norm_sqr() / (g1.norm_sqr() + rss / a);
+        let c2 = g2.norm_sqr() / (g2.norm_sqr() + rss / (a + b));
+        let expect = c2 / (c1 + c2);
+        let got = law.bin_gains()[5];
+        assert!((got - expect).abs() < 1e-9, "{got} vs {expect}");
+        assert!(
+            got > 0.95,
+            "the overshoot is undone almost at once: ρ_2 = {got}"
+        );
+        // The schedule alone would have halved it; the recount leaves a few percent.
+        let off = |u: &[f64]| error_rms(&r, &circular_plant(u));
+        assert!(off(&u3) < 0.05 * off(&u2), "{} vs {}", off(&u3), off(&u2));
+    }
+
+    #[test]
     fn a_restored_law_continues_exactly_like_an_uninterrupted_one() {
         let (n, std) = (512, 0.2);
         let r = sweep(n);
@@ -511,9 +577,12 @@ mod tests {
 
         let mut first = super::super::build(&spec, &r).unwrap();
         let u = run(first.as_mut(), r.clone(), 1, 17, std);
-        let stored = toml::to_string(&first.state()).unwrap();
+        // Through the bytes the server's store keeps, and through its TOML form.
+        let stored = ilc_proto::codec::encode_value(&first.state()).unwrap();
         drop(first);
-        let state: LawState = toml::from_str(&stored).unwrap();
+        let state: LawState = ilc_proto::codec::decode_value(&stored).unwrap();
+        let text = toml::to_string(&state).unwrap();
+        assert_eq!(toml::from_str::<LawState>(&text).unwrap(), state);
         let mut resumed = super::super::build(&spec, &r).unwrap();
         resumed.restore(&state).unwrap();
         let resumed_end = run(resumed.as_mut(), u, 18, 40, std);
