@@ -102,10 +102,18 @@ pub fn decode_as<T: TryFrom<Message, Error = ProtoError>>(bytes: &[u8]) -> Resul
     T::try_from(decode(bytes)?)
 }
 
+/// The body encoding without the size limit, for trusted local data: a stored axis state
+/// (reference, input and law state together) can outgrow one message.
+fn value_config() -> impl Config {
+    config::standard()
+        .with_little_endian()
+        .with_fixed_int_encoding()
+}
+
 /// Any serde value in the body encoding, without header or message tag: lets the server's
 /// state store persist wire types without a second serialisation library.
 pub fn encode_value<T: serde::Serialize>(value: &T) -> Result<Vec<u8>, ProtoError> {
-    bincode::serde::encode_to_vec(value, bincode_config()).map_err(|e| ProtoError::Encode {
+    bincode::serde::encode_to_vec(value, value_config()).map_err(|e| ProtoError::Encode {
         message: std::any::type_name::<T>(),
         reason: e.to_string(),
     })
@@ -113,7 +121,7 @@ pub fn encode_value<T: serde::Serialize>(value: &T) -> Result<Vec<u8>, ProtoErro
 
 /// Inverse of [`encode_value`]; the bytes must be used up exactly.
 pub fn decode_value<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, ProtoError> {
-    let (value, used): (T, usize) = bincode::serde::decode_from_slice(bytes, bincode_config())
+    let (value, used): (T, usize) = bincode::serde::decode_from_slice(bytes, value_config())
         .map_err(|e| ProtoError::Malformed(describe(&e)))?;
     if used != bytes.len() {
         return Err(ProtoError::Malformed(format!(
