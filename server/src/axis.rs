@@ -315,3 +315,269 @@ fn rms_error(r: &[f64], y: &[f64]) -> f64 {
     let sq: f64 = r.iter().zip(y).map(|(r, y)| (r - y) * (r - y)).sum();
     (sq / r.len() as f64).sqrt()
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use ilc_proto::{ReferenceSpec, StageBounds, StopRule};
+
+    use super::*;
+    use crate::law::testing::circular_plant;
+
+    pub(crate) fn config(id: &str, stop: StopRule) -> AxisConfig {
+        AxisConfig {
+            id: id.into(),
+            law: ilc_proto::LawSpec::ag_mfiic(),
+            reference: ReferenceSpec::Chirp {
+                amplitude: 1.0,
+                f0: 0.0,
+                f1: 100.0,
+                n: 64,
+                sample_period: 1e-3,
+            },
+            stages: StageBounds {
+                e1: (1, 2),
+                e2: (3, 4),
+                e3: (5, 10),
+            },
+            stop,
+        }
+    }
+
+    /// The report a plant driving the current input would send.
+    fn report(axis: &Axis) -> TrialReport {
+        let u = &axis.current().u;
+        let y = circular_plant(u);
+        TrialReport {
+            axis: axis.id().into(),
+            iteration: axis.current().iteration,
+            y_clean: Some(y.clone()),
+            y,
+        }
+    }
+
+    /// Handles `report`, expecting a new trial, and applies it as after a good commit.
+    pub(crate) fn learn(axis: &mut Axis, report: &TrialReport) -> TrialRecord {
+        match axis.handle_report(report, 42).unwrap() {
+            Outcome::Update(p) => {
+                let record = p.record;
+                axis.apply(*p);
+                record
+            }
+            Outcome::Current(_) => panic!("iteration {} was not learned", report.iteration),
+        }
+    }
+
+    fn axis() -> Axis {
+        Axis::create(config("a", StopRule::default())).unwrap()
+    }
+
+    #[test]
+    fn first_input_is_the_reference() {
+        let a = axis();
+        assert_eq!(a.current().iteration, 1);
+        assert_eq!(
+            a.current().u,
+            reference::samples(&a.config().reference).unwrap()
+        );
+        assert_eq!(a.status().iteration, 0);
+    }
+
+    #[test]
+    fn resent_report_gets_the_same_reply_and_no_second_update() {
+        let mut a = axis();
+        let r1 = report(&a);
+        let record = learn(&mut a, &r1);
+        assert_eq!(record.iteration, 1);
+        let after_first = a.state().clone();
+        assert_eq!(after_first.current.iteration, 2);
+        match a.handle_report(&r1, 43).unwrap() {
+            Outcome::Current(input) => assert_eq!(input, after_first.current),
+            Outcome::Update(_) => panic!("a resent report was learned twice"),
+        }
+        assert_eq!(*a.state(), after_first);
+        assert_eq!(a.status().trials_done, 1);
+    }
+
+    #[test]
+    fn older_report_is_answered_with_the_current_input() {
+        let mut a = axis();
+        let r1 = report(&a);
+        learn(&mut a, &r1);
+        let r2 = report(&a);
+        learn(&mut a, &r2);
+        assert_eq!(a.current().iteration, 3);
+        match a.handle_report(&r1, 0).unwrap() {
+            Outcome::Current(input) => assert_eq!(input.iteration, 3),
+            Outcome::Update(_) => panic!("an old report was learned"),
+        }
+        assert_eq!(a.status().iteration, 2);
+    }
+
+    #[test]
+    fn future_report_is_refused_and_changes_nothing() {
+        let mut a = axis();
+        let before = a.state().clone();
+        let mut r = report(&a);
+        r.iteration = 5;
+        let err = a.handle_report(&r, 0).err().unwrap();
+        assert_eq!(err.code(), ilc_proto::ErrorCode::FutureIteration);
+        assert!(err.to_string().contains("iteration 5"), "{err}");
+        assert_eq!(*a.state(), before);
+    }
+
+    #[test]
+    fn bad_samples_are_refused_and_change_nothing() {
+        use ilc_proto::ErrorCode::*;
+        let mut a = axis();
+        let r1 = report(&a);
+        learn(&mut a, &r1);
+        let before = a.state().clone();
+        let good = report(&a);
+        let mut nan = good.clone();
+        nan.y[3] = f64::NAN;
+        let mut inf_clean = good.clone();
+        inf_clean.y_clean.as_mut().unwrap()[0] = f64::INFINITY;
+        let mut short = good.clone();
+        short.y.pop();
+        let mut short_clean = good.clone();
+        short_clean.y_clean.as_mut().unwrap().push(0.0);
+        let mut zero = good.clone();
+        zero.iteration = 0;
+        let mut other = good.clone();
+        other.axis = "b".into();
+        for (bad, code) in [
+            (nan, NonFinite),
+            (inf_clean, NonFinite),
+            (short, WrongLength),
+            (short_clean, WrongLength),
+            (zero, Malformed),
+            (other, UnexpectedMessage),
+        ] {
+            let err = a.handle_report(&bad, 0).err().expect("bad report accepted");
+            assert_eq!(err.code(), code, "{err}");
+            assert_eq!(*a.state(), before);
+        }
+        // The axis still learns from the good report afterwards, exactly once.
+        assert_eq!(learn(&mut a, &good).iteration, 2);
+    }
+
+    #[test]
+    fn noise_free_error_is_recorded_from_y_clean() {
+        let mut a = axis();
+        let mut r = report(&a);
+        let r_samples = reference::samples(&a.config().reference).unwrap();
+        let clean = r_samples.iter().map(|v| v - 0.5).collect::<Vec<_>>();
+        r.y_clean = Some(clean);
+        let record = learn(&mut a, &r);
+        assert!((record.e_rms_noise_free.unwrap() - 0.5).abs() < 1e-12);
+        let mut r = report(&a);
+        r.y_clean = None;
+        assert_eq!(learn(&mut a, &r).e_rms_noise_free, None);
+    }
+
+    #[test]
+    fn max_trials_stops_the_axis_until_reset() {
+        let stop = StopRule {
+            max_trials: Some(3),
+            target_rms: None,
+        };
+        let mut a = Axis::create(config("a", stop)).unwrap();
+        for _ in 0..3 {
+            let r = report(&a);
+            learn(&mut a, &r);
+        }
+        let status = a.status();
+        assert_eq!((status.iteration, status.trials_done), (3, 3));
+        assert!(status.stopped.as_deref().unwrap().starts_with("max-trials"));
+        let r4 = report(&a);
+        let err = a.handle_report(&r4, 0).err().unwrap();
+        assert_eq!(err.code(), ilc_proto::ErrorCode::AxisStopped);
+        // The current input is still there for a plant that asks.
+        assert_eq!(a.current().iteration, 4);
+        let mut fresh = a.reset_state().unwrap();
+        assert_eq!(fresh.status().stopped, None);
+        let r1 = report(&fresh);
+        assert_eq!(learn(&mut fresh, &r1).iteration, 1);
+    }
+
+    #[test]
+    fn target_rms_stops_the_axis() {
+        let stop = StopRule {
+            max_trials: None,
+            target_rms: Some(1e9),
+        };
+        let mut a = Axis::create(config("a", stop)).unwrap();
+        let r = report(&a);
+        learn(&mut a, &r);
+        assert!(a.status().stopped.unwrap().starts_with("target-rms"));
+    }
+
+    #[test]
+    fn stats_follow_the_records() {
+        let mut a = axis();
+        let mut records = Vec::new();
+        for _ in 0..5 {
+            let r = report(&a);
+            records.push(learn(&mut a, &r));
+        }
+        let s = a.status();
+        let e: Vec<f64> = records.iter().map(|r| r.e_rms).collect();
+        assert_eq!(s.last_e_rms, Some(e[4]));
+        assert_eq!(
+            s.best_e_rms,
+            Some(e.iter().copied().fold(f64::INFINITY, f64::min))
+        );
+        assert_eq!(s.stages.e1, Some((e[0] + e[1]) / 2.0));
+        assert_eq!(s.stages.e2, Some((e[2] + e[3]) / 2.0));
+        assert_eq!(s.stages.e3, Some(e[4]));
+        // The law learns: the error falls on this invertible plant.
+        assert!(e[4] < e[0], "{e:?}");
+    }
+
+    #[test]
+    fn rollback_then_retry_gives_the_same_update() {
+        let mut a = axis();
+        let r1 = report(&a);
+        let first = match a.handle_report(&r1, 7).unwrap() {
+            Outcome::Update(p) => p,
+            Outcome::Current(_) => unreachable!(),
+        };
+        let expected = first.state.clone();
+        a.rollback(*first).unwrap();
+        assert_eq!(a.current().iteration, 1);
+        match a.handle_report(&r1, 7).unwrap() {
+            Outcome::Update(p) => assert_eq!(p.state, expected),
+            Outcome::Current(_) => panic!("rolled-back trial counted as done"),
+        }
+    }
+
+    #[test]
+    fn restore_resumes_the_stored_state() {
+        let mut a = axis();
+        for _ in 0..3 {
+            let r = report(&a);
+            learn(&mut a, &r);
+        }
+        let mut b = Axis::restore(a.state().clone()).unwrap();
+        assert_eq!(b.state(), a.state());
+        let r = report(&a);
+        assert_eq!(learn(&mut a, &r), learn(&mut b, &r));
+        assert_eq!(a.state(), b.state());
+    }
+
+    #[test]
+    fn bad_configs_are_refused() {
+        let mut c = config("a b", StopRule::default());
+        assert_eq!(
+            Axis::create(c.clone()).err().unwrap().code(),
+            ilc_proto::ErrorCode::InvalidConfig
+        );
+        c.id = "a".into();
+        c.stages.e2 = (5, 4);
+        assert!(Axis::create(c.clone())
+            .err()
+            .unwrap()
+            .to_string()
+            .contains("e2"));
+    }
+}

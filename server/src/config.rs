@@ -284,3 +284,99 @@ fn reference_spec(value: toml::Value, base: &Path) -> Result<ReferenceSpec, Stri
             .map_err(|e: toml::de::Error| e.message().to_string())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const EXAMPLE: &str = include_str!("../ilc-server.example.toml");
+
+    #[test]
+    fn example_file_parses() {
+        let c = ServerConfig::parse(EXAMPLE, Path::new("/etc/ilc")).unwrap();
+        assert_eq!(c.link.namespace, "ilc");
+        assert_eq!(c.link.mode, Mode::Peer);
+        assert_eq!(c.link.listen, ["tcp/127.0.0.1:7447"]);
+        assert_eq!(c.state_dir, Path::new("/etc/ilc/./ilc-state"));
+        assert_eq!(c.durability, Durability::Immediate);
+        assert_eq!(c.axes.len(), 2);
+        assert_eq!(c.axes[0].law, LawSpec::ag_mfiic());
+        assert_eq!(c.axes[0].stop.max_trials, Some(1000));
+        assert_eq!(c.axes[0].reference, ReferenceSpec::paper_chirp(100.0));
+        assert_eq!(c.axes[1].law, LawSpec::nliic(268.0));
+        assert_eq!(c.axes[1].stages, StageBounds::default());
+        for axis in &c.axes {
+            crate::axis::Axis::create(axis.clone()).unwrap();
+        }
+    }
+
+    #[test]
+    fn embedded_default_has_no_axes() {
+        let c = ServerConfig::embedded_default();
+        assert_eq!(c.link.listen, ["tcp/127.0.0.1:7447"]);
+        assert_eq!(c.state_dir, Path::new("./ilc-state"));
+        assert!(c.axes.is_empty());
+    }
+
+    fn one_axis(extra: &str) -> Result<ServerConfig, String> {
+        let text = format!(
+            "state_dir = \"s\"\n[[axis]]\nid = \"x\"\n\
+             reference = {{ kind = \"chirp\", amplitude = 1.0, f0 = 0.0, f1 = 10.0, n = 16, sample_period = 0.001 }}\n{extra}"
+        );
+        ServerConfig::parse(&text, Path::new("."))
+    }
+
+    #[test]
+    fn law_presets_take_parameters() {
+        let c = one_axis("law = { name = \"ag-mfiic\", floor = 0.1, alpha = 0.5 }").unwrap();
+        let law = &c.axes[0].law;
+        assert_eq!(law.schedule, Schedule::Power { alpha: 0.5 });
+        assert_eq!(law.floor, 0.1);
+        let c = one_axis(
+            "law = { name = \"mine\", inverse = { kind = \"frf\", forgetting = 0.9 }, schedule = { kind = \"harmonic\" } }",
+        )
+        .unwrap();
+        assert_eq!(c.axes[0].law.inverse, InverseSpec::Frf { forgetting: 0.9 });
+        assert_eq!(c.axes[0].law.name, "mine");
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let err = one_axis("law = \"nliic\"").unwrap_err();
+        assert!(
+            err.contains("axis[0]") && err.contains("law") && err.contains("eps"),
+            "{err}"
+        );
+        let err = one_axis("law = \"bogus\"").unwrap_err();
+        assert!(err.contains("bogus") && err.contains("presets"), "{err}");
+        let err = one_axis("law = { name = \"mfiic\", gain = 2 }").unwrap_err();
+        assert!(err.contains("gain"), "{err}");
+        let err = one_axis("law = \"mfiic\"\ncolour = 1").unwrap_err();
+        assert!(err.contains("colour"), "{err}");
+        let err = ServerConfig::parse("state_dir = \"s\"\ndurability = \"fast\"", Path::new("."))
+            .unwrap_err();
+        assert!(err.contains("durability") || err.contains("fast"), "{err}");
+    }
+
+    #[test]
+    fn load_names_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.toml");
+        std::fs::write(&path, "state_dir = 3").unwrap();
+        let err = ServerConfig::load(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("bad.toml") && err.contains("state_dir"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn csv_reference_is_read_relative_to_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("r.csv"), "r\n0.0\n1.0\n0.5\n").unwrap();
+        let text = "state_dir = \"s\"\n[[axis]]\nid = \"x\"\nlaw = \"mfiic\"\n\
+                    reference = { csv = \"r.csv\", sample_period = 0.01 }\n";
+        let c = ServerConfig::parse(text, dir.path()).unwrap();
+        assert_eq!(c.axes[0].reference.len(), 3);
+    }
+}

@@ -128,3 +128,101 @@ impl Store {
         Ok(out)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use ilc_proto::StopRule;
+
+    use super::*;
+    use crate::axis::tests::{config, learn};
+    use crate::axis::Axis;
+    use crate::law::testing::circular_plant;
+
+    fn step(axis: &mut Axis) -> TrialRecord {
+        let y = circular_plant(&axis.current().u);
+        let report = ilc_proto::TrialReport {
+            axis: axis.id().into(),
+            iteration: axis.current().iteration,
+            y,
+            y_clean: None,
+        };
+        learn(axis, &report)
+    }
+
+    #[test]
+    fn commit_then_reopen_gives_identical_state_and_history() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut axis = Axis::create(config("a", StopRule::default())).unwrap();
+        let mut records = Vec::new();
+        {
+            let store = Store::open(dir.path()).unwrap();
+            store
+                .commit(&[Write::Axis(Box::new(axis.state().clone()))], true)
+                .unwrap();
+            for _ in 0..4 {
+                let record = step(&mut axis);
+                records.push(record);
+                let writes = [
+                    Write::Trial {
+                        axis: "a".into(),
+                        record,
+                    },
+                    Write::Axis(Box::new(axis.state().clone())),
+                ];
+                store.commit(&writes, true).unwrap();
+            }
+        }
+        let store = Store::open(dir.path()).unwrap();
+        assert_eq!(store.axes().unwrap(), vec![axis.state().clone()]);
+        assert_eq!(store.history("a", 1, None).unwrap(), records);
+        assert_eq!(store.history("a", 2, Some(3)).unwrap(), records[1..3]);
+        assert!(store.history("a", 3, Some(2)).unwrap().is_empty());
+        assert!(store.history("b", 1, None).unwrap().is_empty());
+    }
+
+    #[test]
+    fn one_commit_stores_many_axes_and_clear_history_touches_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let mut axes: Vec<Axis> = (0..16)
+            .map(|i| Axis::create(config(&format!("ax{i:02}"), StopRule::default())).unwrap())
+            .collect();
+        let mut writes = Vec::new();
+        for axis in &mut axes {
+            let record = step(axis);
+            writes.push(Write::Trial {
+                axis: axis.id().into(),
+                record,
+            });
+            writes.push(Write::Axis(Box::new(axis.state().clone())));
+        }
+        store.commit(&writes, false).unwrap();
+        let stored = store.axes().unwrap();
+        assert_eq!(stored.len(), 16);
+        for (s, a) in stored.iter().zip(&axes) {
+            assert_eq!(s, a.state());
+            assert_eq!(store.history(a.id(), 1, None).unwrap().len(), 1);
+        }
+        store
+            .commit(&[Write::ClearHistory("ax03".into())], true)
+            .unwrap();
+        assert!(store.history("ax03", 1, None).unwrap().is_empty());
+        assert_eq!(store.history("ax04", 1, None).unwrap().len(), 1);
+        assert_eq!(store.history("ax02", 1, None).unwrap().len(), 1);
+    }
+
+    #[test]
+    fn a_state_larger_than_one_message_round_trips() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let mut state = Axis::create(config("a", StopRule::default()))
+            .unwrap()
+            .state()
+            .clone();
+        state.current.u = vec![0.25; ilc_proto::MAX_MESSAGE_BYTES / 8 + 1];
+        store
+            .commit(&[Write::Axis(Box::new(state.clone()))], true)
+            .unwrap();
+        assert_eq!(store.axes().unwrap(), vec![state]);
+    }
+}
