@@ -72,7 +72,8 @@ fn run(store: &Store, durability: Durability, mut rx: mpsc::UnboundedReceiver<Jo
             .flat_map(|j| j.writes.iter().cloned())
             .collect();
         commits += 1;
-        let durable = durability == Durability::Immediate || commits.is_multiple_of(RELAXED_CHECKPOINT);
+        let durable =
+            durability == Durability::Immediate || commits.is_multiple_of(RELAXED_CHECKPOINT);
         let result = store.commit(&writes, durable).map_err(|e| e.to_string());
         if let Err(e) = &result {
             tracing::error!(jobs = batch.len(), "commit failed: {e}");
