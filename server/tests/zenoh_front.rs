@@ -278,3 +278,41 @@ async fn axes_are_created_listed_and_reset_at_run_time() {
     link.close().await.unwrap();
     server.shutdown().await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn status_follows_the_plant_token() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(server_config(dir.path(), vec![axis_config("x")]))
+        .await
+        .unwrap();
+    let link = client(&server).await;
+    assert!(!status(&link, "x").await.plant_online);
+
+    let token = link
+        .session()
+        .liveliness()
+        .declare_token(link.keys().plant_token("x"))
+        .await
+        .unwrap();
+    wait_for(|| async { status(&link, "x").await.plant_online }).await;
+    token.undeclare().await.unwrap();
+    wait_for(|| async { !status(&link, "x").await.plant_online }).await;
+    assert!(status(&link, "x").await.last_seen_unix_ms.is_some());
+    link.close().await.unwrap();
+    server.shutdown().await.unwrap();
+}
+
+/// Polls `check` until it holds; gives up (failing) after a generous bound.
+async fn wait_for<F, Fut>(check: F)
+where
+    F: Fn() -> Fut,
+    Fut: std::future::Future<Output = bool>,
+{
+    for _ in 0..200 {
+        if check().await {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    panic!("condition never held");
+}

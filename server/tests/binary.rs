@@ -1,0 +1,63 @@
+//! The `ilc-server` binary: prints its locator, serves, and exits cleanly on SIGTERM.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use ilc_link::{Link, LinkConfig};
+use ilc_proto::{AxisConfig, LawSpec, Message, ReferenceSpec, StageBounds, StopRule};
+
+#[tokio::test(flavor = "multi_thread")]
+async fn prints_its_locator_serves_and_stops_on_sigterm() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ilc-server"))
+        .args(["--listen", "tcp/127.0.0.1:0", "--state-dir"])
+        .arg(dir.path())
+        .env_remove("ILC_CONNECT")
+        .env_remove("ILC_MODE")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let locator = line
+        .trim_end()
+        .strip_prefix("ilc-server listening on ")
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+        .to_string();
+    assert!(locator.starts_with("tcp/127.0.0.1:") && !locator.ends_with(":0"));
+
+    let mut config = LinkConfig::client(locator);
+    config.timeout = Duration::from_secs(5);
+    let link = Link::open(config).await.unwrap();
+    let create = AxisConfig {
+        id: "z".into(),
+        law: LawSpec::mfiic(),
+        reference: ReferenceSpec::paper_chirp(10.0),
+        stages: StageBounds::default(),
+        stop: StopRule::default(),
+    };
+    let reply = link.request(&link.keys().admin(), &create.into()).await;
+    assert!(matches!(reply, Ok(Message::AxisStatus(_))), "{reply:?}");
+    link.close().await.unwrap();
+
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = child.wait().unwrap();
+    assert!(status.success(), "exit status {status}");
+    // The axis created over the wire was stored, and the store was closed cleanly.
+    let store = ilc_server::store::Store::open(dir.path()).unwrap();
+    let ids: Vec<String> = store
+        .axes()
+        .unwrap()
+        .into_iter()
+        .map(|a| a.config.id)
+        .collect();
+    assert_eq!(ids, ["z"]);
+}
