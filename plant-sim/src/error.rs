@@ -1,9 +1,53 @@
 //! The plant-sim crate's one error type.
 
+use ilc_proto::ErrorCode;
 use thiserror::Error;
 
 #[derive(Debug, Error)]
 pub enum Error {
     #[error("invalid plant: {0}")]
     Plant(String),
+    /// A plant description file could not be read or parsed.
+    #[error("plant file {path}: {reason}")]
+    PlantFile { path: String, reason: String },
+    /// The axis id cannot name an axis.
+    #[error("{0}")]
+    AxisId(ilc_proto::ProtoError),
+    /// The external drive program could not be started.
+    #[error("cannot start drive program `{command}`: {reason}")]
+    DriveSpawn { command: String, reason: String },
+    /// A trial could not be run or its measurement is unusable.
+    #[error("trial {trial}: {reason}")]
+    Drive { trial: u64, reason: String },
+    /// A trial of a running axis failed in its drive; the loop stops.
+    #[error("axis {axis}: trial {trial}: {reason}")]
+    Trial {
+        axis: String,
+        trial: u64,
+        reason: String,
+    },
+    /// The server answered with an `ErrorReply`; the loop stops.
+    #[error("axis {axis}: server refused: {code}: {message}")]
+    Refused {
+        axis: String,
+        code: ErrorCode,
+        message: String,
+    },
+    /// The server answered with something other than a `NextInput`.
+    #[error("axis {axis}: expected a NextInput from the server, got a {got}")]
+    Unexpected { axis: String, got: &'static str },
+    /// The link failed in a way retrying cannot fix (closed session, bad wire data).
+    #[error("axis {axis}: {source}")]
+    Link {
+        axis: String,
+        #[source]
+        source: ilc_link::Error,
+    },
+    /// The liveliness token could not be declared.
+    #[error("axis {axis}: cannot declare liveliness token {key}: {reason}")]
+    Liveliness {
+        axis: String,
+        key: String,
+        reason: String,
+    },
 }

@@ -1,0 +1,253 @@
+//! The plant-side loop shared by the simulator and the bridges: fetch the current input,
+//! run the trial, report it, take the next input, repeat.
+
+use std::fmt;
+use std::time::Duration;
+
+use ilc_link::Link;
+use ilc_proto::{validate_axis_id, ErrorCode, InputRequest, Message, NextInput, TrialReport};
+use tokio::time::{interval, MissedTickBehavior};
+
+use crate::drive::Drive;
+use crate::Error;
+
+/// Waits between resends of a request nobody answered: doubling from `initial` to `max`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Backoff {
+    pub initial: Duration,
+    pub max: Duration,
+}
+
+impl Default for Backoff {
+    fn default() -> Self {
+        Backoff {
+            initial: Duration::from_millis(100),
+            max: Duration::from_secs(5),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct LoopOptions {
+    /// Stop once this trial number has been reported and answered; `None` runs forever.
+    /// Absolute, so a restarted plant does not overrun.
+    pub until_trial: Option<u64>,
+    /// Start trials this far apart (a real trial period); `None` runs as fast as possible.
+    pub pace: Option<Duration>,
+    pub backoff: Backoff,
+}
+
+/// What one [`run_axis`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    pub axis: String,
+    /// First and last trial reported and answered by this run; `None` if it ran none.
+    pub trials: Option<(u64, u64)>,
+    /// The server's current iteration when the loop stopped.
+    pub next_iteration: u64,
+    /// Measured RMS error of the last trial, as reported back by the server.
+    pub last_e_rms: Option<f64>,
+}
+
+impl fmt::Display for Summary {
+    /// The stable one-line report, e.g. `axis x: trials 1..=50 done`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.trials {
+            Some((first, last)) => write!(f, "axis {}: trials {first}..={last} done", self.axis)?,
+            None => write!(
+                f,
+                "axis {}: no trials run (server is at iteration {})",
+                self.axis, self.next_iteration
+            )?,
+        }
+        if let Some(e) = self.last_e_rms {
+            write!(f, ", last e_rms {e:.6e}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Drives `axis` through trials until `options.until_trial` or forever, holding the plant's
+/// liveliness token meanwhile. Requests nobody answers are resent unchanged after a backoff
+/// (the server answers a repeated report with the same input); an `ErrorReply` stops the
+/// loop with [`Error::Refused`], except that a report the server calls a future iteration
+/// (the axis was reset meanwhile) makes the loop fetch the current input once and go on.
+pub async fn run_axis<D: Drive>(
+    link: &Link,
+    axis: &str,
+    drive: D,
+    options: &LoopOptions,
+) -> Result<Summary, Error> {
+    validate_axis_id(axis).map_err(Error::AxisId)?;
+    let keys = link.keys();
+    let token_key = keys.plant_token(axis);
+    let _token = link
+        .session()
+        .liveliness()
+        .declare_token(&token_key)
+        .await
+        .map_err(|e| Error::Liveliness {
+            axis: axis.to_string(),
+            key: token_key.clone(),
+            reason: e.to_string(),
+        })?;
+    let client = AxisClient {
+        link,
+        axis,
+        key: keys.trial(axis),
+        backoff: options.backoff,
+    };
+
+    let mut next = client.fetch_input().await?;
+    let mut summary = Summary {
+        axis: axis.to_string(),
+        trials: None,
+        next_iteration: next.iteration,
+        last_e_rms: None,
+    };
+    let mut ticker = options.pace.map(|period| {
+        let mut ticker = interval(period);
+        ticker.set_missed_tick_behavior(MissedTickBehavior::Delay);
+        ticker
+    });
+    let mut drive = Some(drive);
+    while options
+        .until_trial
+        .is_none_or(|last| next.iteration <= last)
+    {
+        if let Some(ticker) = ticker.as_mut() {
+            ticker.tick().await;
+        }
+        let iteration = next.iteration;
+        let (returned, measured) = run_off_reactor(drive.take().expect("drive is back"), next)
+            .await
+            .map_err(|reason| Error::Trial {
+                axis: axis.to_string(),
+                trial: iteration,
+                reason,
+            })?;
+        drive = Some(returned);
+        let report = TrialReport {
+            axis: axis.to_string(),
+            iteration,
+            y: measured.y,
+            y_clean: measured.y_clean,
+        };
+        next = match client.report(&report).await {
+            Err(Error::Refused {
+                code: ErrorCode::FutureIteration,
+                message,
+                ..
+            }) => {
+                tracing::warn!(axis, iteration, %message, "server is behind this trial (axis reset?); fetching its current input");
+                client.fetch_input().await?
+            }
+            other => other?,
+        };
+        if next.iteration == iteration + 1 {
+            summary.trials = Some(
+                summary
+                    .trials
+                    .map_or((iteration, iteration), |(f, _)| (f, iteration)),
+            );
+            summary.last_e_rms = next.e_rms;
+        } else {
+            tracing::warn!(
+                axis,
+                iteration,
+                next = next.iteration,
+                "server moved to another iteration"
+            );
+        }
+        summary.next_iteration = next.iteration;
+        tracing::info!(axis, trial = iteration, e_rms = ?next.e_rms, "trial reported");
+    }
+    Ok(summary)
+}
+
+/// Runs one trial on a blocking thread, checking the output length; hands the drive back.
+async fn run_off_reactor<D: Drive>(
+    mut drive: D,
+    input: NextInput,
+) -> Result<(D, crate::drive::Measured), String> {
+    let joined = tokio::task::spawn_blocking(move || {
+        let result = drive.run_trial(input.iteration, &input.u).and_then(|m| {
+            let n = input.u.len();
+            let bad = |what: &str, len: usize| Error::Drive {
+                trial: input.iteration,
+                reason: format!("the drive returned {len} {what} samples for an input of {n}"),
+            };
+            if m.y.len() != n {
+                return Err(bad("measured", m.y.len()));
+            }
+            if let Some(clean) = m.y_clean.as_ref().filter(|c| c.len() != n) {
+                return Err(bad("noise-free", clean.len()));
+            }
+            Ok(m)
+        });
+        (drive, result)
+    })
+    .await;
+    match joined {
+        Ok((drive, Ok(measured))) => Ok((drive, measured)),
+        Ok((_, Err(Error::Drive { reason, .. }))) => Err(reason),
+        Ok((_, Err(other))) => Err(other.to_string()),
+        Err(e) => Err(format!("the drive panicked: {e}")),
+    }
+}
+
+/// Requests on one axis's trial key, resent until answered.
+struct AxisClient<'a> {
+    link: &'a Link,
+    axis: &'a str,
+    key: String,
+    backoff: Backoff,
+}
+
+impl AxisClient<'_> {
+    async fn fetch_input(&self) -> Result<NextInput, Error> {
+        let msg = Message::from(InputRequest {
+            axis: self.axis.to_string(),
+        });
+        self.until_answered(&msg).await
+    }
+
+    async fn report(&self, report: &TrialReport) -> Result<NextInput, Error> {
+        self.until_answered(&Message::from(report.clone())).await
+    }
+
+    /// Sends `msg` until a reply comes, waiting longer after each silence; the message is
+    /// never changed, so the server can recognise a resend.
+    async fn until_answered(&self, msg: &Message) -> Result<NextInput, Error> {
+        let mut wait = self.backoff.initial;
+        loop {
+            match self.link.request(&self.key, msg).await {
+                Ok(Message::NextInput(next)) => return Ok(next),
+                Ok(other) => {
+                    return Err(Error::Unexpected {
+                        axis: self.axis.to_string(),
+                        got: other.name(),
+                    })
+                }
+                Err(ilc_link::Error::Refused { code, message }) => {
+                    return Err(Error::Refused {
+                        axis: self.axis.to_string(),
+                        code,
+                        message,
+                    })
+                }
+                Err(e @ (ilc_link::Error::NoReply { .. } | ilc_link::Error::Zenoh { .. })) => {
+                    tracing::warn!(axis = self.axis, request = msg.name(), error = %e, retry_in_ms = wait.as_millis() as u64, "no answer; resending");
+                    tokio::time::sleep(wait).await;
+                    wait = (wait * 2).min(self.backoff.max);
+                }
+                Err(source) => {
+                    return Err(Error::Link {
+                        axis: self.axis.to_string(),
+                        source,
+                    })
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,241 @@
+//! The plant loop against a fake server: a queryable on a second loopback session.
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use ilc_link::{Link, LinkConfig};
+use ilc_plant_sim::model::TransferFunction;
+use ilc_plant_sim::noise::OutputNoise;
+use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
+use ilc_plant_sim::{run_axis, Backoff, Error, LoopOptions, SimDrive};
+use ilc_proto::{codec, ErrorCode, ErrorReply, GainSummary, Message, NextInput};
+
+const N: usize = 16;
+
+/// What the fake server does with the k-th (0-based) message it receives: reply, or drop
+/// the query unanswered (`None`).
+type Behaviour = dyn Fn(&Message, usize) -> Option<Message> + Send + Sync;
+
+struct FakeServer {
+    /// Keeps the session (and its queryable) alive.
+    _link: Link,
+    received: Arc<Mutex<Vec<Message>>>,
+    endpoint: String,
+}
+
+async fn fake_server(axis: &str, behaviour: Box<Behaviour>) -> FakeServer {
+    let link = Link::open(LinkConfig::listener("tcp/127.0.0.1:0"))
+        .await
+        .unwrap();
+    let endpoint = link.locators()[0].clone();
+    let queryable = link
+        .session()
+        .declare_queryable(link.keys().trial(axis))
+        .await
+        .unwrap();
+    let received = Arc::new(Mutex::new(Vec::new()));
+    let log = Arc::clone(&received);
+    tokio::spawn(async move {
+        while let Ok(query) = queryable.recv_async().await {
+            let msg = codec::decode(&query.payload().unwrap().to_bytes()).unwrap();
+            let k = {
+                let mut log = log.lock().unwrap();
+                log.push(msg.clone());
+                log.len() - 1
+            };
+            if let Some(reply) = behaviour(&msg, k) {
+                let bytes = codec::encode(&reply).unwrap();
+                query.reply(query.key_expr().clone(), bytes).await.unwrap();
+            }
+        }
+    });
+    FakeServer {
+        _link: link,
+        received,
+        endpoint,
+    }
+}
+
+async fn plant_link(endpoint: &str) -> Link {
+    Link::open(LinkConfig {
+        connect: vec![endpoint.to_string()],
+        timeout: Duration::from_millis(500),
+        ..LinkConfig::default()
+    })
+    .await
+    .unwrap()
+}
+
+fn input(iteration: u64) -> Message {
+    Message::NextInput(NextInput {
+        axis: "x".into(),
+        iteration,
+        u: (0..N)
+            .map(|k| (k as f64 * 0.4).sin() + iteration as f64)
+            .collect(),
+        gain: GainSummary::default(),
+        e_rms: (iteration > 1).then(|| 1.0 / iteration as f64),
+    })
+}
+
+fn plant() -> SimulatedPlant {
+    SimulatedPlant::new(
+        TransferFunction::linear_motor(),
+        TrialMode::Periodic,
+        OutputNoise::new(0.1, 3),
+    )
+}
+
+fn options(until_trial: u64) -> LoopOptions {
+    LoopOptions {
+        until_trial: Some(until_trial),
+        pace: None,
+        backoff: Backoff {
+            initial: Duration::from_millis(10),
+            max: Duration::from_millis(100),
+        },
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_dropped_reply_is_answered_by_resending_the_same_report() {
+    let reports_seen = Arc::new(Mutex::new(0));
+    let seen = Arc::clone(&reports_seen);
+    let server = fake_server(
+        "x",
+        Box::new(move |msg, _| match msg {
+            Message::InputRequest(_) => Some(input(1)),
+            Message::TrialReport(r) => {
+                let mut seen = seen.lock().unwrap();
+                *seen += 1;
+                // The first report's reply is lost; every report of trial i gets input i + 1.
+                (*seen > 1).then(|| input(r.iteration + 1))
+            }
+            _ => None,
+        }),
+    )
+    .await;
+    let link = plant_link(&server.endpoint).await;
+    let summary = run_axis(&link, "x", SimDrive::new(plant()), &options(2))
+        .await
+        .unwrap();
+    assert_eq!(summary.trials, Some((1, 2)));
+    assert_eq!(summary.next_iteration, 3);
+    assert_eq!(summary.last_e_rms, Some(1.0 / 3.0));
+    assert_eq!(
+        summary.to_string(),
+        "axis x: trials 1..=2 done, last e_rms 3.333333e-1"
+    );
+
+    let reports: Vec<_> = server
+        .received
+        .lock()
+        .unwrap()
+        .iter()
+        .filter_map(|m| match m {
+            Message::TrialReport(r) => Some(r.clone()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(reports.len(), 3, "{reports:?}");
+    assert_eq!(
+        reports[0], reports[1],
+        "the resend differs from the original"
+    );
+    assert_eq!((reports[0].iteration, reports[2].iteration), (1, 2));
+    let Message::NextInput(first) = input(1) else {
+        unreachable!()
+    };
+    let expect = plant().run(1, &first.u);
+    assert_eq!(reports[0].y, expect.y);
+    assert_eq!(reports[0].y_clean, Some(expect.y_clean));
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn an_error_reply_stops_the_loop_with_the_servers_message() {
+    let server = fake_server(
+        "x",
+        Box::new(|msg, _| match msg {
+            Message::InputRequest(_) => Some(input(1)),
+            _ => Some(Message::ErrorReply(ErrorReply {
+                code: ErrorCode::WrongLength,
+                message: "y has 16 samples, axis has 2000".into(),
+            })),
+        }),
+    )
+    .await;
+    let link = plant_link(&server.endpoint).await;
+    let err = run_axis(&link, "x", SimDrive::new(plant()), &options(10))
+        .await
+        .unwrap_err();
+    match &err {
+        Error::Refused {
+            axis,
+            code,
+            message,
+        } => {
+            assert_eq!(axis, "x");
+            assert_eq!(*code, ErrorCode::WrongLength);
+            assert_eq!(message, "y has 16 samples, axis has 2000");
+        }
+        other => panic!("expected a refusal, got {other}"),
+    }
+    assert_eq!(
+        err.to_string(),
+        "axis x: server refused: wrong-length: y has 16 samples, axis has 2000"
+    );
+    // Refused after its first report: no resends of a refused report.
+    let count = server.received.lock().unwrap().len();
+    assert_eq!(count, 2);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_plant_restarted_past_its_last_trial_runs_none() {
+    let server = fake_server(
+        "x",
+        Box::new(|msg, _| match msg {
+            Message::InputRequest(_) => Some(input(5)),
+            _ => Some(input(99)),
+        }),
+    )
+    .await;
+    let link = plant_link(&server.endpoint).await;
+    let summary = run_axis(&link, "x", SimDrive::new(plant()), &options(4))
+        .await
+        .unwrap();
+    assert_eq!(summary.trials, None);
+    assert_eq!(summary.next_iteration, 5);
+    assert_eq!(
+        summary.to_string(),
+        "axis x: no trials run (server is at iteration 5)"
+    );
+    let received = server.received.lock().unwrap();
+    assert!(
+        received
+            .iter()
+            .all(|m| matches!(m, Message::InputRequest(_))),
+        "{received:?}"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_drive_failure_names_the_axis_and_trial() {
+    let server = fake_server(
+        "x",
+        Box::new(|msg, _| match msg {
+            Message::InputRequest(_) => Some(input(3)),
+            Message::TrialReport(r) => Some(input(r.iteration + 1)),
+            _ => None,
+        }),
+    )
+    .await;
+    let link = plant_link(&server.endpoint).await;
+    let drive = ilc_plant_sim::ExecDrive::spawn("read -r line; echo 1 2", "x").unwrap();
+    let err = run_axis(&link, "x", drive, &options(10)).await.unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.starts_with("axis x: trial 3: "), "{msg}");
+    assert!(
+        msg.contains("expected 16 numbers on the line, got 2"),
+        "{msg}"
+    );
+}
