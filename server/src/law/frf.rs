@@ -244,6 +244,11 @@ impl Law for FrfLaw {
         est.last_iteration = iteration;
         for k in 0..b.u.len() {
             let first = est.absorb(k, lambda, past_weight, b.u[k], b.y[k]);
+            let active = b.active(k);
+            if first.is_none() && !active {
+                b.gains[k] = 0.0;
+                continue;
+            }
             let noise = est.noise(k);
             // The first trial's step had no residuals to weigh it and counted as a whole trial;
             // now that they exist, it counts by the confidence it deserved.
@@ -251,18 +256,21 @@ impl Law for FrfLaw {
                 est.learned[k] = confidence(g1, noise * unit1);
             }
             let g = match est.response(k) {
-                Some(g) if b.active(k) => g,
+                Some(g) if active => g,
                 _ => {
                     b.gains[k] = 0.0;
                     continue;
                 }
             };
-            let c = confidence(g, noise * est.unit_variance(k));
+            // c/Ĝ = conj(Ĝ)/(|Ĝ|² + P): one real division serves both.
+            let g2 = g.norm_sqr();
+            let inv = 1.0 / (g2 + noise * est.unit_variance(k));
+            let c = g2 * inv;
             est.learned[k] += c;
-            let rho = b.gain.at_count(est.learned[k]) * b.gain.bin_factor(b.y[k].norm()) * c;
+            let rho_k = b.gain.at_count(est.learned[k]) * b.gain.bin_factor(b.y[k].norm());
             let e = b.error(k);
-            b.u[k] += rho * e / g;
-            b.gains[k] = rho;
+            b.u[k] += e * g.conj() * (rho_k * inv);
+            b.gains[k] = rho_k * c;
         }
         self.bins.finish(iteration, e_rms, u_next)
     }
