@@ -4,7 +4,9 @@ use std::net::TcpListener;
 use std::time::Duration;
 
 use ilc_proto::{codec, Keys, Message};
+use zenoh::qos::CongestionControl;
 use zenoh::query::{ConsolidationMode, QueryTarget};
+use zenoh::Wait;
 
 use crate::config::{LinkConfig, Mode};
 use crate::error::Error;
@@ -96,15 +98,27 @@ impl Link {
         target: QueryTarget,
     ) -> Result<zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>, Error> {
         let payload = codec::encode(msg)?;
-        self.session
-            .get(key)
-            .payload(payload)
-            .target(target)
-            // Replies for distinct keys all count; the server sends one per axis.
-            .consolidation(ConsolidationMode::None)
-            .timeout(self.config.timeout)
-            .await
-            .map_err(|e| Error::zenoh(format!("query {key}"), e))
+        let session = self.session.clone();
+        let timeout = self.config.timeout;
+        let owned_key = key.to_string();
+        // With blocking congestion control Zenoh may block the calling thread until its queue
+        // drains; keep that off the async workers, which may be serving the other end.
+        tokio::task::spawn_blocking(move || {
+            session
+                .get(&owned_key)
+                .payload(payload)
+                .target(target)
+                // Replies for distinct keys all count; the server sends one per axis.
+                .consolidation(ConsolidationMode::None)
+                // Zenoh's default drops messages when its queue is full; a request (and its
+                // reply, which inherits this) must wait instead, or a burst loses replies.
+                .congestion_control(CongestionControl::Block)
+                .timeout(timeout)
+                .wait()
+        })
+        .await
+        .map_err(|e| Error::zenoh(format!("query {key}"), e))?
+        .map_err(|e| Error::zenoh(format!("query {key}"), e))
     }
 
     fn no_reply(&self, key: &str) -> Error {
