@@ -10,6 +10,7 @@ use ilc_proto::{
 use tokio::sync::watch;
 use tokio::task::{JoinHandle, JoinSet};
 use zenoh::query::Query;
+use zenoh::Wait;
 
 use crate::registry::Registry;
 use crate::Error;
@@ -81,17 +82,24 @@ async fn answer(registry: Arc<Registry>, leaf: Leaf, query: Query) {
         tracing::debug!(key, "refused: {e}");
         vec![(key.clone(), ErrorReply::from(&e).into())]
     });
+    let mut encoded = Vec::with_capacity(replies.len());
     for (reply_key, msg) in replies {
-        let bytes = match codec::encode(&msg) {
-            Ok(b) => b,
-            Err(e) => {
-                tracing::error!(key, "cannot encode the reply: {e}");
-                continue;
-            }
-        };
-        if let Err(e) = query.reply(reply_key, bytes).await {
-            tracing::debug!(key, "reply not sent: {e}");
+        match codec::encode(&msg) {
+            Ok(bytes) => encoded.push((reply_key, bytes)),
+            Err(e) => tracing::error!(key, "cannot encode the reply: {e}"),
         }
+    }
+    // A reply inherits the query's congestion control; under `Block` Zenoh may hold the
+    // thread until its queue drains, so that waiting stays off the async workers.
+    let sent = tokio::task::spawn_blocking(move || {
+        for (reply_key, bytes) in encoded {
+            if let Err(e) = query.reply(reply_key, bytes).wait() {
+                tracing::debug!(key, "reply not sent: {e}");
+            }
+        }
+    });
+    if let Err(e) = sent.await {
+        tracing::error!("replying panicked: {e}");
     }
 }
 

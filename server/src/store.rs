@@ -16,6 +16,10 @@ use crate::Error;
 const AXES: TableDefinition<&str, &[u8]> = TableDefinition::new("axes");
 const HISTORY: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("history");
 
+/// redb's page cache. Its default (1 GiB) would let the cache, not the axes, dominate the
+/// server's memory; history is read rarely and states are written more than read.
+const CACHE_BYTES: usize = 64 << 20;
+
 /// File inside the state directory.
 pub const DB_FILE: &str = "ilc-state.redb";
 
@@ -43,10 +47,13 @@ impl Store {
         };
         std::fs::create_dir_all(dir).map_err(|e| file_err(e.to_string()))?;
         let path = dir.join(DB_FILE);
-        let db = Database::create(&path).map_err(|e| Error::File {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let db = Database::builder()
+            .set_cache_size(CACHE_BYTES)
+            .create(&path)
+            .map_err(|e| Error::File {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            })?;
         let txn = db.begin_write().map_err(Error::storage)?;
         txn.open_table(AXES).map_err(Error::storage)?;
         txn.open_table(HISTORY).map_err(Error::storage)?;
