@@ -1,1 +1,16 @@
-//! placeholder
+//! `ilc-client`: status, watch, history, plots, exports and axis admin for the ILC server.
+//!
+//! One module per command; each has a `run` that talks to the server and pure functions
+//! that format what it got, so the formatting is tested without a server.
+
+pub mod axis;
+pub mod connect;
+mod error;
+pub mod export;
+pub mod format;
+pub mod history;
+pub mod plot;
+pub mod status;
+pub mod watch;
+
+pub use error::Error;

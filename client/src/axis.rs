@@ -1,0 +1,473 @@
+//! `ilc-client axis create` and `axis reset`: axis administration.
+//!
+//! An axis is described by flags, by a TOML file, or both (flags win field by field):
+//!
+//! ```toml
+//! id = "x"
+//! [law]            # preset: mfiic | nliic | ag-mfiic | ag-frf, then optional tweaks
+//! preset = "nliic"
+//! eps = 0.2        # NLIIC raised-cosine ε (required by nliic, optional elsewhere)
+//! # gain = 0.5     # constant schedule ρ = c      | alpha = 0.7: ρ_i = 1/i^alpha
+//! # floor = 0.01   # lower bound of ρ_i           | forgetting = 0.98 (ag-frf only)
+//! # threshold_rel = 1e-9
+//! [reference]      # a chirp (these are the defaults) ...
+//! chirp_f1 = 100.0
+//! chirp_f0 = 0.0
+//! amplitude = 1.0
+//! samples = 2000
+//! sample_period = 0.001
+//! # csv = "r.csv"  # ... or samples from the last column of a CSV file
+//! [stages]         # M-RMS stage bounds, inclusive trial ranges
+//! e1 = [1, 20]
+//! e2 = [21, 100]
+//! e3 = [101, 1000]
+//! [stop]
+//! max_trials = 1000
+//! # target_rms = 0.02
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use ilc_link::Link;
+use ilc_proto::{
+    AxisConfig, AxisStatus, InverseSpec, LawSpec, Message, ReferenceSpec, ResetAxis, Schedule,
+    StageBounds, StopRule,
+};
+use serde::Deserialize;
+
+use crate::connect;
+use crate::Error;
+
+/// Law presets `--law` accepts.
+pub const PRESETS: [&str; 4] = ["mfiic", "nliic", "ag-mfiic", "ag-frf"];
+
+#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LawParams {
+    /// Law preset: mfiic, nliic, ag-mfiic or ag-frf [default: ag-mfiic]
+    #[arg(long = "law", value_name = "PRESET")]
+    pub preset: Option<String>,
+    /// NLIIC raised-cosine ε (required by nliic)
+    #[arg(long)]
+    pub eps: Option<f64>,
+    /// Constant iteration gain ρ = c in place of the preset's schedule
+    #[arg(long)]
+    pub gain: Option<f64>,
+    /// Power schedule ρ_i = 1/i^alpha in place of the preset's schedule
+    #[arg(long)]
+    pub alpha: Option<f64>,
+    /// Lower bound of the iteration gain
+    #[arg(long)]
+    pub floor: Option<f64>,
+    /// FRF forgetting factor λ in (0, 1] (ag-frf only)
+    #[arg(long)]
+    pub forgetting: Option<f64>,
+    /// Bins with |Y| or |R| at most this times max|R| are not updated
+    #[arg(long)]
+    pub threshold_rel: Option<f64>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceParams {
+    /// Chirp end frequency in Hz [default: 100]
+    #[arg(long, value_name = "HZ")]
+    pub chirp_f1: Option<f64>,
+    /// Chirp start frequency in Hz [default: 0]
+    #[arg(long, value_name = "HZ")]
+    pub chirp_f0: Option<f64>,
+    /// Chirp amplitude [default: 1]
+    #[arg(long)]
+    pub amplitude: Option<f64>,
+    /// Samples per trial N of the chirp [default: 2000]
+    #[arg(long, value_name = "N")]
+    pub samples: Option<usize>,
+    /// Sample period T in seconds [default: 0.001]
+    #[arg(long, value_name = "SECONDS")]
+    pub sample_period: Option<f64>,
+    /// Reference samples from the last column of a CSV file (a header row is skipped)
+    #[arg(long = "reference-csv", value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageParams {
+    /// Trials averaged into E1, FIRST:LAST [default: 1:20]
+    #[arg(long, value_name = "FIRST:LAST", value_parser = parse_range)]
+    pub e1: Option<(u64, u64)>,
+    /// Trials averaged into E2 [default: 21:100]
+    #[arg(long, value_name = "FIRST:LAST", value_parser = parse_range)]
+    pub e2: Option<(u64, u64)>,
+    /// Trials averaged into E3 [default: 101:1000]
+    #[arg(long, value_name = "FIRST:LAST", value_parser = parse_range)]
+    pub e3: Option<(u64, u64)>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopParams {
+    /// Stop learning after this many trials
+    #[arg(long, value_name = "K")]
+    pub max_trials: Option<u64>,
+    /// Stop learning once a trial's E_rms is at or below this
+    #[arg(long, value_name = "E")]
+    pub target_rms: Option<f64>,
+}
+
+/// Everything `axis create` can be told, from flags or a file.
+#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisParams {
+    /// Axis id: 1–64 ASCII letters, digits, '-' or '_'
+    #[arg(long)]
+    pub id: Option<String>,
+    #[command(flatten)]
+    #[serde(default)]
+    pub law: LawParams,
+    #[command(flatten)]
+    #[serde(default)]
+    pub reference: ReferenceParams,
+    #[command(flatten)]
+    #[serde(default)]
+    pub stages: StageParams,
+    #[command(flatten)]
+    #[serde(default)]
+    pub stop: StopParams,
+}
+
+fn parse_range(s: &str) -> Result<(u64, u64), String> {
+    let (a, b) = s
+        .split_once(':')
+        .ok_or_else(|| format!("`{s}` is not FIRST:LAST"))?;
+    let n = |v: &str| {
+        v.trim()
+            .parse::<u64>()
+            .map_err(|_| format!("`{v}` is not a trial number"))
+    };
+    Ok((n(a)?, n(b)?))
+}
+
+/// `file`'s parameters with every flag given on the command line put over them.
+pub fn merge(flags: AxisParams, file: AxisParams) -> AxisParams {
+    let (f, d) = (flags, file);
+    AxisParams {
+        id: f.id.or(d.id),
+        law: LawParams {
+            preset: f.law.preset.or(d.law.preset),
+            eps: f.law.eps.or(d.law.eps),
+            gain: f.law.gain.or(d.law.gain),
+            alpha: f.law.alpha.or(d.law.alpha),
+            floor: f.law.floor.or(d.law.floor),
+            forgetting: f.law.forgetting.or(d.law.forgetting),
+            threshold_rel: f.law.threshold_rel.or(d.law.threshold_rel),
+        },
+        reference: ReferenceParams {
+            chirp_f1: f.reference.chirp_f1.or(d.reference.chirp_f1),
+            chirp_f0: f.reference.chirp_f0.or(d.reference.chirp_f0),
+            amplitude: f.reference.amplitude.or(d.reference.amplitude),
+            samples: f.reference.samples.or(d.reference.samples),
+            sample_period: f.reference.sample_period.or(d.reference.sample_period),
+            csv: f.reference.csv.or(d.reference.csv),
+        },
+        stages: StageParams {
+            e1: f.stages.e1.or(d.stages.e1),
+            e2: f.stages.e2.or(d.stages.e2),
+            e3: f.stages.e3.or(d.stages.e3),
+        },
+        stop: StopParams {
+            max_trials: f.stop.max_trials.or(d.stop.max_trials),
+            target_rms: f.stop.target_rms.or(d.stop.target_rms),
+        },
+    }
+}
+
+/// Reads an axis TOML file; a relative `csv` path in it is taken relative to the file.
+pub fn read_file(path: &Path) -> Result<AxisParams, Error> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
+    let mut params: AxisParams = toml::from_str(&text).map_err(|e| Error::file(path, e))?;
+    if let (Some(csv), Some(dir)) = (params.reference.csv.as_mut(), path.parent()) {
+        if csv.is_relative() {
+            *csv = dir.join(&*csv);
+        }
+    }
+    Ok(params)
+}
+
+/// The configuration to send. Checks what can be checked here; the server checks the rest.
+pub fn build_config(params: &AxisParams) -> Result<AxisConfig, Error> {
+    let input = |msg: String| Error::Input(msg);
+    let id = params
+        .id
+        .clone()
+        .ok_or_else(|| input("an axis id is required (--id or `id` in the file)".into()))?;
+    ilc_proto::validate_axis_id(&id).map_err(|e| input(e.to_string()))?;
+    Ok(AxisConfig {
+        id,
+        law: build_law(&params.law)?,
+        reference: build_reference(&params.reference)?,
+        stages: build_stages(&params.stages),
+        stop: StopRule {
+            max_trials: params.stop.max_trials,
+            target_rms: params.stop.target_rms,
+        },
+    })
+}
+
+fn build_law(p: &LawParams) -> Result<LawSpec, Error> {
+    let preset = p.preset.as_deref().unwrap_or("ag-mfiic");
+    let mut law =
+        match preset {
+            "mfiic" => LawSpec::mfiic(),
+            "nliic" => LawSpec::nliic(p.eps.ok_or_else(|| {
+                Error::Input("law nliic needs its raised-cosine ε (--eps)".into())
+            })?),
+            "ag-mfiic" => LawSpec::ag_mfiic(),
+            "ag-frf" => LawSpec::ag_frf(),
+            other => {
+                return Err(Error::Input(format!(
+                    "unknown law preset `{other}` (expected one of {})",
+                    PRESETS.join(", ")
+                )))
+            }
+        };
+    if let Some(eps) = p.eps {
+        law.raised_cosine_eps = Some(eps);
+    }
+    match (p.gain, p.alpha) {
+        (Some(_), Some(_)) => {
+            return Err(Error::Input(
+                "--gain (constant schedule) and --alpha (power schedule) exclude each other".into(),
+            ))
+        }
+        (Some(c), None) => law.schedule = Schedule::Constant { c },
+        (None, Some(alpha)) => law.schedule = Schedule::Power { alpha },
+        (None, None) => {}
+    }
+    if let Some(forgetting) = p.forgetting {
+        match &mut law.inverse {
+            InverseSpec::Frf { forgetting: f } => *f = forgetting,
+            InverseSpec::SingleTrial => {
+                return Err(Error::Input(format!(
+                    "--forgetting applies to the FRF law (ag-frf), not to {preset}"
+                )))
+            }
+        }
+    }
+    if let Some(floor) = p.floor {
+        law.floor = floor;
+    }
+    if let Some(threshold) = p.threshold_rel {
+        law.threshold_rel = threshold;
+    }
+    Ok(law)
+}
+
+fn build_reference(p: &ReferenceParams) -> Result<ReferenceSpec, Error> {
+    let sample_period = p.sample_period.unwrap_or(1e-3);
+    if let Some(path) = &p.csv {
+        if p.chirp_f1.is_some()
+            || p.chirp_f0.is_some()
+            || p.amplitude.is_some()
+            || p.samples.is_some()
+        {
+            return Err(Error::Input(
+                "a CSV reference takes only --sample-period, not the chirp's parameters".into(),
+            ));
+        }
+        return Ok(ReferenceSpec::Samples {
+            sample_period,
+            values: read_reference_csv(path)?,
+        });
+    }
+    Ok(ReferenceSpec::Chirp {
+        amplitude: p.amplitude.unwrap_or(1.0),
+        f0: p.chirp_f0.unwrap_or(0.0),
+        f1: p.chirp_f1.unwrap_or(100.0),
+        n: p.samples.unwrap_or(2000),
+        sample_period,
+    })
+}
+
+fn build_stages(p: &StageParams) -> StageBounds {
+    let d = StageBounds::default();
+    StageBounds {
+        e1: p.e1.unwrap_or(d.e1),
+        e2: p.e2.unwrap_or(d.e2),
+        e3: p.e3.unwrap_or(d.e3),
+    }
+}
+
+/// One value per row in the last column (so `r` and `t,r` files both work); a first row
+/// that is not a number is a header. The server's configuration reads the same format.
+pub fn read_reference_csv(path: &Path) -> Result<Vec<f64>, Error> {
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .from_path(path)
+        .map_err(|e| Error::file(path, e))?;
+    let mut values = Vec::new();
+    for (row, record) in reader.records().enumerate() {
+        let record = record.map_err(|e| Error::file(path, e))?;
+        let Some(cell) = record.iter().next_back() else {
+            continue;
+        };
+        match cell.parse::<f64>() {
+            Ok(v) if v.is_finite() => values.push(v),
+            Ok(v) => {
+                return Err(Error::file(
+                    path,
+                    format!("row {}: {v} is not finite", row + 1),
+                ))
+            }
+            Err(_) if row == 0 => continue,
+            Err(_) => {
+                return Err(Error::file(
+                    path,
+                    format!("row {}: `{cell}` is not a number", row + 1),
+                ))
+            }
+        }
+    }
+    if values.is_empty() {
+        return Err(Error::file(path, "no reference samples"));
+    }
+    Ok(values)
+}
+
+pub async fn create(link: &Link, config: AxisConfig) -> Result<AxisStatus, Error> {
+    connect::request(link, &link.keys().admin(), Message::CreateAxis(config)).await
+}
+
+pub async fn reset(link: &Link, axis: &str) -> Result<AxisStatus, Error> {
+    ilc_proto::validate_axis_id(axis).map_err(|e| Error::Input(e.to_string()))?;
+    let request = ResetAxis {
+        axis: axis.to_string(),
+    };
+    connect::request(link, &link.keys().admin(), request.into()).await
+}
+
+/// `axis x created: law ag-mfiic, 2000 samples, iteration 1`
+pub fn created_line(status: &AxisStatus) -> String {
+    format!(
+        "axis {} created: law {}, {} samples, iteration {}",
+        status.id, status.law, status.n, status.iteration
+    )
+}
+
+/// `axis x reset: iteration 1`
+pub fn reset_line(status: &AxisStatus) -> String {
+    format!("axis {} reset: iteration {}", status.id, status.iteration)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        params: AxisParams,
+    }
+
+    fn flags(args: &[&str]) -> AxisParams {
+        let mut all = vec!["axis-create"];
+        all.extend_from_slice(args);
+        Cli::try_parse_from(all).unwrap().params
+    }
+
+    #[test]
+    fn flags_alone_give_the_paper_defaults_around_the_preset() {
+        let config = build_config(&flags(&["--id", "x"])).unwrap();
+        assert_eq!(config.id, "x");
+        assert_eq!(config.law, LawSpec::ag_mfiic());
+        assert_eq!(config.reference, ReferenceSpec::paper_chirp(100.0));
+        assert_eq!(config.stages, StageBounds::default());
+        assert_eq!(config.stop, StopRule::default());
+
+        let config = build_config(&flags(&[
+            "--id",
+            "y",
+            "--law",
+            "nliic",
+            "--eps",
+            "0.2",
+            "--chirp-f1",
+            "1000",
+            "--e1",
+            "1:5",
+            "--max-trials",
+            "50",
+            "--target-rms",
+            "0.02",
+        ]))
+        .unwrap();
+        assert_eq!(config.law, LawSpec::nliic(0.2));
+        assert_eq!(config.reference, ReferenceSpec::paper_chirp(1000.0));
+        assert_eq!(config.stages.e1, (1, 5));
+        assert_eq!(config.stages.e2, (21, 100));
+        assert_eq!(config.stop.max_trials, Some(50));
+        assert_eq!(config.stop.target_rms, Some(0.02));
+    }
+
+    #[test]
+    fn a_file_with_flags_over_it() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("r.csv"), "t,r\n0,0.5\n0.001,-0.25\n").unwrap();
+        let path = dir.path().join("axis.toml");
+        std::fs::write(
+            &path,
+            "id = \"file-axis\"\n[law]\npreset = \"ag-frf\"\nforgetting = 0.9\n\
+             [reference]\ncsv = \"r.csv\"\nsample_period = 0.002\n[stages]\ne3 = [101, 500]\n\
+             [stop]\nmax_trials = 500\n",
+        )
+        .unwrap();
+        let file = read_file(&path).unwrap();
+        let config = build_config(&merge(flags(&["--max-trials", "7"]), file)).unwrap();
+        assert_eq!(config.id, "file-axis");
+        assert_eq!(config.law.name, "ag-frf");
+        assert_eq!(config.law.inverse, InverseSpec::Frf { forgetting: 0.9 });
+        assert_eq!(
+            config.reference,
+            ReferenceSpec::Samples {
+                sample_period: 0.002,
+                values: vec![0.5, -0.25]
+            }
+        );
+        assert_eq!(config.stages.e3, (101, 500));
+        assert_eq!(config.stop.max_trials, Some(7));
+    }
+
+    #[test]
+    fn bad_input_is_refused_before_sending() {
+        let err = |args: &[&str]| build_config(&flags(args)).unwrap_err().to_string();
+        assert!(err(&[]).contains("axis id is required"));
+        assert!(err(&["--id", "a/b"]).contains("invalid axis id"));
+        assert!(err(&["--id", "x", "--law", "pid"]).contains("unknown law preset `pid`"));
+        assert!(err(&["--id", "x", "--law", "nliic"]).contains("--eps"));
+        assert!(err(&["--id", "x", "--gain", "0.5", "--alpha", "0.7"]).contains("exclude"));
+        assert!(err(&["--id", "x", "--forgetting", "0.9"]).contains("ag-frf"));
+        let dir = tempfile::tempdir().unwrap();
+        let bad = dir.path().join("bad.toml");
+        std::fs::write(&bad, "id = \"x\"\ncolour = \"red\"\n").unwrap();
+        let msg = read_file(&bad).unwrap_err().to_string();
+        assert!(msg.contains("bad.toml") && msg.contains("colour"), "{msg}");
+        let csv = dir.path().join("nan.csv");
+        std::fs::write(&csv, "r\n1\nNaN\n").unwrap();
+        let msg = read_reference_csv(&csv).unwrap_err().to_string();
+        assert!(msg.contains("row 3"), "{msg}");
+    }
+
+    #[test]
+    fn one_line_reports() {
+        let status = crate::status::tests::status("x");
+        assert_eq!(
+            created_line(&status),
+            "axis x created: law ag-mfiic, 2000 samples, iteration 31"
+        );
+        assert_eq!(reset_line(&status), "axis x reset: iteration 31");
+    }
+}

@@ -1,0 +1,44 @@
+//! The client crate's one error type.
+
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum Error {
+    /// The session could not be opened or a request failed (no reply names the endpoint).
+    #[error(transparent)]
+    Link(#[from] ilc_link::Error),
+    /// The session opened but no ILC server holds its liveliness token.
+    #[error("no ILC server is online in namespace {namespace:?} (tried {endpoints:?}); is the server running?")]
+    NoServer {
+        namespace: String,
+        endpoints: Vec<String>,
+    },
+    /// The server sent a message other than the one the request calls for.
+    #[error("expected a {expected} from the server, got a {got}")]
+    Unexpected {
+        expected: &'static str,
+        got: &'static str,
+    },
+    /// Bad command-line or file input, found before anything was sent.
+    #[error("{0}")]
+    Input(String),
+    #[error("{path}: {reason}")]
+    File { path: String, reason: String },
+    #[error("cannot draw the plot: {0}")]
+    Plot(String),
+    #[error("cannot write output: {0}")]
+    Output(String),
+}
+
+impl Error {
+    pub(crate) fn file(path: &std::path::Path, reason: impl std::fmt::Display) -> Self {
+        Error::File {
+            path: path.display().to_string(),
+            reason: reason.to_string(),
+        }
+    }
+
+    pub(crate) fn output(reason: impl std::fmt::Display) -> Self {
+        Error::Output(reason.to_string())
+    }
+}

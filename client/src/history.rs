@@ -1,0 +1,168 @@
+//! `ilc-client history`: per-trial records of one axis, as a table or CSV.
+
+use ilc_link::Link;
+use ilc_proto::{History, HistoryRequest, TrialRecord, MAX_HISTORY_RECORDS};
+
+use crate::connect;
+use crate::format::{rms, table};
+use crate::Error;
+
+/// Records of iterations `from..=to` (to the latest when `to` is `None`), fetched in pages of
+/// at most [`MAX_HISTORY_RECORDS`].
+pub async fn fetch(
+    link: &Link,
+    axis: &str,
+    from: u64,
+    to: Option<u64>,
+) -> Result<Vec<TrialRecord>, Error> {
+    ilc_proto::validate_axis_id(axis).map_err(|e| Error::Input(e.to_string()))?;
+    let key = link.keys().history(axis);
+    let mut records: Vec<TrialRecord> = Vec::new();
+    let mut next = from;
+    loop {
+        let request = HistoryRequest {
+            axis: axis.to_string(),
+            from: next,
+            to,
+        };
+        let page: History = connect::request(link, &key, request.into()).await?;
+        let full = page.records.len() >= MAX_HISTORY_RECORDS;
+        // A page must move forward; a server that repeats itself would loop us forever.
+        let fresh = page.records.into_iter().filter(|r| r.iteration >= next);
+        records.extend(fresh);
+        match records.last() {
+            Some(last)
+                if full && last.iteration >= next && to.is_none_or(|t| last.iteration < t) =>
+            {
+                next = last.iteration + 1;
+            }
+            _ => return Ok(records),
+        }
+    }
+}
+
+const COLUMNS: [&str; 9] = [
+    "iteration",
+    "e_rms",
+    "e_rms_noise_free",
+    "iteration_gain",
+    "gain_min",
+    "gain_mean",
+    "gain_max",
+    "bins_updated",
+    "unix_ms",
+];
+
+/// CSV with a header row; numbers at full precision, an absent noise-free error left empty.
+pub fn render_csv(records: &[TrialRecord]) -> Result<String, Error> {
+    let mut writer = csv::Writer::from_writer(Vec::new());
+    writer.write_record(COLUMNS).map_err(Error::output)?;
+    for r in records {
+        writer
+            .write_record([
+                r.iteration.to_string(),
+                r.e_rms.to_string(),
+                r.e_rms_noise_free
+                    .map_or_else(String::new, |v| v.to_string()),
+                r.gain.iteration_gain.to_string(),
+                r.gain.min.to_string(),
+                r.gain.mean.to_string(),
+                r.gain.max.to_string(),
+                r.gain.bins_updated.to_string(),
+                r.unix_ms.to_string(),
+            ])
+            .map_err(Error::output)?;
+    }
+    let bytes = writer.into_inner().map_err(Error::output)?;
+    String::from_utf8(bytes).map_err(Error::output)
+}
+
+/// An aligned table for reading at a terminal.
+pub fn render_table(records: &[TrialRecord]) -> String {
+    if records.is_empty() {
+        return "no trials\n".to_string();
+    }
+    let rows: Vec<Vec<String>> = records
+        .iter()
+        .map(|r| {
+            vec![
+                r.iteration.to_string(),
+                rms(Some(r.e_rms)),
+                rms(r.e_rms_noise_free),
+                format!("{:.4}", r.gain.iteration_gain),
+                format!("{:.4}", r.gain.mean),
+                r.gain.bins_updated.to_string(),
+            ]
+        })
+        .collect();
+    table(
+        &[
+            "TRIAL",
+            "E_RMS",
+            "E_RMS_CLEAN",
+            "GAIN",
+            "BIN_GAIN_MEAN",
+            "BINS",
+        ],
+        &rows,
+    )
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use ilc_proto::GainSummary;
+
+    pub(crate) fn record(iteration: u64, e_rms: f64, clean: Option<f64>) -> TrialRecord {
+        TrialRecord {
+            iteration,
+            e_rms,
+            e_rms_noise_free: clean,
+            gain: GainSummary {
+                iteration_gain: 1.0 / iteration as f64,
+                min: 0.25,
+                mean: 0.5,
+                max: 1.0,
+                bins_updated: 999,
+            },
+            unix_ms: 1_700_000_000_000 + iteration,
+        }
+    }
+
+    #[test]
+    fn csv_has_a_header_and_full_precision_values() {
+        let records = [record(1, 1.0 / 3.0, Some(0.1 + 0.2)), record(2, 0.02, None)];
+        let text = render_csv(&records).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], COLUMNS.join(","));
+        assert_eq!(
+            lines[1],
+            "1,0.3333333333333333,0.30000000000000004,1,0.25,0.5,1,999,1700000000001"
+        );
+        assert_eq!(lines[2], "2,0.02,,0.5,0.25,0.5,1,999,1700000000002");
+        assert_eq!(lines.len(), 3);
+        // Every value reads back to the same bits.
+        let mut reader = csv::Reader::from_reader(text.as_bytes());
+        let first = reader.records().next().unwrap().unwrap();
+        assert_eq!(first[1].parse::<f64>().unwrap(), 1.0 / 3.0);
+    }
+
+    #[test]
+    fn table_shows_one_row_per_trial() {
+        let text = render_table(&[record(1, 0.5, None), record(10, 0.02, Some(0.01))]);
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines[0],
+            "TRIAL  E_RMS     E_RMS_CLEAN  GAIN    BIN_GAIN_MEAN  BINS"
+        );
+        assert_eq!(
+            lines[1],
+            "1      5.000e-1  -            1.0000  0.5000         999"
+        );
+        assert_eq!(
+            lines[2],
+            "10     2.000e-2  1.000e-2     0.1000  0.5000         999"
+        );
+        assert_eq!(render_table(&[]), "no trials\n");
+    }
+}

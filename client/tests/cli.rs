@@ -1,0 +1,68 @@
+//! The `ilc-client` binary with nobody to talk to: every command must fail fast and say
+//! which endpoint it tried.
+
+use std::process::Command;
+
+/// A port nobody listens on: bound, read back, released.
+fn dead_endpoint() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
+fn client(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_ilc-client"))
+        .args(args)
+        .env_remove("RUST_LOG")
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn status_against_a_dead_endpoint_fails_naming_it() {
+    let endpoint = dead_endpoint();
+    let (code, stdout, stderr) = client(&["status", "--connect", &endpoint, "--timeout-ms", "300"]);
+    assert_ne!(code, 0);
+    assert_eq!(stdout, "");
+    assert!(
+        stderr.starts_with("error: cannot reach the ILC server"),
+        "{stderr}"
+    );
+    assert!(stderr.contains(&endpoint), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+}
+
+#[test]
+fn a_peer_client_with_no_server_fails_naming_the_endpoint() {
+    let endpoint = dead_endpoint();
+    for command in [&["status"][..], &["history", "--axis", "x"], &["watch"]] {
+        let mut args = vec![
+            "--mode",
+            "peer",
+            "--connect",
+            &endpoint,
+            "--timeout-ms",
+            "300",
+        ];
+        args.extend_from_slice(command);
+        let (code, _, stderr) = client(&args);
+        assert_ne!(code, 0, "{command:?}");
+        assert!(stderr.contains(&endpoint), "{command:?}: {stderr}");
+    }
+}
+
+#[test]
+fn bad_axis_input_fails_before_connecting() {
+    let (code, _, stderr) = client(&["axis", "create", "--id", "x", "--law", "pid"]);
+    assert_ne!(code, 0);
+    assert!(stderr.contains("unknown law preset `pid`"), "{stderr}");
+    assert!(!stderr.contains("reach"), "tried to connect: {stderr}");
+}
