@@ -16,8 +16,10 @@ pub(crate) struct Bins {
     reference: Vec<f64>,
     /// R(k), fixed for the life of the law.
     pub r: Vec<Complex64>,
-    /// τ in absolute units.
-    tau: f64,
+    /// τ² in absolute units (compared with |·|², which needs no square root).
+    tau_sq: f64,
+    /// |R(k)| > τ, fixed with R.
+    r_active: Vec<bool>,
     /// U_i(k), updated in place into U_{i+1}(k) by the law.
     pub u: Vec<Complex64>,
     /// Y_i(k).
@@ -46,14 +48,17 @@ impl Bins {
         let bins = spectrum.bins();
         let mut r = vec![Complex64::default(); bins];
         spectrum.forward(reference, &mut r)?;
-        let r_max = r.iter().map(|c| c.norm()).fold(0.0, f64::max);
+        let r_max_sq = r.iter().map(|c| c.norm_sqr()).fold(0.0, f64::max);
+        let tau_sq = spec.threshold_rel * spec.threshold_rel * r_max_sq;
+        let r_active = r.iter().map(|c| c.norm_sqr() > tau_sq).collect();
         Ok(Bins {
             name: spec.name.clone(),
             gain,
             spectrum,
             reference: reference.to_vec(),
             r,
-            tau: spec.threshold_rel * r_max,
+            tau_sq,
+            r_active,
             u: vec![Complex64::default(); bins],
             y: vec![Complex64::default(); bins],
             gains: vec![0.0; bins],
@@ -88,7 +93,7 @@ impl Bins {
 
     /// Whether bin k takes part in learning: |Y_i(k)| > τ and |R(k)| > τ.
     pub fn active(&self, k: usize) -> bool {
-        self.y[k].norm() > self.tau && self.r[k].norm() > self.tau
+        self.r_active[k] && self.y[k].norm_sqr() > self.tau_sq
     }
 
     /// E_i(k) = R(k) − Y_i(k).

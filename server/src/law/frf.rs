@@ -267,7 +267,7 @@ impl Law for FrfLaw {
             let inv = 1.0 / (g2 + noise * est.unit_variance(k));
             let c = g2 * inv;
             est.learned[k] += c;
-            let rho_k = b.gain.at_count(est.learned[k]) * b.gain.bin_factor(b.y[k].norm());
+            let rho_k = b.gain.at_count(est.learned[k]) * b.gain.bin_factor(b.y[k].norm_sqr());
             let e = b.error(k);
             b.u[k] += e * g.conj() * (rho_k * inv);
             b.gains[k] = rho_k * c;

@@ -64,10 +64,15 @@ impl Gain {
         rho.max(self.floor)
     }
 
-    /// The frequency-axis factor for a bin whose measured output has magnitude `y_abs`.
-    pub fn bin_factor(&self, y_abs: f64) -> f64 {
+    /// The frequency-axis factor for a bin whose measured output Y has |Y|² = `y_norm_sqr`.
+    ///
+    /// Taking the square keeps the common case (no raised cosine, or |Y| above ε) free of a
+    /// square root: the laws call this once per bin per trial.
+    pub fn bin_factor(&self, y_norm_sqr: f64) -> f64 {
         match self.raised_cosine_eps {
-            Some(eps) if y_abs <= eps => 0.5 * (1.0 - (std::f64::consts::PI * y_abs / eps).cos()),
+            Some(eps) if y_norm_sqr <= eps * eps => {
+                0.5 * (1.0 - (std::f64::consts::PI * y_norm_sqr.sqrt() / eps).cos())
+            }
             _ => 1.0,
         }
     }
@@ -97,12 +102,12 @@ mod tests {
     }
 
     #[test]
-    fn raised_cosine_rises_from_zero_to_one_at_eps() {
+    fn raised_cosine_rises_from_zero_to_one_at_eps_in_y_squared() {
         let g = Gain::new(Schedule::Constant { c: 1.0 }, 0.0, Some(2.0)).unwrap();
         assert_eq!(g.bin_factor(0.0), 0.0);
         assert!((g.bin_factor(1.0) - 0.5).abs() < 1e-15);
-        assert!((g.bin_factor(2.0) - 1.0).abs() < 1e-15);
-        assert_eq!(g.bin_factor(3.0), 1.0);
+        assert!((g.bin_factor(4.0) - 1.0).abs() < 1e-15);
+        assert_eq!(g.bin_factor(9.0), 1.0);
         let plain = Gain::new(Schedule::Harmonic, 0.0, None).unwrap();
         assert_eq!(plain.bin_factor(0.0), 1.0);
     }

@@ -46,7 +46,7 @@ impl Law for InversionLaw {
                 b.gains[k] = 0.0;
                 continue;
             }
-            let rho = rho_i * b.gain.bin_factor(b.y[k].norm());
+            let rho = rho_i * b.gain.bin_factor(b.y[k].norm_sqr());
             let e = b.error(k);
             let step = rho * b.u[k] * e / b.y[k];
             b.u[k] += step;
@@ -152,7 +152,7 @@ mod tests {
         spectrum.forward(&y, &mut yk).unwrap();
         for (k, gk) in g.iter().enumerate() {
             if *gk > 0.0 {
-                let expect = nl.bins.gain.bin_factor(yk[k].norm());
+                let expect = nl.bins.gain.bin_factor(yk[k].norm_sqr());
                 assert!((gk - expect).abs() < 1e-15);
             }
         }
