@@ -1,0 +1,124 @@
+//! `ilc-demo`: everything on loopback in one process — an `ilc-server` with three axes, one
+//! simulated eq. 19 linear motor per axis, live progress as the client's `watch` prints it,
+//! then the status table and one SVG plot per axis.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Parser;
+use ilc_link::{Link, LinkConfig};
+use ilc_plant_sim::model::TransferFunction;
+use ilc_plant_sim::noise::OutputNoise;
+use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
+use ilc_plant_sim::{run_axis, LoopOptions, SimDrive};
+use ilc_server::{Server, ServerConfig};
+use tokio::task::JoinSet;
+use tracing_subscriber::EnvFilter;
+
+/// Three laws side by side on the same motor, reference and noise: (axis id, law).
+const AXES: [(&str, &str); 3] = [("frf", "ag-frf"), ("ag", "ag-mfiic"), ("mf", "mfiic")];
+
+const CHIRP: &str =
+    "{ kind = \"chirp\", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000, sample_period = 0.001 }";
+
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    /// Trials per axis
+    #[arg(long, default_value_t = 200)]
+    trials: u64,
+    /// Standard deviation A of the output noise
+    #[arg(long, default_value_t = 0.1)]
+    noise: f64,
+    /// Milliseconds between trials of one axis (0: as fast as possible)
+    #[arg(long, default_value_t = 10)]
+    period_ms: u64,
+    /// Where the plots go
+    #[arg(long, default_value = "ilc-demo-out")]
+    out: PathBuf,
+}
+
+#[tokio::main(flavor = "multi_thread")]
+async fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=off".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let state = tempfile::tempdir().context("creating a state directory")?;
+    let mut text = format!(
+        "namespace = \"ilc-demo\"\nstate_dir = \"{}\"\n[zenoh]\nmode = \"peer\"\nlisten = [\"tcp/127.0.0.1:0\"]\n",
+        state.path().display()
+    );
+    for (id, law) in AXES {
+        text += &format!("\n[[axis]]\nid = \"{id}\"\nlaw = \"{law}\"\nreference = {CHIRP}\n");
+    }
+    let config = ServerConfig::parse(&text, state.path()).map_err(anyhow::Error::msg)?;
+    let server = Server::start(config).await.context("starting the server")?;
+    let endpoint = server
+        .locators()
+        .first()
+        .cloned()
+        .context("the server listens nowhere")?;
+    println!(
+        "ilc-server listening on {endpoint}; {} trials per axis, noise A = {}",
+        cli.trials, cli.noise
+    );
+
+    let link = Arc::new(
+        Link::open(LinkConfig {
+            namespace: "ilc-demo".into(),
+            ..LinkConfig::client(&endpoint)
+        })
+        .await?,
+    );
+    let options = LoopOptions {
+        until_trial: Some(cli.trials),
+        pace: (cli.period_ms > 0).then(|| Duration::from_millis(cli.period_ms)),
+        ..LoopOptions::default()
+    };
+    let mut plants = JoinSet::new();
+    for (seed, (axis, _)) in AXES.iter().enumerate() {
+        let plant = SimulatedPlant::new(
+            TransferFunction::linear_motor(),
+            TrialMode::Periodic,
+            OutputNoise::new(cli.noise, seed as u64),
+        );
+        let (link, options) = (link.clone(), options.clone());
+        plants.spawn(async move { run_axis(&link, axis, SimDrive::new(plant), &options).await });
+    }
+    // Progress lines until every plant is done; the watch itself never ends on its own.
+    let summaries = tokio::select! {
+        done = plants.join_all() => done,
+        watched = ilc_client::watch::run(&link, None, None) => {
+            watched?;
+            anyhow::bail!("the progress stream ended before the plants did");
+        }
+    };
+    for summary in summaries {
+        println!("{}", summary?);
+    }
+
+    let statuses = ilc_client::status::fetch(&link, None).await?;
+    println!(
+        "\n{}",
+        ilc_client::status::render(&statuses, ilc_client::format::now_ms())
+    );
+    std::fs::create_dir_all(&cli.out).with_context(|| format!("creating {}", cli.out.display()))?;
+    for (axis, _) in AXES {
+        let records = ilc_client::history::fetch(&link, axis, 1, None).await?;
+        let svg = ilc_client::plot::render_svg(axis, &records)?;
+        let path = cli.out.join(format!("{axis}.svg"));
+        ilc_client::plot::write_svg(&path, &svg)?;
+        println!("plot: {}", path.display());
+    }
+    if let Ok(link) = Arc::try_unwrap(link) {
+        link.close().await?;
+    }
+    server.shutdown().await?;
+    Ok(())
+}
