@@ -104,8 +104,7 @@ fn main() -> ExitCode {
         )
         .with_writer(std::io::stderr)
         .init();
-    // The link flags are accepted before or after the subcommand.
-    let matches = Cli::command().mut_args(|a| a.global(true)).get_matches();
+    let matches = command().get_matches();
     let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -118,6 +117,20 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The link flags are accepted before or after the subcommand, one endpoint a flag
+/// (repeat it, or separate with commas) so `--connect E status` does not eat `status`.
+fn command() -> clap::Command {
+    Cli::command().mut_args(|a| {
+        let one_value = matches!(a.get_id().as_str(), "connect" | "listen");
+        let a = a.global(true);
+        if one_value {
+            a.num_args(1)
+        } else {
+            a
+        }
+    })
 }
 
 async fn run(cli: Cli) -> anyhow::Result<()> {
@@ -203,4 +216,52 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(args: &[&str]) -> Cli {
+        let matches = command().try_get_matches_from(args).unwrap();
+        Cli::from_arg_matches(&matches).unwrap()
+    }
+
+    #[test]
+    fn link_flags_go_before_or_after_the_subcommand() {
+        command().debug_assert();
+        for args in [
+            &[
+                "ilc-client",
+                "--connect",
+                "tcp/127.0.0.1:1",
+                "status",
+                "--json",
+            ][..],
+            &[
+                "ilc-client",
+                "status",
+                "--json",
+                "--connect",
+                "tcp/127.0.0.1:1",
+            ],
+        ] {
+            let cli = parse(args);
+            assert_eq!(cli.link.connect, ["tcp/127.0.0.1:1"], "{args:?}");
+            assert!(
+                matches!(cli.command, Command::Status { json: true, .. }),
+                "{args:?}"
+            );
+        }
+        let cli = parse(&[
+            "ilc-client",
+            "axis",
+            "create",
+            "--id",
+            "x",
+            "--connect",
+            "tcp/h:1,tcp/h:2",
+        ]);
+        assert_eq!(cli.link.connect, ["tcp/h:1", "tcp/h:2"]);
+    }
 }

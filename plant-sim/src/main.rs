@@ -44,9 +44,10 @@ struct SimArgs {
     /// Noise seed; the i-th --axis (from 0) uses seed + i
     #[arg(long, default_value_t = 0, value_name = "S")]
     seed: u64,
-    /// periodic (steady state, Y = G·U per bin) or transient (every trial from rest)
-    #[arg(long, default_value = "periodic")]
-    mode: TrialMode,
+    /// periodic (steady state, Y = G·U per bin) or transient (every trial from rest);
+    /// not `--mode`, which is the Zenoh session mode
+    #[arg(long, default_value = "periodic", value_name = "MODE")]
+    trial_mode: TrialMode,
     /// TOML plant description, e.g. `kind = "polynomials"`, `num = [...]`, `den = [...]`
     #[arg(long, value_name = "FILE")]
     plant_file: Option<PathBuf>,
@@ -132,7 +133,7 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 .enumerate()
                 .map(|(i, axis)| {
                     let noise = OutputNoise::new(args.noise, args.seed.wrapping_add(i as u64));
-                    let sim = SimulatedPlant::new(plant.clone(), args.mode, noise);
+                    let sim = SimulatedPlant::new(plant.clone(), args.trial_mode, noise);
                     (axis.clone(), SimDrive::new(sim))
                 })
                 .collect();
@@ -203,5 +204,52 @@ async fn open_link(config: LinkConfig, backoff: Backoff) -> anyhow::Result<Link>
             }
             Err(e) => return Err(e.into()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_is_consistent_and_parses_the_documented_forms() {
+        Cli::command().debug_assert();
+        let cli = Cli::try_parse_from([
+            "ilc-plant-sim",
+            "sim",
+            "--axis",
+            "x",
+            "--axis",
+            "y",
+            "--noise",
+            "0.1",
+            "--seed",
+            "7",
+            "--trial-mode",
+            "transient",
+            "--trials",
+            "50",
+            "--period-ms",
+            "20",
+            "--mode",
+            "peer",
+            "--connect",
+            "tcp/127.0.0.1:7447",
+        ])
+        .unwrap();
+        let Command::Sim(sim) = cli.command else {
+            panic!("not sim")
+        };
+        assert_eq!(sim.axis, ["x", "y"]);
+        assert_eq!(sim.trial_mode, TrialMode::Transient);
+        let options = sim.run.options();
+        assert_eq!(options.until_trial, Some(50));
+        assert_eq!(options.pace, Some(Duration::from_millis(20)));
+        assert!(
+            Cli::try_parse_from(["ilc-plant-sim", "sim"]).is_err(),
+            "--axis is required"
+        );
+        assert!(Cli::try_parse_from(["ilc-plant-sim", "bridge", "--axis", "x"]).is_err());
     }
 }

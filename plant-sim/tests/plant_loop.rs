@@ -239,3 +239,50 @@ async fn a_drive_failure_names_the_axis_and_trial() {
         "{msg}"
     );
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_reset_under_a_running_plant_makes_it_follow_the_server() {
+    let server = fake_server(
+        "x",
+        Box::new(|msg, k| match msg {
+            // The first InputRequest finds the axis at trial 5; then it is reset to 1.
+            Message::InputRequest(_) => Some(input(if k == 0 { 5 } else { 1 })),
+            Message::TrialReport(_) if k == 1 => Some(Message::ErrorReply(ErrorReply {
+                code: ErrorCode::FutureIteration,
+                message: "axis is at iteration 1".into(),
+            })),
+            Message::TrialReport(r) => Some(input(r.iteration + 1)),
+            _ => None,
+        }),
+    )
+    .await;
+    let link = plant_link(&server.endpoint).await;
+    let summary = run_axis(&link, "x", SimDrive::new(plant()), &options(6))
+        .await
+        .unwrap();
+    assert_eq!(summary.trials, Some((1, 6)));
+    let iterations: Vec<(&str, u64)> = server
+        .received
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|m| match m {
+            Message::TrialReport(r) => ("report", r.iteration),
+            other => (other.name(), 0),
+        })
+        .collect();
+    assert_eq!(
+        iterations,
+        [
+            ("InputRequest", 0),
+            ("report", 5),
+            ("InputRequest", 0),
+            ("report", 1),
+            ("report", 2),
+            ("report", 3),
+            ("report", 4),
+            ("report", 5),
+            ("report", 6)
+        ]
+    );
+}
