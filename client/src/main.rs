@@ -85,7 +85,7 @@ enum AxisCommand {
 
 #[derive(Args)]
 struct CreateArgs {
-    /// TOML file describing the axis (see `ilc-client` README for the fields)
+    /// TOML file describing the axis (fields in client/README.md)
     #[arg(long, value_name = "FILE")]
     file: Option<PathBuf>,
     /// Print the server's status of the new axis as JSON instead of one line
