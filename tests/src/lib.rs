@@ -16,7 +16,16 @@ pub fn binary(name: &str) -> PathBuf {
     let dir = BUILT.get_or_init(|| {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let status = Command::new(cargo)
-            .args(["build", "--bins", "-p", "ilc-server", "-p", "ilc-plant-sim", "-p", "ilc-client"])
+            .args([
+                "build",
+                "--bins",
+                "-p",
+                "ilc-server",
+                "-p",
+                "ilc-plant-sim",
+                "-p",
+                "ilc-client",
+            ])
             .current_dir(workspace_root())
             .status()
             .expect("cargo build of the binaries could not start");
@@ -27,7 +36,10 @@ pub fn binary(name: &str) -> PathBuf {
 }
 
 fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 fn target_dir() -> PathBuf {
@@ -131,4 +143,102 @@ pub fn run(mut cmd: Command, timeout: Duration) -> Result<Output> {
             bail!("{cmd:?} did not finish within {timeout:?}")
         }
     }
+}
+
+/// A server on a free loopback port with its own state directory, for one test.
+pub struct Rig {
+    pub dir: tempfile::TempDir,
+    pub port: u16,
+}
+
+impl Rig {
+    /// Writes a server configuration with the given `[[axis]]` tables.
+    pub fn new(axes_toml: &str) -> Result<Rig> {
+        let dir = tempfile::tempdir()?;
+        let port = free_port();
+        let config = format!(
+            "namespace = \"ilc\"\nstate_dir = \"{state}\"\n\n[zenoh]\nmode = \"peer\"\nlisten = [\"{endpoint}\"]\n\n{axes_toml}",
+            state = dir.path().join("state").display(),
+            endpoint = endpoint(port),
+        );
+        std::fs::write(dir.path().join("server.toml"), config)?;
+        Ok(Rig { dir, port })
+    }
+
+    pub fn endpoint(&self) -> String {
+        endpoint(self.port)
+    }
+
+    /// Starts `ilc-server` and waits until it listens.
+    pub fn start_server(&self) -> Result<Proc> {
+        let mut cmd = Command::new(binary("ilc-server"));
+        cmd.arg("--config").arg(self.dir.path().join("server.toml"));
+        let server = Proc::spawn(cmd)?;
+        server.wait_for_line("ilc-server listening on", Duration::from_secs(30))?;
+        Ok(server)
+    }
+
+    /// An `ilc-plant-sim` (or other binary) command already pointed at this server.
+    pub fn command(&self, binary_name: &str, args: &[&str]) -> Command {
+        let mut cmd = Command::new(binary(binary_name));
+        cmd.args(args).args(["--connect", &self.endpoint()]);
+        cmd
+    }
+
+    /// Runs `ilc-client ARGS` and returns its stdout; fails on a non-zero exit.
+    pub fn client(&self, args: &[&str]) -> Result<String> {
+        let out = run(self.command("ilc-client", args), Duration::from_secs(30))?;
+        if !out.status.success() {
+            bail!(
+                "ilc-client {args:?} failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        Ok(String::from_utf8(out.stdout)?)
+    }
+
+    /// The status of one axis as JSON.
+    pub fn status(&self, axis: &str) -> Result<serde_json::Value> {
+        let out = self.client(&["status", "--json", "--axis", axis])?;
+        let all: serde_json::Value = serde_json::from_str(&out)?;
+        all.as_array()
+            .and_then(|a| a.first().cloned())
+            .with_context(|| format!("no status for axis {axis} in {out}"))
+    }
+
+    /// The per-trial history of one axis: (iteration, e_rms, e_rms_noise_free).
+    pub fn history(&self, axis: &str) -> Result<Vec<(u64, f64, Option<f64>)>> {
+        let out = self.client(&["history", "--axis", axis, "--csv"])?;
+        let mut reader = csv::Reader::from_reader(out.as_bytes());
+        let mut rows = Vec::new();
+        for record in reader.records() {
+            let record = record?;
+            let clean = record.get(2).filter(|s| !s.is_empty());
+            rows.push((
+                record[0].parse()?,
+                record[1].parse()?,
+                clean.map(str::parse).transpose()?,
+            ));
+        }
+        Ok(rows)
+    }
+
+    /// Polls until the axis has completed `trials` trials.
+    pub fn wait_for_iteration(&self, axis: &str, trials: u64, timeout: Duration) -> Result<()> {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            let done = self.status(axis)?["iteration"].as_u64().unwrap_or(0);
+            if done >= trials {
+                return Ok(());
+            }
+            if std::time::Instant::now() > deadline {
+                bail!("axis {axis} at trial {done}, not {trials}, after {timeout:?}");
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+pub fn endpoint(port: u16) -> String {
+    format!("tcp/127.0.0.1:{port}")
 }

@@ -1,0 +1,117 @@
+//! Every kind of bad input gets its error reply, and the axis is unchanged afterwards.
+
+use std::time::Duration;
+
+use ilc_link::{Error, Link, LinkConfig};
+use ilc_proto::{codec, ErrorCode, InputRequest, Message, NextInput, TrialReport};
+use ilc_tests::Rig;
+
+const AXIS: &str = "[[axis]]\nid = \"x\"\nlaw = \"ag-mfiic\"\nreference = { kind = \"chirp\", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000, sample_period = 0.001 }\n";
+
+fn report(axis: &str, iteration: u64, y: Vec<f64>) -> Message {
+    Message::TrialReport(TrialReport {
+        axis: axis.into(),
+        iteration,
+        y,
+        y_clean: None,
+    })
+}
+
+fn refused(result: Result<Message, Error>) -> (ErrorCode, String) {
+    match result {
+        Err(Error::Refused { code, message }) => (code, message),
+        other => panic!("expected an error reply, got {other:?}"),
+    }
+}
+
+/// Sends raw bytes to a key and decodes the reply as an ErrorReply.
+async fn raw(link: &Link, key: &str, bytes: Vec<u8>) -> (ErrorCode, String) {
+    let replies = link.session().get(key).payload(bytes).await.unwrap();
+    let reply = tokio::time::timeout(Duration::from_secs(10), replies.recv_async())
+        .await
+        .expect("a reply in time")
+        .expect("a reply");
+    let sample = reply.into_result().expect("an ordinary reply");
+    match codec::decode(&sample.payload().to_bytes()).unwrap() {
+        Message::ErrorReply(e) => (e.code, e.message),
+        other => panic!("expected an error reply, got {}", other.name()),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn bad_input_is_refused_with_its_reason_and_changes_nothing() {
+    let rig = Rig::new(AXIS).unwrap();
+    let _server = rig.start_server().unwrap();
+    let link = Link::open(LinkConfig::client(rig.endpoint()))
+        .await
+        .unwrap();
+    let key = link.keys().trial("x");
+    let current = |m: Message| match m {
+        Message::NextInput(n) => n,
+        other => panic!("expected NextInput, got {}", other.name()),
+    };
+    let ask = Message::InputRequest(InputRequest { axis: "x".into() });
+    let first: NextInput = current(link.request(&key, &ask).await.unwrap());
+    assert_eq!(first.iteration, 1);
+
+    // One good trial, so there is a history and a learned input to protect.
+    let y: Vec<f64> = first.u.iter().map(|u| 0.9 * u).collect();
+    let second = current(
+        link.request(&key, &report("x", 1, y.clone()))
+            .await
+            .unwrap(),
+    );
+    assert_eq!(second.iteration, 2);
+    let before = (rig.status("x").unwrap(), rig.history("x").unwrap());
+
+    let mut nan = y.clone();
+    nan[17] = f64::NAN;
+    let mut inf = y.clone();
+    inf[3] = f64::NEG_INFINITY;
+    let cases = [
+        (report("x", 2, nan), ErrorCode::NonFinite, "17"),
+        (report("x", 2, inf), ErrorCode::NonFinite, "3"),
+        (
+            report("x", 2, vec![0.0; 1999]),
+            ErrorCode::WrongLength,
+            "1999",
+        ),
+        (report("x", 9, y.clone()), ErrorCode::FutureIteration, "9"),
+        (
+            report("nobody", 1, y.clone()),
+            ErrorCode::UnknownAxis,
+            "nobody",
+        ),
+    ];
+    for (msg, code, detail) in cases {
+        let target = match &msg {
+            Message::TrialReport(r) => link.keys().trial(&r.axis),
+            _ => unreachable!(),
+        };
+        let (got, message) = refused(link.request(&target, &msg).await);
+        assert_eq!(got, code, "{message}");
+        assert!(message.contains(detail), "`{message}` should name {detail}");
+    }
+
+    let (code, message) = raw(&link, &key, b"certainly not a trial report".to_vec()).await;
+    assert!(matches!(code, ErrorCode::Malformed), "{code}: {message}");
+    let mut wrong_version = codec::encode(&ask).unwrap();
+    wrong_version[4] = 99;
+    let (code, message) = raw(&link, &key, wrong_version).await;
+    assert_eq!(code, ErrorCode::BadVersion, "{message}");
+    let oversize = vec![0u8; ilc_proto::MAX_MESSAGE_BYTES + 1];
+    let (code, message) = raw(&link, &key, oversize).await;
+    assert_eq!(code, ErrorCode::Oversize, "{message}");
+
+    // A resent report for trial 1 is answered with the same input and no second update.
+    let again = current(link.request(&key, &report("x", 1, y)).await.unwrap());
+    assert_eq!(again.iteration, second.iteration);
+    assert_eq!(again.u, second.u);
+
+    let after = (rig.status("x").unwrap(), rig.history("x").unwrap());
+    assert_eq!(before.0["iteration"], after.0["iteration"]);
+    assert_eq!(before.0["last_e_rms"], after.0["last_e_rms"]);
+    assert_eq!(before.1, after.1, "history changed");
+    let now = current(link.request(&key, &ask).await.unwrap());
+    assert_eq!(now.u, second.u, "the learned input changed");
+}

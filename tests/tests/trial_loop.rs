@@ -1,0 +1,149 @@
+//! The real binaries on loopback: a learning run, a server crash, a stalled neighbour, the exec
+//! bridge, and a client with no server.
+
+use std::time::Duration;
+
+use ilc_plant_sim::model::TransferFunction;
+use ilc_plant_sim::noise::OutputNoise;
+use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
+use ilc_proto::{LawSpec, ReferenceSpec};
+use ilc_tests::{run, Proc, Rig};
+
+const CHIRP_100: &str =
+    "{ kind = \"chirp\", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000, sample_period = 0.001 }";
+
+fn axis(id: &str, law: &str) -> String {
+    format!("[[axis]]\nid = \"{id}\"\nlaw = \"{law}\"\nreference = {CHIRP_100}\n\n")
+}
+
+/// E_rms per trial of the same law, plant and seed, run offline.
+fn offline(spec: LawSpec, noise: f64, seed: u64, trials: u64) -> Vec<f64> {
+    let r = ilc_server::reference::samples(&ReferenceSpec::paper_chirp(100.0)).unwrap();
+    let mut law = ilc_server::law::build(&spec, &r).unwrap();
+    let plant = SimulatedPlant::new(
+        TransferFunction::linear_motor(),
+        TrialMode::Periodic,
+        OutputNoise::new(noise, seed),
+    );
+    ilc_repro::run(law.as_mut(), &plant, &r, trials)
+        .unwrap()
+        .e_rms
+}
+
+fn assert_history_equals(history: &[(u64, f64, Option<f64>)], expected: &[f64]) {
+    let iterations: Vec<u64> = history.iter().map(|h| h.0).collect();
+    let want: Vec<u64> = (1..=expected.len() as u64).collect();
+    assert_eq!(iterations, want, "history has a gap or a duplicate");
+    for ((i, got, _), want) in history.iter().zip(expected) {
+        assert!(
+            (got - want).abs() <= 1e-12,
+            "trial {i}: networked {got} vs offline {want}"
+        );
+    }
+}
+
+fn sim_plant(rig: &Rig, axis: &str, noise: &str, seed: &str, trials: &str) -> Proc {
+    let args = [
+        "sim", "--axis", axis, "--noise", noise, "--seed", seed, "--trials", trials,
+    ];
+    Proc::spawn(rig.command("ilc-plant-sim", &args)).unwrap()
+}
+
+#[test]
+fn a_networked_run_equals_the_offline_run() {
+    let rig = Rig::new(&axis("x", "ag-mfiic")).unwrap();
+    let _server = rig.start_server().unwrap();
+    let plant = sim_plant(&rig, "x", "0.1", "7", "200");
+    assert!(plant.wait(Duration::from_secs(120)).unwrap().success());
+
+    let status = rig.status("x").unwrap();
+    assert_eq!(status["iteration"], 200, "{status}");
+    assert_eq!(status["law"], "ag-mfiic");
+    let history = rig.history("x").unwrap();
+    assert_history_equals(&history, &offline(LawSpec::ag_mfiic(), 0.1, 7, 200));
+    assert!(
+        history.iter().all(|h| h.2.is_some()),
+        "the simulator reports y_clean"
+    );
+
+    let plot = rig.dir.path().join("x.svg");
+    rig.client(&["plot", "--axis", "x", "-o", plot.to_str().unwrap()])
+        .unwrap();
+    assert!(std::fs::read_to_string(plot).unwrap().contains("<svg"));
+    let export = rig.client(&["export", "--axis", "x"]).unwrap();
+    assert_eq!(export.lines().count(), 2001, "header and N samples");
+}
+
+#[test]
+fn a_killed_server_restarts_from_its_store_and_the_plant_carries_on() {
+    let rig = Rig::new(&axis("x", "ag-frf")).unwrap();
+    let mut server = rig.start_server().unwrap();
+    let plant = sim_plant(&rig, "x", "0.5", "3", "150");
+    rig.wait_for_iteration("x", 40, Duration::from_secs(60))
+        .unwrap();
+    server.kill();
+    std::thread::sleep(Duration::from_millis(500));
+    let _server = rig.start_server().unwrap();
+    assert!(plant.wait(Duration::from_secs(120)).unwrap().success());
+
+    let history = rig.history("x").unwrap();
+    assert_history_equals(&history, &offline(LawSpec::ag_frf(), 0.5, 3, 150));
+}
+
+#[test]
+fn a_stalled_plant_does_not_stall_another_axis() {
+    let rig = Rig::new(&(axis("stuck", "mfiic") + &axis("free", "ag-mfiic"))).unwrap();
+    let _server = rig.start_server().unwrap();
+    // A drive that takes the first input and never answers.
+    let stalled = Proc::spawn(rig.command(
+        "ilc-plant-sim",
+        &[
+            "bridge",
+            "--axis",
+            "stuck",
+            "--exec",
+            "read line; sleep 600",
+        ],
+    ))
+    .unwrap();
+    let free = sim_plant(&rig, "free", "0.02", "1", "60");
+    assert!(free.wait(Duration::from_secs(120)).unwrap().success());
+    assert_eq!(rig.status("free").unwrap()["iteration"], 60);
+    assert_eq!(rig.status("stuck").unwrap()["iteration"], 0);
+    drop(stalled);
+}
+
+#[test]
+fn the_exec_bridge_drives_a_script() {
+    let rig = Rig::new(&axis("drive", "mfiic")).unwrap();
+    let _server = rig.start_server().unwrap();
+    // The "drive": a static gain of 0.5, one line of numbers in, one line out.
+    let script = "python3 -u -c 'import sys\nfor line in sys.stdin: print(\" \".join(repr(0.5 * float(v)) for v in line.split()), flush=True)'";
+    let bridge = Proc::spawn(rig.command(
+        "ilc-plant-sim",
+        &[
+            "bridge", "--axis", "drive", "--exec", script, "--trials", "3",
+        ],
+    ))
+    .unwrap();
+    assert!(bridge.wait(Duration::from_secs(60)).unwrap().success());
+    let history = rig.history("drive").unwrap();
+    assert_eq!(history.len(), 3);
+    // u_1 = r gives y = r/2, so E_rms,1 = RMS(r)/2; one MFIIC step inverts the gain exactly.
+    let r = ilc_server::reference::samples(&ReferenceSpec::paper_chirp(100.0)).unwrap();
+    let half_rms = (r.iter().map(|v| v * v).sum::<f64>() / r.len() as f64).sqrt() / 2.0;
+    assert!((history[0].1 - half_rms).abs() < 1e-12, "{}", history[0].1);
+    assert!(history[1].1 < 1e-12 && history[2].1 < 1e-12, "{history:?}");
+    assert_eq!(history[0].2, None, "a bridge reports no noise-free output");
+}
+
+#[test]
+fn the_client_without_a_server_fails_quickly_naming_the_endpoint() {
+    let endpoint = ilc_tests::endpoint(ilc_tests::free_port());
+    let mut cmd = std::process::Command::new(ilc_tests::binary("ilc-client"));
+    cmd.args(["status", "--connect", &endpoint, "--timeout-ms", "1000"]);
+    let out = run(cmd, Duration::from_secs(20)).unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains(&endpoint), "{stderr}");
+}
