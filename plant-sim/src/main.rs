@@ -252,4 +252,26 @@ mod tests {
         );
         assert!(Cli::try_parse_from(["ilc-plant-sim", "bridge", "--axis", "x"]).is_err());
     }
+
+    #[test]
+    fn plant_files_are_read_and_bad_ones_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("plant.toml");
+        std::fs::write(
+            &path,
+            "kind = \"polynomials\"\nnum = [0.5, 0.0]\nden = [1.0, -0.9]\n",
+        )
+        .unwrap();
+        let spec = read_plant_file(&path).unwrap();
+        assert_eq!(
+            spec,
+            PlantSpec::Polynomials {
+                num: vec![0.5, 0.0],
+                den: vec![1.0, -0.9]
+            }
+        );
+        std::fs::write(&path, "kind = \"pid\"\n").unwrap();
+        let err = format!("{:#}", read_plant_file(&path).unwrap_err());
+        assert!(err.contains("plant.toml") && err.contains("pid"), "{err}");
+    }
 }

@@ -1,82 +1,16 @@
 //! The plant loop against a fake server: a queryable on a second loopback session.
 
+mod common;
+
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use ilc_link::{Link, LinkConfig};
+use common::{fake_server, input, plant_link};
 use ilc_plant_sim::model::TransferFunction;
 use ilc_plant_sim::noise::OutputNoise;
 use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
 use ilc_plant_sim::{run_axis, Backoff, Error, LoopOptions, SimDrive};
-use ilc_proto::{codec, ErrorCode, ErrorReply, GainSummary, Message, NextInput};
-
-const N: usize = 16;
-
-/// What the fake server does with the k-th (0-based) message it receives: reply, or drop
-/// the query unanswered (`None`).
-type Behaviour = dyn Fn(&Message, usize) -> Option<Message> + Send + Sync;
-
-struct FakeServer {
-    /// Keeps the session (and its queryable) alive.
-    _link: Link,
-    received: Arc<Mutex<Vec<Message>>>,
-    endpoint: String,
-}
-
-async fn fake_server(axis: &str, behaviour: Box<Behaviour>) -> FakeServer {
-    let link = Link::open(LinkConfig::listener("tcp/127.0.0.1:0"))
-        .await
-        .unwrap();
-    let endpoint = link.locators()[0].clone();
-    let queryable = link
-        .session()
-        .declare_queryable(link.keys().trial(axis))
-        .await
-        .unwrap();
-    let received = Arc::new(Mutex::new(Vec::new()));
-    let log = Arc::clone(&received);
-    tokio::spawn(async move {
-        while let Ok(query) = queryable.recv_async().await {
-            let msg = codec::decode(&query.payload().unwrap().to_bytes()).unwrap();
-            let k = {
-                let mut log = log.lock().unwrap();
-                log.push(msg.clone());
-                log.len() - 1
-            };
-            if let Some(reply) = behaviour(&msg, k) {
-                let bytes = codec::encode(&reply).unwrap();
-                query.reply(query.key_expr().clone(), bytes).await.unwrap();
-            }
-        }
-    });
-    FakeServer {
-        _link: link,
-        received,
-        endpoint,
-    }
-}
-
-async fn plant_link(endpoint: &str) -> Link {
-    Link::open(LinkConfig {
-        connect: vec![endpoint.to_string()],
-        timeout: Duration::from_millis(500),
-        ..LinkConfig::default()
-    })
-    .await
-    .unwrap()
-}
-
-fn input(iteration: u64) -> Message {
-    Message::NextInput(NextInput {
-        axis: "x".into(),
-        iteration,
-        u: (0..N)
-            .map(|k| (k as f64 * 0.4).sin() + iteration as f64)
-            .collect(),
-        gain: GainSummary::default(),
-        e_rms: (iteration > 1).then(|| 1.0 / iteration as f64),
-    })
-}
+use ilc_proto::{ErrorCode, ErrorReply, Message, NextInput};
 
 fn plant() -> SimulatedPlant {
     SimulatedPlant::new(

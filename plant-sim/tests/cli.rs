@@ -1,0 +1,85 @@
+//! The `ilc-plant-sim` binary against the fake server: its one-line results and exit codes.
+
+mod common;
+
+use common::{fake_server, input};
+use ilc_proto::{ErrorCode, ErrorReply, Message};
+use tokio::process::Command;
+
+async fn plant_sim(endpoint: &str, args: &[&str]) -> (Option<i32>, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_ilc-plant-sim"))
+        .args(args)
+        .args([
+            "--connect",
+            endpoint,
+            "--timeout-ms",
+            "1000",
+            "--retry-initial-ms",
+            "10",
+        ])
+        .env("RUST_LOG", "off")
+        .output()
+        .await
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn sim_runs_to_its_last_trial_and_says_so() {
+    let server = fake_server(
+        "x",
+        Box::new(|msg, _| match msg {
+            Message::InputRequest(_) => Some(input(1)),
+            Message::TrialReport(r) => Some(input(r.iteration + 1)),
+            _ => None,
+        }),
+    )
+    .await;
+    let (code, stdout, stderr) = plant_sim(
+        &server.endpoint,
+        &["sim", "--axis", "x", "--noise", "0.1", "--trials", "3"],
+    )
+    .await;
+    assert_eq!(code, Some(0), "{stderr}");
+    assert_eq!(
+        stdout,
+        "axis x: trials 1..=3 done, last e_rms 2.500000e-1\n"
+    );
+    let reports = server
+        .received
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|m| matches!(m, Message::TrialReport(r) if r.y_clean.is_some()))
+        .count();
+    assert_eq!(reports, 3);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_refusal_exits_non_zero_with_the_servers_message() {
+    let server = fake_server(
+        "x",
+        Box::new(|_, _| {
+            Some(Message::ErrorReply(ErrorReply {
+                code: ErrorCode::UnknownAxis,
+                message: "no axis \"x\"".into(),
+            }))
+        }),
+    )
+    .await;
+    let (code, stdout, stderr) = plant_sim(
+        &server.endpoint,
+        &["bridge", "--axis", "x", "--exec", "cat"],
+    )
+    .await;
+    assert_eq!(code, Some(1));
+    assert_eq!(stdout, "");
+    assert_eq!(
+        stderr,
+        "error: axis x: server refused: unknown-axis: no axis \"x\"\n"
+    );
+}
