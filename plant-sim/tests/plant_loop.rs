@@ -10,7 +10,7 @@ use ilc_plant_sim::model::TransferFunction;
 use ilc_plant_sim::noise::OutputNoise;
 use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
 use ilc_plant_sim::{run_axis, Backoff, Error, LoopOptions, SimDrive};
-use ilc_proto::{ErrorCode, ErrorReply, Message, NextInput};
+use ilc_proto::{ErrorCode, ErrorReply, Message};
 
 fn plant() -> SimulatedPlant {
     SimulatedPlant::new(
