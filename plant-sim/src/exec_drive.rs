@@ -5,7 +5,8 @@
 //! measured output y) on stdout. Its stderr is passed through for its own logging.
 
 use std::io::{BufRead, BufReader, Write};
-use std::process::{Child, ChildStdin, ChildStdout, Command, ExitStatus, Stdio};
+use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::thread;
 use std::time::{Duration, Instant};
 
@@ -22,8 +23,12 @@ pub struct ExecDrive {
     child: Child,
     /// `None` once closed on drop.
     stdin: Option<ChildStdin>,
-    stdout: BufReader<ChildStdout>,
-    line: String,
+    /// Lines of the program's stdout, read on their own thread so a wait can time out;
+    /// `Ok(None)` at end of file.
+    lines: Receiver<std::io::Result<Option<String>>>,
+    trial_timeout: Option<Duration>,
+    /// Set when an answer came too late: a later line could belong to the old trial.
+    timed_out: bool,
 }
 
 impl ExecDrive {
@@ -42,14 +47,31 @@ impl ExecDrive {
                 reason: e.to_string(),
             })?;
         let stdin = child.stdin.take().expect("stdin is piped");
-        let stdout = BufReader::new(child.stdout.take().expect("stdout is piped"));
+        let mut stdout = BufReader::new(child.stdout.take().expect("stdout is piped"));
+        let (tx, lines) = mpsc::channel();
+        thread::spawn(move || loop {
+            let mut line = String::new();
+            let read = stdout.read_line(&mut line).map(|n| (n > 0).then_some(line));
+            let last = !matches!(read, Ok(Some(_)));
+            if tx.send(read).is_err() || last {
+                return;
+            }
+        });
         Ok(ExecDrive {
             command: command.to_string(),
             child,
             stdin: Some(stdin),
-            stdout,
-            line: String::new(),
+            lines,
+            trial_timeout: None,
+            timed_out: false,
         })
+    }
+
+    /// Fails a trial whose answer takes longer than `timeout`; `None` waits for ever (the
+    /// default, for drives whose trials have no known bound).
+    pub fn with_trial_timeout(mut self, timeout: Option<Duration>) -> Self {
+        self.trial_timeout = timeout;
+        self
     }
 
     fn error(&self, trial: u64, reason: impl std::fmt::Display) -> Error {
@@ -80,17 +102,31 @@ impl Drive for ExecDrive {
             let why = self.gone();
             return Err(self.error(iteration, format!("cannot send the input ({e}): {why}")));
         }
-        self.line.clear();
-        match self.stdout.read_line(&mut self.line) {
-            Ok(0) => {
-                let why = self.gone();
-                Err(self.error(iteration, format!("{why} before answering")))
+        let answer = match self.trial_timeout {
+            _ if self.timed_out => {
+                return Err(self.error(iteration, "an earlier trial timed out; restart the bridge"))
             }
-            Ok(_) => match parse_line(&self.line, u.len()) {
+            Some(timeout) => self.lines.recv_timeout(timeout),
+            None => self
+                .lines
+                .recv()
+                .map_err(|_| RecvTimeoutError::Disconnected),
+        };
+        match answer {
+            Ok(Ok(Some(line))) => match parse_line(&line, u.len()) {
                 Ok(y) => Ok(Measured { y, y_clean: None }),
                 Err(reason) => Err(self.error(iteration, format!("bad output line: {reason}"))),
             },
-            Err(e) => Err(self.error(iteration, format!("cannot read its output: {e}"))),
+            Ok(Ok(None)) | Err(RecvTimeoutError::Disconnected) => {
+                let why = self.gone();
+                Err(self.error(iteration, format!("{why} before answering")))
+            }
+            Ok(Err(e)) => Err(self.error(iteration, format!("cannot read its output: {e}"))),
+            Err(RecvTimeoutError::Timeout) => {
+                self.timed_out = true;
+                let ms = self.trial_timeout.unwrap_or_default().as_millis();
+                Err(self.error(iteration, format!("no answer within {ms} ms")))
+            }
         }
     }
 }
@@ -179,6 +215,20 @@ mod tests {
         assert!(err.contains("exited") && err.contains('3'), "{err}");
         // Later trials keep failing instead of hanging.
         assert!(drive.run_trial(6, &[1.0]).is_err());
+    }
+
+    #[test]
+    fn a_program_too_slow_to_answer_times_out() {
+        let mut drive = ExecDrive::spawn("read -r line; exec sleep 30", "x")
+            .unwrap()
+            .with_trial_timeout(Some(Duration::from_millis(200)));
+        let err = drive.run_trial(4, &[1.0]).unwrap_err().to_string();
+        assert!(
+            err.starts_with("trial 4: ") && err.contains("no answer within 200 ms"),
+            "{err}"
+        );
+        let err = drive.run_trial(5, &[1.0]).unwrap_err().to_string();
+        assert!(err.contains("an earlier trial timed out"), "{err}");
     }
 
     #[test]

@@ -63,6 +63,9 @@ struct BridgeArgs {
     /// Drive program, run once with `sh -c CMD`
     #[arg(long, value_name = "CMD")]
     exec: String,
+    /// Fail the axis when the program takes longer than this to answer a trial; default: wait
+    #[arg(long, value_name = "MS")]
+    trial_timeout_ms: Option<u64>,
     #[command(flatten)]
     run: RunArgs,
 }
@@ -140,7 +143,8 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             drive_axes(args.run, drives).await
         }
         Command::Bridge(args) => {
-            let drive = ExecDrive::spawn(&args.exec, &args.axis)?;
+            let drive = ExecDrive::spawn(&args.exec, &args.axis)?
+                .with_trial_timeout(args.trial_timeout_ms.map(Duration::from_millis));
             drive_axes(args.run, vec![(args.axis, drive)]).await
         }
     }
