@@ -7,8 +7,10 @@
 //! ```
 //!
 //! Prints one table: trial round trip (plant report → next input) p50/p99 with full and
-//! relaxed durability and their ratios to the baselines, trials per second with 1 and 64
-//! axes, and the resident memory of a real `ilc-server` process holding 1000 axes.
+//! relaxed durability and their ratios to the baselines, the server's parts timed alone
+//! (learning step, codec, store commit, the link's blocking-pool hops), trials per second
+//! with 1 and 64 axes, and the resident memory of a real `ilc-server` process holding 1000
+//! axes. State directories are made under `CARGO_TARGET_TMPDIR`, on the project's disk.
 
 use std::io::{BufRead, BufReader, Write as _};
 use std::os::unix::fs::FileExt;
@@ -25,9 +27,11 @@ use ilc_proto::{
     StageBounds, StopRule, TrialReport,
 };
 use ilc_server::axis::{Axis, Outcome};
+use ilc_server::store::{Store, Write};
 use ilc_server::{Durability, Server, ServerConfig};
 use zenoh::qos::CongestionControl;
 use zenoh::query::ConsolidationMode;
+use zenoh::Wait;
 
 #[derive(Parser)]
 struct Args {
@@ -91,8 +95,30 @@ async fn main() -> anyhow::Result<()> {
         &format!("raw zenoh echo {report_bytes} B → {reply_bytes} B"),
         &echo,
     ));
+    let link_echo = link_echo(&args).await?;
+    rows.push(row(
+        "  echo via Link::request, blocking-pool reply",
+        &link_echo,
+    ));
     let fsync = fsync(scratch, stored_bytes, args.fsyncs)?;
     rows.push(row(&format!("write + fsync {stored_bytes} B"), &fsync));
+    let parts = server_parts(&args, scratch)?;
+    rows.push(row(
+        "  server part: learning step (law, stats)",
+        &parts.learn,
+    ));
+    rows.push(row(
+        "  server part: codec, both messages, both ends",
+        &parts.codec,
+    ));
+    rows.push(row(
+        "  server part: store commit, immediate",
+        &parts.commit_immediate,
+    ));
+    rows.push(row(
+        "  server part: store commit, relaxed",
+        &parts.commit_relaxed,
+    ));
     let immediate = round_trip(&args, scratch, Durability::Immediate).await?;
     rows.push(row("trial round trip, immediate", &immediate));
     let relaxed = round_trip(&args, scratch, Durability::Relaxed).await?;
@@ -280,6 +306,67 @@ fn report_of(input: &NextInput, gain: f64) -> Message {
     .into()
 }
 
+/// What the server does for one trial, each part timed alone on this thread.
+struct Parts {
+    learn: Samples,
+    codec: Samples,
+    commit_immediate: Samples,
+    commit_relaxed: Samples,
+}
+
+fn server_parts(args: &Args, scratch: &Path) -> anyhow::Result<Parts> {
+    let dir = tempfile::tempdir_in(scratch)?;
+    let store = Store::open(dir.path())?;
+    let mut axis = Axis::create(axis_config("ax0".into(), args.n))?;
+    store.commit(&[Write::Axis(Box::new(axis.state().clone()))], true)?;
+    let (mut learn, mut codec_t, mut immediate, mut relaxed) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for i in 0..args.warmup + args.samples {
+        let report = report_of(axis.current(), 0.9);
+        let start = Instant::now();
+        let bytes = codec::encode(&report)?;
+        let Message::TrialReport(report) = codec::decode(&bytes)? else {
+            bail!("decoded another message");
+        };
+        let reply = codec::encode(&axis.current().clone().into())?;
+        codec::decode(&reply)?;
+        let coded = start.elapsed();
+        let start = Instant::now();
+        let Outcome::Update(prepared) = axis.handle_report(&report, 0)? else {
+            bail!("a fresh report was not learned");
+        };
+        let learned = start.elapsed();
+        let writes = [
+            Write::Trial {
+                axis: "ax0".into(),
+                record: prepared.record,
+            },
+            Write::Axis(Box::new(prepared.state.clone())),
+        ];
+        let durable = i % 2 == 0;
+        let start = Instant::now();
+        store.commit(&writes, durable)?;
+        let committed = start.elapsed();
+        axis.apply(*prepared);
+        if i >= args.warmup {
+            learn.push(learned);
+            codec_t.push(coded);
+            if durable {
+                &mut immediate
+            } else {
+                &mut relaxed
+            }
+            .push(committed);
+        }
+    }
+    Ok(Parts {
+        learn: Samples::new(learn),
+        codec: Samples::new(codec_t),
+        commit_immediate: Samples::new(immediate),
+        commit_relaxed: Samples::new(relaxed),
+    })
+}
+
 /// Bytes one accepted trial puts in the store: its history record and the axis state.
 fn stored_bytes_per_trial(n: usize) -> anyhow::Result<usize> {
     let mut axis = Axis::create(axis_config("ax0".into(), n))?;
@@ -360,6 +447,43 @@ async fn echo(args: &Args, report_bytes: usize, reply_bytes: usize) -> anyhow::R
         .recv_async()
         .await;
     responder.await?;
+    client.close().await?;
+    server.close().await?;
+    Ok(Samples::new(times))
+}
+
+/// The echo again, but with the server's I/O path and none of its work: the client sends a
+/// real `TrialReport` through [`Link::request`] (codec, query from the blocking pool) and the
+/// responder answers each query with an encoded `NextInput` from the blocking pool, as the
+/// front does.
+async fn link_echo(args: &Args) -> anyhow::Result<Samples> {
+    let (server, client) = link_pair().await?;
+    let key = client.keys().trial("ax0");
+    let queryable = server
+        .session()
+        .declare_queryable(&key)
+        .await
+        .map_err(zerr)?;
+    let input = input_of(args.n);
+    let reply = codec::encode(&input.clone().into())?;
+    let reply_key = key.clone();
+    let responder = tokio::spawn(async move {
+        while let Ok(query) = queryable.recv_async().await {
+            let (key, reply) = (reply_key.clone(), reply.clone());
+            let sent = tokio::task::spawn_blocking(move || query.reply(key, reply).wait());
+            let _ = sent.await;
+        }
+    });
+    let report = report_of(&input, 0.9);
+    let mut times = Vec::with_capacity(args.samples);
+    for i in 0..args.warmup + args.samples {
+        let start = Instant::now();
+        next(&client, &key, report.clone()).await?;
+        if i >= args.warmup {
+            times.push(start.elapsed());
+        }
+    }
+    responder.abort();
     client.close().await?;
     server.close().await?;
     Ok(Samples::new(times))
