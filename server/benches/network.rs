@@ -38,15 +38,13 @@ struct Args {
     /// Samples per trial.
     #[arg(long, default_value_t = 2000)]
     n: usize,
-    /// Timed round trips per measurement (after the warm-up).
+    /// Timed samples of each latency (after the warm-up); echo, fsync and both round trips
+    /// are taken in turn.
     #[arg(long, default_value_t = 1000)]
     samples: usize,
     /// Untimed round trips before each measurement.
     #[arg(long, default_value_t = 50)]
     warmup: usize,
-    /// Timed write + fsync repetitions.
-    #[arg(long, default_value_t = 300)]
-    fsyncs: usize,
     /// Concurrent axes of the throughput run.
     #[arg(long, default_value_t = 64)]
     axes: usize,
@@ -90,7 +88,12 @@ async fn main() -> anyhow::Result<()> {
     let stored_bytes = stored_bytes_per_trial(args.n)?;
 
     let mut rows = Vec::new();
-    let echo = echo(&args, report_bytes, reply_bytes).await?;
+    let Latencies {
+        echo,
+        fsync,
+        immediate,
+        relaxed,
+    } = latencies(&args, scratch, report_bytes, reply_bytes, stored_bytes).await?;
     rows.push(row(
         &format!("raw zenoh echo {report_bytes} B → {reply_bytes} B"),
         &echo,
@@ -100,7 +103,6 @@ async fn main() -> anyhow::Result<()> {
         "  echo via Link::request, blocking-pool reply",
         &link_echo,
     ));
-    let fsync = fsync(scratch, stored_bytes, args.fsyncs)?;
     rows.push(row(&format!("write + fsync {stored_bytes} B"), &fsync));
     let parts = server_parts(&args, scratch)?;
     rows.push(row(
@@ -119,9 +121,7 @@ async fn main() -> anyhow::Result<()> {
         "  server part: store commit, relaxed",
         &parts.commit_relaxed,
     ));
-    let immediate = round_trip(&args, scratch, Durability::Immediate).await?;
     rows.push(row("trial round trip, immediate", &immediate));
-    let relaxed = round_trip(&args, scratch, Durability::Relaxed).await?;
     rows.push(row("trial round trip, relaxed", &relaxed));
 
     println!(
@@ -392,34 +392,48 @@ async fn link_pair() -> anyhow::Result<(Link, Link)> {
     Ok((server, client))
 }
 
-/// A queryable that answers every query with `reply_bytes` bytes, and a client timing
+/// A queryable answering every query with `reply_bytes` bytes, and a client sending
 /// `report_bytes`-byte queries to it with the congestion control the link uses.
-async fn echo(args: &Args, report_bytes: usize, reply_bytes: usize) -> anyhow::Result<Samples> {
-    let (server, client) = link_pair().await?;
-    let key = "bench/echo";
-    let queryable = server
-        .session()
-        .declare_queryable(key)
-        .await
-        .map_err(zerr)?;
-    let reply = vec![7u8; reply_bytes];
-    let responder = tokio::spawn(async move {
-        while let Ok(query) = queryable.recv_async().await {
-            let got = query.payload().map_or(0, |p| p.len());
-            let _ = query.reply(key, reply.clone()).await;
-            if got == 0 {
-                break;
-            }
-        }
-    });
-    let payload = vec![5u8; report_bytes];
-    let mut times = Vec::with_capacity(args.samples);
-    for i in 0..args.warmup + args.samples {
-        let start = Instant::now();
-        let replies = client
+struct Echo {
+    server: Link,
+    client: Link,
+    responder: tokio::task::JoinHandle<()>,
+    payload: Vec<u8>,
+    reply_bytes: usize,
+}
+
+const ECHO_KEY: &str = "bench/echo";
+
+impl Echo {
+    async fn start(report_bytes: usize, reply_bytes: usize) -> anyhow::Result<Echo> {
+        let (server, client) = link_pair().await?;
+        let queryable = server
             .session()
-            .get(key)
-            .payload(payload.clone())
+            .declare_queryable(ECHO_KEY)
+            .await
+            .map_err(zerr)?;
+        let reply = vec![7u8; reply_bytes];
+        let responder = tokio::spawn(async move {
+            while let Ok(query) = queryable.recv_async().await {
+                let _ = query.reply(ECHO_KEY, reply.clone()).await;
+            }
+        });
+        Ok(Echo {
+            server,
+            client,
+            responder,
+            payload: vec![5u8; report_bytes],
+            reply_bytes,
+        })
+    }
+
+    async fn sample(&self) -> anyhow::Result<Duration> {
+        let start = Instant::now();
+        let replies = self
+            .client
+            .session()
+            .get(ECHO_KEY)
+            .payload(self.payload.clone())
             .consolidation(ConsolidationMode::None)
             .congestion_control(CongestionControl::Block)
             .await
@@ -431,25 +445,18 @@ async fn echo(args: &Args, report_bytes: usize, reply_bytes: usize) -> anyhow::R
             .payload()
             .len();
         let elapsed = start.elapsed();
-        if len != reply_bytes {
-            bail!("echo replied {len} bytes, not {reply_bytes}");
+        if len != self.reply_bytes {
+            bail!("echo replied {len} bytes, not {}", self.reply_bytes);
         }
-        if i >= args.warmup {
-            times.push(elapsed);
-        }
+        Ok(elapsed)
     }
-    // An empty query ends the responder.
-    let _ = client
-        .session()
-        .get(key)
-        .await
-        .map_err(zerr)?
-        .recv_async()
-        .await;
-    responder.await?;
-    client.close().await?;
-    server.close().await?;
-    Ok(Samples::new(times))
+
+    async fn stop(self) -> anyhow::Result<()> {
+        self.responder.abort();
+        self.client.close().await?;
+        self.server.close().await?;
+        Ok(())
+    }
 }
 
 /// The echo again, but with the server's I/O path and none of its work: the client sends a
@@ -491,20 +498,29 @@ async fn link_echo(args: &Args) -> anyhow::Result<Samples> {
 
 /// Overwrites `bytes` bytes of a file in `dir` and fsyncs it, as a store commit of that size
 /// would (redb rewrites pages of a file whose size has settled).
-fn fsync(dir: &Path, bytes: usize, reps: usize) -> anyhow::Result<Samples> {
-    let dir = tempfile::tempdir_in(dir)?;
-    let file = std::fs::File::create(dir.path().join("fsync.bin"))?;
-    let data = vec![3u8; bytes];
-    let mut times = Vec::with_capacity(reps);
-    for i in 0..reps + 10 {
-        let start = Instant::now();
-        file.write_all_at(&data, 0)?;
-        file.sync_all()?;
-        if i >= 10 {
-            times.push(start.elapsed());
-        }
+struct Fsync {
+    _dir: tempfile::TempDir,
+    file: std::fs::File,
+    data: Vec<u8>,
+}
+
+impl Fsync {
+    fn start(dir: &Path, bytes: usize) -> anyhow::Result<Fsync> {
+        let dir = tempfile::tempdir_in(dir)?;
+        let file = std::fs::File::create(dir.path().join("fsync.bin"))?;
+        Ok(Fsync {
+            _dir: dir,
+            file,
+            data: vec![3u8; bytes],
+        })
     }
-    Ok(Samples::new(times))
+
+    fn sample(&self) -> anyhow::Result<Duration> {
+        let start = Instant::now();
+        self.file.write_all_at(&self.data, 0)?;
+        self.file.sync_all()?;
+        Ok(start.elapsed())
+    }
 }
 
 fn server_config(
@@ -530,34 +546,95 @@ async fn client_of(locator: &str) -> anyhow::Result<Link> {
     Ok(Link::open(config).await?)
 }
 
-/// One plant, one axis: the time from sending the report to holding the next input.
-async fn round_trip(
+/// One plant on one axis of its own server: the time from sending the report to holding
+/// the next input.
+struct Plant {
+    server: Server,
+    link: Link,
+    key: String,
+    input: NextInput,
+    _dir: tempfile::TempDir,
+}
+
+impl Plant {
+    async fn start(args: &Args, scratch: &Path, durability: Durability) -> anyhow::Result<Plant> {
+        let (config, dir) = server_config(scratch, durability, 1, args.n)?;
+        let server = Server::start(config).await?;
+        let link = client_of(&server.locators()[0]).await?;
+        let key = link.keys().trial("ax0");
+        let input = next(&link, &key, InputRequest { axis: "ax0".into() }.into()).await?;
+        Ok(Plant {
+            server,
+            link,
+            key,
+            input,
+            _dir: dir,
+        })
+    }
+
+    async fn sample(&mut self) -> anyhow::Result<Duration> {
+        let report = report_of(&self.input, 0.9);
+        let start = Instant::now();
+        let got = next(&self.link, &self.key, report).await?;
+        let elapsed = start.elapsed();
+        if got.iteration != self.input.iteration + 1 {
+            bail!("iteration {} after {}", got.iteration, self.input.iteration);
+        }
+        self.input = got;
+        Ok(elapsed)
+    }
+
+    async fn stop(self) -> anyhow::Result<()> {
+        self.link.close().await?;
+        self.server.shutdown().await?;
+        Ok(())
+    }
+}
+
+/// The round trips and their baselines, taken in turn sample by sample so that load from
+/// elsewhere on the machine falls on all of them alike.
+struct Latencies {
+    echo: Samples,
+    fsync: Samples,
+    immediate: Samples,
+    relaxed: Samples,
+}
+
+async fn latencies(
     args: &Args,
     scratch: &Path,
-    durability: Durability,
-) -> anyhow::Result<Samples> {
-    let (config, _dir) = server_config(scratch, durability, 1, args.n)?;
-    let server = Server::start(config).await?;
-    let link = client_of(&server.locators()[0]).await?;
-    let key = link.keys().trial("ax0");
-    let mut input = next(&link, &key, InputRequest { axis: "ax0".into() }.into()).await?;
-    let mut times = Vec::with_capacity(args.samples);
+    report_bytes: usize,
+    reply_bytes: usize,
+    stored_bytes: usize,
+) -> anyhow::Result<Latencies> {
+    let echo = Echo::start(report_bytes, reply_bytes).await?;
+    let fsync = Fsync::start(scratch, stored_bytes)?;
+    let mut immediate = Plant::start(args, scratch, Durability::Immediate).await?;
+    let mut relaxed = Plant::start(args, scratch, Durability::Relaxed).await?;
+    let mut times: [Vec<Duration>; 4] = Default::default();
     for i in 0..args.warmup + args.samples {
-        let report = report_of(&input, 0.9);
-        let start = Instant::now();
-        let got = next(&link, &key, report).await?;
-        let elapsed = start.elapsed();
-        if got.iteration != input.iteration + 1 {
-            bail!("iteration {} after {}", got.iteration, input.iteration);
-        }
-        input = got;
+        let taken = [
+            echo.sample().await?,
+            fsync.sample()?,
+            immediate.sample().await?,
+            relaxed.sample().await?,
+        ];
         if i >= args.warmup {
-            times.push(elapsed);
+            for (t, d) in times.iter_mut().zip(taken) {
+                t.push(d);
+            }
         }
     }
-    link.close().await?;
-    server.shutdown().await?;
-    Ok(Samples::new(times))
+    echo.stop().await?;
+    immediate.stop().await?;
+    relaxed.stop().await?;
+    let [echo, fsync, immediate, relaxed] = times.map(Samples::new);
+    Ok(Latencies {
+        echo,
+        fsync,
+        immediate,
+        relaxed,
+    })
 }
 
 /// Trials per second with one plant task per axis, all through one client session.
