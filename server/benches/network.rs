@@ -315,10 +315,17 @@ struct Parts {
 }
 
 fn server_parts(args: &Args, scratch: &Path) -> anyhow::Result<Parts> {
-    let dir = tempfile::tempdir_in(scratch)?;
-    let store = Store::open(dir.path())?;
+    // One store per durability: a durable commit after relaxed ones on the same file would
+    // also pay for theirs.
+    let dirs = [
+        tempfile::tempdir_in(scratch)?,
+        tempfile::tempdir_in(scratch)?,
+    ];
+    let stores = [Store::open(dirs[0].path())?, Store::open(dirs[1].path())?];
     let mut axis = Axis::create(axis_config("ax0".into(), args.n))?;
-    store.commit(&[Write::Axis(Box::new(axis.state().clone()))], true)?;
+    for store in &stores {
+        store.commit(&[Write::Axis(Box::new(axis.state().clone()))], true)?;
+    }
     let (mut learn, mut codec_t, mut immediate, mut relaxed) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for i in 0..args.warmup + args.samples {
@@ -343,20 +350,18 @@ fn server_parts(args: &Args, scratch: &Path) -> anyhow::Result<Parts> {
             },
             Write::Axis(Box::new(prepared.state.clone())),
         ];
-        let durable = i % 2 == 0;
         let start = Instant::now();
-        store.commit(&writes, durable)?;
-        let committed = start.elapsed();
+        stores[0].commit(&writes, true)?;
+        let durable = start.elapsed();
+        let start = Instant::now();
+        stores[1].commit(&writes, false)?;
+        let lazy = start.elapsed();
         axis.apply(*prepared);
         if i >= args.warmup {
             learn.push(learned);
             codec_t.push(coded);
-            if durable {
-                &mut immediate
-            } else {
-                &mut relaxed
-            }
-            .push(committed);
+            immediate.push(durable);
+            relaxed.push(lazy);
         }
     }
     Ok(Parts {
