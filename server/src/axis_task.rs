@@ -2,7 +2,7 @@
 //! requests for different axes never wait on each other. The FFT work runs on the blocking
 //! pool; each accepted trial is committed before its reply leaves.
 
-use ilc_proto::{codec, AxisStatus, Keys, Message, NextInput, Progress, TrialReport};
+use ilc_proto::{codec, AxisStatus, Keys, Message, NextInput, Progress, TrialRecord, TrialReport};
 use tokio::sync::{mpsc, oneshot};
 use tokio::task::JoinHandle;
 
@@ -84,7 +84,12 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
             Command::Trial(report, reply) => {
                 let (back, result) = trial(axis, report, &shared).await;
                 axis = back;
-                let _ = reply.send(result);
+                // The plant waits for the reply, watchers for progress: reply first.
+                let learned = result.as_ref().ok().and_then(|(_, record)| *record);
+                let _ = reply.send(result.map(|(next, _)| next));
+                if let Some(record) = learned {
+                    publish_progress(axis.id().to_string(), record, &shared).await;
+                }
             }
             Command::Current(reply) => {
                 let _ = reply.send(axis.current().clone());
@@ -101,12 +106,13 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
     tracing::debug!(axis = axis.id(), "axis task finished");
 }
 
-/// Takes the axis by value so the FFT work can move to the blocking pool, and hands it back.
+/// Takes the axis by value so the FFT work can move to the blocking pool, and hands it back
+/// with the next input and, when the trial was new and is now stored, its record.
 async fn trial(
     mut axis: Axis,
     report: TrialReport,
     shared: &Shared,
-) -> (Axis, Result<NextInput, Error>) {
+) -> (Axis, Result<(NextInput, Option<TrialRecord>), Error>) {
     let now = unix_ms();
     shared.presence.report(axis.id(), now);
     let work = tokio::task::spawn_blocking(move || {
@@ -119,7 +125,7 @@ async fn trial(
         Err(e) => panic!("learning step panicked: {e}"),
     };
     let prepared = match outcome {
-        Ok(Outcome::Current(input)) => return (axis, Ok(input)),
+        Ok(Outcome::Current(input)) => return (axis, Ok((input, None))),
         Ok(Outcome::Update(prepared)) => *prepared,
         Err(e) => return (axis, Err(e)),
     };
@@ -149,12 +155,11 @@ async fn trial(
         e_rms = record.e_rms,
         "trial learned"
     );
-    publish_progress(axis.id().to_string(), record, shared).await;
     let next = axis.current().clone();
-    (axis, Ok(next))
+    (axis, Ok((next, Some(record))))
 }
 
-async fn publish_progress(axis: String, record: ilc_proto::TrialRecord, shared: &Shared) {
+async fn publish_progress(axis: String, record: TrialRecord, shared: &Shared) {
     let key = shared.keys.progress(&axis);
     let msg = Message::from(Progress { axis, record });
     let result = match codec::encode(&msg) {

@@ -1,6 +1,6 @@
 //! Real DFTs of one trial length, planned once and run on reused buffers.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex64;
@@ -21,13 +21,17 @@ pub struct Spectrum {
 }
 
 impl Spectrum {
+    /// Plans come from one planner shared by the whole process, so a server with many axes
+    /// of the same length holds one plan (and its twiddle tables), not one per axis.
     pub fn new(n: usize) -> Self {
-        let mut planner = RealFftPlanner::<f64>::new();
+        static PLANNER: OnceLock<Mutex<RealFftPlanner<f64>>> = OnceLock::new();
+        let planner = PLANNER.get_or_init(|| Mutex::new(RealFftPlanner::new()));
+        // A poisoned planner is still a valid cache of plans.
+        let mut planner = planner.lock().unwrap_or_else(|e| e.into_inner());
         Self::with_planner(n, &mut planner)
     }
 
-    /// Shares plans between laws of the same length (a server with many axes).
-    pub fn with_planner(n: usize, planner: &mut RealFftPlanner<f64>) -> Self {
+    fn with_planner(n: usize, planner: &mut RealFftPlanner<f64>) -> Self {
         let forward = planner.plan_fft_forward(n);
         let inverse = planner.plan_fft_inverse(n);
         let scratch_len = forward.get_scratch_len().max(inverse.get_scratch_len());
