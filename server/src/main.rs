@@ -24,8 +24,22 @@ struct Cli {
     link: LinkArgs,
 }
 
-#[tokio::main(flavor = "multi_thread")]
-async fn main() -> anyhow::Result<()> {
+/// Learning steps and replies run on tokio's blocking pool. A few threads per core serve them
+/// all; tokio's default ceiling (512) lets a burst of axes start a thread, with its stack and
+/// malloc arena, per trial in flight, and that memory stays with the process.
+const BLOCKING_THREADS_PER_CORE: usize = 4;
+
+fn main() -> anyhow::Result<()> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    tokio::runtime::Builder::new_multi_thread()
+        .max_blocking_threads(BLOCKING_THREADS_PER_CORE * cores)
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?
+        .block_on(serve())
+}
+
+async fn serve() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(
             EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),

@@ -18,7 +18,7 @@ const HISTORY: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("histo
 
 /// redb's page cache. Its default (1 GiB) would let the cache, not the axes, dominate the
 /// server's memory; history is read rarely and states are written more than read.
-const CACHE_BYTES: usize = 64 << 20;
+const CACHE_BYTES: usize = 16 << 20;
 
 /// File inside the state directory.
 pub const DB_FILE: &str = "ilc-state.redb";

@@ -20,7 +20,7 @@ pub(crate) struct Bins {
     tau_sq: f64,
     /// |R(k)| > τ, fixed with R.
     r_active: Vec<bool>,
-    /// U_i(k), updated in place into U_{i+1}(k) by the law.
+    /// U_i(k), updated in place into U_{i+1}(k) by the law; consumed by [`Bins::finish`].
     pub u: Vec<Complex64>,
     /// Y_i(k).
     pub y: Vec<Complex64>,
@@ -109,7 +109,7 @@ impl Bins {
         u_next: &mut [f64],
     ) -> Result<StepInfo, Error> {
         check_len("u_next", u_next, self.len())?;
-        self.spectrum.inverse(&self.u, u_next)?;
+        self.spectrum.inverse(&mut self.u, u_next)?;
         Ok(StepInfo {
             e_rms,
             gain: summarise(self.gain.at_iteration(iteration), &self.gains),

@@ -16,7 +16,6 @@ pub struct Spectrum {
     forward: Arc<dyn RealToComplex<f64>>,
     inverse: Arc<dyn ComplexToReal<f64>>,
     time: Vec<f64>,
-    freq: Vec<Complex64>,
     scratch: Vec<Complex64>,
 }
 
@@ -38,7 +37,6 @@ impl Spectrum {
         Spectrum {
             n,
             time: forward.make_input_vec(),
-            freq: forward.make_output_vec(),
             scratch: vec![Complex64::default(); scratch_len],
             forward,
             inverse,
@@ -68,19 +66,19 @@ impl Spectrum {
             .map_err(|e| Error::Fft(e.to_string()))
     }
 
-    /// The real signal whose half spectrum is `spec`, into `out`.
+    /// The real signal whose half spectrum is `spec`, into `out`. `spec` is used as scratch
+    /// and left undefined: the laws build it anew from u_i every trial, so no copy is kept.
     ///
     /// The imaginary parts of the DC bin and (for even n) the Nyquist bin are dropped: a real
     /// signal has none, and rounding in an update must not break Hermitian symmetry.
-    pub fn inverse(&mut self, spec: &[Complex64], out: &mut [f64]) -> Result<(), Error> {
-        self.freq.copy_from_slice(spec);
-        self.freq[0].im = 0.0;
+    pub fn inverse(&mut self, spec: &mut [Complex64], out: &mut [f64]) -> Result<(), Error> {
+        spec[0].im = 0.0;
         if self.n.is_multiple_of(2) {
-            let last = self.freq.len() - 1;
-            self.freq[last].im = 0.0;
+            let last = spec.len() - 1;
+            spec[last].im = 0.0;
         }
         self.inverse
-            .process_with_scratch(&mut self.freq, out, &mut self.scratch)
+            .process_with_scratch(spec, out, &mut self.scratch)
             .map_err(|e| Error::Fft(e.to_string()))?;
         let scale = 1.0 / self.n as f64;
         out.iter_mut().for_each(|v| *v *= scale);
@@ -115,7 +113,7 @@ mod tests {
             let mut spec = vec![Complex64::default(); s.bins()];
             let mut back = vec![0.0; n];
             s.forward(&x, &mut spec).unwrap();
-            s.inverse(&spec, &mut back).unwrap();
+            s.inverse(&mut spec, &mut back).unwrap();
             for (a, b) in x.iter().zip(&back) {
                 assert!((a - b).abs() < 1e-12, "n={n}: {a} vs {b}");
             }
