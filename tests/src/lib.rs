@@ -10,22 +10,16 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 
-/// Path of a workspace binary, built (once per test process) with the same profile as the tests.
+/// Path of a workspace binary, built (once per test process) as `cargo test --workspace`
+/// builds it: the packages' own integration tests make cargo build their binaries, and asking
+/// for exactly that build keeps the feature set, so under `cargo test --workspace` this is a
+/// no-op instead of a second build of every dependency.
 pub fn binary(name: &str) -> PathBuf {
     static BUILT: OnceLock<PathBuf> = OnceLock::new();
     let dir = BUILT.get_or_init(|| {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let status = Command::new(cargo)
-            .args([
-                "build",
-                "--bins",
-                "-p",
-                "ilc-server",
-                "-p",
-                "ilc-plant-sim",
-                "-p",
-                "ilc-client",
-            ])
+            .args(["test", "--workspace", "--no-run", "--quiet"])
             .current_dir(workspace_root())
             .status()
             .expect("cargo build of the binaries could not start");
