@@ -15,4 +15,5 @@ pub mod study;
 pub mod tables;
 
 pub use error::Error;
-pub use run::{rms_error, run, run_with, Run, RunOptions};
+pub use ilc_server::law::rms_error;
+pub use run::{run, run_with, Run, RunOptions};

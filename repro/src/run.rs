@@ -5,7 +5,7 @@
 //! must equal this one bit for bit.
 
 use ilc_plant_sim::sim::SimulatedPlant;
-use ilc_server::law::Law;
+use ilc_server::law::{rms_error, Law};
 
 use crate::Error;
 
@@ -82,14 +82,4 @@ pub fn run_with(
         std::mem::swap(&mut u, &mut u_next);
     }
     Ok(out)
-}
-
-/// RMS of r − y over the trial.
-pub fn rms_error(reference: &[f64], y: &[f64]) -> f64 {
-    let sq: f64 = reference
-        .iter()
-        .zip(y)
-        .map(|(r, y)| (r - y) * (r - y))
-        .sum();
-    (sq / reference.len() as f64).sqrt()
 }

@@ -154,7 +154,7 @@ impl Axis {
         let e_rms_noise_free = report
             .y_clean
             .as_deref()
-            .map(|y| rms_error(&self.reference, y));
+            .map(|y| law::rms_error(&self.reference, y));
         let record = TrialRecord {
             iteration: current,
             e_rms: info.e_rms,
@@ -300,20 +300,8 @@ fn check_config(config: &AxisConfig) -> Result<(), Error> {
 }
 
 fn check_samples(what: &'static str, x: &[f64], n: usize) -> Result<(), Error> {
-    if x.len() != n {
-        return Err(Error::WrongLength {
-            what,
-            expected: n,
-            got: x.len(),
-        });
-    }
+    law::check_len(what, x, n)?;
     law::check_finite(what, x)
-}
-
-/// rms(r − y).
-fn rms_error(r: &[f64], y: &[f64]) -> f64 {
-    let sq: f64 = r.iter().zip(y).map(|(r, y)| (r - y) * (r - y)).sum();
-    (sq / r.len() as f64).sqrt()
 }
 
 #[cfg(test)]

@@ -82,13 +82,7 @@ impl Bins {
         }
         self.spectrum.forward(u, &mut self.u)?;
         self.spectrum.forward(y, &mut self.y)?;
-        let sq: f64 = self
-            .reference
-            .iter()
-            .zip(y)
-            .map(|(r, y)| (r - y) * (r - y))
-            .sum();
-        Ok((sq / n as f64).sqrt())
+        Ok(rms_error(&self.reference, y))
     }
 
     /// Whether bin k takes part in learning: |Y_i(k)| > τ and |R(k)| > τ.
@@ -138,6 +132,12 @@ fn summarise(iteration_gain: f64, gains: &[f64]) -> GainSummary {
         summary.mean = sum / summary.bins_updated as f64;
     }
     summary
+}
+
+/// RMS over a trial of r − y: the E_rms every layer reports (law, server, offline runs).
+pub fn rms_error(r: &[f64], y: &[f64]) -> f64 {
+    let sq: f64 = r.iter().zip(y).map(|(r, y)| (r - y) * (r - y)).sum();
+    (sq / r.len() as f64).sqrt()
 }
 
 pub(crate) fn check_len(what: &'static str, x: &[f64], expected: usize) -> Result<(), Error> {

@@ -8,7 +8,8 @@ pub mod gain;
 pub mod spectrum;
 
 mod bins;
-pub(crate) use bins::check_finite;
+pub use bins::rms_error;
+pub(crate) use bins::{check_finite, check_len};
 mod frf;
 mod inversion;
 
