@@ -4,18 +4,19 @@
 //!
 //! ```toml
 //! id = "x"
-//! [law]            # preset: mfiic | nliic | ag-mfiic | ag-frf, then optional tweaks
-//! preset = "nliic"
+//! [law]            # the one law grammar (ilc_core::law::grammar), as in the server's TOML
+//! preset = "nliic" # mfiic | nliic | ag-mfiic | ag-frf
 //! eps = 0.2        # NLIIC raised-cosine ε (required by nliic, optional elsewhere)
 //! # gain = 0.5     # constant schedule ρ = c      | alpha = 0.7: ρ_i = 1/i^alpha
-//! # floor = 0.01   # lower bound of ρ_i           | forgetting = 0.98 (ag-frf only)
-//! # threshold_rel = 1e-9
+//! # floor = 0.01   # lower bound of ρ_i           | forgetting = 0.98 (frf family only)
+//! # threshold_rel = 1e-9                          | name, family, schedule
 //! [reference]      # a chirp (these are the defaults) ...
 //! chirp_f1 = 100.0
 //! chirp_f0 = 0.0
 //! amplitude = 1.0
 //! samples = 2000
 //! sample_period = 0.001
+//! sweep_end = "trial-end"   # t_end = N·T; "last-sample": (N−1)·T
 //! # csv = "r.csv"  # ... or samples from the last column of a CSV file
 //! [stages]         # M-RMS stage bounds, inclusive trial ranges
 //! e1 = [1, 20]
@@ -29,43 +30,73 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
+use ilc_core::law::grammar::{self, Context, Family, LawParams, ScheduleKind};
 use ilc_link::Link;
 use ilc_proto::{
-    AxisConfig, AxisStatus, InverseSpec, LawSpec, Message, ReferenceSpec, ResetAxis, Schedule,
-    StageBounds, StopRule,
+    AxisConfig, AxisStatus, LawSpec, Message, ReferenceSpec, ResetAxis, StageBounds, StopRule,
+    SweepEnd,
 };
 use serde::Deserialize;
 
 use crate::connect;
 use crate::Error;
 
-/// Law presets `--law` accepts.
-pub const PRESETS: [&str; 4] = ["mfiic", "nliic", "ag-mfiic", "ag-frf"];
-
+/// The law, in the one law grammar (`ilc_core::law::grammar`): a flag per field, the same
+/// names in the `[law]` table of an axis file.
 #[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct LawParams {
+pub struct LawFlags {
     /// Law preset: mfiic, nliic, ag-mfiic or ag-frf [default: ag-mfiic]
-    #[arg(long = "law", value_name = "PRESET")]
+    #[arg(long, visible_alias = "law", value_name = "PRESET")]
     pub preset: Option<String>,
-    /// NLIIC raised-cosine ε (required by nliic)
+    /// The law's name in status and files [default: the preset]
+    #[arg(long = "law-name", value_name = "NAME")]
+    pub name: Option<String>,
+    /// Law family for a law that is no preset: inversion or frf
     #[arg(long)]
-    pub eps: Option<f64>,
-    /// Constant iteration gain ρ = c in place of the preset's schedule
+    pub family: Option<Family>,
+    /// Iteration schedule: constant, harmonic (1/i) or power (1/i^alpha)
+    #[arg(long)]
+    pub schedule: Option<ScheduleKind>,
+    /// Constant iteration gain ρ = c (schedule constant)
     #[arg(long)]
     pub gain: Option<f64>,
-    /// Power schedule ρ_i = 1/i^alpha in place of the preset's schedule
+    /// Power schedule ρ_i = 1/i^alpha
     #[arg(long)]
     pub alpha: Option<f64>,
     /// Lower bound of the iteration gain
     #[arg(long)]
     pub floor: Option<f64>,
-    /// FRF forgetting factor λ in (0, 1] (ag-frf only)
+    /// NLIIC raised-cosine ε in |Y(k)| (required by nliic)
+    #[arg(long)]
+    pub eps: Option<f64>,
+    /// ε in units of A·√N; only a study knows A, so the server refuses it
+    #[arg(long)]
+    pub eps_noise_bins: Option<f64>,
+    /// FRF forgetting factor λ in (0, 1] (frf family: ag-frf)
     #[arg(long)]
     pub forgetting: Option<f64>,
     /// Bins with |Y| or |R| at most this times max|R| are not updated
     #[arg(long)]
     pub threshold_rel: Option<f64>,
+}
+
+impl From<LawFlags> for LawParams {
+    fn from(f: LawFlags) -> Self {
+        LawParams {
+            preset: f.preset,
+            name: f.name,
+            family: f.family,
+            schedule: f.schedule,
+            gain: f.gain,
+            alpha: f.alpha,
+            floor: f.floor,
+            eps: f.eps,
+            eps_noise_bins: f.eps_noise_bins,
+            forgetting: f.forgetting,
+            threshold_rel: f.threshold_rel,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
@@ -83,6 +114,10 @@ pub struct ReferenceParams {
     /// Samples per trial N of the chirp [default: 2000]
     #[arg(long, value_name = "N")]
     pub samples: Option<usize>,
+    /// Where the chirp's sweep reaches f1: trial-end (t_end = N·T) or last-sample ((N−1)·T)
+    /// [default: trial-end]
+    #[arg(long, value_name = "END")]
+    pub sweep_end: Option<SweepEnd>,
     /// Sample period T in seconds [default: 0.001]
     #[arg(long, value_name = "SECONDS")]
     pub sample_period: Option<f64>,
@@ -125,7 +160,7 @@ pub struct AxisParams {
     pub id: Option<String>,
     #[command(flatten)]
     #[serde(default)]
-    pub law: LawParams,
+    pub law: LawFlags,
     #[command(flatten)]
     #[serde(default)]
     pub reference: ReferenceParams,
@@ -154,12 +189,16 @@ pub fn merge(flags: AxisParams, file: AxisParams) -> AxisParams {
     let (f, d) = (flags, file);
     AxisParams {
         id: f.id.or(d.id),
-        law: LawParams {
+        law: LawFlags {
             preset: f.law.preset.or(d.law.preset),
-            eps: f.law.eps.or(d.law.eps),
+            name: f.law.name.or(d.law.name),
+            family: f.law.family.or(d.law.family),
+            schedule: f.law.schedule.or(d.law.schedule),
             gain: f.law.gain.or(d.law.gain),
             alpha: f.law.alpha.or(d.law.alpha),
             floor: f.law.floor.or(d.law.floor),
+            eps: f.law.eps.or(d.law.eps),
+            eps_noise_bins: f.law.eps_noise_bins.or(d.law.eps_noise_bins),
             forgetting: f.law.forgetting.or(d.law.forgetting),
             threshold_rel: f.law.threshold_rel.or(d.law.threshold_rel),
         },
@@ -168,6 +207,7 @@ pub fn merge(flags: AxisParams, file: AxisParams) -> AxisParams {
             chirp_f0: f.reference.chirp_f0.or(d.reference.chirp_f0),
             amplitude: f.reference.amplitude.or(d.reference.amplitude),
             samples: f.reference.samples.or(d.reference.samples),
+            sweep_end: f.reference.sweep_end.or(d.reference.sweep_end),
             sample_period: f.reference.sample_period.or(d.reference.sample_period),
             csv: f.reference.csv.or(d.reference.csv),
         },
@@ -203,10 +243,11 @@ pub fn build_config(params: &AxisParams) -> Result<AxisConfig, Error> {
         .clone()
         .ok_or_else(|| input("an axis id is required (--id or `id` in the file)".into()))?;
     ilc_proto::validate_axis_id(&id).map_err(|e| input(e.to_string()))?;
+    let reference = build_reference(&params.reference)?;
     Ok(AxisConfig {
         id,
-        law: build_law(&params.law)?,
-        reference: build_reference(&params.reference)?,
+        law: build_law(&params.law, reference.len())?,
+        reference,
         stages: build_stages(&params.stages),
         stop: StopRule {
             max_trials: params.stop.max_trials,
@@ -215,53 +256,13 @@ pub fn build_config(params: &AxisParams) -> Result<AxisConfig, Error> {
     })
 }
 
-fn build_law(p: &LawParams) -> Result<LawSpec, Error> {
-    let preset = p.preset.as_deref().unwrap_or("ag-mfiic");
-    let mut law =
-        match preset {
-            "mfiic" => LawSpec::mfiic(),
-            "nliic" => LawSpec::nliic(p.eps.ok_or_else(|| {
-                Error::Input("law nliic needs its raised-cosine ε (--eps)".into())
-            })?),
-            "ag-mfiic" => LawSpec::ag_mfiic(),
-            "ag-frf" => LawSpec::ag_frf(),
-            other => {
-                return Err(Error::Input(format!(
-                    "unknown law preset `{other}` (expected one of {})",
-                    PRESETS.join(", ")
-                )))
-            }
-        };
-    if let Some(eps) = p.eps {
-        law.raised_cosine_eps = Some(eps);
+fn build_law(flags: &LawFlags, n: usize) -> Result<LawSpec, Error> {
+    let mut params = LawParams::from(flags.clone());
+    if params.preset.is_none() && params.name.is_none() && params.family.is_none() {
+        params.preset = Some("ag-mfiic".into());
     }
-    match (p.gain, p.alpha) {
-        (Some(_), Some(_)) => {
-            return Err(Error::Input(
-                "--gain (constant schedule) and --alpha (power schedule) exclude each other".into(),
-            ))
-        }
-        (Some(c), None) => law.schedule = Schedule::Constant { c },
-        (None, Some(alpha)) => law.schedule = Schedule::Power { alpha },
-        (None, None) => {}
-    }
-    if let Some(forgetting) = p.forgetting {
-        match &mut law.inverse {
-            InverseSpec::Frf { forgetting: f } => *f = forgetting,
-            InverseSpec::SingleTrial => {
-                return Err(Error::Input(format!(
-                    "--forgetting applies to the FRF law (ag-frf), not to {preset}"
-                )))
-            }
-        }
-    }
-    if let Some(floor) = p.floor {
-        law.floor = floor;
-    }
-    if let Some(threshold) = p.threshold_rel {
-        law.threshold_rel = threshold;
-    }
-    Ok(law)
+    // The noise level is the plant's business, not known here.
+    Ok(grammar::resolve(&params, &Context { n, noise_std: None })?)
 }
 
 fn build_reference(p: &ReferenceParams) -> Result<ReferenceSpec, Error> {
@@ -271,15 +272,13 @@ fn build_reference(p: &ReferenceParams) -> Result<ReferenceSpec, Error> {
             || p.chirp_f0.is_some()
             || p.amplitude.is_some()
             || p.samples.is_some()
+            || p.sweep_end.is_some()
         {
             return Err(Error::Input(
                 "a CSV reference takes only --sample-period, not the chirp's parameters".into(),
             ));
         }
-        return Ok(ReferenceSpec::Samples {
-            sample_period,
-            values: read_reference_csv(path)?,
-        });
+        return Ok(ilc_core::reference::read_csv(path, sample_period)?);
     }
     Ok(ReferenceSpec::Chirp {
         amplitude: p.amplitude.unwrap_or(1.0),
@@ -287,6 +286,7 @@ fn build_reference(p: &ReferenceParams) -> Result<ReferenceSpec, Error> {
         f1: p.chirp_f1.unwrap_or(100.0),
         n: p.samples.unwrap_or(2000),
         sample_period,
+        sweep_end: p.sweep_end.unwrap_or_default(),
     })
 }
 
@@ -297,44 +297,6 @@ fn build_stages(p: &StageParams) -> StageBounds {
         e2: p.e2.unwrap_or(d.e2),
         e3: p.e3.unwrap_or(d.e3),
     }
-}
-
-/// One value per row in the last column (so `r` and `t,r` files both work); a first row
-/// that is not a number is a header. The server's configuration reads the same format.
-pub fn read_reference_csv(path: &Path) -> Result<Vec<f64>, Error> {
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .trim(csv::Trim::All)
-        .flexible(true)
-        .from_path(path)
-        .map_err(|e| Error::file(path, e))?;
-    let mut values = Vec::new();
-    for (row, record) in reader.records().enumerate() {
-        let record = record.map_err(|e| Error::file(path, e))?;
-        let Some(cell) = record.iter().next_back() else {
-            continue;
-        };
-        match cell.parse::<f64>() {
-            Ok(v) if v.is_finite() => values.push(v),
-            Ok(v) => {
-                return Err(Error::file(
-                    path,
-                    format!("row {}: {v} is not finite", row + 1),
-                ))
-            }
-            Err(_) if row == 0 => continue,
-            Err(_) => {
-                return Err(Error::file(
-                    path,
-                    format!("row {}: `{cell}` is not a number", row + 1),
-                ))
-            }
-        }
-    }
-    if values.is_empty() {
-        return Err(Error::file(path, "no reference samples"));
-    }
-    Ok(values)
 }
 
 pub async fn create(link: &Link, config: AxisConfig) -> Result<AxisStatus, Error> {
@@ -383,7 +345,7 @@ mod tests {
     fn flags_alone_give_the_paper_defaults_around_the_preset() {
         let config = build_config(&flags(&["--id", "x"])).unwrap();
         assert_eq!(config.id, "x");
-        assert_eq!(config.law, LawSpec::ag_mfiic());
+        assert_eq!(config.law, grammar::preset("ag-mfiic").unwrap());
         assert_eq!(config.reference, ReferenceSpec::paper_chirp(100.0));
         assert_eq!(config.stages, StageBounds::default());
         assert_eq!(config.stop, StopRule::default());
@@ -405,7 +367,7 @@ mod tests {
             "0.02",
         ]))
         .unwrap();
-        assert_eq!(config.law, LawSpec::nliic(0.2));
+        assert_eq!(config.law, grammar::nliic(0.2));
         assert_eq!(config.reference, ReferenceSpec::paper_chirp(1000.0));
         assert_eq!(config.stages.e1, (1, 5));
         assert_eq!(config.stages.e2, (21, 100));
@@ -428,8 +390,10 @@ mod tests {
         let file = read_file(&path).unwrap();
         let config = build_config(&merge(flags(&["--max-trials", "7"]), file)).unwrap();
         assert_eq!(config.id, "file-axis");
-        assert_eq!(config.law.name, "ag-frf");
-        assert_eq!(config.law.inverse, InverseSpec::Frf { forgetting: 0.9 });
+        let LawSpec::Frf(law) = &config.law else {
+            panic!("an frf law")
+        };
+        assert_eq!((law.name.as_str(), law.forgetting), ("ag-frf", 0.9));
         assert_eq!(
             config.reference,
             ReferenceSpec::Samples {
@@ -446,10 +410,11 @@ mod tests {
         let err = |args: &[&str]| build_config(&flags(args)).unwrap_err().to_string();
         assert!(err(&[]).contains("axis id is required"));
         assert!(err(&["--id", "a/b"]).contains("invalid axis id"));
-        assert!(err(&["--id", "x", "--law", "pid"]).contains("unknown law preset `pid`"));
-        assert!(err(&["--id", "x", "--law", "nliic"]).contains("--eps"));
+        assert!(err(&["--id", "x", "--law", "pid"]).contains("unknown preset `pid`"));
+        assert!(err(&["--id", "x", "--law", "nliic"]).contains("`eps`"));
         assert!(err(&["--id", "x", "--gain", "0.5", "--alpha", "0.7"]).contains("exclude"));
-        assert!(err(&["--id", "x", "--forgetting", "0.9"]).contains("ag-frf"));
+        assert!(err(&["--id", "x", "--forgetting", "0.9"]).contains("frf family"));
+        assert!(err(&["--id", "x", "--eps-noise-bins", "3"]).contains("noise level"));
         let dir = tempfile::tempdir().unwrap();
         let bad = dir.path().join("bad.toml");
         std::fs::write(&bad, "id = \"x\"\ncolour = \"red\"\n").unwrap();
@@ -457,7 +422,9 @@ mod tests {
         assert!(msg.contains("bad.toml") && msg.contains("colour"), "{msg}");
         let csv = dir.path().join("nan.csv");
         std::fs::write(&csv, "r\n1\nNaN\n").unwrap();
-        let msg = read_reference_csv(&csv).unwrap_err().to_string();
+        let msg = ilc_core::reference::read_csv(&csv, 1e-3)
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("row 3"), "{msg}");
     }
 

@@ -22,6 +22,9 @@ pub enum Error {
     /// Bad command-line or file input, found before anything was sent.
     #[error("{0}")]
     Input(String),
+    /// A law or reference the core refused, before anything was sent.
+    #[error(transparent)]
+    Core(#[from] ilc_core::Error),
     #[error("{path}: {reason}")]
     File { path: String, reason: String },
     #[error("cannot draw the plot: {0}")]

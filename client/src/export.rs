@@ -31,7 +31,6 @@ pub fn render_csv(input: &NextInput) -> Result<String, Error> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ilc_proto::GainSummary;
 
     #[test]
     fn csv_holds_every_sample_bit_exact() {
@@ -39,7 +38,7 @@ mod tests {
             axis: "x".into(),
             iteration: 7,
             u: vec![0.0, 1.0 / 3.0, -2.5e-300],
-            gain: GainSummary::default(),
+            gain: None,
             e_rms: Some(0.1),
         };
         let text = render_csv(&input).unwrap();

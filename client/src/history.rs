@@ -1,7 +1,7 @@
 //! `ilc-client history`: per-trial records of one axis, as a table or CSV.
 
 use ilc_link::Link;
-use ilc_proto::{History, HistoryRequest, TrialRecord, MAX_HISTORY_RECORDS};
+use ilc_proto::{GainSummary, History, HistoryRequest, TrialRecord, MAX_HISTORY_RECORDS};
 
 use crate::connect;
 use crate::format::{rms, table};
@@ -58,17 +58,19 @@ pub fn render_csv(records: &[TrialRecord]) -> Result<String, Error> {
     let mut writer = csv::Writer::from_writer(Vec::new());
     writer.write_record(COLUMNS).map_err(Error::output)?;
     for r in records {
+        // A law that is not per-bin reports no gain: its columns stay empty.
+        let gain = |f: fn(&GainSummary) -> String| r.gain.as_ref().map_or_else(String::new, f);
         writer
             .write_record([
                 r.iteration.to_string(),
                 r.e_rms.to_string(),
                 r.e_rms_noise_free
                     .map_or_else(String::new, |v| v.to_string()),
-                r.gain.iteration_gain.to_string(),
-                r.gain.min.to_string(),
-                r.gain.mean.to_string(),
-                r.gain.max.to_string(),
-                r.gain.bins_updated.to_string(),
+                gain(|g| g.iteration_gain.to_string()),
+                gain(|g| g.min.to_string()),
+                gain(|g| g.mean.to_string()),
+                gain(|g| g.max.to_string()),
+                gain(|g| g.bins_updated.to_string()),
                 r.unix_ms.to_string(),
             ])
             .map_err(Error::output)?;
@@ -85,13 +87,14 @@ pub fn render_table(records: &[TrialRecord]) -> String {
     let rows: Vec<Vec<String>> = records
         .iter()
         .map(|r| {
+            let gain = |f: fn(&GainSummary) -> String| r.gain.as_ref().map_or("-".into(), f);
             vec![
                 r.iteration.to_string(),
                 rms(Some(r.e_rms)),
                 rms(r.e_rms_noise_free),
-                format!("{:.4}", r.gain.iteration_gain),
-                format!("{:.4}", r.gain.mean),
-                r.gain.bins_updated.to_string(),
+                gain(|g| format!("{:.4}", g.iteration_gain)),
+                gain(|g| format!("{:.4}", g.mean)),
+                gain(|g| g.bins_updated.to_string()),
             ]
         })
         .collect();
@@ -111,20 +114,19 @@ pub fn render_table(records: &[TrialRecord]) -> String {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use ilc_proto::GainSummary;
 
     pub(crate) fn record(iteration: u64, e_rms: f64, clean: Option<f64>) -> TrialRecord {
         TrialRecord {
             iteration,
             e_rms,
             e_rms_noise_free: clean,
-            gain: GainSummary {
+            gain: Some(GainSummary {
                 iteration_gain: 1.0 / iteration as f64,
                 min: 0.25,
                 mean: 0.5,
                 max: 1.0,
                 bins_updated: 999,
-            },
+            }),
             unix_ms: 1_700_000_000_000 + iteration,
         }
     }

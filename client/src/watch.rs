@@ -75,18 +75,24 @@ pub async fn run(link: &Link, axis: Option<&str>, count: Option<u64>) -> Result<
     Ok(())
 }
 
-/// `axis=x trial=12 e_rms=2.010e-2 e_rms_clean=- gain=8.333e-2 bins=999`
+/// `axis=x trial=12 e_rms=2.010e-2 e_rms_clean=- gain=8.333e-2 bins=999`; a law that is not
+/// per-bin ends the line at `e_rms_clean`.
 pub fn progress_line(p: &Progress) -> String {
     let r = &p.record;
-    format!(
-        "axis={} trial={} e_rms={} e_rms_clean={} gain={:.3e} bins={}",
+    let mut line = format!(
+        "axis={} trial={} e_rms={} e_rms_clean={}",
         p.axis,
         r.iteration,
         rms(Some(r.e_rms)),
         rms(r.e_rms_noise_free),
-        r.gain.iteration_gain,
-        r.gain.bins_updated
-    )
+    );
+    if let Some(g) = &r.gain {
+        line.push_str(&format!(
+            " gain={:.3e} bins={}",
+            g.iteration_gain, g.bins_updated
+        ));
+    }
+    line
 }
 
 /// `axis=x plant=online` or `axis=x plant=offline`
@@ -113,5 +119,11 @@ mod tests {
             "axis=x trial=12 e_rms=2.010e-2 e_rms_clean=1.230e-2 gain=8.333e-2 bins=999"
         );
         assert_eq!(plant_line("y", false), "axis=y plant=offline");
+        let mut plain = p.clone();
+        plain.record.gain = None;
+        assert_eq!(
+            progress_line(&plain),
+            "axis=x trial=12 e_rms=2.010e-2 e_rms_clean=1.230e-2"
+        );
     }
 }

@@ -63,6 +63,6 @@ fn a_peer_client_with_no_server_fails_naming_the_endpoint() {
 fn bad_axis_input_fails_before_connecting() {
     let (code, _, stderr) = client(&["axis", "create", "--id", "x", "--law", "pid"]);
     assert_ne!(code, 0);
-    assert!(stderr.contains("unknown law preset `pid`"), "{stderr}");
+    assert!(stderr.contains("unknown preset `pid`"), "{stderr}");
     assert!(!stderr.contains("reach"), "tried to connect: {stderr}");
 }

@@ -8,10 +8,10 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
+use ilc_core::plant::OutputNoise;
+use ilc_core::plant::TransferFunction;
+use ilc_core::plant::{SimulatedPlant, TrialMode};
 use ilc_link::{Link, LinkConfig};
-use ilc_plant_sim::model::TransferFunction;
-use ilc_plant_sim::noise::OutputNoise;
-use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
 use ilc_plant_sim::{run_axis, LoopOptions, SimDrive};
 use ilc_server::{Server, ServerConfig};
 use tokio::task::JoinSet;

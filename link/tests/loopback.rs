@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use ilc_link::{Error, Link, LinkConfig};
-use ilc_proto::{codec, ErrorCode, ErrorReply, GainSummary, InputRequest, Message, NextInput};
+use ilc_proto::{codec, ErrorCode, ErrorReply, InputRequest, Message, NextInput};
 
 fn short(mut config: LinkConfig) -> LinkConfig {
     config.timeout = Duration::from_millis(500);
@@ -29,7 +29,7 @@ async fn responder() -> Link {
                     axis: r.axis,
                     iteration: 7,
                     u: vec![1.5],
-                    gain: GainSummary::default(),
+                    gain: None,
                     e_rms: None,
                 }
                 .into(),

@@ -1,7 +1,7 @@
 //! What runs a trial: the [`Drive`] trait and the simulated drive.
 
-use crate::sim::SimulatedPlant;
 use crate::Error;
+use ilc_core::plant::SimulatedPlant;
 
 /// The outcome of one trial, as sent to the server.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,9 +46,7 @@ impl Drive for SimDrive {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::TransferFunction;
-    use crate::noise::OutputNoise;
-    use crate::sim::TrialMode;
+    use ilc_core::plant::{OutputNoise, TransferFunction, TrialMode};
 
     #[test]
     fn sim_drive_sends_noisy_and_clean_output_and_repeats_a_trial_exactly() {

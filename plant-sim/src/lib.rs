@@ -4,10 +4,7 @@ pub mod drive;
 mod error;
 pub mod exec_drive;
 pub mod line_protocol;
-pub mod model;
-pub mod noise;
 pub mod plant_loop;
-pub mod sim;
 
 pub use drive::{Drive, Measured, SimDrive};
 pub use error::Error;

@@ -7,10 +7,10 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
+use ilc_core::plant::OutputNoise;
+use ilc_core::plant::PlantSpec;
+use ilc_core::plant::{SimulatedPlant, TrialMode};
 use ilc_link::{Link, LinkArgs, LinkConfig};
-use ilc_plant_sim::model::PlantSpec;
-use ilc_plant_sim::noise::OutputNoise;
-use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
 use ilc_plant_sim::{run_axis, Backoff, Drive, ExecDrive, LoopOptions, SimDrive};
 use tokio::task::JoinSet;
 use tracing_subscriber::EnvFilter;

@@ -6,9 +6,9 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use common::{fake_server, input, plant_link};
-use ilc_plant_sim::model::TransferFunction;
-use ilc_plant_sim::noise::OutputNoise;
-use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
+use ilc_core::plant::OutputNoise;
+use ilc_core::plant::TransferFunction;
+use ilc_core::plant::{SimulatedPlant, TrialMode};
 use ilc_plant_sim::{run_axis, Backoff, Error, LoopOptions, SimDrive};
 use ilc_proto::{ErrorCode, ErrorReply, Message};
 

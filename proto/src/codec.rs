@@ -15,13 +15,13 @@ use bincode::error::DecodeError;
 
 use crate::error::ProtoError;
 use crate::limits::MAX_MESSAGE_BYTES;
-use crate::messages::Message;
+use crate::messages::{Message, NextInput};
 
 /// First four bytes of every payload.
 pub const MAGIC: [u8; 4] = *b"ILC\0";
 
 /// Bumped on any change to the layout of any message.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// Magic plus version.
 pub const HEADER_LEN: usize = 6;
@@ -44,6 +44,30 @@ pub fn encode(msg: &Message) -> Result<Vec<u8>, ProtoError> {
     bincode::serde::encode_into_std_write(msg, &mut out, bincode_config()).map_err(|e| {
         ProtoError::Encode {
             message: msg.name(),
+            reason: e.to_string(),
+        }
+    })?;
+    if out.len() > MAX_MESSAGE_BYTES {
+        return Err(ProtoError::Oversize {
+            len: out.len(),
+            max: MAX_MESSAGE_BYTES,
+        });
+    }
+    Ok(out)
+}
+
+/// The bytes [`encode`] gives for `Message::NextInput(input.clone())`, without the clone: the
+/// server answers every trial with one, and u can hold 2^20 samples.
+pub fn encode_next_input(input: &NextInput) -> Result<Vec<u8>, ProtoError> {
+    /// `Message::NextInput`'s wire index (README.md, pinned by the tests).
+    const NEXT_INPUT: u32 = 2;
+    let mut out = Vec::with_capacity(HEADER_LEN + 4 + 64 + 8 * input.u.len());
+    out.extend_from_slice(&MAGIC);
+    out.extend_from_slice(&PROTOCOL_VERSION.to_le_bytes());
+    out.extend_from_slice(&NEXT_INPUT.to_le_bytes());
+    bincode::serde::encode_into_std_write(input, &mut out, bincode_config()).map_err(|e| {
+        ProtoError::Encode {
+            message: "NextInput",
             reason: e.to_string(),
         }
     })?;
@@ -158,7 +182,9 @@ mod tests {
     use crate::limits::{MAX_AXIS_ID_LEN, MAX_HISTORY_RECORDS, MAX_SAMPLES};
     use crate::messages::tests::all_error_codes;
     use crate::messages::*;
-    use crate::spec::{InverseSpec, LawSpec, ReferenceSpec, Schedule, StageBounds};
+    use crate::spec::{
+        FrfSpec, GainSpec, InversionSpec, LawSpec, ReferenceSpec, Schedule, StageBounds, SweepEnd,
+    };
 
     const README: &str = include_str!("../README.md");
 
@@ -196,9 +222,34 @@ mod tests {
             iteration,
             e_rms: 0.25 / iteration as f64,
             e_rms_noise_free: Some(0.125),
-            gain: gain(),
+            gain: Some(gain()),
             unix_ms: 1_700_000_000_000 + iteration,
         }
+    }
+
+    fn inversion(name: &str, schedule: Schedule) -> LawSpec {
+        LawSpec::Inversion(InversionSpec {
+            name: name.into(),
+            gain: GainSpec {
+                schedule,
+                floor: 0.0,
+                raised_cosine_eps: None,
+                threshold_rel: 1e-9,
+            },
+        })
+    }
+
+    fn frf(name: &str) -> LawSpec {
+        LawSpec::Frf(FrfSpec {
+            name: name.into(),
+            gain: GainSpec {
+                schedule: Schedule::Power { alpha: 0.7 },
+                floor: 0.01,
+                raised_cosine_eps: Some(0.05),
+                threshold_rel: 1e-9,
+            },
+            forgetting: 0.99,
+        })
     }
 
     fn config(law: LawSpec, reference: ReferenceSpec) -> AxisConfig {
@@ -216,10 +267,6 @@ mod tests {
 
     /// One or more of every variant, in index order, exercising every spec enum variant.
     fn samples() -> Vec<Message> {
-        let mut law = LawSpec::nliic(0.05);
-        law.schedule = Schedule::Power { alpha: 0.7 };
-        law.inverse = InverseSpec::Frf { forgetting: 0.99 };
-        law.floor = 0.01;
         vec![
             TrialReport {
                 axis: "x".into(),
@@ -233,8 +280,16 @@ mod tests {
                 axis: "x".into(),
                 iteration: 4,
                 u: vec![1.0, 2.0, 3.0],
-                gain: gain(),
+                gain: Some(gain()),
                 e_rms: Some(0.3),
+            }
+            .into(),
+            NextInput {
+                axis: "x".into(),
+                iteration: 1,
+                u: vec![1.0],
+                gain: None,
+                e_rms: None,
             }
             .into(),
             ErrorReply {
@@ -277,16 +332,31 @@ mod tests {
             }
             .into(),
             ExportRequest { axis: "x".into() }.into(),
-            config(LawSpec::ag_mfiic(), ReferenceSpec::paper_chirp(100.0)).into(),
             config(
-                law,
+                inversion("ag-mfiic", Schedule::Harmonic),
+                ReferenceSpec::paper_chirp(100.0),
+            )
+            .into(),
+            config(
+                frf("mine"),
                 ReferenceSpec::Samples {
                     sample_period: 1e-3,
                     values: vec![0.0, 1.0],
                 },
             )
             .into(),
-            config(LawSpec::mfiic(), ReferenceSpec::paper_chirp(50.0)).into(),
+            config(
+                inversion("mfiic", Schedule::Constant { c: 1.0 }),
+                ReferenceSpec::Chirp {
+                    amplitude: 1.0,
+                    f0: 0.0,
+                    f1: 50.0,
+                    n: 2000,
+                    sample_period: 1e-3,
+                    sweep_end: SweepEnd::LastSample,
+                },
+            )
+            .into(),
             ResetAxis { axis: "x".into() }.into(),
             Progress {
                 axis: "x".into(),
@@ -345,7 +415,7 @@ mod tests {
         #[rustfmt::skip]
         let expected: Vec<u8> = vec![
             0x49, 0x4c, 0x43, 0x00,                         // magic "ILC\0"
-            0x01, 0x00,                                     // version 1
+            0x02, 0x00,                                     // version 2
             0x00, 0x00, 0x00, 0x00,                         // variant 0 = TrialReport
             0x01, 0, 0, 0, 0, 0, 0, 0,                      // axis: length 1
             b'x',                                           //       "x"
@@ -379,22 +449,31 @@ mod tests {
             axis: "x".into(),
             iteration: 4,
             u: vec![0.25],
-            gain: GainSummary {
+            gain: Some(GainSummary {
                 iteration_gain: 0.5,
                 min: 0.5,
                 mean: 0.5,
                 max: 0.5,
                 bins_updated: 1,
-            },
+            }),
             e_rms: Some(0.75),
         });
         let bytes = encode(&msg).unwrap();
-        assert_eq!(bytes.len(), HEADER_LEN + 4 + 9 + 8 + 16 + 36 + 9);
+        assert_eq!(bytes.len(), HEADER_LEN + 4 + 9 + 8 + 16 + 1 + 36 + 9);
         let dump = hex_dump(&bytes);
         assert!(
             README.contains(&dump),
             "README NextInput example is stale; want:\n{dump}"
         );
+    }
+
+    #[test]
+    fn next_input_encodes_by_reference_as_its_message_does() {
+        for msg in samples() {
+            if let Message::NextInput(input) = &msg {
+                assert_eq!(encode_next_input(input).unwrap(), encode(&msg).unwrap());
+            }
+        }
     }
 
     #[test]
@@ -408,14 +487,16 @@ mod tests {
     fn create_axis_layout() {
         let msg = Message::from(AxisConfig {
             id: "a".into(),
-            law: LawSpec {
+            law: LawSpec::Frf(FrfSpec {
                 name: "l".into(),
-                inverse: InverseSpec::Frf { forgetting: 0.5 },
-                schedule: Schedule::Power { alpha: 2.0 },
-                floor: 0.0,
-                raised_cosine_eps: None,
-                threshold_rel: 1.0,
-            },
+                gain: GainSpec {
+                    schedule: Schedule::Power { alpha: 2.0 },
+                    floor: 0.0,
+                    raised_cosine_eps: None,
+                    threshold_rel: 1.0,
+                },
+                forgetting: 0.5,
+            }),
             reference: ReferenceSpec::Samples {
                 sample_period: 0.5,
                 values: vec![1.0],
@@ -433,19 +514,19 @@ mod tests {
         let u64le = |v: u64| v.to_le_bytes().to_vec();
         let f64le = |v: f64| v.to_le_bytes().to_vec();
         let expected: Vec<u8> = [
-            vec![0x49, 0x4c, 0x43, 0x00, 0x01, 0x00],
+            vec![0x49, 0x4c, 0x43, 0x00, 0x02, 0x00],
             vec![9, 0, 0, 0], // CreateAxis
             u64le(1),
             b"a".to_vec(),
+            vec![1, 0, 0, 0], // LawSpec::Frf
             u64le(1),
             b"l".to_vec(),
-            vec![1, 0, 0, 0], // InverseSpec::Frf
-            f64le(0.5),
             vec![2, 0, 0, 0], // Schedule::Power
             f64le(2.0),
             f64le(0.0),
             vec![0], // raised_cosine_eps: None
             f64le(1.0),
+            f64le(0.5),       // forgetting
             vec![1, 0, 0, 0], // ReferenceSpec::Samples
             f64le(0.5),
             u64le(1),
@@ -472,11 +553,11 @@ mod tests {
         let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
         bytes[4..6].copy_from_slice(&7u16.to_le_bytes());
         let err = decode(&bytes).unwrap_err();
-        assert_eq!(err, ProtoError::Version { ours: 1, theirs: 7 });
+        assert_eq!(err, ProtoError::Version { ours: 2, theirs: 7 });
         assert_eq!(err.code(), ErrorCode::BadVersion);
         let text = err.to_string();
         assert!(
-            text.contains("ours is 1") && text.contains("theirs is 7"),
+            text.contains("ours is 2") && text.contains("theirs is 7"),
             "{text}"
         );
     }
@@ -552,7 +633,10 @@ mod tests {
 
     #[test]
     fn bad_bool_and_utf8_are_malformed() {
-        let status = samples().remove(5);
+        let status = samples()
+            .into_iter()
+            .find(|m| matches!(m, Message::AxisStatus(_)))
+            .unwrap();
         let mut bytes = encode(&status).unwrap();
         // The bool follows the stage means; find it from the end: stopped = Some("max-trials")
         // is 1 + 8 + 10 bytes, last_seen = Some(u64) is 9 bytes.
@@ -632,13 +716,12 @@ mod tests {
             records: vec![record(1); MAX_HISTORY_RECORDS],
         };
         let mut cfg = config(
-            LawSpec::ag_frf(),
+            frf(&id),
             ReferenceSpec::Samples {
                 sample_period: 1e-3,
                 values: full,
             },
         );
-        cfg.law.name = id.clone();
         cfg.id = id;
         for msg in [report.into(), history.into(), cfg.into()] {
             let bytes = encode(&msg).unwrap();

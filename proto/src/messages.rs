@@ -28,7 +28,7 @@ pub struct InputRequest {
     pub axis: String,
 }
 
-/// How the last update changed the input; all zero for the initial input.
+/// How a per-bin update changed the input.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct GainSummary {
     /// Iteration-axis gain ρ_i.
@@ -47,7 +47,9 @@ pub struct NextInput {
     pub axis: String,
     pub iteration: u64,
     pub u: Vec<f64>,
-    pub gain: GainSummary,
+    /// How the update that made `u` changed it; `None` for iteration 1 and for laws that do
+    /// not work per DFT bin.
+    pub gain: Option<GainSummary>,
     /// Measured RMS error of trial `iteration − 1`; `None` for iteration 1.
     pub e_rms: Option<f64>,
 }
@@ -146,7 +148,7 @@ pub struct StageMeans {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AxisStatus {
     pub id: String,
-    /// [`LawSpec::name`].
+    /// The law's name ([`LawSpec::name`]).
     pub law: String,
     /// Samples per trial.
     pub n: u32,
@@ -172,8 +174,8 @@ pub struct TrialRecord {
     pub iteration: u64,
     pub e_rms: f64,
     pub e_rms_noise_free: Option<f64>,
-    /// Gain of the update made from this trial.
-    pub gain: GainSummary,
+    /// Gain of the update made from this trial; `None` for laws that do not work per DFT bin.
+    pub gain: Option<GainSummary>,
     pub unix_ms: u64,
 }
 
@@ -345,7 +347,15 @@ pub(crate) mod tests {
     fn create_axis_wraps_axis_config() {
         let cfg = AxisConfig {
             id: "x".into(),
-            law: LawSpec::mfiic(),
+            law: LawSpec::Inversion(crate::spec::InversionSpec {
+                name: "mfiic".into(),
+                gain: crate::spec::GainSpec {
+                    schedule: crate::spec::Schedule::Constant { c: 1.0 },
+                    floor: 0.0,
+                    raised_cosine_eps: None,
+                    threshold_rel: 1e-9,
+                },
+            }),
             reference: ReferenceSpec::paper_chirp(100.0),
             stages: StageBounds::default(),
             stop: StopRule::default(),

@@ -1,7 +1,7 @@
 //! Configuration carried on the wire: which learning law an axis runs and what it tracks.
 //!
-//! These are plain data. The server turns a [`LawSpec`] into a running law and a
-//! [`ReferenceSpec`] into samples; the same types appear in the server's TOML configuration.
+//! These are plain data. `ilc-core` resolves a law's configuration into a [`LawSpec`] and turns
+//! it into a running law, and a [`ReferenceSpec`] into samples.
 
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
@@ -55,104 +55,75 @@ enum ScheduleIndexed {
 
 tagged_or_indexed!(Schedule, ScheduleIndexed);
 
-/// How a law estimates the plant inverse in each DFT bin.
+/// The per-bin gain every per-bin law shares: ρ_i(k) = max(schedule(i), floor), times the NLIIC
+/// raised cosine in |Y_i(k)| when `raised_cosine_eps` is set; bins with |Y(k)| ≤ τ or |R(k)| ≤ τ,
+/// τ = `threshold_rel`·max|R|, are not updated.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(remote = "Self", tag = "kind", rename_all = "kebab-case")]
-pub enum InverseSpec {
-    /// U_i/Y_i from the last trial alone (MFIIC, NLIIC, AG-MFIIC).
-    SingleTrial,
-    /// Least-squares frequency response over all trials so far, with forgetting factor λ ∈ (0, 1].
-    Frf { forgetting: f64 },
-}
-
-/// Binary form of [`InverseSpec`]; variant order is the wire index.
-#[derive(Serialize, Deserialize)]
-#[serde(remote = "InverseSpec")]
-enum InverseSpecIndexed {
-    SingleTrial,
-    Frf { forgetting: f64 },
-}
-
-tagged_or_indexed!(InverseSpec, InverseSpecIndexed);
-
-/// A learning law: an inverse estimate times a gain.
-///
-/// The gain is `max(schedule(i), floor)`, times the NLIIC raised cosine in |Y(k)| when
-/// `raised_cosine_eps` is set.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LawSpec {
-    /// Name shown in status, tables and files (`mfiic`, `nliic`, `ag-mfiic`, `ag-frf`, …).
-    pub name: String,
-    pub inverse: InverseSpec,
+pub struct GainSpec {
     pub schedule: Schedule,
     /// Lower bound of the iteration-axis gain; 0 means none.
-    #[serde(default)]
     pub floor: f64,
     /// ε of the NLIIC frequency-axis factor; `None` leaves the factor out.
-    #[serde(default)]
     pub raised_cosine_eps: Option<f64>,
-    /// τ relative to max|R(k)|: bins with |Y(k)| ≤ τ or |R(k)| ≤ τ are not updated.
-    #[serde(default = "default_threshold_rel")]
     pub threshold_rel: f64,
 }
 
-/// Default τ / max|R|: small enough to leave every bin with real content in play.
-pub const DEFAULT_THRESHOLD_REL: f64 = 1e-9;
+/// A single-trial inversion law: U_{i+1} = U_i + ρ·(U_i/Y_i)·E_i (MFIIC, NLIIC, AG-MFIIC).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InversionSpec {
+    /// Name shown in status, tables and files.
+    pub name: String,
+    pub gain: GainSpec,
+}
 
-fn default_threshold_rel() -> f64 {
-    DEFAULT_THRESHOLD_REL
+/// A least-squares frequency-response law (`ag-frf`): U_{i+1} = U_i + ρ·E_i/Ĝ_i.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrfSpec {
+    pub name: String,
+    pub gain: GainSpec,
+    /// Forgetting factor λ ∈ (0, 1] of the estimate.
+    pub forgetting: f64,
+}
+
+/// A learning law, resolved: one variant per law family. Front ends do not build these by
+/// hand; they resolve their own syntax through `ilc_core::law::grammar`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum LawSpec {
+    Inversion(InversionSpec),
+    Frf(FrfSpec),
 }
 
 impl LawSpec {
-    fn preset(name: &str, inverse: InverseSpec, schedule: Schedule, eps: Option<f64>) -> Self {
-        LawSpec {
-            name: name.to_string(),
-            inverse,
-            schedule,
-            floor: 0.0,
-            raised_cosine_eps: eps,
-            threshold_rel: DEFAULT_THRESHOLD_REL,
+    /// Name shown in status, tables and files (`mfiic`, `nliic`, `ag-mfiic`, `ag-frf`, …).
+    pub fn name(&self) -> &str {
+        match self {
+            LawSpec::Inversion(s) => &s.name,
+            LawSpec::Frf(s) => &s.name,
         }
     }
+}
 
-    /// MFIIC (paper eq. 2): ρ = 1.
-    pub fn mfiic() -> Self {
-        Self::preset(
-            "mfiic",
-            InverseSpec::SingleTrial,
-            Schedule::Constant { c: 1.0 },
-            None,
-        )
-    }
+/// Where a chirp's sweep ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SweepEnd {
+    /// t_end = N·T: the sweep reaches f1 at the end of the trial, where the next period begins.
+    #[default]
+    TrialEnd,
+    /// t_end = (N − 1)·T: the sweep reaches f1 at the last sample (the layout before protocol 2).
+    LastSample,
+}
 
-    /// NLIIC (paper eq. 3): ρ(k) = raised cosine of |Y_i(k)| below ε.
-    pub fn nliic(eps: f64) -> Self {
-        Self::preset(
-            "nliic",
-            InverseSpec::SingleTrial,
-            Schedule::Constant { c: 1.0 },
-            Some(eps),
-        )
-    }
-
-    /// AG-MFIIC (paper eq. 10): ρ_i = 1/i.
-    pub fn ag_mfiic() -> Self {
-        Self::preset(
-            "ag-mfiic",
-            InverseSpec::SingleTrial,
-            Schedule::Harmonic,
-            None,
-        )
-    }
-
-    /// AG-FRF: least-squares frequency response over all trials, ρ_i = 1/i.
-    pub fn ag_frf() -> Self {
-        Self::preset(
-            "ag-frf",
-            InverseSpec::Frf { forgetting: 1.0 },
-            Schedule::Harmonic,
-            None,
-        )
+impl std::str::FromStr for SweepEnd {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "trial-end" => Ok(SweepEnd::TrialEnd),
+            "last-sample" => Ok(SweepEnd::LastSample),
+            other => Err(format!(
+                "unknown sweep end `{other}` (expected trial-end or last-sample)"
+            )),
+        }
     }
 }
 
@@ -160,13 +131,16 @@ impl LawSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(remote = "Self", tag = "kind", rename_all = "kebab-case")]
 pub enum ReferenceSpec {
-    /// r(t) = a·cos(2π(f0·t + (f1 − f0)·t²/(2·t_end))), t = kT, k = 0…n−1, t_end = (n−1)T.
+    /// r(t) = a·cos(2π(f0·t + (f1 − f0)·t²/(2·t_end))), t = kT, k = 0…n−1, t_end as `sweep_end`
+    /// says (N·T unless told otherwise).
     Chirp {
         amplitude: f64,
         f0: f64,
         f1: f64,
         n: usize,
         sample_period: f64,
+        #[serde(default)]
+        sweep_end: SweepEnd,
     },
     /// Explicit samples (for example read from a CSV file).
     Samples {
@@ -185,6 +159,7 @@ enum ReferenceSpecIndexed {
         f1: f64,
         n: usize,
         sample_period: f64,
+        sweep_end: SweepEnd,
     },
     Samples {
         sample_period: f64,
@@ -195,7 +170,7 @@ enum ReferenceSpecIndexed {
 tagged_or_indexed!(ReferenceSpec, ReferenceSpecIndexed);
 
 impl ReferenceSpec {
-    /// The paper's chirp: N = 2000, T = 1 ms, a = 1, f0 = 0.
+    /// The paper's chirp: N = 2000, T = 1 ms, a = 1, f0 = 0, the sweep ending with the trial.
     pub fn paper_chirp(f1: f64) -> Self {
         ReferenceSpec::Chirp {
             amplitude: 1.0,
@@ -203,6 +178,7 @@ impl ReferenceSpec {
             f1,
             n: 2000,
             sample_period: 1e-3,
+            sweep_end: SweepEnd::TrialEnd,
         }
     }
 
@@ -244,29 +220,30 @@ mod tests {
 
     #[test]
     fn enums_keep_their_kind_tag_in_human_readable_formats() {
-        let law = LawSpec::ag_frf();
-        let json = serde_json::to_value(&law).unwrap();
-        assert_eq!(json["inverse"]["kind"], "frf");
-        assert_eq!(json["inverse"]["forgetting"], 1.0);
-        assert_eq!(json["schedule"]["kind"], "harmonic");
-        assert_eq!(serde_json::from_value::<LawSpec>(json).unwrap(), law);
-
         let reference = ReferenceSpec::paper_chirp(10.0);
         let json = serde_json::to_value(&reference).unwrap();
         assert_eq!(json["kind"], "chirp");
         assert_eq!(json["n"], 2000);
+        assert_eq!(json["sweep_end"], "trial-end");
         assert_eq!(
             serde_json::from_value::<ReferenceSpec>(json).unwrap(),
             reference
         );
+        let schedule = serde_json::to_value(Schedule::Power { alpha: 0.5 }).unwrap();
+        assert_eq!(schedule["kind"], "power");
     }
 
     #[test]
-    fn law_fields_default_when_absent() {
-        let json = r#"{"name":"x","inverse":{"kind":"single-trial"},"schedule":{"kind":"power","alpha":0.5}}"#;
-        let law: LawSpec = serde_json::from_str(json).unwrap();
-        assert_eq!(law.schedule, Schedule::Power { alpha: 0.5 });
-        assert_eq!(law.threshold_rel, DEFAULT_THRESHOLD_REL);
-        assert_eq!(law.raised_cosine_eps, None);
+    fn a_chirp_without_sweep_end_ends_with_the_trial() {
+        let json =
+            r#"{"kind":"chirp","amplitude":1.0,"f0":0.0,"f1":5.0,"n":8,"sample_period":0.1}"#;
+        let spec: ReferenceSpec = serde_json::from_str(json).unwrap();
+        assert!(matches!(
+            spec,
+            ReferenceSpec::Chirp {
+                sweep_end: SweepEnd::TrialEnd,
+                ..
+            }
+        ));
     }
 }

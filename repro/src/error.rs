@@ -4,34 +4,24 @@ use thiserror::Error;
 
 #[derive(Debug, Error)]
 pub enum Error {
-    #[error("law `{law}` at trial {trial}: {source}")]
-    Law {
-        law: String,
-        trial: u64,
-        #[source]
-        source: Box<ilc_server::Error>,
-    },
-    #[error("cannot build law `{law}`: {source}")]
+    /// A law, reference, plant or run the core refused.
+    #[error(transparent)]
+    Core(#[from] ilc_core::Error),
+    #[error("cannot build law `{law}`")]
     BuildLaw {
         law: String,
         #[source]
-        source: Box<ilc_server::Error>,
+        source: Box<ilc_core::Error>,
     },
-    #[error("setting f1 = {freq_hz} Hz, A = {noise_std}: {source}")]
+    #[error("setting f1 = {freq_hz} Hz, A = {noise_std}")]
     InSetting {
         freq_hz: f64,
         noise_std: f64,
         #[source]
         source: Box<Error>,
     },
-    #[error("reference: {0}")]
-    Reference(#[source] Box<ilc_server::Error>),
-    #[error("plant: {0}")]
-    Plant(#[source] Box<ilc_plant_sim::Error>),
-    #[error("reference has {reference} samples but the law expects {law}")]
-    LengthMismatch { reference: usize, law: usize },
-    #[error("a run needs at least one trial")]
-    NoTrials,
+    #[error("reference")]
+    Reference(#[source] Box<ilc_core::Error>),
     #[error("scenario: {0}")]
     Scenario(String),
     #[error("{path}: {message}")]
@@ -41,7 +31,7 @@ pub enum Error {
 }
 
 impl Error {
-    pub(crate) fn reference(e: ilc_server::Error) -> Self {
+    pub(crate) fn reference(e: ilc_core::Error) -> Self {
         Error::Reference(Box::new(e))
     }
 
@@ -50,11 +40,5 @@ impl Error {
             path: path.display().to_string(),
             message: message.to_string(),
         }
-    }
-}
-
-impl From<ilc_plant_sim::Error> for Error {
-    fn from(e: ilc_plant_sim::Error) -> Self {
-        Error::Plant(Box::new(e))
     }
 }

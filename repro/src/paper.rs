@@ -106,7 +106,7 @@ mod tests {
         assert!(comparable(&s));
         s.seeds = 5;
         assert!(comparable(&s), "more seeds do not change the setup");
-        s.mode = ilc_plant_sim::sim::TrialMode::Transient;
+        s.mode = ilc_core::plant::TrialMode::Transient;
         assert!(!comparable(&s));
         let mut s = Scenario::paper();
         s.set_trials(300).unwrap();

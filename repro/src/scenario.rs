@@ -5,10 +5,10 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use ilc_plant_sim::model::PlantSpec;
-use ilc_plant_sim::sim::TrialMode;
-use ilc_proto::{InverseSpec, LawSpec, ReferenceSpec, Schedule, StageBounds};
-use ilc_server::law::noise_bin_rms;
+use ilc_core::law::grammar::{self, Context, LawParams};
+use ilc_core::plant::{PlantSpec, TrialMode};
+use ilc_core::reference;
+use ilc_proto::{LawSpec, ReferenceSpec, StageBounds, SweepEnd};
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
@@ -69,125 +69,45 @@ pub enum ReferenceSource {
         f1: Vec<f64>,
         n: usize,
         sample_period: f64,
+        #[serde(default)]
+        sweep_end: SweepEnd,
     },
     /// Samples from a CSV file, one per row in the last column; a relative path is taken
     /// from the scenario file's folder. Its settings report freq_hz = 0.
     Csv { path: PathBuf, sample_period: f64 },
 }
 
-/// One law of the study: a preset, optionally with parameters overridden.
+/// One law of the study, in the one law grammar (`ilc_core::law::grammar`); `name` (or
+/// `preset`) names it in tables and files.
 ///
-/// `preset` defaults to `name`; presets are `mfiic`, `nliic`, `ag-mfiic` and `ag-frf`. A name
-/// that is no preset must give `inverse` and `schedule`.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LawEntry {
-    pub name: String,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub preset: Option<String>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub inverse: Option<InverseSpec>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub schedule: Option<Schedule>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub floor: Option<f64>,
-    /// ε of the NLIIC raised cosine in absolute units of |Y(k)|.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub raised_cosine_eps: Option<f64>,
-    /// ε as a multiple of A·√N, the RMS magnitude of one noise DFT bin (so it follows A).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub eps_noise_bins: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub threshold_rel: Option<f64>,
+/// The study's own default: an `nliic` with neither `eps` nor `eps_noise_bins` gets
+/// `eps_noise_bins` = [`NLIIC_EPS_NOISE_BINS`], since the paper gives no ε.
+pub type LawEntry = LawParams;
+
+/// The preset `name` as the paper's study runs it, or `None` for an unknown name.
+pub fn preset_entry(name: &str) -> Option<LawEntry> {
+    grammar::PRESETS.contains(&name).then(|| LawParams {
+        name: Some(name.to_string()),
+        eps_noise_bins: (name == "nliic").then_some(NLIIC_EPS_NOISE_BINS),
+        ..LawParams::default()
+    })
 }
 
-impl LawEntry {
-    /// The preset `name` as the paper's study runs it, or `None` for an unknown name.
-    pub fn preset(name: &str) -> Option<LawEntry> {
-        preset_spec(name)?;
-        let eps_noise_bins = (name == "nliic").then_some(NLIIC_EPS_NOISE_BINS);
-        Some(LawEntry {
-            name: name.to_string(),
-            eps_noise_bins,
-            ..LawEntry::default()
-        })
+/// The spec of `entry` in a setting with noise level `noise_std` and `n` samples per trial.
+pub fn law_spec(entry: &LawEntry, noise_std: f64, n: usize) -> Result<LawSpec, Error> {
+    let mut params = entry.clone();
+    let is_nliic = params.preset.as_deref().or(params.name.as_deref()) == Some("nliic");
+    if is_nliic && params.eps.is_none() && params.eps_noise_bins.is_none() {
+        params.eps_noise_bins = Some(NLIIC_EPS_NOISE_BINS);
     }
-
-    /// The law's spec in a setting with noise level `noise_std` and `n` samples per trial.
-    pub fn spec(&self, noise_std: f64, n: usize) -> Result<LawSpec, Error> {
-        let bad = |m: String| Error::Scenario(format!("law `{}`: {m}", self.name));
-        let preset_name = self.preset.as_deref().unwrap_or(&self.name);
-        let mut spec = match preset_spec(preset_name) {
-            Some(spec) => spec,
-            None if self.preset.is_some() => {
-                return Err(bad(format!(
-                    "unknown preset `{preset_name}` (known: {})",
-                    PRESETS.join(", ")
-                )))
-            }
-            None => match (self.inverse, self.schedule) {
-                (Some(inverse), Some(schedule)) => LawSpec {
-                    inverse,
-                    schedule,
-                    ..LawSpec::mfiic()
-                },
-                _ => {
-                    return Err(bad(format!(
-                        "not a preset ({}), so it needs `inverse` and `schedule`",
-                        PRESETS.join(", ")
-                    )))
-                }
-            },
-        };
-        spec.name = self.name.clone();
-        if let Some(inverse) = self.inverse {
-            spec.inverse = inverse;
-        }
-        if let Some(schedule) = self.schedule {
-            spec.schedule = schedule;
-        }
-        if let Some(floor) = self.floor {
-            spec.floor = floor;
-        }
-        if let Some(tau) = self.threshold_rel {
-            spec.threshold_rel = tau;
-        }
-        // An nliic preset with no ε of its own uses the study's choice.
-        let eps_bins = match (self.raised_cosine_eps, self.eps_noise_bins) {
-            (Some(_), Some(_)) => {
-                return Err(bad(
-                    "give raised_cosine_eps or eps_noise_bins, not both".into()
-                ))
-            }
-            (None, None) if preset_name == "nliic" => Some(NLIIC_EPS_NOISE_BINS),
-            (_, bins) => bins,
-        };
-        if let Some(eps) = self.raised_cosine_eps {
-            spec.raised_cosine_eps = Some(eps);
-        }
-        if let Some(k) = eps_bins {
-            if noise_std == 0.0 {
-                return Err(bad(
-                    "eps_noise_bins needs noise (A > 0); give raised_cosine_eps instead".into(),
-                ));
-            }
-            spec.raised_cosine_eps = Some(k * noise_bin_rms(noise_std, n));
-        }
-        Ok(spec)
-    }
-}
-
-const PRESETS: [&str; 4] = ["mfiic", "nliic", "ag-mfiic", "ag-frf"];
-
-fn preset_spec(name: &str) -> Option<LawSpec> {
-    match name {
-        "mfiic" => Some(LawSpec::mfiic()),
-        // ε is filled in per setting by LawEntry::spec.
-        "nliic" => Some(LawSpec::nliic(1.0)),
-        "ag-mfiic" => Some(LawSpec::ag_mfiic()),
-        "ag-frf" => Some(LawSpec::ag_frf()),
-        _ => None,
-    }
+    let ctx = Context {
+        n,
+        noise_std: Some(noise_std),
+    };
+    grammar::resolve(&params, &ctx).map_err(|source| Error::BuildLaw {
+        law: entry.law_name().unwrap_or_default().to_string(),
+        source: Box::new(source),
+    })
 }
 
 /// One point of the study grid: a reference and a noise level.
@@ -219,11 +139,12 @@ impl Scenario {
                 f1: PAPER_F1_HZ.to_vec(),
                 n: 2000,
                 sample_period: 1e-3,
+                sweep_end: SweepEnd::TrialEnd,
             },
             stages: StageBounds::default(),
             laws: PAPER_LAWS
                 .iter()
-                .map(|name| LawEntry::preset(name).expect("paper laws are presets"))
+                .map(|name| preset_entry(name).expect("paper laws are presets"))
                 .collect(),
         }
     }
@@ -255,15 +176,15 @@ impl Scenario {
             let entry = self
                 .laws
                 .iter()
-                .find(|l| &l.name == name)
+                .find(|l| l.law_name() == Some(name.as_str()))
                 .cloned()
-                .or_else(|| LawEntry::preset(name))
+                .or_else(|| preset_entry(name))
                 .ok_or_else(|| {
-                    let own: Vec<&str> = self.laws.iter().map(|l| l.name.as_str()).collect();
+                    let own: Vec<&str> = self.law_names().collect();
                     Error::Scenario(format!(
                         "unknown law `{name}` (scenario: {}; presets: {})",
                         own.join(", "),
-                        PRESETS.join(", ")
+                        grammar::PRESETS.join(", ")
                     ))
                 })?;
             chosen.push(entry);
@@ -300,6 +221,11 @@ impl Scenario {
         Ok(notes)
     }
 
+    /// The laws' names, in table order (each has one once [`Scenario::validate`] passed).
+    pub fn law_names(&self) -> impl Iterator<Item = &str> {
+        self.laws.iter().map(|l| l.law_name().unwrap_or_default())
+    }
+
     /// Checks everything that can be checked without running.
     pub fn validate(&self) -> Result<(), Error> {
         let bad = |m: String| Err(Error::Scenario(m));
@@ -323,8 +249,11 @@ impl Scenario {
             return bad("no law to run".into());
         }
         for (i, law) in self.laws.iter().enumerate() {
-            if self.laws[..i].iter().any(|l| l.name == law.name) {
-                return bad(format!("law `{}` is listed twice", law.name));
+            let Some(name) = law.law_name() else {
+                return bad(format!("law {} has neither `name` nor `preset`", i + 1));
+            };
+            if self.laws[..i].iter().any(|l| l.law_name() == Some(name)) {
+                return bad(format!("law `{name}` is listed twice"));
             }
         }
         for (label, (from, to)) in [
@@ -365,6 +294,7 @@ impl Scenario {
                 f1,
                 n,
                 sample_period,
+                sweep_end,
             } => f1
                 .iter()
                 .map(|&f1| {
@@ -374,8 +304,9 @@ impl Scenario {
                         f1,
                         n: *n,
                         sample_period: *sample_period,
+                        sweep_end: *sweep_end,
                     };
-                    let r = ilc_server::reference::samples(&spec).map_err(Error::reference)?;
+                    let r = reference::samples(&spec).map_err(Error::reference)?;
                     Ok((f1, *sample_period, r.into()))
                 })
                 .collect::<Result<_, Error>>()?,
@@ -383,9 +314,8 @@ impl Scenario {
                 path,
                 sample_period,
             } => {
-                let spec = ilc_server::reference::read_csv(path, *sample_period)
-                    .map_err(Error::reference)?;
-                let r = ilc_server::reference::samples(&spec).map_err(Error::reference)?;
+                let spec = reference::read_csv(path, *sample_period).map_err(Error::reference)?;
+                let r = reference::samples(&spec).map_err(Error::reference)?;
                 vec![(0.0, *sample_period, r.into())]
             }
         };

@@ -5,15 +5,14 @@
 //! and seed index has its own seed, derived from the setting's values rather than its position,
 //! so a scenario with fewer settings reproduces the same runs as the full study.
 
-use ilc_plant_sim::noise::OutputNoise;
-use ilc_plant_sim::sim::SimulatedPlant;
+use ilc_core::law;
+use ilc_core::metrics::{across_seeds, Mrms, Spread};
+use ilc_core::plant::{OutputNoise, SimulatedPlant};
+use ilc_core::{run_with, Run, RunOptions};
 use ilc_proto::LawSpec;
-use ilc_server::law;
 use rayon::prelude::*;
 
-use crate::metrics::{across_seeds, Mrms, Spread};
-use crate::run::{run_with, Run, RunOptions};
-use crate::scenario::{Scenario, Setting};
+use crate::scenario::{law_spec, Scenario, Setting};
 use crate::Error;
 
 /// One run of the study.
@@ -82,7 +81,7 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
                 .laws
                 .iter()
                 .map(|entry| {
-                    let spec = entry.spec(s.noise_std, s.reference.len())?;
+                    let spec = law_spec(entry, s.noise_std, s.reference.len())?;
                     build(&spec, &s.reference)?;
                     Ok(spec)
                 })
@@ -120,7 +119,7 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
                 scenario.trials,
                 options,
             )
-            .map_err(|e| in_setting(e, setting))?;
+            .map_err(|e| in_setting(e.into(), setting))?;
             progress(scenario.trials);
             Ok(SeedRun {
                 setting: s,
@@ -134,14 +133,14 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
     Ok(Study {
         scenario: scenario.clone(),
         settings,
-        laws: scenario.laws.iter().map(|l| l.name.clone()).collect(),
+        laws: scenario.law_names().map(str::to_string).collect(),
         runs,
     })
 }
 
 fn build(spec: &LawSpec, reference: &[f64]) -> Result<Box<dyn law::Law>, Error> {
     law::build(spec, reference).map_err(|source| Error::BuildLaw {
-        law: spec.name.clone(),
+        law: spec.name().to_string(),
         source: Box::new(source),
     })
 }

@@ -2,11 +2,21 @@
 
 use std::path::Path;
 
-use ilc_plant_sim::model::TransferFunction;
-use ilc_plant_sim::sim::TrialMode;
-use ilc_proto::Schedule;
-use ilc_repro::scenario::{ReferenceSource, Scenario};
+use ilc_core::plant::{TransferFunction, TrialMode};
+use ilc_proto::{GainSpec, LawSpec, Schedule};
+use ilc_repro::scenario::{law_spec, LawEntry, ReferenceSource, Scenario};
 use ilc_repro::Error;
+
+fn gain_of(entry: &LawEntry, noise_std: f64) -> GainSpec {
+    match law_spec(entry, noise_std, 2000).unwrap() {
+        LawSpec::Inversion(s) => s.gain,
+        LawSpec::Frf(s) => s.gain,
+    }
+}
+
+fn law<'a>(s: &'a Scenario, name: &str) -> &'a LawEntry {
+    s.laws.iter().find(|l| l.law_name() == Some(name)).unwrap()
+}
 
 fn scenarios_dir() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios"))
@@ -21,11 +31,9 @@ fn paper_toml_is_the_built_in_default() {
 #[test]
 fn nliic_epsilon_is_three_noise_bins() {
     let s = Scenario::paper();
-    let nliic = s.laws.iter().find(|l| l.name == "nliic").unwrap();
-    let spec = nliic.spec(0.5, 2000).unwrap();
-    assert_eq!(spec.raised_cosine_eps, Some(3.0 * 0.5 * 2000f64.sqrt()));
-    let mfiic = s.laws.iter().find(|l| l.name == "mfiic").unwrap();
-    assert_eq!(mfiic.spec(0.5, 2000).unwrap().raised_cosine_eps, None);
+    let nliic = gain_of(law(&s, "nliic"), 0.5);
+    assert_eq!(nliic.raised_cosine_eps, Some(3.0 * 0.5 * 2000f64.sqrt()));
+    assert_eq!(gain_of(law(&s, "mfiic"), 0.5).raised_cosine_eps, None);
 }
 
 #[test]
@@ -42,11 +50,12 @@ fn transient_example_parses_and_its_plant_is_eq_19() {
             "ω = {w}: {d}"
         );
     }
-    let slow = s.laws.iter().find(|l| l.name == "ag-slow").unwrap();
-    let spec = slow.spec(0.02, 2000).unwrap();
-    assert_eq!(spec.schedule, Schedule::Power { alpha: 0.7 });
-    assert_eq!(spec.floor, 0.02);
-    assert_eq!(spec.name, "ag-slow");
+    let slow = law(&s, "ag-slow");
+    let spec = law_spec(slow, 0.02, 2000).unwrap();
+    assert_eq!(spec.name(), "ag-slow");
+    let gain = gain_of(slow, 0.02);
+    assert_eq!(gain.schedule, Schedule::Power { alpha: 0.7 });
+    assert_eq!(gain.floor, 0.02);
 }
 
 #[test]
@@ -98,7 +107,7 @@ fn bad_scenarios_are_refused_with_a_reason() {
         (
             "{ name = \"ag-mfiic\" }",
             "{ name = \"mystery\" }",
-            "needs `inverse` and `schedule`",
+            "needs `family`",
         ),
         (
             "{ name = \"mfiic\" }",
@@ -113,7 +122,7 @@ fn bad_scenarios_are_refused_with_a_reason() {
             .and_then(|s| {
                 s.laws
                     .iter()
-                    .try_for_each(|l| l.spec(0.1, 2000).map(drop))
+                    .try_for_each(|l| law_spec(l, 0.1, 2000).map(drop))
                     .map(|_| s)
             })
             .unwrap_err()
@@ -126,16 +135,12 @@ fn bad_scenarios_are_refused_with_a_reason() {
 fn laws_are_selected_by_name_and_unknown_ones_refused() {
     let mut s = Scenario::paper();
     s.select_laws(&["ag-mfiic".into(), "mfiic".into()]).unwrap();
-    let names: Vec<&str> = s.laws.iter().map(|l| l.name.as_str()).collect();
+    let names: Vec<&str> = s.law_names().collect();
     assert_eq!(names, ["ag-mfiic", "mfiic"]);
     // Presets outside the scenario can be asked for too.
     s.select_laws(&["nliic".into()]).unwrap();
     assert_eq!(s.laws[0].eps_noise_bins, Some(3.0));
-    assert!(s.laws[0]
-        .spec(1.0, 2000)
-        .unwrap()
-        .raised_cosine_eps
-        .is_some());
+    assert!(gain_of(&s.laws[0], 1.0).raised_cosine_eps.is_some());
     let err = s.select_laws(&["bogus".into()]).unwrap_err();
     assert!(
         matches!(err, Error::Scenario(ref m) if m.contains("bogus")),

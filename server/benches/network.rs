@@ -23,8 +23,8 @@ use anyhow::{bail, Context};
 use clap::Parser;
 use ilc_link::{Link, LinkConfig};
 use ilc_proto::{
-    codec, AxisConfig, HistoryRequest, InputRequest, LawSpec, Message, NextInput, ReferenceSpec,
-    StageBounds, StopRule, TrialReport,
+    codec, AxisConfig, HistoryRequest, InputRequest, Message, NextInput, ReferenceSpec,
+    StageBounds, StopRule, SweepEnd, TrialRecord, TrialReport,
 };
 use ilc_server::axis::{Axis, Outcome};
 use ilc_server::store::{Store, Write};
@@ -276,13 +276,14 @@ fn name(d: Durability) -> &'static str {
 fn axis_config(id: String, n: usize) -> AxisConfig {
     AxisConfig {
         id,
-        law: LawSpec::ag_mfiic(),
+        law: ilc_core::law::grammar::preset("ag-mfiic").expect("a preset"),
         reference: ReferenceSpec::Chirp {
             amplitude: 1.0,
             f0: 0.0,
             f1: 100.0,
             n,
             sample_period: 1e-3,
+            sweep_end: SweepEnd::TrialEnd,
         },
         stages: StageBounds::default(),
         stop: StopRule::default(),
@@ -324,7 +325,7 @@ fn server_parts(args: &Args, scratch: &Path) -> anyhow::Result<Parts> {
     let stores = [Store::open(dirs[0].path())?, Store::open(dirs[1].path())?];
     let mut axis = Axis::create(axis_config("ax0".into(), args.n))?;
     for store in &stores {
-        store.commit(&[Write::Axis(Box::new(axis.state().clone()))], true)?;
+        store.commit(&[axis_write(&axis)?], true)?;
     }
     let (mut learn, mut codec_t, mut immediate, mut relaxed) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -339,24 +340,19 @@ fn server_parts(args: &Args, scratch: &Path) -> anyhow::Result<Parts> {
         codec::decode(&reply)?;
         let coded = start.elapsed();
         let start = Instant::now();
-        let Outcome::Update(prepared) = axis.handle_report(&report, 0)? else {
+        // The axis task's share: learn, then encode the stored state and the reply.
+        let Outcome::Learned(record) = axis.handle_report(&report, 0)? else {
             bail!("a fresh report was not learned");
         };
+        let writes = trial_writes(&axis, &record)?;
+        codec::encode_next_input(axis.current())?;
         let learned = start.elapsed();
-        let writes = [
-            Write::Trial {
-                axis: "ax0".into(),
-                record: prepared.record,
-            },
-            Write::Axis(Box::new(prepared.state.clone())),
-        ];
         let start = Instant::now();
         stores[0].commit(&writes, true)?;
         let durable = start.elapsed();
         let start = Instant::now();
         stores[1].commit(&writes, false)?;
         let lazy = start.elapsed();
-        axis.apply(*prepared);
         if i >= args.warmup {
             learn.push(learned);
             codec_t.push(coded);
@@ -380,14 +376,32 @@ fn stored_bytes_per_trial(n: usize) -> anyhow::Result<usize> {
         let Message::TrialReport(report) = report_of(axis.current(), 0.9) else {
             unreachable!()
         };
-        let Outcome::Update(prepared) = axis.handle_report(&report, 0)? else {
+        let Outcome::Learned(record) = axis.handle_report(&report, 0)? else {
             bail!("a fresh report was not learned");
         };
-        bytes = codec::encode_value(&prepared.record)?.len()
-            + codec::encode_value(&prepared.state)?.len();
-        axis.apply(*prepared);
+        let stored = axis.stored()?;
+        bytes = codec::encode_value(&record)?.len() + stored.record.len() + stored.law.len();
     }
     Ok(bytes)
+}
+
+fn axis_write(axis: &Axis) -> anyhow::Result<Write> {
+    Ok(Write::Axis {
+        id: axis.id().to_string(),
+        stored: axis.stored()?,
+    })
+}
+
+/// The writes the server makes for one learned trial.
+fn trial_writes(axis: &Axis, record: &TrialRecord) -> anyhow::Result<[Write; 2]> {
+    Ok([
+        Write::Trial {
+            axis: axis.id().to_string(),
+            iteration: record.iteration,
+            record: codec::encode_value(record)?,
+        },
+        axis_write(axis)?,
+    ])
 }
 
 /// A listening peer and a client connected to it, configured exactly as server and plant.

@@ -1,17 +1,17 @@
 //! One axis's learning state machine: pure code (no network, no runtime, no clock).
 //!
-//! A trial report is checked completely before anything changes. An accepted report yields a
-//! [`Prepared`] update that becomes the axis's state only through [`Axis::apply`], after the
-//! store has committed it; [`Axis::rollback`] undoes the law's side of a failed commit.
+//! A trial report is checked completely before anything changes; an accepted one is learned at
+//! once, in place. The caller stores the result ([`Axis::stored`]) before it replies; if that
+//! fails, it goes back to the committed state by [`Axis::restore`] from the store, so no
+//! per-trial snapshot of the law is kept.
 
+use ilc_core::law::{self, Law};
+use ilc_core::{reference, rms_error};
 use ilc_proto::{
-    AxisConfig, AxisStatus, GainSummary, NextInput, StageMeans, TrialRecord, TrialReport,
-    MAX_SAMPLES,
+    AxisConfig, AxisStatus, NextInput, StageMeans, TrialRecord, TrialReport, MAX_SAMPLES,
 };
 use serde::{Deserialize, Serialize};
 
-use crate::law::{self, Law, LawState};
-use crate::reference;
 use crate::Error;
 
 /// Running figures of merit, kept so status needs no history scan.
@@ -27,36 +27,47 @@ pub struct Stats {
     pub stopped: Option<String>,
 }
 
-/// Everything about an axis that survives a restart.
+/// Everything about an axis that survives a restart but its law's own state, which the law
+/// encodes itself ([`Law::save_state`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct AxisState {
+pub struct AxisRecord {
     pub config: AxisConfig,
     /// The input for trial `current.iteration`.
     pub current: NextInput,
-    pub law: LawState,
     pub stats: Stats,
 }
 
-/// An accepted trial, computed but not yet in effect.
-pub struct Prepared {
-    pub state: AxisState,
-    pub record: TrialRecord,
-    prior_law: LawState,
+/// [`AxisRecord`] borrowed from a live axis, for encoding without a copy.
+#[derive(Serialize)]
+struct AxisRecordRef<'a> {
+    config: &'a AxisConfig,
+    current: &'a NextInput,
+    stats: &'a Stats,
 }
 
-/// What to do with a trial report.
+/// An axis as the store keeps it: its encoded [`AxisRecord`] and its law's encoded state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredAxis {
+    pub record: Vec<u8>,
+    pub law: Vec<u8>,
+}
+
+/// What a trial report did.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outcome {
     /// The report is for an iteration already learned (a resend, or a plant behind): answer
-    /// with the current input and change nothing.
-    Current(NextInput),
-    /// A new trial: commit it, then [`Axis::apply`].
-    Update(Box<Prepared>),
+    /// with the current input; nothing changed.
+    Current,
+    /// A new trial, learned: store it, then answer with the current input.
+    Learned(TrialRecord),
 }
 
 pub struct Axis {
-    state: AxisState,
-    law: Box<dyn Law>,
+    config: AxisConfig,
     reference: Vec<f64>,
+    law: Box<dyn Law>,
+    current: NextInput,
+    stats: Stats,
 }
 
 impl Axis {
@@ -73,140 +84,121 @@ impl Axis {
         }
         check_config(&config)?;
         let law = law::build(&config.law, &reference)?;
-        let state = AxisState {
+        Ok(Axis {
             current: NextInput {
                 axis: config.id.clone(),
                 iteration: 1,
                 u: reference.clone(),
-                gain: GainSummary::default(),
+                gain: None,
                 e_rms: None,
             },
-            law: law.state(),
             stats: Stats::default(),
             config,
-        };
-        Ok(Axis {
-            state,
             law,
             reference,
         })
     }
 
     /// Resumes a stored axis.
-    pub fn restore(state: AxisState) -> Result<Axis, Error> {
-        let mut axis = Axis::create(state.config.clone())?;
-        if state.current.u.len() != axis.reference.len() {
-            return Err(Error::LawState(format!(
-                "axis {:?}: stored input has {} samples, reference has {}",
-                state.config.id,
-                state.current.u.len(),
-                axis.reference.len()
-            )));
-        }
-        axis.law.restore(&state.law)?;
-        axis.state = state;
+    pub fn restore(stored: &StoredAxis) -> Result<Axis, Error> {
+        let record: AxisRecord = ilc_proto::codec::decode_value(&stored.record)?;
+        let id = record.config.id.clone();
+        let fits = |source| Error::StoredState {
+            axis: id.clone(),
+            source,
+        };
+        let mut axis = Axis::create(record.config)?;
+        law::check_len("stored input", &record.current.u, axis.reference.len()).map_err(fits)?;
+        axis.law.restore_state(&stored.law).map_err(fits)?;
+        axis.current = record.current;
+        axis.stats = record.stats;
         Ok(axis)
     }
 
-    pub fn id(&self) -> &str {
-        &self.state.config.id
+    /// The axis as the store should keep it now.
+    pub fn stored(&self) -> Result<StoredAxis, Error> {
+        let record = ilc_proto::codec::encode_value(&AxisRecordRef {
+            config: &self.config,
+            current: &self.current,
+            stats: &self.stats,
+        })?;
+        Ok(StoredAxis {
+            record,
+            law: self.law.save_state()?,
+        })
     }
 
-    pub fn state(&self) -> &AxisState {
-        &self.state
+    pub fn id(&self) -> &str {
+        &self.config.id
     }
 
     pub fn config(&self) -> &AxisConfig {
-        &self.state.config
+        &self.config
     }
 
     pub fn current(&self) -> &NextInput {
-        &self.state.current
+        &self.current
     }
 
-    /// Checks `report` in full, then either answers from the current state or computes the
-    /// update. Any error leaves the axis exactly as it was.
+    /// Checks `report` in full, then either leaves the axis as it is (a resend) or learns from
+    /// it. Any error leaves the axis exactly as it was.
     pub fn handle_report(&mut self, report: &TrialReport, unix_ms: u64) -> Result<Outcome, Error> {
         self.check_report(report)?;
-        let current = self.state.current.iteration;
+        let current = self.current.iteration;
         if report.iteration < current {
-            return Ok(Outcome::Current(self.state.current.clone()));
+            return Ok(Outcome::Current);
         }
-        if let Some(reason) = &self.state.stats.stopped {
+        if let Some(reason) = &self.stats.stopped {
             return Err(Error::AxisStopped {
                 axis: self.id().to_string(),
                 reason: reason.clone(),
             });
         }
-        let prior_law = self.law.state();
-        let mut u_next = vec![0.0; self.reference.len()];
-        let step = self
-            .law
-            .step(&self.state.current.u, &report.y, current, &mut u_next);
-        let info = match step {
+        // The law keeps U_i itself; u_i's buffer is reused for u_{i+1}.
+        let mut u_next = std::mem::take(&mut self.current.u);
+        let info = match self.law.step(&report.y, current, &mut u_next) {
             Ok(info) => info,
             Err(e) => {
-                // step refuses before changing anything, but be sure.
-                self.law.restore(&prior_law)?;
-                return Err(e);
+                // A refused step writes nothing: the buffer still holds u_i.
+                self.current.u = u_next;
+                return Err(e.into());
             }
         };
-        let e_rms_noise_free = report
-            .y_clean
-            .as_deref()
-            .map(|y| law::rms_error(&self.reference, y));
         let record = TrialRecord {
             iteration: current,
             e_rms: info.e_rms,
-            e_rms_noise_free,
+            e_rms_noise_free: report
+                .y_clean
+                .as_deref()
+                .map(|y| rms_error(&self.reference, y)),
             gain: info.gain,
             unix_ms,
         };
-        let mut stats = self.state.stats.clone();
-        self.account(&mut stats, &record);
-        let state = AxisState {
-            config: self.state.config.clone(),
-            current: NextInput {
-                axis: self.id().to_string(),
-                iteration: current + 1,
-                u: u_next,
-                gain: info.gain,
-                e_rms: Some(info.e_rms),
-            },
-            law: self.law.state(),
-            stats,
+        self.account(&record);
+        self.current = NextInput {
+            axis: std::mem::take(&mut self.current.axis),
+            iteration: current + 1,
+            u: u_next,
+            gain: info.gain,
+            e_rms: Some(info.e_rms),
         };
-        Ok(Outcome::Update(Box::new(Prepared {
-            state,
-            record,
-            prior_law,
-        })))
-    }
-
-    /// Makes a committed update the axis's state.
-    pub fn apply(&mut self, prepared: Prepared) {
-        self.state = prepared.state;
-    }
-
-    /// Returns the law to where it was before `prepared` was computed.
-    pub fn rollback(&mut self, prepared: Prepared) -> Result<(), Error> {
-        self.law.restore(&prepared.prior_law)
+        Ok(Outcome::Learned(record))
     }
 
     /// The axis as [`Axis::create`] would make it from the same configuration.
     pub fn reset_state(&self) -> Result<Axis, Error> {
-        Axis::create(self.state.config.clone())
+        Axis::create(self.config.clone())
     }
 
     /// Status without the plant's presence, which the axis does not know.
     pub fn status(&self) -> AxisStatus {
-        let s = &self.state.stats;
+        let s = &self.stats;
         let mean = |(sum, count): (f64, u64)| (count > 0).then(|| sum / count as f64);
         AxisStatus {
             id: self.id().to_string(),
-            law: self.state.config.law.name.clone(),
+            law: self.config.law.name().to_string(),
             n: self.reference.len() as u32,
-            iteration: self.state.current.iteration - 1,
+            iteration: self.current.iteration - 1,
             trials_done: s.trials_done,
             last_e_rms: s.last_e_rms,
             best_e_rms: s.best_e_rms,
@@ -236,9 +228,9 @@ impl Axis {
             check_samples("y_clean", y_clean, n)?;
         }
         if report.iteration == 0 {
-            return Err(Error::BadIteration(0));
+            return Err(ilc_core::Error::BadIteration(0).into());
         }
-        let current = self.state.current.iteration;
+        let current = self.current.iteration;
         if report.iteration > current {
             return Err(Error::FutureIteration {
                 axis: self.id().to_string(),
@@ -249,7 +241,8 @@ impl Axis {
         Ok(())
     }
 
-    fn account(&self, stats: &mut Stats, record: &TrialRecord) {
+    fn account(&mut self, record: &TrialRecord) {
+        let stats = &mut self.stats;
         let i = record.iteration;
         stats.trials_done = i;
         stats.last_e_rms = Some(record.e_rms);
@@ -259,14 +252,14 @@ impl Axis {
                 .map_or(record.e_rms, |b| b.min(record.e_rms)),
         );
         stats.last_e_rms_noise_free = record.e_rms_noise_free;
-        let st = &self.state.config.stages;
+        let st = &self.config.stages;
         for (k, (lo, hi)) in [st.e1, st.e2, st.e3].into_iter().enumerate() {
             if (lo..=hi).contains(&i) {
                 stats.stage_sums[k].0 += record.e_rms;
                 stats.stage_sums[k].1 += 1;
             }
         }
-        let stop = &self.state.config.stop;
+        let stop = &self.config.stop;
         if stop.max_trials.is_some_and(|max| i >= max) {
             stats.stopped = Some(format!("max-trials: {i} trials done"));
         } else if stop.target_rms.is_some_and(|t| record.e_rms <= t) {
@@ -301,26 +294,27 @@ fn check_config(config: &AxisConfig) -> Result<(), Error> {
 
 fn check_samples(what: &'static str, x: &[f64], n: usize) -> Result<(), Error> {
     law::check_len(what, x, n)?;
-    law::check_finite(what, x)
+    Ok(law::check_finite(what, x)?)
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
-    use ilc_proto::{ReferenceSpec, StageBounds, StopRule};
+    use ilc_core::law::testing::circular_plant;
+    use ilc_proto::{ReferenceSpec, StageBounds, StopRule, SweepEnd};
 
     use super::*;
-    use crate::law::testing::circular_plant;
 
     pub(crate) fn config(id: &str, stop: StopRule) -> AxisConfig {
         AxisConfig {
             id: id.into(),
-            law: ilc_proto::LawSpec::ag_mfiic(),
+            law: ilc_core::law::grammar::preset("ag-mfiic").unwrap(),
             reference: ReferenceSpec::Chirp {
                 amplitude: 1.0,
                 f0: 0.0,
                 f1: 100.0,
                 n: 64,
                 sample_period: 1e-3,
+                sweep_end: SweepEnd::TrialEnd,
             },
             stages: StageBounds {
                 e1: (1, 2),
@@ -343,15 +337,11 @@ pub(crate) mod tests {
         }
     }
 
-    /// Handles `report`, expecting a new trial, and applies it as after a good commit.
+    /// Handles `report`, expecting a new trial.
     pub(crate) fn learn(axis: &mut Axis, report: &TrialReport) -> TrialRecord {
         match axis.handle_report(report, 42).unwrap() {
-            Outcome::Update(p) => {
-                let record = p.record;
-                axis.apply(*p);
-                record
-            }
-            Outcome::Current(_) => panic!("iteration {} was not learned", report.iteration),
+            Outcome::Learned(record) => record,
+            Outcome::Current => panic!("iteration {} was not learned", report.iteration),
         }
     }
 
@@ -376,13 +366,12 @@ pub(crate) mod tests {
         let r1 = report(&a);
         let record = learn(&mut a, &r1);
         assert_eq!(record.iteration, 1);
-        let after_first = a.state().clone();
-        assert_eq!(after_first.current.iteration, 2);
-        match a.handle_report(&r1, 43).unwrap() {
-            Outcome::Current(input) => assert_eq!(input, after_first.current),
-            Outcome::Update(_) => panic!("a resent report was learned twice"),
-        }
-        assert_eq!(*a.state(), after_first);
+        let after_first = a.stored().unwrap();
+        let input = a.current().clone();
+        assert_eq!(input.iteration, 2);
+        assert_eq!(a.handle_report(&r1, 43).unwrap(), Outcome::Current);
+        assert_eq!(*a.current(), input);
+        assert_eq!(a.stored().unwrap(), after_first);
         assert_eq!(a.status().trials_done, 1);
     }
 
@@ -394,23 +383,21 @@ pub(crate) mod tests {
         let r2 = report(&a);
         learn(&mut a, &r2);
         assert_eq!(a.current().iteration, 3);
-        match a.handle_report(&r1, 0).unwrap() {
-            Outcome::Current(input) => assert_eq!(input.iteration, 3),
-            Outcome::Update(_) => panic!("an old report was learned"),
-        }
+        assert_eq!(a.handle_report(&r1, 0).unwrap(), Outcome::Current);
+        assert_eq!(a.current().iteration, 3);
         assert_eq!(a.status().iteration, 2);
     }
 
     #[test]
     fn future_report_is_refused_and_changes_nothing() {
         let mut a = axis();
-        let before = a.state().clone();
+        let before = a.stored().unwrap();
         let mut r = report(&a);
         r.iteration = 5;
         let err = a.handle_report(&r, 0).err().unwrap();
         assert_eq!(err.code(), ilc_proto::ErrorCode::FutureIteration);
         assert!(err.to_string().contains("iteration 5"), "{err}");
-        assert_eq!(*a.state(), before);
+        assert_eq!(a.stored().unwrap(), before);
     }
 
     #[test]
@@ -419,7 +406,7 @@ pub(crate) mod tests {
         let mut a = axis();
         let r1 = report(&a);
         learn(&mut a, &r1);
-        let before = a.state().clone();
+        let before = a.stored().unwrap();
         let good = report(&a);
         let mut nan = good.clone();
         nan.y[3] = f64::NAN;
@@ -441,9 +428,9 @@ pub(crate) mod tests {
             (zero, Malformed),
             (other, UnexpectedMessage),
         ] {
-            let err = a.handle_report(&bad, 0).err().expect("bad report accepted");
+            let err = a.handle_report(&bad, 0).expect_err("bad report accepted");
             assert_eq!(err.code(), code, "{err}");
-            assert_eq!(*a.state(), before);
+            assert_eq!(a.stored().unwrap(), before);
         }
         // The axis still learns from the good report afterwards, exactly once.
         assert_eq!(learn(&mut a, &good).iteration, 2);
@@ -523,20 +510,19 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn rollback_then_retry_gives_the_same_update() {
+    fn back_to_the_committed_state_then_retry_gives_the_same_update() {
         let mut a = axis();
         let r1 = report(&a);
-        let first = match a.handle_report(&r1, 7).unwrap() {
-            Outcome::Update(p) => p,
-            Outcome::Current(_) => unreachable!(),
-        };
-        let expected = first.state.clone();
-        a.rollback(*first).unwrap();
-        assert_eq!(a.current().iteration, 1);
-        match a.handle_report(&r1, 7).unwrap() {
-            Outcome::Update(p) => assert_eq!(p.state, expected),
-            Outcome::Current(_) => panic!("rolled-back trial counted as done"),
-        }
+        learn(&mut a, &r1);
+        let committed = a.stored().unwrap();
+        let r2 = report(&a);
+        learn(&mut a, &r2);
+        let expected = a.stored().unwrap();
+        // The store refused trial 2: the axis goes back to what it holds.
+        let mut a = Axis::restore(&committed).unwrap();
+        assert_eq!(a.current().iteration, 2);
+        assert_eq!(learn(&mut a, &r2).iteration, 2);
+        assert_eq!(a.stored().unwrap(), expected);
     }
 
     #[test]
@@ -546,11 +532,11 @@ pub(crate) mod tests {
             let r = report(&a);
             learn(&mut a, &r);
         }
-        let mut b = Axis::restore(a.state().clone()).unwrap();
-        assert_eq!(b.state(), a.state());
+        let mut b = Axis::restore(&a.stored().unwrap()).unwrap();
+        assert_eq!(b.stored().unwrap(), a.stored().unwrap());
         let r = report(&a);
         assert_eq!(learn(&mut a, &r), learn(&mut b, &r));
-        assert_eq!(a.state(), b.state());
+        assert_eq!(a.stored().unwrap(), b.stored().unwrap());
     }
 
     #[test]

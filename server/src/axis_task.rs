@@ -1,23 +1,35 @@
 //! One tokio task per axis owns its [`Axis`]: requests for one axis are handled in order,
-//! requests for different axes never wait on each other. The FFT work runs on the blocking
-//! pool; each accepted trial is committed before its reply leaves.
+//! requests for different axes never wait on each other.
+//!
+//! The trial path has two hand-offs. The query arrives on Zenoh's thread and goes straight into
+//! this axis's queue (one); the task learns inline (the step takes tens of µs), encodes the
+//! stored state and the reply, and hands both with the query to the committer (two), which
+//! replies to its whole batch itself after the one fsync. The task waits for that commit
+//! before it takes the next request, so what it answers from is always what is stored; if the
+//! commit fails it goes back to the stored state and answers with the error.
 
-use ilc_proto::{codec, AxisStatus, Keys, Message, NextInput, Progress, TrialRecord, TrialReport};
+use ilc_proto::codec::{self, encode_next_input, encode_value};
+use ilc_proto::TrialReport;
+use ilc_proto::{AxisStatus, ErrorReply, Keys, Message, NextInput, Progress, TrialRecord};
 use tokio::sync::{mpsc, oneshot};
 use tokio::task::JoinHandle;
+use zenoh::query::Query;
 
 use crate::axis::{Axis, Outcome};
 use crate::clock::unix_ms;
-use crate::committer::Committer;
+use crate::committer::{Committer, Reply};
 use crate::presence::Presence;
-use crate::store::Write;
+use crate::store::{Store, Write};
 use crate::Error;
 
 /// Requests queued per axis before senders wait.
 const QUEUE: usize = 64;
 
 enum Command {
-    Trial(TrialReport, oneshot::Sender<Result<NextInput, Error>>),
+    /// A trial report on the trial key, answered with the next input.
+    Trial(TrialReport, Query),
+    /// An input request on the trial key, answered with the current input.
+    Input(Query),
     Current(oneshot::Sender<NextInput>),
     Status(oneshot::Sender<AxisStatus>),
     Reset(oneshot::Sender<Result<AxisStatus, Error>>),
@@ -30,6 +42,7 @@ pub struct Shared {
     pub presence: Presence,
     pub session: zenoh::Session,
     pub keys: Keys,
+    pub store: std::sync::Arc<Store>,
 }
 
 /// Talks to one axis task; cheap to clone. The task ends when every handle is dropped.
@@ -45,9 +58,32 @@ impl AxisHandle {
         (AxisHandle { tx }, task)
     }
 
-    /// Learns from a trial report (or answers a resend); see [`Axis::handle_report`].
-    pub async fn trial(&self, report: TrialReport) -> Result<NextInput, Error> {
-        self.ask(|tx| Command::Trial(report, tx)).await?
+    /// Queues a trial-key query from a thread outside the runtime (Zenoh's). A full queue
+    /// does not drop it: the send then waits on a task of its own.
+    pub fn queue_trial(&self, report: TrialReport, query: Query, rt: &tokio::runtime::Handle) {
+        self.queue(Command::Trial(report, query), rt);
+    }
+
+    /// [`AxisHandle::queue_trial`] for an input request.
+    pub fn queue_input(&self, query: Query, rt: &tokio::runtime::Handle) {
+        self.queue(Command::Input(query), rt);
+    }
+
+    fn queue(&self, command: Command, rt: &tokio::runtime::Handle) {
+        match self.tx.try_send(command) {
+            Ok(()) => {}
+            Err(mpsc::error::TrySendError::Full(command)) => {
+                let tx = self.tx.clone();
+                rt.spawn(async move {
+                    if let Err(mpsc::error::SendError(command)) = tx.send(command).await {
+                        refuse_closed(command).await;
+                    }
+                });
+            }
+            Err(mpsc::error::TrySendError::Closed(command)) => {
+                rt.spawn(refuse_closed(command));
+            }
+        }
     }
 
     /// The input for the next trial.
@@ -77,19 +113,25 @@ impl AxisHandle {
     }
 }
 
+/// A queued query whose axis task has gone (shutdown) still gets an answer.
+async fn refuse_closed(command: Command) {
+    if let Command::Trial(_, query) | Command::Input(query) = command {
+        reply(&query, error_bytes(&Error::ShuttingDown)).await;
+    }
+}
+
 async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
     while let Some(command) = rx.recv().await {
         // Replies go to queries that may have timed out; a closed channel is no error.
         match command {
-            Command::Trial(report, reply) => {
-                let (back, result) = trial(axis, report, &shared).await;
-                axis = back;
-                // The plant waits for the reply, watchers for progress: reply first.
-                let learned = result.as_ref().ok().and_then(|(_, record)| *record);
-                let _ = reply.send(result.map(|(next, _)| next));
-                if let Some(record) = learned {
+            Command::Trial(report, query) => {
+                if let Some(record) = trial(&mut axis, &report, query, &shared).await {
                     publish_progress(axis.id().to_string(), record, &shared).await;
                 }
+            }
+            Command::Input(query) => {
+                shared.presence.report(axis.id(), unix_ms());
+                reply(&query, input_bytes(axis.current())).await;
             }
             Command::Current(reply) => {
                 let _ = reply.send(axis.current().clone());
@@ -106,57 +148,106 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
     tracing::debug!(axis = axis.id(), "axis task finished");
 }
 
-/// Takes the axis by value so the FFT work can move to the blocking pool, and hands it back
-/// with the next input and, when the trial was new and is now stored, its record.
+/// Learns from `report` and has it stored and answered; returns the record of a trial that
+/// was new and is now stored.
 async fn trial(
-    mut axis: Axis,
-    report: TrialReport,
+    axis: &mut Axis,
+    report: &TrialReport,
+    query: Query,
     shared: &Shared,
-) -> (Axis, Result<(NextInput, Option<TrialRecord>), Error>) {
+) -> Option<TrialRecord> {
     let now = unix_ms();
     shared.presence.report(axis.id(), now);
-    let work = tokio::task::spawn_blocking(move || {
-        let outcome = axis.handle_report(&report, now);
-        (axis, outcome)
-    });
-    let (mut axis, outcome) = match work.await {
-        Ok(done) => done,
-        // A panic inside the law loses the axis; the stored state is intact.
-        Err(e) => panic!("learning step panicked: {e}"),
-    };
-    let prepared = match outcome {
-        Ok(Outcome::Current(input)) => return (axis, Ok((input, None))),
-        Ok(Outcome::Update(prepared)) => *prepared,
-        Err(e) => return (axis, Err(e)),
-    };
-    let record = prepared.record;
-    let writes = vec![
-        Write::Trial {
-            axis: axis.id().to_string(),
-            record,
-        },
-        Write::Axis(Box::new(prepared.state.clone())),
-    ];
-    if let Err(e) = shared.committer.commit(writes).await {
-        tracing::error!(
-            axis = axis.id(),
-            iteration = record.iteration,
-            "trial not stored: {e}"
-        );
-        if let Err(e) = axis.rollback(prepared) {
-            tracing::error!(axis = axis.id(), "law state not restored: {e}");
+    let record = match axis.handle_report(report, now) {
+        Ok(Outcome::Current) => {
+            reply(&query, input_bytes(axis.current())).await;
+            return None;
         }
-        return (axis, Err(e));
-    }
-    axis.apply(prepared);
-    tracing::debug!(
+        Ok(Outcome::Learned(record)) => record,
+        Err(e) => {
+            tracing::debug!(axis = axis.id(), "trial refused: {e}");
+            reply(&query, error_bytes(&e)).await;
+            return None;
+        }
+    };
+    let prepared = writes(axis, &record).and_then(|writes| {
+        let bytes = encode_next_input(axis.current())?;
+        Ok((writes, bytes))
+    });
+    let failed = match prepared {
+        Ok((writes, bytes)) => match shared
+            .committer
+            .commit_and_reply(writes, Reply { query, bytes })
+            .await
+        {
+            Ok(()) => {
+                tracing::debug!(
+                    axis = axis.id(),
+                    iteration = record.iteration,
+                    e_rms = record.e_rms,
+                    "trial learned"
+                );
+                return Some(record);
+            }
+            Err((e, reply)) => (e, reply.map(|r| r.query)),
+        },
+        Err(e) => (e, Some(query)),
+    };
+    let (e, query) = failed;
+    tracing::error!(
         axis = axis.id(),
         iteration = record.iteration,
-        e_rms = record.e_rms,
-        "trial learned"
+        "trial not stored: {e}"
     );
-    let next = axis.current().clone();
-    (axis, Ok((next, Some(record))))
+    back_to_stored(axis, shared);
+    if let Some(query) = query {
+        reply(&query, error_bytes(&e)).await;
+    }
+    None
+}
+
+/// The store's writes for a learned trial: its record and the axis as it is now.
+fn writes(axis: &Axis, record: &TrialRecord) -> Result<Vec<Write>, Error> {
+    Ok(vec![
+        Write::Trial {
+            axis: axis.id().to_string(),
+            iteration: record.iteration,
+            record: encode_value(record)?,
+        },
+        Write::Axis {
+            id: axis.id().to_string(),
+            stored: axis.stored()?,
+        },
+    ])
+}
+
+/// After a failed commit the axis is ahead of the store: take the stored state again. If the
+/// store cannot even be read, the axis stays as it is and the next commit tells.
+fn back_to_stored(axis: &mut Axis, shared: &Shared) {
+    let restored = shared
+        .store
+        .axis(axis.id())
+        .and_then(|stored| stored.ok_or_else(|| Error::UnknownAxis(axis.id().to_string())))
+        .and_then(|stored| Axis::restore(&stored));
+    match restored {
+        Ok(stored) => *axis = stored,
+        Err(e) => tracing::error!(axis = axis.id(), "cannot go back to the stored state: {e}"),
+    }
+}
+
+fn input_bytes(input: &NextInput) -> Vec<u8> {
+    encode_next_input(input).unwrap_or_else(|e| error_bytes(&e.into()))
+}
+
+fn error_bytes(e: &Error) -> Vec<u8> {
+    // An ErrorReply is small and always encodes.
+    codec::encode(&Message::from(ErrorReply::from(e))).unwrap_or_default()
+}
+
+async fn reply(query: &Query, bytes: Vec<u8>) {
+    if let Err(e) = query.reply(query.key_expr().clone(), bytes).await {
+        tracing::debug!(key = %query.key_expr(), "reply not sent: {e}");
+    }
 }
 
 async fn publish_progress(axis: String, record: TrialRecord, shared: &Shared) {
@@ -179,7 +270,10 @@ async fn reset(axis: &mut Axis, shared: &Shared) -> Result<AxisStatus, Error> {
     let fresh = axis.reset_state()?;
     let writes = vec![
         Write::ClearHistory(axis.id().to_string()),
-        Write::Axis(Box::new(fresh.state().clone())),
+        Write::Axis {
+            id: fresh.id().to_string(),
+            stored: fresh.stored()?,
+        },
     ];
     shared.committer.commit(writes).await?;
     *axis = fresh;

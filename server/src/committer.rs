@@ -1,11 +1,15 @@
 //! Group commit: one thread owns the store's writes and commits every batch pending at that
-//! moment in a single transaction (one fsync), then answers each waiter.
+//! moment in a single transaction (one fsync), then answers each waiter. A trial's reply
+//! travels with its writes, and this thread sends it as soon as the batch is durable: the
+//! second and last hand-off of the trial path (see [`crate::axis_task`]).
 
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use serde::Deserialize;
 use tokio::sync::{mpsc, oneshot};
+use zenoh::query::Query;
+use zenoh::Wait;
 
 use crate::store::{Store, Write};
 use crate::Error;
@@ -26,9 +30,17 @@ pub enum Durability {
 /// See [`Durability::Relaxed`].
 pub const RELAXED_CHECKPOINT: u64 = 256;
 
+/// A reply to send once the writes it came with are committed.
+pub struct Reply {
+    pub query: Query,
+    pub bytes: Vec<u8>,
+}
+
 struct Job {
     writes: Vec<Write>,
-    done: oneshot::Sender<Result<(), String>>,
+    reply: Option<Reply>,
+    /// On failure the reply comes back unsent, for the waiter to answer with the error.
+    done: oneshot::Sender<Result<(), (String, Option<Reply>)>>,
 }
 
 /// Handle for submitting writes; cheap to clone. The thread ends when every handle is gone.
@@ -49,13 +61,36 @@ impl Committer {
 
     /// Resolves once `writes` are committed (all of them, atomically) or failed.
     pub async fn commit(&self, writes: Vec<Write>) -> Result<(), Error> {
+        self.submit(writes, None).await.map_err(|(e, _)| e)
+    }
+
+    /// Commits `writes`, then sends `reply` from the committer thread. On failure nothing is
+    /// sent and the reply comes back with the error (unless the thread itself has gone).
+    pub async fn commit_and_reply(
+        &self,
+        writes: Vec<Write>,
+        reply: Reply,
+    ) -> Result<(), (Error, Option<Reply>)> {
+        self.submit(writes, Some(reply)).await
+    }
+
+    async fn submit(
+        &self,
+        writes: Vec<Write>,
+        reply: Option<Reply>,
+    ) -> Result<(), (Error, Option<Reply>)> {
         let (done, wait) = oneshot::channel();
-        self.tx
-            .send(Job { writes, done })
-            .map_err(|_| Error::ShuttingDown)?;
+        if let Err(mpsc::error::SendError(job)) = self.tx.send(Job {
+            writes,
+            reply,
+            done,
+        }) {
+            return Err((Error::ShuttingDown, job.reply));
+        }
         match wait.await {
-            Ok(result) => result.map_err(Error::Storage),
-            Err(_) => Err(Error::ShuttingDown),
+            Ok(result) => result.map_err(|(e, reply)| (Error::Storage(e), reply)),
+            // The thread is gone, and the reply with it: the query times out at the peer.
+            Err(_) => Err((Error::ShuttingDown, None)),
         }
     }
 }
@@ -68,8 +103,8 @@ fn run(store: &Store, durability: Durability, mut rx: mpsc::UnboundedReceiver<Jo
             batch.push(job);
         }
         let writes: Vec<Write> = batch
-            .iter()
-            .flat_map(|j| j.writes.iter().cloned())
+            .iter_mut()
+            .flat_map(|j| std::mem::take(&mut j.writes))
             .collect();
         commits += 1;
         let durable =
@@ -82,7 +117,26 @@ fn run(store: &Store, durability: Durability, mut rx: mpsc::UnboundedReceiver<Jo
         }
         for job in batch {
             // A waiter that went away (its query was dropped) needs no answer.
-            let _ = job.done.send(result.clone());
+            match &result {
+                Ok(()) => {
+                    if let Some(reply) = job.reply {
+                        send(reply);
+                    }
+                    let _ = job.done.send(Ok(()));
+                }
+                Err(e) => {
+                    let _ = job.done.send(Err((e.clone(), job.reply)));
+                }
+            }
         }
+    }
+}
+
+/// Blocking is right here: a reply inherits the query's congestion control (`Block` for this
+/// project's requests), and this thread is nobody's async worker.
+fn send(reply: Reply) {
+    let key = reply.query.key_expr().clone();
+    if let Err(e) = reply.query.reply(key, reply.bytes).wait() {
+        tracing::debug!("reply not sent: {e}");
     }
 }

@@ -11,7 +11,7 @@
 //!
 //! [[axis]]
 //! id = "x"
-//! law = { name = "nliic", eps = 268.0 }      # or law = "ag-mfiic", or a full LawSpec
+//! law = { preset = "nliic", eps = 268.0 }    # or law = "ag-mfiic"; fields of ilc_core::law::grammar
 //! reference = { kind = "chirp", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000, sample_period = 0.001 }
 //! max_trials = 1000
 //! ```
@@ -21,15 +21,13 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use ilc_core::law::grammar::{self, Context, LawParams};
+use ilc_core::reference::read_csv;
 use ilc_link::{LinkConfig, Mode};
-use ilc_proto::{
-    AxisConfig, InverseSpec, LawSpec, ReferenceSpec, Schedule, StageBounds, StopRule,
-    DEFAULT_NAMESPACE,
-};
+use ilc_proto::{AxisConfig, LawSpec, ReferenceSpec, StageBounds, StopRule, DEFAULT_NAMESPACE};
 use serde::Deserialize;
 
 use crate::committer::Durability;
-use crate::reference::read_csv;
 use crate::Error;
 
 /// The configuration used when no file is given.
@@ -92,26 +90,6 @@ struct AxisSection {
     stages: Option<StageBounds>,
     max_trials: Option<u64>,
     target_rms: Option<f64>,
-}
-
-/// A law given as a preset name plus overrides, or in full.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct LawTable {
-    name: String,
-    /// NLIIC's ε (sets `raised_cosine_eps`).
-    eps: Option<f64>,
-    /// Constant gain c (sets `schedule = constant`).
-    c: Option<f64>,
-    /// Power-law exponent (sets `schedule = power`).
-    alpha: Option<f64>,
-    /// FRF forgetting factor λ (sets `inverse = frf`).
-    forgetting: Option<f64>,
-    floor: Option<f64>,
-    threshold_rel: Option<f64>,
-    raised_cosine_eps: Option<f64>,
-    inverse: Option<InverseSpec>,
-    schedule: Option<Schedule>,
 }
 
 #[derive(Deserialize)]
@@ -198,77 +176,16 @@ impl AxisSection {
     }
 }
 
+/// `law = "ag-mfiic"` (a preset) or a table in the one law grammar (`ilc_core::law::grammar`).
 fn law_spec(value: toml::Value) -> Result<LawSpec, String> {
-    let table: LawTable = match value {
-        toml::Value::String(name) => LawTable {
-            name,
-            eps: None,
-            c: None,
-            alpha: None,
-            forgetting: None,
-            floor: None,
-            threshold_rel: None,
-            raised_cosine_eps: None,
-            inverse: None,
-            schedule: None,
-        },
+    let params = match value {
+        toml::Value::String(preset) => LawParams::preset(&preset),
         other => other
             .try_into()
             .map_err(|e: toml::de::Error| e.message().to_string())?,
     };
-    let mut spec = match table.name.as_str() {
-        "mfiic" => LawSpec::mfiic(),
-        "nliic" => {
-            let eps = table
-                .eps
-                .or(table.raised_cosine_eps)
-                .ok_or("nliic needs `eps`, e.g. law = { name = \"nliic\", eps = 268.0 }")?;
-            LawSpec::nliic(eps)
-        }
-        "ag-mfiic" => LawSpec::ag_mfiic(),
-        "ag-frf" => LawSpec::ag_frf(),
-        other => match (table.inverse, table.schedule) {
-            (Some(inverse), Some(schedule)) => LawSpec {
-                name: other.to_string(),
-                inverse,
-                schedule,
-                floor: 0.0,
-                raised_cosine_eps: None,
-                threshold_rel: ilc_proto::DEFAULT_THRESHOLD_REL,
-            },
-            _ => {
-                return Err(format!(
-                    "unknown preset {other:?} (presets: mfiic, nliic, ag-mfiic, ag-frf); \
-                     a custom law needs both `inverse` and `schedule`"
-                ))
-            }
-        },
-    };
-    if let Some(inverse) = table.inverse {
-        spec.inverse = inverse;
-    }
-    if let Some(schedule) = table.schedule {
-        spec.schedule = schedule;
-    }
-    if let Some(c) = table.c {
-        spec.schedule = Schedule::Constant { c };
-    }
-    if let Some(alpha) = table.alpha {
-        spec.schedule = Schedule::Power { alpha };
-    }
-    if let Some(forgetting) = table.forgetting {
-        spec.inverse = InverseSpec::Frf { forgetting };
-    }
-    if let Some(eps) = table.eps.or(table.raised_cosine_eps) {
-        spec.raised_cosine_eps = Some(eps);
-    }
-    if let Some(floor) = table.floor {
-        spec.floor = floor;
-    }
-    if let Some(t) = table.threshold_rel {
-        spec.threshold_rel = t;
-    }
-    Ok(spec)
+    // The noise level is not known here: a server learns from whatever the plant reports.
+    grammar::resolve(&params, &Context::default()).map_err(|e| e.to_string())
 }
 
 fn reference_spec(value: toml::Value, base: &Path) -> Result<ReferenceSpec, String> {
@@ -300,10 +217,10 @@ mod tests {
         assert_eq!(c.state_dir, Path::new("/etc/ilc/./ilc-state"));
         assert_eq!(c.durability, Durability::Immediate);
         assert_eq!(c.axes.len(), 2);
-        assert_eq!(c.axes[0].law, LawSpec::ag_mfiic());
+        assert_eq!(c.axes[0].law, grammar::preset("ag-mfiic").unwrap());
         assert_eq!(c.axes[0].stop.max_trials, Some(1000));
         assert_eq!(c.axes[0].reference, ReferenceSpec::paper_chirp(100.0));
-        assert_eq!(c.axes[1].law, LawSpec::nliic(268.0));
+        assert_eq!(c.axes[1].law, grammar::nliic(268.0));
         assert_eq!(c.axes[1].stages, StageBounds::default());
         for axis in &c.axes {
             crate::axis::Axis::create(axis.clone()).unwrap();
@@ -329,15 +246,19 @@ mod tests {
     #[test]
     fn law_presets_take_parameters() {
         let c = one_axis("law = { name = \"ag-mfiic\", floor = 0.1, alpha = 0.5 }").unwrap();
-        let law = &c.axes[0].law;
-        assert_eq!(law.schedule, Schedule::Power { alpha: 0.5 });
-        assert_eq!(law.floor, 0.1);
+        let LawSpec::Inversion(law) = &c.axes[0].law else {
+            panic!("an inversion law")
+        };
+        assert_eq!(law.gain.schedule, ilc_proto::Schedule::Power { alpha: 0.5 });
+        assert_eq!(law.gain.floor, 0.1);
         let c = one_axis(
-            "law = { name = \"mine\", inverse = { kind = \"frf\", forgetting = 0.9 }, schedule = { kind = \"harmonic\" } }",
+            "law = { name = \"mine\", family = \"frf\", forgetting = 0.9, schedule = \"harmonic\" }",
         )
         .unwrap();
-        assert_eq!(c.axes[0].law.inverse, InverseSpec::Frf { forgetting: 0.9 });
-        assert_eq!(c.axes[0].law.name, "mine");
+        let LawSpec::Frf(law) = &c.axes[0].law else {
+            panic!("an frf law")
+        };
+        assert_eq!((law.name.as_str(), law.forgetting), ("mine", 0.9));
     }
 
     #[test]
@@ -349,8 +270,10 @@ mod tests {
         );
         let err = one_axis("law = \"bogus\"").unwrap_err();
         assert!(err.contains("bogus") && err.contains("presets"), "{err}");
-        let err = one_axis("law = { name = \"mfiic\", gain = 2 }").unwrap_err();
-        assert!(err.contains("gain"), "{err}");
+        let err = one_axis("law = { name = \"mfiic\", c = 2 }").unwrap_err();
+        assert!(err.contains("`c`"), "{err}");
+        let err = one_axis("law = { name = \"mfiic\", forgetting = 0.9 }").unwrap_err();
+        assert!(err.contains("forgetting") && err.contains("frf"), "{err}");
         let err = one_axis("law = \"mfiic\"\ncolour = 1").unwrap_err();
         assert!(err.contains("colour"), "{err}");
         let err = ServerConfig::parse("state_dir = \"s\"\ndurability = \"fast\"", Path::new("."))

@@ -5,28 +5,22 @@ use thiserror::Error;
 
 #[derive(Debug, Error)]
 pub enum Error {
-    #[error("{what} has {got} samples, expected {expected}")]
-    WrongLength {
-        what: &'static str,
-        expected: usize,
-        got: usize,
+    /// A law, reference or sample check of the pure core.
+    #[error(transparent)]
+    Core(#[from] ilc_core::Error),
+    /// Stored state that the current law or reference cannot take.
+    #[error("stored state of axis {axis:?} does not fit")]
+    StoredState {
+        axis: String,
+        #[source]
+        source: ilc_core::Error,
     },
-    #[error("{what}[{index}] is {value}, not a finite number")]
-    NonFinite {
-        what: &'static str,
-        index: usize,
-        value: f64,
+    #[error("cannot resume stored axis {axis:?}")]
+    Resume {
+        axis: String,
+        #[source]
+        source: Box<Error>,
     },
-    #[error("iteration numbers start at 1, got {0}")]
-    BadIteration(u64),
-    #[error("invalid law: {0}")]
-    InvalidLaw(String),
-    #[error("invalid reference: {0}")]
-    InvalidReference(String),
-    #[error("law state does not fit this law: {0}")]
-    LawState(String),
-    #[error("FFT failed: {0}")]
-    Fft(String),
     #[error("{path}: {message}")]
     File { path: String, message: String },
     #[error("no axis {0:?}")]
@@ -58,22 +52,37 @@ pub enum Error {
 impl Error {
     /// The code an [`ErrorReply`] for this error carries.
     pub fn code(&self) -> ErrorCode {
+        use ilc_core::Error as Core;
         match self {
-            Error::WrongLength { .. } => ErrorCode::WrongLength,
-            Error::NonFinite { .. } => ErrorCode::NonFinite,
-            Error::BadIteration(_) => ErrorCode::Malformed,
-            Error::InvalidLaw(_)
-            | Error::InvalidReference(_)
-            | Error::File { .. }
-            | Error::InvalidAxis(_) => ErrorCode::InvalidConfig,
+            Error::Core(e) => match e {
+                Core::WrongLength { .. } => ErrorCode::WrongLength,
+                Core::NonFinite { .. } => ErrorCode::NonFinite,
+                Core::BadIteration(_) => ErrorCode::Malformed,
+                Core::InvalidLaw(_)
+                | Core::InvalidReference(_)
+                | Core::Csv { .. }
+                | Core::CsvContent { .. }
+                | Core::InFile { .. }
+                | Core::Plant(_) => ErrorCode::InvalidConfig,
+                Core::LawState(_) | Core::StateEncoding(_) => ErrorCode::Storage,
+                // The axis answers resends itself; a law refusing a trial as learned means the
+                // two disagree, which is the server's fault, not the store's.
+                Core::AlreadyLearned { .. }
+                | Core::Fft(_)
+                | Core::Trial { .. }
+                | Core::LengthMismatch { .. }
+                | Core::NoTrials => ErrorCode::Internal,
+            },
+            Error::StoredState { .. } | Error::Resume { .. } => ErrorCode::Storage,
+            Error::File { .. } | Error::InvalidAxis(_) => ErrorCode::InvalidConfig,
             Error::UnknownAxis(_) => ErrorCode::UnknownAxis,
             Error::AxisExists(_) => ErrorCode::AxisExists,
             Error::FutureIteration { .. } => ErrorCode::FutureIteration,
             Error::AxisStopped { .. } => ErrorCode::AxisStopped,
             Error::Unexpected(_) => ErrorCode::UnexpectedMessage,
             Error::Proto(e) => e.code(),
-            Error::Storage(_) | Error::LawState(_) => ErrorCode::Storage,
-            Error::Fft(_) | Error::Link(_) | Error::ShuttingDown => ErrorCode::Internal,
+            Error::Storage(_) => ErrorCode::Storage,
+            Error::Link(_) | Error::ShuttingDown => ErrorCode::Internal,
         }
     }
 
@@ -83,10 +92,26 @@ impl Error {
 }
 
 impl From<&Error> for ErrorReply {
+    /// The message is the whole chain of causes, since the peer sees no source chain.
     fn from(err: &Error) -> Self {
         ErrorReply {
             code: err.code(),
-            message: err.to_string(),
+            message: chain(err),
         }
     }
+}
+
+/// `err: cause: cause …`, each cause once (a transparent wrapper's message is its source's).
+pub fn chain(err: &dyn std::error::Error) -> String {
+    let mut message = err.to_string();
+    let mut source = err.source();
+    while let Some(cause) = source {
+        let text = cause.to_string();
+        if !message.ends_with(&text) {
+            message.push_str(": ");
+            message.push_str(&text);
+        }
+        source = cause.source();
+    }
+    message
 }

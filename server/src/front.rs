@@ -1,6 +1,8 @@
 //! The Zenoh front: queryables on the trial, status, history, export and admin keys. Each
-//! query is checked (size, then decoding) and answered in its own task, routed by the axis id
-//! in its key, so a slow axis or a broken plant never holds up anyone else.
+//! query is checked (size, then decoding) and routed by the axis id in its key, so a slow axis
+//! or a broken plant never holds up anyone else. Trial-key queries go from Zenoh's callback
+//! straight into their axis's queue (see [`crate::axis_task`]); the others are answered each
+//! in a task of its own.
 
 use std::sync::Arc;
 
@@ -17,7 +19,6 @@ use crate::Error;
 
 #[derive(Debug, Clone, Copy)]
 enum Leaf {
-    Trial,
     Status,
     History,
     Export,
@@ -32,21 +33,18 @@ pub async fn start(
     stop: watch::Receiver<bool>,
 ) -> Result<Vec<JoinHandle<()>>, Error> {
     let keys = registry.shared.keys.clone();
+    let mut loops = vec![trial_route(session, registry.clone(), stop.clone()).await?];
     let routes = [
-        (Leaf::Trial, keys.trial("*")),
         (Leaf::Status, keys.status_all()),
         (Leaf::History, keys.history("*")),
         (Leaf::Export, keys.export("*")),
         (Leaf::Admin, keys.admin()),
     ];
-    let mut loops = Vec::new();
     for (leaf, key) in routes {
-        let queryable = session.declare_queryable(&key).await.map_err(|e| {
-            Error::Link(ilc_link::Error::Zenoh {
-                what: format!("declare queryable {key}"),
-                reason: e.to_string(),
-            })
-        })?;
+        let queryable = session
+            .declare_queryable(&key)
+            .await
+            .map_err(|e| declare_error(&key, e))?;
         let registry = registry.clone();
         let mut stop = stop.clone();
         loops.push(tokio::spawn(async move {
@@ -70,6 +68,76 @@ pub async fn start(
         }));
     }
     Ok(loops)
+}
+
+/// The trial key, served from Zenoh's callback: decode, route, queue; nothing waits here.
+async fn trial_route(
+    session: &zenoh::Session,
+    registry: Arc<Registry>,
+    mut stop: watch::Receiver<bool>,
+) -> Result<JoinHandle<()>, Error> {
+    let key = registry.shared.keys.trial("*");
+    let rt = tokio::runtime::Handle::current();
+    let queryable = session
+        .declare_queryable(&key)
+        .callback(move |query| queue_trial(&registry, query, &rt))
+        .await
+        .map_err(|e| declare_error(&key, e))?;
+    Ok(tokio::spawn(async move {
+        let _ = stop.wait_for(|s| *s).await;
+        // Undeclaring drops the callback; queued queries are answered by their axis tasks.
+        if let Err(e) = queryable.undeclare().await {
+            tracing::warn!("undeclaring {key}: {e}");
+        }
+    }))
+}
+
+/// Routes one trial-key query into its axis's queue, or refuses it from a task of its own.
+fn queue_trial(registry: &Registry, query: Query, rt: &tokio::runtime::Handle) {
+    let keys = &registry.shared.keys;
+    let key = query.key_expr().as_str().to_string();
+    let routed = decode(&query)
+        .map_err(Error::Proto)
+        .and_then(|msg| match msg {
+            Message::TrialReport(report) => {
+                let handle = registry.get(concrete_axis(keys, &key, &report.axis)?)?;
+                Ok((handle, Some(report)))
+            }
+            Message::InputRequest(r) => {
+                Ok((registry.get(concrete_axis(keys, &key, &r.axis)?)?, None))
+            }
+            msg => Err(Error::Unexpected(format!(
+                "a {} does not belong on the trial key {key}",
+                msg.name()
+            ))),
+        });
+    match routed {
+        Ok((handle, Some(report))) => handle.queue_trial(report, query, rt),
+        Ok((handle, None)) => handle.queue_input(query, rt),
+        Err(e) => {
+            rt.spawn(refuse(e, query));
+        }
+    }
+}
+
+async fn refuse(e: Error, query: Query) {
+    tracing::debug!(key = %query.key_expr(), "refused: {e}");
+    let reply = Message::from(ErrorReply::from(&e));
+    match codec::encode(&reply) {
+        Ok(bytes) => {
+            if let Err(e) = query.reply(query.key_expr().clone(), bytes).await {
+                tracing::debug!("reply not sent: {e}");
+            }
+        }
+        Err(e) => tracing::error!("cannot encode the reply: {e}"),
+    }
+}
+
+fn declare_error(key: &str, e: impl std::fmt::Display) -> Error {
+    Error::Link(ilc_link::Error::Zenoh {
+        what: format!("declare queryable {key}"),
+        reason: e.to_string(),
+    })
 }
 
 async fn answer(registry: Arc<Registry>, leaf: Leaf, query: Query) {
@@ -123,14 +191,6 @@ async fn route(registry: &Registry, leaf: Leaf, key: &str, msg: Message) -> Resu
     let keys = &registry.shared.keys;
     let one = |m: Message| Ok(vec![(key.to_string(), m)]);
     match (leaf, msg) {
-        (Leaf::Trial, Message::TrialReport(report)) => {
-            let axis = concrete_axis(keys, key, &report.axis)?;
-            one(registry.get(axis)?.trial(report).await?.into())
-        }
-        (Leaf::Trial, Message::InputRequest(r)) => {
-            let axis = concrete_axis(keys, key, &r.axis)?;
-            one(registry.get(axis)?.current().await?.into())
-        }
         (Leaf::Export, Message::ExportRequest(r)) => {
             let axis = concrete_axis(keys, key, &r.axis)?;
             one(registry.get(axis)?.current().await?.into())

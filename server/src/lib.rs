@@ -1,8 +1,7 @@
-//! The ILC learning server: learning laws, references, per-axis state, durable store, Zenoh front.
+//! The ILC learning server: per-axis state, durable store, Zenoh front. The laws and the rest
+//! of the pure code are `ilc-core`'s.
 
 mod error;
-pub mod law;
-pub mod reference;
 
 pub mod axis;
 mod axis_task;
@@ -17,5 +16,5 @@ pub mod store;
 
 pub use committer::Durability;
 pub use config::ServerConfig;
-pub use error::Error;
+pub use error::{chain, Error};
 pub use server::Server;

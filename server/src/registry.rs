@@ -1,14 +1,14 @@
 //! The running axes by id, and the operations that add to them.
 
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex, RwLock};
+use std::sync::{Mutex, RwLock};
 
 use ilc_proto::{AxisConfig, AxisStatus, HistoryRequest, TrialRecord};
 use tokio::task::JoinHandle;
 
 use crate::axis::Axis;
 use crate::axis_task::{AxisHandle, Shared};
-use crate::store::{Store, Write};
+use crate::store::Write;
 use crate::Error;
 
 pub struct Registry {
@@ -17,17 +17,15 @@ pub struct Registry {
     /// Serialises axis creation so two creates of one id cannot both succeed.
     admin: tokio::sync::Mutex<()>,
     pub shared: Shared,
-    pub store: Arc<Store>,
 }
 
 impl Registry {
-    pub fn new(shared: Shared, store: Arc<Store>) -> Registry {
+    pub fn new(shared: Shared) -> Registry {
         Registry {
             axes: RwLock::default(),
             tasks: Mutex::default(),
             admin: tokio::sync::Mutex::new(()),
             shared,
-            store,
         }
     }
 
@@ -71,13 +69,14 @@ impl Registry {
         let axis = tokio::task::spawn_blocking(move || Axis::create(config))
             .await
             .map_err(|e| Error::Storage(format!("axis creation panicked: {e}")))??;
-        self.shared
-            .committer
-            .commit(vec![Write::Axis(Box::new(axis.state().clone()))])
-            .await?;
+        let write = Write::Axis {
+            id: axis.id().to_string(),
+            stored: axis.stored()?,
+        };
+        self.shared.committer.commit(vec![write]).await?;
         tracing::info!(
             axis = axis.id(),
-            law = axis.config().law.name,
+            law = axis.config().law.name(),
             "axis created"
         );
         let status = axis.status();
@@ -87,7 +86,7 @@ impl Registry {
 
     pub async fn history(&self, request: HistoryRequest) -> Result<Vec<TrialRecord>, Error> {
         self.get(&request.axis)?;
-        let store = self.store.clone();
+        let store = self.shared.store.clone();
         tokio::task::spawn_blocking(move || store.history(&request.axis, request.from, request.to))
             .await
             .map_err(|e| Error::Storage(format!("history read panicked: {e}")))?

@@ -50,8 +50,9 @@ impl Server {
             presence,
             session: session.clone(),
             keys: keys.clone(),
+            store,
         };
-        let registry = Arc::new(Registry::new(shared, store));
+        let registry = Arc::new(Registry::new(shared));
         for axis in axes {
             registry.insert(axis);
         }
@@ -120,10 +121,13 @@ async fn load_axes(store: &Arc<Store>, config: &ServerConfig) -> Result<Vec<Axis
     let configured = config.axes.clone();
     tokio::task::spawn_blocking(move || {
         let mut axes = Vec::new();
-        for state in store.axes()? {
-            let id = state.config.id.clone();
+        for (id, stored) in store.axes()? {
+            let axis = Axis::restore(&stored).map_err(|source| Error::Resume {
+                axis: id.clone(),
+                source: Box::new(source),
+            })?;
             if let Some(c) = configured.iter().find(|c| c.id == id) {
-                if *c != state.config {
+                if c != axis.config() {
                     tracing::warn!(
                         axis = id,
                         "configuration differs from the stored axis; continuing with the stored \
@@ -131,11 +135,7 @@ async fn load_axes(store: &Arc<Store>, config: &ServerConfig) -> Result<Vec<Axis
                     );
                 }
             }
-            axes.push(
-                Axis::restore(state).map_err(|e| {
-                    Error::Storage(format!("cannot resume stored axis {id:?}: {e}"))
-                })?,
-            );
+            axes.push(axis);
             tracing::info!(axis = id, "resumed from the store");
         }
         let mut fresh = Vec::new();
@@ -144,10 +144,15 @@ async fn load_axes(store: &Arc<Store>, config: &ServerConfig) -> Result<Vec<Axis
                 fresh.push(Axis::create(c)?);
             }
         }
-        let writes: Vec<Write> = fresh
+        let writes = fresh
             .iter()
-            .map(|a| Write::Axis(Box::new(a.state().clone())))
-            .collect();
+            .map(|a| {
+                Ok(Write::Axis {
+                    id: a.id().to_string(),
+                    stored: a.stored()?,
+                })
+            })
+            .collect::<Result<Vec<_>, Error>>()?;
         if !writes.is_empty() {
             store.commit(&writes, true)?;
         }

@@ -1,19 +1,23 @@
-//! Durable state in redb: per axis its [`AxisState`] and its per-trial history.
+//! Durable state in redb: per axis its record, its law's state and its per-trial history.
 //!
-//! Values are encoded with the wire codec's body encoding ([`ilc_proto::codec::encode_value`]).
+//! Values arrive encoded (the axis task encodes them, with the wire codec's body encoding
+//! [`ilc_proto::codec::encode_value`]), so a commit copies nothing.
 //! Every change goes through [`Store::commit`], one write transaction for a whole batch, so
 //! the trials of many axes share one fsync (see [`crate::committer`]).
 
 use std::path::Path;
 
-use ilc_proto::codec::{decode_value, encode_value};
+use ilc_proto::codec::decode_value;
 use ilc_proto::{TrialRecord, MAX_HISTORY_RECORDS};
 use redb::{Database, Durability, ReadableTable, TableDefinition};
 
-use crate::axis::AxisState;
+use crate::axis::StoredAxis;
 use crate::Error;
 
+/// Axis id → encoded [`crate::axis::AxisRecord`].
 const AXES: TableDefinition<&str, &[u8]> = TableDefinition::new("axes");
+/// Axis id → the law's encoded state.
+const LAW_STATE: TableDefinition<&str, &[u8]> = TableDefinition::new("law_state");
 const HISTORY: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("history");
 
 /// redb's page cache. Its default (1 GiB) would let the cache, not the axes, dominate the
@@ -26,10 +30,14 @@ pub const DB_FILE: &str = "ilc-state.redb";
 /// One change to the store.
 #[derive(Debug, Clone)]
 pub enum Write {
-    /// Create or overwrite an axis's state.
-    Axis(Box<AxisState>),
-    /// Append one trial to an axis's history.
-    Trial { axis: String, record: TrialRecord },
+    /// Create or overwrite an axis: its record and its law's state.
+    Axis { id: String, stored: StoredAxis },
+    /// Append one trial, an encoded [`TrialRecord`], to an axis's history.
+    Trial {
+        axis: String,
+        iteration: u64,
+        record: Vec<u8>,
+    },
     /// Drop an axis's whole history (on reset).
     ClearHistory(String),
 }
@@ -56,6 +64,7 @@ impl Store {
             })?;
         let txn = db.begin_write().map_err(Error::storage)?;
         txn.open_table(AXES).map_err(Error::storage)?;
+        txn.open_table(LAW_STATE).map_err(Error::storage)?;
         txn.open_table(HISTORY).map_err(Error::storage)?;
         txn.commit().map_err(Error::storage)?;
         Ok(Store { db })
@@ -70,18 +79,23 @@ impl Store {
         }
         {
             let mut axes = txn.open_table(AXES).map_err(Error::storage)?;
+            let mut laws = txn.open_table(LAW_STATE).map_err(Error::storage)?;
             let mut history = txn.open_table(HISTORY).map_err(Error::storage)?;
             for write in writes {
                 match write {
-                    Write::Axis(state) => {
-                        let bytes = encode_value(state.as_ref())?;
-                        axes.insert(state.config.id.as_str(), bytes.as_slice())
+                    Write::Axis { id, stored } => {
+                        axes.insert(id.as_str(), stored.record.as_slice())
+                            .map_err(Error::storage)?;
+                        laws.insert(id.as_str(), stored.law.as_slice())
                             .map_err(Error::storage)?;
                     }
-                    Write::Trial { axis, record } => {
-                        let bytes = encode_value(record)?;
+                    Write::Trial {
+                        axis,
+                        iteration,
+                        record,
+                    } => {
                         history
-                            .insert((axis.as_str(), record.iteration), bytes.as_slice())
+                            .insert((axis.as_str(), *iteration), record.as_slice())
                             .map_err(Error::storage)?;
                     }
                     Write::ClearHistory(axis) => {
@@ -96,18 +110,42 @@ impl Store {
     }
 
     /// Every stored axis, in id order.
-    pub fn axes(&self) -> Result<Vec<AxisState>, Error> {
+    pub fn axes(&self) -> Result<Vec<(String, StoredAxis)>, Error> {
         let txn = self.db.begin_read().map_err(Error::storage)?;
-        let table = txn.open_table(AXES).map_err(Error::storage)?;
+        let axes = txn.open_table(AXES).map_err(Error::storage)?;
+        let laws = txn.open_table(LAW_STATE).map_err(Error::storage)?;
         let mut out = Vec::new();
-        for entry in table.iter().map_err(Error::storage)? {
-            let (id, bytes) = entry.map_err(Error::storage)?;
-            let state: AxisState = decode_value(bytes.value()).map_err(|e| {
-                Error::Storage(format!("stored state of axis {:?}: {e}", id.value()))
-            })?;
-            out.push(state);
+        for entry in axes.iter().map_err(Error::storage)? {
+            let (id, record) = entry.map_err(Error::storage)?;
+            let id = id.value().to_string();
+            let law = laws
+                .get(id.as_str())
+                .map_err(Error::storage)?
+                .ok_or_else(|| Error::Storage(format!("axis {id:?} has no stored law state")))?;
+            let stored = StoredAxis {
+                record: record.value().to_vec(),
+                law: law.value().to_vec(),
+            };
+            out.push((id, stored));
         }
         Ok(out)
+    }
+
+    /// The stored axis `id`, if there is one.
+    pub fn axis(&self, id: &str) -> Result<Option<StoredAxis>, Error> {
+        let txn = self.db.begin_read().map_err(Error::storage)?;
+        let axes = txn.open_table(AXES).map_err(Error::storage)?;
+        let laws = txn.open_table(LAW_STATE).map_err(Error::storage)?;
+        let (Some(record), Some(law)) = (
+            axes.get(id).map_err(Error::storage)?,
+            laws.get(id).map_err(Error::storage)?,
+        ) else {
+            return Ok(None);
+        };
+        Ok(Some(StoredAxis {
+            record: record.value().to_vec(),
+            law: law.value().to_vec(),
+        }))
     }
 
     /// Records of `axis` for iterations `from..=to`, at most [`MAX_HISTORY_RECORDS`].
@@ -138,12 +176,13 @@ impl Store {
 
 #[cfg(test)]
 mod tests {
+    use ilc_core::law::testing::circular_plant;
+    use ilc_proto::codec::encode_value;
     use ilc_proto::StopRule;
 
     use super::*;
     use crate::axis::tests::{config, learn};
     use crate::axis::Axis;
-    use crate::law::testing::circular_plant;
 
     fn step(axis: &mut Axis) -> TrialRecord {
         let y = circular_plant(&axis.current().u);
@@ -156,6 +195,21 @@ mod tests {
         learn(axis, &report)
     }
 
+    fn axis_write(axis: &Axis) -> Write {
+        Write::Axis {
+            id: axis.id().into(),
+            stored: axis.stored().unwrap(),
+        }
+    }
+
+    fn trial_write(axis: &Axis, record: &TrialRecord) -> Write {
+        Write::Trial {
+            axis: axis.id().into(),
+            iteration: record.iteration,
+            record: encode_value(record).unwrap(),
+        }
+    }
+
     #[test]
     fn commit_then_reopen_gives_identical_state_and_history() {
         let dir = tempfile::tempdir().unwrap();
@@ -163,24 +217,23 @@ mod tests {
         let mut records = Vec::new();
         {
             let store = Store::open(dir.path()).unwrap();
-            store
-                .commit(&[Write::Axis(Box::new(axis.state().clone()))], true)
-                .unwrap();
+            store.commit(&[axis_write(&axis)], true).unwrap();
             for _ in 0..4 {
                 let record = step(&mut axis);
                 records.push(record);
-                let writes = [
-                    Write::Trial {
-                        axis: "a".into(),
-                        record,
-                    },
-                    Write::Axis(Box::new(axis.state().clone())),
-                ];
-                store.commit(&writes, true).unwrap();
+                store
+                    .commit(&[trial_write(&axis, &record), axis_write(&axis)], true)
+                    .unwrap();
             }
         }
         let store = Store::open(dir.path()).unwrap();
-        assert_eq!(store.axes().unwrap(), vec![axis.state().clone()]);
+        let stored = axis.stored().unwrap();
+        assert_eq!(
+            store.axes().unwrap(),
+            vec![("a".to_string(), stored.clone())]
+        );
+        assert_eq!(store.axis("a").unwrap(), Some(stored));
+        assert_eq!(store.axis("b").unwrap(), None);
         assert_eq!(store.history("a", 1, None).unwrap(), records);
         assert_eq!(store.history("a", 2, Some(3)).unwrap(), records[1..3]);
         assert!(store.history("a", 3, Some(2)).unwrap().is_empty());
@@ -197,17 +250,14 @@ mod tests {
         let mut writes = Vec::new();
         for axis in &mut axes {
             let record = step(axis);
-            writes.push(Write::Trial {
-                axis: axis.id().into(),
-                record,
-            });
-            writes.push(Write::Axis(Box::new(axis.state().clone())));
+            writes.push(trial_write(axis, &record));
+            writes.push(axis_write(axis));
         }
         store.commit(&writes, false).unwrap();
         let stored = store.axes().unwrap();
         assert_eq!(stored.len(), 16);
-        for (s, a) in stored.iter().zip(&axes) {
-            assert_eq!(s, a.state());
+        for ((id, s), a) in stored.iter().zip(&axes) {
+            assert_eq!((id.as_str(), s), (a.id(), &a.stored().unwrap()));
             assert_eq!(store.history(a.id(), 1, None).unwrap().len(), 1);
         }
         store
@@ -222,14 +272,14 @@ mod tests {
     fn a_state_larger_than_one_message_round_trips() {
         let dir = tempfile::tempdir().unwrap();
         let store = Store::open(dir.path()).unwrap();
-        let mut state = Axis::create(config("a", StopRule::default()))
-            .unwrap()
-            .state()
-            .clone();
-        state.current.u = vec![0.25; ilc_proto::MAX_MESSAGE_BYTES / 8 + 1];
-        store
-            .commit(&[Write::Axis(Box::new(state.clone()))], true)
-            .unwrap();
-        assert_eq!(store.axes().unwrap(), vec![state]);
+        let axis = Axis::create(config("a", StopRule::default())).unwrap();
+        let mut stored = axis.stored().unwrap();
+        stored.law = vec![7; ilc_proto::MAX_MESSAGE_BYTES + 1];
+        let write = Write::Axis {
+            id: "a".into(),
+            stored: stored.clone(),
+        };
+        store.commit(&[write], true).unwrap();
+        assert_eq!(store.axis("a").unwrap(), Some(stored));
     }
 }

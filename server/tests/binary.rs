@@ -5,7 +5,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use ilc_link::{Link, LinkConfig};
-use ilc_proto::{AxisConfig, LawSpec, Message, ReferenceSpec, StageBounds, StopRule};
+use ilc_proto::{AxisConfig, Message, ReferenceSpec, StageBounds, StopRule};
 
 #[tokio::test(flavor = "multi_thread")]
 async fn prints_its_locator_serves_and_stops_on_sigterm() {
@@ -35,7 +35,7 @@ async fn prints_its_locator_serves_and_stops_on_sigterm() {
     let link = Link::open(config).await.unwrap();
     let create = AxisConfig {
         id: "z".into(),
-        law: LawSpec::mfiic(),
+        law: ilc_core::law::grammar::preset("mfiic").unwrap(),
         reference: ReferenceSpec::paper_chirp(10.0),
         stages: StageBounds::default(),
         stop: StopRule::default(),
@@ -57,7 +57,7 @@ async fn prints_its_locator_serves_and_stops_on_sigterm() {
         .axes()
         .unwrap()
         .into_iter()
-        .map(|a| a.config.id)
+        .map(|(id, _)| id)
         .collect();
     assert_eq!(ids, ["z"]);
 }

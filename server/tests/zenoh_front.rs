@@ -5,21 +5,22 @@ use std::time::Duration;
 
 use ilc_link::{Error as LinkError, Link, LinkConfig};
 use ilc_proto::{
-    codec, AxisConfig, ErrorCode, HistoryRequest, InputRequest, LawSpec, Message, NextInput,
-    ReferenceSpec, ResetAxis, StageBounds, StatusRequest, StopRule, TrialReport, MAX_MESSAGE_BYTES,
+    codec, AxisConfig, ErrorCode, HistoryRequest, InputRequest, Message, NextInput, ReferenceSpec,
+    ResetAxis, StageBounds, StatusRequest, StopRule, SweepEnd, TrialReport, MAX_MESSAGE_BYTES,
 };
 use ilc_server::{Server, ServerConfig};
 
 fn axis_config(id: &str) -> AxisConfig {
     AxisConfig {
         id: id.into(),
-        law: LawSpec::ag_mfiic(),
+        law: ilc_core::law::grammar::preset("ag-mfiic").unwrap(),
         reference: ReferenceSpec::Chirp {
             amplitude: 1.0,
             f0: 0.0,
             f1: 50.0,
             n: 256,
             sample_period: 1e-3,
+            sweep_end: SweepEnd::TrialEnd,
         },
         stages: StageBounds::default(),
         stop: StopRule::default(),

@@ -3,9 +3,9 @@
 
 use std::time::Duration;
 
-use ilc_plant_sim::model::TransferFunction;
-use ilc_plant_sim::noise::OutputNoise;
-use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
+use ilc_core::law::grammar::preset;
+use ilc_core::plant::{OutputNoise, SimulatedPlant, TransferFunction, TrialMode};
+use ilc_core::reference;
 use ilc_proto::{LawSpec, ReferenceSpec};
 use ilc_tests::{run, Proc, Rig};
 
@@ -18,14 +18,14 @@ fn axis(id: &str, law: &str) -> String {
 
 /// E_rms per trial of the same law, plant and seed, run offline.
 fn offline(spec: LawSpec, noise: f64, seed: u64, trials: u64) -> Vec<f64> {
-    let r = ilc_server::reference::samples(&ReferenceSpec::paper_chirp(100.0)).unwrap();
-    let mut law = ilc_server::law::build(&spec, &r).unwrap();
+    let r = reference::samples(&ReferenceSpec::paper_chirp(100.0)).unwrap();
+    let mut law = ilc_core::law::build(&spec, &r).unwrap();
     let plant = SimulatedPlant::new(
         TransferFunction::linear_motor(),
         TrialMode::Periodic,
         OutputNoise::new(noise, seed),
     );
-    ilc_repro::run(law.as_mut(), &plant, &r, trials)
+    ilc_core::run(law.as_mut(), &plant, &r, trials)
         .unwrap()
         .e_rms
 }
@@ -60,7 +60,7 @@ fn a_networked_run_equals_the_offline_run() {
     assert_eq!(status["iteration"], 200, "{status}");
     assert_eq!(status["law"], "ag-mfiic");
     let history = rig.history("x").unwrap();
-    assert_history_equals(&history, &offline(LawSpec::ag_mfiic(), 0.1, 7, 200));
+    assert_history_equals(&history, &offline(preset("ag-mfiic").unwrap(), 0.1, 7, 200));
     assert!(
         history.iter().all(|h| h.2.is_some()),
         "the simulator reports y_clean"
@@ -87,7 +87,7 @@ fn a_killed_server_restarts_from_its_store_and_the_plant_carries_on() {
     assert!(plant.wait(Duration::from_secs(120)).unwrap().success());
 
     let history = rig.history("x").unwrap();
-    assert_history_equals(&history, &offline(LawSpec::ag_frf(), 0.5, 3, 150));
+    assert_history_equals(&history, &offline(preset("ag-frf").unwrap(), 0.5, 3, 150));
 }
 
 #[test]
@@ -130,7 +130,7 @@ fn the_exec_bridge_drives_a_script() {
     let history = rig.history("drive").unwrap();
     assert_eq!(history.len(), 3);
     // u_1 = r gives y = r/2, so E_rms,1 = RMS(r)/2; one MFIIC step inverts the gain exactly.
-    let r = ilc_server::reference::samples(&ReferenceSpec::paper_chirp(100.0)).unwrap();
+    let r = reference::samples(&ReferenceSpec::paper_chirp(100.0)).unwrap();
     let half_rms = (r.iter().map(|v| v * v).sum::<f64>() / r.len() as f64).sqrt() / 2.0;
     assert!((history[0].1 - half_rms).abs() < 1e-12, "{}", history[0].1);
     assert!(history[1].1 < 1e-12 && history[2].1 < 1e-12, "{history:?}");

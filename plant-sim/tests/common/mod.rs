@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use ilc_link::{Link, LinkConfig};
-use ilc_proto::{codec, GainSummary, Message, NextInput};
+use ilc_proto::{codec, Message, NextInput};
 
 pub const N: usize = 16;
 
@@ -71,7 +71,7 @@ pub fn input(iteration: u64) -> Message {
         u: (0..N)
             .map(|k| (k as f64 * 0.4).sin() + iteration as f64)
             .collect(),
-        gain: GainSummary::default(),
+        gain: None,
         e_rms: (iteration > 1).then(|| 1.0 / iteration as f64),
     })
 }

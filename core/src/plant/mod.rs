@@ -1,5 +1,11 @@
 //! Discrete-time LTI plants G(z) = B(z)/A(z) and their simulation.
 
+pub mod noise;
+pub mod sim;
+
+pub use noise::OutputNoise;
+pub use sim::{SimulatedPlant, Trial, TrialMode};
+
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 

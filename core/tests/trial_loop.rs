@@ -1,12 +1,10 @@
 //! The offline trial loop against closed forms.
 
-use ilc_plant_sim::model::TransferFunction;
-use ilc_plant_sim::noise::OutputNoise;
-use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
-use ilc_proto::LawSpec;
-use ilc_repro::{run, run_with, Error, RunOptions};
-use ilc_server::law::build;
-use ilc_server::reference::chirp;
+use ilc_core::law::build;
+use ilc_core::law::grammar::preset;
+use ilc_core::plant::{OutputNoise, SimulatedPlant, TransferFunction, TrialMode};
+use ilc_core::reference::chirp;
+use ilc_core::{run, run_with, Error, RunOptions};
 
 fn plant(mode: TrialMode, std: f64, seed: u64) -> SimulatedPlant {
     SimulatedPlant::new(
@@ -24,7 +22,7 @@ fn reference() -> Vec<f64> {
 fn a_seed_gives_the_same_run_twice_and_another_seed_does_not() {
     let r = reference();
     let go = |seed| {
-        let mut law = build(&LawSpec::ag_mfiic(), &r).unwrap();
+        let mut law = build(&preset("ag-mfiic").unwrap(), &r).unwrap();
         run_with(
             law.as_mut(),
             &plant(TrialMode::Periodic, 0.1, seed),
@@ -45,7 +43,7 @@ fn a_seed_gives_the_same_run_twice_and_another_seed_does_not() {
 fn noise_free_periodic_mfiic_tracks_exactly_from_trial_two() {
     // Y = G·U exactly in periodic mode, so U_2 = U_1·R/Y_1 = R/G and e_2 = 0.
     let r = reference();
-    let mut law = build(&LawSpec::mfiic(), &r).unwrap();
+    let mut law = build(&preset("mfiic").unwrap(), &r).unwrap();
     let out = run(law.as_mut(), &plant(TrialMode::Periodic, 0.0, 0), &r, 5).unwrap();
     assert!(out.e_rms[0] > 0.1, "trial 1 runs u = r untracked");
     for i in 1..5 {
@@ -64,7 +62,7 @@ fn noise_free_rms_excludes_the_noise_and_measured_rms_includes_it() {
     // error r − G·u of AG-MFIIC falls well below A.
     let r = reference();
     let a = 0.5;
-    let mut law = build(&LawSpec::ag_mfiic(), &r).unwrap();
+    let mut law = build(&preset("ag-mfiic").unwrap(), &r).unwrap();
     let out = run(law.as_mut(), &plant(TrialMode::Periodic, a, 3), &r, 200).unwrap();
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let measured = mean(&out.e_rms[100..]);
@@ -79,7 +77,7 @@ fn noise_free_rms_excludes_the_noise_and_measured_rms_includes_it() {
 #[test]
 fn gains_are_recorded_at_the_chosen_trial() {
     let r = reference();
-    let mut law = build(&LawSpec::ag_mfiic(), &r).unwrap();
+    let mut law = build(&preset("ag-mfiic").unwrap(), &r).unwrap();
     let options = RunOptions { gains_at: Some(8) };
     let out = run_with(
         law.as_mut(),
@@ -99,7 +97,7 @@ fn gains_are_recorded_at_the_chosen_trial() {
 #[test]
 fn bad_runs_are_refused() {
     let r = reference();
-    let mut law = build(&LawSpec::mfiic(), &r).unwrap();
+    let mut law = build(&preset("mfiic").unwrap(), &r).unwrap();
     let p = plant(TrialMode::Periodic, 0.1, 0);
     assert!(matches!(run(law.as_mut(), &p, &r, 0), Err(Error::NoTrials)));
     assert!(matches!(

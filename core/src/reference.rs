@@ -1,8 +1,9 @@
-//! Reference trajectories: the chirp of the paper's study, or samples from a CSV file.
+//! Reference trajectories: the chirp of the paper's study, explicit samples, or a CSV file (one
+//! reader, used by the server's configuration, the client and the study).
 
 use std::path::Path;
 
-use ilc_proto::ReferenceSpec;
+use ilc_proto::{ReferenceSpec, SweepEnd};
 
 use crate::law::check_finite;
 use crate::Error;
@@ -17,6 +18,7 @@ pub fn samples(spec: &ReferenceSpec) -> Result<Vec<f64>, Error> {
             f1,
             n,
             sample_period,
+            sweep_end,
         } => {
             if *n < 2 {
                 return bad(format!("a chirp needs at least 2 samples, got {n}"));
@@ -27,7 +29,14 @@ pub fn samples(spec: &ReferenceSpec) -> Result<Vec<f64>, Error> {
             if ![amplitude, f0, f1].iter().all(|v| v.is_finite()) {
                 return bad("chirp amplitude and frequencies must be finite".into());
             }
-            Ok(chirp(*amplitude, *f0, *f1, *n, *sample_period))
+            Ok(chirp_ending(
+                *amplitude,
+                *f0,
+                *f1,
+                *n,
+                *sample_period,
+                *sweep_end,
+            ))
         }
         ReferenceSpec::Samples {
             sample_period,
@@ -48,13 +57,29 @@ pub fn samples(spec: &ReferenceSpec) -> Result<Vec<f64>, Error> {
     }
 }
 
-/// r(t) = a·cos(2π(f0·t + (f1 − f0)·t²/(2·t_end))) at t = kT, t_end = (n−1)T.
+/// r(t) = a·cos(2π(f0·t + (f1 − f0)·t²/(2·t_end))) at t = kT, t_end = N·T.
 ///
-/// The instantaneous frequency sweeps linearly from f0 at t = 0 to f1 at t_end. Nothing here
-/// guards against f1 above the Nyquist rate: the paper's 1 and 10 kHz chirps at 1 kHz alias,
-/// and are reproduced as stated.
+/// The instantaneous frequency sweeps linearly from f0 at t = 0 to f1 at t_end, the end of the
+/// trial, where the next period starts. Nothing here guards against f1 above the Nyquist rate:
+/// the paper's 1 and 10 kHz chirps at 1 kHz alias, and are reproduced as stated.
 pub fn chirp(amplitude: f64, f0: f64, f1: f64, n: usize, sample_period: f64) -> Vec<f64> {
-    let t_end = (n - 1) as f64 * sample_period;
+    chirp_ending(amplitude, f0, f1, n, sample_period, SweepEnd::TrialEnd)
+}
+
+/// [`chirp`] with the sweep ending where `end` says: t_end = N·T or (N − 1)·T.
+pub fn chirp_ending(
+    amplitude: f64,
+    f0: f64,
+    f1: f64,
+    n: usize,
+    sample_period: f64,
+    end: SweepEnd,
+) -> Vec<f64> {
+    let periods = match end {
+        SweepEnd::TrialEnd => n,
+        SweepEnd::LastSample => n - 1,
+    };
+    let t_end = periods as f64 * sample_period;
     (0..n)
         .map(|k| {
             let t = k as f64 * sample_period;
@@ -67,23 +92,29 @@ pub fn chirp(amplitude: f64, f0: f64, f1: f64, n: usize, sample_period: f64) -> 
 /// Reads a reference from CSV: one value per row, in the last column (so both `r` and
 /// `t,r` files work). A first row that does not parse as numbers is taken as a header.
 pub fn read_csv(path: &Path, sample_period: f64) -> Result<ReferenceSpec, Error> {
-    let file_err = |message: String| Error::File {
-        path: path.display().to_string(),
+    let csv_err = |source| Error::Csv {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file_err = |message: String| Error::CsvContent {
+        path: path.to_path_buf(),
         message,
     };
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(false)
         .trim(csv::Trim::All)
+        .flexible(true)
         .from_path(path)
-        .map_err(|e| file_err(e.to_string()))?;
+        .map_err(csv_err)?;
     let mut values = Vec::new();
     for (row, record) in reader.records().enumerate() {
-        let record = record.map_err(|e| file_err(e.to_string()))?;
+        let record = record.map_err(csv_err)?;
         let Some(cell) = record.iter().next_back() else {
             continue;
         };
         match cell.parse::<f64>() {
-            Ok(v) => values.push(v),
+            Ok(v) if v.is_finite() => values.push(v),
+            Ok(v) => return Err(file_err(format!("row {}: {v} is not finite", row + 1))),
             Err(_) if row == 0 => continue,
             Err(_) => {
                 return Err(file_err(format!(
@@ -97,7 +128,10 @@ pub fn read_csv(path: &Path, sample_period: f64) -> Result<ReferenceSpec, Error>
         sample_period,
         values,
     };
-    samples(&spec).map_err(|e| file_err(e.to_string()))?;
+    samples(&spec).map_err(|source| Error::InFile {
+        path: path.to_path_buf(),
+        source: Box::new(source),
+    })?;
     Ok(spec)
 }
 
@@ -110,10 +144,16 @@ mod tests {
         let r = chirp(2.0, 0.0, 100.0, 2000, 1e-3);
         assert_eq!(r.len(), 2000);
         assert!((r[0] - 2.0).abs() < 1e-15);
-        // Phase at t: f1·t²/(2·t_end); at t_end the phase is f1·t_end/2 cycles.
-        let t_end = 1.999;
-        let expect = 2.0 * (2.0 * std::f64::consts::PI * 100.0 * t_end / 2.0).cos();
+        // Phase at t: f1·t²/(2·t_end) cycles with t_end = N·T = 2 s.
+        let t = 1.999;
+        let expect = 2.0 * (2.0 * std::f64::consts::PI * 100.0 * t * t / 4.0).cos();
         assert!((r[1999] - expect).abs() < 1e-9);
+        // Sweeping to f1 at t_end = N·T, the phase there is f1·N·T/2 = 100 cycles: the
+        // next period would start in phase.
+        let old = chirp_ending(2.0, 0.0, 100.0, 2000, 1e-3, SweepEnd::LastSample);
+        let expect = 2.0 * (2.0 * std::f64::consts::PI * 100.0 * t / 2.0).cos();
+        assert!((old[1999] - expect).abs() < 1e-9);
+        assert_ne!(old, r);
     }
 
     #[test]
@@ -124,6 +164,7 @@ mod tests {
             f1: 10.0,
             n,
             sample_period: t,
+            sweep_end: SweepEnd::TrialEnd,
         };
         assert!(samples(&c(1, 1e-3)).is_err());
         assert!(samples(&c(10, 0.0)).is_err());

@@ -2,8 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::TransferFunction;
-use crate::noise::OutputNoise;
+use super::noise::OutputNoise;
+use super::TransferFunction;
 
 /// How a trial relates to the previous one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]

@@ -63,7 +63,7 @@ impl Spectrum {
         self.time.copy_from_slice(x);
         self.forward
             .process_with_scratch(&mut self.time, out, &mut self.scratch)
-            .map_err(|e| Error::Fft(e.to_string()))
+            .map_err(Error::Fft)
     }
 
     /// The real signal whose half spectrum is `spec`, into `out`. `spec` is used as scratch
@@ -79,7 +79,7 @@ impl Spectrum {
         }
         self.inverse
             .process_with_scratch(spec, out, &mut self.scratch)
-            .map_err(|e| Error::Fft(e.to_string()))?;
+            .map_err(Error::Fft)?;
         let scale = 1.0 / self.n as f64;
         out.iter_mut().for_each(|v| *v *= scale);
         Ok(())

@@ -1,11 +1,12 @@
 //! The offline trial loop: one law against one simulated plant.
 //!
-//! Trial i = 1, 2, … drives the plant with u_i (u_1 = r), measures y_i, and hands (u_i, y_i, i)
-//! to the law for u_{i+1}. The networked server runs the same steps, so its E_rms sequence
-//! must equal this one bit for bit.
+//! Trial i = 1, 2, … drives the plant with u_i (u_1 = r), measures y_i, and hands (y_i, i) to the
+//! law for u_{i+1} (like IterativeLearningControl2.jl's `ilc(prob, alg; iters, actual)`). The
+//! networked server runs the same steps, so its E_rms sequence must equal this one bit for bit.
 
-use ilc_plant_sim::sim::SimulatedPlant;
-use ilc_server::law::{rms_error, Law};
+use crate::law::Law;
+use crate::metrics::rms_error;
+use crate::plant::SimulatedPlant;
 
 use crate::Error;
 
@@ -67,8 +68,8 @@ pub fn run_with(
         // The law computes E_rms from r − y itself (the figure the server reports); the
         // last trial's step is kept too so that the law ends in the same state as a server's.
         let info = law
-            .step(&u, &measured.y, trial, &mut u_next)
-            .map_err(|source| Error::Law {
+            .step(&measured.y, trial, &mut u_next)
+            .map_err(|source| Error::Trial {
                 law: law.name().to_string(),
                 trial,
                 source: Box::new(source),
@@ -77,7 +78,7 @@ pub fn run_with(
         out.e_rms_noise_free
             .push(rms_error(reference, &measured.y_clean));
         if options.gains_at == Some(trial) {
-            out.gains = Some(law.bin_gains().to_vec());
+            out.gains = law.bin_gains().map(<[f64]>::to_vec);
         }
         std::mem::swap(&mut u, &mut u_next);
     }

@@ -1,6 +1,6 @@
 //! The learning gain ρ_i(k): an iteration-axis schedule times an optional frequency-axis factor.
 
-use ilc_proto::{LawSpec, Schedule};
+use ilc_proto::{GainSpec, Schedule};
 
 use crate::Error;
 
@@ -43,7 +43,7 @@ impl Gain {
         })
     }
 
-    pub fn from_spec(spec: &LawSpec) -> Result<Self, Error> {
+    pub fn from_spec(spec: &GainSpec) -> Result<Self, Error> {
         Self::new(spec.schedule, spec.floor, spec.raised_cosine_eps)
     }
 

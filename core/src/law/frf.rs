@@ -21,12 +21,18 @@
 //! that overshot on a bad Ĝ_1 then weighs little, and the next step undoes it at once instead
 //! of at the schedule's rate.
 
-use ilc_proto::LawSpec;
+use ilc_proto::{FrfSpec, GainSpec, LawSpec};
 use rustfft::num_complex::Complex64;
+use serde::{Deserialize, Serialize};
 
-use super::bins::{check_len, Bins};
-use super::{Law, LawState, StepInfo};
+use super::bins::{Bins, BinsState, BinsStateRef};
+use super::grammar::LawParams;
+use super::state::{self, to_complex, ComplexSeq};
+use super::{Law, StepInfo};
 use crate::Error;
+
+/// λ when a law of this family does not say.
+pub const DEFAULT_FORGETTING: f64 = 1.0;
 
 pub struct FrfLaw {
     bins: Bins,
@@ -35,11 +41,30 @@ pub struct FrfLaw {
     est: Estimate,
 }
 
+/// The resolver arm of the frf family: the gain plus the forgetting factor.
+pub(crate) fn resolve(name: String, gain: GainSpec, params: &LawParams) -> Result<LawSpec, Error> {
+    let forgetting = params.forgetting.unwrap_or(DEFAULT_FORGETTING);
+    check_forgetting(&name, forgetting)?;
+    Ok(LawSpec::Frf(FrfSpec {
+        name,
+        gain,
+        forgetting,
+    }))
+}
+
+fn check_forgetting(name: &str, forgetting: f64) -> Result<(), Error> {
+    if forgetting > 0.0 && forgetting <= 1.0 {
+        Ok(())
+    } else {
+        Err(Error::InvalidLaw(format!(
+            "law `{name}`: forgetting factor must be in (0, 1], got {forgetting}"
+        )))
+    }
+}
+
 /// The least-squares sums of every trial learned so far: O(bins), no per-trial history.
 #[derive(Debug, Clone, PartialEq)]
 struct Estimate {
-    /// Iteration number of the last trial learned; 0 before the first.
-    last_iteration: u64,
     /// Σ λ^{i−j}: the effective number of trials.
     weight: f64,
     /// Σ λ^{i−j}·|U_j(k)|².
@@ -55,10 +80,40 @@ struct Estimate {
     learned: Vec<f64>,
 }
 
+/// What [`FrfLaw`] carries across a restart: U_i and the last trial, and the sums of
+/// [`Estimate`]; per-bin vectors have one entry per bin k = 0…N/2.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    pub bins: BinsState,
+    /// Σ_j λ^{i−j}, the effective number of trials.
+    pub weight: f64,
+    /// Σ_j λ^{i−j}·|U_j(k)|².
+    pub s_uu: Vec<f64>,
+    /// Σ_j λ^{2(i−j)}·|U_j(k)|².
+    pub s_uu2: Vec<f64>,
+    /// Σ_j λ^{i−j}·Y_j(k)·conj(U_j(k)) as (re, im).
+    pub s_yu: Vec<(f64, f64)>,
+    /// Σ_j λ^{i−j}·|Y_j(k) − Ĝ_i(k)·U_j(k)|², the residual sum.
+    pub rss: Vec<f64>,
+    /// Σ_j c_j(k), the confidence-weighted count of trials learned: the gain's clock.
+    pub learned: Vec<f64>,
+}
+
+/// [`State`] borrowed from the live law.
+#[derive(Serialize)]
+struct StateRef<'a> {
+    bins: BinsStateRef<'a>,
+    weight: f64,
+    s_uu: &'a [f64],
+    s_uu2: &'a [f64],
+    s_yu: ComplexSeq<'a>,
+    rss: &'a [f64],
+    learned: &'a [f64],
+}
+
 impl Estimate {
     fn new(bins: usize) -> Self {
         Estimate {
-            last_iteration: 0,
             weight: 0.0,
             s_uu: vec![0.0; bins],
             s_uu2: vec![0.0; bins],
@@ -119,71 +174,53 @@ impl Estimate {
         self.s_uu2[k] / (self.s_uu[k] * self.s_uu[k])
     }
 
-    fn to_state(&self) -> LawState {
-        LawState::Frf {
-            last_iteration: self.last_iteration,
-            weight: self.weight,
-            s_uu: self.s_uu.clone(),
-            s_uu2: self.s_uu2.clone(),
-            s_yu: self.s_yu.iter().map(|c| [c.re, c.im]).collect(),
-            rss: self.rss.clone(),
-            learned: self.learned.clone(),
-        }
-    }
-
-    fn from_state(state: &LawState, bins: usize) -> Result<Self, Error> {
-        let LawState::Frf {
-            last_iteration,
-            weight,
-            s_uu,
-            s_uu2,
-            s_yu,
-            rss,
-            learned,
-        } = state
-        else {
-            return Err(Error::LawState(
-                "the frequency-response law needs its accumulators, got none".into(),
-            ));
-        };
+    /// Checks the sums of a stored state against a law with `bins` bins.
+    fn from_state(state: &State, bins: usize) -> Result<Self, Error> {
         let bad = |m: String| Err(Error::LawState(m));
         for (what, len) in [
-            ("s_uu", s_uu.len()),
-            ("s_uu2", s_uu2.len()),
-            ("s_yu", s_yu.len()),
-            ("rss", rss.len()),
-            ("learned", learned.len()),
+            ("s_uu", state.s_uu.len()),
+            ("s_uu2", state.s_uu2.len()),
+            ("s_yu", state.s_yu.len()),
+            ("rss", state.rss.len()),
+            ("learned", state.learned.len()),
         ] {
             if len != bins {
                 return bad(format!("{what} has {len} bins, this law has {bins}"));
             }
         }
         let sums = || {
-            s_uu.iter()
-                .chain(s_uu2)
-                .chain(rss)
-                .chain(learned)
-                .chain([weight])
+            state
+                .s_uu
+                .iter()
+                .chain(&state.s_uu2)
+                .chain(&state.rss)
+                .chain(&state.learned)
+                .chain([&state.weight])
         };
-        if sums().chain(s_yu.iter().flatten()).any(|v| !v.is_finite()) {
+        let s_yu_finite = state
+            .s_yu
+            .iter()
+            .all(|(re, im)| re.is_finite() && im.is_finite());
+        if !s_yu_finite || sums().any(|v| !v.is_finite()) {
             return bad("the accumulators must be finite".into());
         }
         if sums().any(|v| *v < 0.0) {
             return bad("weights and sums of squares must be >= 0".into());
         }
-        if (*last_iteration == 0) != (*weight == 0.0) {
+        let last = state.bins.last_iteration;
+        if (last == 0) != (state.weight == 0.0) {
             return bad(format!(
-                "{last_iteration} trials learned but total weight {weight}"
+                "{last} trials learned but total weight {}",
+                state.weight
             ));
         }
         Ok(Estimate {
-            last_iteration: *last_iteration,
-            weight: *weight,
-            s_uu: s_uu.clone(),
-            s_uu2: s_uu2.clone(),
-            s_yu: s_yu.iter().map(|c| Complex64::new(c[0], c[1])).collect(),
-            rss: rss.clone(),
-            learned: learned.clone(),
+            weight: state.weight,
+            s_uu: state.s_uu.clone(),
+            s_uu2: state.s_uu2.clone(),
+            s_yu: to_complex(&state.s_yu),
+            rss: state.rss.clone(),
+            learned: state.learned.clone(),
         })
     }
 }
@@ -194,18 +231,13 @@ fn confidence(g: Complex64, variance: f64) -> f64 {
 }
 
 impl FrfLaw {
-    pub fn new(spec: &LawSpec, forgetting: f64, reference: &[f64]) -> Result<Self, Error> {
-        if !(forgetting > 0.0 && forgetting <= 1.0) {
-            return Err(Error::InvalidLaw(format!(
-                "law `{}`: forgetting factor must be in (0, 1], got {forgetting}",
-                spec.name
-            )));
-        }
-        let bins = Bins::new(spec, reference)?;
+    pub fn new(spec: &FrfSpec, reference: &[f64]) -> Result<Self, Error> {
+        check_forgetting(&spec.name, spec.forgetting)?;
+        let bins = Bins::new(&spec.name, &spec.gain, reference)?;
         let est = Estimate::new(bins.u.len());
         Ok(FrfLaw {
             bins,
-            forgetting,
+            forgetting: spec.forgetting,
             est,
         })
     }
@@ -220,28 +252,14 @@ impl Law for FrfLaw {
         self.bins.len()
     }
 
-    fn step(
-        &mut self,
-        u: &[f64],
-        y: &[f64],
-        iteration: u64,
-        u_next: &mut [f64],
-    ) -> Result<StepInfo, Error> {
-        check_len("u_next", u_next, self.len())?;
-        let last = self.est.last_iteration;
-        if iteration != 0 && iteration <= last {
-            // Learning a trial twice would count its noise twice.
-            return Err(Error::LawState(format!(
-                "trial {iteration} is not after trial {last}, the last one learned"
-            )));
-        }
-        let e_rms = self.bins.load(u, y, iteration)?;
+    fn step(&mut self, y: &[f64], iteration: u64, u_next: &mut [f64]) -> Result<StepInfo, Error> {
+        // Refuses a trial already learned: counting its noise twice would bias Ĝ.
+        let e_rms = self.bins.load(y, iteration, u_next)?;
         let b = &mut self.bins;
         let est = &mut self.est;
         let lambda = self.forgetting;
         let past_weight = est.weight;
         est.weight = lambda * past_weight + 1.0;
-        est.last_iteration = iteration;
         for k in 0..b.u.len() {
             let first = est.absorb(k, lambda, past_weight, b.u[k], b.y[k]);
             let active = b.active(k);
@@ -275,16 +293,29 @@ impl Law for FrfLaw {
         self.bins.finish(iteration, e_rms, u_next)
     }
 
-    fn bin_gains(&self) -> &[f64] {
-        &self.bins.gains
+    fn bin_gains(&self) -> Option<&[f64]> {
+        Some(&self.bins.gains)
     }
 
-    fn state(&self) -> LawState {
-        self.est.to_state()
+    fn save_state(&self) -> Result<Vec<u8>, Error> {
+        let est = &self.est;
+        state::encode(&StateRef {
+            bins: self.bins.state_ref(),
+            weight: est.weight,
+            s_uu: &est.s_uu,
+            s_uu2: &est.s_uu2,
+            s_yu: ComplexSeq(&est.s_yu),
+            rss: &est.rss,
+            learned: &est.learned,
+        })
     }
 
-    fn restore(&mut self, state: &LawState) -> Result<(), Error> {
-        self.est = Estimate::from_state(state, self.bins.u.len())?;
+    fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
+        let stored: State = state::decode(bytes)?;
+        self.bins.check_state(&stored.bins)?;
+        let est = Estimate::from_state(&stored, self.bins.u.len())?;
+        self.bins.restore(&stored.bins);
+        self.est = est;
         Ok(())
     }
 }
@@ -292,9 +323,10 @@ impl Law for FrfLaw {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::law::grammar::preset;
     use crate::law::spectrum::Spectrum;
     use crate::law::testing::{circular_plant, tone};
-    use ilc_proto::{InverseSpec, Schedule};
+    use ilc_proto::Schedule;
 
     /// G(e^{jω_k}) of [`circular_plant`].
     fn plant_response(k: usize, n: usize) -> Complex64 {
@@ -342,19 +374,37 @@ mod tests {
         crate::reference::chirp(1.0, 0.0, 500.0, n, 1e-3)
     }
 
-    fn spec_with(schedule: Schedule, forgetting: f64) -> LawSpec {
-        LawSpec {
-            inverse: InverseSpec::Frf { forgetting },
-            schedule,
-            ..LawSpec::ag_frf()
-        }
+    fn ag_frf() -> LawSpec {
+        preset("ag-frf").unwrap()
+    }
+
+    fn spec_with(schedule: Schedule, forgetting: f64) -> FrfSpec {
+        let LawSpec::Frf(mut spec) = ag_frf() else {
+            unreachable!("ag-frf is an frf law")
+        };
+        spec.gain.schedule = schedule;
+        spec.forgetting = forgetting;
+        spec
     }
 
     fn frf(spec: &LawSpec, r: &[f64]) -> FrfLaw {
-        let InverseSpec::Frf { forgetting } = spec.inverse else {
+        let LawSpec::Frf(spec) = spec else {
             unreachable!("an frf spec")
         };
-        FrfLaw::new(spec, forgetting, r).unwrap()
+        FrfLaw::new(spec, r).unwrap()
+    }
+
+    fn state_of(law: &dyn Law) -> State {
+        state::decode(&law.save_state().unwrap()).unwrap()
+    }
+
+    fn restore(law: &mut dyn Law, state: &State) -> Result<(), Error> {
+        law.restore_state(&state::encode(state).unwrap())
+    }
+
+    /// Makes `u` the input the law takes its next trial to have been driven with.
+    fn drive_with(law: &mut FrfLaw, u: &[f64]) {
+        Spectrum::new(u.len()).forward(u, &mut law.bins.u).unwrap();
     }
 
     /// Runs trials `from..=to` on the circular plant with seeded noise, returning the last input.
@@ -363,7 +413,7 @@ mod tests {
         for i in from..=to {
             let mut y = circular_plant(&u);
             Noise(i).add(std, &mut y);
-            law.step(&u, &y, i, &mut next).unwrap();
+            law.step(&y, i, &mut next).unwrap();
             std::mem::swap(&mut u, &mut next);
         }
         u
@@ -373,16 +423,16 @@ mod tests {
     fn noise_free_with_an_exact_plant_it_tracks_after_one_update_and_stays() {
         let n = 2000;
         let r = crate::reference::chirp(1.0, 0.0, 100.0, n, 1e-3);
-        let mut law = super::super::build(&LawSpec::ag_frf(), &r).unwrap();
+        let mut law = super::super::build(&ag_frf(), &r).unwrap();
         assert_eq!(law.name(), "ag-frf");
         let mut u = r.clone();
         let mut next = vec![0.0; n];
         for i in 1..=5 {
             let y = circular_plant(&u);
-            let info = law.step(&u, &y, i, &mut next).unwrap();
+            let info = law.step(&y, i, &mut next).unwrap();
             if i == 1 {
                 assert!(info.e_rms > 0.1, "the first trial does not track yet");
-                assert_eq!(info.gain.max, 1.0);
+                assert_eq!(info.gain.unwrap().max, 1.0);
             } else {
                 assert!(info.e_rms < 1e-9, "trial {i}: {}", info.e_rms);
             }
@@ -395,7 +445,7 @@ mod tests {
     fn with_noise_the_estimate_approaches_g_as_one_over_root_i() {
         let (n, std) = (256, 0.05);
         let r = sweep(n);
-        let mut law = frf(&LawSpec::ag_frf(), &r);
+        let mut law = frf(&ag_frf(), &r);
         let sigma2 = std * std * n as f64; // E|D(k)|² of the unnormalised DFT
                                            // Mean over bins of |Ĝ − G|² (relative to |G|²) and of |Ĝ − G|²·Σ|U|²/σ², which the
                                            // least-squares variance σ²/Σ|U|² makes 1.
@@ -426,43 +476,29 @@ mod tests {
     fn a_gain_one_law_with_the_true_inverse_settles_at_root_two_a() {
         let (n, std) = (2000, 0.1);
         let r = sweep(n);
-        let spec = spec_with(Schedule::Constant { c: 1.0 }, 1.0);
-        let mut law = frf(&spec, &r);
+        let mut law = FrfLaw::new(&spec_with(Schedule::Constant { c: 1.0 }, 1.0), &r).unwrap();
         // One noise-free trial gives Ĝ = G exactly; weighting it like 10^12 trials keeps the
         // noise that follows from moving it. Then u_{i+1} = G⁻¹(R − D_i), e_{i+1} = D_i − D_{i+1}.
         let mut u = vec![0.0; n];
-        law.step(&r, &circular_plant(&r), 1, &mut u).unwrap();
-        let LawState::Frf {
-            last_iteration,
-            weight,
-            mut s_uu,
-            mut s_uu2,
-            mut s_yu,
-            rss,
-            learned,
-        } = law.state()
-        else {
-            panic!("an frf state")
-        };
-        s_uu.iter_mut().chain(&mut s_uu2).for_each(|v| *v *= 1e12);
-        s_yu.iter_mut().flatten().for_each(|v| *v *= 1e12);
-        let primed = LawState::Frf {
-            last_iteration,
-            weight,
-            s_uu,
-            s_uu2,
-            s_yu,
-            rss,
-            learned,
-        };
-        law.restore(&primed).unwrap();
+        law.step(&circular_plant(&r), 1, &mut u).unwrap();
+        let mut primed = state_of(&law);
+        primed
+            .s_uu
+            .iter_mut()
+            .chain(&mut primed.s_uu2)
+            .for_each(|v| *v *= 1e12);
+        for (re, im) in &mut primed.s_yu {
+            *re *= 1e12;
+            *im *= 1e12;
+        }
+        restore(&mut law, &primed).unwrap();
         let mut next = vec![0.0; n];
         let mut sum = 0.0;
         let trials = 300;
         for i in 2..=trials + 2 {
             let mut y = circular_plant(&u);
             Noise(i).add(std, &mut y);
-            let info = law.step(&u, &y, i, &mut next).unwrap();
+            let info = law.step(&y, i, &mut next).unwrap();
             if i > 2 {
                 sum += info.e_rms;
             }
@@ -480,43 +516,24 @@ mod tests {
         let n = 64;
         let r = tone(n, 5, 1.0);
         let y = circular_plant(&r);
-        let mut sure = super::super::build(&LawSpec::ag_frf(), &r).unwrap();
+        let mut sure = frf(&ag_frf(), &r);
         let mut next = vec![0.0; n];
         // The same trial twice: Σ|U|² = 2|R|², two trials on the clock, no residual.
-        sure.step(&r, &y, 1, &mut next).unwrap();
-        sure.step(&r, &y, 2, &mut next).unwrap();
-        let LawState::Frf {
-            last_iteration,
-            weight,
-            s_uu,
-            s_uu2,
-            s_yu,
-            mut rss,
-            learned,
-        } = sure.state()
-        else {
-            panic!("an frf state")
-        };
+        sure.step(&y, 1, &mut next).unwrap();
+        drive_with(&mut sure, &r);
+        sure.step(&y, 2, &mut next).unwrap();
+        drive_with(&mut sure, &r);
+        let mut doubtful = state_of(&sure);
         let (r5, g5) = (n as f64 / 2.0, plant_response(5, n));
         let p = 5.0 * g5.norm_sqr(); // Var Ĝ = rss/dof·Σ|U|²/(Σ|U|²)² with dof = 1
-        rss[5] = p * 2.0 * r5 * r5;
-        let mut unsure = super::super::build(&LawSpec::ag_frf(), &r).unwrap();
-        unsure
-            .restore(&LawState::Frf {
-                last_iteration,
-                weight,
-                s_uu,
-                s_uu2,
-                s_yu,
-                rss,
-                learned,
-            })
-            .unwrap();
+        doubtful.rss[5] = p * 2.0 * r5 * r5;
+        let mut unsure = frf(&ag_frf(), &r);
+        restore(&mut unsure, &doubtful).unwrap();
         // A third trial with the measured output off: both laws take a step at bin 5.
         let half: Vec<f64> = y.iter().map(|v| 0.5 * v).collect();
         let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
-        sure.step(&r, &half, 3, &mut a).unwrap();
-        unsure.step(&r, &half, 3, &mut b).unwrap();
+        sure.step(&half, 3, &mut a).unwrap();
+        unsure.step(&half, 3, &mut b).unwrap();
         // Trial 3 adds |Y_3 − Ĝ_2·U_3|²·(2/3) to both residual sums and leaves 2 degrees of
         // freedom; c = |Ĝ|²/(|Ĝ|² + P), and the clock turns the schedule's 1/3 into c/(2 + c).
         let g3 = g5 * (2.0 + 0.5) / 3.0;
@@ -527,8 +544,8 @@ mod tests {
             c / (2.0 + c)
         };
         let (expect_sure, expect_unsure) = (gain(added), gain(added + p * 2.0 * r5 * r5));
-        let ga = sure.bin_gains()[5];
-        let gb = unsure.bin_gains()[5];
+        let ga = sure.bin_gains().unwrap()[5];
+        let gb = unsure.bin_gains().unwrap()[5];
         assert!((ga - expect_sure).abs() < 1e-12, "{ga} vs {expect_sure}");
         assert!(
             (gb - expect_unsure).abs() < 1e-12,
@@ -544,14 +561,14 @@ mod tests {
     fn a_first_step_on_a_bad_estimate_is_recounted_once_residuals_exist() {
         let n = 64;
         let r = tone(n, 5, 1.0);
-        let mut law = super::super::build(&LawSpec::ag_frf(), &r).unwrap();
+        let mut law = super::super::build(&ag_frf(), &r).unwrap();
         // Trial 1: noise cancels 95% of the output, so Ĝ_1 = G/20 and the step overshoots 20×.
         let y1: Vec<f64> = circular_plant(&r).iter().map(|v| 0.05 * v).collect();
         let mut u2 = vec![0.0; n];
-        law.step(&r, &y1, 1, &mut u2).unwrap();
+        law.step(&y1, 1, &mut u2).unwrap();
         // Trial 2 measures the true plant; the residual of Ĝ_1 reveals how wrong it was.
         let mut u3 = vec![0.0; n];
-        law.step(&u2, &circular_plant(&u2), 2, &mut u3).unwrap();
+        law.step(&circular_plant(&u2), 2, &mut u3).unwrap();
 
         let mut spectrum = Spectrum::new(n);
         let mut x = vec![Complex64::default(); spectrum.bins()];
@@ -564,7 +581,7 @@ mod tests {
         let c1 = g1.norm_sqr() / (g1.norm_sqr() + rss / a);
         let c2 = g2.norm_sqr() / (g2.norm_sqr() + rss / (a + b));
         let expect = c2 / (c1 + c2);
-        let got = law.bin_gains()[5];
+        let got = law.bin_gains().unwrap()[5];
         assert!((got - expect).abs() < 1e-9, "{got} vs {expect}");
         assert!(
             got > 0.95,
@@ -579,100 +596,88 @@ mod tests {
     fn a_restored_law_continues_exactly_like_an_uninterrupted_one() {
         let (n, std) = (512, 0.2);
         let r = sweep(n);
-        let spec = LawSpec::ag_frf();
+        let spec = ag_frf();
         let mut whole = super::super::build(&spec, &r).unwrap();
         let end = run(whole.as_mut(), r.clone(), 1, 40, std);
 
         let mut first = super::super::build(&spec, &r).unwrap();
         let u = run(first.as_mut(), r.clone(), 1, 17, std);
-        // Through the bytes the server's store keeps, and through its TOML form.
-        let stored = ilc_proto::codec::encode_value(&first.state()).unwrap();
+        // Through the bytes the server's store keeps.
+        let stored = first.save_state().unwrap();
         drop(first);
-        let state: LawState = ilc_proto::codec::decode_value(&stored).unwrap();
-        let text = toml::to_string(&state).unwrap();
-        assert_eq!(toml::from_str::<LawState>(&text).unwrap(), state);
         let mut resumed = super::super::build(&spec, &r).unwrap();
-        resumed.restore(&state).unwrap();
+        resumed.restore_state(&stored).unwrap();
         let resumed_end = run(resumed.as_mut(), u, 18, 40, std);
 
         assert_eq!(resumed_end, end);
-        assert_eq!(resumed.state(), whole.state());
+        assert_eq!(resumed.save_state().unwrap(), whole.save_state().unwrap());
         assert_eq!(resumed.bin_gains(), whole.bin_gains());
+        // The borrowed encoding and the stored type agree field for field.
+        let decoded = state_of(resumed.as_ref());
+        assert_eq!(
+            state::encode(&decoded).unwrap(),
+            resumed.save_state().unwrap()
+        );
     }
 
     #[test]
     fn state_that_does_not_fit_is_refused_and_changes_nothing() {
         let n = 64;
         let r = sweep(n);
-        let mut law = super::super::build(&LawSpec::ag_frf(), &r).unwrap();
+        let mut law = super::super::build(&ag_frf(), &r).unwrap();
         run(law.as_mut(), r.clone(), 1, 3, 0.1);
-        let before = law.state();
-        let LawState::Frf {
-            last_iteration,
-            weight,
-            s_uu,
-            s_uu2,
-            s_yu,
-            rss,
-            learned,
-        } = before.clone()
-        else {
-            panic!("an frf state")
+        let before = law.save_state().unwrap();
+        let good = state_of(law.as_ref());
+        let with = |edit: &dyn Fn(&mut State)| {
+            let mut s = good.clone();
+            edit(&mut s);
+            s
         };
-        let with = |s_uu: Vec<f64>, rss: Vec<f64>, weight: f64| LawState::Frf {
-            last_iteration,
-            weight,
-            s_uu,
-            s_uu2: s_uu2.clone(),
-            s_yu: s_yu.clone(),
-            rss,
-            learned: learned.clone(),
-        };
-        let mut nan = rss.clone();
-        nan[3] = f64::NAN;
-        let mut negative = s_uu.clone();
-        negative[0] = -1.0;
         let bad = [
-            LawState::Stateless,
-            with(s_uu[1..].to_vec(), rss.clone(), weight),
-            with(s_uu.clone(), nan, weight),
-            with(negative, rss.clone(), weight),
-            with(s_uu.clone(), rss.clone(), f64::INFINITY),
-            with(s_uu.clone(), rss.clone(), 0.0),
+            with(&|s| s.s_uu.truncate(n / 2)),
+            with(&|s| s.rss[3] = f64::NAN),
+            with(&|s| s.s_uu[0] = -1.0),
+            with(&|s| s.weight = f64::INFINITY),
+            with(&|s| s.weight = 0.0),
+            with(&|s| {
+                s.bins.u.pop();
+            }),
+            with(&|s| s.bins.u[2].1 = f64::INFINITY),
         ];
         for state in &bad {
-            assert!(
-                matches!(law.restore(state), Err(Error::LawState(_))),
-                "{state:?}"
-            );
-            assert_eq!(law.state(), before);
+            let err = restore(law.as_mut(), state).unwrap_err();
+            assert!(matches!(err, Error::LawState(_)), "{state:?}: {err}");
+            assert_eq!(law.save_state().unwrap(), before);
         }
-        // Nor does a stateless law take these accumulators.
-        let mut single = super::super::build(&LawSpec::ag_mfiic(), &r).unwrap();
-        assert!(single.restore(&before).is_err());
+        // A single-trial law's state is not this law's, and the other way round.
+        let single = super::super::build(&preset("ag-mfiic").unwrap(), &r).unwrap();
+        assert!(law.restore_state(&single.save_state().unwrap()).is_err());
+        assert_eq!(law.save_state().unwrap(), before);
+        let mut single = super::super::build(&preset("ag-mfiic").unwrap(), &r).unwrap();
+        assert!(single.restore_state(&before).is_err());
     }
 
     #[test]
     fn a_trial_already_learned_or_malformed_is_refused_and_changes_nothing() {
         let n = 64;
         let r = sweep(n);
-        let mut law = super::super::build(&LawSpec::ag_frf(), &r).unwrap();
+        let mut law = super::super::build(&ag_frf(), &r).unwrap();
         let u = run(law.as_mut(), r.clone(), 1, 4, 0.1);
-        let before = law.state();
+        let before = law.save_state().unwrap();
         let y = circular_plant(&u);
         let mut nan = y.clone();
         nan[7] = f64::NAN;
         let mut next = vec![3.0; n];
         for (y, i) in [(&y, 4), (&y, 2), (&y, 0), (&nan, 5)] {
-            assert!(law.step(&u, y, i, &mut next).is_err(), "trial {i}");
-            assert!(law.step(&u[1..], &y[1..], 9, &mut next).is_err());
-            assert_eq!(law.state(), before);
+            assert!(law.step(y, i, &mut next).is_err(), "trial {i}");
+            assert!(law.step(&y[1..], 9, &mut next).is_err());
+            assert_eq!(law.save_state().unwrap(), before);
             assert!(next.iter().all(|v| *v == 3.0), "u_next was written");
         }
-        let err = law.step(&u, &y, 3, &mut next).unwrap_err().to_string();
+        let err = law.step(&y, 3, &mut next).unwrap_err().to_string();
         assert!(err.contains("trial 3") && err.contains("trial 4"), "{err}");
         // A later trial, even after a gap, is learned.
-        assert!(law.step(&u, &y, 7, &mut next).is_ok());
+        assert!(law.step(&y, 7, &mut next).is_ok());
     }
 
     #[test]
@@ -680,14 +685,14 @@ mod tests {
         let n = 128;
         let r = sweep(n);
         let drift = |lambda: f64| {
-            let mut law = frf(&spec_with(Schedule::Harmonic, lambda), &r);
+            let mut law = FrfLaw::new(&spec_with(Schedule::Harmonic, lambda), &r).unwrap();
             let mut u = r.clone();
             let mut next = vec![0.0; n];
             for i in 1..=60 {
                 // The plant's gain rises by half at trial 10.
                 let scale = if i < 10 { 1.0 } else { 1.5 };
                 let y: Vec<f64> = circular_plant(&u).iter().map(|v| scale * v).collect();
-                law.step(&u, &y, i, &mut next).unwrap();
+                law.step(&y, i, &mut next).unwrap();
                 std::mem::swap(&mut u, &mut next);
             }
             (0..law.est.s_uu.len())
@@ -706,9 +711,9 @@ mod tests {
         let r = sweep(64);
         for bad in [0.0, -0.5, 1.01, f64::NAN, f64::INFINITY] {
             let spec = spec_with(Schedule::Harmonic, bad);
-            let err = super::super::build(&spec, &r).err().expect("refused");
+            let err = FrfLaw::new(&spec, &r).err().expect("refused");
             assert!(err.to_string().contains("forgetting"), "{err}");
         }
-        assert!(super::super::build(&spec_with(Schedule::Harmonic, 0.9), &r).is_ok());
+        assert!(FrfLaw::new(&spec_with(Schedule::Harmonic, 0.9), &r).is_ok());
     }
 }

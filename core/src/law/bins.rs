@@ -1,12 +1,16 @@
-//! What every per-bin law shares: the reference spectrum, input checks, the transforms of
-//! u_i and y_i, the τ test, and turning the updated spectrum back into u_{i+1}.
+//! What every per-bin law shares: the reference spectrum, the input spectrum U_i it carries
+//! from trial to trial, input checks, the transform of y_i, the τ test, and turning the updated
+//! spectrum into u_{i+1}.
 
-use ilc_proto::{GainSummary, LawSpec};
+use ilc_proto::{GainSpec, GainSummary};
 use rustfft::num_complex::Complex64;
+use serde::{Deserialize, Serialize};
 
 use super::gain::Gain;
 use super::spectrum::Spectrum;
+use super::state::{to_complex, ComplexSeq};
 use super::StepInfo;
+use crate::metrics::rms_error;
 use crate::Error;
 
 pub(crate) struct Bins {
@@ -20,16 +24,36 @@ pub(crate) struct Bins {
     tau_sq: f64,
     /// |R(k)| > τ, fixed with R.
     r_active: Vec<bool>,
-    /// U_i(k), updated in place into U_{i+1}(k) by the law; consumed by [`Bins::finish`].
+    /// U_i(k), the spectrum of the input the law proposed last (R before the first trial);
+    /// updated in place into U_{i+1}(k) by the law.
     pub u: Vec<Complex64>,
     /// Y_i(k).
     pub y: Vec<Complex64>,
+    /// The inverse FFT consumes its input; U stays.
+    scratch: Vec<Complex64>,
     /// ρ_i(k) of the last step.
     pub gains: Vec<f64>,
+    /// The last trial learned; 0 before the first.
+    pub last_iteration: u64,
+}
+
+/// What a per-bin law carries besides its own sums: the last trial learned and U_i.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BinsState {
+    pub last_iteration: u64,
+    /// U_i(k) for k = 0…N/2 as (re, im).
+    pub u: Vec<(f64, f64)>,
+}
+
+/// [`BinsState`] borrowed from the live law, for encoding without a copy.
+#[derive(Serialize)]
+pub(crate) struct BinsStateRef<'a> {
+    last_iteration: u64,
+    u: ComplexSeq<'a>,
 }
 
 impl Bins {
-    pub fn new(spec: &LawSpec, reference: &[f64]) -> Result<Self, Error> {
+    pub fn new(name: &str, spec: &GainSpec, reference: &[f64]) -> Result<Self, Error> {
         if reference.len() < 2 {
             return Err(Error::InvalidReference(format!(
                 "a trial needs at least 2 samples, the reference has {}",
@@ -52,16 +76,19 @@ impl Bins {
         let tau_sq = spec.threshold_rel * spec.threshold_rel * r_max_sq;
         let r_active = r.iter().map(|c| c.norm_sqr() > tau_sq).collect();
         Ok(Bins {
-            name: spec.name.clone(),
+            name: name.to_string(),
             gain,
             spectrum,
             reference: reference.to_vec(),
+            // u_1 = r.
+            u: r.clone(),
             r,
             tau_sq,
             r_active,
-            u: vec![Complex64::default(); bins],
             y: vec![Complex64::default(); bins],
+            scratch: vec![Complex64::default(); bins],
             gains: vec![0.0; bins],
+            last_iteration: 0,
         })
     }
 
@@ -69,18 +96,22 @@ impl Bins {
         self.reference.len()
     }
 
-    /// Checks the trial and loads U_i, Y_i; returns the measured E_rms. Nothing is changed
-    /// when the trial is refused.
-    pub fn load(&mut self, u: &[f64], y: &[f64], iteration: u64) -> Result<f64, Error> {
+    /// Checks the trial and loads Y_i; returns the measured E_rms. Nothing is changed when the
+    /// trial is refused, and nothing after this can fail, so a step either happens whole or not.
+    pub fn load(&mut self, y: &[f64], iteration: u64, u_next: &[f64]) -> Result<f64, Error> {
         let n = self.len();
-        check_len("u", u, n)?;
         check_len("y", y, n)?;
-        check_finite("u", u)?;
+        check_len("u_next", u_next, n)?;
         check_finite("y", y)?;
         if iteration == 0 {
             return Err(Error::BadIteration(iteration));
         }
-        self.spectrum.forward(u, &mut self.u)?;
+        if iteration <= self.last_iteration {
+            return Err(Error::AlreadyLearned {
+                iteration,
+                last: self.last_iteration,
+            });
+        }
         self.spectrum.forward(y, &mut self.y)?;
         Ok(rms_error(&self.reference, y))
     }
@@ -95,19 +126,55 @@ impl Bins {
         self.r[k] - self.y[k]
     }
 
-    /// Writes u_{i+1} from the updated `self.u` and summarises the gains.
+    /// Writes u_{i+1} from the updated `self.u`, records the trial as learned and summarises
+    /// the gains.
     pub fn finish(
         &mut self,
         iteration: u64,
         e_rms: f64,
         u_next: &mut [f64],
     ) -> Result<StepInfo, Error> {
-        check_len("u_next", u_next, self.len())?;
-        self.spectrum.inverse(&mut self.u, u_next)?;
+        self.scratch.copy_from_slice(&self.u);
+        self.spectrum.inverse(&mut self.scratch, u_next)?;
+        self.last_iteration = iteration;
         Ok(StepInfo {
             e_rms,
-            gain: summarise(self.gain.at_iteration(iteration), &self.gains),
+            gain: Some(summarise(self.gain.at_iteration(iteration), &self.gains)),
         })
+    }
+
+    pub fn state_ref(&self) -> BinsStateRef<'_> {
+        BinsStateRef {
+            last_iteration: self.last_iteration,
+            u: ComplexSeq(&self.u),
+        }
+    }
+
+    /// Checks a stored [`BinsState`] against this law; `Ok` means [`Bins::restore`] will take it.
+    pub fn check_state(&self, state: &BinsState) -> Result<(), Error> {
+        let bins = self.u.len();
+        if state.u.len() != bins {
+            return Err(Error::LawState(format!(
+                "the stored input spectrum has {} bins, this law has {bins}",
+                state.u.len()
+            )));
+        }
+        if state
+            .u
+            .iter()
+            .any(|(re, im)| !(re.is_finite() && im.is_finite()))
+        {
+            return Err(Error::LawState(
+                "the stored input spectrum must be finite".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Takes a state that passed [`Bins::check_state`].
+    pub fn restore(&mut self, state: &BinsState) {
+        self.u = to_complex(&state.u);
+        self.last_iteration = state.last_iteration;
     }
 }
 
@@ -134,13 +201,7 @@ fn summarise(iteration_gain: f64, gains: &[f64]) -> GainSummary {
     summary
 }
 
-/// RMS over a trial of r − y: the E_rms every layer reports (law, server, offline runs).
-pub fn rms_error(r: &[f64], y: &[f64]) -> f64 {
-    let sq: f64 = r.iter().zip(y).map(|(r, y)| (r - y) * (r - y)).sum();
-    (sq / r.len() as f64).sqrt()
-}
-
-pub(crate) fn check_len(what: &'static str, x: &[f64], expected: usize) -> Result<(), Error> {
+pub fn check_len(what: &'static str, x: &[f64], expected: usize) -> Result<(), Error> {
     if x.len() == expected {
         Ok(())
     } else {
@@ -152,7 +213,7 @@ pub(crate) fn check_len(what: &'static str, x: &[f64], expected: usize) -> Resul
     }
 }
 
-pub(crate) fn check_finite(what: &'static str, x: &[f64]) -> Result<(), Error> {
+pub fn check_finite(what: &'static str, x: &[f64]) -> Result<(), Error> {
     match x.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(index) => Err(Error::NonFinite {

@@ -1,11 +1,13 @@
 //! One learning update of each law at the paper's trial length N = 2000.
+//!
+//! Target: ≤ 15 µs per update (criterion's estimate is printed beside the law's name).
 
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use ilc_proto::LawSpec;
-use ilc_server::law::{build, noise_bin_rms};
-use ilc_server::reference::chirp;
+use ilc_core::law::grammar::{nliic, preset};
+use ilc_core::law::{build, noise_bin_rms};
+use ilc_core::reference::chirp;
 
 const N: usize = 2000;
 const NOISE_STD: f64 = 0.1;
@@ -23,26 +25,20 @@ fn law_update(c: &mut Criterion) {
         .map(|t| 0.8 * r[(t + N - 1) % N] + NOISE_STD * pseudo_noise(t))
         .collect();
     let specs = [
-        LawSpec::mfiic(),
-        LawSpec::nliic(3.0 * noise_bin_rms(NOISE_STD, N)),
-        LawSpec::ag_mfiic(),
-        LawSpec::ag_frf(),
+        preset("mfiic").expect("a preset"),
+        nliic(3.0 * noise_bin_rms(NOISE_STD, N)),
+        preset("ag-mfiic").expect("a preset"),
+        preset("ag-frf").expect("a preset"),
     ];
     let mut group = c.benchmark_group("law_update_n2000");
     for spec in specs {
-        let mut law = match build(&spec, &r) {
-            Ok(law) => law,
-            Err(e) => {
-                eprintln!("skipping {}: {e}", spec.name);
-                continue;
-            }
-        };
+        let mut law = build(&spec, &r).expect("the presets build");
         let mut next = vec![0.0; N];
         let mut iteration = 0u64;
-        group.bench_function(spec.name.as_str(), |b| {
+        group.bench_function(spec.name(), |b| {
             b.iter(|| {
                 iteration += 1;
-                law.step(black_box(&r), black_box(&y), iteration, &mut next)
+                law.step(black_box(&y), iteration, &mut next)
                     .expect("a valid trial")
             })
         });

@@ -1,8 +1,15 @@
-//! M-RMS stage means (eq. 20) and their mean and spread over seeds.
+//! Figures of merit: E_rms of one trial, the M-RMS stage means (eq. 20) of a run, and their
+//! mean and spread over seeds.
 
 use ilc_proto::StageBounds;
 
-use crate::run::Run;
+use crate::trial_loop::Run;
+
+/// RMS over a trial of r − y: the E_rms every layer reports (law, server, offline runs).
+pub fn rms_error(r: &[f64], y: &[f64]) -> f64 {
+    let sq: f64 = r.iter().zip(y).map(|(r, y)| (r - y) * (r - y)).sum();
+    (sq / r.len() as f64).sqrt()
+}
 
 /// The stage means of one run, or their seed mean / spread.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

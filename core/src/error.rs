@@ -1,0 +1,63 @@
+//! The core crate's one error type.
+
+use std::path::PathBuf;
+
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum Error {
+    #[error("{what} has {got} samples, expected {expected}")]
+    WrongLength {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
+    #[error("{what}[{index}] is {value}, not a finite number")]
+    NonFinite {
+        what: &'static str,
+        index: usize,
+        value: f64,
+    },
+    #[error("iteration numbers start at 1, got {0}")]
+    BadIteration(u64),
+    /// A trial the law has learned already: learning it again would count its noise twice.
+    #[error("trial {iteration} is not after trial {last}, the last one learned")]
+    AlreadyLearned { iteration: u64, last: u64 },
+    #[error("invalid law: {0}")]
+    InvalidLaw(String),
+    #[error("invalid reference: {0}")]
+    InvalidReference(String),
+    #[error("law state does not fit this law: {0}")]
+    LawState(String),
+    #[error("law state cannot be encoded or decoded")]
+    StateEncoding(#[source] ilc_proto::ProtoError),
+    #[error("FFT failed")]
+    Fft(#[source] realfft::FftError),
+    #[error("{}", path.display())]
+    Csv {
+        path: PathBuf,
+        #[source]
+        source: csv::Error,
+    },
+    #[error("{}: {message}", path.display())]
+    CsvContent { path: PathBuf, message: String },
+    #[error("{}", path.display())]
+    InFile {
+        path: PathBuf,
+        #[source]
+        source: Box<Error>,
+    },
+    #[error("invalid plant: {0}")]
+    Plant(String),
+    #[error("law `{law}` at trial {trial}")]
+    Trial {
+        law: String,
+        trial: u64,
+        #[source]
+        source: Box<Error>,
+    },
+    #[error("reference has {reference} samples but the law expects {law}")]
+    LengthMismatch { reference: usize, law: usize },
+    #[error("a run needs at least one trial")]
+    NoTrials,
+}

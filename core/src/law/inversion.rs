@@ -1,0 +1,232 @@
+//! Model-free inversion: U_{i+1}(k) = U_i(k) + ρ_i(k)·(U_i(k)/Y_i(k))·E_i(k).
+//!
+//! MFIIC (ρ = 1), NLIIC (raised cosine in |Y|) and AG-MFIIC (ρ_i = 1/i) are this law with
+//! three different gains. It carries U_i and the last trial learned from trial to trial
+//! ([`BinsState`]), nothing else.
+
+use ilc_proto::{GainSpec, InversionSpec, LawSpec};
+
+use super::bins::{Bins, BinsState};
+use super::grammar::LawParams;
+use super::state;
+use super::{Law, StepInfo};
+use crate::Error;
+
+pub struct InversionLaw {
+    bins: Bins,
+}
+
+/// The resolver arm of the inversion family: everything but the gain is fixed.
+pub(crate) fn resolve(name: String, gain: GainSpec, params: &LawParams) -> Result<LawSpec, Error> {
+    if params.forgetting.is_some() {
+        return Err(Error::InvalidLaw(format!(
+            "law `{name}`: `forgetting` belongs to the frf family (ag-frf), not to inversion"
+        )));
+    }
+    Ok(LawSpec::Inversion(InversionSpec { name, gain }))
+}
+
+impl InversionLaw {
+    pub fn new(spec: &InversionSpec, reference: &[f64]) -> Result<Self, Error> {
+        Ok(InversionLaw {
+            bins: Bins::new(&spec.name, &spec.gain, reference)?,
+        })
+    }
+}
+
+impl Law for InversionLaw {
+    fn name(&self) -> &str {
+        &self.bins.name
+    }
+
+    fn len(&self) -> usize {
+        self.bins.len()
+    }
+
+    fn step(&mut self, y: &[f64], iteration: u64, u_next: &mut [f64]) -> Result<StepInfo, Error> {
+        let e_rms = self.bins.load(y, iteration, u_next)?;
+        let rho_i = self.bins.gain.at_iteration(iteration);
+        let b = &mut self.bins;
+        for k in 0..b.u.len() {
+            if !b.active(k) {
+                b.gains[k] = 0.0;
+                continue;
+            }
+            let rho = rho_i * b.gain.bin_factor(b.y[k].norm_sqr());
+            let e = b.error(k);
+            let step = rho * b.u[k] * e / b.y[k];
+            b.u[k] += step;
+            b.gains[k] = rho;
+        }
+        self.bins.finish(iteration, e_rms, u_next)
+    }
+
+    fn bin_gains(&self) -> Option<&[f64]> {
+        Some(&self.bins.gains)
+    }
+
+    fn save_state(&self) -> Result<Vec<u8>, Error> {
+        state::encode(&self.bins.state_ref())
+    }
+
+    fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
+        let stored: BinsState = state::decode(bytes)?;
+        self.bins.check_state(&stored)?;
+        self.bins.restore(&stored);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::law::grammar::{nliic, preset};
+    use crate::law::testing::{circular_plant, tone};
+
+    fn rms(x: &[f64]) -> f64 {
+        (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt()
+    }
+
+    fn law(spec: &LawSpec, r: &[f64]) -> InversionLaw {
+        let LawSpec::Inversion(spec) = spec else {
+            panic!("not an inversion law: {spec:?}")
+        };
+        InversionLaw::new(spec, r).unwrap()
+    }
+
+    #[test]
+    fn one_noise_free_step_tracks_exactly() {
+        let n = 2000;
+        let r = crate::reference::chirp(1.0, 0.0, 100.0, n, 1e-3);
+        for spec in [preset("mfiic").unwrap(), preset("ag-mfiic").unwrap()] {
+            let mut law = law(&spec, &r);
+            let y1 = circular_plant(&r);
+            let mut u2 = vec![0.0; n];
+            let info = law.step(&y1, 1, &mut u2).unwrap();
+            assert!(info.e_rms > 0.1, "the first trial does not track yet");
+            assert_eq!(info.gain.unwrap().iteration_gain, 1.0);
+            let y2 = circular_plant(&u2);
+            let e2: Vec<f64> = r.iter().zip(&y2).map(|(a, b)| a - b).collect();
+            assert!(rms(&e2) <= 1e-9, "{}: {}", spec.name(), rms(&e2));
+        }
+    }
+
+    #[test]
+    fn bins_without_output_or_reference_are_left_as_they_were() {
+        let n = 64;
+        // The reference has content at bins 5 and 7, the measured output only at 9 and 11:
+        // no bin has both, so none may change and u_2 = u_1 = r.
+        let r: Vec<f64> = tone(n, 5, 1.0)
+            .iter()
+            .zip(tone(n, 7, 0.5))
+            .map(|(a, b)| a + b)
+            .collect();
+        let y: Vec<f64> = tone(n, 9, 0.2)
+            .iter()
+            .zip(tone(n, 11, 0.3))
+            .map(|(a, b)| a + b)
+            .collect();
+        let mut law = law(&preset("mfiic").unwrap(), &r);
+        let mut next = vec![0.0; n];
+        let info = law.step(&y, 1, &mut next).unwrap();
+        for (a, b) in r.iter().zip(&next) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+        assert_eq!(info.gain.unwrap().bins_updated, 0);
+        assert!(law.bin_gains().unwrap().iter().all(|g| *g == 0.0));
+    }
+
+    #[test]
+    fn ag_mfiic_gain_falls_as_one_over_i_and_nliic_damps_weak_bins() {
+        let n = 256;
+        let r = crate::reference::chirp(1.0, 0.0, 20.0, n, 1e-3);
+        let y = circular_plant(&r);
+        let mut next = vec![0.0; n];
+        let mut ag = law(&preset("ag-mfiic").unwrap(), &r);
+        let gain = ag.step(&y, 4, &mut next).unwrap().gain.unwrap();
+        assert_eq!(gain.iteration_gain, 0.25);
+        assert_eq!(gain.max, 0.25);
+
+        let mut nl = law(&nliic(1.0), &r);
+        let gain = nl.step(&y, 4, &mut next).unwrap().gain.unwrap();
+        assert_eq!(gain.iteration_gain, 1.0);
+        assert!(gain.min < 0.5 && gain.max == 1.0, "{gain:?}");
+        let g = nl.bin_gains().unwrap();
+        let mut spectrum = super::super::spectrum::Spectrum::new(n);
+        let mut yk = vec![Default::default(); spectrum.bins()];
+        spectrum.forward(&y, &mut yk).unwrap();
+        for (k, gk) in g.iter().enumerate() {
+            if *gk > 0.0 {
+                let expect = nl.bins.gain.bin_factor(yk[k].norm_sqr());
+                assert!((gk - expect).abs() < 1e-15);
+            }
+        }
+    }
+
+    #[test]
+    fn bad_trials_are_refused_and_change_nothing() {
+        let n = 32;
+        let r = tone(n, 3, 1.0);
+        let mut law = law(&preset("mfiic").unwrap(), &r);
+        let before = law.save_state().unwrap();
+        let y = circular_plant(&r);
+        let mut next = vec![7.0; n];
+        let mut nan = y.clone();
+        nan[4] = f64::NAN;
+        let cases: Vec<(&[f64], u64)> = vec![(&nan, 1), (&y[..5], 1), (&y, 0)];
+        for (y, i) in cases {
+            assert!(law.step(y, i, &mut next).is_err());
+            assert!(next.iter().all(|v| *v == 7.0), "u_next was written");
+            assert_eq!(law.save_state().unwrap(), before);
+        }
+        let err = law.step(&nan, 1, &mut next).unwrap_err().to_string();
+        assert!(err.contains("y[4]") && err.contains("NaN"), "{err}");
+        assert!(law.step(&y, 1, &mut [0.0; 3]).is_err());
+        assert_eq!(law.save_state().unwrap(), before);
+        assert!(law.step(&y, 1, &mut next).is_ok());
+        // Learning trial 1 again would apply its correction twice.
+        let after = law.save_state().unwrap();
+        let err = law.step(&y, 1, &mut next).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                Error::AlreadyLearned {
+                    iteration: 1,
+                    last: 1
+                }
+            ),
+            "{err}"
+        );
+        assert_eq!(law.save_state().unwrap(), after);
+    }
+
+    #[test]
+    fn a_restored_law_continues_bit_for_bit() {
+        let n = 128;
+        let r = crate::reference::chirp(1.0, 0.0, 30.0, n, 1e-3);
+        let spec = preset("ag-mfiic").unwrap();
+        let mut a = law(&spec, &r);
+        let mut u = r.clone();
+        let mut next = vec![0.0; n];
+        for i in 1..=3 {
+            let y: Vec<f64> = circular_plant(&u).iter().map(|v| v * 0.9).collect();
+            a.step(&y, i, &mut next).unwrap();
+            std::mem::swap(&mut u, &mut next);
+        }
+        let mut b = law(&spec, &r);
+        b.restore_state(&a.save_state().unwrap()).unwrap();
+        let y = circular_plant(&u);
+        let (mut na, mut nb) = (vec![0.0; n], vec![0.0; n]);
+        assert_eq!(
+            a.step(&y, 4, &mut na).unwrap(),
+            b.step(&y, 4, &mut nb).unwrap()
+        );
+        assert_eq!(na, nb);
+        assert_eq!(a.save_state().unwrap(), b.save_state().unwrap());
+        // State of another length is refused and changes nothing.
+        let mut short = law(&spec, &r[..64]);
+        let fresh = short.save_state().unwrap();
+        assert!(short.restore_state(&a.save_state().unwrap()).is_err());
+        assert_eq!(short.save_state().unwrap(), fresh);
+    }
+}

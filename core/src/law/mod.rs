@@ -1,0 +1,111 @@
+//! The learning laws: pure code over arrays (no network, no runtime, no clock).
+//!
+//! Every law maps the measured output y_i of trial i to the next input u_{i+1}. The law keeps
+//! the input it proposed last (u_1 = r) as its own state, so a step takes only y_i: the per-bin
+//! laws hold U_i(k) in the frequency domain and need one forward FFT of y and one inverse per
+//! trial, not a transform of u_i again. The server and the offline [`crate::trial_loop`] call the
+//! same [`Law::step`], so their histories are equal bit for bit.
+//!
+//! One module per law family, each owning its resolver arm, its serde state and its
+//! `impl Law`: [`inversion`] (MFIIC, NLIIC, AG-MFIIC) and [`frf`] (`ag-frf`). [`grammar`] turns
+//! the configuration every front end speaks into a [`LawSpec`]; [`build`] turns that into a law.
+
+pub mod gain;
+pub mod grammar;
+pub mod spectrum;
+
+mod bins;
+pub mod frf;
+pub mod inversion;
+mod state;
+
+pub use bins::BinsState;
+pub use bins::{check_finite, check_len};
+
+use ilc_proto::{GainSummary, LawSpec};
+
+use crate::Error;
+pub use frf::FrfLaw;
+pub use inversion::InversionLaw;
+
+/// What one learning step reports besides the next input.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInfo {
+    /// Measured RMS of e_i = r − y_i over the trial (noise included).
+    pub e_rms: f64,
+    /// The gain ρ_i(k) applied, summarised over the bins that were updated; `None` for a law
+    /// that does not work per DFT bin.
+    pub gain: Option<GainSummary>,
+}
+
+/// One iterative learning law.
+pub trait Law: Send {
+    /// Name shown in status, tables and files.
+    fn name(&self) -> &str;
+
+    /// Samples per trial.
+    fn len(&self) -> usize;
+
+    /// Always false: a law tracks a reference of at least two samples.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Learns from trial `iteration`, which was driven with the input this law proposed last
+    /// (the reference for the first trial) and measured `y`, and writes u_{i+1} into `u_next`.
+    /// Bad input (wrong length, NaN/Inf, iteration 0, a trial already learned) is an error and
+    /// changes nothing.
+    fn step(&mut self, y: &[f64], iteration: u64, u_next: &mut [f64]) -> Result<StepInfo, Error>;
+
+    /// ρ_i(k) per non-negative-frequency bin as used in the last step (0 where not updated);
+    /// `None` for a law that does not work per bin.
+    fn bin_gains(&self) -> Option<&[f64]>;
+
+    /// What the law must carry across a restart, encoded. [`Law::restore_state`] of these bytes
+    /// gives a law that continues bit for bit like this one.
+    fn save_state(&self) -> Result<Vec<u8>, Error>;
+
+    /// Resumes from bytes of [`Law::save_state`]. Bytes that do not fit this law are refused
+    /// and change nothing.
+    fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error>;
+}
+
+/// Builds the law `spec` describes for tracking `reference`.
+pub fn build(spec: &LawSpec, reference: &[f64]) -> Result<Box<dyn Law>, Error> {
+    match spec {
+        LawSpec::Inversion(s) => Ok(Box::new(InversionLaw::new(s, reference)?)),
+        LawSpec::Frf(s) => Ok(Box::new(FrfLaw::new(s, reference)?)),
+    }
+}
+
+/// RMS magnitude of one DFT bin of white noise with standard deviation `std` over `n` samples.
+pub fn noise_bin_rms(std: f64, n: usize) -> f64 {
+    std * (n as f64).sqrt()
+}
+
+#[doc(hidden)]
+pub mod testing {
+    //! Small exact plants for closed-form tests, here and in the crates built on this one.
+
+    /// A pure cosine in DFT bin `k` of an `n`-sample trial.
+    pub fn tone(n: usize, k: usize, amplitude: f64) -> Vec<f64> {
+        (0..n)
+            .map(|t| amplitude * (2.0 * std::f64::consts::PI * (k * t) as f64 / n as f64).cos())
+            .collect()
+    }
+
+    /// Periodic steady state of the FIR plant g = [0, 0.6, 0.25, −0.1] (circular convolution):
+    /// Y(k) = G(e^{jω_k})U(k) exactly, and G has no zero on the unit circle.
+    pub fn circular_plant(u: &[f64]) -> Vec<f64> {
+        const G: [f64; 4] = [0.0, 0.6, 0.25, -0.1];
+        let n = u.len();
+        (0..n)
+            .map(|t| {
+                G.iter()
+                    .enumerate()
+                    .map(|(d, g)| g * u[(t + n - d) % n])
+                    .sum()
+            })
+            .collect()
+    }
+}
