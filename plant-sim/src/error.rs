@@ -7,6 +7,18 @@ use thiserror::Error;
 pub enum Error {
     #[error("invalid plant: {0}")]
     Plant(String),
+    /// Periodic trials need a periodic steady state, which only a stable plant has.
+    #[error(
+        "the plant is not stable (a pole on or outside the unit circle): it has no periodic \
+         steady state, so periodic trial mode cannot be used; use transient trial mode"
+    )]
+    NotStable,
+    /// A simulation is built for one trial length; this input has another.
+    #[error("the input has {got} samples but the simulation was built for trials of {expected}")]
+    InputLength { expected: usize, got: usize },
+    /// A simulation was asked for trials of no samples.
+    #[error("a trial needs at least one sample")]
+    EmptyTrial,
     /// A plant description file could not be read or parsed.
     #[error("plant file {path}: {reason}")]
     PlantFile { path: String, reason: String },

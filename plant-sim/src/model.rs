@@ -1,4 +1,8 @@
 //! Discrete-time LTI plants G(z) = B(z)/A(z) and their simulation.
+//!
+//! A trial from rest is one pass of the filter ([`TransferFunction::simulate`]). A periodic
+//! trial ([`PeriodicSolver`]) is the exact steady state for an input repeating with period N:
+//! the output of the period whose filter state at its start equals the state at its end.
 
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
@@ -103,16 +107,39 @@ impl TransferFunction {
 
     /// Output for input `u`, starting from rest (the transient trial mode).
     pub fn simulate(&self, u: &[f64], y: &mut [f64]) {
-        let mut state = vec![0.0; self.a.len().max(self.b.len())];
+        let mut state = vec![0.0; self.state_len()];
         self.run(u, y, &mut state);
     }
 
     /// Output in periodic steady state for an input that repeats with period `u.len()`:
     /// the input is run twice from rest and the second period kept.
     pub fn simulate_periodic(&self, u: &[f64], y: &mut [f64]) {
-        let mut state = vec![0.0; self.a.len().max(self.b.len())];
+        let mut state = vec![0.0; self.state_len()];
         self.run(u, y, &mut state);
         self.run(u, y, &mut state);
+    }
+
+    /// Whether every pole lies strictly inside the unit circle, by the Schur–Cohn step-down
+    /// test: A(z) of degree m is stable iff its last coefficient k = a_m has |k| < 1 and the
+    /// degree m − 1 polynomial (a_i − k·a_{m−i}) / (1 − k²) is stable. No roots are computed.
+    pub fn is_stable(&self) -> bool {
+        let mut a = self.a.clone();
+        while a.len() > 1 {
+            let m = a.len() - 1;
+            let k = a[m];
+            if k.abs() >= 1.0 || k.is_nan() {
+                return false;
+            }
+            a = (0..m)
+                .map(|i| (a[i] - k * a[m - i]) / (1.0 - k * k))
+                .collect();
+        }
+        true
+    }
+
+    /// Slots in the TDF-II state; the last one is always zero, so the order is one less.
+    fn state_len(&self) -> usize {
+        self.a.len().max(self.b.len())
     }
 
     /// Transposed direct form II: `state` carries the filter memory between calls.
@@ -129,6 +156,141 @@ impl TransferFunction {
             *out = v;
         }
     }
+}
+
+/// The periodic steady state of one stable plant for inputs of period `n`, with what does not
+/// depend on the input computed once: a trial then costs one filter pass from rest plus
+/// order·n multiply-adds.
+///
+/// With x the TDF-II state (length = order) and x0 its value at the start of the period, the
+/// response is linear in x0 (superposition):
+///
+/// - output: y = y_zs + Σ_j x0_j·H_j,
+/// - end state: x(N) = x_zs(N) + M·x0,
+///
+/// where y_zs, x_zs(N) are the output and end state of one pass from rest over u, H_j is the
+/// free (zero-input) response from the unit state e_j, and M = A^N, whose column j is the end
+/// state of H_j. The state is periodic when x(N) = x0, that is (I − M)·x0 = x_zs(N). With
+/// every pole inside the unit circle, M's eigenvalues p^N are too, so I − M is invertible and
+/// that periodic state is the one every start converges to.
+#[derive(Debug, Clone)]
+pub struct PeriodicSolver {
+    plant: TransferFunction,
+    n: usize,
+    /// H_0, H_1, …, n samples each, back to back.
+    free_responses: Vec<f64>,
+    /// (I − M)^{-1}, order × order, row-major.
+    inverse: Vec<f64>,
+}
+
+impl PeriodicSolver {
+    /// Precomputes the free responses and (I − A^n)^{-1} for trials of `n` samples. Refuses a
+    /// plant with a pole on or outside the unit circle: it has no periodic steady state.
+    pub fn new(plant: TransferFunction, n: usize) -> Result<Self, Error> {
+        if n == 0 {
+            return Err(Error::EmptyTrial);
+        }
+        // The conditioning of I − M alone cannot tell: a pole at 1.01 gives 1 − 1.01^N,
+        // far from zero, and a periodic but repelling solution.
+        if !plant.is_stable() {
+            return Err(Error::NotStable);
+        }
+        let order = plant.state_len() - 1;
+        let zeros = vec![0.0; n];
+        let mut free_responses = vec![0.0; order * n];
+        let mut i_minus_m = vec![0.0; order * order];
+        for (j, h) in free_responses.chunks_exact_mut(n).enumerate() {
+            let mut state = vec![0.0; order + 1];
+            state[j] = 1.0;
+            plant.run(&zeros, h, &mut state);
+            for (i, x) in state[..order].iter().enumerate() {
+                let identity = if i == j { 1.0 } else { 0.0 };
+                i_minus_m[i * order + j] = identity - x;
+            }
+        }
+        // Stable but singular to working precision: a pole within rounding of the circle.
+        let inverse = invert(&i_minus_m, order).ok_or(Error::NotStable)?;
+        Ok(PeriodicSolver {
+            plant,
+            n,
+            free_responses,
+            inverse,
+        })
+    }
+
+    /// The trial length this solver was built for.
+    pub fn trial_len(&self) -> usize {
+        self.n
+    }
+
+    /// Output in periodic steady state for an input `u` of the trial length, repeating.
+    pub fn simulate(&self, u: &[f64]) -> Result<Vec<f64>, Error> {
+        if u.len() != self.n {
+            return Err(Error::InputLength {
+                expected: self.n,
+                got: u.len(),
+            });
+        }
+        let mut y = vec![0.0; self.n];
+        let mut state = vec![0.0; self.plant.state_len()];
+        self.plant.run(u, &mut y, &mut state);
+        let x0 = self.periodic_state(&state);
+        for (x, h) in x0.iter().zip(self.free_responses.chunks_exact(self.n)) {
+            for (out, h) in y.iter_mut().zip(h) {
+                *out += x * h;
+            }
+        }
+        Ok(y)
+    }
+
+    /// x0 = (I − M)^{-1}·x_zs(N), from the end state of a pass from rest (its order entries).
+    fn periodic_state(&self, end_from_rest: &[f64]) -> Vec<f64> {
+        let order = self.plant.state_len() - 1;
+        (0..order)
+            .map(|i| {
+                let row = &self.inverse[i * order..(i + 1) * order];
+                row.iter().zip(end_from_rest).map(|(m, x)| m * x).sum()
+            })
+            .collect()
+    }
+}
+
+/// Inverse of the n × n row-major matrix `m` by Gauss–Jordan elimination with partial
+/// pivoting; `None` when a pivot vanishes against the matrix's scale (singular to working
+/// precision).
+fn invert(m: &[f64], n: usize) -> Option<Vec<f64>> {
+    let scale = m.iter().fold(0.0, |acc: f64, v| acc.max(v.abs()));
+    let w = 2 * n;
+    let mut aug = vec![0.0; n * w];
+    for i in 0..n {
+        aug[i * w..i * w + n].copy_from_slice(&m[i * n..(i + 1) * n]);
+        aug[i * w + n + i] = 1.0;
+    }
+    for col in 0..n {
+        let pivot_row =
+            (col..n).max_by(|&i, &j| aug[i * w + col].abs().total_cmp(&aug[j * w + col].abs()))?;
+        let pivot = aug[pivot_row * w + col];
+        if pivot.abs() <= f64::EPSILON * scale || pivot.is_nan() {
+            return None;
+        }
+        for k in 0..w {
+            aug.swap(col * w + k, pivot_row * w + k);
+        }
+        for k in 0..w {
+            aug[col * w + k] /= pivot;
+        }
+        for i in (0..n).filter(|&i| i != col) {
+            let f = aug[i * w + col];
+            for k in 0..w {
+                aug[i * w + k] -= f * aug[col * w + k];
+            }
+        }
+    }
+    Some(
+        (0..n)
+            .flat_map(|i| aug[i * w + n..(i + 1) * w].iter().copied())
+            .collect(),
+    )
 }
 
 fn strip_leading_zeros(p: &[f64]) -> &[f64] {
@@ -202,14 +364,9 @@ mod tests {
         }
     }
 
-    #[test]
-    fn periodic_simulation_equals_frequency_domain_product() {
-        let g = TransferFunction::linear_motor();
-        let n = 2000;
-        let u = test_input(n);
-        let mut y = vec![0.0; n];
-        g.simulate_periodic(&u, &mut y);
-
+    /// Y(k) = G(e^{jω_k})U(k), back in time: the periodic steady state by definition.
+    fn dft_product(g: &TransferFunction, u: &[f64]) -> Vec<f64> {
+        let n = u.len();
         let mut planner = FftPlanner::<f64>::new();
         let mut spec: Vec<Complex64> = u.iter().map(|v| Complex64::new(*v, 0.0)).collect();
         planner.plan_fft_forward(n).process(&mut spec);
@@ -217,10 +374,132 @@ mod tests {
             *c *= g.frequency_response(2.0 * std::f64::consts::PI * k as f64 / n as f64);
         }
         planner.plan_fft_inverse(n).process(&mut spec);
-        for (t, c) in spec.iter().enumerate() {
-            let expect = c.re / n as f64;
-            assert!((y[t] - expect).abs() < 1e-9, "t={t}: {} vs {expect}", y[t]);
+        spec.iter().map(|c| c.re / n as f64).collect()
+    }
+
+    fn max_abs_diff(x: &[f64], y: &[f64]) -> f64 {
+        x.iter()
+            .zip(y)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    }
+
+    fn max_abs(x: &[f64]) -> f64 {
+        x.iter().map(|v| v.abs()).fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn periodic_simulation_equals_frequency_domain_product() {
+        let g = TransferFunction::linear_motor();
+        let n = 2000;
+        let u = test_input(n);
+        let y = PeriodicSolver::new(g.clone(), n)
+            .unwrap()
+            .simulate(&u)
+            .unwrap();
+        let expect = dft_product(&g, &u);
+        for t in 0..n {
+            assert!(
+                (y[t] - expect[t]).abs() < 1e-12,
+                "t={t}: {} vs {}",
+                y[t],
+                expect[t]
+            );
         }
+    }
+
+    #[test]
+    fn a_slow_pole_is_periodic_exactly_where_two_periods_from_rest_are_not() {
+        // G(z) = 0.5 / (1 − 0.99 z^{-1}): 0.99^100 ≈ 0.37 of the start state survives a period.
+        let g = TransferFunction::from_polynomials(&[0.5, 0.0], &[1.0, -0.99]).unwrap();
+        let n = 100;
+        let u = test_input(n);
+        let expect = dft_product(&g, &u);
+        let y = PeriodicSolver::new(g.clone(), n)
+            .unwrap()
+            .simulate(&u)
+            .unwrap();
+        let rel = max_abs_diff(&y, &expect) / max_abs(&expect);
+        assert!(rel <= 1e-12, "relative error {rel:e}");
+
+        // What the periodic mode used to do: two periods from rest, the second one kept.
+        let twice: Vec<f64> = u.iter().chain(&u).copied().collect();
+        let mut y_twice = vec![0.0; 2 * n];
+        g.simulate(&twice, &mut y_twice);
+        let old_error = max_abs_diff(&y_twice[n..], &expect);
+        assert!(
+            old_error > 0.1,
+            "two periods from rest were off by only {old_error}"
+        );
+    }
+
+    #[test]
+    fn one_more_period_from_the_periodic_state_reproduces_output_and_state() {
+        for (g, n) in [
+            (TransferFunction::linear_motor(), 300),
+            (
+                TransferFunction::from_polynomials(&[0.5, 0.0], &[1.0, -0.99]).unwrap(),
+                100,
+            ),
+        ] {
+            let u = test_input(n);
+            let solver = PeriodicSolver::new(g.clone(), n).unwrap();
+            let y = solver.simulate(&u).unwrap();
+
+            let mut state = vec![0.0; g.state_len()];
+            g.run(&u, &mut vec![0.0; n], &mut state);
+            let x0 = solver.periodic_state(&state);
+            let mut state: Vec<f64> = x0.iter().copied().chain([0.0]).collect();
+            let mut y_again = vec![0.0; n];
+            g.run(&u, &mut y_again, &mut state);
+
+            let scale = max_abs(&y);
+            assert!(max_abs_diff(&y_again, &y) <= 1e-12 * scale);
+            assert!(max_abs_diff(&state[..x0.len()], &x0) <= 1e-12 * max_abs(&x0));
+            assert!(
+                max_abs(&x0) > 1e-3,
+                "a zero start state would make this trivial"
+            );
+        }
+    }
+
+    #[test]
+    fn stability_is_every_pole_strictly_inside_the_unit_circle() {
+        let den = |den: &[f64]| TransferFunction::from_polynomials(&[1.0], den).unwrap();
+        let pair = |r: f64, theta: f64| den(&[1.0, -2.0 * r * theta.cos(), r * r]);
+        assert!(TransferFunction::linear_motor().is_stable());
+        assert!(den(&[1.0, -0.99]).is_stable());
+        assert!(den(&[1.0, 0.0]).is_stable()); // a pure delay: pole at 0
+        assert!(pair(0.999, 0.3).is_stable());
+        assert!(!den(&[1.0, -1.01]).is_stable());
+        assert!(!den(&[1.0, -1.0]).is_stable()); // integrator
+        assert!(!den(&[1.0, 1.0]).is_stable()); // pole at −1
+        assert!(!pair(1.0, 0.3).is_stable());
+        assert!(!pair(1.001, 0.3).is_stable());
+        // Stable factor times unstable one: the step-down must look past the first coefficient.
+        assert!(!den(&poly_mul(&[1.0, -0.5], &[1.0, 0.1, -1.2])).is_stable());
+    }
+
+    #[test]
+    fn periodic_solver_refuses_unstable_plants_and_wrong_lengths() {
+        let integrator = TransferFunction::from_polynomials(&[1.0, 0.0], &[1.0, -1.0]).unwrap();
+        assert!(matches!(
+            PeriodicSolver::new(integrator, 100),
+            Err(Error::NotStable)
+        ));
+        let g = TransferFunction::linear_motor();
+        assert!(matches!(
+            PeriodicSolver::new(g.clone(), 0),
+            Err(Error::EmptyTrial)
+        ));
+        let solver = PeriodicSolver::new(g, 100).unwrap();
+        assert!(matches!(
+            solver.simulate(&[0.0; 99]),
+            Err(Error::InputLength {
+                expected: 100,
+                got: 99
+            })
+        ));
     }
 
     #[test]
