@@ -11,7 +11,7 @@ use clap::Parser;
 use ilc_link::{Link, LinkConfig};
 use ilc_plant_sim::model::TransferFunction;
 use ilc_plant_sim::noise::OutputNoise;
-use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
+use ilc_plant_sim::sim::TrialMode;
 use ilc_plant_sim::{run_axis, LoopOptions, SimDrive};
 use ilc_server::{Server, ServerConfig};
 use tokio::task::JoinSet;
@@ -83,13 +83,13 @@ async fn main() -> anyhow::Result<()> {
     };
     let mut plants = JoinSet::new();
     for (seed, (axis, _)) in AXES.iter().enumerate() {
-        let plant = SimulatedPlant::new(
+        let drive = SimDrive::new(
             TransferFunction::linear_motor(),
             TrialMode::Periodic,
             OutputNoise::new(cli.noise, seed as u64),
-        );
+        )?;
         let (link, options) = (link.clone(), options.clone());
-        plants.spawn(async move { run_axis(&link, axis, SimDrive::new(plant), &options).await });
+        plants.spawn(async move { run_axis(&link, axis, drive, &options).await });
     }
     // Progress lines until every plant is done; the watch itself never ends on its own.
     let summaries = tokio::select! {

@@ -25,12 +25,14 @@ fn trial(c: &mut Criterion) {
             TransferFunction::linear_motor(),
             mode,
             OutputNoise::new(0.1, 1),
-        );
+            N,
+        )
+        .expect("eq. 19 is stable");
         let mut trial = 0u64;
         group.bench_function(name, |b| {
             b.iter(|| {
                 trial += 1;
-                sim.run(trial, black_box(&u))
+                sim.run(trial, black_box(&u)).expect("u has N samples")
             })
         });
     }

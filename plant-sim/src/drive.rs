@@ -1,6 +1,8 @@
 //! What runs a trial: the [`Drive`] trait and the simulated drive.
 
-use crate::sim::SimulatedPlant;
+use crate::model::TransferFunction;
+use crate::noise::OutputNoise;
+use crate::sim::{SimulatedPlant, TrialMode};
 use crate::Error;
 
 /// The outcome of one trial, as sent to the server.
@@ -21,21 +23,47 @@ pub trait Drive: Send + 'static {
 }
 
 /// A [`SimulatedPlant`] as a drive. Its noise depends only on (seed, trial), so a resent or
-/// rerun trial reproduces exactly.
+/// rerun trial reproduces exactly. The trial length comes from the server's input, so the
+/// simulation is built on the first trial (and again if the length changes).
 #[derive(Debug, Clone)]
 pub struct SimDrive {
-    plant: SimulatedPlant,
+    plant: TransferFunction,
+    mode: TrialMode,
+    noise: OutputNoise,
+    sim: Option<SimulatedPlant>,
 }
 
 impl SimDrive {
-    pub fn new(plant: SimulatedPlant) -> Self {
-        SimDrive { plant }
+    /// Refuses a plant periodic mode cannot simulate now rather than at the first trial.
+    pub fn new(
+        plant: TransferFunction,
+        mode: TrialMode,
+        noise: OutputNoise,
+    ) -> Result<Self, Error> {
+        if mode == TrialMode::Periodic && !plant.is_stable() {
+            return Err(Error::NotStable);
+        }
+        Ok(SimDrive {
+            plant,
+            mode,
+            noise,
+            sim: None,
+        })
     }
 }
 
 impl Drive for SimDrive {
     fn run_trial(&mut self, iteration: u64, u: &[f64]) -> Result<Measured, Error> {
-        let trial = self.plant.run(iteration, u);
+        let sim = match &mut self.sim {
+            Some(sim) if sim.trial_len() == u.len() => sim,
+            slot => slot.insert(SimulatedPlant::new(
+                self.plant.clone(),
+                self.mode,
+                self.noise,
+                u.len(),
+            )?),
+        };
+        let trial = sim.run(iteration, u)?;
         Ok(Measured {
             y: trial.y,
             y_clean: Some(trial.y_clean),
@@ -46,24 +74,31 @@ impl Drive for SimDrive {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::TransferFunction;
-    use crate::noise::OutputNoise;
-    use crate::sim::TrialMode;
 
     #[test]
     fn sim_drive_sends_noisy_and_clean_output_and_repeats_a_trial_exactly() {
-        let plant = SimulatedPlant::new(
-            TransferFunction::linear_motor(),
-            TrialMode::Periodic,
-            OutputNoise::new(0.1, 9),
-        );
-        let mut drive = SimDrive::new(plant.clone());
+        let (g, noise) = (TransferFunction::linear_motor(), OutputNoise::new(0.1, 9));
+        let mut drive = SimDrive::new(g.clone(), TrialMode::Periodic, noise).unwrap();
         let u: Vec<f64> = (0..64).map(|t| (t as f64 * 0.1).sin()).collect();
         let first = drive.run_trial(3, &u).unwrap();
-        let expect = plant.run(3, &u);
+        let plant = SimulatedPlant::new(g, TrialMode::Periodic, noise, u.len()).unwrap();
+        let expect = plant.run(3, &u).unwrap();
         assert_eq!(first.y, expect.y);
         assert_eq!(first.y_clean.as_deref(), Some(&expect.y_clean[..]));
         assert_eq!(drive.run_trial(3, &u).unwrap(), first);
         assert_ne!(drive.run_trial(4, &u).unwrap().y, first.y);
+        // A new length rebuilds the simulation instead of refusing the input.
+        assert_eq!(drive.run_trial(5, &u[..40]).unwrap().y.len(), 40);
+    }
+
+    #[test]
+    fn sim_drive_refuses_an_unstable_plant_in_periodic_mode_up_front() {
+        let integrator = TransferFunction::from_polynomials(&[1.0, 0.0], &[1.0, -1.0]).unwrap();
+        let noise = OutputNoise::new(0.0, 0);
+        assert!(matches!(
+            SimDrive::new(integrator.clone(), TrialMode::Periodic, noise),
+            Err(Error::NotStable)
+        ));
+        assert!(SimDrive::new(integrator, TrialMode::Transient, noise).is_ok());
     }
 }

@@ -10,7 +10,7 @@ use clap::{Args, Parser, Subcommand};
 use ilc_link::{Link, LinkArgs, LinkConfig};
 use ilc_plant_sim::model::PlantSpec;
 use ilc_plant_sim::noise::OutputNoise;
-use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
+use ilc_plant_sim::sim::TrialMode;
 use ilc_plant_sim::{run_axis, Backoff, Drive, ExecDrive, LoopOptions, SimDrive};
 use tokio::task::JoinSet;
 use tracing_subscriber::EnvFilter;
@@ -136,10 +136,10 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 .enumerate()
                 .map(|(i, axis)| {
                     let noise = OutputNoise::new(args.noise, args.seed.wrapping_add(i as u64));
-                    let sim = SimulatedPlant::new(plant.clone(), args.trial_mode, noise);
-                    (axis.clone(), SimDrive::new(sim))
+                    let drive = SimDrive::new(plant.clone(), args.trial_mode, noise)?;
+                    Ok((axis.clone(), drive))
                 })
-                .collect();
+                .collect::<anyhow::Result<_>>()?;
             drive_axes(args.run, drives).await
         }
         Command::Bridge(args) => {

@@ -111,14 +111,6 @@ impl TransferFunction {
         self.run(u, y, &mut state);
     }
 
-    /// Output in periodic steady state for an input that repeats with period `u.len()`:
-    /// the input is run twice from rest and the second period kept.
-    pub fn simulate_periodic(&self, u: &[f64], y: &mut [f64]) {
-        let mut state = vec![0.0; self.state_len()];
-        self.run(u, y, &mut state);
-        self.run(u, y, &mut state);
-    }
-
     /// Whether every pole lies strictly inside the unit circle, by the Schur–Cohn step-down
     /// test: A(z) of degree m is stable iff its last coefficient k = a_m has |k| < 1 and the
     /// degree m − 1 polynomial (a_i − k·a_{m−i}) / (1 − k²) is stable. No roots are computed.

@@ -2,14 +2,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::TransferFunction;
+use crate::model::{PeriodicSolver, TransferFunction};
 use crate::noise::OutputNoise;
+use crate::Error;
 
 /// How a trial relates to the previous one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum TrialMode {
     /// The input repeats and the plant is in periodic steady state: Y(k) = G(e^{jω_k})U(k).
+    /// Only a stable plant has one.
     #[default]
     Periodic,
     /// Every trial starts from rest.
@@ -38,28 +40,67 @@ pub struct Trial {
     pub y_clean: Vec<f64>,
 }
 
+/// A plant for trials of one length, with what its mode needs precomputed.
 #[derive(Debug, Clone)]
 pub struct SimulatedPlant {
-    pub plant: TransferFunction,
-    pub mode: TrialMode,
-    pub noise: OutputNoise,
+    simulation: Simulation,
+    noise: OutputNoise,
+    n: usize,
+}
+
+#[derive(Debug, Clone)]
+enum Simulation {
+    Periodic(PeriodicSolver),
+    Transient(TransferFunction),
 }
 
 impl SimulatedPlant {
-    pub fn new(plant: TransferFunction, mode: TrialMode, noise: OutputNoise) -> Self {
-        SimulatedPlant { plant, mode, noise }
+    /// A plant for trials of `n` samples. Periodic mode precomputes its steady-state solver
+    /// here, and refuses a plant that is not stable: such a plant has no periodic steady state.
+    pub fn new(
+        plant: TransferFunction,
+        mode: TrialMode,
+        noise: OutputNoise,
+        n: usize,
+    ) -> Result<Self, Error> {
+        if n == 0 {
+            return Err(Error::EmptyTrial);
+        }
+        let simulation = match mode {
+            TrialMode::Periodic => Simulation::Periodic(PeriodicSolver::new(plant, n)?),
+            TrialMode::Transient => Simulation::Transient(plant),
+        };
+        Ok(SimulatedPlant {
+            simulation,
+            noise,
+            n,
+        })
     }
 
-    /// Runs trial number `trial` with input `u`.
-    pub fn run(&self, trial: u64, u: &[f64]) -> Trial {
-        let mut y_clean = vec![0.0; u.len()];
-        match self.mode {
-            TrialMode::Periodic => self.plant.simulate_periodic(u, &mut y_clean),
-            TrialMode::Transient => self.plant.simulate(u, &mut y_clean),
+    /// The trial length this plant was built for.
+    pub fn trial_len(&self) -> usize {
+        self.n
+    }
+
+    /// Runs trial number `trial` with input `u`, which must have the trial length.
+    pub fn run(&self, trial: u64, u: &[f64]) -> Result<Trial, Error> {
+        if u.len() != self.n {
+            return Err(Error::InputLength {
+                expected: self.n,
+                got: u.len(),
+            });
         }
+        let y_clean = match &self.simulation {
+            Simulation::Periodic(solver) => solver.simulate(u)?,
+            Simulation::Transient(plant) => {
+                let mut y = vec![0.0; self.n];
+                plant.simulate(u, &mut y);
+                y
+            }
+        };
         let mut y = y_clean.clone();
         self.noise.add(trial, &mut y);
-        Trial { y, y_clean }
+        Ok(Trial { y, y_clean })
     }
 }
 
@@ -67,37 +108,72 @@ impl SimulatedPlant {
 mod tests {
     use super::*;
 
+    fn motor(mode: TrialMode, noise: OutputNoise, n: usize) -> SimulatedPlant {
+        SimulatedPlant::new(TransferFunction::linear_motor(), mode, noise, n).unwrap()
+    }
+
     #[test]
     fn a_seed_gives_the_same_trial_twice_and_noise_is_added_to_the_clean_output() {
-        let sim = SimulatedPlant::new(
-            TransferFunction::linear_motor(),
-            TrialMode::Periodic,
-            OutputNoise::new(0.1, 42),
-        );
+        let sim = motor(TrialMode::Periodic, OutputNoise::new(0.1, 42), 300);
         let u: Vec<f64> = (0..300).map(|t| (t as f64 * 0.02).sin()).collect();
-        let a = sim.run(5, &u);
-        assert_eq!(a, sim.run(5, &u));
+        let a = sim.run(5, &u).unwrap();
+        assert_eq!(a, sim.run(5, &u).unwrap());
         assert_ne!(a.y, a.y_clean);
-        let quiet = SimulatedPlant {
-            noise: OutputNoise::new(0.0, 42),
-            ..sim.clone()
-        };
-        assert_eq!(quiet.run(5, &u).y, a.y_clean);
+        let quiet = motor(TrialMode::Periodic, OutputNoise::new(0.0, 42), 300);
+        assert_eq!(quiet.run(5, &u).unwrap().y, a.y_clean);
     }
 
     #[test]
     fn transient_trials_start_from_rest_periodic_ones_do_not() {
-        let mk = |mode| {
-            SimulatedPlant::new(
-                TransferFunction::linear_motor(),
-                mode,
-                OutputNoise::new(0.0, 0),
-            )
-        };
         let u = vec![1.0; 50];
-        let transient = mk(TrialMode::Transient).run(1, &u);
-        let periodic = mk(TrialMode::Periodic).run(1, &u);
+        let quiet = OutputNoise::new(0.0, 0);
+        let transient = motor(TrialMode::Transient, quiet, 50).run(1, &u).unwrap();
+        let periodic = motor(TrialMode::Periodic, quiet, 50).run(1, &u).unwrap();
         assert_eq!(transient.y[0], 0.0); // one-step delay from rest
         assert_ne!(periodic.y[0], 0.0);
+    }
+
+    #[test]
+    fn an_input_of_another_length_is_refused() {
+        let sim = motor(TrialMode::Transient, OutputNoise::new(0.0, 0), 50);
+        let err = sim.run(1, &[1.0; 49]).unwrap_err();
+        assert!(matches!(
+            err,
+            Error::InputLength {
+                expected: 50,
+                got: 49
+            }
+        ));
+        assert!(matches!(
+            SimulatedPlant::new(
+                TransferFunction::linear_motor(),
+                TrialMode::Transient,
+                OutputNoise::new(0.0, 0),
+                0
+            ),
+            Err(Error::EmptyTrial)
+        ));
+    }
+
+    #[test]
+    fn unstable_and_marginal_plants_are_refused_in_periodic_mode_only() {
+        for (what, den) in [("pole at 1.01", [1.0, -1.01]), ("integrator", [1.0, -1.0])] {
+            let g = TransferFunction::from_polynomials(&[1.0, 0.0], &den).unwrap();
+            let noise = OutputNoise::new(0.0, 0);
+            let err = SimulatedPlant::new(g.clone(), TrialMode::Periodic, noise, 100)
+                .expect_err(what)
+                .to_string();
+            assert!(
+                err.contains("not stable") && err.contains("periodic") && err.contains("transient"),
+                "{what}: {err}"
+            );
+            let transient = SimulatedPlant::new(g, TrialMode::Transient, noise, 100).unwrap();
+            let y = transient.run(1, &[1.0; 100]).unwrap().y;
+            assert!(
+                y[99] >= 100.0,
+                "{what}: the step response grows without bound: {}",
+                y[99]
+            );
+        }
     }
 }

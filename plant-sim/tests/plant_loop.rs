@@ -5,7 +5,7 @@ mod common;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use common::{fake_server, input, plant_link};
+use common::{fake_server, input, plant_link, N};
 use ilc_plant_sim::model::TransferFunction;
 use ilc_plant_sim::noise::OutputNoise;
 use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
@@ -17,7 +17,19 @@ fn plant() -> SimulatedPlant {
         TransferFunction::linear_motor(),
         TrialMode::Periodic,
         OutputNoise::new(0.1, 3),
+        N,
     )
+    .unwrap()
+}
+
+/// The same plant as a drive, which learns N from the first input.
+fn drive() -> SimDrive {
+    SimDrive::new(
+        TransferFunction::linear_motor(),
+        TrialMode::Periodic,
+        OutputNoise::new(0.1, 3),
+    )
+    .unwrap()
 }
 
 fn options(until_trial: u64) -> LoopOptions {
@@ -50,9 +62,7 @@ async fn a_dropped_reply_is_answered_by_resending_the_same_report() {
     )
     .await;
     let link = plant_link(&server.endpoint).await;
-    let summary = run_axis(&link, "x", SimDrive::new(plant()), &options(2))
-        .await
-        .unwrap();
+    let summary = run_axis(&link, "x", drive(), &options(2)).await.unwrap();
     assert_eq!(summary.trials, Some((1, 2)));
     assert_eq!(summary.next_iteration, 3);
     assert_eq!(summary.last_e_rms, Some(1.0 / 3.0));
@@ -80,7 +90,7 @@ async fn a_dropped_reply_is_answered_by_resending_the_same_report() {
     let Message::NextInput(first) = input(1) else {
         unreachable!()
     };
-    let expect = plant().run(1, &first.u);
+    let expect = plant().run(1, &first.u).unwrap();
     assert_eq!(reports[0].y, expect.y);
     assert_eq!(reports[0].y_clean, Some(expect.y_clean));
 }
@@ -99,7 +109,7 @@ async fn an_error_reply_stops_the_loop_with_the_servers_message() {
     )
     .await;
     let link = plant_link(&server.endpoint).await;
-    let err = run_axis(&link, "x", SimDrive::new(plant()), &options(10))
+    let err = run_axis(&link, "x", drive(), &options(10))
         .await
         .unwrap_err();
     match &err {
@@ -134,9 +144,7 @@ async fn a_plant_restarted_past_its_last_trial_runs_none() {
     )
     .await;
     let link = plant_link(&server.endpoint).await;
-    let summary = run_axis(&link, "x", SimDrive::new(plant()), &options(4))
-        .await
-        .unwrap();
+    let summary = run_axis(&link, "x", drive(), &options(4)).await.unwrap();
     assert_eq!(summary.trials, None);
     assert_eq!(summary.next_iteration, 5);
     assert_eq!(
@@ -191,9 +199,7 @@ async fn a_reset_under_a_running_plant_makes_it_follow_the_server() {
     )
     .await;
     let link = plant_link(&server.endpoint).await;
-    let summary = run_axis(&link, "x", SimDrive::new(plant()), &options(6))
-        .await
-        .unwrap();
+    let summary = run_axis(&link, "x", drive(), &options(6)).await.unwrap();
     assert_eq!(summary.trials, Some((1, 6)));
     let iterations: Vec<(&str, u64)> = server
         .received

@@ -63,7 +63,7 @@ pub fn run_with(
     let mut u = reference.to_vec();
     let mut u_next = vec![0.0; u.len()];
     for trial in 1..=trials {
-        let measured = plant.run(trial, &u);
+        let measured = plant.run(trial, &u)?;
         // The law computes E_rms from r − y itself (the figure the server reports); the
         // last trial's step is kept too so that the law ends in the same state as a server's.
         let info = law

@@ -108,7 +108,8 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
                 plant.clone(),
                 scenario.mode,
                 OutputNoise::new(setting.noise_std, seed),
-            );
+                setting.reference.len(),
+            )?;
             let mut law = build(&specs[s][l], &setting.reference)?;
             let options = RunOptions {
                 gains_at: scenario.gains_at,

@@ -13,7 +13,9 @@ fn plant(mode: TrialMode, std: f64, seed: u64) -> SimulatedPlant {
         TransferFunction::linear_motor(),
         mode,
         OutputNoise::new(std, seed),
+        reference().len(),
     )
+    .unwrap()
 }
 
 fn reference() -> Vec<f64> {

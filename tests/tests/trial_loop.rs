@@ -24,7 +24,9 @@ fn offline(spec: LawSpec, noise: f64, seed: u64, trials: u64) -> Vec<f64> {
         TransferFunction::linear_motor(),
         TrialMode::Periodic,
         OutputNoise::new(noise, seed),
-    );
+        r.len(),
+    )
+    .unwrap();
     ilc_repro::run(law.as_mut(), &plant, &r, trials)
         .unwrap()
         .e_rms
