@@ -24,12 +24,14 @@ fn trial(c: &mut Criterion) {
             TransferFunction::linear_motor(),
             mode,
             OutputNoise::new(0.1, 1),
-        );
+            N,
+        )
+        .expect("eq. 19 is stable");
         let mut trial = 0u64;
         group.bench_function(name, |b| {
             b.iter(|| {
                 trial += 1;
-                sim.run(trial, black_box(&r))
+                sim.run(trial, black_box(&r)).expect("a trial of N samples")
             })
         });
     }
@@ -37,7 +39,9 @@ fn trial(c: &mut Criterion) {
         TransferFunction::linear_motor(),
         TrialMode::Periodic,
         OutputNoise::new(0.1, 1),
-    );
+        N,
+    )
+    .expect("eq. 19 is stable");
     let spec = grammar::preset("ag-mfiic").expect("a preset");
     let mut law = build(&spec, &r).expect("the preset builds");
     let (mut u, mut next) = (r.clone(), vec![0.0; N]);
@@ -45,7 +49,7 @@ fn trial(c: &mut Criterion) {
     group.bench_function("periodic_with_update_and_metrics", |b| {
         b.iter(|| {
             trial += 1;
-            let measured = sim.run(trial, &u);
+            let measured = sim.run(trial, &u).expect("a trial of N samples");
             let info = law
                 .step(&measured.y, trial, &mut next)
                 .expect("a valid trial");

@@ -49,6 +49,18 @@ pub enum Error {
     },
     #[error("invalid plant: {0}")]
     Plant(String),
+    /// Periodic trials need a periodic steady state, which only a stable plant has.
+    #[error(
+        "the plant is not stable (a pole on or outside the unit circle): it has no periodic \
+         steady state, so periodic trial mode cannot be used; use transient trial mode"
+    )]
+    NotStable,
+    /// A simulation is built for one trial length; this input has another.
+    #[error("the input has {got} samples but the simulation was built for trials of {expected}")]
+    InputLength { expected: usize, got: usize },
+    /// A simulation was asked for trials of no samples.
+    #[error("a trial needs at least one sample")]
+    EmptyTrial,
     #[error("law `{law}` at trial {trial}")]
     Trial {
         law: String,

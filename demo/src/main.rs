@@ -8,9 +8,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use ilc_core::plant::OutputNoise;
-use ilc_core::plant::TransferFunction;
-use ilc_core::plant::{SimulatedPlant, TrialMode};
+use ilc_core::plant::{OutputNoise, TransferFunction, TrialMode};
 use ilc_link::{Link, LinkConfig};
 use ilc_plant_sim::{run_axis, LoopOptions, SimDrive};
 use ilc_server::{Server, ServerConfig};
@@ -83,13 +81,13 @@ async fn main() -> anyhow::Result<()> {
     };
     let mut plants = JoinSet::new();
     for (seed, (axis, _)) in AXES.iter().enumerate() {
-        let plant = SimulatedPlant::new(
+        let drive = SimDrive::new(
             TransferFunction::linear_motor(),
             TrialMode::Periodic,
             OutputNoise::new(cli.noise, seed as u64),
-        );
+        )?;
         let (link, options) = (link.clone(), options.clone());
-        plants.spawn(async move { run_axis(&link, axis, SimDrive::new(plant), &options).await });
+        plants.spawn(async move { run_axis(&link, axis, drive, &options).await });
     }
     // Progress lines until every plant is done; the watch itself never ends on its own.
     let summaries = tokio::select! {

@@ -5,8 +5,9 @@ use thiserror::Error;
 
 #[derive(Debug, Error)]
 pub enum Error {
-    #[error("invalid plant: {0}")]
-    Plant(String),
+    /// A plant or simulation the core refused.
+    #[error(transparent)]
+    Core(#[from] ilc_core::Error),
     /// A plant description file could not be read or parsed.
     #[error("plant file {path}: {reason}")]
     PlantFile { path: String, reason: String },

@@ -7,9 +7,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
-use ilc_core::plant::OutputNoise;
-use ilc_core::plant::PlantSpec;
-use ilc_core::plant::{SimulatedPlant, TrialMode};
+use ilc_core::plant::{OutputNoise, PlantSpec, TrialMode};
 use ilc_link::{Link, LinkArgs, LinkConfig};
 use ilc_plant_sim::{run_axis, Backoff, Drive, ExecDrive, LoopOptions, SimDrive};
 use tokio::task::JoinSet;
@@ -136,10 +134,10 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 .enumerate()
                 .map(|(i, axis)| {
                     let noise = OutputNoise::new(args.noise, args.seed.wrapping_add(i as u64));
-                    let sim = SimulatedPlant::new(plant.clone(), args.trial_mode, noise);
-                    (axis.clone(), SimDrive::new(sim))
+                    let drive = SimDrive::new(plant.clone(), args.trial_mode, noise)?;
+                    Ok((axis.clone(), drive))
                 })
-                .collect();
+                .collect::<anyhow::Result<_>>()?;
             drive_axes(args.run, drives).await
         }
         Command::Bridge(args) => {

@@ -63,7 +63,9 @@ impl Error {
                 | Core::Csv { .. }
                 | Core::CsvContent { .. }
                 | Core::InFile { .. }
-                | Core::Plant(_) => ErrorCode::InvalidConfig,
+                | Core::Plant(_)
+                | Core::NotStable
+                | Core::EmptyTrial => ErrorCode::InvalidConfig,
                 Core::LawState(_) | Core::StateEncoding(_) => ErrorCode::Storage,
                 // The axis answers resends itself; a law refusing a trial as learned means the
                 // two disagree, which is the server's fault, not the store's.
@@ -71,6 +73,7 @@ impl Error {
                 | Core::Fft(_)
                 | Core::Trial { .. }
                 | Core::LengthMismatch { .. }
+                | Core::InputLength { .. }
                 | Core::NoTrials => ErrorCode::Internal,
             },
             Error::StoredState { .. } | Error::Resume { .. } => ErrorCode::Storage,
