@@ -7,7 +7,6 @@ use anyhow::Context;
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 use ilc_client::{axis, connect, export, format, history, plot, status, watch};
 use ilc_link::LinkArgs;
-use tracing_subscriber::EnvFilter;
 
 #[derive(Parser)]
 #[command(name = "ilc-client", version, about)]
@@ -97,13 +96,7 @@ struct CreateArgs {
 
 fn main() -> ExitCode {
     // Zenoh's own connection warnings repeat what our error says; RUST_LOG brings them back.
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| EnvFilter::new("warn,zenoh=error")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    ilc_link::logging::init(tracing::Level::WARN);
     let matches = command().get_matches();
     let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     let runtime = tokio::runtime::Builder::new_multi_thread()

@@ -66,3 +66,18 @@ fn bad_axis_input_fails_before_connecting() {
     assert!(stderr.contains("unknown law preset `pid`"), "{stderr}");
     assert!(!stderr.contains("reach"), "tried to connect: {stderr}");
 }
+
+#[test]
+fn logs_into_a_pipe_carry_no_colour_codes() {
+    let endpoint = dead_endpoint();
+    let out = Command::new(env!("CARGO_BIN_EXE_ilc-client"))
+        .args(["status", "--connect", &endpoint, "--timeout-ms", "300"])
+        .env("RUST_LOG", "info")
+        .env_remove("NO_COLOR")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // Zenoh logs its session id at info level; without a log line there is nothing to check.
+    assert!(stderr.contains(" INFO "), "{stderr}");
+    assert!(!stderr.contains("\x1b["), "{stderr:?}");
+}

@@ -15,7 +15,6 @@ use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
 use ilc_plant_sim::{run_axis, LoopOptions, SimDrive};
 use ilc_server::{Server, ServerConfig};
 use tokio::task::JoinSet;
-use tracing_subscriber::EnvFilter;
 
 /// Three laws side by side on the same motor, reference and noise: (axis id, law).
 const AXES: [(&str, &str); 3] = [("frf", "ag-frf"), ("ag", "ag-mfiic"), ("mf", "mfiic")];
@@ -42,12 +41,7 @@ struct Cli {
 
 #[tokio::main(flavor = "multi_thread")]
 async fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    ilc_link::logging::init(tracing::Level::WARN);
     let cli = Cli::parse();
     let state = tempfile::tempdir().context("creating a state directory")?;
     let mut text = format!(

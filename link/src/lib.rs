@@ -7,6 +7,7 @@ mod args;
 mod config;
 mod error;
 mod link;
+pub mod logging;
 
 pub use args::LinkArgs;
 pub use config::{LinkConfig, Mode, DEFAULT_TIMEOUT};

@@ -13,7 +13,6 @@ use ilc_plant_sim::noise::OutputNoise;
 use ilc_plant_sim::sim::{SimulatedPlant, TrialMode};
 use ilc_plant_sim::{run_axis, Backoff, Drive, ExecDrive, LoopOptions, SimDrive};
 use tokio::task::JoinSet;
-use tracing_subscriber::EnvFilter;
 
 /// Where plants connect when no endpoint is given: a server on this machine.
 const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
@@ -101,13 +100,7 @@ impl RunArgs {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| EnvFilter::new("info,zenoh=error")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    ilc_link::logging::init(tracing::Level::INFO);
     let cli = Cli::parse();
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

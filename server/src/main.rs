@@ -7,7 +7,6 @@ use anyhow::Context;
 use clap::Parser;
 use ilc_link::LinkArgs;
 use ilc_server::{Server, ServerConfig};
-use tracing_subscriber::EnvFilter;
 
 /// ILC trial server: learns a better input for every axis after every trial.
 #[derive(Parser)]
@@ -40,13 +39,7 @@ fn main() -> anyhow::Result<()> {
 }
 
 async fn serve() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| EnvFilter::new("info,zenoh=error")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    ilc_link::logging::init(tracing::Level::INFO);
     let cli = Cli::parse();
     let mut config = match &cli.config {
         Some(path) => ServerConfig::load(path)?,

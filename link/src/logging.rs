@@ -1,0 +1,81 @@
+//! The one tracing setup of every binary: logs to stderr, filtered by `RUST_LOG`.
+
+use std::ffi::OsString;
+use std::io::IsTerminal;
+
+use tracing::Level;
+use tracing_subscriber::EnvFilter;
+
+/// Zenoh logs a routine "Gossip is disabled" warning at every peer start; at error level by
+/// default, a zenoh line in the log always means trouble.
+const ZENOH_DEFAULT: &str = "zenoh=error";
+
+/// Installs the global subscriber for a binary: `RUST_LOG` if it parses, otherwise
+/// `default_level` with zenoh at error level; ANSI colours only when stderr is a terminal
+/// (and `NO_COLOR` is not set), so piped or redirected logs stay plain text.
+///
+/// Panics if a global subscriber is already installed (call it once, first thing in `main`).
+pub fn init(default_level: Level) {
+    tracing_subscriber::fmt()
+        .with_env_filter(filter(
+            default_level,
+            std::env::var("RUST_LOG").ok().as_deref(),
+        ))
+        .with_writer(std::io::stderr)
+        .with_ansi(use_ansi(
+            std::io::stderr().is_terminal(),
+            std::env::var_os("NO_COLOR"),
+        ))
+        .init();
+}
+
+/// An unparsable `RUST_LOG` falls back to the default, as it always has.
+fn filter(default_level: Level, rust_log: Option<&str>) -> EnvFilter {
+    rust_log
+        .and_then(|env| EnvFilter::builder().parse(env).ok())
+        .unwrap_or_else(|| {
+            let level = default_level.as_str().to_ascii_lowercase();
+            EnvFilter::new(format!("{level},{ZENOH_DEFAULT}"))
+        })
+}
+
+fn use_ansi(stderr_is_terminal: bool, no_color: Option<OsString>) -> bool {
+    stderr_is_terminal && no_color.is_none_or(|v| v.is_empty())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn directives(filter: EnvFilter) -> Vec<String> {
+        let mut d: Vec<String> = filter.to_string().split(',').map(str::to_string).collect();
+        d.sort();
+        d
+    }
+
+    #[test]
+    fn the_default_keeps_zenoh_at_error() {
+        assert_eq!(
+            directives(filter(Level::WARN, None)),
+            ["warn", "zenoh=error"]
+        );
+        // A RUST_LOG that does not parse is ignored, not half applied.
+        assert_eq!(
+            directives(filter(Level::INFO, Some("info,zenoh=loud"))),
+            ["info", "zenoh=error"]
+        );
+    }
+
+    #[test]
+    fn rust_log_replaces_the_default() {
+        assert_eq!(directives(filter(Level::INFO, Some("debug"))), ["debug"]);
+    }
+
+    #[test]
+    fn colours_only_on_a_terminal_without_no_color() {
+        assert!(use_ansi(true, None));
+        assert!(use_ansi(true, Some("".into())));
+        assert!(!use_ansi(true, Some("1".into())));
+        assert!(!use_ansi(false, None));
+    }
+}
