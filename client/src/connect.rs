@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use ilc_link::{Link, LinkArgs, LinkConfig};
+use ilc_link::{Link, LinkArgs, LinkConfig, QuietFifo};
 use ilc_proto::Message;
 
 use crate::Error;
@@ -40,6 +40,8 @@ pub async fn require_server(link: &Link) -> Result<(), Error> {
         .liveliness()
         .get(&key)
         .timeout(timeout)
+        // The first server found is enough; replies from any other go nowhere.
+        .with(QuietFifo)
         .await
         .map_err(|e| ilc_link::Error::Zenoh {
             what: format!("query liveliness {key}"),

@@ -3,7 +3,7 @@
 
 use std::io::Write;
 
-use ilc_link::Link;
+use ilc_link::{Link, QuietFifo};
 use ilc_proto::{codec, Message, Progress};
 use zenoh::sample::SampleKind;
 
@@ -28,15 +28,19 @@ pub async fn run(link: &Link, axis: Option<&str>, count: Option<u64>) -> Result<
     };
     let progress_key = axis.map_or_else(|| keys.progress_all(), |a| keys.progress(a));
     let plant_key = axis.map_or_else(|| keys.plant_tokens(), |a| keys.plant_token(a));
+    // Both stop receiving while samples may still arrive: at --count, Ctrl-C, or when the
+    // caller drops this future (the demo does once its plants are done).
     let progress = link
         .session()
         .declare_subscriber(&progress_key)
+        .with(QuietFifo)
         .await
         .map_err(zenoh_err(format!("subscribe to {progress_key}")))?;
     let plants = link
         .session()
         .liveliness()
         .declare_subscriber(&plant_key)
+        .with(QuietFifo)
         .await
         .map_err(zenoh_err(format!("subscribe to liveliness {plant_key}")))?;
     require_server(link).await?;

@@ -6,10 +6,12 @@
 mod args;
 mod config;
 mod error;
+mod handler;
 mod link;
 pub mod logging;
 
 pub use args::LinkArgs;
 pub use config::{LinkConfig, Mode, DEFAULT_TIMEOUT};
 pub use error::Error;
+pub use handler::QuietFifo;
 pub use link::Link;

@@ -10,6 +10,7 @@ use zenoh::Wait;
 
 use crate::config::{LinkConfig, Mode};
 use crate::error::Error;
+use crate::handler::QuietFifo;
 
 /// Grace on top of Zenoh's own query timeout before we give up on the reply channel.
 const CHANNEL_GRACE: Duration = Duration::from_millis(200);
@@ -96,7 +97,7 @@ impl Link {
         key: &str,
         msg: &Message,
         target: QueryTarget,
-    ) -> Result<zenoh::handlers::FifoChannelHandler<zenoh::query::Reply>, Error> {
+    ) -> Result<flume::Receiver<zenoh::query::Reply>, Error> {
         let payload = codec::encode(msg)?;
         let session = self.session.clone();
         let timeout = self.config.timeout;
@@ -114,6 +115,8 @@ impl Link {
                 // reply, which inherits this) must wait instead, or a burst loses replies.
                 .congestion_control(CongestionControl::Block)
                 .timeout(timeout)
+                // `request` stops listening at the first reply.
+                .with(QuietFifo)
                 .wait()
         })
         .await

@@ -58,6 +58,8 @@ impl Presence {
             .liveliness()
             .declare_subscriber(keys.plant_tokens())
             .history(true)
+            // The task is aborted at shutdown, when plants may still come or go.
+            .with(ilc_link::QuietFifo)
             .await
             .map_err(|e| {
                 Error::Link(ilc_link::Error::Zenoh {
