@@ -10,6 +10,17 @@ use tracing_subscriber::EnvFilter;
 /// default, a zenoh line in the log always means trouble.
 const ZENOH_DEFAULT: &str = "zenoh=error";
 
+/// Zenoh 1.10 false alarms, off even under `RUST_LOG` unless it names their target.
+///
+/// `Unknown token`: when a liveliness token goes away, the router tells every client session
+/// with a matching liveliness subscriber, also those that subscribed after the token appeared
+/// and so never got its declaration (the session holding the token included); to those it
+/// sends a one-off undeclaration by key with token id 0. The client session's routing
+/// (`hat/client/token.rs`) finds no token 0, logs this ERROR, and then undeclares by the key
+/// anyway, so nothing is lost. An `ilc-client watch` started while plants run prints it once
+/// for every plant that stops later.
+const ZENOH_FALSE_ALARMS: &str = "zenoh::net::routing::hat::client::token=off";
+
 /// Installs the global subscriber for a binary: `RUST_LOG` if it parses, otherwise
 /// `default_level` with zenoh at error level; ANSI colours only when stderr is a terminal
 /// (and `NO_COLOR` is not set), so piped or redirected logs stay plain text.
@@ -29,13 +40,18 @@ pub fn init(default_level: Level) {
         .init();
 }
 
-/// An unparsable `RUST_LOG` falls back to the default, as it always has.
+/// The false alarms go first so that a `RUST_LOG` directive for the same target replaces
+/// them; an unparsable `RUST_LOG` falls back to the default, as it always has.
 fn filter(default_level: Level, rust_log: Option<&str>) -> EnvFilter {
     rust_log
-        .and_then(|env| EnvFilter::builder().parse(env).ok())
+        .and_then(|env| {
+            EnvFilter::builder()
+                .parse(format!("{ZENOH_FALSE_ALARMS},{env}"))
+                .ok()
+        })
         .unwrap_or_else(|| {
             let level = default_level.as_str().to_ascii_lowercase();
-            EnvFilter::new(format!("{level},{ZENOH_DEFAULT}"))
+            EnvFilter::new(format!("{level},{ZENOH_DEFAULT},{ZENOH_FALSE_ALARMS}"))
         })
 }
 
@@ -54,21 +70,39 @@ mod tests {
     }
 
     #[test]
-    fn the_default_keeps_zenoh_at_error() {
+    fn the_default_keeps_zenoh_at_error_and_its_false_alarm_off() {
         assert_eq!(
             directives(filter(Level::WARN, None)),
-            ["warn", "zenoh=error"]
+            [
+                "warn",
+                "zenoh::net::routing::hat::client::token=off",
+                "zenoh=error"
+            ]
         );
         // A RUST_LOG that does not parse is ignored, not half applied.
         assert_eq!(
             directives(filter(Level::INFO, Some("info,zenoh=loud"))),
-            ["info", "zenoh=error"]
+            [
+                "info",
+                "zenoh::net::routing::hat::client::token=off",
+                "zenoh=error"
+            ]
         );
     }
 
     #[test]
-    fn rust_log_replaces_the_default() {
-        assert_eq!(directives(filter(Level::INFO, Some("debug"))), ["debug"]);
+    fn rust_log_wins_except_for_the_false_alarm_unless_it_names_it() {
+        assert_eq!(
+            directives(filter(Level::INFO, Some("debug"))),
+            ["debug", "zenoh::net::routing::hat::client::token=off"]
+        );
+        assert_eq!(
+            directives(filter(
+                Level::INFO,
+                Some("info,zenoh::net::routing::hat::client::token=error")
+            )),
+            ["info", "zenoh::net::routing::hat::client::token=error"]
+        );
     }
 
     #[test]
