@@ -19,8 +19,12 @@ const CHIRP: &str =
     "{ kind = \"chirp\", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000, sample_period = 0.001 }";
 
 fn from_server(law: &str) -> Result<LawSpec, String> {
-    let text = format!("state_dir = \"s\"\n[[axis]]\nid = \"x\"\nlaw = {law}\nreference = {CHIRP}\n");
-    Ok(ServerConfig::parse(&text, Path::new("."))?.axes.remove(0).law)
+    let text =
+        format!("state_dir = \"s\"\n[[axis]]\nid = \"x\"\nlaw = {law}\nreference = {CHIRP}\n");
+    Ok(ServerConfig::parse(&text, Path::new("."))?
+        .axes
+        .remove(0)
+        .law)
 }
 
 fn from_client(flags: &[&str]) -> Result<LawSpec, String> {
