@@ -1,5 +1,7 @@
 //! The server crate's one error type.
 
+use std::path::PathBuf;
+
 use ilc_proto::{ErrorCode, ErrorReply, ProtoError};
 use thiserror::Error;
 
@@ -49,6 +51,38 @@ pub enum Error {
     Proto(#[from] ProtoError),
     #[error("state store: {0}")]
     Storage(String),
+    /// The store file is there but is not a usable store. It is left as it is: a new store
+    /// is made only where no file exists.
+    #[error(
+        "{} {problem}: not a state store; restore it from a backup, or move it away to start \
+         with a new store",
+        path.display()
+    )]
+    DamagedStore { path: PathBuf, problem: String },
+    /// The store file could not be inspected or created.
+    #[error("state store {}: {what}: {source}", path.display())]
+    StoreFile {
+        path: PathBuf,
+        what: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+    /// redb failed an operation on the store.
+    #[error("state store {}: {what}: {source}", path.display())]
+    Store {
+        path: PathBuf,
+        what: String,
+        #[source]
+        source: Box<redb::Error>,
+    },
+    /// A value in the store does not decode as what it should be.
+    #[error("state store {}: {what}: {source}", path.display())]
+    StoredValue {
+        path: PathBuf,
+        what: String,
+        #[source]
+        source: ProtoError,
+    },
     #[error(transparent)]
     Link(#[from] ilc_link::Error),
     #[error("the server is shutting down")]
@@ -72,13 +106,14 @@ impl Error {
             Error::AxisStopped { .. } => ErrorCode::AxisStopped,
             Error::Unexpected(_) => ErrorCode::UnexpectedMessage,
             Error::Proto(e) => e.code(),
-            Error::Storage(_) | Error::LawState(_) => ErrorCode::Storage,
+            Error::Storage(_)
+            | Error::DamagedStore { .. }
+            | Error::StoreFile { .. }
+            | Error::Store { .. }
+            | Error::StoredValue { .. }
+            | Error::LawState(_) => ErrorCode::Storage,
             Error::Fft(_) | Error::Link(_) | Error::ShuttingDown => ErrorCode::Internal,
         }
-    }
-
-    pub(crate) fn storage(err: impl std::fmt::Display) -> Self {
-        Error::Storage(err.to_string())
     }
 }
 

@@ -61,3 +61,26 @@ async fn prints_its_locator_serves_and_stops_on_sigterm() {
         .collect();
     assert_eq!(ids, ["z"]);
 }
+
+#[test]
+fn refuses_to_start_on_an_empty_store_file_and_leaves_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join(ilc_server::store::DB_FILE);
+    std::fs::write(&file, b"").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ilc-server"))
+        .args(["--listen", "tcp/127.0.0.1:0", "--state-dir"])
+        .arg(dir.path())
+        .env_remove("ILC_CONNECT")
+        .env_remove("ILC_MODE")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "started on an empty store: {stderr}");
+    assert!(out.stdout.is_empty(), "it listened: {:?}", out.stdout);
+    assert!(
+        stderr.contains(&format!("{} is empty (0 bytes)", file.display())),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::metadata(&file).unwrap().len(), 0);
+}

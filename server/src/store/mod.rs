@@ -3,12 +3,17 @@
 //! Values are encoded with the wire codec's body encoding ([`ilc_proto::codec::encode_value`]).
 //! Every change goes through [`Store::commit`], one write transaction for a whole batch, so
 //! the trials of many axes share one fsync (see [`crate::committer`]).
+//!
+//! A new store is made only where no file exists; an existing file is opened, never made
+//! anew, and one that is empty, truncated or not a redb file is refused ([`file`]).
 
-use std::path::Path;
+mod file;
+
+use std::path::{Path, PathBuf};
 
 use ilc_proto::codec::{decode_value, encode_value};
 use ilc_proto::{TrialRecord, MAX_HISTORY_RECORDS};
-use redb::{Database, Durability, ReadableTable, TableDefinition};
+use redb::{Builder, Database, Durability, ReadableTable, TableDefinition};
 
 use crate::axis::AxisState;
 use crate::Error;
@@ -35,79 +40,118 @@ pub enum Write {
 }
 
 pub struct Store {
+    path: PathBuf,
     db: Database,
 }
 
 impl Store {
-    /// Opens (or creates) the database in `dir`, creating the directory if needed.
+    /// Opens the store in `dir`, creating the directory if needed and the store if no file
+    /// is there. An existing file that is not a usable store is refused and left untouched.
     pub fn open(dir: &Path) -> Result<Store, Error> {
-        let file_err = |message: String| Error::File {
-            path: dir.display().to_string(),
-            message,
-        };
-        std::fs::create_dir_all(dir).map_err(|e| file_err(e.to_string()))?;
+        std::fs::create_dir_all(dir).map_err(|source| Error::StoreFile {
+            path: dir.into(),
+            what: "cannot create the state directory",
+            source,
+        })?;
         let path = dir.join(DB_FILE);
-        let db = Database::builder()
-            .set_cache_size(CACHE_BYTES)
-            .create(&path)
-            .map_err(|e| Error::File {
-                path: path.display().to_string(),
-                message: e.to_string(),
-            })?;
-        let txn = db.begin_write().map_err(Error::storage)?;
-        txn.open_table(AXES).map_err(Error::storage)?;
-        txn.open_table(HISTORY).map_err(Error::storage)?;
-        txn.commit().map_err(Error::storage)?;
-        Ok(Store { db })
+        let exists = path.try_exists().map_err(|source| Error::StoreFile {
+            path: path.clone(),
+            what: "cannot tell whether the store file exists",
+            source,
+        })?;
+        let db = if exists {
+            let db = file::open_existing(&builder(), &path)?;
+            tracing::info!(path = %path.display(), "opened the state store");
+            db
+        } else {
+            let db = file::create(&builder(), &path)?;
+            tracing::info!(
+                path = %path.display(),
+                "no store file there: created a new state store"
+            );
+            db
+        };
+        let txn = db.begin_write().map_err(failed(&path, "begin a write"))?;
+        txn.open_table(AXES)
+            .map_err(failed(&path, "create the axes table"))?;
+        txn.open_table(HISTORY)
+            .map_err(failed(&path, "create the history table"))?;
+        txn.commit().map_err(failed(&path, "commit the tables"))?;
+        Ok(Store { path, db })
+    }
+
+    /// The store file.
+    pub fn path(&self) -> &Path {
+        &self.path
     }
 
     /// Applies `writes` in one transaction: all of them or none. `durable = false` skips the
     /// fsync (redb `Durability::None`).
     pub fn commit(&self, writes: &[Write], durable: bool) -> Result<(), Error> {
-        let mut txn = self.db.begin_write().map_err(Error::storage)?;
+        let mut txn = self
+            .db
+            .begin_write()
+            .map_err(failed(&self.path, "begin a write"))?;
         if !durable {
             txn.set_durability(Durability::None);
         }
         {
-            let mut axes = txn.open_table(AXES).map_err(Error::storage)?;
-            let mut history = txn.open_table(HISTORY).map_err(Error::storage)?;
+            let mut axes = txn
+                .open_table(AXES)
+                .map_err(failed(&self.path, "open the axes table"))?;
+            let mut history = txn
+                .open_table(HISTORY)
+                .map_err(failed(&self.path, "open the history table"))?;
             for write in writes {
                 match write {
                     Write::Axis(state) => {
                         let bytes = encode_value(state.as_ref())?;
                         axes.insert(state.config.id.as_str(), bytes.as_slice())
-                            .map_err(Error::storage)?;
+                            .map_err(failed(&self.path, "write an axis state"))?;
                     }
                     Write::Trial { axis, record } => {
                         let bytes = encode_value(record)?;
                         history
                             .insert((axis.as_str(), record.iteration), bytes.as_slice())
-                            .map_err(Error::storage)?;
+                            .map_err(failed(&self.path, "write a trial record"))?;
                     }
                     Write::ClearHistory(axis) => {
                         history
                             .retain_in((axis.as_str(), 0)..=(axis.as_str(), u64::MAX), |_, _| false)
-                            .map_err(Error::storage)?;
+                            .map_err(failed(&self.path, "clear a history"))?;
                     }
                 }
             }
         }
-        txn.commit().map_err(Error::storage)
+        txn.commit().map_err(failed(&self.path, "commit"))
     }
 
     /// Every stored axis, in id order.
     pub fn axes(&self) -> Result<Vec<AxisState>, Error> {
-        let txn = self.db.begin_read().map_err(Error::storage)?;
-        let table = txn.open_table(AXES).map_err(Error::storage)?;
-        let mut out = Vec::new();
-        for entry in table.iter().map_err(Error::storage)? {
-            let (id, bytes) = entry.map_err(Error::storage)?;
-            let state: AxisState = decode_value(bytes.value()).map_err(|e| {
-                Error::Storage(format!("stored state of axis {:?}: {e}", id.value()))
-            })?;
-            out.push(state);
+        {
+            let txn = self
+                .db
+                .begin_read()
+                .map_err(failed(&self.path, "begin a read"))?;
+            let table = txn
+                .open_table(AXES)
+                .map_err(failed(&self.path, "open the axes table"))?;
+            let mut out = Vec::new();
+            for entry in table
+                .iter()
+                .map_err(failed(&self.path, "read the axes table"))?
+            {
+                let (id, bytes) = entry.map_err(failed(&self.path, "read the axes table"))?;
+                let state: AxisState =
+                    decode_value(bytes.value()).map_err(|source| Error::StoredValue {
+                        path: self.path.clone(),
+                        what: format!("stored state of axis {:?}", id.value()),
+                        source,
+                    })?;
+                out.push(state);
+            }
+            Ok(out)
         }
-        Ok(out)
     }
 
     /// Records of `axis` for iterations `from..=to`, at most [`MAX_HISTORY_RECORDS`].
@@ -117,22 +161,52 @@ impl Store {
         from: u64,
         to: Option<u64>,
     ) -> Result<Vec<TrialRecord>, Error> {
-        let txn = self.db.begin_read().map_err(Error::storage)?;
-        let table = txn.open_table(HISTORY).map_err(Error::storage)?;
         let to = to.unwrap_or(u64::MAX);
-        let mut out = Vec::new();
         if from > to {
-            return Ok(out);
+            return Ok(Vec::new());
         }
-        for entry in table
-            .range((axis, from)..=(axis, to))
-            .map_err(Error::storage)?
-            .take(MAX_HISTORY_RECORDS)
         {
-            let (_, bytes) = entry.map_err(Error::storage)?;
-            out.push(decode_value(bytes.value())?);
+            let txn = self
+                .db
+                .begin_read()
+                .map_err(failed(&self.path, "begin a read"))?;
+            let table = txn
+                .open_table(HISTORY)
+                .map_err(failed(&self.path, "open the history table"))?;
+            let mut out = Vec::new();
+            for entry in table
+                .range((axis, from)..=(axis, to))
+                .map_err(failed(&self.path, "read the history table"))?
+                .take(MAX_HISTORY_RECORDS)
+            {
+                let (key, bytes) = entry.map_err(failed(&self.path, "read the history table"))?;
+                let record = decode_value(bytes.value()).map_err(|source| Error::StoredValue {
+                    path: self.path.clone(),
+                    what: format!("stored trial {} of axis {axis:?}", key.value().1),
+                    source,
+                })?;
+                out.push(record);
+            }
+            Ok(out)
         }
-        Ok(out)
+    }
+}
+
+fn builder() -> Builder {
+    let mut builder = Database::builder();
+    builder.set_cache_size(CACHE_BYTES);
+    builder
+}
+
+/// Maps a redb failure to an error naming the file and what was being done.
+fn failed<'a, E: Into<redb::Error>>(
+    path: &'a Path,
+    what: impl Into<String> + 'a,
+) -> impl FnOnce(E) -> Error + 'a {
+    move |e| Error::Store {
+        path: path.into(),
+        what: what.into(),
+        source: Box::new(e.into()),
     }
 }
 
