@@ -28,7 +28,7 @@ pub const RELAXED_CHECKPOINT: u64 = 256;
 
 struct Job {
     writes: Vec<Write>,
-    done: oneshot::Sender<Result<(), String>>,
+    done: oneshot::Sender<Result<(), Arc<Error>>>,
 }
 
 /// Handle for submitting writes; cheap to clone. The thread ends when every handle is gone.
@@ -54,7 +54,7 @@ impl Committer {
             .send(Job { writes, done })
             .map_err(|_| Error::ShuttingDown)?;
         match wait.await {
-            Ok(result) => result.map_err(Error::Storage),
+            Ok(result) => result.map_err(Error::Batch),
             Err(_) => Err(Error::ShuttingDown),
         }
     }
@@ -74,7 +74,8 @@ fn run(store: &Store, durability: Durability, mut rx: mpsc::UnboundedReceiver<Jo
         commits += 1;
         let durable =
             durability == Durability::Immediate || commits.is_multiple_of(RELAXED_CHECKPOINT);
-        let result = store.commit(&writes, durable).map_err(|e| e.to_string());
+        // A failed commit closes the store; the next batch opens it again (Store::commit).
+        let result = store.commit(&writes, durable).map_err(Arc::new);
         if let Err(e) = &result {
             tracing::error!(jobs = batch.len(), "commit failed: {e}");
         } else {

@@ -1,6 +1,7 @@
 //! The server crate's one error type.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use ilc_proto::{ErrorCode, ErrorReply, ProtoError};
 use thiserror::Error;
@@ -83,6 +84,9 @@ pub enum Error {
         #[source]
         source: ProtoError,
     },
+    /// One failure shared by every request of a group commit.
+    #[error(transparent)]
+    Batch(Arc<Error>),
     #[error(transparent)]
     Link(#[from] ilc_link::Error),
     #[error("the server is shutting down")]
@@ -112,6 +116,7 @@ impl Error {
             | Error::Store { .. }
             | Error::StoredValue { .. }
             | Error::LawState(_) => ErrorCode::Storage,
+            Error::Batch(e) => e.code(),
             Error::Fft(_) | Error::Link(_) | Error::ShuttingDown => ErrorCode::Internal,
         }
     }

@@ -6,10 +6,13 @@
 //!
 //! A new store is made only where no file exists; an existing file is opened, never made
 //! anew, and one that is empty, truncated or not a redb file is refused ([`file`]).
+//! After a failed write (a full disk) the database is opened again before its next use, so the
+//! store recovers by itself once the cause is gone.
 
 mod file;
 
 use std::path::{Path, PathBuf};
+use std::sync::{PoisonError, RwLock};
 
 use ilc_proto::codec::{decode_value, encode_value};
 use ilc_proto::{TrialRecord, MAX_HISTORY_RECORDS};
@@ -41,7 +44,9 @@ pub enum Write {
 
 pub struct Store {
     path: PathBuf,
-    db: Database,
+    /// `None` after a failed write until the next use opens the file again: after an I/O
+    /// error redb refuses every later transaction ("Previous I/O error occurred").
+    db: RwLock<Option<Database>>,
 }
 
 impl Store {
@@ -77,7 +82,10 @@ impl Store {
         txn.open_table(HISTORY)
             .map_err(failed(&path, "create the history table"))?;
         txn.commit().map_err(failed(&path, "commit the tables"))?;
-        Ok(Store { path, db })
+        Ok(Store {
+            path,
+            db: RwLock::new(Some(db)),
+        })
     }
 
     /// The store file.
@@ -86,10 +94,23 @@ impl Store {
     }
 
     /// Applies `writes` in one transaction: all of them or none. `durable = false` skips the
-    /// fsync (redb `Durability::None`).
+    /// fsync (redb `Durability::None`). After a failure of redb (a full disk, say) the next
+    /// use of the store opens the file again, so a later commit can succeed.
     pub fn commit(&self, writes: &[Write], durable: bool) -> Result<(), Error> {
-        let mut txn = self
-            .db
+        let result = self.with_db(|db| self.write(db, writes, durable));
+        if let Err(e @ Error::Store { .. }) = &result {
+            tracing::warn!(
+                path = %self.path.display(),
+                "closing the store after a failed write, to open it again before its next use: {e}"
+            );
+            // Dropping the database also releases its lock on the file.
+            *self.db.write().unwrap_or_else(PoisonError::into_inner) = None;
+        }
+        result
+    }
+
+    fn write(&self, db: &Database, writes: &[Write], durable: bool) -> Result<(), Error> {
+        let mut txn = db
             .begin_write()
             .map_err(failed(&self.path, "begin a write"))?;
         if !durable {
@@ -128,9 +149,8 @@ impl Store {
 
     /// Every stored axis, in id order.
     pub fn axes(&self) -> Result<Vec<AxisState>, Error> {
-        {
-            let txn = self
-                .db
+        self.with_db(|db| {
+            let txn = db
                 .begin_read()
                 .map_err(failed(&self.path, "begin a read"))?;
             let table = txn
@@ -151,7 +171,7 @@ impl Store {
                 out.push(state);
             }
             Ok(out)
-        }
+        })
     }
 
     /// Records of `axis` for iterations `from..=to`, at most [`MAX_HISTORY_RECORDS`].
@@ -165,9 +185,8 @@ impl Store {
         if from > to {
             return Ok(Vec::new());
         }
-        {
-            let txn = self
-                .db
+        self.with_db(|db| {
+            let txn = db
                 .begin_read()
                 .map_err(failed(&self.path, "begin a read"))?;
             let table = txn
@@ -188,7 +207,29 @@ impl Store {
                 out.push(record);
             }
             Ok(out)
+        })
+    }
+
+    /// Runs `f` on the open database, opening the file again first if a failed write closed
+    /// it. Readers share the lock; the reopen takes it alone, so no transaction of the old
+    /// database is alive when the new one opens.
+    fn with_db<T>(&self, f: impl FnOnce(&Database) -> Result<T, Error>) -> Result<T, Error> {
+        {
+            let db = self.db.read().unwrap_or_else(PoisonError::into_inner);
+            if let Some(db) = db.as_ref() {
+                return f(db);
+            }
         }
+        let mut db = self.db.write().unwrap_or_else(PoisonError::into_inner);
+        let db = match &mut *db {
+            Some(db) => db,
+            empty => {
+                let reopened = file::open_existing(&builder(), &self.path)?;
+                tracing::info!(path = %self.path.display(), "state store opened again");
+                empty.insert(reopened)
+            }
+        };
+        f(db)
     }
 }
 
