@@ -84,6 +84,17 @@ pub enum Error {
         #[source]
         source: ProtoError,
     },
+    /// The store was written by a newer server, with a layout this one does not know.
+    #[error(
+        "state store {}: schema version {found} is newer than this server's {supported}; run \
+         an ilc-server that knows schema {found}, or restore a backup written by this one",
+        path.display()
+    )]
+    StoreTooNew {
+        path: PathBuf,
+        found: u32,
+        supported: u32,
+    },
     /// One failure shared by every request of a group commit.
     #[error(transparent)]
     Batch(Arc<Error>),
@@ -115,6 +126,7 @@ impl Error {
             | Error::StoreFile { .. }
             | Error::Store { .. }
             | Error::StoredValue { .. }
+            | Error::StoreTooNew { .. }
             | Error::LawState(_) => ErrorCode::Storage,
             Error::Batch(e) => e.code(),
             Error::Fft(_) | Error::Link(_) | Error::ShuttingDown => ErrorCode::Internal,

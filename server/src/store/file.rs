@@ -169,7 +169,7 @@ fn guarded(
 mod tests {
     use std::path::PathBuf;
 
-    use crate::store::{Store, DB_FILE};
+    use crate::store::{Store, DB_FILE, STORE_SCHEMA};
     use crate::Error;
 
     /// The schema-0 store of `server/tests/fixtures/v0-store`: a real file with 30 trials.
@@ -203,6 +203,7 @@ mod tests {
         let store = Store::open(&state).unwrap();
         assert_eq!(store.path(), state.join(DB_FILE));
         assert!(store.path().is_file());
+        assert_eq!(store.schema().unwrap(), STORE_SCHEMA);
         assert!(store.axes().unwrap().is_empty());
     }
 

@@ -5,11 +5,13 @@
 //! the trials of many axes share one fsync (see [`crate::committer`]).
 //!
 //! A new store is made only where no file exists; an existing file is opened, never made
-//! anew, and one that is empty, truncated or not a redb file is refused ([`file`]).
+//! anew, and one that is empty, truncated or not a redb file is refused ([`file`]). What is
+//! stored carries a schema version, and older stores are upgraded on open ([`migrate`]).
 //! After a failed write (a full disk) the database is opened again before its next use, so the
 //! store recovers by itself once the cause is gone.
 
 mod file;
+mod migrate;
 
 use std::path::{Path, PathBuf};
 use std::sync::{PoisonError, RwLock};
@@ -17,6 +19,8 @@ use std::sync::{PoisonError, RwLock};
 use ilc_proto::codec::{decode_value, encode_value};
 use ilc_proto::{TrialRecord, MAX_HISTORY_RECORDS};
 use redb::{Builder, Database, Durability, ReadableTable, TableDefinition};
+
+pub use migrate::STORE_SCHEMA;
 
 use crate::axis::AxisState;
 use crate::Error;
@@ -51,7 +55,8 @@ pub struct Store {
 
 impl Store {
     /// Opens the store in `dir`, creating the directory if needed and the store if no file
-    /// is there. An existing file that is not a usable store is refused and left untouched.
+    /// is there. An existing file that is not a usable store is refused and left untouched;
+    /// one with an older schema is upgraded, one with a newer schema refused.
     pub fn open(dir: &Path) -> Result<Store, Error> {
         std::fs::create_dir_all(dir).map_err(|source| Error::StoreFile {
             path: dir.into(),
@@ -65,23 +70,19 @@ impl Store {
             source,
         })?;
         let db = if exists {
-            let db = file::open_existing(&builder(), &path)?;
+            let db = open_existing(&path)?;
             tracing::info!(path = %path.display(), "opened the state store");
             db
         } else {
             let db = file::create(&builder(), &path)?;
+            migrate::upgrade(&db, &path)?;
             tracing::info!(
                 path = %path.display(),
+                schema = STORE_SCHEMA,
                 "no store file there: created a new state store"
             );
             db
         };
-        let txn = db.begin_write().map_err(failed(&path, "begin a write"))?;
-        txn.open_table(AXES)
-            .map_err(failed(&path, "create the axes table"))?;
-        txn.open_table(HISTORY)
-            .map_err(failed(&path, "create the history table"))?;
-        txn.commit().map_err(failed(&path, "commit the tables"))?;
         Ok(Store {
             path,
             db: RwLock::new(Some(db)),
@@ -91,6 +92,16 @@ impl Store {
     /// The store file.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// The schema version stored in the file.
+    pub fn schema(&self) -> Result<u32, Error> {
+        self.with_db(|db| {
+            migrate::stored_schema(db, &self.path)?.ok_or_else(|| Error::DamagedStore {
+                path: self.path.clone(),
+                problem: "has no tables".into(),
+            })
+        })
     }
 
     /// Applies `writes` in one transaction: all of them or none. `durable = false` skips the
@@ -224,7 +235,7 @@ impl Store {
         let db = match &mut *db {
             Some(db) => db,
             empty => {
-                let reopened = file::open_existing(&builder(), &self.path)?;
+                let reopened = open_existing(&self.path)?;
                 tracing::info!(path = %self.path.display(), "state store opened again");
                 empty.insert(reopened)
             }
@@ -237,6 +248,14 @@ fn builder() -> Builder {
     let mut builder = Database::builder();
     builder.set_cache_size(CACHE_BYTES);
     builder
+}
+
+/// Opens a store file that exists (checked first, never made anew) and brings it to
+/// [`STORE_SCHEMA`].
+fn open_existing(path: &Path) -> Result<Database, Error> {
+    let db = file::open_existing(&builder(), path)?;
+    migrate::upgrade(&db, path)?;
+    Ok(db)
 }
 
 /// Maps a redb failure to an error naming the file and what was being done.

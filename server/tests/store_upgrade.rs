@@ -1,0 +1,204 @@
+//! A store written by the schema-0 server of commit ef185b1 (`fixtures/v0-store`, see its
+//! README) opens with this code, upgraded to the current schema, with every stored value as
+//! that server reported it, and takes the next trial.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use ilc_link::{Link, LinkConfig};
+use ilc_proto::{
+    GainSummary, HistoryRequest, InputRequest, Message, NextInput, TrialRecord, TrialReport,
+};
+use ilc_server::axis::{Axis, Outcome};
+use ilc_server::store::{Store, Write, DB_FILE, STORE_SCHEMA};
+use ilc_server::{Server, ServerConfig};
+use redb::TableHandle;
+
+const AXES: [&str; 2] = ["frf", "mfiic"];
+/// Trials the fixture holds per axis.
+const TRIALS: u64 = 30;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/v0-store")
+        .join(name)
+}
+
+/// A state directory holding a copy of the fixture store (opening may write to it).
+fn copy_of_the_fixture() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::copy(fixture(DB_FILE), dir.path().join(DB_FILE)).unwrap();
+    dir
+}
+
+fn csv_rows(name: &str) -> Vec<csv::StringRecord> {
+    csv::Reader::from_path(fixture(name))
+        .unwrap()
+        .records()
+        .map(Result::unwrap)
+        .collect()
+}
+
+/// `ilc-client history --csv` of ef185b1, read back.
+fn saved_history(axis: &str) -> Vec<TrialRecord> {
+    csv_rows(&format!("{axis}.history.csv"))
+        .iter()
+        .map(|row| {
+            let f = |i: usize| row[i].parse::<f64>().unwrap();
+            TrialRecord {
+                iteration: row[0].parse().unwrap(),
+                e_rms: f(1),
+                e_rms_noise_free: (!row[2].is_empty()).then(|| f(2)),
+                gain: GainSummary {
+                    iteration_gain: f(3),
+                    min: f(4),
+                    mean: f(5),
+                    max: f(6),
+                    bins_updated: row[7].parse().unwrap(),
+                },
+                unix_ms: row[8].parse().unwrap(),
+            }
+        })
+        .collect()
+}
+
+/// `ilc-client export` of ef185b1 (`k,u`), read back.
+fn saved_input(axis: &str) -> Vec<f64> {
+    csv_rows(&format!("{axis}.export.csv"))
+        .iter()
+        .enumerate()
+        .map(|(k, row)| {
+            assert_eq!(row[0].parse::<usize>().unwrap(), k);
+            row[1].parse().unwrap()
+        })
+        .collect()
+}
+
+/// A plant y = 0.5·u.
+fn plant(input: &NextInput) -> TrialReport {
+    TrialReport {
+        axis: input.axis.clone(),
+        iteration: input.iteration,
+        y: input.u.iter().map(|u| 0.5 * u).collect(),
+        y_clean: None,
+    }
+}
+
+#[test]
+fn the_fixture_is_a_schema_0_store() {
+    let dir = copy_of_the_fixture();
+    let db = redb::Database::open(dir.path().join(DB_FILE)).unwrap();
+    let txn = db.begin_read().unwrap();
+    let mut tables: Vec<String> = txn
+        .list_tables()
+        .unwrap()
+        .map(|t| t.name().to_string())
+        .collect();
+    tables.sort();
+    assert_eq!(tables, ["axes", "history"]);
+}
+
+#[test]
+fn a_schema_0_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next_trial() {
+    let dir = copy_of_the_fixture();
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.schema().unwrap(), STORE_SCHEMA);
+
+    let states = store.axes().unwrap();
+    let ids: Vec<&str> = states.iter().map(|s| s.config.id.as_str()).collect();
+    assert_eq!(ids, AXES);
+    // Everything stored (configuration, input, law state, statistics) as ef185b1 read it.
+    // A change of the stored types makes this text differ: compare what the converted
+    // values mean instead, field by field.
+    let dump = std::fs::read_to_string(fixture("axes.debug.txt")).unwrap();
+    assert!(
+        format!("{states:#?}\n") == dump,
+        "stored axis states differ"
+    );
+
+    for state in states {
+        let id = state.config.id.clone();
+        let history = store.history(&id, 1, None).unwrap();
+        assert_eq!(history, saved_history(&id), "history of {id}");
+        assert_eq!(
+            history.iter().map(|r| r.iteration).collect::<Vec<_>>(),
+            (1..=TRIALS).collect::<Vec<_>>()
+        );
+        assert_eq!(state.current.iteration, TRIALS + 1, "{id}");
+        assert_eq!(state.current.u, saved_input(&id), "input of {id}");
+
+        let mut axis = Axis::restore(state).unwrap();
+        let report = plant(axis.current());
+        let prepared = match axis.handle_report(&report, 1).unwrap() {
+            Outcome::Update(prepared) => *prepared,
+            Outcome::Current(_) => panic!("trial {} of {id} was not new", report.iteration),
+        };
+        let writes = [
+            Write::Trial {
+                axis: id.clone(),
+                record: prepared.record,
+            },
+            Write::Axis(Box::new(prepared.state.clone())),
+        ];
+        store.commit(&writes, true).unwrap();
+        axis.apply(prepared);
+        assert_eq!(axis.current().iteration, TRIALS + 2);
+    }
+    drop(store);
+
+    let store = Store::open(dir.path()).unwrap();
+    assert_eq!(store.schema().unwrap(), STORE_SCHEMA);
+    for id in AXES {
+        let history = store.history(id, 1, None).unwrap();
+        assert_eq!(history[..TRIALS as usize], saved_history(id)[..]);
+        assert_eq!(
+            history.iter().map(|r| r.iteration).collect::<Vec<_>>(),
+            (1..=TRIALS + 1).collect::<Vec<_>>()
+        );
+    }
+}
+
+/// The same through a server: what its clients see of the upgraded store is what the
+/// ef185b1 server showed them, and the plant's next trial is learned.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_server_on_a_schema_0_store_serves_its_history_and_input_and_learns_on() {
+    let dir = copy_of_the_fixture();
+    let mut config = ServerConfig::embedded_default();
+    config.link = LinkConfig::listener("tcp/127.0.0.1:0");
+    config.state_dir = dir.path().to_path_buf();
+    let server = Server::start(config).await.unwrap();
+    let mut link_config = LinkConfig::client(server.locators()[0].clone());
+    link_config.timeout = Duration::from_secs(5);
+    let link = Link::open(link_config).await.unwrap();
+
+    for id in AXES {
+        let history = HistoryRequest {
+            axis: id.into(),
+            from: 1,
+            to: None,
+        };
+        match link
+            .request(&link.keys().history(id), &history.into())
+            .await
+        {
+            Ok(Message::History(h)) => assert_eq!(h.records, saved_history(id), "{id}"),
+            other => panic!("expected History, got {other:?}"),
+        }
+        let key = link.keys().trial(id);
+        let input = match link
+            .request(&key, &InputRequest { axis: id.into() }.into())
+            .await
+        {
+            Ok(Message::NextInput(n)) => n,
+            other => panic!("expected NextInput, got {other:?}"),
+        };
+        assert_eq!(input.iteration, TRIALS + 1);
+        assert_eq!(input.u, saved_input(id), "input of {id}");
+        match link.request(&key, &plant(&input).into()).await {
+            Ok(Message::NextInput(next)) => assert_eq!(next.iteration, TRIALS + 2),
+            other => panic!("expected NextInput, got {other:?}"),
+        }
+    }
+    link.close().await.unwrap();
+    server.shutdown().await.unwrap();
+}
