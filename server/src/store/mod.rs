@@ -5,8 +5,8 @@
 //! the trials of many axes share one fsync (see [`crate::committer`]).
 //!
 //! A new store is made only where no file exists; an existing file is opened, never made
-//! anew, and one that is empty, truncated or not a redb file is refused ([`file`]). What is
-//! stored carries a schema version, and older stores are upgraded on open ([`migrate`]).
+//! anew, and one that is empty, truncated or not a redb file is refused (`file.rs`). What is
+//! stored carries a schema version, and older stores are upgraded on open (`migrate.rs`).
 //! After a failed write (a full disk) the database is opened again before its next use, so the
 //! store recovers by itself once the cause is gone.
 
