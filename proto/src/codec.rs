@@ -126,13 +126,19 @@ pub fn decode_as<T: TryFrom<Message, Error = ProtoError>>(bytes: &[u8]) -> Resul
     T::try_from(decode(bytes)?)
 }
 
-/// The body encoding without the size limit, for trusted local data: a stored axis state
+/// The body encoding with a far larger size limit, for trusted local data: a stored axis state
 /// (reference, input and law state together) can outgrow one message.
 fn value_config() -> impl Config {
     config::standard()
         .with_little_endian()
         .with_fixed_int_encoding()
+        .with_limit::<MAX_VALUE_BYTES>()
 }
+
+/// The most a stored value may claim: far above any real axis (an axis of 2^20 samples stores
+/// about 100 MB), and low enough that a damaged length prefix is refused instead of
+/// allocated.
+pub const MAX_VALUE_BYTES: usize = 1 << 30;
 
 /// Any serde value in the body encoding, without header or message tag: lets the server's
 /// state store persist wire types without a second serialisation library.

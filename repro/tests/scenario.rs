@@ -125,8 +125,9 @@ fn bad_scenarios_are_refused_with_a_reason() {
                     .try_for_each(|l| law_spec(l, 0.1, 2000).map(drop))
                     .map(|_| s)
             })
-            .unwrap_err()
-            .to_string();
+            .unwrap_err();
+        // What a user reads: the error and its causes, as anyhow prints them.
+        let err = format!("{:#}", anyhow::Error::new(err));
         assert!(err.contains(expect), "{to}: {err}");
     }
 }

@@ -40,7 +40,7 @@ struct Job {
     writes: Vec<Write>,
     reply: Option<Reply>,
     /// On failure the reply comes back unsent, for the waiter to answer with the error.
-    done: oneshot::Sender<Result<(), (String, Option<Reply>)>>,
+    done: oneshot::Sender<Result<(), (Arc<Error>, Option<Reply>)>>,
 }
 
 /// Handle for submitting writes; cheap to clone. The thread ends when every handle is gone.
@@ -88,7 +88,7 @@ impl Committer {
             return Err((Error::ShuttingDown, job.reply));
         }
         match wait.await {
-            Ok(result) => result.map_err(|(e, reply)| (Error::Storage(e), reply)),
+            Ok(result) => result.map_err(|(e, reply)| (Error::Batch(e), reply)),
             // The thread is gone, and the reply with it: the query times out at the peer.
             Err(_) => Err((Error::ShuttingDown, None)),
         }
@@ -109,7 +109,8 @@ fn run(store: &Store, durability: Durability, mut rx: mpsc::UnboundedReceiver<Jo
         commits += 1;
         let durable =
             durability == Durability::Immediate || commits.is_multiple_of(RELAXED_CHECKPOINT);
-        let result = store.commit(&writes, durable).map_err(|e| e.to_string());
+        // A failed commit closes the store; the next batch opens it again (Store::commit).
+        let result = store.commit(&writes, durable).map_err(Arc::new);
         if let Err(e) = &result {
             tracing::error!(jobs = batch.len(), "commit failed: {e}");
         } else {

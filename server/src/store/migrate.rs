@@ -1,0 +1,286 @@
+//! The schema version of what is stored, and the upgrade of older stores.
+//!
+//! The `meta` table holds the version under [`SCHEMA_KEY`]. A store with no `meta` table but
+//! with the `axes`/`history` tables was written before versions existed: schema 0. On open:
+//!
+//! - a store newer than [`STORE_SCHEMA`] is refused, naming both versions, and not touched;
+//! - an older one is taken step by step (0 → 1 → …, one function per step in [`STEPS`]) to
+//!   [`STORE_SCHEMA`] inside one write transaction, which also writes the new version: it is
+//!   upgraded completely or not at all;
+//! - a store with no tables at all (just made) gets the tables and the current version.
+//!
+//! A change to a stored type (`AxisState`, `TrialRecord` or anything inside them) or to the
+//! tables' layout bumps [`STORE_SCHEMA`] and adds the step that converts the old values.
+
+use std::path::Path;
+
+use redb::{Database, ReadableTable, TableDefinition, TableHandle, WriteTransaction};
+
+use super::{failed, schema_v0, AXES, HISTORY, LAW_STATE};
+use crate::Error;
+
+/// The schema this server writes.
+///
+/// 0. `axes`: axis id → the whole axis state, law state inside; `history`: (axis id,
+///    iteration) → trial record with a gain that is always there. Values in the wire codec's
+///    body encoding (ef185b1 and before; no `meta` table). Frozen in [`schema_v0`].
+/// 1. `axes`: axis id → `AxisRecord` (configuration with `LawSpec` families and a chirp's
+///    sweep end, current input, statistics); `law_state`: axis id → the law's own encoding of
+///    its state, U_i included; `history`: records whose gain is optional; `meta`.
+pub const STORE_SCHEMA: u32 = 1;
+
+pub(super) const META: TableDefinition<&str, u32> = TableDefinition::new("meta");
+pub(super) const SCHEMA_KEY: &str = "schema";
+
+/// One upgrade step: `STEPS[v]` takes a store from schema `v` to `v + 1`, inside the open
+/// transaction. It converts values only; the version is written once, after the last step.
+type Step = fn(&WriteTransaction, &Path) -> Result<(), Error>;
+
+const STEPS: [Step; STORE_SCHEMA as usize] = [v0_to_v1];
+
+/// Schema 0 → 1: every axis split into its record and its law's state, every trial record's
+/// gain made optional. A value that does not convert stops the upgrade, naming it.
+fn v0_to_v1(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
+    let bad = |what: String| {
+        move |source| Error::Upgrade {
+            path: path.into(),
+            what,
+            source: Box::new(source),
+        }
+    };
+    let mut axes = txn
+        .open_table(AXES)
+        .map_err(failed(path, "open the axes table"))?;
+    let old: Vec<(String, Vec<u8>)> = axes
+        .iter()
+        .map_err(failed(path, "read the axes table"))?
+        .map(|entry| {
+            let (id, bytes) = entry.map_err(failed(path, "read the axes table"))?;
+            Ok((id.value().to_string(), bytes.value().to_vec()))
+        })
+        .collect::<Result<_, Error>>()?;
+    let mut laws = txn
+        .open_table(LAW_STATE)
+        .map_err(failed(path, "create the law state table"))?;
+    for (id, bytes) in old {
+        let stored = schema_v0::axis(&bytes).map_err(bad(format!("axis {id:?}")))?;
+        axes.insert(id.as_str(), stored.record.as_slice())
+            .map_err(failed(path, "write an axis record"))?;
+        laws.insert(id.as_str(), stored.law.as_slice())
+            .map_err(failed(path, "write a law state"))?;
+    }
+    let mut history = txn
+        .open_table(HISTORY)
+        .map_err(failed(path, "open the history table"))?;
+    let old: Vec<((String, u64), Vec<u8>)> = history
+        .iter()
+        .map_err(failed(path, "read the history table"))?
+        .map(|entry| {
+            let (key, bytes) = entry.map_err(failed(path, "read the history table"))?;
+            let (id, iteration) = key.value();
+            Ok(((id.to_string(), iteration), bytes.value().to_vec()))
+        })
+        .collect::<Result<_, Error>>()?;
+    for ((id, iteration), bytes) in old {
+        let record =
+            schema_v0::record(&bytes).map_err(bad(format!("trial {iteration} of axis {id:?}")))?;
+        history
+            .insert((id.as_str(), iteration), record.as_slice())
+            .map_err(failed(path, "write a trial record"))?;
+    }
+    Ok(())
+}
+
+/// Brings the store at `path` to [`STORE_SCHEMA`], or refuses it unchanged if it is newer.
+pub(super) fn upgrade(db: &Database, path: &Path) -> Result<(), Error> {
+    let found = stored_schema(db, path)?;
+    match found {
+        Some(found) if found > STORE_SCHEMA => {
+            return Err(Error::StoreTooNew {
+                path: path.into(),
+                found,
+                supported: STORE_SCHEMA,
+            })
+        }
+        Some(STORE_SCHEMA) => return Ok(()),
+        _ => {}
+    }
+    let txn = db
+        .begin_write()
+        .map_err(failed(path, "begin the upgrade"))?;
+    if let Some(from) = found {
+        for step in &STEPS[from as usize..] {
+            step(&txn, path)?;
+        }
+    }
+    txn.open_table(AXES)
+        .map_err(failed(path, "create the axes table"))?;
+    txn.open_table(LAW_STATE)
+        .map_err(failed(path, "create the law state table"))?;
+    txn.open_table(HISTORY)
+        .map_err(failed(path, "create the history table"))?;
+    txn.open_table(META)
+        .map_err(failed(path, "create the meta table"))?
+        .insert(SCHEMA_KEY, STORE_SCHEMA)
+        .map_err(failed(path, format!("write schema version {STORE_SCHEMA}")))?;
+    txn.commit().map_err(failed(
+        path,
+        format!("commit the upgrade to schema {STORE_SCHEMA}"),
+    ))?;
+    if let Some(from) = found {
+        tracing::info!(
+            path = %path.display(),
+            "state store upgraded from schema {from} to {STORE_SCHEMA}"
+        );
+    }
+    Ok(())
+}
+
+/// The version stored, schema 0 for a store from before versions, `None` for one with no
+/// tables at all.
+pub(super) fn stored_schema(db: &Database, path: &Path) -> Result<Option<u32>, Error> {
+    let txn = db
+        .begin_read()
+        .map_err(failed(path, "begin reading the schema version"))?;
+    let tables: Vec<String> = txn
+        .list_tables()
+        .map_err(failed(path, "list the tables"))?
+        .map(|t| t.name().to_string())
+        .collect();
+    if !tables.iter().any(|t| t == META.name()) {
+        let old = [AXES.name(), HISTORY.name()];
+        return Ok(tables
+            .iter()
+            .any(|t| old.contains(&t.as_str()))
+            .then_some(0));
+    }
+    let meta = txn
+        .open_table(META)
+        .map_err(failed(path, "open the meta table"))?;
+    let version = meta
+        .get(SCHEMA_KEY)
+        .map_err(failed(path, "read the schema version"))?;
+    match version {
+        Some(v) => Ok(Some(v.value())),
+        None => Err(Error::DamagedStore {
+            path: path.into(),
+            problem: format!("has a meta table without a {SCHEMA_KEY:?} entry"),
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use ilc_proto::StopRule;
+    use redb::{Database, ReadableTableMetadata};
+
+    use super::*;
+    use crate::axis::tests::config;
+    use crate::axis::Axis;
+    use crate::store::{Store, Write, DB_FILE};
+
+    /// A store holding one axis, closed.
+    fn store_with_one_axis(dir: &Path) -> Axis {
+        let axis = Axis::create(config("a", StopRule::default())).unwrap();
+        let store = Store::open(dir).unwrap();
+        store
+            .commit(
+                &[Write::Axis {
+                    id: "a".into(),
+                    stored: axis.stored().unwrap(),
+                }],
+                true,
+            )
+            .unwrap();
+        axis
+    }
+
+    fn stamp(path: &Path, version: u32) {
+        let db = Database::open(path).unwrap();
+        let txn = db.begin_write().unwrap();
+        txn.open_table(META)
+            .unwrap()
+            .insert(SCHEMA_KEY, version)
+            .unwrap();
+        txn.commit().unwrap();
+    }
+
+    #[test]
+    fn a_new_store_is_written_with_the_current_schema() {
+        let dir = tempfile::tempdir().unwrap();
+        store_with_one_axis(dir.path());
+        let db = Database::open(dir.path().join(DB_FILE)).unwrap();
+        let txn = db.begin_read().unwrap();
+        let meta = txn.open_table(META).unwrap();
+        assert_eq!(meta.get(SCHEMA_KEY).unwrap().unwrap().value(), STORE_SCHEMA);
+    }
+
+    #[test]
+    fn a_store_from_a_newer_server_is_refused_naming_both_versions_and_left_as_it_is() {
+        let dir = tempfile::tempdir().unwrap();
+        let axis = store_with_one_axis(dir.path());
+        let path = dir.path().join(DB_FILE);
+        let future = STORE_SCHEMA + 1;
+        stamp(&path, future);
+        let before = std::fs::read(&path).unwrap();
+
+        let err = Store::open(dir.path())
+            .err()
+            .expect("a future schema was opened");
+        match &err {
+            Error::StoreTooNew {
+                found, supported, ..
+            } => assert_eq!((*found, *supported), (future, STORE_SCHEMA)),
+            other => panic!("expected StoreTooNew, got {other:?}"),
+        }
+        let msg = err.to_string();
+        assert!(msg.contains(&format!("schema version {future}")), "{msg}");
+        assert!(
+            msg.contains(&format!("this server's {STORE_SCHEMA}")),
+            "{msg}"
+        );
+        assert!(msg.contains(&path.display().to_string()), "{msg}");
+        assert!(std::fs::read(&path).unwrap() == before, "the file changed");
+
+        // Still the future stamp and the same axis, read without our code.
+        let db = Database::open(&path).unwrap();
+        let txn = db.begin_read().unwrap();
+        let meta = txn.open_table(META).unwrap();
+        assert_eq!(meta.get(SCHEMA_KEY).unwrap().unwrap().value(), future);
+        assert_eq!(txn.open_table(AXES).unwrap().len().unwrap(), 1);
+        drop((meta, txn, db));
+        stamp(&path, STORE_SCHEMA);
+        let store = Store::open(dir.path()).unwrap();
+        assert_eq!(
+            store.axes().unwrap(),
+            vec![("a".to_string(), axis.stored().unwrap())]
+        );
+    }
+
+    #[test]
+    fn a_store_without_a_version_whose_values_are_not_schema_0_is_refused_and_left_as_it_is() {
+        // Schema 1 values with the meta table gone look like schema 0 but do not convert.
+        // (tests/store_upgrade.rs upgrades a real schema-0 store.)
+        let dir = tempfile::tempdir().unwrap();
+        store_with_one_axis(dir.path());
+        let path = dir.path().join(DB_FILE);
+        {
+            let db = Database::open(&path).unwrap();
+            let txn = db.begin_write().unwrap();
+            assert!(txn.delete_table(META).unwrap());
+            txn.commit().unwrap();
+            assert_eq!(stored_schema(&db, &path).unwrap(), Some(0));
+        }
+        let before = std::fs::read(&path).unwrap();
+        let err = Store::open(dir.path()).err().expect("garbage was upgraded");
+        assert!(
+            matches!(&err, Error::Upgrade { what, .. } if what.contains("axis \"a\"")),
+            "{err:?}"
+        );
+        assert!(
+            err.to_string().contains(&path.display().to_string()),
+            "{err}"
+        );
+        assert!(std::fs::read(&path).unwrap() == before, "the file changed");
+    }
+}
