@@ -36,11 +36,14 @@ pub struct Reply {
     pub bytes: Vec<u8>,
 }
 
+/// A failed commit's error, shared by its batch, and the reply that was not sent.
+type Failed = (Arc<Error>, Option<Reply>);
+
 struct Job {
     writes: Vec<Write>,
     reply: Option<Reply>,
     /// On failure the reply comes back unsent, for the waiter to answer with the error.
-    done: oneshot::Sender<Result<(), (Arc<Error>, Option<Reply>)>>,
+    done: oneshot::Sender<Result<(), Failed>>,
 }
 
 /// Handle for submitting writes; cheap to clone. The thread ends when every handle is gone.
