@@ -125,8 +125,12 @@ fn bad_scenarios_are_refused_with_a_reason() {
                     .try_for_each(|l| law_spec(l, 0.1, 2000).map(drop))
                     .map(|_| s)
             })
-            .unwrap_err()
-            .to_string();
+            .unwrap_err();
+        // The reason may sit further down the source chain, where main's report shows it.
+        let err = std::iter::successors(Some(&err as &dyn std::error::Error), |e| e.source())
+            .map(|e| e.to_string())
+            .collect::<Vec<_>>()
+            .join(": ");
         assert!(err.contains(expect), "{to}: {err}");
     }
 }
