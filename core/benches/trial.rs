@@ -1,21 +1,27 @@
 //! One simulated trial of the linear motor (eq. 19) at N = 2000, noise included, alone and as
 //! the offline loop runs it: plant and noise, one AG-MFIIC update, and the clean error.
 //!
-//! Target: the whole periodic trial ≤ 30 µs.
+//! Target: the whole periodic trial ≤ 30 µs; after criterion's report its median is printed
+//! beside it, with MISSED when it misses.
 
 use std::hint::black_box;
+use std::time::SystemTime;
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, Criterion};
 use ilc_core::law::{build, grammar};
 use ilc_core::plant::{OutputNoise, SimulatedPlant, TransferFunction, TrialMode};
 use ilc_core::reference::chirp;
 use ilc_core::rms_error;
 
 const N: usize = 2000;
+const GROUP: &str = "simulated_trial_n2000";
+
+#[path = "verdict.rs"]
+mod verdict;
 
 fn trial(c: &mut Criterion) {
     let r = chirp(1.0, 0.0, 100.0, N, 1e-3);
-    let mut group = c.benchmark_group("simulated_trial_n2000");
+    let mut group = c.benchmark_group(GROUP);
     for (name, mode) in [
         ("periodic", TrialMode::Periodic),
         ("transient", TrialMode::Transient),
@@ -61,4 +67,14 @@ fn trial(c: &mut Criterion) {
 }
 
 criterion_group!(benches, trial);
-criterion_main!(benches);
+
+fn main() {
+    let started = SystemTime::now();
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    verdict::report(
+        started,
+        GROUP,
+        &[("periodic_with_update_and_metrics", 30.0)],
+    );
+}
