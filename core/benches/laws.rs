@@ -1,10 +1,11 @@
-//! One learning update of each law at the paper's trial length N = 2000.
+//! One learning update of each law at the paper's trial length N = 2000, each on a trial that
+//! answers the law's previous input.
 //!
 //! Target: ≤ 15 µs per update; after criterion's report each law's median is printed beside
 //! it, with MISSED when it misses.
 
 use std::hint::black_box;
-use std::time::SystemTime;
+use std::time::{Duration, Instant, SystemTime};
 
 use criterion::{criterion_group, Criterion};
 use ilc_core::law::grammar::{nliic, preset};
@@ -14,6 +15,8 @@ use ilc_proto::LawSpec;
 
 const N: usize = 2000;
 const NOISE_STD: f64 = 0.1;
+/// Trials per run, as in the paper's study.
+const TRIALS: u64 = 1000;
 const TARGET_US: f64 = 15.0;
 const GROUP: &str = "law_update_n2000";
 
@@ -37,20 +40,39 @@ fn specs() -> [LawSpec; 4] {
 
 fn law_update(c: &mut Criterion) {
     let r = chirp(1.0, 0.0, 100.0, N, 1e-3);
-    // A plausible measured output: r delayed a sample and scaled, plus noise.
-    let y: Vec<f64> = (0..N)
-        .map(|t| 0.8 * r[(t + N - 1) % N] + NOISE_STD * pseudo_noise(t))
-        .collect();
     let mut group = c.benchmark_group(GROUP);
     for spec in specs() {
         let mut law = build(&spec, &r).expect("the presets build");
-        let mut next = vec![0.0; N];
+        let (mut u, mut next, mut y) = (r.clone(), vec![0.0; N], vec![0.0; N]);
         let mut iteration = 0u64;
         group.bench_function(spec.name(), |b| {
-            b.iter(|| {
-                iteration += 1;
-                law.step(black_box(&y), iteration, &mut next)
-                    .expect("a valid trial")
+            b.iter_custom(|iters| {
+                let mut spent = Duration::ZERO;
+                for _ in 0..iters {
+                    // Start over after the study's 1000 trials, so the figure does not depend
+                    // on how many steps criterion takes: over 10^4 trials NLIIC's damped bins
+                    // decay into subnormal numbers, which are slow.
+                    if iteration == TRIALS {
+                        law = build(&spec, &r).expect("the presets build");
+                        u.copy_from_slice(&r);
+                        iteration = 0;
+                    }
+                    iteration += 1;
+                    // The law keeps U_i, so each trial must answer its last input: a fixed y
+                    // drives MFIIC's input to Inf within a few thousand steps, and the bench
+                    // would time arithmetic on Inf and NaN. A plausible plant: u delayed a
+                    // sample and scaled, plus fresh noise. Only the update is timed.
+                    for (t, out) in y.iter_mut().enumerate() {
+                        let noise = pseudo_noise(t + N * iteration as usize);
+                        *out = 0.8 * u[(t + N - 1) % N] + NOISE_STD * noise;
+                    }
+                    let start = Instant::now();
+                    law.step(black_box(&y), iteration, &mut next)
+                        .expect("a valid trial");
+                    spent += start.elapsed();
+                    std::mem::swap(&mut u, &mut next);
+                }
+                spent
             })
         });
     }
