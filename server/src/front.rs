@@ -41,8 +41,11 @@ pub async fn start(
         (Leaf::Admin, keys.admin()),
     ];
     for (leaf, key) in routes {
+        // Queries still on their way when the loop stops at shutdown are dropped without
+        // zenoh's "sending on a closed channel" error; zenoh still ends them for their peers.
         let queryable = session
             .declare_queryable(&key)
+            .with(ilc_link::QuietFifo)
             .await
             .map_err(|e| declare_error(&key, e))?;
         let registry = registry.clone();
