@@ -104,6 +104,16 @@ impl Proc {
         }
     }
 
+    /// SIGTERM, as an operator stopping it would, then waits for the exit.
+    pub fn terminate(self, timeout: Duration) -> Result<std::process::ExitStatus> {
+        let pid = self.child.id().to_string();
+        let sent = Command::new("kill").args(["-TERM", &pid]).status()?;
+        if !sent.success() {
+            bail!("kill -TERM {pid} failed: {sent}");
+        }
+        self.wait(timeout)
+    }
+
     /// SIGKILL, as a crash would.
     pub fn kill(&mut self) {
         let _ = self.child.kill();
@@ -148,7 +158,12 @@ pub struct Rig {
 impl Rig {
     /// Writes a server configuration with the given `[[axis]]` tables.
     pub fn new(axes_toml: &str) -> Result<Rig> {
-        let dir = tempfile::tempdir()?;
+        Rig::new_in(&std::env::temp_dir(), axes_toml)
+    }
+
+    /// [`Rig::new`] with the state directory under `parent`, for a store on a chosen disk.
+    pub fn new_in(parent: &Path, axes_toml: &str) -> Result<Rig> {
+        let dir = tempfile::tempdir_in(parent)?;
         let port = free_port();
         let config = format!(
             "namespace = \"ilc\"\nstate_dir = \"{state}\"\n\n[zenoh]\nmode = \"peer\"\nlisten = [\"{endpoint}\"]\n\n{axes_toml}",
@@ -165,9 +180,16 @@ impl Rig {
 
     /// Starts `ilc-server` and waits until it listens.
     pub fn start_server(&self) -> Result<Proc> {
-        let mut cmd = Command::new(binary("ilc-server"));
-        cmd.arg("--config").arg(self.dir.path().join("server.toml"));
-        let server = Proc::spawn(cmd)?;
+        self.start_server_from(Command::new(binary("ilc-server")))
+    }
+
+    /// [`Rig::start_server`] for a given `ilc-server` command: another build of it (a
+    /// benchmark's release binary, say), or one with its own environment.
+    pub fn start_server_from(&self, mut server: Command) -> Result<Proc> {
+        server
+            .arg("--config")
+            .arg(self.dir.path().join("server.toml"));
+        let server = Proc::spawn(server)?;
         server.wait_for_line("ilc-server listening on", Duration::from_secs(30))?;
         Ok(server)
     }
@@ -235,4 +257,12 @@ impl Rig {
 
 pub fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
+}
+
+/// An `[[axis]]` table: `law` (a preset name) tracking a 0–100 Hz chirp of `n` samples at 1 kHz.
+pub fn axis_toml(id: &str, law: &str, n: usize) -> String {
+    format!(
+        "[[axis]]\nid = \"{id}\"\nlaw = \"{law}\"\nreference = {{ kind = \"chirp\", amplitude = 1.0, \
+         f0 = 0.0, f1 = 100.0, n = {n}, sample_period = 0.001 }}\n\n"
+    )
 }

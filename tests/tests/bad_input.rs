@@ -6,8 +6,6 @@ use ilc_link::{Error, Link, LinkConfig};
 use ilc_proto::{codec, ErrorCode, InputRequest, Message, NextInput, TrialReport};
 use ilc_tests::Rig;
 
-const AXIS: &str = "[[axis]]\nid = \"x\"\nlaw = \"ag-mfiic\"\nreference = { kind = \"chirp\", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000, sample_period = 0.001 }\n";
-
 fn report(axis: &str, iteration: u64, y: Vec<f64>) -> Message {
     Message::TrialReport(TrialReport {
         axis: axis.into(),
@@ -40,7 +38,7 @@ async fn raw(link: &Link, key: &str, bytes: Vec<u8>) -> (ErrorCode, String) {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn bad_input_is_refused_with_its_reason_and_changes_nothing() {
-    let rig = Rig::new(AXIS).unwrap();
+    let rig = Rig::new(&ilc_tests::axis_toml("x", "ag-mfiic", 2000)).unwrap();
     let _server = rig.start_server().unwrap();
     let link = Link::open(LinkConfig::client(rig.endpoint()))
         .await

@@ -9,11 +9,8 @@ use ilc_core::reference;
 use ilc_proto::{LawSpec, ReferenceSpec};
 use ilc_tests::{run, Proc, Rig};
 
-const CHIRP_100: &str =
-    "{ kind = \"chirp\", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000, sample_period = 0.001 }";
-
 fn axis(id: &str, law: &str) -> String {
-    format!("[[axis]]\nid = \"{id}\"\nlaw = \"{law}\"\nreference = {CHIRP_100}\n\n")
+    ilc_tests::axis_toml(id, law, 2000)
 }
 
 /// E_rms per trial of the same law, plant and seed, run offline.
