@@ -6,11 +6,13 @@
 //! cargo bench -p ilc-server --bench network -- --samples 2000 --trials 100 --skip-memory
 //! ```
 //!
-//! Prints one table: trial round trip (plant report → next input) p50/p99 with full and
-//! relaxed durability and their ratios to the baselines, the server's parts timed alone
-//! (learning step, codec, store commit, the link's blocking-pool hops), trials per second
-//! with 1 and 64 axes, and the resident memory of a real `ilc-server` process holding 1000
-//! axes. State directories are made under `CARGO_TARGET_TMPDIR`, on the project's disk.
+//! Prints: the trial round trip (plant report → next input) p50/p99 with immediate and
+//! relaxed durability beside its baselines; where a round trip goes (the plant's link, the
+//! server's two hand-offs and its reply send, timed on an echo that does no work, and the
+//! server's parts timed alone: codec, the axis task's learning and encoding, store commits);
+//! trials per second with 1 and 64 axes; and the resident memory of a real `ilc-server`
+//! process holding 1000 axes. Each target is printed beside its figure, met or MISSED.
+//! State directories are made under `CARGO_TARGET_TMPDIR`, on the project's disk.
 
 mod echo;
 mod fsync;
@@ -28,8 +30,9 @@ use clap::Parser;
 use ilc_proto::codec;
 use ilc_server::Durability;
 
-use crate::report::{latency_header, latency_row, load_average, mount_of, verdict};
-use crate::round_trip::Latencies;
+use crate::report::{
+    figure_row, latency_header, latency_row, load_average, mount_of, target_header, target_row,
+};
 use crate::trial::{input_of, report_of, stored_bytes_per_trial};
 
 #[derive(Parser)]
@@ -37,8 +40,8 @@ struct Args {
     /// Samples per trial.
     #[arg(long, default_value_t = 2000)]
     n: usize,
-    /// Timed samples of each latency (after the warm-up); echo, fsync and both round trips
-    /// are taken in turn.
+    /// Timed samples of each latency (after the warm-up); the baselines, the echoes, the
+    /// server's parts and both round trips are taken in turn, one sample each.
     #[arg(long, default_value_t = 1000)]
     samples: usize,
     /// Untimed round trips before each measurement.
@@ -63,6 +66,15 @@ struct Args {
     bench: bool,
 }
 
+/// Immediate round trip p50 over (echo p50 + fsync p50).
+const IMMEDIATE_OVER_BASELINE: f64 = 1.3;
+/// Relaxed round trip p50 over echo p50.
+const RELAXED_OVER_ECHO: f64 = 1.5;
+/// Trials per second with 64 axes, immediate durability.
+const TRIALS_PER_S_64_AXES: f64 = 5000.0;
+/// VmRSS after the trials and VmHWM of a server with 1000 axes.
+const RSS_MB_1000_AXES: f64 = 250.0;
+
 #[tokio::main(flavor = "multi_thread")]
 async fn main() -> anyhow::Result<()> {
     let args = Args::parse();
@@ -80,62 +92,49 @@ async fn main() -> anyhow::Result<()> {
     let report_bytes = codec::encode(&report_of(&input_of(args.n), 0.9))?.len();
     let reply_bytes = codec::encode(&input_of(args.n).into())?.len();
     let stored_bytes = stored_bytes_per_trial(args.n)?;
+    let l = round_trip::latencies(&args, scratch, report_bytes, reply_bytes, stored_bytes).await?;
 
-    let Latencies {
-        echo,
-        fsync,
-        immediate,
-        relaxed,
-    } = round_trip::latencies(&args, scratch, report_bytes, reply_bytes, stored_bytes).await?;
-    let link_echo = echo::link_echo(&args).await?;
-    let parts = parts::server_parts(&args, scratch)?;
     latency_header("latency (ms)");
     latency_row(
         &format!("raw zenoh echo {report_bytes} B → {reply_bytes} B"),
-        &echo,
+        &l.echo,
     );
-    latency_row("  echo via Link::request, blocking-pool reply", &link_echo);
-    latency_row(&format!("write + fsync {stored_bytes} B"), &fsync);
-    latency_row("  server part: learning step (law, stats)", &parts.learn);
+    latency_row(&format!("write + fsync {stored_bytes} B"), &l.fsync);
+    latency_row("trial round trip, immediate", &l.immediate);
+    latency_row("trial round trip, relaxed", &l.relaxed);
+    println!();
+    latency_header("where a round trip goes (ms)");
+    latency_row("echo via the plant's Link::request", &l.link_echo);
+    latency_row("  and through the server's two hand-offs", &l.handoff_echo);
     latency_row(
-        "  server part: codec, both messages, both ends",
-        &parts.codec,
+        "    hand-off 1: query callback → axis task",
+        &l.hops.to_task,
     );
-    latency_row(
-        "  server part: store commit, immediate",
-        &parts.commit_immediate,
-    );
-    latency_row(
-        "  server part: store commit, relaxed",
-        &parts.commit_relaxed,
-    );
-    latency_row("trial round trip, immediate", &immediate);
-    latency_row("trial round trip, relaxed", &relaxed);
+    latency_row("    hand-off 2: axis task → committer", &l.hops.to_thread);
+    latency_row("    reply send from the committer thread", &l.hops.send);
+    for (name, samples) in parts::NAMES.iter().zip(&l.parts) {
+        latency_row(name, samples);
+    }
     println!();
 
-    let ratio_immediate = immediate.p50() / (echo.p50() + fsync.p50());
-    let ratio_relaxed = relaxed.p50() / echo.p50();
-    println!("{:<44} {:>9} {:>9}", "ratio (p50)", "measured", "aim");
-    println!(
-        "{:<44} {:>9.2} {:>9} {}",
+    let ratio_immediate = l.immediate.p50() / (l.echo.p50() + l.fsync.p50());
+    let ratio_relaxed = l.relaxed.p50() / l.echo.p50();
+    target_header("ratio (p50)");
+    target_row(
         "immediate / (echo + fsync)",
-        ratio_immediate,
-        "≤ 1.20",
-        verdict(ratio_immediate <= 1.2)
+        &format!("{ratio_immediate:.2}"),
+        &format!("≤ {IMMEDIATE_OVER_BASELINE:.2}"),
+        ratio_immediate <= IMMEDIATE_OVER_BASELINE,
     );
-    println!(
-        "{:<44} {:>9.2} {:>9} {}",
+    target_row(
         "relaxed / echo",
-        ratio_relaxed,
-        "≤ 1.20",
-        verdict(ratio_relaxed <= 1.2)
+        &format!("{ratio_relaxed:.2}"),
+        &format!("≤ {RELAXED_OVER_ECHO:.2}"),
+        ratio_relaxed <= RELAXED_OVER_ECHO,
     );
     println!();
 
-    println!(
-        "{:<44} {:>9} {:>9}",
-        "throughput (trials/s)", "measured", "aim"
-    );
+    target_header("throughput (trials/s)");
     for durability in [Durability::Immediate, Durability::Relaxed] {
         for axes in [1, args.axes] {
             let trials = if axes == 1 {
@@ -144,51 +143,47 @@ async fn main() -> anyhow::Result<()> {
                 args.trials
             };
             let rate = throughput::throughput(&args, scratch, durability, axes, trials).await?;
-            let aim = (axes == 64 && durability == Durability::Immediate).then_some(3000.0);
-            println!(
-                "{:<44} {:>9.0} {:>9} {}",
-                format!(
-                    "{axes} {} × {trials} trials, {}",
-                    if axes == 1 { "axis" } else { "axes" },
-                    name(durability)
-                ),
-                rate,
-                aim.map_or(String::new(), |a| format!("≥ {a:.0}")),
-                aim.map_or("", |a| verdict(rate >= a))
+            let label = format!(
+                "{axes} {} × {trials} trials, {}",
+                if axes == 1 { "axis" } else { "axes" },
+                name(durability)
             );
+            let rate_text = format!("{rate:.0}");
+            if axes == 64 && durability == Durability::Immediate {
+                let target = format!("≥ {TRIALS_PER_S_64_AXES:.0}");
+                target_row(&label, &rate_text, &target, rate >= TRIALS_PER_S_64_AXES);
+            } else {
+                figure_row(&label, &rate_text);
+            }
         }
     }
     println!();
 
     if !args.skip_memory {
         let mem = memory::memory(&args, scratch).await?;
-        println!(
-            "{:<44} {:>9} {:>9}",
-            "server resident memory (MB)", "measured", "aim"
+        target_header("server resident memory (MB)");
+        figure_row(
+            &format!("{} axes loaded, before any trial (VmRSS)", args.mem_axes),
+            &format!("{:.0}", mem.loaded_rss_mb),
         );
-        println!(
-            "{:<44} {:>9.0}",
-            format!("{} axes loaded, before any trial (VmRSS)", args.mem_axes),
-            mem.loaded_rss_mb
-        );
-        println!(
-            "{:<44} {:>9.0} {:>9} {}",
-            format!("after {} trials on every axis (VmRSS)", args.mem_trials),
-            mem.rss_mb,
-            "< 300",
-            verdict(mem.rss_mb < 300.0)
-        );
-        println!(
-            "{:<44} {:>9.0} {:>9} {}",
-            "peak during the run (VmHWM)",
-            mem.hwm_mb,
-            "< 300",
-            verdict(mem.hwm_mb < 300.0)
-        );
-        println!(
-            "{:<44} {:>9.0}",
-            format!("trials/s of the memory run ({} plants)", args.mem_axes),
-            mem.rate
+        let measured = [
+            (
+                format!("after {} trials on every axis (VmRSS)", args.mem_trials),
+                mem.rss_mb,
+            ),
+            ("peak during the run (VmHWM)".to_string(), mem.hwm_mb),
+        ];
+        for (label, mb) in measured {
+            if args.mem_axes == 1000 {
+                let target = format!("< {RSS_MB_1000_AXES:.0}");
+                target_row(&label, &format!("{mb:.0}"), &target, mb < RSS_MB_1000_AXES);
+            } else {
+                figure_row(&label, &format!("{mb:.0}"));
+            }
+        }
+        figure_row(
+            &format!("trials/s of the memory run ({} plants)", args.mem_axes),
+            &format!("{:.0}", mem.rate),
         );
         println!(
             "history of axis m0 served back: {} records; store file {:.0} MB",

@@ -1,4 +1,5 @@
-//! Printing: latency samples and their quantiles, table rows, verdicts, and the machine's state.
+//! Printing: latency samples and their quantiles, table rows, targets met or MISSED, and the
+//! machine's state.
 
 use std::path::Path;
 use std::time::Duration;
@@ -42,12 +43,19 @@ pub fn latency_row(label: &str, s: &Samples) {
     );
 }
 
-pub fn verdict(met: bool) -> &'static str {
-    if met {
-        "met"
-    } else {
-        "MISSED"
-    }
+pub fn target_header(title: &str) {
+    println!("{title:<44} {:>9} {:>9}", "measured", "target");
+}
+
+/// A figure beside its target, met or MISSED.
+pub fn target_row(label: &str, measured: &str, target: &str, met: bool) {
+    let verdict = if met { "met" } else { "MISSED" };
+    println!("{label:<44} {measured:>9} {target:>9} {verdict}");
+}
+
+/// A figure with no target.
+pub fn figure_row(label: &str, measured: &str) {
+    println!("{label:<44} {measured:>9}");
 }
 
 /// The 1, 5 and 15 minute load averages.

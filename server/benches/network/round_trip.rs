@@ -1,5 +1,5 @@
 //! The trial round trip (plant report → next input) against a real server, taken sample by
-//! sample in turn with its baselines.
+//! sample in turn with its baselines, the echoes that split it and the server's parts.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -9,11 +9,12 @@ use ilc_link::Link;
 use ilc_proto::{InputRequest, NextInput};
 use ilc_server::{Durability, Server};
 
-use crate::echo::Echo;
+use crate::echo::{Echo, HandoffEcho, Hops, LinkEcho};
 use crate::fsync::Fsync;
 use crate::in_process::{client_of, server_config};
+use crate::parts::Parts;
 use crate::report::Samples;
-use crate::trial::{next, report_of};
+use crate::trial::{input_of, next, report_of};
 use crate::Args;
 
 /// One plant on one axis of its own server: the time from sending the report to holding
@@ -61,11 +62,18 @@ impl Plant {
     }
 }
 
-/// The round trips and their baselines, taken in turn sample by sample so that load from
-/// elsewhere on the machine falls on all of them alike.
+/// The round trips, their baselines, the echoes between them and the server's parts, taken
+/// in turn sample by sample so that load from elsewhere on the machine falls on all of them
+/// alike. (Timed in a loop of their own, the parts' durable commit mostly measured the wait
+/// for a CPU after its fsync: a thread busy back to back wakes behind other work.)
 pub struct Latencies {
     pub echo: Samples,
+    pub link_echo: Samples,
+    pub handoff_echo: Samples,
+    pub hops: Hops,
     pub fsync: Samples,
+    /// In the order of [`crate::parts::NAMES`].
+    pub parts: [Samples; 4],
     pub immediate: Samples,
     pub relaxed: Samples,
 }
@@ -77,15 +85,26 @@ pub async fn latencies(
     reply_bytes: usize,
     stored_bytes: usize,
 ) -> anyhow::Result<Latencies> {
+    let input = input_of(args.n);
     let echo = Echo::start(report_bytes, reply_bytes).await?;
+    let link_echo = LinkEcho::start(&input).await?;
+    let handoff_echo = HandoffEcho::start(&input).await?;
     let fsync = Fsync::start(scratch, stored_bytes)?;
+    let mut parts = Parts::start(scratch, args.n)?;
     let mut immediate = Plant::start(args, scratch, Durability::Immediate).await?;
     let mut relaxed = Plant::start(args, scratch, Durability::Relaxed).await?;
-    let mut times: [Vec<Duration>; 4] = Default::default();
+    let mut times: [Vec<Duration>; 10] = Default::default();
     for i in 0..args.warmup + args.samples {
+        let [codec, axis_task, durable, lazy] = parts.sample()?;
         let taken = [
             echo.sample().await?,
+            link_echo.sample().await?,
+            handoff_echo.sample().await?,
             fsync.sample()?,
+            codec,
+            axis_task,
+            durable,
+            lazy,
             immediate.sample().await?,
             relaxed.sample().await?,
         ];
@@ -96,12 +115,19 @@ pub async fn latencies(
         }
     }
     echo.stop().await?;
+    link_echo.stop().await?;
+    let hops = handoff_echo.stop(args.warmup).await?;
     immediate.stop().await?;
     relaxed.stop().await?;
-    let [echo, fsync, immediate, relaxed] = times.map(Samples::new);
+    let [echo, link_echo, handoff_echo, fsync, codec, axis_task, durable, lazy, immediate, relaxed] =
+        times.map(Samples::new);
     Ok(Latencies {
         echo,
+        link_echo,
+        handoff_echo,
+        hops,
         fsync,
+        parts: [codec, axis_task, durable, lazy],
         immediate,
         relaxed,
     })
