@@ -59,6 +59,10 @@ struct Args {
     /// Trials on every axis of the memory run.
     #[arg(long, default_value_t = 20)]
     mem_trials: u64,
+    /// Plants of the memory run driven at once, the next ones after they finish (default:
+    /// one per axis); fewer tells the axes' own memory from that of the trials in flight.
+    #[arg(long)]
+    mem_plants: Option<usize>,
     #[arg(long)]
     skip_memory: bool,
     /// Passed by `cargo bench`; ignored.
@@ -142,25 +146,31 @@ async fn main() -> anyhow::Result<()> {
             } else {
                 args.trials
             };
-            let rate = throughput::throughput(&args, scratch, durability, axes, trials).await?;
+            let t = throughput::throughput(&args, scratch, durability, axes, trials).await?;
             let label = format!(
                 "{axes} {} × {trials} trials, {}",
                 if axes == 1 { "axis" } else { "axes" },
                 name(durability)
             );
-            let rate_text = format!("{rate:.0}");
+            let rate = format!("{:.0}", t.trials_per_s);
             if axes == 64 && durability == Durability::Immediate {
                 let target = format!("≥ {TRIALS_PER_S_64_AXES:.0}");
-                target_row(&label, &rate_text, &target, rate >= TRIALS_PER_S_64_AXES);
+                let met = t.trials_per_s >= TRIALS_PER_S_64_AXES;
+                target_row(&label, &rate, &target, met);
             } else {
-                figure_row(&label, &rate_text);
+                figure_row(&label, &rate);
             }
+            println!(
+                "  CPU {:.3} ms a trial (server and plants), waiting for a CPU {:.3} ms",
+                t.cpu_ms, t.waiting_ms
+            );
         }
     }
     println!();
 
     if !args.skip_memory {
         let mem = memory::memory(&args, scratch).await?;
+        let plants = args.mem_plants.unwrap_or(args.mem_axes).min(args.mem_axes);
         target_header("server resident memory (MB)");
         figure_row(
             &format!("{} axes loaded, before any trial (VmRSS)", args.mem_axes),
@@ -174,7 +184,7 @@ async fn main() -> anyhow::Result<()> {
             ("peak during the run (VmHWM)".to_string(), mem.hwm_mb),
         ];
         for (label, mb) in measured {
-            if args.mem_axes == 1000 {
+            if args.mem_axes == 1000 && plants == 1000 {
                 let target = format!("< {RSS_MB_1000_AXES:.0}");
                 target_row(&label, &format!("{mb:.0}"), &target, mb < RSS_MB_1000_AXES);
             } else {
@@ -182,7 +192,7 @@ async fn main() -> anyhow::Result<()> {
             }
         }
         figure_row(
-            &format!("trials/s of the memory run ({} plants)", args.mem_axes),
+            &format!("trials/s of that run, {plants} plants at once"),
             &format!("{:.0}", mem.rate),
         );
         println!(

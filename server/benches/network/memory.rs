@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::process::Command;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use ilc_proto::{HistoryRequest, Message};
@@ -39,12 +39,14 @@ pub async fn memory(args: &Args, scratch: &Path) -> anyhow::Result<Memory> {
     let loaded = proc_status_kb(pid, "VmRSS")?;
 
     let link = Arc::new(client_of(&rig.endpoint()).await?);
-    let rate = drive(
-        &link,
-        (0..args.mem_axes).map(|i| format!("m{i}")),
-        args.mem_trials,
-    )
-    .await?;
+    // Plants in waves: the trials in flight at once, apart from the axes held.
+    let wave = args.mem_plants.unwrap_or(args.mem_axes).max(1);
+    let start = Instant::now();
+    for first in (0..args.mem_axes).step_by(wave) {
+        let axes = (first..(first + wave).min(args.mem_axes)).map(|i| format!("m{i}"));
+        drive(&link, axes, args.mem_trials).await?;
+    }
+    let rate = (args.mem_axes as u64 * args.mem_trials) as f64 / start.elapsed().as_secs_f64();
     let history = link
         .request(
             &link.keys().history("m0"),
