@@ -21,6 +21,7 @@ mod memory;
 mod parts;
 mod report;
 mod round_trip;
+mod schedstat;
 mod throughput;
 mod trial;
 
@@ -194,6 +195,10 @@ async fn main() -> anyhow::Result<()> {
         figure_row(
             &format!("trials/s of that run, {plants} plants at once"),
             &format!("{:.0}", mem.rate),
+        );
+        println!(
+            "  server CPU {:.3} ms a trial, waiting for a CPU {:.3} ms",
+            mem.server_cpu_ms, mem.server_waiting_ms
         );
         println!(
             "history of axis m0 served back: {} records; store file {:.0} MB",

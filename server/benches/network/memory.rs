@@ -10,6 +10,7 @@ use ilc_proto::{HistoryRequest, Message};
 use ilc_tests::{axis_toml, Rig};
 
 use crate::in_process::client_of;
+use crate::schedstat::Schedstat;
 use crate::throughput::drive;
 use crate::Args;
 
@@ -18,6 +19,9 @@ pub struct Memory {
     pub rss_mb: f64,
     pub hwm_mb: f64,
     pub rate: f64,
+    /// CPU time of the server process per trial, and its threads' wait for a CPU.
+    pub server_cpu_ms: f64,
+    pub server_waiting_ms: f64,
     pub history_records: usize,
     pub store_mb: f64,
 }
@@ -41,12 +45,16 @@ pub async fn memory(args: &Args, scratch: &Path) -> anyhow::Result<Memory> {
     let link = Arc::new(client_of(&rig.endpoint()).await?);
     // Plants in waves: the trials in flight at once, apart from the axes held.
     let wave = args.mem_plants.unwrap_or(args.mem_axes).max(1);
+    let pid_text = pid.to_string();
+    let before = Schedstat::of(&pid_text)?;
     let start = Instant::now();
     for first in (0..args.mem_axes).step_by(wave) {
         let axes = (first..(first + wave).min(args.mem_axes)).map(|i| format!("m{i}"));
         drive(&link, axes, args.mem_trials).await?;
     }
-    let rate = (args.mem_axes as u64 * args.mem_trials) as f64 / start.elapsed().as_secs_f64();
+    let trials = (args.mem_axes as u64 * args.mem_trials) as f64;
+    let rate = trials / start.elapsed().as_secs_f64();
+    let spent = Schedstat::of(&pid_text)?.since(&before);
     let history = link
         .request(
             &link.keys().history("m0"),
@@ -87,6 +95,8 @@ pub async fn memory(args: &Args, scratch: &Path) -> anyhow::Result<Memory> {
         rss_mb: mb(rss),
         hwm_mb: mb(hwm),
         rate,
+        server_cpu_ms: spent.cpu_ns as f64 / 1e6 / trials,
+        server_waiting_ms: spent.waiting_ns as f64 / 1e6 / trials,
         history_records,
         store_mb,
     })

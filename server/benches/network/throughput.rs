@@ -9,6 +9,7 @@ use ilc_proto::InputRequest;
 use ilc_server::{Durability, Server};
 
 use crate::in_process::{client_of, server_config};
+use crate::schedstat::Schedstat;
 use crate::trial::{next, report_of};
 use crate::Args;
 
@@ -31,9 +32,9 @@ pub async fn throughput(
     let (config, _dir) = server_config(scratch, durability, axes, args.n)?;
     let server = Server::start(config).await?;
     let link = Arc::new(client_of(&server.locators()[0]).await?);
-    let before = Schedstat::now()?;
+    let before = Schedstat::of("self")?;
     let trials_per_s = drive(&link, (0..axes).map(|i| format!("ax{i}")), trials).await?;
-    let spent = Schedstat::now()?.since(&before);
+    let spent = Schedstat::of("self")?.since(&before);
     let per_trial = |ns: u64| ns as f64 / 1e6 / (axes as u64 * trials) as f64;
     Arc::try_unwrap(link)
         .map_err(|_| anyhow::anyhow!("link still shared"))?
@@ -45,51 +46,6 @@ pub async fn throughput(
         cpu_ms: per_trial(spent.cpu_ns),
         waiting_ms: per_trial(spent.waiting_ns),
     })
-}
-
-/// The scheduler's account of this process's threads (/proc/self/task/*/schedstat): time on
-/// a CPU and time runnable but waiting for one. A thread that ends takes its share with it;
-/// the runtime's and Zenoh's threads live through a run.
-#[derive(Default)]
-struct Schedstat {
-    by_thread: std::collections::HashMap<String, (u64, u64)>,
-}
-
-struct Spent {
-    cpu_ns: u64,
-    waiting_ns: u64,
-}
-
-impl Schedstat {
-    fn now() -> anyhow::Result<Schedstat> {
-        let mut by_thread = std::collections::HashMap::new();
-        for task in std::fs::read_dir("/proc/self/task")? {
-            let task = task?;
-            // A thread may end between listing and reading.
-            let Ok(line) = std::fs::read_to_string(task.path().join("schedstat")) else {
-                continue;
-            };
-            let mut fields = line.split_whitespace().map(str::parse::<u64>);
-            if let (Some(Ok(cpu)), Some(Ok(waiting))) = (fields.next(), fields.next()) {
-                let id = task.file_name().to_string_lossy().into_owned();
-                by_thread.insert(id, (cpu, waiting));
-            }
-        }
-        Ok(Schedstat { by_thread })
-    }
-
-    fn since(&self, before: &Schedstat) -> Spent {
-        let mut spent = Spent {
-            cpu_ns: 0,
-            waiting_ns: 0,
-        };
-        for (id, (cpu, waiting)) in &self.by_thread {
-            let (cpu0, waiting0) = before.by_thread.get(id).copied().unwrap_or_default();
-            spent.cpu_ns += cpu.saturating_sub(cpu0);
-            spent.waiting_ns += waiting.saturating_sub(waiting0);
-        }
-        spent
-    }
 }
 
 /// Runs `trials` trials on every axis concurrently; trials per second.
