@@ -23,9 +23,10 @@ struct Cli {
     link: LinkArgs,
 }
 
-/// Learning steps and replies run on tokio's blocking pool. A few threads per core serve them
-/// all; tokio's default ceiling (512) lets a burst of axes start a thread, with its stack and
-/// malloc arena, per trial in flight, and that memory stays with the process.
+/// Store reads, axis creation and the replies to status, history and admin queries run on
+/// tokio's blocking pool (trials do not: see axis_task.rs). A few threads per core serve them
+/// all; tokio's default ceiling (512) lets a burst start a thread, with its stack and malloc
+/// arena, per request in flight, and that memory stays with the process.
 const BLOCKING_THREADS_PER_CORE: usize = 4;
 
 fn main() -> anyhow::Result<()> {
