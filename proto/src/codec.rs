@@ -38,22 +38,7 @@ fn bincode_config() -> impl Config {
 /// Header plus body. Fails with [`ProtoError::Oversize`] past [`MAX_MESSAGE_BYTES`], since
 /// the peer would reject it anyway.
 pub fn encode(msg: &Message) -> Result<Vec<u8>, ProtoError> {
-    let mut out = Vec::with_capacity(HEADER_LEN + 64);
-    out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&PROTOCOL_VERSION.to_le_bytes());
-    bincode::serde::encode_into_std_write(msg, &mut out, bincode_config()).map_err(|e| {
-        ProtoError::Encode {
-            message: msg.name(),
-            reason: e.to_string(),
-        }
-    })?;
-    if out.len() > MAX_MESSAGE_BYTES {
-        return Err(ProtoError::Oversize {
-            len: out.len(),
-            max: MAX_MESSAGE_BYTES,
-        });
-    }
-    Ok(out)
+    encode_body(64, &[], msg, msg.name())
 }
 
 /// The bytes [`encode`] gives for `Message::NextInput(input.clone())`, without the clone: the
@@ -61,13 +46,25 @@ pub fn encode(msg: &Message) -> Result<Vec<u8>, ProtoError> {
 pub fn encode_next_input(input: &NextInput) -> Result<Vec<u8>, ProtoError> {
     /// `Message::NextInput`'s wire index (README.md, pinned by the tests).
     const NEXT_INPUT: u32 = 2;
-    let mut out = Vec::with_capacity(HEADER_LEN + 4 + 64 + 8 * input.u.len());
+    let capacity = 4 + 64 + 8 * input.u.len();
+    encode_body(capacity, &NEXT_INPUT.to_le_bytes(), input, "NextInput")
+}
+
+/// The header, then `tag` (a variant index written by hand), then `value`; refused past
+/// [`MAX_MESSAGE_BYTES`]. `capacity` is the expected body size.
+fn encode_body<T: serde::Serialize>(
+    capacity: usize,
+    tag: &[u8],
+    value: &T,
+    message: &'static str,
+) -> Result<Vec<u8>, ProtoError> {
+    let mut out = Vec::with_capacity(HEADER_LEN + capacity);
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&PROTOCOL_VERSION.to_le_bytes());
-    out.extend_from_slice(&NEXT_INPUT.to_le_bytes());
-    bincode::serde::encode_into_std_write(input, &mut out, bincode_config()).map_err(|e| {
+    out.extend_from_slice(tag);
+    bincode::serde::encode_into_std_write(value, &mut out, bincode_config()).map_err(|e| {
         ProtoError::Encode {
-            message: "NextInput",
+            message,
             reason: e.to_string(),
         }
     })?;

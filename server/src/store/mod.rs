@@ -31,6 +31,9 @@ use crate::Error;
 const AXES: TableDefinition<&str, &[u8]> = TableDefinition::new("axes");
 /// Axis id → the law's encoded state.
 const LAW_STATE: TableDefinition<&str, &[u8]> = TableDefinition::new("law_state");
+
+/// Either of the two tables above, open for reading.
+type AxisTable = redb::ReadOnlyTable<&'static str, &'static [u8]>;
 const HISTORY: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("history");
 
 /// redb's page cache. Its default (1 GiB) would let the cache, not the axes, dominate the
@@ -177,15 +180,7 @@ impl Store {
     /// Every stored axis, in id order.
     pub fn axes(&self) -> Result<Vec<(String, StoredAxis)>, Error> {
         self.with_db(|db| {
-            let txn = db
-                .begin_read()
-                .map_err(failed(&self.path, "begin a read"))?;
-            let axes = txn
-                .open_table(AXES)
-                .map_err(failed(&self.path, "open the axes table"))?;
-            let laws = txn
-                .open_table(LAW_STATE)
-                .map_err(failed(&self.path, "open the law state table"))?;
+            let (axes, laws) = self.axis_tables(db)?;
             let mut out = Vec::new();
             for entry in axes
                 .iter()
@@ -193,17 +188,7 @@ impl Store {
             {
                 let (id, record) = entry.map_err(failed(&self.path, "read the axes table"))?;
                 let id = id.value().to_string();
-                let law = laws
-                    .get(id.as_str())
-                    .map_err(failed(&self.path, "read the law state table"))?
-                    .ok_or_else(|| Error::DamagedStore {
-                        path: self.path.clone(),
-                        problem: format!("has axis {id:?} without its law state"),
-                    })?;
-                let stored = StoredAxis {
-                    record: record.value().to_vec(),
-                    law: law.value().to_vec(),
-                };
+                let stored = self.with_law(&laws, &id, record.value())?;
                 out.push((id, stored));
             }
             Ok(out)
@@ -213,25 +198,42 @@ impl Store {
     /// The stored axis `id`, if there is one.
     pub fn axis(&self, id: &str) -> Result<Option<StoredAxis>, Error> {
         self.with_db(|db| {
-            let txn = db
-                .begin_read()
-                .map_err(failed(&self.path, "begin a read"))?;
-            let axes = txn
-                .open_table(AXES)
-                .map_err(failed(&self.path, "open the axes table"))?;
-            let laws = txn
-                .open_table(LAW_STATE)
-                .map_err(failed(&self.path, "open the law state table"))?;
+            let (axes, laws) = self.axis_tables(db)?;
             let record = axes
                 .get(id)
                 .map_err(failed(&self.path, "read the axes table"))?;
-            let law = laws
-                .get(id)
-                .map_err(failed(&self.path, "read the law state table"))?;
-            Ok(record.zip(law).map(|(record, law)| StoredAxis {
-                record: record.value().to_vec(),
-                law: law.value().to_vec(),
-            }))
+            record
+                .map(|record| self.with_law(&laws, id, record.value()))
+                .transpose()
+        })
+    }
+
+    /// The axes and law state tables, read in one transaction.
+    fn axis_tables(&self, db: &Database) -> Result<(AxisTable, AxisTable), Error> {
+        let txn = db
+            .begin_read()
+            .map_err(failed(&self.path, "begin a read"))?;
+        let axes = txn
+            .open_table(AXES)
+            .map_err(failed(&self.path, "open the axes table"))?;
+        let laws = txn
+            .open_table(LAW_STATE)
+            .map_err(failed(&self.path, "open the law state table"))?;
+        Ok((axes, laws))
+    }
+
+    /// Axis `id`'s record with its law's state; an axis without one is a damaged store.
+    fn with_law(&self, laws: &AxisTable, id: &str, record: &[u8]) -> Result<StoredAxis, Error> {
+        let law = laws
+            .get(id)
+            .map_err(failed(&self.path, "read the law state table"))?
+            .ok_or_else(|| Error::DamagedStore {
+                path: self.path.clone(),
+                problem: format!("has axis {id:?} without its law state"),
+            })?;
+        Ok(StoredAxis {
+            record: record.to_vec(),
+            law: law.value().to_vec(),
         })
     }
 
