@@ -4,17 +4,20 @@
 //!
 //! Mounting needs root (CAP_SYS_ADMIN); where `mount` is refused the tests say so and skip.
 
+mod common;
+
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
 use std::time::Duration;
 
+use common::{history_iterations, plant};
 use ilc_link::{Error as LinkError, Link, LinkConfig};
 use ilc_proto::codec::encode_value;
 use ilc_proto::{
-    AxisConfig, ErrorCode, HistoryRequest, InputRequest, Message, NextInput, ReferenceSpec,
-    StageBounds, StopRule, SweepEnd, TrialRecord, TrialReport,
+    AxisConfig, ErrorCode, InputRequest, Message, NextInput, ReferenceSpec, StageBounds, StopRule,
+    SweepEnd, TrialRecord,
 };
 use ilc_server::axis::{Axis, Outcome, StoredAxis};
 use ilc_server::committer::Committer;
@@ -103,16 +106,6 @@ fn axis_config(id: &str) -> AxisConfig {
         },
         stages: StageBounds::default(),
         stop: StopRule::default(),
-    }
-}
-
-/// A plant y = 0.5·u, which MFIIC inverts.
-fn plant(input: &NextInput) -> TrialReport {
-    TrialReport {
-        axis: input.axis.clone(),
-        iteration: input.iteration,
-        y: input.u.iter().map(|u| 0.5 * u).collect(),
-        y_clean: None,
     }
 }
 
@@ -290,22 +283,10 @@ async fn a_running_server_takes_the_resent_trial_once_space_returns() {
     std::fs::remove_file(&filler).unwrap();
     let next = request(&link, plant(&input).into()).await.unwrap();
     assert_eq!(next.iteration, stopped_at + 1);
-    let history = HistoryRequest {
-        axis: "x".into(),
-        from: 1,
-        to: None,
-    };
-    match link
-        .request(&link.keys().history("x"), &history.into())
-        .await
-        .unwrap()
-    {
-        Message::History(h) => {
-            let its: Vec<u64> = h.records.iter().map(|r| r.iteration).collect();
-            assert_eq!(its, (1..=stopped_at).collect::<Vec<_>>());
-        }
-        other => panic!("expected History, got {other:?}"),
-    }
+    assert_eq!(
+        history_iterations(&link, "x").await,
+        (1..=stopped_at).collect::<Vec<_>>()
+    );
     link.close().await.unwrap();
     server.shutdown().await.unwrap();
 }

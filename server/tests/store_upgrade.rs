@@ -2,16 +2,18 @@
 //! README) opens with this code, upgraded to the current schema, with every stored value as
 //! that server reported it, and takes the next trial.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use common::plant;
 use ilc_core::law::frf::State as FrfState;
 use ilc_core::law::grammar::preset;
 use ilc_link::{Link, LinkConfig};
 use ilc_proto::codec::{decode_value, encode_value};
 use ilc_proto::{
-    GainSummary, HistoryRequest, InputRequest, Message, NextInput, ReferenceSpec, SweepEnd,
-    TrialRecord, TrialReport,
+    GainSummary, HistoryRequest, InputRequest, Message, ReferenceSpec, SweepEnd, TrialRecord,
 };
 use ilc_server::axis::{Axis, AxisRecord, Outcome};
 use ilc_server::store::{Store, Write, DB_FILE, STORE_SCHEMA};
@@ -76,16 +78,6 @@ fn saved_input(axis: &str) -> Vec<f64> {
             row[1].parse().unwrap()
         })
         .collect()
-}
-
-/// A plant y = 0.5·u.
-fn plant(input: &NextInput) -> TrialReport {
-    TrialReport {
-        axis: input.axis.clone(),
-        iteration: input.iteration,
-        y: input.u.iter().map(|u| 0.5 * u).collect(),
-        y_clean: None,
-    }
 }
 
 #[test]

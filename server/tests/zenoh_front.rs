@@ -1,12 +1,15 @@
 //! The server in-process on loopback (scouting off, a free port), driven through ilc-link.
 
+mod common;
+
 use std::path::Path;
 use std::time::Duration;
 
+use common::{history_iterations, plant};
 use ilc_link::{Error as LinkError, Link, LinkConfig};
 use ilc_proto::{
-    codec, AxisConfig, ErrorCode, HistoryRequest, InputRequest, Message, NextInput, ReferenceSpec,
-    ResetAxis, StageBounds, StatusRequest, StopRule, SweepEnd, TrialReport, MAX_MESSAGE_BYTES,
+    codec, AxisConfig, ErrorCode, InputRequest, Message, NextInput, ReferenceSpec, ResetAxis,
+    StageBounds, StatusRequest, StopRule, SweepEnd, MAX_MESSAGE_BYTES,
 };
 use ilc_server::{Server, ServerConfig};
 
@@ -39,16 +42,6 @@ async fn client(server: &Server) -> Link {
     let mut config = LinkConfig::client(server.locators()[0].clone());
     config.timeout = Duration::from_secs(5);
     Link::open(config).await.unwrap()
-}
-
-/// A plant y = 0.5·u, which every law here inverts.
-fn plant(input: &NextInput) -> TrialReport {
-    TrialReport {
-        axis: input.axis.clone(),
-        iteration: input.iteration,
-        y: input.u.iter().map(|u| 0.5 * u).collect(),
-        y_clean: None,
-    }
 }
 
 async fn next_input(link: &Link, key: &str, msg: Message) -> NextInput {
@@ -127,22 +120,7 @@ async fn restarted_server_continues_from_stored_state() {
     let resumed = next_input(&link, &key, InputRequest { axis: "x".into() }.into()).await;
     assert_eq!(resumed, input);
     assert_eq!(status(&link, "x").await.iteration, 3);
-    let history = HistoryRequest {
-        axis: "x".into(),
-        from: 1,
-        to: None,
-    };
-    match link
-        .request(&link.keys().history("x"), &history.into())
-        .await
-        .unwrap()
-    {
-        Message::History(h) => {
-            let its: Vec<u64> = h.records.iter().map(|r| r.iteration).collect();
-            assert_eq!(its, [1, 2, 3]);
-        }
-        other => panic!("expected History, got {other:?}"),
-    }
+    assert_eq!(history_iterations(&link, "x").await, [1, 2, 3]);
     let next = next_input(&link, &key, plant(&resumed).into()).await;
     assert_eq!(next.iteration, 5);
     link.close().await.unwrap();
