@@ -72,4 +72,14 @@ pub enum Error {
     LengthMismatch { reference: usize, law: usize },
     #[error("a run needs at least one trial")]
     NoTrials,
+    #[error("invalid limits: {0}")]
+    InvalidLimits(String),
+    #[error("invalid guard: {0}")]
+    InvalidGuard(String),
+    /// The input sent before does not meet the limits, so the trust region around it cannot
+    /// be honoured together with them.
+    #[error("the previous input does not meet the limits")]
+    InfeasiblePrevious(#[source] crate::envelope::Violation),
+    #[error("the projection onto the limits failed to meet them")]
+    Unprojectable(#[source] crate::envelope::Violation),
 }

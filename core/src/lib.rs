@@ -5,16 +5,21 @@
 //!   ([`law::grammar`]) every front end resolves a law through;
 //! - [`reference`]: the trajectories an axis tracks (chirp, samples, CSV);
 //! - [`plant`]: G(z) models and their simulation (periodic, transient, noise);
+//! - [`envelope`]: the limits every input meets, and the projection onto them;
+//! - [`guard`]: when a run has got worse and its axis should hold;
 //! - [`metrics`]: E_rms and the M-RMS stages;
 //! - [`trial_loop`]: a law, a plant, a reference and K trials give a history.
 
+pub mod envelope;
 mod error;
+pub mod guard;
 pub mod law;
 pub mod metrics;
 pub mod plant;
 pub mod reference;
 pub mod trial_loop;
 
+pub use envelope::Envelope;
 pub use error::Error;
 pub use metrics::rms_error;
 pub use trial_loop::{run, run_with, Run, RunOptions};

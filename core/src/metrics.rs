@@ -95,6 +95,7 @@ mod tests {
             e_rms: e.clone(),
             e_rms_noise_free: e.iter().map(|v| v / 10.0).collect(),
             gains: None,
+            clamps: Default::default(),
         };
         let stages = StageBounds {
             e1: (1, 2),

@@ -3,7 +3,14 @@
 //! Trial i = 1, 2, … drives the plant with u_i (u_1 = r), measures y_i, and hands (y_i, i) to the
 //! law for u_{i+1} (like IterativeLearningControl2.jl's `ilc(prob, alg; iters, actual)`). The
 //! networked server runs the same steps, so its E_rms sequence must equal this one bit for bit.
+//!
+//! With [`RunOptions::limits`] every input is first projected onto them (u_1 = P(r)), and the
+//! law is told what was sent ([`Law::set_input`]) whenever the projection changed its proposal,
+//! as the server does.
 
+use ilc_proto::{ClampTotals, Limits};
+
+use crate::envelope::Envelope;
 use crate::law::Law;
 use crate::metrics::rms_error;
 use crate::plant::SimulatedPlant;
@@ -19,13 +26,17 @@ pub struct Run {
     pub e_rms_noise_free: Vec<f64>,
     /// ρ(k) per non-negative-frequency bin as applied at trial [`RunOptions::gains_at`].
     pub gains: Option<Vec<f64>>,
+    /// How often the projection onto the limits changed an input.
+    pub clamps: ClampTotals,
 }
 
 /// Optional recording in [`run_with`].
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RunOptions {
     /// Trial whose per-bin gains are kept in [`Run::gains`] (none if `None` or past the run).
     pub gains_at: Option<u64>,
+    /// Limits every input meets; the default has none.
+    pub limits: Limits,
 }
 
 /// Runs `trials` trials of `law` on `plant` tracking `reference`, starting from u_1 = r.
@@ -60,8 +71,14 @@ pub fn run_with(
         e_rms: Vec::with_capacity(capacity),
         e_rms_noise_free: Vec::with_capacity(capacity),
         gains: None,
+        clamps: ClampTotals::default(),
     };
+    let mut envelope = Envelope::new(&options.limits)?;
     let mut u = reference.to_vec();
+    if let Some(clamp) = envelope.project(&mut u, None)? {
+        out.clamps.add(&clamp);
+        law.set_input(&u)?;
+    }
     let mut u_next = vec![0.0; u.len()];
     for trial in 1..=trials {
         let measured = plant.run(trial, &u)?;
@@ -79,6 +96,10 @@ pub fn run_with(
             .push(rms_error(reference, &measured.y_clean));
         if options.gains_at == Some(trial) {
             out.gains = law.bin_gains().map(<[f64]>::to_vec);
+        }
+        if let Some(clamp) = envelope.project(&mut u_next, Some(&u))? {
+            out.clamps.add(&clamp);
+            law.set_input(&u_next)?;
         }
         std::mem::swap(&mut u, &mut u_next);
     }

@@ -21,7 +21,7 @@ use crate::messages::{Message, NextInput};
 pub const MAGIC: [u8; 4] = *b"ILC\0";
 
 /// Bumped on any change to the layout of any message.
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const PROTOCOL_VERSION: u16 = 3;
 
 /// Magic plus version.
 pub const HEADER_LEN: usize = 6;
@@ -185,6 +185,7 @@ mod tests {
     use crate::limits::{MAX_AXIS_ID_LEN, MAX_HISTORY_RECORDS, MAX_SAMPLES};
     use crate::messages::tests::all_error_codes;
     use crate::messages::*;
+    use crate::safety::*;
     use crate::spec::{
         FrfSpec, GainSpec, InversionSpec, LawSpec, ReferenceSpec, Schedule, StageBounds, SweepEnd,
     };
@@ -207,6 +208,11 @@ mod tests {
             Message::CreateAxis(_) => 9,
             Message::ResetAxis(_) => 10,
             Message::Progress(_) => 11,
+            Message::HoldAxis(_) => 12,
+            Message::ResumeAxis(_) => 13,
+            Message::RunsRequest(_) => 14,
+            Message::Runs(_) => 15,
+            Message::EventNotice(_) => 16,
         }
     }
 
@@ -227,6 +233,29 @@ mod tests {
             e_rms_noise_free: Some(0.125),
             gain: Some(gain()),
             unix_ms: 1_700_000_000_000 + iteration,
+            clamp: (iteration % 2 == 0).then_some(clamp()),
+            outcome: match iteration % 3 {
+                0 => TrialOutcome::Learned,
+                1 => TrialOutcome::Tripped,
+                _ => TrialOutcome::Held,
+            },
+        }
+    }
+
+    fn clamp() -> ClampSummary {
+        ClampSummary {
+            samples: 12,
+            max_shift: 0.75,
+            rms_shift: 0.125,
+        }
+    }
+
+    fn hold(reason: HoldReason) -> Hold {
+        Hold {
+            reason,
+            trial: 17,
+            rollback_to: Some(12),
+            unix_ms: 1_700_000_000_000,
         }
     }
 
@@ -265,6 +294,16 @@ mod tests {
                 max_trials: Some(1000),
                 target_rms: None,
             },
+            limits: Limits {
+                u_min: Some(-2.0),
+                u_max: Some(2.0),
+                max_slew: None,
+                max_change_rms: Some(0.5),
+            },
+            guard: Guard {
+                diverge_factor: Some(3.0),
+                abort_rms: None,
+            },
         }
     }
 
@@ -285,6 +324,11 @@ mod tests {
                 u: vec![1.0, 2.0, 3.0],
                 gain: Some(gain()),
                 e_rms: Some(0.3),
+                clamp: Some(clamp()),
+                held: Some(hold(HoldReason::Aborted {
+                    e_rms: 9.0,
+                    abort_rms: 5.0,
+                })),
             }
             .into(),
             NextInput {
@@ -293,6 +337,8 @@ mod tests {
                 u: vec![1.0],
                 gain: None,
                 e_rms: None,
+                clamp: None,
+                held: None,
             }
             .into(),
             ErrorReply {
@@ -321,12 +367,30 @@ mod tests {
                 plant_online: true,
                 last_seen_unix_ms: Some(1_700_000_000_000),
                 stopped: Some("max-trials".into()),
+                held: Some(hold(HoldReason::Manual)),
+                clamps: ClampTotals {
+                    inputs: 3,
+                    samples: 40,
+                    max_shift: 1.5,
+                },
+                run: 2,
+                limits: Limits {
+                    u_min: None,
+                    u_max: Some(1.0),
+                    max_slew: Some(0.1),
+                    max_change_rms: None,
+                },
+                guard: Guard {
+                    diverge_factor: None,
+                    abort_rms: Some(5.0),
+                },
             }
             .into(),
             HistoryRequest {
                 axis: "x".into(),
                 from: 1,
                 to: Some(10),
+                run: Some(1),
             }
             .into(),
             History {
@@ -366,6 +430,56 @@ mod tests {
                 record: record(7),
             }
             .into(),
+            HoldAxis { axis: "x".into() }.into(),
+            ResumeAxis { axis: "x".into() }.into(),
+            RunsRequest { axis: "x".into() }.into(),
+            Runs {
+                axis: "x".into(),
+                runs: vec![
+                    RunSummary {
+                        run: 1,
+                        law: "mfiic".into(),
+                        trials: 300,
+                        best_e_rms: Some(0.01),
+                        last_e_rms: Some(0.02),
+                        archived_unix_ms: Some(1_700_000_000_000),
+                    },
+                    RunSummary {
+                        run: 2,
+                        law: "ag-mfiic".into(),
+                        trials: 0,
+                        best_e_rms: None,
+                        last_e_rms: None,
+                        archived_unix_ms: None,
+                    },
+                ],
+            }
+            .into(),
+            EventNotice {
+                axis: "x".into(),
+                event: AxisEvent::Held(hold(HoldReason::Diverged {
+                    e_rms: 0.9,
+                    best_e_rms: 0.1,
+                    diverge_factor: 3.0,
+                })),
+            }
+            .into(),
+            EventNotice {
+                axis: "x".into(),
+                event: AxisEvent::Resumed {
+                    iteration: 18,
+                    unix_ms: 1,
+                },
+            }
+            .into(),
+            EventNotice {
+                axis: "x".into(),
+                event: AxisEvent::Reset {
+                    archived: 1,
+                    unix_ms: 2,
+                },
+            }
+            .into(),
         ]
     }
 
@@ -382,7 +496,7 @@ mod tests {
         let samples = samples();
         let mut seen: Vec<u32> = samples.iter().map(variant_index).collect();
         seen.dedup();
-        assert_eq!(seen, (0..=11).collect::<Vec<_>>(), "samples miss a variant");
+        assert_eq!(seen, (0..=16).collect::<Vec<_>>(), "samples miss a variant");
         for msg in &samples {
             let bytes = encode(msg).unwrap();
             let index = variant_index(msg);
@@ -418,7 +532,7 @@ mod tests {
         #[rustfmt::skip]
         let expected: Vec<u8> = vec![
             0x49, 0x4c, 0x43, 0x00,                         // magic "ILC\0"
-            0x02, 0x00,                                     // version 2
+            0x03, 0x00,                                     // version 3
             0x00, 0x00, 0x00, 0x00,                         // variant 0 = TrialReport
             0x01, 0, 0, 0, 0, 0, 0, 0,                      // axis: length 1
             b'x',                                           //       "x"
@@ -460,14 +574,53 @@ mod tests {
                 bins_updated: 1,
             }),
             e_rms: Some(0.75),
+            clamp: None,
+            held: None,
         });
         let bytes = encode(&msg).unwrap();
-        assert_eq!(bytes.len(), HEADER_LEN + 4 + 9 + 8 + 16 + 1 + 36 + 9);
+        assert_eq!(bytes.len(), HEADER_LEN + 4 + 9 + 8 + 16 + 1 + 36 + 9 + 1 + 1);
         let dump = hex_dump(&bytes);
         assert!(
             README.contains(&dump),
             "README NextInput example is stale; want:\n{dump}"
         );
+    }
+
+    /// The README's Python parser, run on every NextInput sample, reads what Rust wrote.
+    #[test]
+    fn readme_python_parses_next_input() {
+        let start = README.find("```python\n").expect("README has a Python block") + 10;
+        let code = &README[start..start + README[start..].find("```").unwrap()];
+        for msg in samples() {
+            let Message::NextInput(input) = &msg else {
+                continue;
+            };
+            let hex: String = encode(&msg).unwrap().iter().map(|b| format!("{b:02x}")).collect();
+            let script = format!(
+                "{code}\nimport json, sys\nprint(json.dumps(parse_next_input(bytes.fromhex(sys.argv[1]))))"
+            );
+            let out = std::process::Command::new("python3")
+                .args(["-c", &script, &hex])
+                .output()
+                .expect("python3 runs");
+            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            let parsed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            assert_eq!(parsed["iteration"], input.iteration);
+            assert_eq!(parsed["u"], serde_json::json!(input.u));
+            assert_eq!(parsed["e_rms"], serde_json::json!(input.e_rms));
+            assert_eq!(
+                parsed["clamp"]["samples"],
+                serde_json::json!(input.clamp.map(|c| c.samples))
+            );
+            assert_eq!(
+                parsed["held"]["trial"],
+                serde_json::json!(input.held.map(|h| h.trial))
+            );
+            assert_eq!(
+                parsed["held"]["rollback_to"],
+                serde_json::json!(input.held.and_then(|h| h.rollback_to))
+            );
+        }
     }
 
     #[test]
@@ -513,11 +666,21 @@ mod tests {
                 max_trials: Some(9),
                 target_rms: None,
             },
+            limits: Limits {
+                u_min: None,
+                u_max: Some(2.0),
+                max_slew: None,
+                max_change_rms: None,
+            },
+            guard: Guard {
+                diverge_factor: Some(3.0),
+                abort_rms: None,
+            },
         });
         let u64le = |v: u64| v.to_le_bytes().to_vec();
         let f64le = |v: f64| v.to_le_bytes().to_vec();
         let expected: Vec<u8> = [
-            vec![0x49, 0x4c, 0x43, 0x00, 0x02, 0x00],
+            vec![0x49, 0x4c, 0x43, 0x00, 0x03, 0x00],
             vec![9, 0, 0, 0], // CreateAxis
             u64le(1),
             b"a".to_vec(),
@@ -538,6 +701,12 @@ mod tests {
             vec![1],
             u64le(9),
             vec![0],
+            vec![0, 1], // limits: u_min None, u_max Some(
+            f64le(2.0), //   2.0)
+            vec![0, 0], // max_slew None, max_change_rms None
+            vec![1],    // guard: diverge_factor Some(
+            f64le(3.0), //   3.0)
+            vec![0],    // abort_rms None
         ]
         .concat();
         assert_eq!(encode(&msg).unwrap(), expected);
@@ -556,11 +725,11 @@ mod tests {
         let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
         bytes[4..6].copy_from_slice(&7u16.to_le_bytes());
         let err = decode(&bytes).unwrap_err();
-        assert_eq!(err, ProtoError::Version { ours: 2, theirs: 7 });
+        assert_eq!(err, ProtoError::Version { ours: 3, theirs: 7 });
         assert_eq!(err.code(), ErrorCode::BadVersion);
         let text = err.to_string();
         assert!(
-            text.contains("ours is 2") && text.contains("theirs is 7"),
+            text.contains("ours is 3") && text.contains("theirs is 7"),
             "{text}"
         );
     }
@@ -641,9 +810,9 @@ mod tests {
             .find(|m| matches!(m, Message::AxisStatus(_)))
             .unwrap();
         let mut bytes = encode(&status).unwrap();
-        // The bool follows the stage means; find it from the end: stopped = Some("max-trials")
-        // is 1 + 8 + 10 bytes, last_seen = Some(u64) is 9 bytes.
-        let at = bytes.len() - 19 - 9 - 1;
+        // plant_online follows header, tag, id "x", law "ag-mfiic", n, iteration, trials_done,
+        // last_e_rms Some, best_e_rms Some, last_e_rms_noise_free None and the stage means.
+        let at = HEADER_LEN + 4 + 9 + 16 + 4 + 8 + 8 + 9 + 9 + 1 + (9 + 1 + 1);
         assert_eq!(bytes[at], 1);
         bytes[at] = 2;
         assert!(matches!(decode(&bytes), Err(ProtoError::Malformed(m)) if m.contains("bool")));

@@ -6,6 +6,7 @@ pub mod error;
 pub mod keys;
 pub mod limits;
 pub mod messages;
+pub mod safety;
 pub mod spec;
 
 pub use codec::{decode, decode_as, encode, HEADER_LEN, MAGIC, PROTOCOL_VERSION};
@@ -15,4 +16,5 @@ pub use limits::{
     validate_axis_id, MAX_AXIS_ID_LEN, MAX_HISTORY_RECORDS, MAX_MESSAGE_BYTES, MAX_SAMPLES,
 };
 pub use messages::*;
+pub use safety::*;
 pub use spec::*;

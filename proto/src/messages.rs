@@ -8,6 +8,9 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ProtoError;
+use crate::safety::{
+    AxisEvent, ClampSummary, ClampTotals, Guard, Hold, Limits, TrialOutcome,
+};
 use crate::spec::{LawSpec, ReferenceSpec, StageBounds};
 
 /// Measured output of one trial, sent by a plant.
@@ -52,6 +55,11 @@ pub struct NextInput {
     pub gain: Option<GainSummary>,
     /// Measured RMS error of trial `iteration − 1`; `None` for iteration 1.
     pub e_rms: Option<f64>,
+    /// How the projection onto the axis limits changed the law's proposal; `None` if it did
+    /// not.
+    pub clamp: Option<ClampSummary>,
+    /// Set while the axis is held: `u` is the held input, and learning is paused.
+    pub held: Option<Hold>,
 }
 
 /// Why a request failed. The wire carries the variant index, JSON the [`as_str`](Self::as_str) name.
@@ -75,6 +83,10 @@ pub enum ErrorCode {
     Internal,
     /// A valid message that does not belong on this key.
     UnexpectedMessage,
+    /// A history run that the axis does not have.
+    UnknownRun,
+    /// A hold or resume that does not fit the axis's state.
+    HoldState,
 }
 
 impl ErrorCode {
@@ -94,6 +106,8 @@ impl ErrorCode {
             ErrorCode::Storage => "storage",
             ErrorCode::Internal => "internal",
             ErrorCode::UnexpectedMessage => "unexpected-message",
+            ErrorCode::UnknownRun => "unknown-run",
+            ErrorCode::HoldState => "hold-state",
         }
     }
 }
@@ -134,6 +148,8 @@ pub struct AxisConfig {
     pub reference: ReferenceSpec,
     pub stages: StageBounds,
     pub stop: StopRule,
+    pub limits: Limits,
+    pub guard: Guard,
 }
 
 /// Mean RMS error over each stage's trials; `None` until the stage has a trial.
@@ -166,6 +182,14 @@ pub struct AxisStatus {
     pub last_seen_unix_ms: Option<u64>,
     /// Why the axis stopped learning, if it has.
     pub stopped: Option<String>,
+    /// Set while the axis is held.
+    pub held: Option<Hold>,
+    /// How often the projection onto the limits changed an input in this run.
+    pub clamps: ClampTotals,
+    /// The run the axis is in: 1 until the first reset, then one more per reset.
+    pub run: u64,
+    pub limits: Limits,
+    pub guard: Guard,
 }
 
 /// One row of per-trial history.
@@ -177,6 +201,9 @@ pub struct TrialRecord {
     /// Gain of the update made from this trial; `None` for laws that do not work per DFT bin.
     pub gain: Option<GainSummary>,
     pub unix_ms: u64,
+    /// How the projection onto the limits changed the next input; `None` if it did not.
+    pub clamp: Option<ClampSummary>,
+    pub outcome: TrialOutcome,
 }
 
 /// Published after every trial.
@@ -199,6 +226,8 @@ pub struct HistoryRequest {
     pub axis: String,
     pub from: u64,
     pub to: Option<u64>,
+    /// An archived run ([`Runs`]); `None` for the run in progress.
+    pub run: Option<u64>,
 }
 
 /// Reply to a [`HistoryRequest`], in iteration order.
@@ -214,10 +243,55 @@ pub struct ExportRequest {
     pub axis: String,
 }
 
-/// Forget an axis's learning and start again from iteration 1; the reply is an [`AxisStatus`].
+/// Start an axis again from iteration 1, keeping its trials so far as an archived run; the
+/// reply is an [`AxisStatus`].
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ResetAxis {
     pub axis: String,
+}
+
+/// Stop learning and keep answering with the current input; the reply is an [`AxisStatus`].
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HoldAxis {
+    pub axis: String,
+}
+
+/// Learn again from the next trial of a held axis; the reply is an [`AxisStatus`].
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ResumeAxis {
+    pub axis: String,
+}
+
+/// Ask for an axis's runs; the reply is [`Runs`].
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RunsRequest {
+    pub axis: String,
+}
+
+/// One run of an axis: its trials from iteration 1 up to a reset (or to now).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub run: u64,
+    pub law: String,
+    pub trials: u64,
+    pub best_e_rms: Option<f64>,
+    pub last_e_rms: Option<f64>,
+    /// When the reset that archived it happened; `None` for the run in progress.
+    pub archived_unix_ms: Option<u64>,
+}
+
+/// Reply to [`RunsRequest`]: archived runs in order, then the run in progress.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Runs {
+    pub axis: String,
+    pub runs: Vec<RunSummary>,
+}
+
+/// Published on the progress keys when an axis holds, resumes or is reset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EventNotice {
+    pub axis: String,
+    pub event: AxisEvent,
 }
 
 /// Declares [`Message`] with one variant per payload, plus the conversions to and from it.
@@ -285,6 +359,16 @@ messages! {
     ResetAxis(ResetAxis),
     /// Server publication on the progress keys.
     Progress(Progress),
+    /// Client → server on the admin key.
+    HoldAxis(HoldAxis),
+    /// Client → server on the admin key.
+    ResumeAxis(ResumeAxis),
+    /// Client → server on the history key.
+    RunsRequest(RunsRequest),
+    /// Server → client, reply to [`RunsRequest`].
+    Runs(Runs),
+    /// Server publication on the progress keys.
+    EventNotice(EventNotice),
 }
 
 impl Message {
@@ -359,6 +443,8 @@ pub(crate) mod tests {
             reference: ReferenceSpec::paper_chirp(100.0),
             stages: StageBounds::default(),
             stop: StopRule::default(),
+            limits: Limits::default(),
+            guard: Guard::default(),
         };
         let msg = Message::from(cfg.clone());
         assert_eq!(msg.name(), "CreateAxis");
@@ -382,6 +468,8 @@ pub(crate) mod tests {
             Storage,
             Internal,
             UnexpectedMessage,
+            UnknownRun,
+            HoldState,
         ]
     }
 }

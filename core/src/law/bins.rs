@@ -143,6 +143,13 @@ impl Bins {
         })
     }
 
+    /// U = DFT(u): the input of the next trial is `u`, not the one the law proposed.
+    pub fn set_input(&mut self, u: &[f64]) -> Result<(), Error> {
+        check_len("input", u, self.len())?;
+        check_finite("input", u)?;
+        self.spectrum.forward(u, &mut self.u)
+    }
+
     pub fn state_ref(&self) -> BinsStateRef<'_> {
         BinsStateRef {
             last_iteration: self.last_iteration,

@@ -293,6 +293,10 @@ impl Law for FrfLaw {
         self.bins.finish(iteration, e_rms, u_next)
     }
 
+    fn set_input(&mut self, u: &[f64]) -> Result<(), Error> {
+        self.bins.set_input(u)
+    }
+
     fn bin_gains(&self) -> Option<&[f64]> {
         Some(&self.bins.gains)
     }

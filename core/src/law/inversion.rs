@@ -61,6 +61,10 @@ impl Law for InversionLaw {
         self.bins.finish(iteration, e_rms, u_next)
     }
 
+    fn set_input(&mut self, u: &[f64]) -> Result<(), Error> {
+        self.bins.set_input(u)
+    }
+
     fn bin_gains(&self) -> Option<&[f64]> {
         Some(&self.bins.gains)
     }

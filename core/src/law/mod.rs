@@ -57,6 +57,12 @@ pub trait Law: Send {
     /// changes nothing.
     fn step(&mut self, y: &[f64], iteration: u64, u_next: &mut [f64]) -> Result<StepInfo, Error>;
 
+    /// Makes `u` the input of the next trial in place of the one this law proposed last: the
+    /// projection of its proposal onto the axis limits, or a held input. The next step learns
+    /// as if the law had proposed `u`, so its state stays consistent with what the plant was
+    /// really driven with. Bad input (wrong length, NaN/Inf) is an error and changes nothing.
+    fn set_input(&mut self, u: &[f64]) -> Result<(), Error>;
+
     /// ρ_i(k) per non-negative-frequency bin as used in the last step (0 where not updated);
     /// `None` for a law that does not work per bin.
     fn bin_gains(&self) -> Option<&[f64]>;

@@ -1,0 +1,431 @@
+//! The safety envelope of an axis: every input it sends meets its [`Limits`].
+//!
+//! # The set
+//! For a previous input u⁻ the limits define a closed convex set C = B ∩ S ∩ T:
+//! - the box B = {u : u_min ≤ u[k] ≤ u_max},
+//! - the slew set S = {u : |u[k+1] − u[k]| ≤ s}, within one trial,
+//! - the trust region T = {u : RMS(u − u⁻) ≤ c} (none without u⁻, as for the first input).
+//!
+//! u⁻ itself lies in C whenever it was sent under the same limits, so C is never empty.
+//!
+//! # The projection
+//! A law's proposal p that already meets the limits is sent untouched, so limits that are never
+//! reached change nothing, bit for bit. Otherwise the sent input is the Euclidean projection
+//! P_C(p) = argmin_{u ∈ C} ‖u − p‖.
+//!
+//! **Box and slew** (P_{B∩S}) are solved exactly by dynamic programming over the samples. With
+//! f_0(x) = (x − p_0)² and f_k(x) = (x − p_k)² + min_{|x − y| ≤ s} f_{k−1}(y), each on [u_min,
+//! u_max], every f_k is convex and piecewise quadratic, so its derivative is piecewise linear
+//! and increasing. The inner minimum keeps f_{k−1}'s derivative left of its minimiser m_{k−1}
+//! shifted left by s, right of it shifted right by s, and zero in between. Then u[N−1] =
+//! argmin f_{N−1} and, going back, u[k] = clamp(m_k, u[k+1] − s, u[k+1] + s).
+//!
+//! **The trust region** enters through its multiplier λ ≥ 0: minimising ‖u − p‖² + λ‖u − u⁻‖²
+//! over B ∩ S is projecting q_t = u⁻ + t(p − u⁻), t = 1/(1 + λ), onto B ∩ S, and
+//! RMS(P_{B∩S}(q_t) − u⁻) grows with t. So P_C(p) = P_{B∩S}(q_t) for the largest t ∈ [0, 1]
+//! that keeps the change within c, found by bisection.
+//!
+//! A last pass makes the result meet the limits exactly in f64 arithmetic, the way
+//! [`Envelope::check`] tests them, where rounding left it a few ulps out: it clamps u[0] into
+//! the box and each u[k+1] into [max(u_min, u[k] − s), min(u_max, u[k] + s)] (never empty while
+//! u[k] is in the box), and if the trust region is still exceeded pulls the input further
+//! toward u⁻, which meets every limit.
+
+use std::fmt;
+
+use ilc_proto::{ClampSummary, Limits};
+
+use crate::Error;
+
+/// Bisection steps on the trust region's t: the last leaves t within 2^-50 of the boundary.
+const BISECTIONS: usize = 50;
+
+/// Why an input does not meet the limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Violation {
+    WrongLength { expected: usize, got: usize },
+    NonFinite { index: usize },
+    BelowMin { index: usize, value: f64, u_min: f64 },
+    AboveMax { index: usize, value: f64, u_max: f64 },
+    Slew { index: usize, step: f64, max_slew: f64 },
+    Change { rms: f64, max_change_rms: f64 },
+}
+
+impl fmt::Display for Violation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Violation::WrongLength { expected, got } => {
+                write!(f, "the input has {got} samples, the previous one {expected}")
+            }
+            Violation::NonFinite { index } => write!(f, "u[{index}] is not a finite number"),
+            Violation::BelowMin {
+                index,
+                value,
+                u_min,
+            } => write!(f, "u[{index}] = {value} is below u_min = {u_min}"),
+            Violation::AboveMax {
+                index,
+                value,
+                u_max,
+            } => write!(f, "u[{index}] = {value} is above u_max = {u_max}"),
+            Violation::Slew {
+                index,
+                step,
+                max_slew,
+            } => write!(
+                f,
+                "u[{}] − u[{index}] = {step} exceeds max_slew = {max_slew}",
+                index + 1
+            ),
+            Violation::Change {
+                rms,
+                max_change_rms,
+            } => write!(
+                f,
+                "the RMS change from the previous input is {rms}, above max_change_rms = \
+                 {max_change_rms}"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for Violation {}
+
+/// An axis's limits, checked once, with the buffers the projection reuses.
+#[derive(Debug, Clone)]
+pub struct Envelope {
+    limits: Limits,
+    lo: f64,
+    hi: f64,
+    /// The proposal as it came, and the point being projected.
+    proposal: Vec<f64>,
+    target: Vec<f64>,
+    /// The dynamic programme's derivative pieces and minimisers.
+    pieces: Vec<Piece>,
+    next: Vec<Piece>,
+    minimisers: Vec<f64>,
+}
+
+/// f'(x) = a·x + b on [x0, x1]: one piece of a derivative in the dynamic programme.
+#[derive(Debug, Clone, Copy)]
+struct Piece {
+    x0: f64,
+    x1: f64,
+    a: f64,
+    b: f64,
+}
+
+impl Envelope {
+    /// Refuses limits that no input could meet or that make no sense, naming the setting.
+    pub fn new(limits: &Limits) -> Result<Envelope, Error> {
+        let bad = |m: String| Err(Error::InvalidLimits(m));
+        for (name, value) in [("u_min", limits.u_min), ("u_max", limits.u_max)] {
+            if value.is_some_and(|v| !v.is_finite()) {
+                return bad(format!("{name} must be a finite number"));
+            }
+        }
+        for (name, value) in [
+            ("max_slew", limits.max_slew),
+            ("max_change_rms", limits.max_change_rms),
+        ] {
+            if value.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
+                return bad(format!("{name} must be a finite number above 0"));
+            }
+        }
+        let lo = limits.u_min.unwrap_or(f64::NEG_INFINITY);
+        let hi = limits.u_max.unwrap_or(f64::INFINITY);
+        if lo > hi {
+            return bad(format!("u_min = {lo} is above u_max = {hi}"));
+        }
+        Ok(Envelope {
+            limits: *limits,
+            lo,
+            hi,
+            proposal: Vec::new(),
+            target: Vec::new(),
+            pieces: Vec::new(),
+            next: Vec::new(),
+            minimisers: Vec::new(),
+        })
+    }
+
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// Whether `u` meets the limits, given the input sent before it (`None` for the first).
+    pub fn check(&self, u: &[f64], previous: Option<&[f64]>) -> Result<(), Violation> {
+        if let Some(index) = u.iter().position(|v| !v.is_finite()) {
+            return Err(Violation::NonFinite { index });
+        }
+        for (index, &value) in u.iter().enumerate() {
+            if value < self.lo {
+                return Err(Violation::BelowMin {
+                    index,
+                    value,
+                    u_min: self.lo,
+                });
+            }
+            if value > self.hi {
+                return Err(Violation::AboveMax {
+                    index,
+                    value,
+                    u_max: self.hi,
+                });
+            }
+        }
+        if let Some(s) = self.limits.max_slew {
+            for (index, w) in u.windows(2).enumerate() {
+                if w[1] > w[0] + s || w[1] < w[0] - s {
+                    return Err(Violation::Slew {
+                        index,
+                        step: w[1] - w[0],
+                        max_slew: s,
+                    });
+                }
+            }
+        }
+        if let (Some(c), Some(prev)) = (self.limits.max_change_rms, previous) {
+            if prev.len() != u.len() {
+                return Err(Violation::WrongLength {
+                    expected: prev.len(),
+                    got: u.len(),
+                });
+            }
+            let rms = rms_diff(u, prev);
+            if rms > c {
+                return Err(Violation::Change {
+                    rms,
+                    max_change_rms: c,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Replaces `u`, a law's proposal, by its projection onto the limits, given the input
+    /// sent before it. Returns `None` (and leaves `u` untouched) when it already meets them.
+    /// Fails only when `previous` itself does not meet them, which no input the envelope
+    /// produced can do; `u` is then left as it came.
+    pub fn project(
+        &mut self,
+        u: &mut [f64],
+        previous: Option<&[f64]>,
+    ) -> Result<Option<ClampSummary>, Error> {
+        if self.check(u, previous).is_ok() {
+            return Ok(None);
+        }
+        if let Some(prev) = previous {
+            if let Err(v) = self.check(prev, None) {
+                return Err(Error::InfeasiblePrevious(v));
+            }
+            crate::law::check_len("input", u, prev.len())?;
+        }
+        self.proposal.clear();
+        self.proposal.extend_from_slice(u);
+        // A proposal that is not a number is read as "no change" from the previous input.
+        for (k, v) in u.iter_mut().enumerate() {
+            if !v.is_finite() {
+                *v = previous.map_or(0.0, |p| p[k]);
+            }
+        }
+        let trust = self.limits.max_change_rms.zip(previous);
+        self.target.clear();
+        self.target.extend_from_slice(u);
+        match trust {
+            None => self.box_and_slew(u),
+            Some((c, prev)) => self.with_trust_region(u, c, prev),
+        }
+        self.repair(u, trust);
+        if let Err(v) = self.check(u, previous) {
+            u.copy_from_slice(&self.proposal);
+            return Err(Error::Unprojectable(v));
+        }
+        Ok(Some(summarise(&self.proposal, u)))
+    }
+
+    /// u = P_C(target) for the trust region of radius `c` around `prev`.
+    fn with_trust_region(&mut self, u: &mut [f64], c: f64, prev: &[f64]) {
+        let proposal = std::mem::take(&mut self.target);
+        let at = |env: &mut Envelope, u: &mut [f64], t: f64| {
+            for ((x, &p), &q) in u.iter_mut().zip(prev).zip(&proposal) {
+                *x = p + t * (q - p);
+            }
+            env.box_and_slew(u);
+            rms_diff(u, prev)
+        };
+        if at(self, u, 1.0) > c {
+            let (mut lo, mut hi) = (0.0, 1.0);
+            for _ in 0..BISECTIONS {
+                let mid = 0.5 * (lo + hi);
+                if at(self, u, mid) <= c {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            at(self, u, lo);
+        }
+        self.target = proposal;
+    }
+
+    /// u = P_{B∩S}(u), exactly (up to rounding), by the dynamic programme in the module docs.
+    fn box_and_slew(&mut self, u: &mut [f64]) {
+        let Some(s) = self.limits.max_slew else {
+            u.iter_mut().for_each(|x| *x = x.clamp(self.lo, self.hi));
+            return;
+        };
+        let (lo, hi) = (self.lo, self.hi);
+        let mut pieces = std::mem::take(&mut self.pieces);
+        let mut next = std::mem::take(&mut self.next);
+        self.minimisers.clear();
+        pieces.clear();
+        pieces.push(Piece {
+            x0: lo,
+            x1: hi,
+            a: 2.0,
+            b: -2.0 * u[0],
+        });
+        for &p in &u[1..] {
+            let m = zero_of(&pieces);
+            self.minimisers.push(m);
+            next.clear();
+            for piece in &pieces {
+                // Left of m: f'(x + s); right of m: f'(x − s).
+                if piece.x0 < m {
+                    let x1 = piece.x1.min(m);
+                    next.push(piece.shifted(-s, x1));
+                }
+            }
+            next.push(Piece {
+                x0: m - s,
+                x1: m + s,
+                a: 0.0,
+                b: 0.0,
+            });
+            for piece in &pieces {
+                if piece.x1 > m {
+                    let from = Piece {
+                        x0: piece.x0.max(m),
+                        ..*piece
+                    };
+                    next.push(from.shifted(s, from.x1));
+                }
+            }
+            pieces.clear();
+            for piece in &next {
+                let (x0, x1) = (piece.x0.max(lo), piece.x1.min(hi));
+                if x0 < x1 || (x0 == x1 && lo == hi) {
+                    pieces.push(Piece {
+                        x0,
+                        x1,
+                        a: piece.a + 2.0,
+                        b: piece.b - 2.0 * p,
+                    });
+                }
+            }
+        }
+        let n = u.len();
+        u[n - 1] = zero_of(&pieces);
+        for k in (0..n - 1).rev() {
+            let after = u[k + 1];
+            u[k] = self.minimisers[k].clamp(after - s, after + s);
+        }
+        self.pieces = pieces;
+        self.next = next;
+    }
+
+    /// Makes `u` meet the limits exactly; it moves a projection only by rounding.
+    fn repair(&self, u: &mut [f64], trust: Option<(f64, &[f64])>) {
+        self.box_and_slew_pass(u);
+        let Some((c, prev)) = trust else {
+            return;
+        };
+        let rms = rms_diff(u, prev);
+        if rms <= c {
+            return;
+        }
+        // u and prev both lie in B ∩ S, so every point between them does too (up to the
+        // rounding the pass then removes); shrink toward prev until the change fits.
+        let target: Vec<f64> = u.to_vec();
+        let mut t = c / rms;
+        for _ in 0..64 {
+            for ((x, &p), &q) in u.iter_mut().zip(prev).zip(&target) {
+                *x = p + t * (q - p);
+            }
+            self.box_and_slew_pass(u);
+            if rms_diff(u, prev) <= c {
+                return;
+            }
+            t *= 0.999;
+        }
+        u.copy_from_slice(prev);
+    }
+
+    fn box_and_slew_pass(&self, u: &mut [f64]) {
+        let Some(first) = u.first_mut() else {
+            return;
+        };
+        *first = first.clamp(self.lo, self.hi);
+        match self.limits.max_slew {
+            None => u[1..]
+                .iter_mut()
+                .for_each(|x| *x = x.clamp(self.lo, self.hi)),
+            Some(s) => {
+                for k in 1..u.len() {
+                    let before = u[k - 1];
+                    u[k] = u[k].clamp(self.lo.max(before - s), self.hi.min(before + s));
+                }
+            }
+        }
+    }
+}
+
+impl Piece {
+    /// This piece, cut at `x1`, as the derivative of x ↦ f(x − by).
+    fn shifted(&self, by: f64, x1: f64) -> Piece {
+        Piece {
+            x0: self.x0 + by,
+            x1: x1 + by,
+            a: self.a,
+            b: self.b - self.a * by,
+        }
+    }
+}
+
+/// Where an increasing piecewise-linear derivative crosses zero: the minimiser of its convex
+/// function over the pieces' span (an end of it when the derivative keeps one sign).
+fn zero_of(pieces: &[Piece]) -> f64 {
+    for piece in pieces {
+        if piece.a * piece.x0 + piece.b >= 0.0 {
+            return piece.x0;
+        }
+        if piece.a * piece.x1 + piece.b >= 0.0 {
+            return (-piece.b / piece.a).clamp(piece.x0, piece.x1);
+        }
+    }
+    pieces.last().map_or(0.0, |piece| piece.x1)
+}
+
+fn rms_diff(a: &[f64], b: &[f64]) -> f64 {
+    let sum: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
+    (sum / a.len().max(1) as f64).sqrt()
+}
+
+fn summarise(proposal: &[f64], sent: &[f64]) -> ClampSummary {
+    let mut summary = ClampSummary::default();
+    let mut sum = 0.0;
+    for (p, u) in proposal.iter().zip(sent) {
+        let shift = if p.is_finite() { (p - u).abs() } else { f64::INFINITY };
+        if p != u {
+            summary.samples += 1;
+            summary.max_shift = summary.max_shift.max(shift);
+            sum += shift * shift;
+        }
+    }
+    summary.rms_shift = (sum / sent.len().max(1) as f64).sqrt();
+    summary
+}
+
+#[cfg(test)]
+mod tests;
