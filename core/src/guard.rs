@@ -102,7 +102,10 @@ mod tests {
                 abort_rms: Some(0.0),
             },
         ] {
-            assert!(matches!(validate(&bad), Err(Error::InvalidGuard(_))), "{bad:?}");
+            assert!(
+                matches!(validate(&bad), Err(Error::InvalidGuard(_))),
+                "{bad:?}"
+            );
         }
         assert!(validate(&GUARD).is_ok());
     }

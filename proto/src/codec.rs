@@ -578,7 +578,10 @@ mod tests {
             held: None,
         });
         let bytes = encode(&msg).unwrap();
-        assert_eq!(bytes.len(), HEADER_LEN + 4 + 9 + 8 + 16 + 1 + 36 + 9 + 1 + 1);
+        assert_eq!(
+            bytes.len(),
+            HEADER_LEN + 4 + 9 + 8 + 16 + 1 + 36 + 9 + 1 + 1
+        );
         let dump = hex_dump(&bytes);
         assert!(
             README.contains(&dump),
@@ -589,13 +592,20 @@ mod tests {
     /// The README's Python parser, run on every NextInput sample, reads what Rust wrote.
     #[test]
     fn readme_python_parses_next_input() {
-        let start = README.find("```python\n").expect("README has a Python block") + 10;
+        let start = README
+            .find("```python\n")
+            .expect("README has a Python block")
+            + 10;
         let code = &README[start..start + README[start..].find("```").unwrap()];
         for msg in samples() {
             let Message::NextInput(input) = &msg else {
                 continue;
             };
-            let hex: String = encode(&msg).unwrap().iter().map(|b| format!("{b:02x}")).collect();
+            let hex: String = encode(&msg)
+                .unwrap()
+                .iter()
+                .map(|b| format!("{b:02x}"))
+                .collect();
             let script = format!(
                 "{code}\nimport json, sys\nprint(json.dumps(parse_next_input(bytes.fromhex(sys.argv[1]))))"
             );
@@ -603,7 +613,11 @@ mod tests {
                 .args(["-c", &script, &hex])
                 .output()
                 .expect("python3 runs");
-            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
             let parsed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
             assert_eq!(parsed["iteration"], input.iteration);
             assert_eq!(parsed["u"], serde_json::json!(input.u));

@@ -4,11 +4,19 @@
 //! once, in place. The caller stores the result ([`Axis::stored`]) before it replies; if that
 //! fails, it goes back to the committed state by [`Axis::restore`] from the store, so no
 //! per-trial snapshot of the law is kept.
+//!
+//! Every input the axis sends is first projected onto its limits
+//! ([`ilc_core::envelope`]), and the law is told what was sent. A trial that trips the guard
+//! ([`ilc_core::guard`]) is not learned: the axis is held, and rolls back toward the input of
+//! its best trial (within the trust region, so a rollback is an input like any other). While
+//! held, trials are recorded but not learned, until [`Axis::resume`].
 
+use ilc_core::envelope::Envelope;
 use ilc_core::law::{self, Law};
-use ilc_core::{reference, rms_error};
+use ilc_core::{guard, reference, rms_error};
 use ilc_proto::{
-    AxisConfig, AxisStatus, NextInput, StageMeans, TrialRecord, TrialReport, MAX_SAMPLES,
+    AxisConfig, AxisEvent, AxisStatus, ClampSummary, ClampTotals, Hold, HoldReason, NextInput,
+    StageMeans, TrialOutcome, TrialRecord, TrialReport, MAX_SAMPLES,
 };
 use serde::{Deserialize, Serialize};
 
@@ -25,6 +33,20 @@ pub struct Stats {
     pub stage_sums: [(f64, u64); 3],
     /// Why learning stopped, if it has.
     pub stopped: Option<String>,
+    /// Set while the axis is held.
+    pub held: Option<Hold>,
+    pub clamps: ClampTotals,
+    /// The run this axis is in: 1, and one more per reset.
+    pub run: u64,
+    /// The input of the best trial so far, kept when the guard is on (the rollback target).
+    pub best_input: Option<BestInput>,
+}
+
+/// The input a trial was driven with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BestInput {
+    pub iteration: u64,
+    pub u: Vec<f64>,
 }
 
 /// Everything about an axis that survives a restart but its law's own state, which the law
@@ -58,21 +80,33 @@ pub enum Outcome {
     /// The report is for an iteration already learned (a resend, or a plant behind): answer
     /// with the current input; nothing changed.
     Current,
-    /// A new trial, learned: store it, then answer with the current input.
-    Learned(TrialRecord),
+    /// A new trial, accepted (learned, or recorded while held): store it, then answer with
+    /// the current input. `event` is set when this trial made the axis hold.
+    Accepted {
+        record: TrialRecord,
+        event: Option<AxisEvent>,
+    },
 }
 
 pub struct Axis {
     config: AxisConfig,
     reference: Vec<f64>,
     law: Box<dyn Law>,
+    envelope: Envelope,
     current: NextInput,
     stats: Stats,
+    /// The buffer u_{i+1} is written into; u_i stays in `current` until the step is done.
+    spare: Vec<f64>,
 }
 
 impl Axis {
-    /// A fresh axis at iteration 1, whose first input is the reference itself (u_1 = r).
+    /// A fresh axis at iteration 1, whose first input is the reference projected onto the
+    /// limits (u_1 = r when r meets them).
     pub fn create(config: AxisConfig) -> Result<Axis, Error> {
+        Axis::create_in_run(config, 1)
+    }
+
+    fn create_in_run(config: AxisConfig, run: u64) -> Result<Axis, Error> {
         ilc_proto::validate_axis_id(&config.id)?;
         let reference = reference::samples(&config.reference)?;
         if reference.len() > MAX_SAMPLES {
@@ -83,19 +117,36 @@ impl Axis {
             )));
         }
         check_config(&config)?;
-        let law = law::build(&config.law, &reference)?;
+        let in_axis = |source| Error::InvalidAxis(format!("axis {:?}: {source}", config.id));
+        guard::validate(&config.guard).map_err(in_axis)?;
+        let mut envelope = Envelope::new(&config.limits).map_err(in_axis)?;
+        let mut law = law::build(&config.law, &reference)?;
+        let mut u = reference.clone();
+        let clamp = envelope.project(&mut u, None)?;
+        let mut stats = Stats {
+            run,
+            ..Stats::default()
+        };
+        if let Some(clamp) = &clamp {
+            law.set_input(&u)?;
+            stats.clamps.add(clamp);
+        }
         Ok(Axis {
             current: NextInput {
                 axis: config.id.clone(),
                 iteration: 1,
-                u: reference.clone(),
+                u,
                 gain: None,
                 e_rms: None,
+                clamp,
+                held: None,
             },
-            stats: Stats::default(),
+            stats,
             config,
             law,
+            envelope,
             reference,
+            spare: Vec::new(),
         })
     }
 
@@ -107,7 +158,7 @@ impl Axis {
             axis: id.clone(),
             source,
         };
-        let mut axis = Axis::create(record.config)?;
+        let mut axis = Axis::create_in_run(record.config, record.stats.run)?;
         law::check_len("stored input", &record.current.u, axis.reference.len()).map_err(fits)?;
         axis.law.restore_state(&stored.law).map_err(fits)?;
         axis.current = record.current;
@@ -140,6 +191,11 @@ impl Axis {
         &self.current
     }
 
+    /// The run this axis is in.
+    pub fn run(&self) -> u64 {
+        self.stats.run
+    }
+
     /// Checks `report` in full, then either leaves the axis as it is (a resend) or learns from
     /// it. Any error leaves the axis exactly as it was.
     pub fn handle_report(&mut self, report: &TrialReport, unix_ms: u64) -> Result<Outcome, Error> {
@@ -154,40 +210,179 @@ impl Axis {
                 reason: reason.clone(),
             });
         }
-        // The law keeps U_i itself; u_i's buffer is reused for u_{i+1}.
-        let mut u_next = std::mem::take(&mut self.current.u);
-        let info = match self.law.step(&report.y, current, &mut u_next) {
-            Ok(info) => info,
-            Err(e) => {
-                // A refused step writes nothing: the buffer still holds u_i.
-                self.current.u = u_next;
-                return Err(e.into());
-            }
-        };
-        let record = TrialRecord {
+        let e_rms = rms_error(&self.reference, &report.y);
+        let mut record = TrialRecord {
             iteration: current,
-            e_rms: info.e_rms,
+            e_rms,
             e_rms_noise_free: report
                 .y_clean
                 .as_deref()
                 .map(|y| rms_error(&self.reference, y)),
-            gain: info.gain,
+            gain: None,
             unix_ms,
+            clamp: None,
+            outcome: TrialOutcome::Held,
         };
-        self.account(&record);
-        self.current = NextInput {
-            axis: std::mem::take(&mut self.current.axis),
-            iteration: current + 1,
-            u: u_next,
-            gain: info.gain,
-            e_rms: Some(info.e_rms),
-        };
-        Ok(Outcome::Learned(record))
+        if let Some(hold) = self.stats.held {
+            self.hold_step(&mut record, hold);
+            return Ok(Outcome::Accepted {
+                record,
+                event: None,
+            });
+        }
+        if let Some(reason) = guard::verdict(&self.config.guard, e_rms, self.stats.best_e_rms) {
+            let hold = Hold {
+                reason,
+                trial: current,
+                rollback_to: self.stats.best_input.as_ref().map(|b| b.iteration),
+                unix_ms,
+            };
+            record.outcome = TrialOutcome::Tripped;
+            self.stats.held = Some(hold);
+            self.hold_step(&mut record, hold);
+            return Ok(Outcome::Accepted {
+                record,
+                event: Some(AxisEvent::Held(hold)),
+            });
+        }
+        self.learn(report, &mut record)?;
+        Ok(Outcome::Accepted {
+            record,
+            event: None,
+        })
     }
 
-    /// The axis as [`Axis::create`] would make it from the same configuration.
+    /// Learns from trial i (driven with `current.u`) and makes u_{i+1} the current input.
+    fn learn(&mut self, report: &TrialReport, record: &mut TrialRecord) -> Result<(), Error> {
+        let mut u_next = std::mem::take(&mut self.spare);
+        u_next.resize(self.reference.len(), 0.0);
+        let info = match self.law.step(&report.y, record.iteration, &mut u_next) {
+            Ok(info) => info,
+            Err(e) => {
+                self.spare = u_next;
+                return Err(e.into());
+            }
+        };
+        record.gain = info.gain;
+        record.outcome = TrialOutcome::Learned;
+        record.clamp = self.send(&mut u_next, true);
+        if !self.config.guard.is_off() && self.stats.best_e_rms.is_none_or(|b| record.e_rms < b) {
+            self.stats.best_input = Some(BestInput {
+                iteration: record.iteration,
+                u: self.current.u.clone(),
+            });
+        }
+        self.account(record);
+        let u_i = std::mem::replace(&mut self.current.u, u_next);
+        self.spare = u_i;
+        self.current.iteration = record.iteration + 1;
+        self.current.gain = info.gain;
+        self.current.e_rms = Some(record.e_rms);
+        self.current.clamp = record.clamp;
+        self.current.held = None;
+        Ok(())
+    }
+
+    /// A trial of a held axis (the one that tripped the guard, or one driven while held):
+    /// recorded, not learned; the next input moves toward the hold's target.
+    fn hold_step(&mut self, record: &mut TrialRecord, hold: Hold) {
+        let mut u_next = std::mem::take(&mut self.spare);
+        u_next.clear();
+        match (&self.stats.best_input, hold.rollback_to) {
+            (Some(best), Some(_)) => u_next.extend_from_slice(&best.u),
+            _ => u_next.extend_from_slice(&self.current.u),
+        }
+        record.clamp = self.send(&mut u_next, false);
+        self.account(record);
+        let u_i = std::mem::replace(&mut self.current.u, u_next);
+        self.spare = u_i;
+        self.current.iteration = record.iteration + 1;
+        self.current.gain = None;
+        self.current.e_rms = Some(record.e_rms);
+        self.current.clamp = record.clamp;
+        self.current.held = Some(hold);
+    }
+
+    /// Projects `u` onto the limits around the current input, and tells the law what is sent
+    /// unless it is the law's own proposal unchanged. Should the projection ever fail, the
+    /// current input, which met the limits when it was sent, is sent again.
+    fn send(&mut self, u: &mut [f64], from_law: bool) -> Option<ClampSummary> {
+        let clamp = match self.envelope.project(u, Some(&self.current.u)) {
+            Ok(clamp) => clamp,
+            Err(e) => {
+                tracing::error!(axis = self.id(), "sending the last input again: {e}");
+                u.copy_from_slice(&self.current.u);
+                Some(ClampSummary {
+                    samples: u.len() as u32,
+                    max_shift: f64::INFINITY,
+                    rms_shift: f64::INFINITY,
+                })
+            }
+        };
+        let law_knows = from_law && clamp.is_none() || !from_law && *u == self.current.u;
+        if !law_knows {
+            if let Err(e) = self.law.set_input(u) {
+                // Only a wrong length or a non-finite sample fails, and the projection gives
+                // neither; the law then keeps its own idea of the input, which is logged.
+                tracing::error!(axis = self.id(), "the law cannot take the input sent: {e}");
+            }
+        }
+        if let Some(clamp) = &clamp {
+            self.stats.clamps.add(clamp);
+        }
+        clamp
+    }
+
+    /// Holds the axis by hand: learning pauses and the current input stays.
+    pub fn hold(&mut self, unix_ms: u64) -> Result<AxisEvent, Error> {
+        if let Some(hold) = &self.stats.held {
+            return Err(Error::HoldState(format!(
+                "axis {:?} is already held ({hold})",
+                self.id()
+            )));
+        }
+        let hold = Hold {
+            reason: HoldReason::Manual,
+            trial: self.current.iteration - 1,
+            rollback_to: None,
+            unix_ms,
+        };
+        self.stats.held = Some(hold);
+        self.current.held = Some(hold);
+        Ok(AxisEvent::Held(hold))
+    }
+
+    /// Learns again from the next trial, which is driven with the current (held) input.
+    pub fn resume(&mut self, unix_ms: u64) -> Result<AxisEvent, Error> {
+        if self.stats.held.take().is_none() {
+            return Err(Error::HoldState(format!(
+                "axis {:?} is not held",
+                self.id()
+            )));
+        }
+        self.current.held = None;
+        Ok(AxisEvent::Resumed {
+            iteration: self.current.iteration,
+            unix_ms,
+        })
+    }
+
+    /// The axis as [`Axis::create`] would make it from the same configuration, in the next
+    /// run.
     pub fn reset_state(&self) -> Result<Axis, Error> {
-        Axis::create(self.config.clone())
+        Axis::create_in_run(self.config.clone(), self.stats.run + 1)
+    }
+
+    /// This run's summary, as the runs table keeps it once the run is archived.
+    pub fn run_summary(&self, archived_unix_ms: Option<u64>) -> ilc_proto::RunSummary {
+        ilc_proto::RunSummary {
+            run: self.stats.run,
+            law: self.config.law.name().to_string(),
+            trials: self.stats.trials_done,
+            best_e_rms: self.stats.best_e_rms,
+            last_e_rms: self.stats.last_e_rms,
+            archived_unix_ms,
+        }
     }
 
     /// Status without the plant's presence, which the axis does not know.
@@ -211,6 +406,11 @@ impl Axis {
             plant_online: false,
             last_seen_unix_ms: None,
             stopped: s.stopped.clone(),
+            held: s.held,
+            clamps: s.clamps,
+            run: s.run,
+            limits: self.config.limits,
+            guard: self.config.guard,
         }
     }
 
@@ -246,11 +446,14 @@ impl Axis {
         let i = record.iteration;
         stats.trials_done = i;
         stats.last_e_rms = Some(record.e_rms);
-        stats.best_e_rms = Some(
-            stats
-                .best_e_rms
-                .map_or(record.e_rms, |b| b.min(record.e_rms)),
-        );
+        // The best is over learned trials: the guard compares with it.
+        if record.outcome == TrialOutcome::Learned {
+            stats.best_e_rms = Some(
+                stats
+                    .best_e_rms
+                    .map_or(record.e_rms, |b| b.min(record.e_rms)),
+            );
+        }
         stats.last_e_rms_noise_free = record.e_rms_noise_free;
         let st = &self.config.stages;
         for (k, (lo, hi)) in [st.e1, st.e2, st.e3].into_iter().enumerate() {
@@ -300,7 +503,7 @@ fn check_samples(what: &'static str, x: &[f64], n: usize) -> Result<(), Error> {
 #[cfg(test)]
 pub(crate) mod tests {
     use ilc_core::law::testing::circular_plant;
-    use ilc_proto::{ReferenceSpec, StageBounds, StopRule, SweepEnd};
+    use ilc_proto::{Guard, Limits, ReferenceSpec, StageBounds, StopRule, SweepEnd};
 
     use super::*;
 
@@ -322,6 +525,8 @@ pub(crate) mod tests {
                 e3: (5, 10),
             },
             stop,
+            limits: ilc_proto::Limits::default(),
+            guard: ilc_proto::Guard::default(),
         }
     }
 
@@ -340,7 +545,7 @@ pub(crate) mod tests {
     /// Handles `report`, expecting a new trial.
     pub(crate) fn learn(axis: &mut Axis, report: &TrialReport) -> TrialRecord {
         match axis.handle_report(report, 42).unwrap() {
-            Outcome::Learned(record) => record,
+            Outcome::Accepted { record, .. } => record,
             Outcome::Current => panic!("iteration {} was not learned", report.iteration),
         }
     }
@@ -553,5 +758,195 @@ pub(crate) mod tests {
             .unwrap()
             .to_string()
             .contains("e2"));
+    }
+
+    fn limited(limits: Limits, guard: Guard) -> Axis {
+        let mut c = config("a", StopRule::default());
+        c.law = ilc_core::law::grammar::preset("mfiic").unwrap();
+        c.limits = limits;
+        c.guard = guard;
+        Axis::create(c).unwrap()
+    }
+
+    /// A plant with gain 8: MFIIC's inverse step then proposes r/8, well inside ±0.5 — but
+    /// the first input r (amplitude 1) is not.
+    fn strong_report(axis: &Axis, gain: f64) -> TrialReport {
+        let y: Vec<f64> = circular_plant(&axis.current().u)
+            .iter()
+            .map(|v| gain * v)
+            .collect();
+        TrialReport {
+            axis: axis.id().into(),
+            iteration: axis.current().iteration,
+            y_clean: None,
+            y,
+        }
+    }
+
+    #[test]
+    fn every_input_meets_the_limits_and_the_law_learns_what_was_sent() {
+        let limits = Limits {
+            u_min: Some(-0.5),
+            u_max: Some(0.5),
+            max_slew: Some(0.3),
+            max_change_rms: Some(0.2),
+        };
+        let mut a = limited(limits, Guard::default());
+        let envelope = Envelope::new(&limits).unwrap();
+        // The reference itself is projected for trial 1, and the law is told.
+        assert!(a.current().clamp.is_some());
+        assert_eq!(envelope.check(&a.current().u, None), Ok(()));
+        let mut previous = a.current().u.clone();
+        for _ in 0..20 {
+            let r = strong_report(&a, 8.0);
+            let record = learn(&mut a, &r);
+            assert_eq!(record.outcome, TrialOutcome::Learned);
+            assert_eq!(envelope.check(&a.current().u, Some(&previous)), Ok(()));
+            assert_eq!(record.clamp, a.current().clamp);
+            previous = a.current().u.clone();
+        }
+        let clamps = a.status().clamps;
+        assert!(clamps.inputs >= 2 && clamps.samples > 0, "{clamps:?}");
+        // The law's state is what was sent: a restored axis continues identically.
+        let mut b = Axis::restore(&a.stored().unwrap()).unwrap();
+        let r = strong_report(&a, 8.0);
+        assert_eq!(learn(&mut a, &r), learn(&mut b, &r));
+        assert_eq!(a.current(), b.current());
+    }
+
+    #[test]
+    fn limits_never_reached_change_nothing_bit_for_bit() {
+        let wide = Limits {
+            u_min: Some(-100.0),
+            u_max: Some(100.0),
+            max_slew: Some(100.0),
+            max_change_rms: Some(100.0),
+        };
+        let mut a = limited(wide, Guard::default());
+        let mut b = limited(Limits::default(), Guard::default());
+        for _ in 0..10 {
+            let r = report(&a);
+            let (ra, rb) = (learn(&mut a, &r), learn(&mut b, &r));
+            assert_eq!(ra, rb);
+            assert_eq!(a.current(), b.current());
+        }
+        assert_eq!(a.status().clamps, ClampTotals::default());
+    }
+
+    #[test]
+    fn a_forged_report_holds_the_axis_and_rolls_back_to_the_best_input() {
+        let guard = Guard {
+            diverge_factor: Some(3.0),
+            abort_rms: Some(5.0),
+        };
+        let mut a = limited(Limits::default(), guard);
+        for _ in 0..4 {
+            let r = report(&a);
+            learn(&mut a, &r);
+        }
+        let best = a.stats.best_input.clone().unwrap();
+        let law_before = a.law.save_state().unwrap();
+        // A sensor that failed: y = 1e-7·r.
+        let mut forged = report(&a);
+        forged.y = a.reference.iter().map(|v| 1e-7 * v).collect();
+        let Outcome::Accepted { record, event } = a.handle_report(&forged, 7).unwrap() else {
+            panic!("the forged report was not accepted");
+        };
+        assert_eq!(record.outcome, TrialOutcome::Tripped);
+        let Some(AxisEvent::Held(hold)) = event else {
+            panic!("no hold: {event:?}");
+        };
+        assert!(matches!(hold.reason, HoldReason::Diverged { .. }), "{hold}");
+        assert_eq!((hold.trial, hold.rollback_to), (5, Some(best.iteration)));
+        assert_eq!(a.current().u, best.u);
+        assert_eq!(a.current().held, Some(hold));
+        assert_eq!(a.status().held, Some(hold));
+        // Not learned: the law's sums are as before, only its input is the rolled-back one.
+        let mut relearned = Axis::restore(&a.stored().unwrap()).unwrap();
+        relearned.law.restore_state(&law_before).unwrap();
+        relearned.law.set_input(&best.u).unwrap();
+        assert_eq!(
+            relearned.law.save_state().unwrap(),
+            a.law.save_state().unwrap()
+        );
+
+        // Held: trials are recorded, not learned, and the held input stays.
+        let r = report(&a);
+        let record = learn(&mut a, &r);
+        assert_eq!(record.outcome, TrialOutcome::Held);
+        assert_eq!(a.current().u, best.u);
+        assert_eq!(a.current().iteration, 7);
+        assert!(a.hold(0).is_err(), "held twice");
+        // Resumed: the next trial is learned from the held input.
+        assert!(matches!(
+            a.resume(9),
+            Ok(AxisEvent::Resumed { iteration: 7, .. })
+        ));
+        assert!(a.resume(9).is_err(), "resumed twice");
+        let r = report(&a);
+        assert_eq!(learn(&mut a, &r).outcome, TrialOutcome::Learned);
+        assert_eq!(a.current().held, None);
+    }
+
+    #[test]
+    fn a_rollback_stays_within_the_trust_region() {
+        let limits = Limits {
+            max_change_rms: Some(0.05),
+            ..Limits::default()
+        };
+        let guard = Guard {
+            abort_rms: Some(0.5),
+            ..Guard::default()
+        };
+        let mut a = limited(limits, guard);
+        let envelope = Envelope::new(&limits).unwrap();
+        for _ in 0..6 {
+            let r = report(&a);
+            learn(&mut a, &r);
+        }
+        let best = a.stats.best_input.clone().unwrap();
+        let mut bad = report(&a);
+        bad.y.iter_mut().for_each(|v| *v += 10.0);
+        let mut previous = a.current().u.clone();
+        learn(&mut a, &bad);
+        assert!(a.status().held.is_some());
+        // Each held trial moves toward the best input by at most the trust region.
+        for _ in 0..200 {
+            assert_eq!(envelope.check(&a.current().u, Some(&previous)), Ok(()));
+            previous = a.current().u.clone();
+            let r = report(&a);
+            learn(&mut a, &r);
+        }
+        let gap = rms_error(&a.current().u, &best.u);
+        assert!(gap < 1e-9, "the rollback did not arrive: {gap}");
+    }
+
+    #[test]
+    fn bad_limits_and_guards_are_refused_naming_the_setting() {
+        for (limits, guard, name) in [
+            (
+                Limits {
+                    max_slew: Some(-1.0),
+                    ..Limits::default()
+                },
+                Guard::default(),
+                "max_slew",
+            ),
+            (
+                Limits::default(),
+                Guard {
+                    diverge_factor: Some(0.5),
+                    ..Guard::default()
+                },
+                "diverge_factor",
+            ),
+        ] {
+            let mut c = config("a", StopRule::default());
+            c.limits = limits;
+            c.guard = guard;
+            let err = Axis::create(c).err().unwrap();
+            assert_eq!(err.code(), ilc_proto::ErrorCode::InvalidConfig);
+            assert!(err.to_string().contains(name), "{err}");
+        }
     }
 }

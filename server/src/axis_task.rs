@@ -10,7 +10,10 @@
 
 use ilc_proto::codec::{self, encode_next_input, encode_value};
 use ilc_proto::TrialReport;
-use ilc_proto::{AxisStatus, ErrorReply, Keys, Message, NextInput, Progress, TrialRecord};
+use ilc_proto::{
+    AxisEvent, AxisStatus, ErrorReply, EventNotice, Keys, Message, NextInput, Progress, RunSummary,
+    TrialRecord,
+};
 use tokio::sync::{mpsc, oneshot};
 use tokio::task::JoinHandle;
 use zenoh::query::Query;
@@ -33,6 +36,9 @@ enum Command {
     Current(oneshot::Sender<NextInput>),
     Status(oneshot::Sender<AxisStatus>),
     Reset(oneshot::Sender<Result<AxisStatus, Error>>),
+    Hold(oneshot::Sender<Result<AxisStatus, Error>>),
+    Resume(oneshot::Sender<Result<AxisStatus, Error>>),
+    Run(oneshot::Sender<RunSummary>),
 }
 
 /// What every axis task shares.
@@ -95,9 +101,24 @@ impl AxisHandle {
         self.ask(Command::Status).await
     }
 
-    /// Forgets the learning and the history; the axis starts again at iteration 1.
+    /// Starts the axis again at iteration 1 in a new run; the old run's trials are kept.
     pub async fn reset(&self) -> Result<AxisStatus, Error> {
         self.ask(Command::Reset).await?
+    }
+
+    /// Holds the axis by hand, stored before it answers.
+    pub async fn hold(&self) -> Result<AxisStatus, Error> {
+        self.ask(Command::Hold).await?
+    }
+
+    /// Lets a held axis learn again, stored before it answers.
+    pub async fn resume(&self) -> Result<AxisStatus, Error> {
+        self.ask(Command::Resume).await?
+    }
+
+    /// The run in progress.
+    pub async fn run_summary(&self) -> Result<RunSummary, Error> {
+        self.ask(Command::Run).await
     }
 
     async fn ask<T>(
@@ -125,8 +146,12 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
         // Replies go to queries that may have timed out; a closed channel is no error.
         match command {
             Command::Trial(report, query) => {
-                if let Some(record) = trial(&mut axis, &report, query, &shared).await {
-                    publish_progress(axis.id().to_string(), record, &shared).await;
+                if let Some((record, event)) = trial(&mut axis, &report, query, &shared).await {
+                    publish(axis.id(), progress(&axis, record), &shared).await;
+                    if let Some(event) = event {
+                        tracing::warn!(axis = axis.id(), "{event}");
+                        publish(axis.id(), notice(&axis, event), &shared).await;
+                    }
                 }
             }
             Command::Input(query) => {
@@ -143,19 +168,30 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
                 let result = reset(&mut axis, &shared).await;
                 let _ = reply.send(result);
             }
+            Command::Hold(reply) => {
+                let result = change_hold(&mut axis, &shared, Axis::hold).await;
+                let _ = reply.send(result);
+            }
+            Command::Resume(reply) => {
+                let result = change_hold(&mut axis, &shared, Axis::resume).await;
+                let _ = reply.send(result);
+            }
+            Command::Run(reply) => {
+                let _ = reply.send(axis.run_summary(None));
+            }
         }
     }
     tracing::debug!(axis = axis.id(), "axis task finished");
 }
 
 /// Learns from `report` and has it stored and answered; returns the record of a trial that
-/// was new and is now stored.
+/// was new and is now stored, and the hold it caused, if it did.
 async fn trial(
     axis: &mut Axis,
     report: &TrialReport,
     query: Query,
     shared: &Shared,
-) -> Option<TrialRecord> {
+) -> Option<(TrialRecord, Option<AxisEvent>)> {
     let now = unix_ms();
     shared.presence.report(axis.id(), now);
     let record = match axis.handle_report(report, now) {
@@ -163,13 +199,14 @@ async fn trial(
             reply(&query, input_bytes(axis.current())).await;
             return None;
         }
-        Ok(Outcome::Learned(record)) => record,
+        Ok(Outcome::Accepted { record, event }) => (record, event),
         Err(e) => {
             tracing::debug!(axis = axis.id(), "trial refused: {e}");
             reply(&query, error_bytes(&e)).await;
             return None;
         }
     };
+    let (record, event) = record;
     let prepared = writes(axis, &record).and_then(|writes| {
         let bytes = encode_next_input(axis.current())?;
         Ok((writes, bytes))
@@ -185,9 +222,10 @@ async fn trial(
                     axis = axis.id(),
                     iteration = record.iteration,
                     e_rms = record.e_rms,
-                    "trial learned"
+                    outcome = ?record.outcome,
+                    "trial stored"
                 );
-                return Some(record);
+                return Some((record, event));
             }
             Err((e, reply)) => (e, reply.map(|r| r.query)),
         },
@@ -211,6 +249,7 @@ fn writes(axis: &Axis, record: &TrialRecord) -> Result<Vec<Write>, Error> {
     Ok(vec![
         Write::Trial {
             axis: axis.id().to_string(),
+            run: axis.run(),
             iteration: record.iteration,
             record: encode_value(record)?,
         },
@@ -250,9 +289,9 @@ async fn reply(query: &Query, bytes: Vec<u8>) {
     }
 }
 
-async fn publish_progress(axis: String, record: TrialRecord, shared: &Shared) {
-    let key = shared.keys.progress(&axis);
-    let msg = Message::from(Progress { axis, record });
+/// A publication on the axis's progress key; losing one is logged, not an error.
+async fn publish(axis: &str, msg: Message, shared: &Shared) {
+    let key = shared.keys.progress(axis);
     let result = match codec::encode(&msg) {
         Ok(bytes) => shared
             .session
@@ -262,22 +301,75 @@ async fn publish_progress(axis: String, record: TrialRecord, shared: &Shared) {
         Err(e) => Err(e.to_string()),
     };
     if let Err(e) = result {
-        tracing::warn!(key, "progress not published: {e}");
+        tracing::warn!(key, "{} not published: {e}", msg.name());
     }
 }
 
+fn notice(axis: &Axis, event: AxisEvent) -> Message {
+    EventNotice {
+        axis: axis.id().to_string(),
+        event,
+    }
+    .into()
+}
+
+fn progress(axis: &Axis, record: TrialRecord) -> Message {
+    Progress {
+        axis: axis.id().to_string(),
+        record,
+    }
+    .into()
+}
+
+/// Archives the run in progress and starts the next one, stored before it answers.
 async fn reset(axis: &mut Axis, shared: &Shared) -> Result<AxisStatus, Error> {
+    let now = unix_ms();
     let fresh = axis.reset_state()?;
     let writes = vec![
-        Write::ClearHistory(axis.id().to_string()),
+        Write::ArchiveRun {
+            axis: axis.id().to_string(),
+            run: axis.run(),
+            summary: encode_value(&axis.run_summary(Some(now)))?,
+        },
         Write::Axis {
             id: fresh.id().to_string(),
             stored: fresh.stored()?,
         },
     ];
     shared.committer.commit(writes).await?;
+    let archived = axis.run();
     *axis = fresh;
-    tracing::info!(axis = axis.id(), "axis reset");
+    tracing::info!(
+        axis = axis.id(),
+        archived,
+        "axis reset: the old trials are run {archived}"
+    );
+    let event = AxisEvent::Reset {
+        archived,
+        unix_ms: now,
+    };
+    publish(axis.id(), notice(axis, event), shared).await;
+    Ok(status(axis, shared))
+}
+
+/// Holds or resumes the axis; the change is stored before it is answered or published, and
+/// undone if storing fails.
+async fn change_hold(
+    axis: &mut Axis,
+    shared: &Shared,
+    change: fn(&mut Axis, u64) -> Result<AxisEvent, Error>,
+) -> Result<AxisStatus, Error> {
+    let event = change(axis, unix_ms())?;
+    let write = Write::Axis {
+        id: axis.id().to_string(),
+        stored: axis.stored()?,
+    };
+    if let Err(e) = shared.committer.commit(vec![write]).await {
+        back_to_stored(axis, shared);
+        return Err(e);
+    }
+    tracing::warn!(axis = axis.id(), "{event}");
+    publish(axis.id(), notice(axis, event), shared).await;
     Ok(status(axis, shared))
 }
 

@@ -24,7 +24,9 @@ use std::time::Duration;
 use ilc_core::law::grammar::{self, Context, LawParams};
 use ilc_core::reference::read_csv;
 use ilc_link::{LinkConfig, Mode};
-use ilc_proto::{AxisConfig, LawSpec, ReferenceSpec, StageBounds, StopRule, DEFAULT_NAMESPACE};
+use ilc_proto::{
+    AxisConfig, Guard, LawSpec, Limits, ReferenceSpec, StageBounds, StopRule, DEFAULT_NAMESPACE,
+};
 use serde::Deserialize;
 
 use crate::committer::Durability;
@@ -90,6 +92,10 @@ struct AxisSection {
     stages: Option<StageBounds>,
     max_trials: Option<u64>,
     target_rms: Option<f64>,
+    #[serde(default)]
+    limits: Limits,
+    #[serde(default)]
+    guard: Guard,
 }
 
 #[derive(Deserialize)]
@@ -163,6 +169,8 @@ impl AxisSection {
         let law = law_spec(self.law).map_err(|m| format!("law: {m}"))?;
         let reference =
             reference_spec(self.reference, base).map_err(|m| format!("reference: {m}"))?;
+        ilc_core::Envelope::new(&self.limits).map_err(|e| format!("limits: {e}"))?;
+        ilc_core::guard::validate(&self.guard).map_err(|e| format!("guard: {e}"))?;
         Ok(AxisConfig {
             id: self.id,
             law,
@@ -172,6 +180,8 @@ impl AxisSection {
                 max_trials: self.max_trials,
                 target_rms: self.target_rms,
             },
+            limits: self.limits,
+            guard: self.guard,
         })
     }
 }

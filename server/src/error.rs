@@ -40,6 +40,15 @@ pub enum Error {
     AxisStopped { axis: String, reason: String },
     #[error("invalid axis configuration: {0}")]
     InvalidAxis(String),
+    /// A hold of a held axis, or a resume of one that is not held.
+    #[error("{0}")]
+    HoldState(String),
+    #[error("axis {axis:?} has no run {run} (its runs are 1 to {current})")]
+    UnknownRun {
+        axis: String,
+        run: u64,
+        current: u64,
+    },
     #[error("{0}")]
     Unexpected(String),
     #[error(transparent)]
@@ -122,7 +131,9 @@ impl Error {
                 | Core::InFile { .. }
                 | Core::Plant(_)
                 | Core::NotStable
-                | Core::EmptyTrial => ErrorCode::InvalidConfig,
+                | Core::EmptyTrial
+                | Core::InvalidLimits(_)
+                | Core::InvalidGuard(_) => ErrorCode::InvalidConfig,
                 Core::LawState(_) | Core::StateEncoding(_) => ErrorCode::Storage,
                 // The axis answers resends itself; a law refusing a trial as learned means the
                 // two disagree, which is the server's fault, not the store's.
@@ -131,7 +142,9 @@ impl Error {
                 | Core::Trial { .. }
                 | Core::LengthMismatch { .. }
                 | Core::InputLength { .. }
-                | Core::NoTrials => ErrorCode::Internal,
+                | Core::NoTrials
+                | Core::InfeasiblePrevious(_)
+                | Core::Unprojectable(_) => ErrorCode::Internal,
             },
             Error::StoredState { .. } | Error::Resume { .. } => ErrorCode::Storage,
             Error::File { .. } | Error::InvalidAxis(_) => ErrorCode::InvalidConfig,
@@ -139,6 +152,8 @@ impl Error {
             Error::AxisExists(_) => ErrorCode::AxisExists,
             Error::FutureIteration { .. } => ErrorCode::FutureIteration,
             Error::AxisStopped { .. } => ErrorCode::AxisStopped,
+            Error::HoldState(_) => ErrorCode::HoldState,
+            Error::UnknownRun { .. } => ErrorCode::UnknownRun,
             Error::Unexpected(_) => ErrorCode::UnexpectedMessage,
             Error::Proto(e) => e.code(),
             Error::Storage(_)

@@ -7,7 +7,7 @@
 use std::sync::Arc;
 
 use ilc_proto::{
-    codec, ErrorReply, History, Keys, Message, ProtoError, StatusRequest, MAX_MESSAGE_BYTES,
+    codec, ErrorReply, History, Keys, Message, ProtoError, Runs, StatusRequest, MAX_MESSAGE_BYTES,
 };
 use tokio::sync::watch;
 use tokio::task::{JoinHandle, JoinSet};
@@ -205,7 +205,14 @@ async fn route(registry: &Registry, leaf: Leaf, key: &str, msg: Message) -> Resu
         }
         (Leaf::Status, Message::StatusRequest(r)) => status(registry, key, r).await,
         (Leaf::Admin, Message::CreateAxis(config)) => one(registry.create(config).await?.into()),
+        (Leaf::History, Message::RunsRequest(r)) => {
+            let axis = concrete_axis(keys, key, &r.axis)?.to_string();
+            let runs = registry.runs(axis.clone()).await?;
+            one(Runs { axis, runs }.into())
+        }
         (Leaf::Admin, Message::ResetAxis(r)) => one(registry.get(&r.axis)?.reset().await?.into()),
+        (Leaf::Admin, Message::HoldAxis(r)) => one(registry.get(&r.axis)?.hold().await?.into()),
+        (Leaf::Admin, Message::ResumeAxis(r)) => one(registry.get(&r.axis)?.resume().await?.into()),
         (leaf, msg) => Err(Error::Unexpected(format!(
             "a {} does not belong on the {leaf:?} key {key}",
             msg.name()

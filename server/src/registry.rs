@@ -3,7 +3,7 @@
 use std::collections::HashMap;
 use std::sync::{Mutex, RwLock};
 
-use ilc_proto::{AxisConfig, AxisStatus, HistoryRequest, TrialRecord};
+use ilc_proto::{AxisConfig, AxisStatus, HistoryRequest, RunSummary, TrialRecord};
 use tokio::task::JoinHandle;
 
 use crate::axis::Axis;
@@ -84,12 +84,34 @@ impl Registry {
         Ok(status)
     }
 
+    /// Trials of the run in progress, or of the archived run the request names.
     pub async fn history(&self, request: HistoryRequest) -> Result<Vec<TrialRecord>, Error> {
-        self.get(&request.axis)?;
+        let current = self.get(&request.axis)?.run_summary().await?.run;
+        let run = request.run.unwrap_or(current);
+        if run == 0 || run > current {
+            return Err(Error::UnknownRun {
+                axis: request.axis,
+                run,
+                current,
+            });
+        }
         let store = self.shared.store.clone();
-        tokio::task::spawn_blocking(move || store.history(&request.axis, request.from, request.to))
+        tokio::task::spawn_blocking(move || {
+            store.history(&request.axis, run, request.from, request.to)
+        })
+        .await
+        .map_err(|e| Error::Storage(format!("history read panicked: {e}")))?
+    }
+
+    /// The archived runs of an axis, then the run in progress.
+    pub async fn runs(&self, axis: String) -> Result<Vec<RunSummary>, Error> {
+        let current = self.get(&axis)?.run_summary().await?;
+        let store = self.shared.store.clone();
+        let mut runs = tokio::task::spawn_blocking(move || store.runs(&axis))
             .await
-            .map_err(|e| Error::Storage(format!("history read panicked: {e}")))?
+            .map_err(|e| Error::Storage(format!("runs read panicked: {e}")))??;
+        runs.push(current);
+        Ok(runs)
     }
 
     /// Drops every handle and waits for the axis tasks to finish what they have queued.

@@ -39,6 +39,8 @@ async fn prints_its_locator_serves_and_stops_on_sigterm() {
         reference: ReferenceSpec::paper_chirp(10.0),
         stages: StageBounds::default(),
         stop: StopRule::default(),
+        limits: Default::default(),
+        guard: Default::default(),
     };
     let reply = link.request(&link.keys().admin(), &create.into()).await;
     assert!(matches!(reply, Ok(Message::AxisStatus(_))), "{reply:?}");

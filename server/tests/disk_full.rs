@@ -106,6 +106,8 @@ fn axis_config(id: &str) -> AxisConfig {
         },
         stages: StageBounds::default(),
         stop: StopRule::default(),
+        limits: Default::default(),
+        guard: Default::default(),
     }
 }
 
@@ -130,11 +132,12 @@ async fn trial(
 ) -> Result<TrialRecord, Error> {
     let report = plant(axis.current());
     let record = match axis.handle_report(&report, 1_000 + report.iteration)? {
-        Outcome::Learned(record) => record,
+        Outcome::Accepted { record, .. } => record,
         Outcome::Current => panic!("trial {} was not new", report.iteration),
     };
     let writes = vec![
         Write::Trial {
+            run: 1,
             axis: axis.id().to_string(),
             iteration: record.iteration,
             record: encode_value(&record).unwrap(),
@@ -204,13 +207,13 @@ async fn a_full_disk_fails_the_trial_and_changes_nothing_and_the_store_recovers_
     // Space is back. The failed commits changed nothing: the same store, never restarted,
     // shows the trials before them and the state they left.
     std::fs::remove_file(&filler).unwrap();
-    assert_eq!(store.history("a", 1, None).unwrap(), records);
+    assert_eq!(store.history("a", 1, 1, None).unwrap(), records);
     assert_eq!(store.axes().unwrap(), stored(&axis));
     // And it takes the next trials.
     for _ in 0..3 {
         records.push(trial(&mut axis, &committer, &store).await.unwrap());
     }
-    let history = store.history("a", 1, None).unwrap();
+    let history = store.history("a", 1, 1, None).unwrap();
     assert_eq!(history, records);
     assert_eq!(
         iterations(&history),
@@ -223,7 +226,7 @@ async fn a_full_disk_fails_the_trial_and_changes_nothing_and_the_store_recovers_
     thread.join().unwrap();
     drop(store);
     let reopened = Store::open(&dir).unwrap();
-    assert_eq!(reopened.history("a", 1, None).unwrap(), records);
+    assert_eq!(reopened.history("a", 1, 1, None).unwrap(), records);
     assert_eq!(reopened.axes().unwrap(), stored(&axis));
 }
 

@@ -63,6 +63,8 @@ fn saved_history(axis: &str) -> Vec<TrialRecord> {
                     bins_updated: row[7].parse().unwrap(),
                 }),
                 unix_ms: row[8].parse().unwrap(),
+                clamp: None,
+                outcome: ilc_proto::TrialOutcome::Learned,
             }
         })
         .collect()
@@ -138,7 +140,7 @@ fn a_schema_0_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
         assert_eq!(record.stats.trials_done, TRIALS, "{id}");
         assert_eq!(record.current.iteration, TRIALS + 1, "{id}");
         assert_eq!(record.current.u, saved_input(&id), "input of {id}");
-        let history = store.history(&id, 1, None).unwrap();
+        let history = store.history(&id, 1, 1, None).unwrap();
         assert_eq!(history, saved_history(&id), "history of {id}");
 
         // ag-frf's least-squares sums, bit for bit as ef185b1 held them.
@@ -163,12 +165,16 @@ fn a_schema_0_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
         // And it learns on: trial 31 is accepted and stored.
         let mut axis = Axis::restore(&stored).unwrap();
         let report = plant(axis.current());
-        let Outcome::Learned(learned) = axis.handle_report(&report, 1).unwrap() else {
+        let Outcome::Accepted {
+            record: learned, ..
+        } = axis.handle_report(&report, 1).unwrap()
+        else {
             panic!("trial {} of {id} was not new", report.iteration)
         };
         let writes = [
             Write::Trial {
                 axis: id.clone(),
+                run: 1,
                 iteration: learned.iteration,
                 record: encode_value(&learned).unwrap(),
             },
@@ -185,7 +191,7 @@ fn a_schema_0_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
     let store = Store::open(dir.path()).unwrap();
     assert_eq!(store.schema().unwrap(), STORE_SCHEMA);
     for id in AXES {
-        let history = store.history(id, 1, None).unwrap();
+        let history = store.history(id, 1, 1, None).unwrap();
         assert_eq!(history[..TRIALS as usize], saved_history(id)[..]);
         assert_eq!(
             history.iter().map(|r| r.iteration).collect::<Vec<_>>(),
@@ -212,6 +218,7 @@ async fn a_server_on_a_schema_0_store_serves_its_history_and_input_and_learns_on
             axis: id.into(),
             from: 1,
             to: None,
+            run: None,
         };
         match link
             .request(&link.keys().history(id), &history.into())

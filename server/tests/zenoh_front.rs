@@ -27,6 +27,8 @@ fn axis_config(id: &str) -> AxisConfig {
         },
         stages: StageBounds::default(),
         stop: StopRule::default(),
+        limits: Default::default(),
+        guard: Default::default(),
     }
 }
 

@@ -23,6 +23,8 @@ pub fn axis_config(id: String, n: usize) -> AxisConfig {
         },
         stages: StageBounds::default(),
         stop: StopRule::default(),
+        limits: Default::default(),
+        guard: Default::default(),
     }
 }
 

@@ -16,7 +16,7 @@ use std::path::Path;
 
 use redb::{Database, ReadableTable, TableDefinition, TableHandle, WriteTransaction};
 
-use super::{failed, schema_v0, AXES, HISTORY, LAW_STATE};
+use super::{failed, schema_v0, schema_v1, AXES, LAW_STATE, RUNS, TRIALS};
 use crate::Error;
 
 /// The schema this server writes.
@@ -26,8 +26,16 @@ use crate::Error;
 ///    body encoding (ef185b1 and before; no `meta` table). Frozen in [`schema_v0`].
 /// 1. `axes`: axis id → `AxisRecord` (configuration with `LawSpec` families and a chirp's
 ///    sweep end, current input, statistics); `law_state`: axis id → the law's own encoding of
-///    its state, U_i included; `history`: records whose gain is optional; `meta`.
-pub const STORE_SCHEMA: u32 = 1;
+///    its state, U_i included; `history`: records whose gain is optional; `meta`. Frozen in
+///    [`schema_v1`].
+/// 2. The safety envelope: an `AxisRecord`'s configuration has limits and a guard, its input
+///    and statistics say what was clamped and whether it is held, and which run it is in;
+///    `trials`: (axis id, run, iteration) → trial record with its clamp and outcome, in
+///    place of `history`; `runs`: (axis id, run) → summary of an archived run.
+pub const STORE_SCHEMA: u32 = 2;
+
+/// Schemas 0 and 1 kept trials here, keyed (axis id, iteration).
+const HISTORY: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("history");
 
 pub(super) const META: TableDefinition<&str, u32> = TableDefinition::new("meta");
 pub(super) const SCHEMA_KEY: &str = "schema";
@@ -36,7 +44,7 @@ pub(super) const SCHEMA_KEY: &str = "schema";
 /// transaction. It converts values only; the version is written once, after the last step.
 type Step = fn(&WriteTransaction, &Path) -> Result<(), Error>;
 
-const STEPS: [Step; STORE_SCHEMA as usize] = [v0_to_v1];
+const STEPS: [Step; STORE_SCHEMA as usize] = [v0_to_v1, v1_to_v2];
 
 /// Schema 0 → 1: every axis split into its record and its law's state, every trial record's
 /// gain made optional. A value that does not convert stops the upgrade, naming it.
@@ -91,6 +99,56 @@ fn v0_to_v1(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
     Ok(())
 }
 
+/// Schema 1 → 2: every axis record gains empty limits and guard and run 1; every trial moves
+/// from `history` to run 1 of `trials`, learned and unclamped; `history` is dropped.
+fn v1_to_v2(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
+    let bad = |what: String| {
+        move |source| Error::Upgrade {
+            path: path.into(),
+            what,
+            source: Box::new(source),
+        }
+    };
+    let mut axes = txn
+        .open_table(AXES)
+        .map_err(failed(path, "open the axes table"))?;
+    let old: Vec<(String, Vec<u8>)> = axes
+        .iter()
+        .map_err(failed(path, "read the axes table"))?
+        .map(|entry| {
+            let (id, bytes) = entry.map_err(failed(path, "read the axes table"))?;
+            Ok((id.value().to_string(), bytes.value().to_vec()))
+        })
+        .collect::<Result<_, Error>>()?;
+    for (id, bytes) in old {
+        let record = schema_v1::axis_record(&bytes).map_err(bad(format!("axis {id:?}")))?;
+        axes.insert(id.as_str(), record.as_slice())
+            .map_err(failed(path, "write an axis record"))?;
+    }
+    let history = txn
+        .open_table(HISTORY)
+        .map_err(failed(path, "open the history table"))?;
+    let mut trials = txn
+        .open_table(TRIALS)
+        .map_err(failed(path, "create the trials table"))?;
+    for entry in history
+        .iter()
+        .map_err(failed(path, "read the history table"))?
+    {
+        let (key, bytes) = entry.map_err(failed(path, "read the history table"))?;
+        let (id, iteration) = key.value();
+        let record = schema_v1::record(bytes.value())
+            .map_err(bad(format!("trial {iteration} of axis {id:?}")))?;
+        trials
+            .insert((id, 1, iteration), record.as_slice())
+            .map_err(failed(path, "write a trial record"))?;
+    }
+    drop((history, trials));
+    txn.delete_table(HISTORY)
+        .map_err(failed(path, "drop the history table"))?;
+    Ok(())
+}
+
 /// Brings the store at `path` to [`STORE_SCHEMA`], or refuses it unchanged if it is newer.
 pub(super) fn upgrade(db: &Database, path: &Path) -> Result<(), Error> {
     let found = stored_schema(db, path)?;
@@ -117,8 +175,10 @@ pub(super) fn upgrade(db: &Database, path: &Path) -> Result<(), Error> {
         .map_err(failed(path, "create the axes table"))?;
     txn.open_table(LAW_STATE)
         .map_err(failed(path, "create the law state table"))?;
-    txn.open_table(HISTORY)
-        .map_err(failed(path, "create the history table"))?;
+    txn.open_table(TRIALS)
+        .map_err(failed(path, "create the trials table"))?;
+    txn.open_table(RUNS)
+        .map_err(failed(path, "create the runs table"))?;
     txn.open_table(META)
         .map_err(failed(path, "create the meta table"))?
         .insert(SCHEMA_KEY, STORE_SCHEMA)
@@ -148,7 +208,7 @@ pub(super) fn stored_schema(db: &Database, path: &Path) -> Result<Option<u32>, E
         .map(|t| t.name().to_string())
         .collect();
     if !tables.iter().any(|t| t == META.name()) {
-        let old = [AXES.name(), HISTORY.name()];
+        let old = [AXES.name(), "history"];
         return Ok(tables
             .iter()
             .any(|t| old.contains(&t.as_str()))

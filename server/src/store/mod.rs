@@ -1,4 +1,5 @@
-//! Durable state in redb: per axis its record, its law's state and its per-trial history.
+//! Durable state in redb: per axis its record, its law's state, its per-trial history by run,
+//! and a summary of each archived run.
 //!
 //! Values arrive encoded (the axis task encodes them, with the wire codec's body encoding
 //! [`ilc_proto::codec::encode_value`]), so a commit copies nothing.
@@ -14,12 +15,13 @@
 mod file;
 mod migrate;
 mod schema_v0;
+mod schema_v1;
 
 use std::path::{Path, PathBuf};
 use std::sync::{PoisonError, RwLock};
 
 use ilc_proto::codec::decode_value;
-use ilc_proto::{TrialRecord, MAX_HISTORY_RECORDS};
+use ilc_proto::{RunSummary, TrialRecord, MAX_HISTORY_RECORDS};
 use redb::{Builder, Database, Durability, ReadableTable, TableDefinition};
 
 pub use migrate::STORE_SCHEMA;
@@ -34,7 +36,11 @@ const LAW_STATE: TableDefinition<&str, &[u8]> = TableDefinition::new("law_state"
 
 /// Either of the two tables above, open for reading.
 type AxisTable = redb::ReadOnlyTable<&'static str, &'static [u8]>;
-const HISTORY: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("history");
+/// (axis id, run, iteration) → encoded [`TrialRecord`]. A reset starts a new run; the old
+/// run's trials stay.
+const TRIALS: TableDefinition<(&str, u64, u64), &[u8]> = TableDefinition::new("trials");
+/// (axis id, run) → encoded [`RunSummary`] of an archived run.
+const RUNS: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("runs");
 
 /// redb's page cache. Its default (1 GiB) would let the cache, not the axes, dominate the
 /// server's memory; history is read rarely and states are written more than read.
@@ -48,14 +54,20 @@ pub const DB_FILE: &str = "ilc-state.redb";
 pub enum Write {
     /// Create or overwrite an axis: its record and its law's state.
     Axis { id: String, stored: StoredAxis },
-    /// Append one trial, an encoded [`TrialRecord`], to an axis's history.
+    /// Append one trial, an encoded [`TrialRecord`], to a run of an axis's history.
     Trial {
         axis: String,
+        run: u64,
         iteration: u64,
         record: Vec<u8>,
     },
-    /// Drop an axis's whole history (on reset).
-    ClearHistory(String),
+    /// Archive a run (on reset): its trials stay, under its number, beside this encoded
+    /// [`RunSummary`].
+    ArchiveRun {
+        axis: String,
+        run: u64,
+        summary: Vec<u8>,
+    },
 }
 
 pub struct Store {
@@ -146,9 +158,12 @@ impl Store {
             let mut laws = txn
                 .open_table(LAW_STATE)
                 .map_err(failed(&self.path, "open the law state table"))?;
-            let mut history = txn
-                .open_table(HISTORY)
-                .map_err(failed(&self.path, "open the history table"))?;
+            let mut trials = txn
+                .open_table(TRIALS)
+                .map_err(failed(&self.path, "open the trials table"))?;
+            let mut runs = txn
+                .open_table(RUNS)
+                .map_err(failed(&self.path, "open the runs table"))?;
             for write in writes {
                 match write {
                     Write::Axis { id, stored } => {
@@ -159,17 +174,17 @@ impl Store {
                     }
                     Write::Trial {
                         axis,
+                        run,
                         iteration,
                         record,
                     } => {
-                        history
-                            .insert((axis.as_str(), *iteration), record.as_slice())
+                        trials
+                            .insert((axis.as_str(), *run, *iteration), record.as_slice())
                             .map_err(failed(&self.path, "write a trial record"))?;
                     }
-                    Write::ClearHistory(axis) => {
-                        history
-                            .retain_in((axis.as_str(), 0)..=(axis.as_str(), u64::MAX), |_, _| false)
-                            .map_err(failed(&self.path, "clear a history"))?;
+                    Write::ArchiveRun { axis, run, summary } => {
+                        runs.insert((axis.as_str(), *run), summary.as_slice())
+                            .map_err(failed(&self.path, "write a run summary"))?;
                     }
                 }
             }
@@ -237,10 +252,12 @@ impl Store {
         })
     }
 
-    /// Records of `axis` for iterations `from..=to`, at most [`MAX_HISTORY_RECORDS`].
+    /// Records of run `run` of `axis` for iterations `from..=to`, at most
+    /// [`MAX_HISTORY_RECORDS`].
     pub fn history(
         &self,
         axis: &str,
+        run: u64,
         from: u64,
         to: Option<u64>,
     ) -> Result<Vec<TrialRecord>, Error> {
@@ -253,23 +270,56 @@ impl Store {
                 .begin_read()
                 .map_err(failed(&self.path, "begin a read"))?;
             let table = txn
-                .open_table(HISTORY)
-                .map_err(failed(&self.path, "open the history table"))?;
+                .open_table(TRIALS)
+                .map_err(failed(&self.path, "open the trials table"))?;
             let mut out = Vec::new();
             for entry in table
-                .range((axis, from)..=(axis, to))
-                .map_err(failed(&self.path, "read the history table"))?
+                .range((axis, run, from)..=(axis, run, to))
+                .map_err(failed(&self.path, "read the trials table"))?
                 .take(MAX_HISTORY_RECORDS)
             {
-                let (key, bytes) = entry.map_err(failed(&self.path, "read the history table"))?;
-                let record = decode_value(bytes.value()).map_err(|source| Error::StoredValue {
-                    path: self.path.clone(),
-                    what: format!("stored trial {} of axis {axis:?}", key.value().1),
-                    source,
-                })?;
-                out.push(record);
+                let (key, bytes) = entry.map_err(failed(&self.path, "read the trials table"))?;
+                let (_, run, iteration) = key.value();
+                out.push(self.decode(
+                    bytes.value(),
+                    format!("stored trial {iteration} of run {run} of axis {axis:?}"),
+                )?);
             }
             Ok(out)
+        })
+    }
+
+    /// The archived runs of `axis`, in order.
+    pub fn runs(&self, axis: &str) -> Result<Vec<RunSummary>, Error> {
+        self.with_db(|db| {
+            let txn = db
+                .begin_read()
+                .map_err(failed(&self.path, "begin a read"))?;
+            let table = txn
+                .open_table(RUNS)
+                .map_err(failed(&self.path, "open the runs table"))?;
+            let mut out = Vec::new();
+            for entry in table
+                .range((axis, 0)..=(axis, u64::MAX))
+                .map_err(failed(&self.path, "read the runs table"))?
+            {
+                let (key, bytes) = entry.map_err(failed(&self.path, "read the runs table"))?;
+                let what = format!("run {} of axis {axis:?}", key.value().1);
+                out.push(self.decode(bytes.value(), what)?);
+            }
+            Ok(out)
+        })
+    }
+
+    fn decode<T: serde::de::DeserializeOwned>(
+        &self,
+        bytes: &[u8],
+        what: String,
+    ) -> Result<T, Error> {
+        decode_value(bytes).map_err(|source| Error::StoredValue {
+            path: self.path.clone(),
+            what,
+            source,
         })
     }
 
@@ -353,6 +403,7 @@ mod tests {
     fn trial_write(axis: &Axis, record: &TrialRecord) -> Write {
         Write::Trial {
             axis: axis.id().into(),
+            run: axis.run(),
             iteration: record.iteration,
             record: encode_value(record).unwrap(),
         }
@@ -382,14 +433,15 @@ mod tests {
         );
         assert_eq!(store.axis("a").unwrap(), Some(stored));
         assert_eq!(store.axis("b").unwrap(), None);
-        assert_eq!(store.history("a", 1, None).unwrap(), records);
-        assert_eq!(store.history("a", 2, Some(3)).unwrap(), records[1..3]);
-        assert!(store.history("a", 3, Some(2)).unwrap().is_empty());
-        assert!(store.history("b", 1, None).unwrap().is_empty());
+        assert_eq!(store.history("a", 1, 1, None).unwrap(), records);
+        assert_eq!(store.history("a", 1, 2, Some(3)).unwrap(), records[1..3]);
+        assert!(store.history("a", 1, 3, Some(2)).unwrap().is_empty());
+        assert!(store.history("a", 2, 1, None).unwrap().is_empty());
+        assert!(store.history("b", 1, 1, None).unwrap().is_empty());
     }
 
     #[test]
-    fn one_commit_stores_many_axes_and_clear_history_touches_one() {
+    fn one_commit_stores_many_axes_and_a_new_run_touches_one() {
         let dir = tempfile::tempdir().unwrap();
         let store = Store::open(dir.path()).unwrap();
         let mut axes: Vec<Axis> = (0..16)
@@ -406,14 +458,31 @@ mod tests {
         assert_eq!(stored.len(), 16);
         for ((id, s), a) in stored.iter().zip(&axes) {
             assert_eq!((id.as_str(), s), (a.id(), &a.stored().unwrap()));
-            assert_eq!(store.history(a.id(), 1, None).unwrap().len(), 1);
+            assert_eq!(store.history(a.id(), 1, 1, None).unwrap().len(), 1);
         }
+        let summary = axes[3].run_summary(Some(99));
+        let mut fresh = axes[3].reset_state().unwrap();
+        let record = step(&mut fresh);
         store
-            .commit(&[Write::ClearHistory("ax03".into())], true)
+            .commit(
+                &[
+                    Write::ArchiveRun {
+                        axis: "ax03".into(),
+                        run: 1,
+                        summary: encode_value(&summary).unwrap(),
+                    },
+                    trial_write(&fresh, &record),
+                    axis_write(&fresh),
+                ],
+                true,
+            )
             .unwrap();
-        assert!(store.history("ax03", 1, None).unwrap().is_empty());
-        assert_eq!(store.history("ax04", 1, None).unwrap().len(), 1);
-        assert_eq!(store.history("ax02", 1, None).unwrap().len(), 1);
+        assert_eq!(store.runs("ax03").unwrap(), vec![summary]);
+        assert!(store.runs("ax04").unwrap().is_empty());
+        // The old run's trial is still there beside the new run's.
+        assert_eq!(store.history("ax03", 1, 1, None).unwrap().len(), 1);
+        assert_eq!(store.history("ax03", 2, 1, None).unwrap(), vec![record]);
+        assert_eq!(store.history("ax04", 2, 1, None).unwrap().len(), 0);
     }
 
     #[test]

@@ -2,19 +2,21 @@
 //!
 //! `axes` held one value per axis, the whole axis state with its law's state inside; `history`
 //! held trial records whose gain was not optional. Nothing here may change: these types read
-//! stores that exist. [`axis`] and [`record`] turn their bytes into schema 1's.
+//! stores that exist. [`axis`] and [`record`] turn their bytes into schema 1's
+//! ([`super::schema_v1`]).
 
 use ilc_core::law::frf::State as FrfState;
 use ilc_core::law::spectrum::Spectrum;
 use ilc_core::law::BinsState;
 use ilc_proto::codec::{decode_value, encode_value};
 use ilc_proto::{
-    AxisConfig, FrfSpec, GainSpec, GainSummary, InversionSpec, LawSpec, NextInput, ReferenceSpec,
-    Schedule, StageBounds, StopRule, SweepEnd, TrialRecord,
+    FrfSpec, GainSpec, GainSummary, InversionSpec, LawSpec, ReferenceSpec, Schedule, StageBounds,
+    StopRule, SweepEnd,
 };
 use serde::Deserialize;
 
-use crate::axis::{AxisRecord, Stats, StoredAxis};
+use super::schema_v1::{self, Record1, Stats1, Trial1};
+use crate::axis::StoredAxis;
 use crate::Error;
 
 #[derive(Deserialize)]
@@ -111,7 +113,7 @@ struct Record {
 /// A schema-0 history record as schema 1 stores it.
 pub fn record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
     let r: Record = decode_value(bytes)?;
-    Ok(encode_value(&TrialRecord {
+    Ok(encode_value(&Trial1 {
         iteration: r.iteration,
         e_rms: r.e_rms,
         e_rms_noise_free: r.e_rms_noise_free,
@@ -195,15 +197,15 @@ pub fn axis(bytes: &[u8]) -> Result<StoredAxis, Error> {
             learned,
         })?,
     };
-    let record = AxisRecord {
-        config: AxisConfig {
+    let record = Record1 {
+        config: schema_v1::Config {
             id: old.config.id,
             law,
             reference,
             stages: old.config.stages,
             stop: old.config.stop,
         },
-        current: NextInput {
+        current: schema_v1::Input {
             axis: current.axis,
             iteration: current.iteration,
             u: current.u,
@@ -211,7 +213,7 @@ pub fn axis(bytes: &[u8]) -> Result<StoredAxis, Error> {
             gain: (current.iteration > 1).then_some(current.gain),
             e_rms: current.e_rms,
         },
-        stats: Stats {
+        stats: Stats1 {
             trials_done: old.stats.trials_done,
             last_e_rms: old.stats.last_e_rms,
             best_e_rms: old.stats.best_e_rms,

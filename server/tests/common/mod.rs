@@ -20,6 +20,7 @@ pub async fn history_iterations(link: &Link, axis: &str) -> Vec<u64> {
         axis: axis.into(),
         from: 1,
         to: None,
+        run: None,
     };
     match link
         .request(&link.keys().history(axis), &request.into())
