@@ -28,13 +28,15 @@ pub fn validate(guard: &Guard) -> Result<(), Error> {
 
 /// Why trial with `e_rms` trips the guard, given the best E_rms of the trials before it.
 pub fn verdict(guard: &Guard, e_rms: f64, best_before: Option<f64>) -> Option<HoldReason> {
+    // An E_rms that is not a number trips every rule that is set.
+    let above = |limit: f64| e_rms.is_nan() || e_rms > limit;
     if let Some(abort_rms) = guard.abort_rms {
-        if !(e_rms <= abort_rms) {
+        if above(abort_rms) {
             return Some(HoldReason::Aborted { e_rms, abort_rms });
         }
     }
     match (guard.diverge_factor, best_before) {
-        (Some(diverge_factor), Some(best_e_rms)) if !(e_rms <= diverge_factor * best_e_rms) => {
+        (Some(diverge_factor), Some(best_e_rms)) if above(diverge_factor * best_e_rms) => {
             Some(HoldReason::Diverged {
                 e_rms,
                 best_e_rms,

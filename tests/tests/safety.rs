@@ -1,0 +1,179 @@
+//! The safety envelope through the real server binary: a plant in this process drives an axis
+//! over Zenoh and checks every input it receives.
+
+use std::time::Duration;
+
+use ilc_core::envelope::Envelope;
+use ilc_core::law::grammar::preset;
+use ilc_core::plant::{OutputNoise, SimulatedPlant, TransferFunction, TrialMode};
+use ilc_core::reference;
+use ilc_link::{Link, LinkConfig};
+use ilc_proto::{
+    HoldReason, InputRequest, Limits, Message, NextInput, ReferenceSpec, StatusRequest,
+    TrialReport,
+};
+use ilc_tests::Rig;
+
+/// An MFIIC/AG-MFIIC axis on the paper's 100 Hz chirp with extra TOML lines.
+fn axis(id: &str, law: &str, extra: &str) -> String {
+    format!("{}{extra}\n\n", ilc_tests::axis_toml(id, law, 2000).trim_end())
+}
+
+async fn connect(rig: &Rig) -> Link {
+    let mut config = LinkConfig::client(rig.endpoint());
+    config.timeout = Duration::from_secs(10);
+    Link::open(config).await.unwrap()
+}
+
+async fn next_input(link: &Link, axis: &str, msg: Message) -> NextInput {
+    match link.request(&link.keys().trial(axis), &msg).await.unwrap() {
+        Message::NextInput(input) => input,
+        other => panic!("expected a NextInput, got {other:?}"),
+    }
+}
+
+fn plant(noise: f64, seed: u64) -> SimulatedPlant {
+    SimulatedPlant::new(
+        TransferFunction::linear_motor(),
+        TrialMode::Periodic,
+        OutputNoise::new(noise, seed),
+        2000,
+    )
+    .unwrap()
+}
+
+/// Drives `trials` trials of `axis` with `plant`, checking each input against `limits`;
+/// returns every input received (u_1 first) and every E_rms the server reported.
+async fn drive(
+    link: &Link,
+    axis: &str,
+    plant: &SimulatedPlant,
+    limits: &Limits,
+    trials: u64,
+) -> (Vec<Vec<f64>>, Vec<f64>) {
+    let envelope = Envelope::new(limits).unwrap();
+    let mut input = next_input(link, axis, InputRequest { axis: axis.into() }.into()).await;
+    let mut inputs: Vec<Vec<f64>> = Vec::new();
+    let mut e_rms = Vec::new();
+    for trial in 1..=trials {
+        assert_eq!(input.iteration, trial);
+        if let Err(v) = envelope.check(&input.u, inputs.last().map(Vec::as_slice)) {
+            panic!("trial {trial}: the server sent an input outside the limits: {v}");
+        }
+        let measured = plant.run(trial, &input.u).unwrap();
+        inputs.push(std::mem::take(&mut input.u));
+        let report = TrialReport {
+            axis: axis.into(),
+            iteration: trial,
+            y: measured.y,
+            y_clean: None,
+        };
+        input = next_input(link, axis, report.into()).await;
+        let e = input.e_rms.expect("a reply to a trial carries its E_rms");
+        assert!(e.is_finite(), "trial {trial}: E_rms {e}");
+        e_rms.push(e);
+    }
+    (inputs, e_rms)
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn mfiic_at_noise_1_never_receives_an_input_outside_the_limits() {
+    let limits = Limits {
+        u_min: Some(-2.0),
+        u_max: Some(2.0),
+        max_slew: Some(0.2),
+        max_change_rms: None,
+    };
+    let rig = Rig::new(&axis(
+        "m",
+        "mfiic",
+        "limits = { u_min = -2.0, u_max = 2.0, max_slew = 0.2 }",
+    ))
+    .unwrap();
+    let _server = rig.start_server().unwrap();
+    let link = connect(&rig).await;
+    let (inputs, _) = drive(&link, "m", &plant(1.0, 11), &limits, 300).await;
+    // The limits bind: without them MFIIC sends |u| of 16–41 here.
+    let max = inputs.iter().flatten().fold(0.0_f64, |m, v| m.max(v.abs()));
+    assert!(max > 1.9, "the limits never bound (max |u| = {max})");
+    let status = match link
+        .request(
+            &link.keys().status("m"),
+            &StatusRequest {
+                axis: Some("m".into()),
+            }
+            .into(),
+        )
+        .await
+        .unwrap()
+    {
+        Message::AxisStatus(s) => s,
+        other => panic!("{other:?}"),
+    };
+    assert!(status.clamps.inputs > 0, "{:?}", status.clamps);
+    assert_eq!(status.limits, limits);
+    link.close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn limits_that_never_bind_give_the_unlimited_run_exactly() {
+    let limits = Limits {
+        u_min: Some(-100.0),
+        u_max: Some(100.0),
+        max_slew: None,
+        max_change_rms: None,
+    };
+    let rig = Rig::new(&axis(
+        "g",
+        "ag-mfiic",
+        "limits = { u_min = -100.0, u_max = 100.0 }",
+    ))
+    .unwrap();
+    let _server = rig.start_server().unwrap();
+    let link = connect(&rig).await;
+    let (_, networked) = drive(&link, "g", &plant(1.0, 5), &limits, 300).await;
+    link.close().await.unwrap();
+
+    let r = reference::samples(&ReferenceSpec::paper_chirp(100.0)).unwrap();
+    let mut law = ilc_core::law::build(&preset("ag-mfiic").unwrap(), &r).unwrap();
+    let offline = ilc_core::run(law.as_mut(), &plant(1.0, 5), &r, 300).unwrap();
+    assert_eq!(networked, offline.e_rms, "not bit for bit the unlimited run");
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_forged_report_holds_the_axis_and_the_reply_is_the_best_input() {
+    let rig = Rig::new(&axis(
+        "f",
+        "ag-mfiic",
+        "guard = { diverge_factor = 3.0, abort_rms = 5.0 }",
+    ))
+    .unwrap();
+    let _server = rig.start_server().unwrap();
+    let link = connect(&rig).await;
+    let (inputs, e_rms) = drive(&link, "f", &plant(0.01, 2), &Limits::default(), 20).await;
+    let best = (0..e_rms.len())
+        .min_by(|&a, &b| e_rms[a].total_cmp(&e_rms[b]))
+        .unwrap();
+
+    let r = reference::samples(&ReferenceSpec::paper_chirp(100.0)).unwrap();
+    let forged = TrialReport {
+        axis: "f".into(),
+        iteration: 21,
+        y: r.iter().map(|v| 1e-7 * v).collect(),
+        y_clean: None,
+    };
+    let reply = next_input(&link, "f", forged.into()).await;
+    let hold = reply.held.expect("the forged report did not hold the axis");
+    assert!(
+        matches!(hold.reason, HoldReason::Diverged { .. } | HoldReason::Aborted { .. }),
+        "{hold}"
+    );
+    assert_eq!(hold.trial, 21);
+    assert_eq!(hold.rollback_to, Some(best as u64 + 1));
+    assert_eq!(reply.u, inputs[best], "the reply is not the best input so far");
+    // Held: an input request gets the held input again.
+    let again = next_input(&link, "f", InputRequest { axis: "f".into() }.into()).await;
+    assert_eq!((again.iteration, &again.u), (22, &inputs[best]));
+    assert_eq!(again.held, Some(hold));
+    link.close().await.unwrap();
+}
