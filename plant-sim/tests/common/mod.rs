@@ -73,5 +73,7 @@ pub fn input(iteration: u64) -> Message {
             .collect(),
         gain: None,
         e_rms: (iteration > 1).then(|| 1.0 / iteration as f64),
+        clamp: None,
+        held: None,
     })
 }
