@@ -1,5 +1,8 @@
 //! The plant-sim crate's one error type.
 
+use std::path::PathBuf;
+
+use ilc_core::envelope::Violation;
 use ilc_proto::ErrorCode;
 use thiserror::Error;
 
@@ -43,6 +46,28 @@ pub enum Error {
         axis: String,
         #[source]
         source: ilc_link::Error,
+    },
+    /// An input outside the limits the bridge was given: it was not driven and the loop stops.
+    #[error("refusing to drive axis {axis} trial {trial}: {violation}")]
+    Unsafe {
+        axis: String,
+        trial: u64,
+        #[source]
+        violation: Violation,
+    },
+    /// The file holding a previous input could not be read.
+    #[error("cannot read the previous input {}", path.display())]
+    PreviousRead {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file holding a previous input has something that is not a finite number.
+    #[error("previous input {}, line {line}: {reason}", path.display())]
+    PreviousContent {
+        path: PathBuf,
+        line: usize,
+        reason: String,
     },
     /// The liveliness token could not be declared.
     #[error("axis {axis}: cannot declare liveliness token {key}: {reason}")]

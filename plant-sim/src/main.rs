@@ -8,8 +8,13 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use ilc_core::plant::{OutputNoise, PlantSpec, TrialMode};
+use ilc_core::Envelope;
 use ilc_link::{Link, LinkArgs, LinkConfig};
-use ilc_plant_sim::{run_axis, Backoff, Drive, ExecDrive, LoopOptions, SimDrive};
+use ilc_plant_sim::dry_run::read_previous;
+use ilc_plant_sim::{
+    fetch_input, run_axis, Backoff, Drive, DryRun, ExecDrive, GuardedDrive, LoopOptions, SimDrive,
+};
+use ilc_proto::Limits;
 use tokio::task::JoinSet;
 
 /// Where plants connect when no endpoint is given: a server on this machine.
@@ -49,6 +54,8 @@ struct SimArgs {
     #[arg(long, value_name = "FILE")]
     plant_file: Option<PathBuf>,
     #[command(flatten)]
+    limits: LimitArgs,
+    #[command(flatten)]
     run: RunArgs,
 }
 
@@ -57,14 +64,101 @@ struct BridgeArgs {
     /// Axis to drive
     #[arg(long, value_name = "ID")]
     axis: String,
-    /// Drive program, run once with `sh -c CMD`
-    #[arg(long, value_name = "CMD")]
-    exec: String,
+    /// Drive program, run once with `sh -c CMD`; not started with --dry-run
+    #[arg(long, value_name = "CMD", required_unless_present = "dry_run")]
+    exec: Option<String>,
     /// Fail the axis when the program takes longer than this to answer a trial; default: wait
     #[arg(long, value_name = "MS")]
     trial_timeout_ms: Option<u64>,
+    /// Fetch the next input, check it against the limits and print its statistics; drive
+    /// nothing, report nothing, exit non-zero if it is outside the limits
+    #[arg(long)]
+    dry_run: bool,
+    /// With --dry-run: the input driven before, one sample per line, for --max-change-rms
+    #[arg(long, value_name = "FILE", requires = "dry_run")]
+    previous: Option<PathBuf>,
+    #[command(flatten)]
+    limits: LimitArgs,
     #[command(flatten)]
     run: RunArgs,
+}
+
+/// The drive's own limits, named as in the server's axis TOML. An input outside them is not
+/// driven: the axis stops and the process exits non-zero.
+#[derive(Args)]
+struct LimitArgs {
+    /// Refuse an input with a sample below U
+    #[arg(long, value_name = "U", allow_negative_numbers = true)]
+    u_min: Option<f64>,
+    /// Refuse an input with a sample above U
+    #[arg(long, value_name = "U", allow_negative_numbers = true)]
+    u_max: Option<f64>,
+    /// Refuse an input with |u[k+1] − u[k]| above S
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    max_slew: Option<f64>,
+    /// Refuse an input whose RMS change from the last input driven is above C
+    #[arg(long, value_name = "C", allow_negative_numbers = true)]
+    max_change_rms: Option<f64>,
+}
+
+impl LimitArgs {
+    /// The limits, refusing nonsense at start-up with the flag that gave it.
+    fn envelope(&self) -> anyhow::Result<Envelope> {
+        let none = Limits::default();
+        let each = [
+            (
+                "--u-min",
+                self.u_min,
+                Limits {
+                    u_min: self.u_min,
+                    ..none
+                },
+            ),
+            (
+                "--u-max",
+                self.u_max,
+                Limits {
+                    u_max: self.u_max,
+                    ..none
+                },
+            ),
+            (
+                "--max-slew",
+                self.max_slew,
+                Limits {
+                    max_slew: self.max_slew,
+                    ..none
+                },
+            ),
+            (
+                "--max-change-rms",
+                self.max_change_rms,
+                Limits {
+                    max_change_rms: self.max_change_rms,
+                    ..none
+                },
+            ),
+        ];
+        for (flag, value, alone) in each {
+            if let Some(v) = value {
+                Envelope::new(&alone).with_context(|| format!("{flag} {v}"))?;
+            }
+        }
+        let limits = Limits {
+            u_min: self.u_min,
+            u_max: self.u_max,
+            max_slew: self.max_slew,
+            max_change_rms: self.max_change_rms,
+        };
+        // Each alone is fine, so only the pair can clash.
+        Envelope::new(&limits).with_context(|| {
+            format!(
+                "--u-min {} with --u-max {}",
+                self.u_min.unwrap_or_default(),
+                self.u_max.unwrap_or_default()
+            )
+        })
+    }
 }
 
 #[derive(Args)]
@@ -121,6 +215,7 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 None => PlantSpec::LinearMotor,
             };
             let plant = spec.build()?;
+            let envelope = args.limits.envelope()?;
             let drives = args
                 .axis
                 .iter()
@@ -128,17 +223,53 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 .map(|(i, axis)| {
                     let noise = OutputNoise::new(args.noise, args.seed.wrapping_add(i as u64));
                     let drive = SimDrive::new(plant.clone(), args.trial_mode, noise)?;
-                    Ok((axis.clone(), drive))
+                    Ok((
+                        axis.clone(),
+                        GuardedDrive::new(drive, axis, envelope.clone()),
+                    ))
                 })
                 .collect::<anyhow::Result<_>>()?;
             drive_axes(args.run, drives).await
         }
         Command::Bridge(args) => {
-            let drive = ExecDrive::spawn(&args.exec, &args.axis)?
+            let envelope = args.limits.envelope()?;
+            if args.dry_run {
+                return dry_run(args, envelope).await;
+            }
+            let exec = args
+                .exec
+                .as_deref()
+                .expect("clap requires --exec without --dry-run");
+            let drive = ExecDrive::spawn(exec, &args.axis)?
                 .with_trial_timeout(args.trial_timeout_ms.map(Duration::from_millis));
+            let drive = GuardedDrive::new(drive, &args.axis, envelope);
             drive_axes(args.run, vec![(args.axis, drive)]).await
         }
     }
+}
+
+/// `bridge --dry-run`: one `InputRequest`, its statistics on stdout, no drive program.
+async fn dry_run(args: BridgeArgs, envelope: Envelope) -> anyhow::Result<ExitCode> {
+    let previous = args.previous.as_deref().map(read_previous).transpose()?;
+    let options = args.run.options();
+    let config = args
+        .run
+        .link
+        .into_config(LinkConfig::client(DEFAULT_ENDPOINT));
+    let link = open_link(config, options.backoff).await?;
+    let input = fetch_input(&link, &args.axis, options.backoff).await?;
+    let report = DryRun::new(input, &envelope, previous);
+    print!("{report}");
+    Ok(match &report.verdict {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(violation) => {
+            eprintln!(
+                "error: axis {} trial {} would be refused: {violation}",
+                report.input.axis, report.input.iteration
+            );
+            ExitCode::FAILURE
+        }
+    })
 }
 
 fn read_plant_file(path: &Path) -> anyhow::Result<PlantSpec> {
@@ -246,6 +377,55 @@ mod tests {
             "--axis is required"
         );
         assert!(Cli::try_parse_from(["ilc-plant-sim", "bridge", "--axis", "x"]).is_err());
+    }
+
+    #[test]
+    fn limits_take_negative_values_and_dry_run_needs_no_program() {
+        let cli = Cli::try_parse_from([
+            "ilc-plant-sim",
+            "bridge",
+            "--axis",
+            "x",
+            "--dry-run",
+            "--previous",
+            "u.txt",
+            "--u-min",
+            "-2",
+            "--u-max=2",
+            "--max-slew",
+            "0.5",
+            "--max-change-rms",
+            "0.1",
+        ])
+        .unwrap();
+        let Command::Bridge(bridge) = cli.command else {
+            panic!("not bridge")
+        };
+        assert!(bridge.dry_run && bridge.exec.is_none());
+        let envelope = bridge.limits.envelope().unwrap();
+        assert_eq!(
+            *envelope.limits(),
+            Limits {
+                u_min: Some(-2.0),
+                u_max: Some(2.0),
+                max_slew: Some(0.5),
+                max_change_rms: Some(0.1),
+            }
+        );
+        assert!(
+            Cli::try_parse_from([
+                "ilc-plant-sim",
+                "bridge",
+                "--axis",
+                "x",
+                "--exec",
+                "cat",
+                "--previous",
+                "u.txt"
+            ])
+            .is_err(),
+            "--previous is only for --dry-run"
+        );
     }
 
     #[test]

@@ -121,10 +121,18 @@ pub async fn run_axis<D: Drive>(
         let iteration = next.iteration;
         let (returned, measured) = run_off_reactor(drive.take().expect("drive is back"), next)
             .await
-            .map_err(|reason| Error::Trial {
-                axis: axis.to_string(),
-                trial: iteration,
-                reason,
+            .map_err(|e| {
+                let reason = match e {
+                    // Already names the axis and trial, and keeps the violation.
+                    e @ Error::Unsafe { .. } => return e,
+                    Error::Drive { reason, .. } => reason,
+                    other => other.to_string(),
+                };
+                Error::Trial {
+                    axis: axis.to_string(),
+                    trial: iteration,
+                    reason,
+                }
             })?;
         drive = Some(returned);
         let report = TrialReport {
@@ -169,7 +177,8 @@ pub async fn run_axis<D: Drive>(
 async fn run_off_reactor<D: Drive>(
     mut drive: D,
     input: NextInput,
-) -> Result<(D, crate::drive::Measured), String> {
+) -> Result<(D, crate::drive::Measured), Error> {
+    let iteration = input.iteration;
     let joined = tokio::task::spawn_blocking(move || {
         let result = drive.run_trial(input.iteration, &input.u).and_then(|m| {
             let n = input.u.len();
@@ -189,11 +198,26 @@ async fn run_off_reactor<D: Drive>(
     })
     .await;
     match joined {
-        Ok((drive, Ok(measured))) => Ok((drive, measured)),
-        Ok((_, Err(Error::Drive { reason, .. }))) => Err(reason),
-        Ok((_, Err(other))) => Err(other.to_string()),
-        Err(e) => Err(format!("the drive panicked: {e}")),
+        Ok((drive, result)) => result.map(|measured| (drive, measured)),
+        Err(e) => Err(Error::Drive {
+            trial: iteration,
+            reason: format!("the drive panicked: {e}"),
+        }),
     }
+}
+
+/// Asks the trial key for `axis`'s current input (an `InputRequest`), resending after each
+/// silence, without declaring the plant's liveliness token: for a look that drives nothing.
+pub async fn fetch_input(link: &Link, axis: &str, backoff: Backoff) -> Result<NextInput, Error> {
+    validate_axis_id(axis).map_err(Error::AxisId)?;
+    AxisClient {
+        link,
+        axis,
+        key: link.keys().trial(axis),
+        backoff,
+    }
+    .fetch_input()
+    .await
 }
 
 /// Requests on one axis's trial key, resent until answered.
