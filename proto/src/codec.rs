@@ -233,7 +233,7 @@ mod tests {
             e_rms_noise_free: Some(0.125),
             gain: Some(gain()),
             unix_ms: 1_700_000_000_000 + iteration,
-            clamp: (iteration % 2 == 0).then_some(clamp()),
+            clamp: iteration.is_multiple_of(2).then_some(clamp()),
             outcome: match iteration % 3 {
                 0 => TrialOutcome::Learned,
                 1 => TrialOutcome::Tripped,

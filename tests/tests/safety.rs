@@ -9,14 +9,16 @@ use ilc_core::plant::{OutputNoise, SimulatedPlant, TransferFunction, TrialMode};
 use ilc_core::reference;
 use ilc_link::{Link, LinkConfig};
 use ilc_proto::{
-    HoldReason, InputRequest, Limits, Message, NextInput, ReferenceSpec, StatusRequest,
-    TrialReport,
+    HoldReason, InputRequest, Limits, Message, NextInput, ReferenceSpec, StatusRequest, TrialReport,
 };
 use ilc_tests::Rig;
 
 /// An MFIIC/AG-MFIIC axis on the paper's 100 Hz chirp with extra TOML lines.
 fn axis(id: &str, law: &str, extra: &str) -> String {
-    format!("{}{extra}\n\n", ilc_tests::axis_toml(id, law, 2000).trim_end())
+    format!(
+        "{}{extra}\n\n",
+        ilc_tests::axis_toml(id, law, 2000).trim_end()
+    )
 }
 
 async fn connect(rig: &Rig) -> Link {
@@ -137,7 +139,10 @@ async fn limits_that_never_bind_give_the_unlimited_run_exactly() {
     let r = reference::samples(&ReferenceSpec::paper_chirp(100.0)).unwrap();
     let mut law = ilc_core::law::build(&preset("ag-mfiic").unwrap(), &r).unwrap();
     let offline = ilc_core::run(law.as_mut(), &plant(1.0, 5), &r, 300).unwrap();
-    assert_eq!(networked, offline.e_rms, "not bit for bit the unlimited run");
+    assert_eq!(
+        networked, offline.e_rms,
+        "not bit for bit the unlimited run"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -165,12 +170,18 @@ async fn a_forged_report_holds_the_axis_and_the_reply_is_the_best_input() {
     let reply = next_input(&link, "f", forged.into()).await;
     let hold = reply.held.expect("the forged report did not hold the axis");
     assert!(
-        matches!(hold.reason, HoldReason::Diverged { .. } | HoldReason::Aborted { .. }),
+        matches!(
+            hold.reason,
+            HoldReason::Diverged { .. } | HoldReason::Aborted { .. }
+        ),
         "{hold}"
     );
     assert_eq!(hold.trial, 21);
     assert_eq!(hold.rollback_to, Some(best as u64 + 1));
-    assert_eq!(reply.u, inputs[best], "the reply is not the best input so far");
+    assert_eq!(
+        reply.u, inputs[best],
+        "the reply is not the best input so far"
+    );
     // Held: an input request gets the held input again.
     let again = next_input(&link, "f", InputRequest { axis: "f".into() }.into()).await;
     assert_eq!((again.iteration, &again.u), (22, &inputs[best]));

@@ -135,7 +135,9 @@ fn random_proposals_are_projected_onto_all_limits_at_once() {
 #[test]
 fn check_names_the_sample_and_the_limit() {
     let env = Envelope::new(&limits(-1.0, 1.0, Some(0.1), Some(0.1))).unwrap();
-    let cases: [(&[f64], Option<&[f64]>, &str); 5] = [
+    /// An input, the one before it, and what the refusal must say.
+    type Case<'a> = (&'a [f64], Option<&'a [f64]>, &'a str);
+    let cases: [Case; 5] = [
         (&[0.0, 1.5], None, "u[1] = 1.5 is above u_max = 1"),
         (&[-1.5, -1.45], None, "u[0] = -1.5 is below u_min = -1"),
         (

@@ -62,6 +62,7 @@ pub async fn memory(args: &Args, scratch: &Path) -> anyhow::Result<Memory> {
                 axis: "m0".into(),
                 from: 1,
                 to: None,
+                run: None,
             }
             .into(),
         )

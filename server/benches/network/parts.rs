@@ -63,7 +63,7 @@ impl Parts {
         let report_coded = start.elapsed();
 
         let start = Instant::now();
-        let Outcome::Learned(record) = self.axis.handle_report(&report, 0)? else {
+        let Outcome::Accepted { record, .. } = self.axis.handle_report(&report, 0)? else {
             bail!("a fresh report was not learned");
         };
         let writes = trial_writes(&self.axis, &record)?;

@@ -53,7 +53,7 @@ pub fn stored_bytes_per_trial(n: usize) -> anyhow::Result<usize> {
         let Message::TrialReport(report) = report_of(axis.current(), 0.9) else {
             unreachable!()
         };
-        let Outcome::Learned(record) = axis.handle_report(&report, 0)? else {
+        let Outcome::Accepted { record, .. } = axis.handle_report(&report, 0)? else {
             bail!("a fresh report was not learned");
         };
         let stored = axis.stored()?;
@@ -74,6 +74,7 @@ pub fn trial_writes(axis: &Axis, record: &TrialRecord) -> anyhow::Result<[Write;
     Ok([
         Write::Trial {
             axis: axis.id().to_string(),
+            run: axis.run(),
             iteration: record.iteration,
             record: codec::encode_value(record)?,
         },
