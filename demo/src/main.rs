@@ -20,6 +20,12 @@ const AXES: [(&str, &str); 3] = [("frf", "ag-frf"), ("ag", "ag-mfiic"), ("mf", "
 const CHIRP: &str =
     "{ kind = \"chirp\", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000, sample_period = 0.001 }";
 
+/// The safety envelope every demo axis runs with, as a motor would (README.md, "Before
+/// connecting a motor"): wide enough that the laws learn as they would unlimited.
+const SAFETY: &str =
+    "limits = { u_min = -5.0, u_max = 5.0, max_slew = 2.0, max_change_rms = 1.0 }\n\
+     guard = { diverge_factor = 10.0, abort_rms = 5.0 }";
+
 #[derive(Parser)]
 #[command(version, about)]
 struct Cli {
@@ -47,7 +53,8 @@ async fn main() -> anyhow::Result<()> {
         state.path().display()
     );
     for (id, law) in AXES {
-        text += &format!("\n[[axis]]\nid = \"{id}\"\nlaw = \"{law}\"\nreference = {CHIRP}\n");
+        text +=
+            &format!("\n[[axis]]\nid = \"{id}\"\nlaw = \"{law}\"\nreference = {CHIRP}\n{SAFETY}\n");
     }
     let config = ServerConfig::parse(&text, state.path()).map_err(anyhow::Error::msg)?;
     let server = Server::start(config).await.context("starting the server")?;
