@@ -1,4 +1,4 @@
-//! `ilc-client axis create` and `axis reset`: axis administration.
+//! `ilc-client axis create`, `reset`, `hold`, `resume` and `runs`: axis administration.
 //!
 //! An axis is described by flags, by a TOML file, or both (flags win field by field):
 //!
@@ -25,7 +25,18 @@
 //! [stop]
 //! max_trials = 1000
 //! # target_rms = 0.02
+//! [limits]         # every input the server sends meets these (ilc_core::Envelope)
+//! u_min = -2.0
+//! u_max = 2.0
+//! max_slew = 0.2   # largest |u[k+1] − u[k]|
+//! max_change_rms = 0.5  # largest RMS(u_{i+1} − u_i)
+//! [guard]          # when the axis holds instead of learning (ilc_core::guard)
+//! diverge_factor = 3.0  # E_rms above this × the best so far
+//! abort_rms = 5.0
 //! ```
+//!
+//! Resetting throws nothing away (the old trials become an archived run), but it restarts a
+//! plant's input from scratch, so at a terminal it wants `--yes`.
 
 use std::path::{Path, PathBuf};
 
@@ -33,12 +44,13 @@ use clap::Args;
 use ilc_core::law::grammar::{self, Context, Family, LawParams, ScheduleKind};
 use ilc_link::Link;
 use ilc_proto::{
-    AxisConfig, AxisStatus, LawSpec, Message, ReferenceSpec, ResetAxis, StageBounds, StopRule,
-    SweepEnd,
+    AxisConfig, AxisStatus, Guard, HoldAxis, LawSpec, Limits, Message, ReferenceSpec, ResetAxis,
+    ResumeAxis, RunSummary, Runs, RunsRequest, StageBounds, StopRule, SweepEnd,
 };
 use serde::Deserialize;
 
 use crate::connect;
+use crate::format::{rms, table, utc};
 use crate::Error;
 
 /// The law, in the one law grammar (`ilc_core::law::grammar`): a flag per field, the same
@@ -151,6 +163,36 @@ pub struct StopParams {
     pub target_rms: Option<f64>,
 }
 
+/// The limits every input must meet, the `limits` table of an axis file (as in the server's).
+#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitParams {
+    /// Smallest input sample
+    #[arg(long, value_name = "U", allow_negative_numbers = true)]
+    pub u_min: Option<f64>,
+    /// Largest input sample
+    #[arg(long, value_name = "U", allow_negative_numbers = true)]
+    pub u_max: Option<f64>,
+    /// Largest |u[k+1] − u[k]| within a trial
+    #[arg(long, value_name = "DU")]
+    pub max_slew: Option<f64>,
+    /// Largest RMS of the change from one trial's input to the next
+    #[arg(long, value_name = "DU")]
+    pub max_change_rms: Option<f64>,
+}
+
+/// When the axis holds instead of learning, the `guard` table of an axis file.
+#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GuardParams {
+    /// Hold when a trial's E_rms is above this factor times the best so far (above 1)
+    #[arg(long, value_name = "F")]
+    pub diverge_factor: Option<f64>,
+    /// Hold when a trial's E_rms is above this
+    #[arg(long, value_name = "E")]
+    pub abort_rms: Option<f64>,
+}
+
 /// Everything `axis create` can be told, from flags or a file.
 #[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -170,6 +212,12 @@ pub struct AxisParams {
     #[command(flatten)]
     #[serde(default)]
     pub stop: StopParams,
+    #[command(flatten)]
+    #[serde(default)]
+    pub limits: LimitParams,
+    #[command(flatten)]
+    #[serde(default)]
+    pub guard: GuardParams,
 }
 
 fn parse_range(s: &str) -> Result<(u64, u64), String> {
@@ -220,6 +268,16 @@ pub fn merge(flags: AxisParams, file: AxisParams) -> AxisParams {
             max_trials: f.stop.max_trials.or(d.stop.max_trials),
             target_rms: f.stop.target_rms.or(d.stop.target_rms),
         },
+        limits: LimitParams {
+            u_min: f.limits.u_min.or(d.limits.u_min),
+            u_max: f.limits.u_max.or(d.limits.u_max),
+            max_slew: f.limits.max_slew.or(d.limits.max_slew),
+            max_change_rms: f.limits.max_change_rms.or(d.limits.max_change_rms),
+        },
+        guard: GuardParams {
+            diverge_factor: f.guard.diverge_factor.or(d.guard.diverge_factor),
+            abort_rms: f.guard.abort_rms.or(d.guard.abort_rms),
+        },
     }
 }
 
@@ -244,6 +302,7 @@ pub fn build_config(params: &AxisParams) -> Result<AxisConfig, Error> {
         .ok_or_else(|| input("an axis id is required (--id or `id` in the file)".into()))?;
     ilc_proto::validate_axis_id(&id).map_err(|e| input(e.to_string()))?;
     let reference = build_reference(&params.reference)?;
+    let (limits, guard) = build_envelope(&params.limits, &params.guard)?;
     Ok(AxisConfig {
         id,
         law: build_law(&params.law, reference.len())?,
@@ -253,7 +312,26 @@ pub fn build_config(params: &AxisParams) -> Result<AxisConfig, Error> {
             max_trials: params.stop.max_trials,
             target_rms: params.stop.target_rms,
         },
+        limits,
+        guard,
     })
+}
+
+/// Limits and guard as sent, refused here (naming the setting) if the server would refuse them.
+fn build_envelope(l: &LimitParams, g: &GuardParams) -> Result<(Limits, Guard), Error> {
+    let limits = Limits {
+        u_min: l.u_min,
+        u_max: l.u_max,
+        max_slew: l.max_slew,
+        max_change_rms: l.max_change_rms,
+    };
+    let guard = Guard {
+        diverge_factor: g.diverge_factor,
+        abort_rms: g.abort_rms,
+    };
+    ilc_core::Envelope::new(&limits)?;
+    ilc_core::guard::validate(&guard)?;
+    Ok((limits, guard))
 }
 
 fn build_law(flags: &LawFlags, n: usize) -> Result<LawSpec, Error> {
@@ -303,12 +381,54 @@ pub async fn create(link: &Link, config: AxisConfig) -> Result<AxisStatus, Error
     connect::request(link, &link.keys().admin(), Message::CreateAxis(config)).await
 }
 
+fn check_id(axis: &str) -> Result<(), Error> {
+    ilc_proto::validate_axis_id(axis).map_err(|e| Error::Input(e.to_string()))
+}
+
 pub async fn reset(link: &Link, axis: &str) -> Result<AxisStatus, Error> {
-    ilc_proto::validate_axis_id(axis).map_err(|e| Error::Input(e.to_string()))?;
+    check_id(axis)?;
     let request = ResetAxis {
         axis: axis.to_string(),
     };
     connect::request(link, &link.keys().admin(), request.into()).await
+}
+
+/// Whether a reset may go ahead: always from a script, only with `--yes` at a terminal.
+/// `run` is the axis's run now, the one the reset would archive.
+pub fn confirm_reset(axis: &str, run: u64, yes: bool, is_terminal: bool) -> Result<(), Error> {
+    if yes || !is_terminal {
+        return Ok(());
+    }
+    Err(Error::Input(format!(
+        "resetting axis {axis} starts it again from trial 1; its trials so far will be \
+         archived as run {run}. Pass --yes to reset"
+    )))
+}
+
+pub async fn hold(link: &Link, axis: &str) -> Result<AxisStatus, Error> {
+    check_id(axis)?;
+    let request = HoldAxis {
+        axis: axis.to_string(),
+    };
+    connect::request(link, &link.keys().admin(), request.into()).await
+}
+
+pub async fn resume(link: &Link, axis: &str) -> Result<AxisStatus, Error> {
+    check_id(axis)?;
+    let request = ResumeAxis {
+        axis: axis.to_string(),
+    };
+    connect::request(link, &link.keys().admin(), request.into()).await
+}
+
+/// The axis's archived runs in order, then the run in progress.
+pub async fn runs(link: &Link, axis: &str) -> Result<Vec<RunSummary>, Error> {
+    check_id(axis)?;
+    let request = RunsRequest {
+        axis: axis.to_string(),
+    };
+    let runs: Runs = connect::request(link, &link.keys().history(axis), request.into()).await?;
+    Ok(runs.runs)
 }
 
 /// `axis x created: law ag-mfiic, 2000 samples, iteration 1`
@@ -319,9 +439,70 @@ pub fn created_line(status: &AxisStatus) -> String {
     )
 }
 
-/// `axis x reset: iteration 1`
+/// `axis x reset: the old trials are run 1, now in run 2`, from the status the reset replied.
 pub fn reset_line(status: &AxisStatus) -> String {
-    format!("axis {} reset: iteration {}", status.id, status.iteration)
+    format!(
+        "axis {} reset: the old trials are run {}, now in run {}",
+        status.id,
+        status.run.saturating_sub(1),
+        status.run
+    )
+}
+
+/// `axis x held: held by hand at trial 17`
+pub fn held_line(status: &AxisStatus) -> String {
+    match &status.held {
+        Some(hold) => format!("axis {} held: {hold}", status.id),
+        // The server replies to a hold with a held status; say what it said regardless.
+        None => format!("axis {} is not held", status.id),
+    }
+}
+
+/// `axis x resumed at trial 18`: the next trial is the first learned from again.
+pub fn resumed_line(status: &AxisStatus) -> String {
+    format!(
+        "axis {} resumed at trial {}",
+        status.id,
+        status.iteration + 1
+    )
+}
+
+/// One row per run: run, law, trials, best and last E_rms, when it was archived.
+pub fn render_runs(runs: &[RunSummary]) -> String {
+    if runs.is_empty() {
+        return "no runs\n".to_string();
+    }
+    let rows: Vec<Vec<String>> = runs
+        .iter()
+        .map(|r| {
+            vec![
+                r.run.to_string(),
+                r.law.clone(),
+                r.trials.to_string(),
+                rms(r.best_e_rms),
+                rms(r.last_e_rms),
+                r.archived_unix_ms
+                    .map_or_else(|| "in progress".to_string(), utc),
+            ]
+        })
+        .collect();
+    table(
+        &[
+            "RUN",
+            "LAW",
+            "TRIALS",
+            "BEST_E_RMS",
+            "LAST_E_RMS",
+            "ARCHIVED",
+        ],
+        &rows,
+    )
+}
+
+pub fn render_runs_json(runs: &[RunSummary]) -> String {
+    let mut text = serde_json::to_string_pretty(runs).expect("runs serialise to JSON");
+    text.push('\n');
+    text
 }
 
 #[cfg(test)]
@@ -429,12 +610,143 @@ mod tests {
     }
 
     #[test]
+    fn limits_and_guard_from_flags_and_file_flags_winning() {
+        let config = build_config(&flags(&["--id", "x"])).unwrap();
+        assert!(config.limits.is_unlimited() && config.guard.is_off());
+
+        let config = build_config(&flags(&[
+            "--id",
+            "x",
+            "--u-min",
+            "-2",
+            "--u-max",
+            "2.0",
+            "--max-slew",
+            "0.2",
+            "--max-change-rms",
+            "0.5",
+            "--diverge-factor",
+            "3",
+            "--abort-rms",
+            "5",
+        ]))
+        .unwrap();
+        assert_eq!(
+            config.limits,
+            Limits {
+                u_min: Some(-2.0),
+                u_max: Some(2.0),
+                max_slew: Some(0.2),
+                max_change_rms: Some(0.5),
+            }
+        );
+        assert_eq!(
+            config.guard,
+            Guard {
+                diverge_factor: Some(3.0),
+                abort_rms: Some(5.0),
+            }
+        );
+
+        // The server's TOML spelling, inline tables or not, with a flag over one field.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("axis.toml");
+        std::fs::write(
+            &path,
+            "id = \"x\"\nlimits = { u_min = -1.0, u_max = 1.0, max_slew = 0.1 }\n\
+             [guard]\ndiverge_factor = 4.0\n",
+        )
+        .unwrap();
+        let file = read_file(&path).unwrap();
+        let config = build_config(&merge(flags(&["--u-max", "1.5"]), file)).unwrap();
+        assert_eq!(
+            config.limits,
+            Limits {
+                u_min: Some(-1.0),
+                u_max: Some(1.5),
+                max_slew: Some(0.1),
+                max_change_rms: None,
+            }
+        );
+        assert_eq!(config.guard.diverge_factor, Some(4.0));
+        assert_eq!(config.guard.abort_rms, None);
+    }
+
+    #[test]
+    fn bad_limits_and_guards_are_refused_naming_the_setting() {
+        let err = |args: &[&str]| {
+            let mut all = vec!["--id", "x"];
+            all.extend_from_slice(args);
+            build_config(&flags(&all)).unwrap_err().to_string()
+        };
+        let msg = err(&["--u-min", "3", "--u-max", "2"]);
+        assert!(msg.contains("u_min") && msg.contains("u_max"), "{msg}");
+        assert!(err(&["--max-slew", "0"]).contains("max_slew"));
+        assert!(err(&["--max-change-rms=-1"]).contains("max_change_rms"));
+        assert!(err(&["--u-max", "inf"]).contains("u_max"));
+        assert!(err(&["--diverge-factor", "0.5"]).contains("diverge_factor"));
+        assert!(err(&["--abort-rms", "0"]).contains("abort_rms"));
+        let dir = tempfile::tempdir().unwrap();
+        let bad = dir.path().join("bad.toml");
+        std::fs::write(&bad, "id = \"x\"\n[limits]\nu_maks = 1.0\n").unwrap();
+        let msg = read_file(&bad).unwrap_err().to_string();
+        assert!(msg.contains("u_maks"), "{msg}");
+    }
+
+    #[test]
+    fn a_reset_at_a_terminal_wants_yes() {
+        let msg = confirm_reset("x", 2, false, true).unwrap_err().to_string();
+        assert!(
+            msg.contains("axis x") && msg.contains("archived as run 2") && msg.contains("--yes"),
+            "{msg}"
+        );
+        assert!(confirm_reset("x", 2, true, true).is_ok());
+        assert!(confirm_reset("x", 2, false, false).is_ok());
+    }
+
+    #[test]
     fn one_line_reports() {
-        let status = crate::status::tests::status("x");
+        let mut status = crate::status::tests::status("x");
         assert_eq!(
             created_line(&status),
             "axis x created: law ag-mfiic, 2000 samples, iteration 31"
         );
-        assert_eq!(reset_line(&status), "axis x reset: iteration 31");
+        assert_eq!(resumed_line(&status), "axis x resumed at trial 32");
+        assert_eq!(held_line(&status), "axis x is not held");
+        status.held = Some(ilc_proto::Hold {
+            reason: ilc_proto::HoldReason::Manual,
+            trial: 31,
+            rollback_to: None,
+            unix_ms: 0,
+        });
+        assert_eq!(held_line(&status), "axis x held: held by hand at trial 31");
+        status.run = 2;
+        assert_eq!(
+            reset_line(&status),
+            "axis x reset: the old trials are run 1, now in run 2"
+        );
+    }
+
+    #[test]
+    fn runs_table_ends_with_the_run_in_progress() {
+        let run = |run, archived| RunSummary {
+            run,
+            law: "ag-mfiic".into(),
+            trials: 30 * run,
+            best_e_rms: Some(0.0199),
+            last_e_rms: (run == 1).then_some(0.0201),
+            archived_unix_ms: archived,
+        };
+        let runs = [run(1, Some(1_700_000_000_000)), run(2, None)];
+        assert_eq!(
+            render_runs(&runs),
+            "RUN  LAW       TRIALS  BEST_E_RMS  LAST_E_RMS  ARCHIVED\n\
+             1    ag-mfiic  30      1.990e-2    2.010e-2    2023-11-14T22:13:20Z\n\
+             2    ag-mfiic  60      1.990e-2    -           in progress\n"
+        );
+        assert_eq!(render_runs(&[]), "no runs\n");
+        let back: serde_json::Value = serde_json::from_str(&render_runs_json(&runs)).unwrap();
+        assert_eq!(back[0]["archived_unix_ms"], 1_700_000_000_000u64);
+        assert!(back[1]["archived_unix_ms"].is_null());
     }
 }

@@ -40,6 +40,8 @@ mod tests {
             u: vec![0.0, 1.0 / 3.0, -2.5e-300],
             gain: None,
             e_rms: Some(0.1),
+            clamp: None,
+            held: None,
         };
         let text = render_csv(&input).unwrap();
         let mut lines = text.lines();

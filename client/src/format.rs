@@ -44,6 +44,37 @@ pub fn table(header: &[&str], rows: &[Vec<String>]) -> String {
     out
 }
 
+/// A Unix-milliseconds instant as UTC to the second, `2023-11-14T22:13:20Z`.
+pub fn utc(unix_ms: u64) -> String {
+    let secs = unix_ms / 1000;
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's days_from_civil, inverted).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+/// The lower-case name of what became of a trial, as in tables, CSV and watch lines.
+pub fn outcome(outcome: ilc_proto::TrialOutcome) -> &'static str {
+    match outcome {
+        ilc_proto::TrialOutcome::Learned => "learned",
+        ilc_proto::TrialOutcome::Tripped => "tripped",
+        ilc_proto::TrialOutcome::Held => "held",
+    }
+}
+
 /// Milliseconds since the Unix epoch now.
 pub fn now_ms() -> u64 {
     std::time::SystemTime::now()
@@ -85,5 +116,19 @@ mod tests {
         assert_eq!(age(Some(0), 90_000_000), "1d01h ago");
         // A clock a little behind the server's does not underflow.
         assert_eq!(age(Some(2_000), 1_000), "0s ago");
+    }
+
+    #[test]
+    fn utc_instants_and_outcome_names() {
+        assert_eq!(utc(0), "1970-01-01T00:00:00Z");
+        assert_eq!(utc(1_700_000_000_999), "2023-11-14T22:13:20Z");
+        // A leap day, and the last second of a year.
+        assert_eq!(utc(951_782_400_000), "2000-02-29T00:00:00Z");
+        assert_eq!(utc(1_704_067_199_000), "2023-12-31T23:59:59Z");
+        use ilc_proto::TrialOutcome::*;
+        assert_eq!(
+            [Learned, Tripped, Held].map(outcome),
+            ["learned", "tripped", "held"]
+        );
     }
 }

@@ -1,17 +1,32 @@
 //! `ilc-client history`: per-trial records of one axis, as a table or CSV.
+//!
+//! Columns added since the first protocol go at the end, so scripts that read the CSV by
+//! position keep working.
 
 use ilc_link::Link;
 use ilc_proto::{GainSummary, History, HistoryRequest, TrialRecord, MAX_HISTORY_RECORDS};
 
 use crate::connect;
-use crate::format::{rms, table};
+use crate::format::{outcome, rms, table};
 use crate::Error;
 
-/// Records of iterations `from..=to` (to the latest when `to` is `None`), fetched in pages of
-/// at most [`MAX_HISTORY_RECORDS`].
+/// Records of iterations `from..=to` (to the latest when `to` is `None`) of the run in
+/// progress.
 pub async fn fetch(
     link: &Link,
     axis: &str,
+    from: u64,
+    to: Option<u64>,
+) -> Result<Vec<TrialRecord>, Error> {
+    fetch_run(link, axis, None, from, to).await
+}
+
+/// Records of iterations `from..=to` of run `run` (`None`: the run in progress), fetched in
+/// pages of at most [`MAX_HISTORY_RECORDS`].
+pub async fn fetch_run(
+    link: &Link,
+    axis: &str,
+    run: Option<u64>,
     from: u64,
     to: Option<u64>,
 ) -> Result<Vec<TrialRecord>, Error> {
@@ -24,6 +39,7 @@ pub async fn fetch(
             axis: axis.to_string(),
             from: next,
             to,
+            run,
         };
         let page: History = connect::request(link, &key, request.into()).await?;
         let full = page.records.len() >= MAX_HISTORY_RECORDS;
@@ -41,7 +57,7 @@ pub async fn fetch(
     }
 }
 
-const COLUMNS: [&str; 9] = [
+const COLUMNS: [&str; 12] = [
     "iteration",
     "e_rms",
     "e_rms_noise_free",
@@ -51,9 +67,13 @@ const COLUMNS: [&str; 9] = [
     "gain_max",
     "bins_updated",
     "unix_ms",
+    "outcome",
+    "clamp_samples",
+    "clamp_max_shift",
 ];
 
-/// CSV with a header row; numbers at full precision, an absent noise-free error left empty.
+/// CSV with a header row; numbers at full precision, an absent noise-free error left empty,
+/// as are the clamp columns of an input the limits did not change.
 pub fn render_csv(records: &[TrialRecord]) -> Result<String, Error> {
     let mut writer = csv::Writer::from_writer(Vec::new());
     writer.write_record(COLUMNS).map_err(Error::output)?;
@@ -72,6 +92,10 @@ pub fn render_csv(records: &[TrialRecord]) -> Result<String, Error> {
                 gain(|g| g.max.to_string()),
                 gain(|g| g.bins_updated.to_string()),
                 r.unix_ms.to_string(),
+                outcome(r.outcome).to_string(),
+                r.clamp.map_or_else(String::new, |c| c.samples.to_string()),
+                r.clamp
+                    .map_or_else(String::new, |c| c.max_shift.to_string()),
             ])
             .map_err(Error::output)?;
     }
@@ -95,6 +119,10 @@ pub fn render_table(records: &[TrialRecord]) -> String {
                 gain(|g| format!("{:.4}", g.iteration_gain)),
                 gain(|g| format!("{:.4}", g.mean)),
                 gain(|g| g.bins_updated.to_string()),
+                outcome(r.outcome).to_string(),
+                r.clamp.map_or("-".into(), |c| c.samples.to_string()),
+                r.clamp
+                    .map_or("-".into(), |c| format!("{:.3e}", c.max_shift)),
             ]
         })
         .collect();
@@ -106,6 +134,9 @@ pub fn render_table(records: &[TrialRecord]) -> String {
             "GAIN",
             "BIN_GAIN_MEAN",
             "BINS",
+            "OUTCOME",
+            "CLAMPED",
+            "MAX_SHIFT",
         ],
         &rows,
     )
@@ -114,6 +145,7 @@ pub fn render_table(records: &[TrialRecord]) -> String {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use ilc_proto::{ClampSummary, TrialOutcome};
 
     pub(crate) fn record(iteration: u64, e_rms: f64, clean: Option<f64>) -> TrialRecord {
         TrialRecord {
@@ -128,20 +160,37 @@ pub(crate) mod tests {
                 bins_updated: 999,
             }),
             unix_ms: 1_700_000_000_000 + iteration,
+            clamp: None,
+            outcome: TrialOutcome::Learned,
         }
     }
 
     #[test]
     fn csv_has_a_header_and_full_precision_values() {
-        let records = [record(1, 1.0 / 3.0, Some(0.1 + 0.2)), record(2, 0.02, None)];
+        let mut held = record(2, 0.02, None);
+        held.outcome = TrialOutcome::Held;
+        held.clamp = Some(ClampSummary {
+            samples: 7,
+            max_shift: 0.1 + 0.2,
+            rms_shift: 0.01,
+        });
+        let records = [record(1, 1.0 / 3.0, Some(0.1 + 0.2)), held];
         let text = render_csv(&records).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines[0], COLUMNS.join(","));
+        // The columns scripts read by position stay first and in order.
+        assert!(lines[0].starts_with(
+            "iteration,e_rms,e_rms_noise_free,iteration_gain,gain_min,gain_mean,gain_max,\
+             bins_updated,unix_ms,"
+        ));
         assert_eq!(
             lines[1],
-            "1,0.3333333333333333,0.30000000000000004,1,0.25,0.5,1,999,1700000000001"
+            "1,0.3333333333333333,0.30000000000000004,1,0.25,0.5,1,999,1700000000001,learned,,"
         );
-        assert_eq!(lines[2], "2,0.02,,0.5,0.25,0.5,1,999,1700000000002");
+        assert_eq!(
+            lines[2],
+            "2,0.02,,0.5,0.25,0.5,1,999,1700000000002,held,7,0.30000000000000004"
+        );
         assert_eq!(lines.len(), 3);
         // Every value reads back to the same bits.
         let mut reader = csv::Reader::from_reader(text.as_bytes());
@@ -151,19 +200,26 @@ pub(crate) mod tests {
 
     #[test]
     fn table_shows_one_row_per_trial() {
-        let text = render_table(&[record(1, 0.5, None), record(10, 0.02, Some(0.01))]);
+        let mut tripped = record(10, 0.02, Some(0.01));
+        tripped.outcome = TrialOutcome::Tripped;
+        tripped.clamp = Some(ClampSummary {
+            samples: 12,
+            max_shift: 0.25,
+            rms_shift: 0.1,
+        });
+        let text = render_table(&[record(1, 0.5, None), tripped]);
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(
             lines[0],
-            "TRIAL  E_RMS     E_RMS_CLEAN  GAIN    BIN_GAIN_MEAN  BINS"
+            "TRIAL  E_RMS     E_RMS_CLEAN  GAIN    BIN_GAIN_MEAN  BINS  OUTCOME  CLAMPED  MAX_SHIFT"
         );
         assert_eq!(
             lines[1],
-            "1      5.000e-1  -            1.0000  0.5000         999"
+            "1      5.000e-1  -            1.0000  0.5000         999   learned  -        -"
         );
         assert_eq!(
             lines[2],
-            "10     2.000e-2  1.000e-2     0.1000  0.5000         999"
+            "10     2.000e-2  1.000e-2     0.1000  0.5000         999   tripped  12       2.500e-1"
         );
         assert_eq!(render_table(&[]), "no trials\n");
     }

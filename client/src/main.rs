@@ -1,5 +1,6 @@
 //! `ilc-client`: look at and administer the axes of an ILC trial server.
 
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -19,7 +20,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// One row per axis: law, iteration, last and best E_rms, E1/E2/E3, plant, last seen
+    /// One row per axis: law, run, iteration, last and best E_rms, E1/E2/E3, plant, last seen,
+    /// clamped inputs, held or stopped
     Status {
         /// Only this axis
         #[arg(long)]
@@ -28,7 +30,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Print one line per trial as the server reports progress (Ctrl-C stops)
+    /// Print one line per trial and per hold, resume or reset as the server reports them
+    /// (Ctrl-C stops)
     Watch {
         /// Only this axis
         #[arg(long)]
@@ -47,6 +50,9 @@ enum Command {
         /// Last trial [default: the latest]
         #[arg(long)]
         to: Option<u64>,
+        /// This run (see `axis runs`) [default: the run in progress]
+        #[arg(long, value_name = "K")]
+        run: Option<u64>,
         /// CSV with a header row instead of the table
         #[arg(long)]
         csv: bool,
@@ -66,7 +72,7 @@ enum Command {
         #[arg(short, long, value_name = "FILE")]
         output: Option<PathBuf>,
     },
-    /// Create or reset an axis
+    /// Create, reset, hold or resume an axis, or list its runs
     #[command(subcommand)]
     Axis(AxisCommand),
 }
@@ -75,10 +81,31 @@ enum Command {
 enum AxisCommand {
     /// Create an axis from flags, a TOML file, or both (flags win)
     Create(Box<CreateArgs>),
-    /// Forget an axis's learning and start again from iteration 1
+    /// Start an axis again from iteration 1, keeping its trials so far as an archived run
     Reset {
         #[arg(long)]
         axis: String,
+        /// Reset without asking (needed at a terminal)
+        #[arg(long)]
+        yes: bool,
+    },
+    /// Stop learning and keep answering with the current input
+    Hold {
+        #[arg(long)]
+        axis: String,
+    },
+    /// Learn again from the next trial of a held axis
+    Resume {
+        #[arg(long)]
+        axis: String,
+    },
+    /// One row per run of an axis: the archived ones, then the run in progress
+    Runs {
+        #[arg(long)]
+        axis: String,
+        /// JSON (an array of run summaries) instead of the table
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -160,9 +187,10 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             axis,
             from,
             to,
+            run,
             csv,
         } => {
-            let records = history::fetch(&link, &axis, from, to).await?;
+            let records = history::fetch_run(&link, &axis, run, from, to).await?;
             if csv {
                 print!("{}", history::render_csv(&records)?);
             } else {
@@ -204,8 +232,28 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("{}", axis::created_line(&status));
             }
         }
-        Command::Axis(AxisCommand::Reset { axis }) => {
+        Command::Axis(AxisCommand::Reset { axis, yes }) => {
+            let terminal = std::io::stdin().is_terminal();
+            if terminal && !yes {
+                // Only a refusal needs the run number, so only then is it asked for.
+                let run = status::fetch(&link, Some(&axis)).await?[0].run;
+                axis::confirm_reset(&axis, run, yes, terminal)?;
+            }
             println!("{}", axis::reset_line(&axis::reset(&link, &axis).await?));
+        }
+        Command::Axis(AxisCommand::Hold { axis }) => {
+            println!("{}", axis::held_line(&axis::hold(&link, &axis).await?));
+        }
+        Command::Axis(AxisCommand::Resume { axis }) => {
+            println!("{}", axis::resumed_line(&axis::resume(&link, &axis).await?));
+        }
+        Command::Axis(AxisCommand::Runs { axis, json }) => {
+            let runs = axis::runs(&link, &axis).await?;
+            if json {
+                print!("{}", axis::render_runs_json(&runs));
+            } else {
+                print!("{}", axis::render_runs(&runs));
+            }
         }
     }
     Ok(())
@@ -256,5 +304,42 @@ mod tests {
             "tcp/h:1,tcp/h:2",
         ]);
         assert_eq!(cli.link.connect, ["tcp/h:1", "tcp/h:2"]);
+    }
+
+    #[test]
+    fn new_axis_commands_and_history_run_parse() {
+        let cli = parse(&["ilc-client", "axis", "reset", "--axis", "x", "--yes"]);
+        assert!(matches!(
+            cli.command,
+            Command::Axis(AxisCommand::Reset { ref axis, yes: true }) if axis == "x"
+        ));
+        let cli = parse(&["ilc-client", "axis", "reset", "--axis", "x"]);
+        assert!(matches!(
+            cli.command,
+            Command::Axis(AxisCommand::Reset { yes: false, .. })
+        ));
+        let cli = parse(&["ilc-client", "axis", "runs", "--axis", "x", "--json"]);
+        assert!(matches!(
+            cli.command,
+            Command::Axis(AxisCommand::Runs { json: true, .. })
+        ));
+        for (verb, hold) in [("hold", true), ("resume", false)] {
+            let cli = parse(&["ilc-client", "axis", verb, "--axis", "x"]);
+            let parsed_hold = match cli.command {
+                Command::Axis(AxisCommand::Hold { .. }) => true,
+                Command::Axis(AxisCommand::Resume { .. }) => false,
+                _ => panic!("axis {verb} parsed as something else"),
+            };
+            assert_eq!(parsed_hold, hold, "{verb}");
+        }
+        let cli = parse(&["ilc-client", "history", "--axis", "x", "--run", "2"]);
+        assert!(matches!(cli.command, Command::History { run: Some(2), .. }));
+        let cli = parse(&["ilc-client", "history", "--axis", "x"]);
+        assert!(matches!(cli.command, Command::History { run: None, .. }));
+        let cli = parse(&["ilc-client", "axis", "create", "--id", "x", "--u-min", "-2"]);
+        let Command::Axis(AxisCommand::Create(args)) = cli.command else {
+            panic!("axis create parsed as something else")
+        };
+        assert_eq!(args.params.limits.u_min, Some(-2.0));
     }
 }

@@ -1,15 +1,16 @@
 //! `ilc-client status`: a table of every axis (or one), or the same as JSON.
 
 use ilc_link::Link;
-use ilc_proto::{AxisStatus, Message, StatusRequest};
+use ilc_proto::{AxisStatus, HoldReason, Message, StatusRequest};
 
 use crate::connect::{self, require_server};
 use crate::format::{age, rms, table};
 use crate::Error;
 
-const HEADER: [&str; 11] = [
+const HEADER: [&str; 13] = [
     "AXIS",
     "LAW",
+    "RUN",
     "ITER",
     "LAST_E_RMS",
     "BEST_E_RMS",
@@ -18,7 +19,8 @@ const HEADER: [&str; 11] = [
     "E3",
     "PLANT",
     "LAST_SEEN",
-    "STOPPED",
+    "CLAMPS",
+    "STATE",
 ];
 
 /// Every axis's status, sorted by id; one axis's if `axis` is given.
@@ -65,6 +67,7 @@ pub fn render(statuses: &[AxisStatus], now_ms: u64) -> String {
             vec![
                 s.id.clone(),
                 s.law.clone(),
+                s.run.to_string(),
                 s.iteration.to_string(),
                 rms(s.last_e_rms),
                 rms(s.best_e_rms),
@@ -73,11 +76,26 @@ pub fn render(statuses: &[AxisStatus], now_ms: u64) -> String {
                 rms(s.stages.e3),
                 if s.plant_online { "online" } else { "offline" }.to_string(),
                 age(s.last_seen_unix_ms, now_ms),
-                s.stopped.clone().unwrap_or_else(|| "-".to_string()),
+                s.clamps.inputs.to_string(),
+                state(s),
             ]
         })
         .collect();
     table(&HEADER, &rows)
+}
+
+/// `-` while learning; `held`, `held: <reason>` or why it stopped otherwise (both if both).
+fn state(s: &AxisStatus) -> String {
+    let held = s.held.map(|h| match h.reason {
+        HoldReason::Manual => "held".to_string(),
+        reason => format!("held: {reason}"),
+    });
+    match (held, &s.stopped) {
+        (Some(held), Some(stopped)) => format!("{held}; stopped: {stopped}"),
+        (Some(held), None) => held,
+        (None, Some(stopped)) => stopped.clone(),
+        (None, None) => "-".to_string(),
+    }
 }
 
 pub fn render_json(statuses: &[AxisStatus]) -> String {
@@ -89,7 +107,7 @@ pub fn render_json(statuses: &[AxisStatus]) -> String {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use ilc_proto::StageMeans;
+    use ilc_proto::{ClampTotals, Guard, Hold, Limits, StageMeans};
 
     pub(crate) fn status(id: &str) -> AxisStatus {
         AxisStatus {
@@ -109,6 +127,11 @@ pub(crate) mod tests {
             plant_online: true,
             last_seen_unix_ms: Some(1_000),
             stopped: None,
+            held: None,
+            clamps: ClampTotals::default(),
+            run: 1,
+            limits: Limits::default(),
+            guard: Guard::default(),
         }
     }
 
@@ -118,28 +141,85 @@ pub(crate) mod tests {
         y.plant_online = false;
         y.last_seen_unix_ms = None;
         y.stopped = Some("max trials".into());
+        y.run = 3;
+        y.clamps = ClampTotals {
+            inputs: 4,
+            samples: 40,
+            max_shift: 0.5,
+        };
         let text = render(&[status("x"), y], 4_000);
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 3);
         assert_eq!(
             lines[0],
-            "AXIS    LAW       ITER  LAST_E_RMS  BEST_E_RMS  E1        E2        E3  PLANT    LAST_SEEN  STOPPED"
+            "AXIS    LAW       RUN  ITER  LAST_E_RMS  BEST_E_RMS  E1        E2        E3  PLANT    LAST_SEEN  CLAMPS  STATE"
         );
         assert_eq!(
             lines[1],
-            "x       ag-mfiic  31    2.010e-2    1.990e-2    2.500e-1  2.070e-2  -   online   3s ago     -"
+            "x       ag-mfiic  1    31    2.010e-2    1.990e-2    2.500e-1  2.070e-2  -   online   3s ago     0       -"
         );
         assert_eq!(
             lines[2],
-            "y-long  ag-mfiic  31    2.010e-2    1.990e-2    2.500e-1  2.070e-2  -   offline  -          max trials"
+            "y-long  ag-mfiic  3    31    2.010e-2    1.990e-2    2.500e-1  2.070e-2  -   offline  -          4       max trials"
+        );
+    }
+
+    #[test]
+    fn a_held_axis_says_held_and_why() {
+        let hold = |reason| Hold {
+            reason,
+            trial: 17,
+            rollback_to: None,
+            unix_ms: 0,
+        };
+        let mut s = status("x");
+        s.held = Some(hold(HoldReason::Manual));
+        assert_eq!(state(&s), "held");
+        s.held = Some(hold(HoldReason::Aborted {
+            e_rms: 6.0,
+            abort_rms: 5.0,
+        }));
+        assert_eq!(
+            state(&s),
+            "held: aborted: E_rms 6.000e0 > abort_rms 5.000e0"
+        );
+        s.stopped = Some("max trials".into());
+        assert_eq!(
+            state(&s),
+            "held: aborted: E_rms 6.000e0 > abort_rms 5.000e0; stopped: max trials"
+        );
+        let last = render(&[s], 0).lines().nth(1).unwrap().to_string();
+        assert!(
+            last.ends_with(
+                "  0       held: aborted: E_rms 6.000e0 > abort_rms 5.000e0; stopped: max trials"
+            ),
+            "{last}"
         );
     }
 
     #[test]
     fn no_axes_says_so_and_json_round_trips() {
         assert_eq!(render(&[], 0), "no axes\n");
-        let all = vec![status("x"), status("y")];
+        let mut held = status("y");
+        held.held = Some(Hold {
+            reason: HoldReason::Diverged {
+                e_rms: 0.9,
+                best_e_rms: 0.1,
+                diverge_factor: 3.0,
+            },
+            trial: 17,
+            rollback_to: Some(12),
+            unix_ms: 5,
+        });
+        held.limits.u_max = Some(2.0);
+        held.guard.abort_rms = Some(5.0);
+        let all = vec![status("x"), held];
         let back: Vec<AxisStatus> = serde_json::from_str(&render_json(&all)).unwrap();
         assert_eq!(back, all);
+        // The envelope and the hold are in the JSON under their own names.
+        let json: serde_json::Value = serde_json::from_str(&render_json(&all)).unwrap();
+        assert_eq!(json[1]["limits"]["u_max"], 2.0);
+        assert_eq!(json[1]["held"]["rollback_to"], 12);
+        assert_eq!(json[1]["clamps"]["inputs"], 0);
     }
 }

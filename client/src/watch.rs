@@ -1,14 +1,16 @@
 //! `ilc-client watch`: one line per trial as the server publishes progress, plus a line
-//! when a plant comes or goes.
+//! when an axis holds, resumes or is reset and when a plant comes or goes.
+//!
+//! Lines are `key=value` pairs in a fixed order, new keys appended, so scripts can grep them.
 
 use std::io::Write;
 
 use ilc_link::{Link, QuietFifo};
-use ilc_proto::{codec, Message, Progress};
+use ilc_proto::{codec, AxisEvent, EventNotice, Message, Progress, TrialOutcome};
 use zenoh::sample::SampleKind;
 
 use crate::connect::require_server;
-use crate::format::rms;
+use crate::format::{outcome, rms};
 use crate::Error;
 
 /// Prints progress of `axis` (every axis if `None`) until `count` trial lines were printed,
@@ -56,8 +58,10 @@ pub async fn run(link: &Link, axis: Option<&str>, count: Option<u64>) -> Result<
                         printed += 1;
                         progress_line(&p)
                     }
+                    // Events are printed but not counted: --count is about trials.
+                    Ok(Message::EventNotice(notice)) => event_line(&notice),
                     Ok(other) => {
-                        tracing::warn!(key = %sample.key_expr(), got = other.name(), "not a Progress; ignored");
+                        tracing::warn!(key = %sample.key_expr(), got = other.name(), "not a Progress or EventNotice; ignored");
                         continue;
                     }
                     Err(e) => {
@@ -80,7 +84,8 @@ pub async fn run(link: &Link, axis: Option<&str>, count: Option<u64>) -> Result<
 }
 
 /// `axis=x trial=12 e_rms=2.010e-2 e_rms_clean=- gain=8.333e-2 bins=999`; a law that is not
-/// per-bin ends the line at `e_rms_clean`.
+/// per-bin ends the line at `e_rms_clean`. A trial that was not learned adds `outcome=...`,
+/// and one whose next input the limits changed adds `clamped=<samples>`.
 pub fn progress_line(p: &Progress) -> String {
     let r = &p.record;
     let mut line = format!(
@@ -96,7 +101,38 @@ pub fn progress_line(p: &Progress) -> String {
             g.iteration_gain, g.bins_updated
         ));
     }
+    if r.outcome != TrialOutcome::Learned {
+        line.push_str(&format!(" outcome={}", outcome(r.outcome)));
+    }
+    if let Some(c) = &r.clamp {
+        line.push_str(&format!(" clamped={}", c.samples));
+    }
     line
+}
+
+/// `axis=x event=held trial=17 reason="diverged: ..." rollback_to=12` (no `rollback_to` when
+/// the input stayed), `axis=x event=resumed iteration=18`, `axis=x event=reset archived_run=1`.
+pub fn event_line(n: &EventNotice) -> String {
+    match &n.event {
+        AxisEvent::Held(hold) => {
+            let mut line = format!(
+                "axis={} event=held trial={} reason={:?}",
+                n.axis,
+                hold.trial,
+                hold.reason.to_string()
+            );
+            if let Some(best) = hold.rollback_to {
+                line.push_str(&format!(" rollback_to={best}"));
+            }
+            line
+        }
+        AxisEvent::Resumed { iteration, .. } => {
+            format!("axis={} event=resumed iteration={iteration}", n.axis)
+        }
+        AxisEvent::Reset { archived, .. } => {
+            format!("axis={} event=reset archived_run={archived}", n.axis)
+        }
+    }
 }
 
 /// `axis=x plant=online` or `axis=x plant=offline`
@@ -111,6 +147,7 @@ pub fn plant_line(axis: &str, online: bool) -> String {
 mod tests {
     use super::*;
     use crate::history::tests::record;
+    use ilc_proto::{ClampSummary, Hold, HoldReason};
 
     #[test]
     fn one_stable_key_value_line_per_event() {
@@ -128,6 +165,62 @@ mod tests {
         assert_eq!(
             progress_line(&plain),
             "axis=x trial=12 e_rms=2.010e-2 e_rms_clean=1.230e-2"
+        );
+        plain.record.outcome = TrialOutcome::Held;
+        plain.record.clamp = Some(ClampSummary {
+            samples: 5,
+            max_shift: 0.1,
+            rms_shift: 0.01,
+        });
+        assert_eq!(
+            progress_line(&plain),
+            "axis=x trial=12 e_rms=2.010e-2 e_rms_clean=1.230e-2 outcome=held clamped=5"
+        );
+    }
+
+    #[test]
+    fn one_line_per_axis_event() {
+        let notice = |event| EventNotice {
+            axis: "x".into(),
+            event,
+        };
+        let hold = Hold {
+            reason: HoldReason::Diverged {
+                e_rms: 0.9,
+                best_e_rms: 0.1,
+                diverge_factor: 3.0,
+            },
+            trial: 17,
+            rollback_to: Some(12),
+            unix_ms: 0,
+        };
+        assert_eq!(
+            event_line(&notice(AxisEvent::Held(hold))),
+            "axis=x event=held trial=17 \
+             reason=\"diverged: E_rms 9.000e-1 > 3 x best 1.000e-1\" rollback_to=12"
+        );
+        let manual = Hold {
+            reason: HoldReason::Manual,
+            rollback_to: None,
+            ..hold
+        };
+        assert_eq!(
+            event_line(&notice(AxisEvent::Held(manual))),
+            "axis=x event=held trial=17 reason=\"held by hand\""
+        );
+        assert_eq!(
+            event_line(&notice(AxisEvent::Resumed {
+                iteration: 18,
+                unix_ms: 0
+            })),
+            "axis=x event=resumed iteration=18"
+        );
+        assert_eq!(
+            event_line(&notice(AxisEvent::Reset {
+                archived: 1,
+                unix_ms: 0
+            })),
+            "axis=x event=reset archived_run=1"
         );
     }
 }
