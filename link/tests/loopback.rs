@@ -31,6 +31,8 @@ async fn responder() -> Link {
                     u: vec![1.5],
                     gain: None,
                     e_rms: None,
+                    clamp: None,
+                    held: None,
                 }
                 .into(),
                 _ => ErrorReply {

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use ilc_core::law::grammar::{self, Context, LawParams};
 use ilc_core::plant::{PlantSpec, TrialMode};
 use ilc_core::reference;
-use ilc_proto::{LawSpec, ReferenceSpec, StageBounds, SweepEnd};
+use ilc_proto::{LawSpec, Limits, ReferenceSpec, StageBounds, SweepEnd};
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
@@ -51,6 +51,10 @@ pub struct Scenario {
     /// M-RMS stages (eq. 20), 1-based inclusive trial ranges.
     #[serde(default)]
     pub stages: StageBounds,
+    /// Limits every input meets, as an axis's (`limits = { u_max = 10.0, ... }`); none by
+    /// default.
+    #[serde(default)]
+    pub limits: Limits,
     pub laws: Vec<LawEntry>,
 }
 
@@ -142,6 +146,7 @@ impl Scenario {
                 sweep_end: SweepEnd::TrialEnd,
             },
             stages: StageBounds::default(),
+            limits: Limits::default(),
             laws: PAPER_LAWS
                 .iter()
                 .map(|name| preset_entry(name).expect("paper laws are presets"))
@@ -275,6 +280,9 @@ impl Scenario {
                     self.trials
                 ));
             }
+        }
+        if let Err(e) = ilc_core::Envelope::new(&self.limits) {
+            return bad(format!("limits: {e}"));
         }
         if let ReferenceSource::Chirp { f1, .. } = &self.reference {
             if f1.is_empty() {

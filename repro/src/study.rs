@@ -112,6 +112,7 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
             let mut law = build(&specs[s][l], &setting.reference)?;
             let options = RunOptions {
                 gains_at: scenario.gains_at,
+                limits: scenario.limits,
             };
             let run = run_with(
                 law.as_mut(),

@@ -16,7 +16,7 @@ use ilc_tests::Rig;
 /// An MFIIC/AG-MFIIC axis on the paper's 100 Hz chirp with extra TOML lines.
 fn axis(id: &str, law: &str, extra: &str) -> String {
     format!(
-        "{}{extra}\n\n",
+        "{}\n{extra}\n\n",
         ilc_tests::axis_toml(id, law, 2000).trim_end()
     )
 }
