@@ -188,3 +188,66 @@ async fn a_forged_report_holds_the_axis_and_the_reply_is_the_best_input() {
     assert_eq!(again.held, Some(hold));
     link.close().await.unwrap();
 }
+
+/// The operator's side through `ilc-client`: hold, resume, reset into a new run, and the old
+/// run's history still there.
+#[test]
+fn hold_resume_and_reset_through_the_client_keep_every_trial() {
+    let rig = Rig::new(&axis(
+        "c",
+        "ag-mfiic",
+        "limits = { u_max = 5.0, u_min = -5.0 }",
+    ))
+    .unwrap();
+    let _server = rig.start_server().unwrap();
+    let plant = |trials: &str| {
+        let args = ["sim", "--axis", "c", "--noise", "0.01", "--trials", trials];
+        let out =
+            ilc_tests::run(rig.command("ilc-plant-sim", &args), Duration::from_secs(60)).unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    plant("5");
+    let held = rig.client(&["axis", "hold", "--axis", "c"]).unwrap();
+    assert!(held.contains("axis c held"), "{held}");
+    assert_eq!(rig.status("c").unwrap()["held"]["trial"], 5);
+    // Held trials are recorded, not learned: the input stays.
+    plant("8");
+    let history = rig.client(&["history", "--axis", "c", "--csv"]).unwrap();
+    let held_rows = history.lines().filter(|l| l.contains(",held,")).count();
+    assert_eq!(held_rows, 3, "{history}");
+    let resumed = rig.client(&["axis", "resume", "--axis", "c"]).unwrap();
+    assert!(resumed.contains("resumed at trial 9"), "{resumed}");
+    assert!(rig.status("c").unwrap()["held"].is_null());
+
+    let reset = rig
+        .client(&["axis", "reset", "--axis", "c", "--yes"])
+        .unwrap();
+    assert!(
+        reset.contains("the old trials are run 1, now in run 2"),
+        "{reset}"
+    );
+    plant("2");
+    assert_eq!(rig.history("c").unwrap().len(), 2);
+    let old = rig
+        .client(&["history", "--axis", "c", "--run", "1", "--csv"])
+        .unwrap();
+    assert_eq!(old.lines().count(), 1 + 8, "{old}");
+    let runs = rig
+        .client(&["axis", "runs", "--axis", "c", "--json"])
+        .unwrap();
+    let runs: serde_json::Value = serde_json::from_str(&runs).unwrap();
+    assert_eq!(runs.as_array().map(Vec::len), Some(2), "{runs}");
+    assert_eq!(runs[0]["trials"], 8);
+    assert!(runs[1]["archived_unix_ms"].is_null());
+    let err = ilc_tests::run(
+        rig.command("ilc-client", &["history", "--axis", "c", "--run", "3"]),
+        Duration::from_secs(30),
+    )
+    .unwrap();
+    assert!(!err.status.success());
+    assert!(String::from_utf8_lossy(&err.stderr).contains("no run 3"));
+}
