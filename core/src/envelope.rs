@@ -23,7 +23,7 @@
 //! **The trust region** enters through its multiplier λ ≥ 0: minimising ‖u − p‖² + λ‖u − u⁻‖²
 //! over B ∩ S is projecting q_t = u⁻ + t(p − u⁻), t = 1/(1 + λ), onto B ∩ S, and
 //! RMS(P_{B∩S}(q_t) − u⁻) grows with t. So P_C(p) = P_{B∩S}(q_t) for the largest t ∈ [0, 1]
-//! that keeps the change within c, found by bisection.
+//! that keeps the change within c, found by regula falsi (Illinois) on that monotone curve.
 //!
 //! A last pass makes the result meet the limits exactly in f64 arithmetic, the way
 //! [`Envelope::check`] tests them, where rounding left it a few ulps out: it clamps u[0] into
@@ -37,8 +37,11 @@ use ilc_proto::{ClampSummary, Limits};
 
 use crate::Error;
 
-/// Bisection steps on the trust region's t: the last leaves t within 2^-50 of the boundary.
-const BISECTIONS: usize = 50;
+/// The trust region's root search stops once the change is within this fraction of c below
+/// it, or the bracket on t is narrower than [`T_TOLERANCE`], or after [`MAX_ROOT_STEPS`].
+const RMS_TOLERANCE: f64 = 1e-12;
+const T_TOLERANCE: f64 = 1e-15;
+const MAX_ROOT_STEPS: usize = 100;
 
 /// Why an input does not meet the limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -123,6 +126,8 @@ pub struct Envelope {
     /// The proposal as it came, and the point being projected.
     proposal: Vec<f64>,
     target: Vec<f64>,
+    /// The best point found inside the trust region so far.
+    feasible: Vec<f64>,
     /// The dynamic programme's derivative pieces and minimisers.
     pieces: Vec<Piece>,
     next: Vec<Piece>,
@@ -166,6 +171,7 @@ impl Envelope {
             hi,
             proposal: Vec::new(),
             target: Vec::new(),
+            feasible: Vec::new(),
             pieces: Vec::new(),
             next: Vec::new(),
             minimisers: Vec::new(),
@@ -277,17 +283,42 @@ impl Envelope {
             env.box_and_slew(u);
             rms_diff(u, prev)
         };
-        if at(self, u, 1.0) > c {
-            let (mut lo, mut hi) = (0.0, 1.0);
-            for _ in 0..BISECTIONS {
-                let mid = 0.5 * (lo + hi);
-                if at(self, u, mid) <= c {
-                    lo = mid;
+        let over = at(self, u, 1.0) - c;
+        if over > 0.0 {
+            // f(t) = RMS change − c rises from −c at t = 0 (u⁻ itself) to `over` at t = 1.
+            // Regula falsi with the Illinois rule keeps a bracket [lo, hi] with f(lo) ≤ 0 and
+            // converges superlinearly where bisection would need ~50 projections.
+            let mut feasible = std::mem::take(&mut self.feasible);
+            feasible.clear();
+            feasible.extend_from_slice(prev);
+            let (mut lo, mut f_lo, mut hi, mut f_hi) = (0.0, -c, 1.0, over);
+            let mut last_side = 0;
+            for _ in 0..MAX_ROOT_STEPS {
+                if hi - lo <= T_TOLERANCE || -f_lo <= RMS_TOLERANCE * c {
+                    break;
+                }
+                let mut t = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+                if !(t > lo && t < hi) {
+                    t = 0.5 * (lo + hi);
+                }
+                let f = at(self, u, t) - c;
+                if f <= 0.0 {
+                    (lo, f_lo) = (t, f);
+                    feasible.copy_from_slice(u);
+                    if last_side == -1 {
+                        f_hi *= 0.5;
+                    }
+                    last_side = -1;
                 } else {
-                    hi = mid;
+                    (hi, f_hi) = (t, f);
+                    if last_side == 1 {
+                        f_lo *= 0.5;
+                    }
+                    last_side = 1;
                 }
             }
-            at(self, u, lo);
+            u.copy_from_slice(&feasible);
+            self.feasible = feasible;
         }
         self.target = proposal;
     }
