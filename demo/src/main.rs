@@ -21,9 +21,11 @@ const CHIRP: &str =
     "{ kind = \"chirp\", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000, sample_period = 0.001 }";
 
 /// The safety envelope every demo axis runs with, as a motor would (README.md, "Before
-/// connecting a motor"): wide enough that the laws learn as they would unlimited.
+/// connecting a motor"). Eq. 19's learned input for this chirp reaches |u| ≈ 5.5 and a slew
+/// of ≈ 3.4 (6.6 and 4.2 for MFIIC at A = 0.1), and the first update changes u by an RMS of
+/// 1.7: limits just above that, so they guard without bending what the laws learn.
 const SAFETY: &str =
-    "limits = { u_min = -5.0, u_max = 5.0, max_slew = 2.0, max_change_rms = 1.0 }\n\
+    "limits = { u_min = -10.0, u_max = 10.0, max_slew = 6.0, max_change_rms = 2.0 }\n\
      guard = { diverge_factor = 10.0, abort_rms = 5.0 }";
 
 #[derive(Parser)]
