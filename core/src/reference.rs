@@ -3,10 +3,13 @@
 
 use std::path::Path;
 
-use ilc_proto::{ReferenceSpec, SweepEnd};
+use ilc_proto::{ReferenceSpec, SweepEnd, MAX_SAMPLES};
 
 use crate::law::check_finite;
 use crate::Error;
+
+/// Highest chirp frequency accepted (the paper's highest is 10 kHz at 1 kHz sampling).
+pub const MAX_FREQUENCY_HZ: f64 = 1e6;
 
 /// The samples r(0…N−1) a reference spec describes.
 pub fn samples(spec: &ReferenceSpec) -> Result<Vec<f64>, Error> {
@@ -23,11 +26,24 @@ pub fn samples(spec: &ReferenceSpec) -> Result<Vec<f64>, Error> {
             if *n < 2 {
                 return bad(format!("a chirp needs at least 2 samples, got {n}"));
             }
+            // Checked before a single sample is allocated: n comes from the wire.
+            if *n > MAX_SAMPLES {
+                return bad(format!(
+                    "a chirp of {n} samples is more than the limit of {MAX_SAMPLES}"
+                ));
+            }
             if !(sample_period.is_finite() && *sample_period > 0.0) {
                 return bad(format!("sample period must be > 0, got {sample_period}"));
             }
             if ![amplitude, f0, f1].iter().all(|v| v.is_finite()) {
                 return bad("chirp amplitude and frequencies must be finite".into());
+            }
+            for (name, f) in [("f0", f0), ("f1", f1)] {
+                if !(0.0..=MAX_FREQUENCY_HZ).contains(f) {
+                    return bad(format!(
+                        "chirp {name} = {f} Hz is outside 0..={MAX_FREQUENCY_HZ:e} Hz"
+                    ));
+                }
             }
             Ok(chirp_ending(
                 *amplitude,

@@ -85,6 +85,8 @@ pub enum ErrorCode {
     UnknownRun,
     /// A hold or resume that does not fit the axis's state.
     HoldState,
+    /// The server holds its `max_axes` axes already.
+    TooManyAxes,
 }
 
 impl ErrorCode {
@@ -106,6 +108,7 @@ impl ErrorCode {
             ErrorCode::UnexpectedMessage => "unexpected-message",
             ErrorCode::UnknownRun => "unknown-run",
             ErrorCode::HoldState => "hold-state",
+            ErrorCode::TooManyAxes => "too-many-axes",
         }
     }
 }
@@ -468,6 +471,7 @@ pub(crate) mod tests {
             UnexpectedMessage,
             UnknownRun,
             HoldState,
+            TooManyAxes,
         ]
     }
 }

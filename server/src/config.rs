@@ -50,7 +50,13 @@ pub struct ServerConfig {
     pub durability: Durability,
     /// Axes to create at start-up unless the store already has them.
     pub axes: Vec<AxisConfig>,
+    /// Most axes the server holds; a create beyond it is refused (`too-many-axes`).
+    pub max_axes: usize,
 }
+
+/// [`ServerConfig::max_axes`] unless the file says otherwise: each learned axis holds about
+/// 170 KB at N = 2000, so 1024 of them fit in a few hundred MB.
+pub const DEFAULT_MAX_AXES: usize = 1024;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -60,6 +66,7 @@ struct FileConfig {
     state_dir: PathBuf,
     #[serde(default)]
     durability: Durability,
+    max_axes: Option<usize>,
     #[serde(default)]
     zenoh: ZenohSection,
     #[serde(default)]
@@ -154,11 +161,20 @@ impl ServerConfig {
                 return Err(format!("axis id {:?} appears twice", a.id));
             }
         }
+        let max_axes = file.max_axes.unwrap_or(DEFAULT_MAX_AXES);
+        if max_axes == 0 || axes.len() > max_axes {
+            return Err(format!(
+                "max_axes = {max_axes}, but the file lists {} axes (max_axes must be at least 1 \
+                 and at least the number of [[axis]] tables)",
+                axes.len()
+            ));
+        }
         Ok(ServerConfig {
             link,
             state_dir: base.join(file.state_dir),
             durability: file.durability,
             axes,
+            max_axes,
         })
     }
 }

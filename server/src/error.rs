@@ -30,6 +30,8 @@ pub enum Error {
     UnknownAxis(String),
     #[error("axis {0:?} already exists")]
     AxisExists(String),
+    #[error("cannot create axis {axis:?}: the server holds its maximum of {max} axes (max_axes)")]
+    TooManyAxes { axis: String, max: usize },
     #[error("axis {axis:?}: report for iteration {got}, but the current input is for iteration {current}")]
     FutureIteration {
         axis: String,
@@ -150,6 +152,7 @@ impl Error {
             Error::File { .. } | Error::InvalidAxis(_) => ErrorCode::InvalidConfig,
             Error::UnknownAxis(_) => ErrorCode::UnknownAxis,
             Error::AxisExists(_) => ErrorCode::AxisExists,
+            Error::TooManyAxes { .. } => ErrorCode::TooManyAxes,
             Error::FutureIteration { .. } => ErrorCode::FutureIteration,
             Error::AxisStopped { .. } => ErrorCode::AxisStopped,
             Error::HoldState(_) => ErrorCode::HoldState,

@@ -16,15 +16,17 @@ pub struct Registry {
     tasks: Mutex<Vec<JoinHandle<()>>>,
     /// Serialises axis creation so two creates of one id cannot both succeed.
     admin: tokio::sync::Mutex<()>,
+    max_axes: usize,
     pub shared: Shared,
 }
 
 impl Registry {
-    pub fn new(shared: Shared) -> Registry {
+    pub fn new(shared: Shared, max_axes: usize) -> Registry {
         Registry {
             axes: RwLock::default(),
             tasks: Mutex::default(),
             admin: tokio::sync::Mutex::new(()),
+            max_axes,
             shared,
         }
     }
@@ -65,6 +67,13 @@ impl Registry {
         let _admin = self.admin.lock().await;
         if self.get(&config.id).is_ok() {
             return Err(Error::AxisExists(config.id));
+        }
+        let held = self.axes.read().unwrap_or_else(|p| p.into_inner()).len();
+        if held >= self.max_axes {
+            return Err(Error::TooManyAxes {
+                axis: config.id,
+                max: self.max_axes,
+            });
         }
         let axis = tokio::task::spawn_blocking(move || Axis::create(config))
             .await

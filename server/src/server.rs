@@ -52,7 +52,15 @@ impl Server {
             keys: keys.clone(),
             store,
         };
-        let registry = Arc::new(Registry::new(shared));
+        let registry = Arc::new(Registry::new(shared, config.max_axes));
+        if axes.len() > config.max_axes {
+            // Stored axes are served whatever the setting: refusing them would lose them.
+            tracing::warn!(
+                stored = axes.len(),
+                max_axes = config.max_axes,
+                "the store holds more axes than max_axes: no axis can be created"
+            );
+        }
         for axis in axes {
             registry.insert(axis);
         }

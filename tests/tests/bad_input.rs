@@ -113,3 +113,51 @@ async fn bad_input_is_refused_with_its_reason_and_changes_nothing() {
     let now = current(link.request(&key, &ask).await.unwrap());
     assert_eq!(now.u, second.u, "the learned input changed");
 }
+
+/// An admin's create that asks too much: refused before anything is allocated, and the
+/// server keeps serving; past `max_axes` a create is refused with `too-many-axes`.
+#[tokio::test(flavor = "multi_thread")]
+async fn oversized_creates_are_refused_and_the_server_keeps_running() {
+    let rig = Rig::new("").unwrap();
+    // max_axes is a top-level setting: before the [zenoh] table the rig writes.
+    let path = rig.dir.path().join("server.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, format!("max_axes = 2\n{text}")).unwrap();
+    let _server = rig.start_server().unwrap();
+    let link = Link::open(LinkConfig::client(rig.endpoint()))
+        .await
+        .unwrap();
+    let config = |id: &str, n: usize| ilc_proto::AxisConfig {
+        id: id.into(),
+        law: ilc_core::law::grammar::preset("ag-mfiic").unwrap(),
+        reference: ilc_proto::ReferenceSpec::Chirp {
+            amplitude: 1.0,
+            f0: 0.0,
+            f1: 100.0,
+            n,
+            sample_period: 1e-3,
+            sweep_end: ilc_proto::SweepEnd::TrialEnd,
+        },
+        stages: Default::default(),
+        stop: Default::default(),
+        limits: Default::default(),
+        guard: Default::default(),
+    };
+    let admin = link.keys().admin();
+    for n in [1usize << 37, usize::MAX] {
+        let (code, message) = refused(link.request(&admin, &config("big", n).into()).await);
+        assert_eq!(code, ErrorCode::InvalidConfig, "{message}");
+        assert!(message.contains("more than the limit"), "{message}");
+    }
+    for id in ["a", "b"] {
+        let reply = link.request(&admin, &config(id, 64).into()).await.unwrap();
+        assert!(matches!(reply, Message::AxisStatus(_)), "{reply:?}");
+    }
+    let (code, message) = refused(link.request(&admin, &config("c", 64).into()).await);
+    assert_eq!(code, ErrorCode::TooManyAxes, "{message}");
+    assert!(message.contains("max_axes"), "{message}");
+    // Still serving.
+    let ask = Message::InputRequest(InputRequest { axis: "a".into() });
+    let first = link.request(&link.keys().trial("a"), &ask).await.unwrap();
+    assert!(matches!(first, Message::NextInput(_)), "{first:?}");
+}

@@ -12,6 +12,16 @@ pub struct Gain {
     raised_cosine_eps: Option<f64>,
 }
 
+/// Largest constant gain: an inversion step with ρ > 2 moves every bin further from the
+/// reference than it was (|1 − ρ| > 1).
+pub const MAX_CONSTANT_GAIN: f64 = 2.0;
+
+/// Largest gain floor: a floor above 1 would make every gain larger than the full step.
+pub const MAX_FLOOR: f64 = 1.0;
+
+/// Largest power-schedule exponent; 1/i^10 is already zero for practical purposes at i = 100.
+pub const MAX_ALPHA: f64 = 10.0;
+
 impl Gain {
     pub fn new(
         schedule: Schedule,
@@ -20,16 +30,21 @@ impl Gain {
     ) -> Result<Self, Error> {
         let bad = |what: &str| Err(Error::InvalidLaw(what.to_string()));
         match schedule {
-            Schedule::Constant { c } if !(c.is_finite() && c > 0.0) => {
-                return bad("constant gain c must be finite and > 0")
+            Schedule::Constant { c } if !(c > 0.0 && c <= MAX_CONSTANT_GAIN) => {
+                return bad(&format!(
+                    "constant gain c = {c} must be above 0 and at most {MAX_CONSTANT_GAIN} \
+                     (above 2 every inversion step overshoots)"
+                ))
             }
-            Schedule::Power { alpha } if !(alpha.is_finite() && alpha >= 0.0) => {
-                return bad("schedule exponent alpha must be finite and >= 0")
+            Schedule::Power { alpha } if !(0.0..=MAX_ALPHA).contains(&alpha) => {
+                return bad(&format!(
+                    "schedule exponent alpha = {alpha} must be in 0..={MAX_ALPHA}"
+                ))
             }
             _ => {}
         }
-        if !(floor.is_finite() && floor >= 0.0) {
-            return bad("gain floor must be finite and >= 0");
+        if !(0.0..=MAX_FLOOR).contains(&floor) {
+            return bad(&format!("gain floor = {floor} must be in 0..={MAX_FLOOR}"));
         }
         if let Some(eps) = raised_cosine_eps {
             if !(eps.is_finite() && eps > 0.0) {

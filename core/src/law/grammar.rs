@@ -202,9 +202,7 @@ pub fn resolve(params: &LawParams, ctx: &Context) -> Result<LawSpec, Error> {
         .law_name()
         .ok_or_else(|| bad("a law needs a `preset` or a `name`".into()))?
         .to_string();
-    if name.is_empty() {
-        return Err(bad("a law's name must not be empty".into()));
-    }
+    super::check_name(&name)?;
     let bad_in = |m: String| bad(format!("law `{name}`: {m}"));
     let family = match (params.family, preset.as_ref().map(|p| p.family)) {
         (Some(asked), Some(of_preset)) if asked != of_preset => {

@@ -76,8 +76,23 @@ pub trait Law: Send {
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error>;
 }
 
+/// Longest law name, in bytes: it is shown in tables and stored with every axis.
+pub const MAX_LAW_NAME_LEN: usize = 64;
+
+/// A law's name is 1 to [`MAX_LAW_NAME_LEN`] bytes.
+pub fn check_name(name: &str) -> Result<(), Error> {
+    if name.is_empty() || name.len() > MAX_LAW_NAME_LEN {
+        return Err(Error::InvalidLaw(format!(
+            "a law's name must be 1 to {MAX_LAW_NAME_LEN} bytes, this one has {}",
+            name.len()
+        )));
+    }
+    Ok(())
+}
+
 /// Builds the law `spec` describes for tracking `reference`.
 pub fn build(spec: &LawSpec, reference: &[f64]) -> Result<Box<dyn Law>, Error> {
+    check_name(spec.name())?;
     match spec {
         LawSpec::Inversion(s) => Ok(Box::new(InversionLaw::new(s, reference)?)),
         LawSpec::Frf(s) => Ok(Box::new(FrfLaw::new(s, reference)?)),
