@@ -43,19 +43,42 @@ const BISECTIONS: usize = 50;
 /// Why an input does not meet the limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Violation {
-    WrongLength { expected: usize, got: usize },
-    NonFinite { index: usize },
-    BelowMin { index: usize, value: f64, u_min: f64 },
-    AboveMax { index: usize, value: f64, u_max: f64 },
-    Slew { index: usize, step: f64, max_slew: f64 },
-    Change { rms: f64, max_change_rms: f64 },
+    WrongLength {
+        expected: usize,
+        got: usize,
+    },
+    NonFinite {
+        index: usize,
+    },
+    BelowMin {
+        index: usize,
+        value: f64,
+        u_min: f64,
+    },
+    AboveMax {
+        index: usize,
+        value: f64,
+        u_max: f64,
+    },
+    Slew {
+        index: usize,
+        step: f64,
+        max_slew: f64,
+    },
+    Change {
+        rms: f64,
+        max_change_rms: f64,
+    },
 }
 
 impl fmt::Display for Violation {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
             Violation::WrongLength { expected, got } => {
-                write!(f, "the input has {got} samples, the previous one {expected}")
+                write!(
+                    f,
+                    "the input has {got} samples, the previous one {expected}"
+                )
             }
             Violation::NonFinite { index } => write!(f, "u[{index}] is not a finite number"),
             Violation::BelowMin {
@@ -416,7 +439,11 @@ fn summarise(proposal: &[f64], sent: &[f64]) -> ClampSummary {
     let mut summary = ClampSummary::default();
     let mut sum = 0.0;
     for (p, u) in proposal.iter().zip(sent) {
-        let shift = if p.is_finite() { (p - u).abs() } else { f64::INFINITY };
+        let shift = if p.is_finite() {
+            (p - u).abs()
+        } else {
+            f64::INFINITY
+        };
         if p != u {
             summary.samples += 1;
             summary.max_shift = summary.max_shift.max(shift);

@@ -29,12 +29,21 @@ pub fn validate(guard: &Guard) -> Result<(), Error> {
 /// Why trial with `e_rms` trips the guard, given the best E_rms of the trials before it.
 pub fn verdict(guard: &Guard, e_rms: f64, best_before: Option<f64>) -> Option<HoldReason> {
     if let Some(abort_rms) = guard.abort_rms {
-        if !(e_rms <= abort_rms) {
+        // A NaN E_rms trips it too.
+        if !matches!(
+            e_rms.partial_cmp(&abort_rms),
+            Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+        ) {
             return Some(HoldReason::Aborted { e_rms, abort_rms });
         }
     }
     match (guard.diverge_factor, best_before) {
-        (Some(diverge_factor), Some(best_e_rms)) if !(e_rms <= diverge_factor * best_e_rms) => {
+        (Some(diverge_factor), Some(best_e_rms))
+            if !matches!(
+                e_rms.partial_cmp(&(diverge_factor * best_e_rms)),
+                Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+            ) =>
+        {
             Some(HoldReason::Diverged {
                 e_rms,
                 best_e_rms,
@@ -102,7 +111,10 @@ mod tests {
                 abort_rms: Some(0.0),
             },
         ] {
-            assert!(matches!(validate(&bad), Err(Error::InvalidGuard(_))), "{bad:?}");
+            assert!(
+                matches!(validate(&bad), Err(Error::InvalidGuard(_))),
+                "{bad:?}"
+            );
         }
         assert!(validate(&GUARD).is_ok());
     }

@@ -30,7 +30,10 @@ fn a_seed_gives_the_same_run_twice_and_another_seed_does_not() {
             &plant(TrialMode::Periodic, 0.1, seed),
             &r,
             40,
-            RunOptions { gains_at: Some(7) },
+            RunOptions {
+                gains_at: Some(7),
+                ..RunOptions::default()
+            },
         )
         .unwrap()
     };
@@ -80,7 +83,10 @@ fn noise_free_rms_excludes_the_noise_and_measured_rms_includes_it() {
 fn gains_are_recorded_at_the_chosen_trial() {
     let r = reference();
     let mut law = build(&preset("ag-mfiic").unwrap(), &r).unwrap();
-    let options = RunOptions { gains_at: Some(8) };
+    let options = RunOptions {
+        gains_at: Some(8),
+        ..RunOptions::default()
+    };
     let out = run_with(
         law.as_mut(),
         &plant(TrialMode::Transient, 0.02, 1),

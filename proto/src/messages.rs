@@ -8,9 +8,7 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ProtoError;
-use crate::safety::{
-    AxisEvent, ClampSummary, ClampTotals, Guard, Hold, Limits, TrialOutcome,
-};
+use crate::safety::{AxisEvent, ClampSummary, ClampTotals, Guard, Hold, Limits, TrialOutcome};
 use crate::spec::{LawSpec, ReferenceSpec, StageBounds};
 
 /// Measured output of one trial, sent by a plant.

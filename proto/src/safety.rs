@@ -149,9 +149,15 @@ pub enum TrialOutcome {
 pub enum AxisEvent {
     Held(Hold),
     /// Learning resumed; the next trial is `iteration`.
-    Resumed { iteration: u64, unix_ms: u64 },
+    Resumed {
+        iteration: u64,
+        unix_ms: u64,
+    },
     /// The axis started again from iteration 1; its old trials are kept as run `archived`.
-    Reset { archived: u64, unix_ms: u64 },
+    Reset {
+        archived: u64,
+        unix_ms: u64,
+    },
 }
 
 impl fmt::Display for AxisEvent {

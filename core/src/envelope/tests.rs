@@ -43,7 +43,10 @@ fn a_slew_limited_step_meets_in_the_middle() {
     .unwrap();
     let mut u = vec![0.0, 1.0];
     env.project(&mut u, None).unwrap();
-    assert!((u[0] - 0.4).abs() < 1e-9 && (u[1] - 0.6).abs() < 1e-9, "{u:?}");
+    assert!(
+        (u[0] - 0.4).abs() < 1e-9 && (u[1] - 0.6).abs() < 1e-9,
+        "{u:?}"
+    );
 }
 
 #[test]
@@ -114,7 +117,11 @@ fn random_proposals_are_projected_onto_all_limits_at_once() {
                     .map(|((p, u), v)| (p - u) * (v - u))
                     .sum();
                 let norm = |a: &[f64], b: &[f64]| -> f64 {
-                    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt()
+                    a.iter()
+                        .zip(b)
+                        .map(|(x, y)| (x - y) * (x - y))
+                        .sum::<f64>()
+                        .sqrt()
                 };
                 // inner/‖p − u‖ bounds how far u is from the projection along v − u; the
                 // bound allows the bisection's last step and rounding.
@@ -125,15 +132,26 @@ fn random_proposals_are_projected_onto_all_limits_at_once() {
     }
 }
 
+/// An input, the one before it, and what the refusal must say.
+type Case<'a> = (&'a [f64], Option<&'a [f64]>, &'a str);
+
 #[test]
 fn check_names_the_sample_and_the_limit() {
     let env = Envelope::new(&limits(-1.0, 1.0, Some(0.1), Some(0.1))).unwrap();
-    let cases: [(&[f64], Option<&[f64]>, &str); 5] = [
+    let cases: [Case; 5] = [
         (&[0.0, 1.5], None, "u[1] = 1.5 is above u_max = 1"),
         (&[-1.5, -1.45], None, "u[0] = -1.5 is below u_min = -1"),
-        (&[0.0, 0.5], None, "u[1] − u[0] = 0.5 exceeds max_slew = 0.1"),
+        (
+            &[0.0, 0.5],
+            None,
+            "u[1] − u[0] = 0.5 exceeds max_slew = 0.1",
+        ),
         (&[0.0, f64::NAN], None, "u[1] is not a finite number"),
-        (&[0.5, 0.5], Some(&[0.0, 0.0]), "RMS change from the previous input is 0.5"),
+        (
+            &[0.5, 0.5],
+            Some(&[0.0, 0.0]),
+            "RMS change from the previous input is 0.5",
+        ),
     ];
     for (u, prev, want) in cases {
         let msg = env.check(u, prev).unwrap_err().to_string();
@@ -148,7 +166,10 @@ fn limits_that_cannot_be_met_are_refused_naming_the_setting() {
         (limits(f64::NAN, 1.0, None, None), "u_min"),
         (limits(-1.0, 1.0, Some(0.0), None), "max_slew"),
         (limits(-1.0, 1.0, None, Some(-1.0)), "max_change_rms"),
-        (limits(-1.0, 1.0, None, Some(f64::INFINITY)), "max_change_rms"),
+        (
+            limits(-1.0, 1.0, None, Some(f64::INFINITY)),
+            "max_change_rms",
+        ),
     ] {
         let err = Envelope::new(&bad).unwrap_err().to_string();
         assert!(err.contains(name), "{bad:?}: {err}");
