@@ -1,8 +1,9 @@
 //! One learning update of each law at the paper's trial length N = 2000, each on a trial that
 //! answers the law's previous input.
 //!
-//! Target: ≤ 15 µs per update; after criterion's report each law's median is printed beside
-//! it, with MISSED when it misses.
+//! Target: ≤ 15 µs per update of the per-bin laws and ≤ 1 ms of `ag-lifted` (a least-squares
+//! impulse-response fit and a conjugate-gradient solve); after criterion's report each law's
+//! median is printed beside its target, with MISSED when it misses.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant, SystemTime};
@@ -18,6 +19,7 @@ const NOISE_STD: f64 = 0.1;
 /// Trials per run, as in the paper's study.
 const TRIALS: u64 = 1000;
 const TARGET_US: f64 = 15.0;
+const LIFTED_TARGET_US: f64 = 1000.0;
 const GROUP: &str = "law_update_n2000";
 
 #[path = "verdict.rs"]
@@ -29,12 +31,13 @@ fn pseudo_noise(t: usize) -> f64 {
     (x as f64 / (1u64 << 53) as f64 - 0.5) * 12f64.sqrt()
 }
 
-fn specs() -> [LawSpec; 4] {
+fn specs() -> [LawSpec; 5] {
     [
         preset("mfiic").expect("a preset"),
         nliic(3.0 * noise_bin_rms(NOISE_STD, N)),
         preset("ag-mfiic").expect("a preset"),
         preset("ag-frf").expect("a preset"),
+        preset("ag-lifted").expect("a preset"),
     ]
 }
 
@@ -86,6 +89,13 @@ fn main() {
     benches();
     Criterion::default().configure_from_args().final_summary();
     let names = specs().map(|s| s.name().to_string());
-    let targets: Vec<(&str, f64)> = names.iter().map(|n| (n.as_str(), TARGET_US)).collect();
+    let target = |n: &str| {
+        if n == "ag-lifted" {
+            LIFTED_TARGET_US
+        } else {
+            TARGET_US
+        }
+    };
+    let targets: Vec<(&str, f64)> = names.iter().map(|n| (n.as_str(), target(n))).collect();
     verdict::report(started, GROUP, &targets);
 }

@@ -22,4 +22,4 @@ pub mod trial_loop;
 pub use envelope::Envelope;
 pub use error::Error;
 pub use metrics::rms_error;
-pub use trial_loop::{run, run_with, Run, RunOptions};
+pub use trial_loop::{run, run_changing, run_with, Run, RunOptions};

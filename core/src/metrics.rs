@@ -96,6 +96,7 @@ mod tests {
             e_rms_noise_free: e.iter().map(|v| v / 10.0).collect(),
             gains: None,
             clamps: Default::default(),
+            restarts: Vec::new(),
         };
         let stages = StageBounds {
             e1: (1, 2),

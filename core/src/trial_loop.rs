@@ -7,10 +7,15 @@
 //! With [`RunOptions::limits`] every input is first projected onto them (u_1 = P(r)), and the
 //! law is told what was sent ([`Law::set_input`]) whenever the projection changed its proposal,
 //! as the server does.
+//!
+//! With [`RunOptions::detector`] every trial's E_rms goes to a [`ChangeDetector`]; when it calls
+//! a change the law is restarted ([`Law::restart`]) and the trial is recorded in
+//! [`Run::restarts`]. [`run_changing`] switches to other plants at given trials, to study that.
 
 use ilc_proto::{ClampTotals, Limits};
 
 use crate::envelope::Envelope;
+use crate::law::change::{ChangeDetector, DetectorConfig};
 use crate::law::Law;
 use crate::metrics::rms_error;
 use crate::plant::SimulatedPlant;
@@ -28,6 +33,8 @@ pub struct Run {
     pub gains: Option<Vec<f64>>,
     /// How often the projection onto the limits changed an input.
     pub clamps: ClampTotals,
+    /// Trials after whose step the detector called a change and the law was restarted.
+    pub restarts: Vec<u64>,
 }
 
 /// Optional recording in [`run_with`].
@@ -37,6 +44,9 @@ pub struct RunOptions {
     pub gains_at: Option<u64>,
     /// Limits every input meets; the default has none.
     pub limits: Limits,
+    /// Detects plant changes and restarts the law on each; off by default, since a stationary
+    /// plant can in principle raise a false alarm.
+    pub detector: Option<DetectorConfig>,
 }
 
 /// Runs `trials` trials of `law` on `plant` tracking `reference`, starting from u_1 = r.
@@ -57,6 +67,19 @@ pub fn run_with(
     trials: u64,
     options: RunOptions,
 ) -> Result<Run, Error> {
+    run_changing(law, plant, &[], reference, trials, options)
+}
+
+/// [`run_with`] on a plant that changes: from trial `at` of each `(at, plant)` in `changes`
+/// (ascending) that plant runs the trials.
+pub fn run_changing(
+    law: &mut dyn Law,
+    plant: &SimulatedPlant,
+    changes: &[(u64, SimulatedPlant)],
+    reference: &[f64],
+    trials: u64,
+    options: RunOptions,
+) -> Result<Run, Error> {
     if trials == 0 {
         return Err(Error::NoTrials);
     }
@@ -72,7 +95,9 @@ pub fn run_with(
         e_rms_noise_free: Vec::with_capacity(capacity),
         gains: None,
         clamps: ClampTotals::default(),
+        restarts: Vec::new(),
     };
+    let mut detector = options.detector.map(ChangeDetector::new).transpose()?;
     let mut envelope = Envelope::new(&options.limits)?;
     let mut u = reference.to_vec();
     if let Some(clamp) = envelope.project(&mut u, None)? {
@@ -81,7 +106,12 @@ pub fn run_with(
     }
     let mut u_next = vec![0.0; u.len()];
     for trial in 1..=trials {
-        let measured = plant.run(trial, &u)?;
+        let current = changes
+            .iter()
+            .rev()
+            .find(|(at, _)| *at <= trial)
+            .map_or(plant, |(_, p)| p);
+        let measured = current.run(trial, &u)?;
         // The law computes E_rms from r − y itself (the figure the server reports); the
         // last trial's step is kept too so that the law ends in the same state as a server's.
         let info = law
@@ -96,6 +126,12 @@ pub fn run_with(
             .push(rms_error(reference, &measured.y_clean));
         if options.gains_at == Some(trial) {
             out.gains = law.bin_gains().map(<[f64]>::to_vec);
+        }
+        if let Some(d) = detector.as_mut() {
+            if d.observe(info.e_rms, law.noise_std()) {
+                law.restart();
+                out.restarts.push(trial);
+            }
         }
         if let Some(clamp) = envelope.project(&mut u_next, Some(&u))? {
             out.clamps.add(&clamp);

@@ -187,7 +187,8 @@ mod tests {
     use crate::messages::*;
     use crate::safety::*;
     use crate::spec::{
-        FrfSpec, GainSpec, InversionSpec, LawSpec, ReferenceSpec, Schedule, StageBounds, SweepEnd,
+        FrfSpec, GainSpec, InversionSpec, LawSpec, LiftedSpec, ReferenceSpec, Schedule,
+        StageBounds, SweepEnd,
     };
 
     const README: &str = include_str!("../README.md");
@@ -233,7 +234,7 @@ mod tests {
             e_rms_noise_free: Some(0.125),
             gain: Some(gain()),
             unix_ms: 1_700_000_000_000 + iteration,
-            clamp: (iteration % 2 == 0).then_some(clamp()),
+            clamp: iteration.is_multiple_of(2).then_some(clamp()),
             outcome: match iteration % 3 {
                 0 => TrialOutcome::Learned,
                 1 => TrialOutcome::Tripped,
@@ -281,6 +282,20 @@ mod tests {
                 threshold_rel: 1e-9,
             },
             forgetting: 0.99,
+        })
+    }
+
+    fn lifted(name: &str) -> LawSpec {
+        LawSpec::Lifted(LiftedSpec {
+            name: name.into(),
+            gain: GainSpec {
+                schedule: Schedule::Harmonic,
+                floor: 0.0,
+                raised_cosine_eps: None,
+                threshold_rel: 1e-9,
+            },
+            taps: 128,
+            regularisation: 1e-3,
         })
     }
 
@@ -412,6 +427,7 @@ mod tests {
                 },
             )
             .into(),
+            config(lifted("ag-lifted"), ReferenceSpec::paper_chirp(100.0)).into(),
             config(
                 inversion("mfiic", Schedule::Constant { c: 1.0 }),
                 ReferenceSpec::Chirp {
@@ -578,7 +594,10 @@ mod tests {
             held: None,
         });
         let bytes = encode(&msg).unwrap();
-        assert_eq!(bytes.len(), HEADER_LEN + 4 + 9 + 8 + 16 + 1 + 36 + 9 + 1 + 1);
+        assert_eq!(
+            bytes.len(),
+            HEADER_LEN + 4 + 9 + 8 + 16 + 1 + 36 + 9 + 1 + 1
+        );
         let dump = hex_dump(&bytes);
         assert!(
             README.contains(&dump),
@@ -589,13 +608,20 @@ mod tests {
     /// The README's Python parser, run on every NextInput sample, reads what Rust wrote.
     #[test]
     fn readme_python_parses_next_input() {
-        let start = README.find("```python\n").expect("README has a Python block") + 10;
+        let start = README
+            .find("```python\n")
+            .expect("README has a Python block")
+            + 10;
         let code = &README[start..start + README[start..].find("```").unwrap()];
         for msg in samples() {
             let Message::NextInput(input) = &msg else {
                 continue;
             };
-            let hex: String = encode(&msg).unwrap().iter().map(|b| format!("{b:02x}")).collect();
+            let hex: String = encode(&msg)
+                .unwrap()
+                .iter()
+                .map(|b| format!("{b:02x}"))
+                .collect();
             let script = format!(
                 "{code}\nimport json, sys\nprint(json.dumps(parse_next_input(bytes.fromhex(sys.argv[1]))))"
             );
@@ -603,7 +629,11 @@ mod tests {
                 .args(["-c", &script, &hex])
                 .output()
                 .expect("python3 runs");
-            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
             let parsed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
             assert_eq!(parsed["iteration"], input.iteration);
             assert_eq!(parsed["u"], serde_json::json!(input.u));

@@ -85,12 +85,27 @@ pub struct FrfSpec {
     pub forgetting: f64,
 }
 
+/// A lifted, time-domain law (`ag-lifted`): u_{i+1} = u_i + ρ·(ĜᵀĜ + μI)⁻¹Ĝᵀe_i, with Ĝ the
+/// lower-triangular Toeplitz matrix of an impulse response of `taps` samples fitted by least
+/// squares to every trial so far, and μ = `regularisation`·max|Ĝ(e^{jω})|².
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LiftedSpec {
+    pub name: String,
+    /// The iteration-axis schedule and floor; the frequency-axis fields must be unset.
+    pub gain: GainSpec,
+    /// Length of the impulse-response estimate, in samples.
+    pub taps: u32,
+    /// μ relative to the peak of |Ĝ|², > 0.
+    pub regularisation: f64,
+}
+
 /// A learning law, resolved: one variant per law family. Front ends do not build these by
 /// hand; they resolve their own syntax through `ilc_core::law::grammar`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum LawSpec {
     Inversion(InversionSpec),
     Frf(FrfSpec),
+    Lifted(LiftedSpec),
 }
 
 impl LawSpec {
@@ -99,6 +114,7 @@ impl LawSpec {
         match self {
             LawSpec::Inversion(s) => &s.name,
             LawSpec::Frf(s) => &s.name,
+            LawSpec::Lifted(s) => &s.name,
         }
     }
 }

@@ -208,7 +208,8 @@ impl Estimate {
             return bad("weights and sums of squares must be >= 0".into());
         }
         let last = state.bins.last_iteration;
-        if (last == 0) != (state.weight == 0.0) {
+        // A restarted law has learned trials but no weight yet.
+        if last == 0 && state.weight != 0.0 {
             return bad(format!(
                 "{last} trials learned but total weight {}",
                 state.weight
@@ -295,6 +296,22 @@ impl Law for FrfLaw {
 
     fn set_input(&mut self, u: &[f64]) -> Result<(), Error> {
         self.bins.set_input(u)
+    }
+
+    fn noise_std(&self) -> Option<f64> {
+        // σ̂² per bin of the unnormalised DFT is N·σ²; average over bins that have dof.
+        let n = self.bins.len() as f64;
+        let (sum, count) = (0..self.est.s_uu.len())
+            .filter(|&k| self.est.s_uu[k] > 0.0)
+            .map(|k| self.est.noise(k))
+            .filter(|v| *v > 0.0)
+            .fold((0.0, 0usize), |(s, c), v| (s + v, c + 1));
+        (count > 0).then(|| (sum / count as f64 / n).sqrt())
+    }
+
+    fn restart(&mut self) {
+        // Every bin's clock Σc_j restarts with the sums it counts.
+        self.est = Estimate::new(self.bins.u.len());
     }
 
     fn bin_gains(&self) -> Option<&[f64]> {
@@ -642,7 +659,7 @@ mod tests {
             with(&|s| s.rss[3] = f64::NAN),
             with(&|s| s.s_uu[0] = -1.0),
             with(&|s| s.weight = f64::INFINITY),
-            with(&|s| s.weight = 0.0),
+            with(&|s| s.bins.last_iteration = 0),
             with(&|s| {
                 s.bins.u.pop();
             }),

@@ -7,9 +7,9 @@
 //!
 //! | field | meaning |
 //! | --- | --- |
-//! | `preset` | `mfiic`, `nliic`, `ag-mfiic` or `ag-frf`: the starting point; defaults to `name` when that is a preset |
+//! | `preset` | `mfiic`, `nliic`, `ag-mfiic`, `ag-frf` or `ag-lifted`: the starting point; defaults to `name` when that is a preset |
 //! | `name` | shown in status, tables and files; defaults to the preset |
-//! | `family` | `inversion` (single-trial U/Y) or `frf` (least-squares frequency response); a law that is no preset needs it |
+//! | `family` | `inversion` (single-trial U/Y), `frf` (least-squares frequency response) or `lifted` (least-squares impulse response, trials from rest); a law that is no preset needs it |
 //! | `schedule` | `constant`, `harmonic` (ρ_i = 1/i) or `power` (ρ_i = 1/i^alpha) |
 //! | `gain` | c of the constant schedule (implies `schedule = constant`) |
 //! | `alpha` | exponent of the power schedule (implies `schedule = power`) |
@@ -28,14 +28,14 @@ use ilc_proto::{GainSpec, LawSpec, Schedule};
 use serde::{Deserialize, Serialize};
 
 use super::gain::Gain;
-use super::{frf, inversion, noise_bin_rms};
+use super::{frf, inversion, lifted, noise_bin_rms};
 use crate::Error;
 
 /// Default τ / max|R|: small enough to leave every bin with real content in play.
 pub const DEFAULT_THRESHOLD_REL: f64 = 1e-9;
 
 /// The presets, in table order.
-pub const PRESETS: [&str; 4] = ["mfiic", "nliic", "ag-mfiic", "ag-frf"];
+pub const PRESETS: [&str; 5] = ["mfiic", "nliic", "ag-mfiic", "ag-frf", "ag-lifted"];
 
 /// A law family: one variant of [`LawSpec`], one module of [`crate::law`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -45,6 +45,8 @@ pub enum Family {
     Inversion,
     /// Least-squares frequency response over all trials so far (`ag-frf`).
     Frf,
+    /// Least-squares impulse response and a norm-optimal lifted update (`ag-lifted`).
+    Lifted,
 }
 
 impl std::str::FromStr for Family {
@@ -53,8 +55,9 @@ impl std::str::FromStr for Family {
         match s {
             "inversion" => Ok(Family::Inversion),
             "frf" => Ok(Family::Frf),
+            "lifted" => Ok(Family::Lifted),
             other => Err(format!(
-                "unknown law family `{other}` (expected inversion or frf)"
+                "unknown law family `{other}` (expected inversion, frf or lifted)"
             )),
         }
     }
@@ -178,6 +181,12 @@ fn preset_of(name: &str) -> Option<Preset> {
             schedule: Schedule::Harmonic,
             needs_eps: false,
         }),
+        // This project's lifted time-domain law for trials from rest, on the same schedule.
+        "ag-lifted" => Some(Preset {
+            family: Family::Lifted,
+            schedule: Schedule::Harmonic,
+            needs_eps: false,
+        }),
         _ => None,
     }
 }
@@ -269,6 +278,7 @@ pub fn resolve(params: &LawParams, ctx: &Context) -> Result<LawSpec, Error> {
     match family {
         Family::Inversion => inversion::resolve(name, gain, params),
         Family::Frf => frf::resolve(name, gain, params),
+        Family::Lifted => lifted::resolve(name, gain, params),
     }
 }
 

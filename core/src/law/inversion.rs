@@ -2,18 +2,31 @@
 //!
 //! MFIIC (ρ = 1), NLIIC (raised cosine in |Y|) and AG-MFIIC (ρ_i = 1/i) are this law with
 //! three different gains. It carries U_i and the last trial learned from trial to trial
-//! ([`BinsState`]), nothing else.
+//! ([`BinsState`]), and, once it has been restarted ([`Law::restart`]), the trial its
+//! schedule's clock restarted after: ρ = schedule(i − that trial).
 
 use ilc_proto::{GainSpec, InversionSpec, LawSpec};
 
 use super::bins::{Bins, BinsState};
 use super::grammar::LawParams;
+use serde::{Deserialize, Serialize};
+
 use super::state;
 use super::{Law, StepInfo};
 use crate::Error;
 
 pub struct InversionLaw {
     bins: Bins,
+    /// The last trial learned when the law was restarted; 0 if it never was.
+    restarted_at: u64,
+}
+
+/// The stored state of a law that has been restarted. One that never was stores a plain
+/// [`BinsState`], the layout from before restarts existed, so old bytes still restore.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RestartedState {
+    pub bins: BinsState,
+    pub restarted_at: u64,
 }
 
 /// The resolver arm of the inversion family: everything but the gain is fixed.
@@ -30,6 +43,7 @@ impl InversionLaw {
     pub fn new(spec: &InversionSpec, reference: &[f64]) -> Result<Self, Error> {
         Ok(InversionLaw {
             bins: Bins::new(&spec.name, &spec.gain, reference)?,
+            restarted_at: 0,
         })
     }
 }
@@ -45,7 +59,7 @@ impl Law for InversionLaw {
 
     fn step(&mut self, y: &[f64], iteration: u64, u_next: &mut [f64]) -> Result<StepInfo, Error> {
         let e_rms = self.bins.load(y, iteration, u_next)?;
-        let rho_i = self.bins.gain.at_iteration(iteration);
+        let rho_i = self.bins.gain.at_iteration(iteration - self.restarted_at);
         let b = &mut self.bins;
         for k in 0..b.u.len() {
             if !b.active(k) {
@@ -69,14 +83,36 @@ impl Law for InversionLaw {
         Some(&self.bins.gains)
     }
 
+    fn restart(&mut self) {
+        // U_i/Y_i holds nothing from earlier trials; only the clock restarts.
+        self.restarted_at = self.bins.last_iteration;
+    }
+
     fn save_state(&self) -> Result<Vec<u8>, Error> {
-        state::encode(&self.bins.state_ref())
+        if self.restarted_at == 0 {
+            state::encode(&self.bins.state_ref())
+        } else {
+            state::encode(&(self.bins.state_ref(), self.restarted_at))
+        }
     }
 
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
-        let stored: BinsState = state::decode(bytes)?;
-        self.bins.check_state(&stored)?;
-        self.bins.restore(&stored);
+        let stored = match state::decode::<RestartedState>(bytes) {
+            Ok(s) => s,
+            Err(_) => RestartedState {
+                bins: state::decode(bytes)?,
+                restarted_at: 0,
+            },
+        };
+        self.bins.check_state(&stored.bins)?;
+        if stored.restarted_at > stored.bins.last_iteration {
+            return Err(Error::LawState(format!(
+                "restarted after trial {} but only {} learned",
+                stored.restarted_at, stored.bins.last_iteration
+            )));
+        }
+        self.bins.restore(&stored.bins);
+        self.restarted_at = stored.restarted_at;
         Ok(())
     }
 }

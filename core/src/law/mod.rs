@@ -7,7 +7,9 @@
 //! same [`Law::step`], so their histories are equal bit for bit.
 //!
 //! One module per law family, each owning its resolver arm, its serde state and its
-//! `impl Law`: [`inversion`] (MFIIC, NLIIC, AG-MFIIC) and [`frf`] (`ag-frf`). [`grammar`] turns
+//! `impl Law`: [`inversion`] (MFIIC, NLIIC, AG-MFIIC), [`frf`] (`ag-frf`) and [`lifted`]
+//! (`ag-lifted`, for trials from rest). [`change`] tells from a run's E_rms when the plant has
+//! changed, so that a law can [`Law::restart`]. [`grammar`] turns
 //! the configuration every front end speaks into a [`LawSpec`]; [`build`] turns that into a law.
 
 pub mod gain;
@@ -15,8 +17,10 @@ pub mod grammar;
 pub mod spectrum;
 
 mod bins;
+pub mod change;
 pub mod frf;
 pub mod inversion;
+pub mod lifted;
 mod state;
 
 pub use bins::BinsState;
@@ -27,6 +31,7 @@ use ilc_proto::{GainSummary, LawSpec};
 use crate::Error;
 pub use frf::FrfLaw;
 pub use inversion::InversionLaw;
+pub use lifted::LiftedLaw;
 
 /// What one learning step reports besides the next input.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -67,6 +72,17 @@ pub trait Law: Send {
     /// `None` for a law that does not work per bin.
     fn bin_gains(&self) -> Option<&[f64]>;
 
+    /// The output noise σ̂ the law's own estimate measures, where it has one; the change
+    /// detector ([`change`]) compares E_rms with it.
+    fn noise_std(&self) -> Option<f64> {
+        None
+    }
+
+    /// Forgets what the law learned about the plant and restarts its schedule's clock, so the
+    /// next trial is learned with ρ as at trial 1; keeps the input it proposed last (the plant
+    /// is driven on from there). Called when the plant is known, or detected, to have changed.
+    fn restart(&mut self);
+
     /// What the law must carry across a restart, encoded. [`Law::restore_state`] of these bytes
     /// gives a law that continues bit for bit like this one.
     fn save_state(&self) -> Result<Vec<u8>, Error>;
@@ -81,6 +97,7 @@ pub fn build(spec: &LawSpec, reference: &[f64]) -> Result<Box<dyn Law>, Error> {
     match spec {
         LawSpec::Inversion(s) => Ok(Box::new(InversionLaw::new(s, reference)?)),
         LawSpec::Frf(s) => Ok(Box::new(FrfLaw::new(s, reference)?)),
+        LawSpec::Lifted(s) => Ok(Box::new(LiftedLaw::new(s, reference)?)),
     }
 }
 

@@ -1,0 +1,769 @@
+//! A lifted, time-domain law for trials from rest (`ag-lifted`).
+//!
+//! A trial from rest is y = G·u + d with G the N×N lower-triangular Toeplitz matrix of the
+//! plant's impulse response g. The law fits an impulse response ĝ of L = `taps` samples to
+//! every trial so far by least squares,
+//!
+//!   ĝ = (Φ + δI)⁻¹·b,   Φ = Σ_j U_jᵀU_j,   b = Σ_j U_jᵀy_j,
+//!
+//! where U_j is the N×L Toeplitz matrix of u_j, so U_j·ĝ = ĝ ∗ u_j cut at N samples. Like
+//! `ag-frf`'s Ĝ(k) it averages the noise of every trial, but it models the trial's transient
+//! exactly, which a per-bin Y(k) = G(k)·U(k) cannot. The ridge δ = σ̂²·L/‖ĝ‖² is the Gaussian
+//! prior of a response of ĝ's size, with σ̂² = RSS/(N·i − L) the noise variance the residuals
+//! measure; it keeps directions no input has excited yet at ĝ ≈ 0 instead of at noise/0.
+//!
+//! The update is norm-optimal ILC on Ĝ,
+//!
+//!   u_{i+1} = u_i + ρ_i·(ĜᵀĜ + μI)⁻¹·Ĝᵀ·e_i,   μ = `regularisation`·max_ω|Ĝ(e^{jω})|²,
+//!
+//! which minimises ‖e_{i+1}‖² + μ‖u_{i+1} − u_i‖² for ρ = 1. A non-minimum-phase zero makes
+//! ĜᵀĜ nearly singular (an exact inverse would grow without bound); μ leaves those directions
+//! alone. The system is solved by conjugate gradients, each product Ĝ·x and Ĝᵀ·x an FFT
+//! convolution of P ≥ N + L − 1 samples (no wrap-around), preconditioned by the circulant
+//! (|Ĝ(k)|² + μ)⁻¹. Any fixed point has Ĝᵀe = 0: with Ĝ = G that is the least-squares optimum
+//! min_u ‖r − G·u‖, whatever μ. ρ_i follows the law's schedule on a clock that counts trials
+//! since the law started or was last restarted ([`super::Law::restart`]).
+//!
+//! Cost per trial: three FFTs and O(L²) for the sums, one Cholesky solve of L×L (O(L³/6)),
+//! and six FFTs of P per conjugate-gradient iteration.
+
+use ilc_proto::{GainSpec, LawSpec, LiftedSpec};
+use rustfft::num_complex::Complex64;
+use serde::{Deserialize, Serialize};
+
+use super::gain::Gain;
+use super::grammar::LawParams;
+use super::spectrum::Spectrum;
+use super::state;
+use super::{check_finite, check_len, Law, StepInfo};
+use crate::metrics::rms_error;
+use crate::Error;
+
+/// L when a law of this family does not say: eq. 19's slowest pole (|p| = 0.914) decays to
+/// 10⁻⁵ in 128 samples.
+pub const DEFAULT_TAPS: u32 = 128;
+/// μ relative to max|Ĝ|² when a law of this family does not say.
+pub const DEFAULT_REGULARISATION: f64 = 1e-3;
+/// Conjugate gradients stop at this relative residual, or after [`CG_MAX_ITERATIONS`].
+const CG_TOLERANCE: f64 = 1e-3;
+const CG_MAX_ITERATIONS: usize = 40;
+
+/// The resolver arm of the lifted family: the gain, with L and μ at their defaults.
+pub(crate) fn resolve(name: String, gain: GainSpec, params: &LawParams) -> Result<LawSpec, Error> {
+    if params.forgetting.is_some() {
+        return Err(Error::InvalidLaw(format!(
+            "law `{name}`: `forgetting` belongs to the frf family (ag-frf), not to lifted"
+        )));
+    }
+    if gain.raised_cosine_eps.is_some() {
+        return Err(Error::InvalidLaw(format!(
+            "law `{name}`: `eps` is a per-bin gain; the lifted family has no bins"
+        )));
+    }
+    let spec = LiftedSpec {
+        name,
+        gain,
+        taps: DEFAULT_TAPS,
+        regularisation: DEFAULT_REGULARISATION,
+    };
+    check_spec(&spec)?;
+    Ok(LawSpec::Lifted(spec))
+}
+
+fn check_spec(spec: &LiftedSpec) -> Result<(), Error> {
+    let bad = |m: String| Err(Error::InvalidLaw(format!("law `{}`: {m}", spec.name)));
+    if spec.taps == 0 {
+        return bad("taps must be at least 1".into());
+    }
+    if !(spec.regularisation.is_finite() && spec.regularisation > 0.0) {
+        return bad(format!(
+            "regularisation must be finite and > 0, got {}",
+            spec.regularisation
+        ));
+    }
+    if spec.gain.raised_cosine_eps.is_some() {
+        return bad("the lifted family takes no raised-cosine eps".into());
+    }
+    Ok(())
+}
+
+/// What [`LiftedLaw`] carries across a restart.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    /// The last trial learned; 0 before the first.
+    pub last_iteration: u64,
+    /// u_i, the input the next trial is driven with (N samples).
+    pub u: Vec<f64>,
+    /// Trials learned since the law started or restarted: the schedule's clock, and the
+    /// number of trials in the sums.
+    pub clock: u64,
+    /// Φ = Σ U_jᵀU_j, L×L row-major (symmetric).
+    pub phi: Vec<f64>,
+    /// b = Σ U_jᵀy_j (L).
+    pub b: Vec<f64>,
+    /// Σ ‖y_j‖².
+    pub s_yy: f64,
+    /// ĝ of the last step (L).
+    pub g: Vec<f64>,
+    /// σ̂² of the last step; 0 before the first.
+    pub noise_var: f64,
+}
+
+#[derive(Serialize)]
+struct StateRef<'a> {
+    last_iteration: u64,
+    u: &'a [f64],
+    clock: u64,
+    phi: &'a [f64],
+    b: &'a [f64],
+    s_yy: f64,
+    g: &'a [f64],
+    noise_var: f64,
+}
+
+pub struct LiftedLaw {
+    name: String,
+    gain: Gain,
+    reference: Vec<f64>,
+    taps: usize,
+    mu_rel: f64,
+    u: Vec<f64>,
+    last_iteration: u64,
+    clock: u64,
+    phi: Vec<f64>,
+    b: Vec<f64>,
+    s_yy: f64,
+    g: Vec<f64>,
+    noise_var: f64,
+    work: Work,
+}
+
+/// FFT plans and buffers of the padded length P, reused every trial.
+struct Work {
+    p: usize,
+    spectrum: Spectrum,
+    time: Vec<f64>,
+    /// Ĝ(k) on P's grid.
+    g_spec: Vec<Complex64>,
+    /// R(k) on P's grid.
+    r_spec: Vec<Complex64>,
+    spec: Vec<Complex64>,
+    spec2: Vec<Complex64>,
+    /// Cholesky factor of Φ + δI.
+    chol: Vec<f64>,
+    /// Conjugate-gradient vectors, N each.
+    cg: [Vec<f64>; 5],
+}
+
+/// Smallest 2^a·3^b·5^c ≥ n: a size the FFT handles fast.
+fn fast_len(n: usize) -> usize {
+    let mut best = n.next_power_of_two();
+    let mut p5 = 1;
+    while p5 < best {
+        let mut p35 = p5;
+        while p35 < best {
+            let mut m = p35;
+            while m < n {
+                m *= 2;
+            }
+            best = best.min(m);
+            p35 *= 3;
+        }
+        p5 *= 5;
+    }
+    best
+}
+
+impl Work {
+    fn new(n: usize, taps: usize, reference: &[f64]) -> Result<Self, Error> {
+        let p = fast_len(n + taps);
+        let mut spectrum = Spectrum::new(p);
+        let bins = spectrum.bins();
+        let mut time = vec![0.0; p];
+        time[..n].copy_from_slice(reference);
+        let mut r_spec = vec![Complex64::default(); bins];
+        spectrum.forward(&time, &mut r_spec)?;
+        Ok(Work {
+            p,
+            spectrum,
+            time,
+            g_spec: vec![Complex64::default(); bins],
+            r_spec,
+            spec: vec![Complex64::default(); bins],
+            spec2: vec![Complex64::default(); bins],
+            chol: vec![0.0; taps * taps],
+            cg: std::array::from_fn(|_| vec![0.0; n]),
+        })
+    }
+
+    /// X(k) of x (N samples) zero-padded to P, into `out`.
+    fn forward(&mut self, x: &[f64], out: &mut [Complex64]) -> Result<(), Error> {
+        let n = x.len();
+        self.time[..n].copy_from_slice(x);
+        self.time[n..].fill(0.0);
+        self.spectrum.forward(&self.time, out)
+    }
+
+    /// The first `out.len()` samples of the inverse transform of `spec` (which it consumes).
+    fn inverse_into(&mut self, spec_is_2: bool, out: &mut [f64]) -> Result<(), Error> {
+        let spec = if spec_is_2 {
+            &mut self.spec2
+        } else {
+            &mut self.spec
+        };
+        self.spectrum.inverse(spec, &mut self.time)?;
+        out.copy_from_slice(&self.time[..out.len()]);
+        Ok(())
+    }
+
+    /// out = Ĝ·x (`transpose` false) or Ĝᵀ·x, both N samples: linear convolution or
+    /// correlation with ĝ, exact since P ≥ N + L − 1.
+    fn apply(&mut self, x: &[f64], out: &mut [f64], transpose: bool) -> Result<(), Error> {
+        let mut spec = std::mem::take(&mut self.spec);
+        self.forward(x, &mut spec)?;
+        for (s, g) in spec.iter_mut().zip(&self.g_spec) {
+            *s *= if transpose { g.conj() } else { *g };
+        }
+        self.spec = spec;
+        self.inverse_into(false, out)
+    }
+
+    /// out = (ĜᵀĜ + μI)·x.
+    fn normal(&mut self, x: &[f64], out: &mut [f64], mu: f64) -> Result<(), Error> {
+        let mut tmp = std::mem::take(&mut self.cg[4]);
+        self.apply(x, &mut tmp, false)?;
+        self.apply(&tmp, out, true)?;
+        self.cg[4] = tmp;
+        for (o, x) in out.iter_mut().zip(x) {
+            *o += mu * x;
+        }
+        Ok(())
+    }
+
+    /// out = the circulant preconditioner (|Ĝ(k)|² + μ)⁻¹ applied to x.
+    fn precondition(&mut self, x: &[f64], out: &mut [f64], mu: f64) -> Result<(), Error> {
+        let mut spec = std::mem::take(&mut self.spec2);
+        self.forward(x, &mut spec)?;
+        for (s, g) in spec.iter_mut().zip(&self.g_spec) {
+            *s /= g.norm_sqr() + mu;
+        }
+        self.spec2 = spec;
+        self.inverse_into(true, out)
+    }
+
+    /// Solves (ĜᵀĜ + μI)·x = rhs by preconditioned conjugate gradients from x = 0.
+    fn solve(&mut self, rhs: &[f64], x: &mut [f64], mu: f64) -> Result<(), Error> {
+        let [mut r, mut z, mut p, mut q, tmp] = std::mem::take(&mut self.cg);
+        self.cg[4] = tmp;
+        x.fill(0.0);
+        r.copy_from_slice(rhs);
+        let rhs_norm = dot(rhs, rhs).sqrt();
+        if rhs_norm > 0.0 {
+            self.precondition(&r, &mut z, mu)?;
+            p.copy_from_slice(&z);
+            let mut rz = dot(&r, &z);
+            for _ in 0..CG_MAX_ITERATIONS {
+                self.normal(&p, &mut q, mu)?;
+                let pq = dot(&p, &q);
+                if pq <= 0.0 {
+                    break;
+                }
+                let alpha = rz / pq;
+                axpy(alpha, &p, x);
+                axpy(-alpha, &q, &mut r);
+                if dot(&r, &r).sqrt() <= CG_TOLERANCE * rhs_norm {
+                    break;
+                }
+                self.precondition(&r, &mut z, mu)?;
+                let rz_next = dot(&r, &z);
+                let beta = rz_next / rz;
+                rz = rz_next;
+                for (p, z) in p.iter_mut().zip(&z) {
+                    *p = z + beta * *p;
+                }
+            }
+        }
+        let tmp = std::mem::take(&mut self.cg[4]);
+        self.cg = [r, z, p, q, tmp];
+        Ok(())
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn axpy(a: f64, x: &[f64], y: &mut [f64]) {
+    for (y, x) in y.iter_mut().zip(x) {
+        *y += a * x;
+    }
+}
+
+/// Solves (M + δI)·x = b for symmetric positive definite M (L×L row-major) by Cholesky,
+/// writing the factor into `chol`. Returns false when a pivot is not positive.
+fn cholesky_solve(m: &[f64], delta: f64, b: &[f64], chol: &mut [f64], x: &mut [f64]) -> bool {
+    let l = b.len();
+    for i in 0..l {
+        for j in 0..=i {
+            let mut s = m[i * l + j] + if i == j { delta } else { 0.0 };
+            s -= dot(&chol[i * l..i * l + j], &chol[j * l..j * l + j]);
+            if i == j {
+                if s.is_nan() || s <= 0.0 {
+                    return false;
+                }
+                chol[i * l + i] = s.sqrt();
+            } else {
+                chol[i * l + j] = s / chol[j * l + j];
+            }
+        }
+    }
+    for i in 0..l {
+        let s = b[i] - dot(&chol[i * l..i * l + i], &x[..i]);
+        x[i] = s / chol[i * l + i];
+    }
+    for i in (0..l).rev() {
+        let mut s = x[i];
+        for k in i + 1..l {
+            s -= chol[k * l + i] * x[k];
+        }
+        x[i] = s / chol[i * l + i];
+    }
+    true
+}
+
+impl LiftedLaw {
+    pub fn new(spec: &LiftedSpec, reference: &[f64]) -> Result<Self, Error> {
+        check_spec(spec)?;
+        if reference.len() < 2 {
+            return Err(Error::InvalidReference(format!(
+                "a trial needs at least 2 samples, the reference has {}",
+                reference.len()
+            )));
+        }
+        check_finite("reference", reference)?;
+        let n = reference.len();
+        let taps = (spec.taps as usize).min(n);
+        Ok(LiftedLaw {
+            name: spec.name.clone(),
+            gain: Gain::from_spec(&spec.gain)?,
+            reference: reference.to_vec(),
+            taps,
+            mu_rel: spec.regularisation,
+            u: reference.to_vec(),
+            last_iteration: 0,
+            clock: 0,
+            phi: vec![0.0; taps * taps],
+            b: vec![0.0; taps],
+            s_yy: 0.0,
+            g: vec![0.0; taps],
+            noise_var: 0.0,
+            work: Work::new(n, taps, reference)?,
+        })
+    }
+
+    /// The impulse-response estimate ĝ of the last step.
+    pub fn impulse_response(&self) -> &[f64] {
+        &self.g
+    }
+
+    /// Adds trial (u, y) to Φ, b and Σ‖y‖²; leaves Y(k) in `work.spec2`.
+    fn absorb(&mut self, y: &[f64]) -> Result<(), Error> {
+        let (n, l) = (self.u.len(), self.taps);
+        let w = &mut self.work;
+        let mut u_spec = std::mem::take(&mut w.spec);
+        let mut y_spec = std::mem::take(&mut w.spec2);
+        w.forward(&self.u, &mut u_spec)?;
+        w.forward(y, &mut y_spec)?;
+        // b[a] = Σ_t y[t]·u[t − a]: the cross-correlation at lags 0…L−1.
+        let mut lags = vec![0.0; l];
+        w.spec = u_spec
+            .iter()
+            .zip(&y_spec)
+            .map(|(u, y)| y * u.conj())
+            .collect();
+        w.inverse_into(false, &mut lags)?;
+        for (b, v) in self.b.iter_mut().zip(&lags) {
+            *b += v;
+        }
+        // c_d = Σ_s u[s]·u[s − d]; Φ[a][a + d] is c_d without the last a products.
+        w.spec = u_spec
+            .iter()
+            .map(|u| Complex64::new(u.norm_sqr(), 0.0))
+            .collect();
+        w.inverse_into(false, &mut lags)?;
+        let u = &self.u;
+        for (d, c) in lags.iter().enumerate() {
+            let mut tail = 0.0;
+            for a in 0..l - d {
+                let v = c - tail;
+                self.phi[a * l + a + d] += v;
+                if d > 0 {
+                    self.phi[(a + d) * l + a] += v;
+                }
+                tail += u[n - 1 - a] * u[n - 1 - a - d];
+            }
+        }
+        self.work.spec = u_spec;
+        self.work.spec2 = y_spec;
+        self.s_yy += dot(y, y);
+        Ok(())
+    }
+
+    /// Fits ĝ with ridge δ and returns the residual noise variance.
+    fn fit(&mut self, delta: f64) -> f64 {
+        let mut g = std::mem::take(&mut self.g);
+        let tiny = 1e-12
+            * (0..self.taps)
+                .map(|i| self.phi[i * self.taps + i])
+                .sum::<f64>();
+        let tiny = tiny.max(f64::MIN_POSITIVE);
+        let mut d = delta.max(tiny);
+        while !cholesky_solve(&self.phi, d, &self.b, &mut self.work.chol, &mut g) {
+            d *= 1e3;
+        }
+        // RSS = Σ‖y‖² − 2ĝᵀb + ĝᵀΦĝ.
+        let l = self.taps;
+        let quad: f64 = (0..l)
+            .map(|i| g[i] * dot(&self.phi[i * l..(i + 1) * l], &g))
+            .sum();
+        let rss = (self.s_yy - 2.0 * dot(&g, &self.b) + quad).max(0.0);
+        self.g = g;
+        let dof = (self.clock as f64 * self.u.len() as f64 - l as f64).max(1.0);
+        rss / dof
+    }
+
+    fn ridge(&self, noise_var: f64) -> f64 {
+        let size = dot(&self.g, &self.g);
+        if size > 0.0 {
+            noise_var * self.taps as f64 / size
+        } else {
+            0.0
+        }
+    }
+}
+
+impl Law for LiftedLaw {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn len(&self) -> usize {
+        self.reference.len()
+    }
+
+    fn step(&mut self, y: &[f64], iteration: u64, u_next: &mut [f64]) -> Result<StepInfo, Error> {
+        let n = self.len();
+        check_len("y", y, n)?;
+        check_len("u_next", u_next, n)?;
+        check_finite("y", y)?;
+        if iteration == 0 {
+            return Err(Error::BadIteration(iteration));
+        }
+        if iteration <= self.last_iteration {
+            return Err(Error::AlreadyLearned {
+                iteration,
+                last: self.last_iteration,
+            });
+        }
+        // Nothing below can fail but the FFTs, which cannot for these lengths.
+        let e_rms = rms_error(&self.reference, y);
+        self.absorb(y)?;
+        self.clock += 1;
+        if self.noise_var == 0.0 || self.clock == 1 {
+            // The first fit has no σ̂ yet: fit nearly unregularised, then with the ridge.
+            self.noise_var = self.fit(0.0);
+        }
+        let delta = self.ridge(self.noise_var);
+        self.noise_var = self.fit(delta);
+
+        let w = &mut self.work;
+        let mut g_pad = vec![0.0; w.p];
+        g_pad[..self.taps].copy_from_slice(&self.g);
+        let mut g_spec = std::mem::take(&mut w.g_spec);
+        w.spectrum.forward(&g_pad, &mut g_spec)?;
+        let peak = g_spec.iter().map(|g| g.norm_sqr()).fold(0.0, f64::max);
+        let mu = (self.mu_rel * peak).max(f64::MIN_POSITIVE);
+        // Ĝᵀe from E(k) = R(k) − Y(k), Y(k) left by absorb.
+        w.spec = w
+            .r_spec
+            .iter()
+            .zip(&w.spec2)
+            .zip(&g_spec)
+            .map(|((r, y), g)| (r - y) * g.conj())
+            .collect();
+        w.g_spec = g_spec;
+        let mut rhs = vec![0.0; n];
+        w.inverse_into(false, &mut rhs)?;
+        let mut x = vec![0.0; n];
+        if peak > 0.0 {
+            w.solve(&rhs, &mut x, mu)?;
+        }
+        let rho = self.gain.at_count(self.clock as f64);
+        for ((u, x), out) in self.u.iter_mut().zip(&x).zip(u_next.iter_mut()) {
+            *u += rho * x;
+            *out = *u;
+        }
+        self.last_iteration = iteration;
+        Ok(StepInfo { e_rms, gain: None })
+    }
+
+    fn set_input(&mut self, u: &[f64]) -> Result<(), Error> {
+        check_len("input", u, self.len())?;
+        check_finite("input", u)?;
+        self.u.copy_from_slice(u);
+        Ok(())
+    }
+
+    fn bin_gains(&self) -> Option<&[f64]> {
+        None
+    }
+
+    fn noise_std(&self) -> Option<f64> {
+        (self.clock > 0).then(|| self.noise_var.sqrt())
+    }
+
+    fn restart(&mut self) {
+        self.clock = 0;
+        self.phi.fill(0.0);
+        self.b.fill(0.0);
+        self.s_yy = 0.0;
+        self.g.fill(0.0);
+        self.noise_var = 0.0;
+    }
+
+    fn save_state(&self) -> Result<Vec<u8>, Error> {
+        state::encode(&StateRef {
+            last_iteration: self.last_iteration,
+            u: &self.u,
+            clock: self.clock,
+            phi: &self.phi,
+            b: &self.b,
+            s_yy: self.s_yy,
+            g: &self.g,
+            noise_var: self.noise_var,
+        })
+    }
+
+    fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
+        let s: State = state::decode(bytes)?;
+        let bad = |m: String| Err(Error::LawState(m));
+        let (n, l) = (self.len(), self.taps);
+        for (what, got, want) in [
+            ("u", s.u.len(), n),
+            ("phi", s.phi.len(), l * l),
+            ("b", s.b.len(), l),
+            ("g", s.g.len(), l),
+        ] {
+            if got != want {
+                return bad(format!("{what} has {got} entries, this law needs {want}"));
+            }
+        }
+        let all = || {
+            s.u.iter()
+                .chain(&s.phi)
+                .chain(&s.b)
+                .chain(&s.g)
+                .chain([&s.s_yy, &s.noise_var])
+        };
+        if all().any(|v| !v.is_finite()) {
+            return bad("the state must be finite".into());
+        }
+        if s.s_yy < 0.0 || s.noise_var < 0.0 {
+            return bad("sums of squares must be >= 0".into());
+        }
+        if s.clock > s.last_iteration {
+            return bad(format!(
+                "{} trials on the clock but only {} learned",
+                s.clock, s.last_iteration
+            ));
+        }
+        self.last_iteration = s.last_iteration;
+        self.u = s.u;
+        self.clock = s.clock;
+        self.phi = s.phi;
+        self.b = s.b;
+        self.s_yy = s.s_yy;
+        self.g = s.g;
+        self.noise_var = s.noise_var;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::law::grammar::preset;
+    use crate::plant::TransferFunction;
+    use ilc_proto::Schedule;
+
+    /// From rest through g = [0, 0.6, 0.25, −0.1] times `scale`: a delay and two zeros inside
+    /// the unit circle (0.25, −0.667), so y[1…] can follow r exactly and only e[0] = r[0] is
+    /// left: the least-squares optimum has RMS |r[0]|/√N.
+    fn fir(u: &[f64], scale: f64) -> Vec<f64> {
+        let g =
+            TransferFunction::from_polynomials(&[0.6, 0.25, -0.1], &[1.0, 0.0, 0.0, 0.0]).unwrap();
+        let mut y = vec![0.0; u.len()];
+        g.simulate(u, &mut y);
+        y.iter_mut().for_each(|v| *v *= scale);
+        y
+    }
+
+    fn spec(schedule: Schedule, regularisation: f64) -> LiftedSpec {
+        let LawSpec::Lifted(mut s) = preset("ag-lifted").unwrap() else {
+            unreachable!("ag-lifted is a lifted law")
+        };
+        s.gain.schedule = schedule;
+        s.taps = 8;
+        s.regularisation = regularisation;
+        s
+    }
+
+    fn sweep(n: usize) -> Vec<f64> {
+        crate::reference::chirp(1.0, 0.0, 500.0, n, 1e-3)
+    }
+
+    fn rms_off(r: &[f64], y: &[f64]) -> f64 {
+        rms_error(r, y)
+    }
+
+    /// Seeded noise from the crate's plant noise.
+    fn noisy(y: &mut [f64], trial: u64, std: f64) {
+        crate::plant::OutputNoise::new(std, 3).add(trial, y);
+    }
+
+    fn run(law: &mut dyn Law, r: &[f64], from: u64, to: u64, std: f64) -> Vec<f64> {
+        let mut u = r.to_vec();
+        let mut next = vec![0.0; r.len()];
+        let state: State = state::decode(&law.save_state().unwrap()).unwrap();
+        if state.last_iteration > 0 {
+            u = state.u;
+        }
+        for i in from..=to {
+            let mut y = fir(&u, 1.0);
+            noisy(&mut y, i, std);
+            law.step(&y, i, &mut next).unwrap();
+            std::mem::swap(&mut u, &mut next);
+        }
+        u
+    }
+
+    #[test]
+    fn noise_free_one_step_with_the_true_model_reaches_the_least_squares_optimum() {
+        let n = 256;
+        let r = sweep(n);
+        let mut law = LiftedLaw::new(&spec(Schedule::Constant { c: 1.0 }, 1e-10), &r).unwrap();
+        let mut u = vec![0.0; n];
+        law.step(&fir(&r, 1.0), 1, &mut u).unwrap();
+        // One noise-free trial of an FIR plant of ≤ L taps identifies it exactly.
+        let g = law.impulse_response();
+        for (got, want) in g.iter().zip([0.0, 0.6, 0.25, -0.1, 0.0, 0.0, 0.0, 0.0]) {
+            assert!((got - want).abs() < 1e-9, "ĝ = {g:?}");
+        }
+        assert!(law.noise_std().unwrap() < 1e-6);
+        let optimum = r[0].abs() / (n as f64).sqrt();
+        let after = rms_off(&r, &fir(&u, 1.0));
+        assert!(rms_off(&r, &fir(&r, 1.0)) > 10.0 * optimum);
+        assert!(
+            (after - optimum).abs() < 1e-4 * optimum,
+            "{after} vs {optimum}"
+        );
+    }
+
+    #[test]
+    fn the_noise_estimate_is_the_output_noise() {
+        let n = 512;
+        let r = sweep(n);
+        let mut law = LiftedLaw::new(&spec(Schedule::Harmonic, 1e-3), &r).unwrap();
+        run(&mut law, &r, 1, 20, 0.1);
+        let s = law.noise_std().unwrap();
+        assert!((s / 0.1 - 1.0).abs() < 0.03, "σ̂ = {s}");
+    }
+
+    #[test]
+    fn a_restarted_clock_gives_rho_one_and_a_fresh_estimate() {
+        let n = 256;
+        let r = sweep(n);
+        let mut law = LiftedLaw::new(&spec(Schedule::Harmonic, 1e-10), &r).unwrap();
+        let u = run(&mut law, &r, 1, 6, 0.0);
+        // The plant's gain halves; the law is told and restarts.
+        law.restart();
+        assert_eq!(law.noise_std(), None);
+        let mut next = vec![0.0; n];
+        law.step(&fir(&u, 0.5), 7, &mut next).unwrap();
+        // Trial 7 is learned like a first trial: ĝ = g/2 from it alone, and ρ = 1 lands on
+        // the new plant's optimum in one step (ρ = 1/7 would not).
+        assert!((law.impulse_response()[1] - 0.3).abs() < 1e-9);
+        let optimum = r[0].abs() / (n as f64).sqrt();
+        let after = rms_off(&r, &fir(&next, 0.5));
+        assert!(
+            (after - optimum).abs() < 1e-4 * optimum,
+            "{after} vs {optimum}"
+        );
+        let s: State = state::decode(&law.save_state().unwrap()).unwrap();
+        assert_eq!((s.clock, s.last_iteration), (1, 7));
+    }
+
+    #[test]
+    fn a_restored_law_continues_exactly_like_an_uninterrupted_one() {
+        let n = 300;
+        let r = sweep(n);
+        let spec = LawSpec::Lifted(spec(Schedule::Harmonic, 1e-3));
+        let mut whole = super::super::build(&spec, &r).unwrap();
+        let end = run(whole.as_mut(), &r, 1, 30, 0.2);
+        let mut first = super::super::build(&spec, &r).unwrap();
+        run(first.as_mut(), &r, 1, 11, 0.2);
+        let stored = first.save_state().unwrap();
+        let mut resumed = super::super::build(&spec, &r).unwrap();
+        resumed.restore_state(&stored).unwrap();
+        let resumed_end = run(resumed.as_mut(), &r, 12, 30, 0.2);
+        assert_eq!(resumed_end, end);
+        assert_eq!(resumed.save_state().unwrap(), whole.save_state().unwrap());
+    }
+
+    #[test]
+    fn bad_trials_and_bad_state_are_refused_and_change_nothing() {
+        let n = 64;
+        let r = sweep(n);
+        let mut law = LiftedLaw::new(&spec(Schedule::Harmonic, 1e-3), &r).unwrap();
+        run(&mut law, &r, 1, 3, 0.1);
+        let before = law.save_state().unwrap();
+        let mut nan = r.clone();
+        nan[3] = f64::NAN;
+        let mut next = vec![7.0; n];
+        for (y, i) in [(&r, 3), (&r, 0), (&nan, 4)] {
+            assert!(law.step(y, i, &mut next).is_err());
+            assert!(law.step(&y[1..], 9, &mut next).is_err());
+            assert!(law.set_input(&nan).is_err());
+            assert_eq!(law.save_state().unwrap(), before);
+            assert!(next.iter().all(|v| *v == 7.0));
+        }
+        let good: State = state::decode(&before).unwrap();
+        let with = |edit: &dyn Fn(&mut State)| {
+            let mut s = good.clone();
+            edit(&mut s);
+            state::encode(&s).unwrap()
+        };
+        for bytes in [
+            with(&|s| s.phi.truncate(3)),
+            with(&|s| s.g[0] = f64::NAN),
+            with(&|s| s.s_yy = -1.0),
+            with(&|s| s.clock = 9),
+            with(&|s| {
+                s.u.pop();
+            }),
+        ] {
+            assert!(matches!(law.restore_state(&bytes), Err(Error::LawState(_))));
+            assert_eq!(law.save_state().unwrap(), before);
+        }
+        let frf = super::super::build(&preset("ag-frf").unwrap(), &r).unwrap();
+        assert!(law.restore_state(&frf.save_state().unwrap()).is_err());
+        assert_eq!(law.save_state().unwrap(), before);
+    }
+
+    #[test]
+    fn fast_lengths_have_only_small_factors() {
+        assert_eq!(fast_len(2128), 2160);
+        assert_eq!(fast_len(7), 8);
+        assert_eq!(fast_len(1), 1);
+    }
+}
