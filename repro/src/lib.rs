@@ -6,6 +6,7 @@
 
 mod error;
 pub mod figures;
+pub mod optimum;
 pub mod output;
 pub mod paper;
 pub mod scenario;

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use ilc_core::law::change::DetectorConfig;
 use ilc_core::law::grammar::{self, Context, LawParams};
 use ilc_core::plant::{PlantSpec, TrialMode};
 use ilc_core::reference;
@@ -41,6 +42,10 @@ pub struct Scenario {
     /// `periodic` (Y = G·U exactly) or `transient` (each trial from rest).
     #[serde(default)]
     pub mode: TrialMode,
+    /// Limits every input meets: |u| ≤ u_max_rel·max|r|. None: no limits. In transient mode
+    /// the table then shows e*, the least RMS error from rest within them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub u_max_rel: Option<f64>,
     /// Standard deviations A of the output noise, one setting each.
     pub noise_std: Vec<f64>,
     /// Trial whose per-bin gains are plotted (the paper's Figure 5 uses 100).
@@ -52,6 +57,21 @@ pub struct Scenario {
     #[serde(default)]
     pub stages: StageBounds,
     pub laws: Vec<LawEntry>,
+    /// Detect plant changes from E_rms and restart the law on each (`[detector]`, its fields
+    /// optional); off when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detector: Option<DetectorConfig>,
+    /// Plants that take over at given trials (`[[plant_change]]` with `at` and `plant`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub plant_change: Vec<PlantChange>,
+}
+
+/// From trial `at` on, `plant` runs the trials.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantChange {
+    pub at: u64,
+    pub plant: PlantSpec,
 }
 
 fn one() -> u32 {
@@ -130,6 +150,7 @@ impl Scenario {
             seeds: 1,
             base_seed: 0,
             mode: TrialMode::Periodic,
+            u_max_rel: None,
             noise_std: PAPER_NOISE_STD.to_vec(),
             gains_at: Some(100),
             plant: PlantSpec::LinearMotor,
@@ -146,6 +167,8 @@ impl Scenario {
                 .iter()
                 .map(|name| preset_entry(name).expect("paper laws are presets"))
                 .collect(),
+            detector: None,
+            plant_change: Vec::new(),
         }
     }
 
@@ -282,7 +305,37 @@ impl Scenario {
             }
         }
         self.plant.build()?;
+        if let Some(rel) = self.u_max_rel {
+            if !(rel.is_finite() && rel > 0.0) {
+                return bad(format!("u_max_rel = {rel} must be finite and > 0"));
+            }
+        }
+        if let Some(d) = &self.detector {
+            d.check()?;
+        }
+        let mut after = 1;
+        for change in &self.plant_change {
+            if change.at <= after || change.at > self.trials {
+                return bad(format!(
+                    "plant_change at = {} must be after trial {after} and at most trials ({})",
+                    change.at, self.trials
+                ));
+            }
+            after = change.at;
+            change.plant.build()?;
+        }
         Ok(())
+    }
+
+    /// The limits of a setting with reference `r`.
+    pub fn limits(&self, r: &[f64]) -> ilc_proto::Limits {
+        let peak = r.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        self.u_max_rel
+            .map_or_else(ilc_proto::Limits::default, |rel| ilc_proto::Limits {
+                u_min: Some(-rel * peak),
+                u_max: Some(rel * peak),
+                ..ilc_proto::Limits::default()
+            })
     }
 
     /// The settings, reference-major: every reference with every noise level.

@@ -7,11 +7,12 @@
 
 use ilc_core::law;
 use ilc_core::metrics::{across_seeds, Mrms, Spread};
-use ilc_core::plant::{OutputNoise, SimulatedPlant};
-use ilc_core::{run_with, Run, RunOptions};
+use ilc_core::plant::{OutputNoise, SimulatedPlant, TrialMode};
+use ilc_core::{run_changing, Run, RunOptions};
 use ilc_proto::LawSpec;
 use rayon::prelude::*;
 
+use crate::optimum;
 use crate::scenario::{law_spec, Scenario, Setting};
 use crate::Error;
 
@@ -35,6 +36,8 @@ pub struct Study {
     pub laws: Vec<String>,
     /// Setting-major, then law, then seed index.
     pub runs: Vec<SeedRun>,
+    /// e* per setting (transient mode with limits only): see [`crate::optimum`].
+    pub e_star: Vec<Option<f64>>,
 }
 
 /// The M-RMS of one setting × law: per seed and over seeds.
@@ -46,6 +49,8 @@ pub struct Row {
     pub law: String,
     pub per_seed: Vec<Mrms>,
     pub spread: Spread,
+    /// e* of the setting, where the study computed it.
+    pub e_star: Option<f64>,
 }
 
 /// The noise seed of seed index `seed_index` in the setting (`freq_hz`, `noise_std`).
@@ -72,6 +77,11 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
     scenario.validate()?;
     let settings = scenario.settings()?;
     let plant = scenario.plant.build()?;
+    let changes = scenario
+        .plant_change
+        .iter()
+        .map(|c| Ok((c.at, c.plant.build()?)))
+        .collect::<Result<Vec<_>, Error>>()?;
     // Specs depend on the setting (NLIIC's ε follows A); build each law once up front so a
     // law that cannot run fails before any work is done.
     let specs: Vec<Vec<LawSpec>> = settings
@@ -112,10 +122,24 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
             let mut law = build(&specs[s][l], &setting.reference)?;
             let options = RunOptions {
                 gains_at: scenario.gains_at,
+                limits: scenario.limits(&setting.reference),
+                detector: scenario.detector,
             };
-            let run = run_with(
+            let changed = changes
+                .iter()
+                .map(|(at, g)| {
+                    let noise = OutputNoise::new(setting.noise_std, seed);
+                    let n = setting.reference.len();
+                    Ok((
+                        *at,
+                        SimulatedPlant::new(g.clone(), scenario.mode, noise, n)?,
+                    ))
+                })
+                .collect::<Result<Vec<_>, Error>>()?;
+            let run = run_changing(
                 law.as_mut(),
                 &sim,
+                &changed,
                 &setting.reference,
                 scenario.trials,
                 options,
@@ -131,12 +155,47 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
             })
         })
         .collect::<Result<Vec<_>, Error>>()?;
+    let e_star = floors(scenario, &plant, &settings);
     Ok(Study {
         scenario: scenario.clone(),
         settings,
         laws: scenario.law_names().map(str::to_string).collect(),
         runs,
+        e_star,
     })
+}
+
+/// e* of each setting in transient mode with limits; one computation per reference.
+fn floors(
+    scenario: &Scenario,
+    plant: &ilc_core::plant::TransferFunction,
+    settings: &[Setting],
+) -> Vec<Option<f64>> {
+    if scenario.mode != TrialMode::Transient || scenario.u_max_rel.is_none() {
+        return vec![None; settings.len()];
+    }
+    let mut refs: Vec<&Setting> = Vec::new();
+    for s in settings {
+        if !refs.iter().any(|r| r.reference == s.reference) {
+            refs.push(s);
+        }
+    }
+    let values: Vec<f64> = refs
+        .par_iter()
+        .map(|s| {
+            let limits = scenario.limits(&s.reference);
+            let (lo, hi) = (limits.u_min.unwrap_or(-1e9), limits.u_max.unwrap_or(1e9));
+            optimum::floor_from_rest(plant, &s.reference, lo, hi, optimum::ITERATIONS).0
+        })
+        .collect();
+    settings
+        .iter()
+        .map(|s| {
+            refs.iter()
+                .position(|r| r.reference == s.reference)
+                .map(|i| values[i])
+        })
+        .collect()
 }
 
 fn build(spec: &LawSpec, reference: &[f64]) -> Result<Box<dyn law::Law>, Error> {
@@ -181,6 +240,7 @@ impl Study {
                     law: law.clone(),
                     spread: across_seeds(&per_seed),
                     per_seed,
+                    e_star: self.e_star[s],
                 });
             }
         }
@@ -199,6 +259,20 @@ impl Study {
         mean.iter_mut().for_each(|m| *m /= runs.len() as f64);
         mean
     }
+}
+
+/// Trials after `at` until a run's E_rms is back within `tolerance` (0.05: 5%) of its level
+/// before: the mean over trials at − 50 … at − 1. Recovered at the first trial k ≥ at from
+/// which the mean over k … k + 9 is within it; `None` if the run ends first.
+pub fn trials_to_recover(e_rms: &[f64], at: u64, tolerance: f64) -> Option<u64> {
+    let at = at as usize;
+    let before = &e_rms[at.saturating_sub(51)..at - 1];
+    let level = before.iter().sum::<f64>() / before.len() as f64;
+    (at..=e_rms.len().saturating_sub(9)).find_map(|k| {
+        let window = &e_rms[k - 1..k + 9];
+        let mean = window.iter().sum::<f64>() / window.len() as f64;
+        (mean <= (1.0 + tolerance) * level).then(|| (k - at) as u64)
+    })
 }
 
 /// For each law, the number of settings in which its seed-mean E3 is the lowest (ties count

@@ -7,7 +7,7 @@ use crate::scenario::PAPER_F1_HZ;
 
 /// The laws of the paper's Tables 1–3.
 const PAPER_TABLE_LAWS: [&str; 3] = ["mfiic", "nliic", "ag-mfiic"];
-use crate::study::{lowest_e3_counts, Row, Study};
+use crate::study::{lowest_e3_counts, trials_to_recover, Row, Study};
 
 /// The tables of `study` (one per reference), the E3 win counts, as text.
 pub fn render(study: &Study) -> String {
@@ -45,7 +45,12 @@ pub fn render(study: &Study) -> String {
         if seeds > 1 {
             let _ = write!(out, " {:>8}", "E3 sd");
         }
-        let _ = writeln!(out, " {:>13}", "E3 noise-free");
+        let with_floor = study.e_star.iter().any(Option::is_some);
+        let _ = write!(out, " {:>13}", "E3 noise-free");
+        if with_floor {
+            let _ = write!(out, " {:>8} {:>8}", "e*", "nf/e*");
+        }
+        let _ = writeln!(out);
         let of_freq: Vec<&Row> = rows.iter().filter(|r| r.freq_hz == freq).collect();
         for row in &of_freq {
             let best = of_freq
@@ -74,9 +79,14 @@ pub fn render(study: &Study) -> String {
             if seeds > 1 {
                 let _ = write!(out, " {:>8}", fmt_value(row.spread.std.e3));
             }
-            let _ = writeln!(out, " {:>13}", fmt_value(m.e3_noise_free));
+            let _ = write!(out, " {:>13}", fmt_value(m.e3_noise_free));
+            if let Some(e) = row.e_star {
+                let _ = write!(out, " {:>8} {:>8.3}", fmt_value(e), m.e3_noise_free / e);
+            }
+            let _ = writeln!(out);
         }
     }
+    render_changes(study, &mut out);
     let settings = study.settings.len();
     let _ = writeln!(
         out,
@@ -110,6 +120,64 @@ pub fn render(study: &Study) -> String {
         }
     }
     out
+}
+
+/// Restarts the detector called, and how many trials each run took to recover from each
+/// plant change.
+fn render_changes(study: &Study, out: &mut String) {
+    let scenario = &study.scenario;
+    if scenario.detector.is_none() && scenario.plant_change.is_empty() {
+        return;
+    }
+    let changes: Vec<u64> = scenario.plant_change.iter().map(|c| c.at).collect();
+    let _ = writeln!(
+        out,
+        "\nPlant changes at {changes:?}; detector {}. Per setting and law: runs with a restart, \
+         restarts in all, the first restart after each change, and trials until E_rms is \
+         within 5% of its level before the change (worst seed):",
+        if scenario.detector.is_some() {
+            "on"
+        } else {
+            "off"
+        }
+    );
+    for (s, setting) in study.settings.iter().enumerate() {
+        for (l, law) in study.laws.iter().enumerate() {
+            let runs = study.seed_runs(s, l);
+            let with = runs.iter().filter(|r| !r.run.restarts.is_empty()).count();
+            let total: usize = runs.iter().map(|r| r.run.restarts.len()).sum();
+            let _ = write!(
+                out,
+                "  f1 {:>6} A {:>5} {law:<10} restarts: {with} of {} runs, {total} in all",
+                setting.freq_hz,
+                setting.noise_std,
+                runs.len()
+            );
+            for &at in &changes {
+                let first: Vec<String> = runs
+                    .iter()
+                    .map(|r| {
+                        r.run
+                            .restarts
+                            .iter()
+                            .find(|t| **t >= at)
+                            .map_or("—".into(), |t| t.to_string())
+                    })
+                    .collect();
+                let worst = runs
+                    .iter()
+                    .map(|r| trials_to_recover(&r.run.e_rms, at, 0.05))
+                    .try_fold(0, |w: u64, k| k.map(|k| w.max(k)));
+                let _ = write!(
+                    out,
+                    "; at {at}: restarted after {}, recovered in {}",
+                    first.join("/"),
+                    worst.map_or("not within the run".into(), |k| format!("{k} trials"))
+                );
+            }
+            let _ = writeln!(out);
+        }
+    }
 }
 
 /// Four significant digits in a fixed-width-friendly form; huge values in exponent form.

@@ -11,6 +11,7 @@ fn gain_of(entry: &LawEntry, noise_std: f64) -> GainSpec {
     match law_spec(entry, noise_std, 2000).unwrap() {
         LawSpec::Inversion(s) => s.gain,
         LawSpec::Frf(s) => s.gain,
+        LawSpec::Lifted(s) => s.gain,
     }
 }
 

@@ -107,6 +107,9 @@ pub struct State {
     pub g: Vec<f64>,
     /// σ̂² of the last step; 0 before the first.
     pub noise_var: f64,
+    /// Per sample: +1 (−1) where the limits cut the law's proposal from above (below) and
+    /// the law has not stepped back inside since; 0 elsewhere.
+    pub held: Vec<i8>,
 }
 
 #[derive(Serialize)]
@@ -119,6 +122,7 @@ struct StateRef<'a> {
     s_yy: f64,
     g: &'a [f64],
     noise_var: f64,
+    held: &'a [i8],
 }
 
 pub struct LiftedLaw {
@@ -135,6 +139,7 @@ pub struct LiftedLaw {
     s_yy: f64,
     g: Vec<f64>,
     noise_var: f64,
+    held: Vec<i8>,
     work: Work,
 }
 
@@ -153,6 +158,8 @@ struct Work {
     chol: Vec<f64>,
     /// Conjugate-gradient vectors, N each.
     cg: [Vec<f64>; 5],
+    /// 1 where the step may move u, 0 where a limit holds it; `None`: nowhere held.
+    free: Option<Vec<f64>>,
 }
 
 /// Smallest 2^a·3^b·5^c ≥ n: a size the FFT handles fast.
@@ -193,6 +200,7 @@ impl Work {
             spec2: vec![Complex64::default(); bins],
             chol: vec![0.0; taps * taps],
             cg: std::array::from_fn(|_| vec![0.0; n]),
+            free: None,
         })
     }
 
@@ -237,7 +245,15 @@ impl Work {
         for (o, x) in out.iter_mut().zip(x) {
             *o += mu * x;
         }
+        self.mask(out);
         Ok(())
+    }
+
+    /// Zeroes the held samples: the solve then runs on the free ones only.
+    fn mask(&self, x: &mut [f64]) {
+        if let Some(free) = &self.free {
+            x.iter_mut().zip(free).for_each(|(v, f)| *v *= f);
+        }
     }
 
     /// out = the circulant preconditioner (|Ĝ(k)|² + μ)⁻¹ applied to x.
@@ -248,7 +264,9 @@ impl Work {
             *s /= g.norm_sqr() + mu;
         }
         self.spec2 = spec;
-        self.inverse_into(true, out)
+        self.inverse_into(true, out)?;
+        self.mask(out);
+        Ok(())
     }
 
     /// Solves (ĜᵀĜ + μI)·x = rhs by preconditioned conjugate gradients from x = 0.
@@ -257,7 +275,8 @@ impl Work {
         self.cg[4] = tmp;
         x.fill(0.0);
         r.copy_from_slice(rhs);
-        let rhs_norm = dot(rhs, rhs).sqrt();
+        self.mask(&mut r);
+        let rhs_norm = dot(&r, &r).sqrt();
         if rhs_norm > 0.0 {
             self.precondition(&r, &mut z, mu)?;
             p.copy_from_slice(&z);
@@ -357,6 +376,7 @@ impl LiftedLaw {
             s_yy: 0.0,
             g: vec![0.0; taps],
             noise_var: 0.0,
+            held: vec![0; n],
             work: Work::new(n, taps, reference)?,
         })
     }
@@ -494,6 +514,23 @@ impl Law for LiftedLaw {
         w.g_spec = g_spec;
         let mut rhs = vec![0.0; n];
         w.inverse_into(false, &mut rhs)?;
+        // A held sample stays where the limit put it while the descent direction Ĝᵀe pushes it
+        // further out; it is freed once that direction points back inside. So the fixed
+        // point is the constrained optimum's, not that of a step the limits keep cutting.
+        let mut any_held = false;
+        let mut free = w.free.take().unwrap_or_else(|| vec![1.0; n]);
+        for ((held, f), g) in self.held.iter_mut().zip(free.iter_mut()).zip(&rhs) {
+            *f = 1.0;
+            if *held != 0 {
+                if g.signum() == f64::from(*held) {
+                    *f = 0.0;
+                    any_held = true;
+                } else {
+                    *held = 0;
+                }
+            }
+        }
+        w.free = any_held.then_some(free);
         let mut x = vec![0.0; n];
         if peak > 0.0 {
             w.solve(&rhs, &mut x, mu)?;
@@ -510,6 +547,11 @@ impl Law for LiftedLaw {
     fn set_input(&mut self, u: &[f64]) -> Result<(), Error> {
         check_len("input", u, self.len())?;
         check_finite("input", u)?;
+        for ((held, mine), sent) in self.held.iter_mut().zip(&self.u).zip(u) {
+            if mine != sent {
+                *held = if mine > sent { 1 } else { -1 };
+            }
+        }
         self.u.copy_from_slice(u);
         Ok(())
     }
@@ -541,6 +583,7 @@ impl Law for LiftedLaw {
             s_yy: self.s_yy,
             g: &self.g,
             noise_var: self.noise_var,
+            held: &self.held,
         })
     }
 
@@ -553,6 +596,7 @@ impl Law for LiftedLaw {
             ("phi", s.phi.len(), l * l),
             ("b", s.b.len(), l),
             ("g", s.g.len(), l),
+            ("held", s.held.len(), n),
         ] {
             if got != want {
                 return bad(format!("{what} has {got} entries, this law needs {want}"));
@@ -567,6 +611,9 @@ impl Law for LiftedLaw {
         };
         if all().any(|v| !v.is_finite()) {
             return bad("the state must be finite".into());
+        }
+        if s.held.iter().any(|h| !(-1..=1).contains(h)) {
+            return bad("held must be -1, 0 or 1 per sample".into());
         }
         if s.s_yy < 0.0 || s.noise_var < 0.0 {
             return bad("sums of squares must be >= 0".into());
@@ -585,6 +632,7 @@ impl Law for LiftedLaw {
         self.s_yy = s.s_yy;
         self.g = s.g;
         self.noise_var = s.noise_var;
+        self.held = s.held;
         Ok(())
     }
 }
@@ -748,6 +796,7 @@ mod tests {
             with(&|s| s.g[0] = f64::NAN),
             with(&|s| s.s_yy = -1.0),
             with(&|s| s.clock = 9),
+            with(&|s| s.held[2] = 2),
             with(&|s| {
                 s.u.pop();
             }),
