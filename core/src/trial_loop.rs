@@ -128,7 +128,7 @@ pub fn run_changing(
             out.gains = law.bin_gains().map(<[f64]>::to_vec);
         }
         if let Some(d) = detector.as_mut() {
-            if d.observe(info.e_rms, law.noise_std()) {
+            if d.observe(info.e_rms, reference.len(), law.noise_std()) {
                 law.restart();
                 out.restarts.push(trial);
             }

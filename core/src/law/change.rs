@@ -3,17 +3,20 @@
 //! A learning law's E_rms,i falls trial by trial and then rests at a level set by the noise
 //! and what the law cannot reach. A plant that changes lifts it at once. The detector keeps
 //! that level ℓ as an exponentially weighted mean of E_rms² over the trials that did not look
-//! changed, and calls a change when
+//! changed, splits it into the noise σ̂² the law's own estimate predicts
+//! ([`super::Law::noise_std`]; 0 for a law without one) and the excess x = max(ℓ − σ̂², 0) the
+//! law has not learned away, and calls a change when
 //!
-//!   E_rms,i² > ratio²·max(ℓ, σ̂²)
+//!   E_rms,i² > ℓ + max((ratio² − 1)·x, z·√(2/N)·ℓ)
 //!
-//! holds for `persist` trials in a row, where σ̂ is the law's own noise estimate
-//! ([`super::Law::noise_std`], if it has one). A trial's E_rms² of white noise over N samples
-//! has a relative spread of √(2/N) (3% at N = 2000), so with the default ratio 1.5 (E_rms
-//! 2.25 times ℓ in energy) a stationary run crosses it only by a burst of the law's own,
-//! such as a single trial of MFIIC on a bin the noise nearly cancelled; `persist` = 3 asks
-//! for three in a row. The first `warmup` trials after a start or a change are not tested:
-//! E_rms is still falling there and ℓ has not settled.
+//! holds for `persist` trials in a row. The first term asks the unlearned error to grow by
+//! ratio² (2.25 by default); the second is `z` standard deviations of a trial's E_rms² when the
+//! error is white noise (its relative spread is √(2/N), 3% at N = 2000), so where the noise
+//! dominates, a change shows as soon as it stands out of the noise. A law without a noise
+//! estimate has x = ℓ and keeps the first term only. A burst of the law's own, such as one trial
+//! of MFIIC on a bin the noise nearly cancelled, lasts one trial; `persist` = 3 asks for three
+//! in a row. The first `warmup` trials after a start or a change are not tested: E_rms is still
+//! falling there and ℓ has not settled.
 //!
 //! Its state is plain data (serde), so a server can store it beside the law's.
 
@@ -33,6 +36,8 @@ pub struct DetectorConfig {
     pub warmup: u32,
     /// Weight of a new trial in the level ℓ, in (0, 1].
     pub smoothing: f64,
+    /// Standard deviations of a white-noise trial's E_rms² a change must stand out by.
+    pub z: f64,
 }
 
 impl Default for DetectorConfig {
@@ -42,6 +47,7 @@ impl Default for DetectorConfig {
             persist: 3,
             warmup: 5,
             smoothing: 0.1,
+            z: 8.0,
         }
     }
 }
@@ -57,6 +63,9 @@ impl DetectorConfig {
         }
         if !(self.smoothing > 0.0 && self.smoothing <= 1.0) {
             return bad("smoothing must be in (0, 1]");
+        }
+        if !(self.z.is_finite() && self.z > 0.0) {
+            return bad("z must be finite and > 0");
         }
         Ok(())
     }
@@ -85,19 +94,21 @@ impl ChangeDetector {
         })
     }
 
-    /// Takes one trial's measured E_rms and the law's noise estimate; true when it calls a
-    /// change, after which it starts over as if new.
-    pub fn observe(&mut self, e_rms: f64, noise_std: Option<f64>) -> bool {
+    /// Takes one trial's measured E_rms over `n` samples and the law's noise estimate; true
+    /// when it calls a change, after which it starts over as if new.
+    pub fn observe(&mut self, e_rms: f64, n: usize, noise_std: Option<f64>) -> bool {
         let e2 = e_rms * e_rms;
         self.since_change += 1;
         let Some(level) = self.level else {
             self.level = Some(e2);
             return false;
         };
-        let floor = noise_std.map_or(0.0, |s| s * s);
-        let reference = level.max(floor);
+        let noise = noise_std.map_or(0.0, |s| s * s);
+        let excess = (level - noise).max(0.0);
         let ratio2 = self.config.ratio * self.config.ratio;
-        if e2 > ratio2 * reference && self.since_change > u64::from(self.config.warmup) {
+        let spread = self.config.z * (2.0 / n as f64).sqrt() * level;
+        let threshold = level + ((ratio2 - 1.0) * excess).max(spread);
+        if e2 > threshold && self.since_change > u64::from(self.config.warmup) {
             self.above += 1;
             if self.above >= self.config.persist {
                 *self = ChangeDetector::new(self.config).expect("a checked config");
@@ -121,32 +132,42 @@ mod tests {
         // Falling, then flat with a one-trial burst of 10×: no change.
         for i in 1..=200u64 {
             let e = if i == 150 { 1.0 } else { 0.1 + 1.0 / i as f64 };
-            assert!(!d.observe(e, Some(0.1)), "trial {i}");
+            assert!(!d.observe(e, 2000, None), "trial {i}");
         }
         // Doubled from trial 201: called at the third trial above, and the detector restarts.
-        assert!(!d.observe(0.2, Some(0.1)));
-        assert!(!d.observe(0.2, Some(0.1)));
-        assert!(d.observe(0.2, Some(0.1)));
+        assert!(!d.observe(0.2, 2000, None));
+        assert!(!d.observe(0.2, 2000, None));
+        assert!(d.observe(0.2, 2000, None));
         assert_eq!((d.level, d.since_change, d.above), (None, 0, 0));
         // Within the warm-up nothing is tested.
         for _ in 0..5 {
-            assert!(!d.observe(if d.level.is_none() { 0.1 } else { 10.0 }, None));
+            assert!(!d.observe(if d.level.is_none() { 0.1 } else { 10.0 }, 2000, None));
         }
     }
 
     #[test]
-    fn the_noise_estimate_bounds_the_level_from_below() {
+    fn where_the_noise_dominates_a_rise_out_of_the_noise_is_a_change() {
         let config = DetectorConfig {
             warmup: 0,
             persist: 1,
             ..DetectorConfig::default()
         };
-        let mut d = ChangeDetector::new(config).unwrap();
-        d.observe(0.1, None);
-        // 0.14 is 1.4× the level, and below 1.5× a noise estimate of 0.1: no change.
-        assert!(!d.observe(0.14, Some(0.1)));
-        // 0.16 is above 1.5·max(level, σ̂).
-        assert!(d.observe(0.16, Some(0.1)));
+        // ℓ = 0.0101 of which σ̂² = 0.01 is noise: the threshold is ℓ·(1 + 8·√(2/N)).
+        let (n, level) = (2000, 0.0101f64);
+        let threshold = level * (1.0 + 8.0 * (2.0 / n as f64).sqrt());
+        let below = (0.999 * threshold).sqrt();
+        let above = (1.001 * threshold).sqrt();
+        let second = |e: f64, noise: Option<f64>| {
+            let mut d = ChangeDetector::new(config).unwrap();
+            d.observe(level.sqrt(), n, noise);
+            d.observe(e, n, noise)
+        };
+        assert!(!second(below, Some(0.1)));
+        assert!(second(above, Some(0.1)));
+        // Without a noise estimate the same rise is far below 1.5× the level.
+        assert!(!second(above, None));
+        assert!(!second(1.49 * level.sqrt(), None));
+        assert!(second(1.51 * level.sqrt(), None));
     }
 
     #[test]

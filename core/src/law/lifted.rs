@@ -24,8 +24,15 @@
 //! min_u ‖r − G·u‖, whatever μ. ρ_i follows the law's schedule on a clock that counts trials
 //! since the law started or was last restarted ([`super::Law::restart`]).
 //!
-//! Cost per trial: three FFTs and O(L²) for the sums, one Cholesky solve of L×L (O(L³/6)),
-//! and six FFTs of P per conjugate-gradient iteration.
+//! Periodic trials. In periodic steady state U_j is circulant (y is the circular convolution
+//! of u with the period's impulse response), and a from-rest model misses the previous
+//! period's tail. The law keeps the sums of both models, Toeplitz on P samples and circulant
+//! on N, and uses the one whose residuals are smaller (compared on the first 8 trials and
+//! every 16th after). On the circulant one the preconditioner is the exact inverse, so the
+//! conjugate gradients take one iteration unless limits hold samples.
+//!
+//! Cost per trial: seven FFTs and O(L²) for the sums of both models, one Cholesky solve of
+//! L×L (O(L³/6); two on comparison trials), and six FFTs per conjugate-gradient iteration.
 
 use ilc_proto::{GainSpec, LawSpec, LiftedSpec};
 use rustfft::num_complex::Complex64;
@@ -87,6 +94,19 @@ fn check_spec(spec: &LiftedSpec) -> Result<(), Error> {
     Ok(())
 }
 
+/// One of the two models' sums and fit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelState {
+    /// Φ = Σ U_jᵀU_j, L×L row-major (symmetric).
+    pub phi: Vec<f64>,
+    /// b = Σ U_jᵀy_j (L).
+    pub b: Vec<f64>,
+    /// ĝ of the last fit (L).
+    pub g: Vec<f64>,
+    /// σ̂² of the last fit; 0 before the first.
+    pub noise_var: f64,
+}
+
 /// What [`LiftedLaw`] carries across a restart.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct State {
@@ -97,19 +117,25 @@ pub struct State {
     /// Trials learned since the law started or restarted: the schedule's clock, and the
     /// number of trials in the sums.
     pub clock: u64,
-    /// Φ = Σ U_jᵀU_j, L×L row-major (symmetric).
-    pub phi: Vec<f64>,
-    /// b = Σ U_jᵀy_j (L).
-    pub b: Vec<f64>,
     /// Σ ‖y_j‖².
     pub s_yy: f64,
-    /// ĝ of the last step (L).
-    pub g: Vec<f64>,
-    /// σ̂² of the last step; 0 before the first.
-    pub noise_var: f64,
     /// Per sample: +1 (−1) where the limits cut the law's proposal from above (below) and
     /// the law has not stepped back inside since; 0 elsewhere.
     pub held: Vec<i8>,
+    /// Whether the periodic model is the one in use.
+    pub periodic: bool,
+    /// The trials-from-rest model (U_j lower-triangular Toeplitz).
+    pub from_rest: ModelState,
+    /// The periodic model (U_j circulant).
+    pub steady: ModelState,
+}
+
+#[derive(Serialize)]
+struct ModelRef<'a> {
+    phi: &'a [f64],
+    b: &'a [f64],
+    g: &'a [f64],
+    noise_var: f64,
 }
 
 #[derive(Serialize)]
@@ -117,12 +143,16 @@ struct StateRef<'a> {
     last_iteration: u64,
     u: &'a [f64],
     clock: u64,
-    phi: &'a [f64],
-    b: &'a [f64],
     s_yy: f64,
-    g: &'a [f64],
-    noise_var: f64,
     held: &'a [i8],
+    periodic: bool,
+    from_rest: ModelRef<'a>,
+    steady: ModelRef<'a>,
+}
+
+/// Trials on which both models are fitted and compared: the first few, then every 16th.
+fn compare_at(clock: u64) -> bool {
+    clock <= 8 || clock.is_multiple_of(16)
 }
 
 pub struct LiftedLaw {
@@ -134,16 +164,161 @@ pub struct LiftedLaw {
     u: Vec<f64>,
     last_iteration: u64,
     clock: u64,
+    s_yy: f64,
+    held: Vec<i8>,
+    /// Index into `models` of the model in use: 0 from rest, 1 periodic.
+    active: usize,
+    models: [Model; 2],
+}
+
+/// A model's sums, fit and FFT grid: from rest on P ≥ N + L − 1 samples (linear
+/// convolution), periodic on N (circular convolution).
+struct Model {
+    circular: bool,
     phi: Vec<f64>,
     b: Vec<f64>,
-    s_yy: f64,
     g: Vec<f64>,
     noise_var: f64,
-    held: Vec<i8>,
     work: Work,
 }
 
-/// FFT plans and buffers of the padded length P, reused every trial.
+impl Model {
+    fn new(n: usize, taps: usize, circular: bool, reference: &[f64]) -> Result<Self, Error> {
+        let p = if circular { n } else { fast_len(n + taps) };
+        Ok(Model {
+            circular,
+            phi: vec![0.0; taps * taps],
+            b: vec![0.0; taps],
+            g: vec![0.0; taps],
+            noise_var: 0.0,
+            work: Work::new(n, p, taps, reference)?,
+        })
+    }
+
+    fn state_ref(&self) -> ModelRef<'_> {
+        ModelRef {
+            phi: &self.phi,
+            b: &self.b,
+            g: &self.g,
+            noise_var: self.noise_var,
+        }
+    }
+
+    fn check(&self, s: &ModelState) -> Result<(), Error> {
+        let l = self.b.len();
+        for (what, got, want) in [
+            ("phi", s.phi.len(), l * l),
+            ("b", s.b.len(), l),
+            ("g", s.g.len(), l),
+        ] {
+            if got != want {
+                return Err(Error::LawState(format!(
+                    "{what} has {got} entries, this law needs {want}"
+                )));
+            }
+        }
+        let finite = s.phi.iter().chain(&s.b).chain(&s.g).all(|v| v.is_finite());
+        if !(finite && s.noise_var.is_finite() && s.noise_var >= 0.0) {
+            return Err(Error::LawState(
+                "a model's sums must be finite, its noise variance >= 0".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    fn restore(&mut self, s: ModelState) {
+        self.phi = s.phi;
+        self.b = s.b;
+        self.g = s.g;
+        self.noise_var = s.noise_var;
+    }
+
+    fn forget(&mut self) {
+        self.phi.fill(0.0);
+        self.b.fill(0.0);
+        self.g.fill(0.0);
+        self.noise_var = 0.0;
+    }
+
+    /// Adds trial (u, y) to Φ and b; leaves Y(k) of this grid in `work.spec2`.
+    fn absorb(&mut self, u: &[f64], y: &[f64]) -> Result<(), Error> {
+        let (n, l) = (u.len(), self.b.len());
+        let w = &mut self.work;
+        let mut u_spec = std::mem::take(&mut w.spec);
+        let mut y_spec = std::mem::take(&mut w.spec2);
+        w.forward(u, &mut u_spec)?;
+        w.forward(y, &mut y_spec)?;
+        // b[a] = Σ_t y[t]·u[t − a]: the cross-correlation at lags 0…L−1 (circular on N).
+        let mut lags = vec![0.0; l];
+        w.spec = u_spec
+            .iter()
+            .zip(&y_spec)
+            .map(|(u, y)| y * u.conj())
+            .collect();
+        w.inverse_into(false, &mut lags)?;
+        for (b, v) in self.b.iter_mut().zip(&lags) {
+            *b += v;
+        }
+        // c_d = Σ_s u[s]·u[s − d]. Periodic: Φ[a][a + d] = c_d (circular). From rest: c_d
+        // without the last a products, which a trial from rest never multiplies.
+        w.spec = u_spec
+            .iter()
+            .map(|u| Complex64::new(u.norm_sqr(), 0.0))
+            .collect();
+        w.inverse_into(false, &mut lags)?;
+        for (d, c) in lags.iter().enumerate() {
+            let mut tail = 0.0;
+            for a in 0..l - d {
+                let v = c - tail;
+                self.phi[a * l + a + d] += v;
+                if d > 0 {
+                    self.phi[(a + d) * l + a] += v;
+                }
+                if !self.circular {
+                    tail += u[n - 1 - a] * u[n - 1 - a - d];
+                }
+            }
+        }
+        self.work.spec = u_spec;
+        self.work.spec2 = y_spec;
+        Ok(())
+    }
+
+    /// Fits ĝ with ridge δ and returns the residual noise variance.
+    fn fit(&mut self, delta: f64, s_yy: f64, samples: f64) -> f64 {
+        let l = self.b.len();
+        let mut g = std::mem::take(&mut self.g);
+        let tiny = 1e-12 * (0..l).map(|i| self.phi[i * l + i]).sum::<f64>();
+        let mut d = delta.max(tiny.max(f64::MIN_POSITIVE));
+        while !cholesky_solve(&self.phi, d, &self.b, &mut self.work.chol, &mut g) {
+            d *= 1e3;
+        }
+        // RSS = Σ‖y‖² − 2ĝᵀb + ĝᵀΦĝ.
+        let quad: f64 = (0..l)
+            .map(|i| g[i] * dot(&self.phi[i * l..(i + 1) * l], &g))
+            .sum();
+        let rss = (s_yy - 2.0 * dot(&g, &self.b) + quad).max(0.0);
+        self.g = g;
+        rss / (samples - l as f64).max(1.0)
+    }
+
+    /// Fits with the ridge δ = σ̂²·L/‖ĝ‖² of the last fit (a first fit has none, so it fits
+    /// nearly unregularised first, then with the ridge).
+    fn refit(&mut self, s_yy: f64, samples: f64, first: bool) {
+        if first || self.noise_var == 0.0 {
+            self.noise_var = self.fit(0.0, s_yy, samples);
+        }
+        let size = dot(&self.g, &self.g);
+        let delta = if size > 0.0 {
+            self.noise_var * self.b.len() as f64 / size
+        } else {
+            0.0
+        };
+        self.noise_var = self.fit(delta, s_yy, samples);
+    }
+}
+
+/// FFT plans and buffers of one grid of P samples, reused every trial.
 struct Work {
     p: usize,
     spectrum: Spectrum,
@@ -182,8 +357,7 @@ fn fast_len(n: usize) -> usize {
 }
 
 impl Work {
-    fn new(n: usize, taps: usize, reference: &[f64]) -> Result<Self, Error> {
-        let p = fast_len(n + taps);
+    fn new(n: usize, p: usize, taps: usize, reference: &[f64]) -> Result<Self, Error> {
         let mut spectrum = Spectrum::new(p);
         let bins = spectrum.bins();
         let mut time = vec![0.0; p];
@@ -371,94 +545,24 @@ impl LiftedLaw {
             u: reference.to_vec(),
             last_iteration: 0,
             clock: 0,
-            phi: vec![0.0; taps * taps],
-            b: vec![0.0; taps],
             s_yy: 0.0,
-            g: vec![0.0; taps],
-            noise_var: 0.0,
             held: vec![0; n],
-            work: Work::new(n, taps, reference)?,
+            active: 0,
+            models: [
+                Model::new(n, taps, false, reference)?,
+                Model::new(n, taps, true, reference)?,
+            ],
         })
     }
 
     /// The impulse-response estimate ĝ of the last step.
     pub fn impulse_response(&self) -> &[f64] {
-        &self.g
+        &self.models[self.active].g
     }
 
-    /// Adds trial (u, y) to Φ, b and Σ‖y‖²; leaves Y(k) in `work.spec2`.
-    fn absorb(&mut self, y: &[f64]) -> Result<(), Error> {
-        let (n, l) = (self.u.len(), self.taps);
-        let w = &mut self.work;
-        let mut u_spec = std::mem::take(&mut w.spec);
-        let mut y_spec = std::mem::take(&mut w.spec2);
-        w.forward(&self.u, &mut u_spec)?;
-        w.forward(y, &mut y_spec)?;
-        // b[a] = Σ_t y[t]·u[t − a]: the cross-correlation at lags 0…L−1.
-        let mut lags = vec![0.0; l];
-        w.spec = u_spec
-            .iter()
-            .zip(&y_spec)
-            .map(|(u, y)| y * u.conj())
-            .collect();
-        w.inverse_into(false, &mut lags)?;
-        for (b, v) in self.b.iter_mut().zip(&lags) {
-            *b += v;
-        }
-        // c_d = Σ_s u[s]·u[s − d]; Φ[a][a + d] is c_d without the last a products.
-        w.spec = u_spec
-            .iter()
-            .map(|u| Complex64::new(u.norm_sqr(), 0.0))
-            .collect();
-        w.inverse_into(false, &mut lags)?;
-        let u = &self.u;
-        for (d, c) in lags.iter().enumerate() {
-            let mut tail = 0.0;
-            for a in 0..l - d {
-                let v = c - tail;
-                self.phi[a * l + a + d] += v;
-                if d > 0 {
-                    self.phi[(a + d) * l + a] += v;
-                }
-                tail += u[n - 1 - a] * u[n - 1 - a - d];
-            }
-        }
-        self.work.spec = u_spec;
-        self.work.spec2 = y_spec;
-        self.s_yy += dot(y, y);
-        Ok(())
-    }
-
-    /// Fits ĝ with ridge δ and returns the residual noise variance.
-    fn fit(&mut self, delta: f64) -> f64 {
-        let mut g = std::mem::take(&mut self.g);
-        let tiny = 1e-12
-            * (0..self.taps)
-                .map(|i| self.phi[i * self.taps + i])
-                .sum::<f64>();
-        let tiny = tiny.max(f64::MIN_POSITIVE);
-        let mut d = delta.max(tiny);
-        while !cholesky_solve(&self.phi, d, &self.b, &mut self.work.chol, &mut g) {
-            d *= 1e3;
-        }
-        // RSS = Σ‖y‖² − 2ĝᵀb + ĝᵀΦĝ.
-        let l = self.taps;
-        let quad: f64 = (0..l)
-            .map(|i| g[i] * dot(&self.phi[i * l..(i + 1) * l], &g))
-            .sum();
-        let rss = (self.s_yy - 2.0 * dot(&g, &self.b) + quad).max(0.0);
-        self.g = g;
-        let dof = (self.clock as f64 * self.u.len() as f64 - l as f64).max(1.0);
-        rss / dof
-    }
-
-    fn ridge(&self, noise_var: f64) -> f64 {
-        let size = dot(&self.g, &self.g);
-        if size > 0.0 {
-            noise_var * self.taps as f64 / size
-        } else {
-            0.0
-        }
+    /// Whether the law models the trials as periodic (circulant), not from rest.
+    pub fn is_periodic(&self) -> bool {
+        self.active == 1
     }
 }
 
@@ -487,18 +591,31 @@ impl Law for LiftedLaw {
         }
         // Nothing below can fail but the FFTs, which cannot for these lengths.
         let e_rms = rms_error(&self.reference, y);
-        self.absorb(y)?;
+        self.s_yy += dot(y, y);
         self.clock += 1;
-        if self.noise_var == 0.0 || self.clock == 1 {
-            // The first fit has no σ̂ yet: fit nearly unregularised, then with the ridge.
-            self.noise_var = self.fit(0.0);
+        let samples = self.clock as f64 * n as f64;
+        let compare = compare_at(self.clock);
+        // Both models take every trial into their sums; only the fit of the one not in use
+        // (a Cholesky solve) waits for the next comparison.
+        for model in &mut self.models {
+            model.absorb(&self.u, y)?;
         }
-        let delta = self.ridge(self.noise_var);
-        self.noise_var = self.fit(delta);
-
-        let w = &mut self.work;
+        if compare {
+            for model in &mut self.models {
+                model.refit(self.s_yy, samples, self.clock == 1);
+            }
+            // The model whose residuals are smaller is the one the trials follow.
+            self.active = usize::from(self.models[1].noise_var < self.models[0].noise_var);
+        } else {
+            let first = self.clock == 1;
+            self.models[self.active].refit(self.s_yy, samples, first);
+        }
+        let taps = self.taps;
+        let model = &mut self.models[self.active];
+        let g = &model.g;
+        let w = &mut model.work;
         let mut g_pad = vec![0.0; w.p];
-        g_pad[..self.taps].copy_from_slice(&self.g);
+        g_pad[..taps].copy_from_slice(g);
         let mut g_spec = std::mem::take(&mut w.g_spec);
         w.spectrum.forward(&g_pad, &mut g_spec)?;
         let peak = g_spec.iter().map(|g| g.norm_sqr()).fold(0.0, f64::max);
@@ -561,16 +678,13 @@ impl Law for LiftedLaw {
     }
 
     fn noise_std(&self) -> Option<f64> {
-        (self.clock > 0).then(|| self.noise_var.sqrt())
+        (self.clock > 0).then(|| self.models[self.active].noise_var.sqrt())
     }
 
     fn restart(&mut self) {
         self.clock = 0;
-        self.phi.fill(0.0);
-        self.b.fill(0.0);
         self.s_yy = 0.0;
-        self.g.fill(0.0);
-        self.noise_var = 0.0;
+        self.models.iter_mut().for_each(Model::forget);
     }
 
     fn save_state(&self) -> Result<Vec<u8>, Error> {
@@ -578,44 +692,30 @@ impl Law for LiftedLaw {
             last_iteration: self.last_iteration,
             u: &self.u,
             clock: self.clock,
-            phi: &self.phi,
-            b: &self.b,
             s_yy: self.s_yy,
-            g: &self.g,
-            noise_var: self.noise_var,
             held: &self.held,
+            periodic: self.active == 1,
+            from_rest: self.models[0].state_ref(),
+            steady: self.models[1].state_ref(),
         })
     }
 
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
         let s: State = state::decode(bytes)?;
         let bad = |m: String| Err(Error::LawState(m));
-        let (n, l) = (self.len(), self.taps);
-        for (what, got, want) in [
-            ("u", s.u.len(), n),
-            ("phi", s.phi.len(), l * l),
-            ("b", s.b.len(), l),
-            ("g", s.g.len(), l),
-            ("held", s.held.len(), n),
-        ] {
-            if got != want {
-                return bad(format!("{what} has {got} entries, this law needs {want}"));
+        let n = self.len();
+        for (what, got) in [("u", s.u.len()), ("held", s.held.len())] {
+            if got != n {
+                return bad(format!("{what} has {got} entries, this law needs {n}"));
             }
         }
-        let all = || {
-            s.u.iter()
-                .chain(&s.phi)
-                .chain(&s.b)
-                .chain(&s.g)
-                .chain([&s.s_yy, &s.noise_var])
-        };
-        if all().any(|v| !v.is_finite()) {
+        if s.u.iter().any(|v| !v.is_finite()) || !s.s_yy.is_finite() {
             return bad("the state must be finite".into());
         }
         if s.held.iter().any(|h| !(-1..=1).contains(h)) {
             return bad("held must be -1, 0 or 1 per sample".into());
         }
-        if s.s_yy < 0.0 || s.noise_var < 0.0 {
+        if s.s_yy < 0.0 {
             return bad("sums of squares must be >= 0".into());
         }
         if s.clock > s.last_iteration {
@@ -624,15 +724,17 @@ impl Law for LiftedLaw {
                 s.clock, s.last_iteration
             ));
         }
+        self.models[0].check(&s.from_rest)?;
+        self.models[1].check(&s.steady)?;
         self.last_iteration = s.last_iteration;
         self.u = s.u;
         self.clock = s.clock;
-        self.phi = s.phi;
-        self.b = s.b;
         self.s_yy = s.s_yy;
-        self.g = s.g;
-        self.noise_var = s.noise_var;
         self.held = s.held;
+        self.active = usize::from(s.periodic);
+        let [rest, steady] = &mut self.models;
+        rest.restore(s.from_rest);
+        steady.restore(s.steady);
         Ok(())
     }
 }
@@ -718,6 +820,25 @@ mod tests {
     }
 
     #[test]
+    fn on_periodic_trials_it_takes_the_periodic_model_and_tracks_after_one_step() {
+        let n = 256;
+        let r = sweep(n);
+        let mut law = LiftedLaw::new(&spec(Schedule::Constant { c: 1.0 }, 1e-10), &r).unwrap();
+        let mut u = vec![0.0; n];
+        law.step(&crate::law::testing::circular_plant(&r), 1, &mut u)
+            .unwrap();
+        assert!(law.is_periodic());
+        assert!((law.impulse_response()[1] - 0.6).abs() < 1e-9);
+        // A circulant G with no zero on the unit circle is invertible: e = 0 after one step.
+        let after = rms_off(&r, &crate::law::testing::circular_plant(&u));
+        assert!(after < 1e-5, "{after}");
+        // And from rest it takes the other model.
+        let mut rest = LiftedLaw::new(&spec(Schedule::Constant { c: 1.0 }, 1e-10), &r).unwrap();
+        rest.step(&fir(&r, 1.0), 1, &mut u).unwrap();
+        assert!(!rest.is_periodic());
+    }
+
+    #[test]
     fn the_noise_estimate_is_the_output_noise() {
         let n = 512;
         let r = sweep(n);
@@ -792,8 +913,8 @@ mod tests {
             state::encode(&s).unwrap()
         };
         for bytes in [
-            with(&|s| s.phi.truncate(3)),
-            with(&|s| s.g[0] = f64::NAN),
+            with(&|s| s.from_rest.phi.truncate(3)),
+            with(&|s| s.steady.g[0] = f64::NAN),
             with(&|s| s.s_yy = -1.0),
             with(&|s| s.clock = 9),
             with(&|s| s.held[2] = 2),
