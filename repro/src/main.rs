@@ -29,7 +29,8 @@ struct Args {
     /// Trials per run (stages reaching past it end there).
     #[arg(long)]
     trials: Option<u64>,
-    /// Laws to run, by name: the scenario's own, or presets mfiic, nliic, ag-mfiic, ag-frf.
+    /// Laws to run, by name: the scenario's own, or presets mfiic, nliic, ag-mfiic, ag-frf,
+    /// ag-lifted.
     #[arg(long, value_delimiter = ',')]
     laws: Option<Vec<String>>,
 }

@@ -27,8 +27,11 @@
 //! Periodic trials. In periodic steady state U_j is circulant (y is the circular convolution
 //! of u with the period's impulse response), and a from-rest model misses the previous
 //! period's tail. The law keeps the sums of both models, Toeplitz on P samples and circulant
-//! on N, and uses the one whose residuals are smaller (compared on the first 8 trials and
-//! every 16th after). On the circulant one the preconditioner is the exact inverse, so the
+//! on N, starts from rest, and changes to the other model when its residual sum is smaller by
+//! more than 8·σ̂²·√(2L), eight standard deviations of the difference between two equally good
+//! fits (compared on the first 8 trials and every 16th after). A circulant Ĝ has no
+//! non-minimum-phase singularity, so there μ is the estimate's own variance L²·σ̂²/tr Φ, and
+//! the update tends to the plain inverse as the estimate firms up. On the circulant one the preconditioner is the exact inverse, so the
 //! conjugate gradients take one iteration unless limits hold samples.
 //!
 //! Cost per trial: seven FFTs and O(L²) for the sums of both models, one Cholesky solve of
@@ -595,6 +598,7 @@ impl Law for LiftedLaw {
         self.clock += 1;
         let samples = self.clock as f64 * n as f64;
         let compare = compare_at(self.clock);
+        let taps = self.taps;
         // Both models take every trial into their sums; only the fit of the one not in use
         // (a Cholesky solve) waits for the next comparison.
         for model in &mut self.models {
@@ -604,14 +608,25 @@ impl Law for LiftedLaw {
             for model in &mut self.models {
                 model.refit(self.s_yy, samples, self.clock == 1);
             }
-            // The model whose residuals are smaller is the one the trials follow.
-            self.active = usize::from(self.models[1].noise_var < self.models[0].noise_var);
+            // The trials follow the other model once its residual sum is smaller by more than
+            // 8 standard deviations of the difference two equally good fits would show
+            // (σ̂²·√(2L)): a model that fits only by chance must not take a step.
+            let margin = 8.0 * (2.0 * taps as f64).sqrt() / (samples - taps as f64).max(1.0);
+            let other = 1 - self.active;
+            if self.models[other].noise_var * (1.0 + margin) < self.models[self.active].noise_var {
+                self.active = other;
+            }
         } else {
             let first = self.clock == 1;
             self.models[self.active].refit(self.s_yy, samples, first);
         }
-        let taps = self.taps;
         let model = &mut self.models[self.active];
+        // The circulant model has no zero to steer clear of (G(e^{jω}) ≠ 0 on the circle), so
+        // its μ is only the estimate's own uncertainty, Var Ĝ(k) ≈ L·σ̂²·L/tr Φ, which falls
+        // as 1/i; as in ag-frf, conj(Ĝ)/(|Ĝ|² + Var Ĝ) then becomes the plain inverse.
+        let trace: f64 = (0..taps).map(|i| model.phi[i * taps + i]).sum();
+        let circular_mu = (taps * taps) as f64 * model.noise_var / trace.max(f64::MIN_POSITIVE);
+        let circular = model.circular;
         let g = &model.g;
         let w = &mut model.work;
         let mut g_pad = vec![0.0; w.p];
@@ -619,7 +634,12 @@ impl Law for LiftedLaw {
         let mut g_spec = std::mem::take(&mut w.g_spec);
         w.spectrum.forward(&g_pad, &mut g_spec)?;
         let peak = g_spec.iter().map(|g| g.norm_sqr()).fold(0.0, f64::max);
-        let mu = (self.mu_rel * peak).max(f64::MIN_POSITIVE);
+        let mu = if circular {
+            circular_mu.max(1e-12 * peak)
+        } else {
+            self.mu_rel * peak
+        }
+        .max(f64::MIN_POSITIVE);
         // Ĝᵀe from E(k) = R(k) − Y(k), Y(k) left by absorb.
         w.spec = w
             .r_spec
