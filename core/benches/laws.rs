@@ -21,6 +21,8 @@ const TRIALS: u64 = 1000;
 const TARGET_US: f64 = 15.0;
 const LIFTED_TARGET_US: f64 = 1000.0;
 const GROUP: &str = "law_update_n2000";
+/// ag-lifted on trials from rest.
+const FROM_REST: &str = "ag-lifted-from-rest";
 
 #[path = "verdict.rs"]
 mod verdict;
@@ -79,6 +81,36 @@ fn law_update(c: &mut Criterion) {
             })
         });
     }
+    // The bench plant above is periodic (u wraps around), so ag-lifted runs on its circulant
+    // model there; from rest it runs on the Toeplitz one, whose solve takes more iterations.
+    let spec = preset("ag-lifted").expect("a preset");
+    let mut law = build(&spec, &r).expect("the presets build");
+    let (mut u, mut next, mut y) = (r.clone(), vec![0.0; N], vec![0.0; N]);
+    let mut iteration = 0u64;
+    group.bench_function(FROM_REST, |b| {
+        b.iter_custom(|iters| {
+            let mut spent = Duration::ZERO;
+            for _ in 0..iters {
+                if iteration == TRIALS {
+                    law = build(&spec, &r).expect("the presets build");
+                    u.copy_from_slice(&r);
+                    iteration = 0;
+                }
+                iteration += 1;
+                for (t, out) in y.iter_mut().enumerate() {
+                    let noise = pseudo_noise(t + N * iteration as usize);
+                    let last = if t == 0 { 0.0 } else { u[t - 1] };
+                    *out = 0.8 * last + NOISE_STD * noise;
+                }
+                let start = Instant::now();
+                law.step(black_box(&y), iteration, &mut next)
+                    .expect("a valid trial");
+                spent += start.elapsed();
+                std::mem::swap(&mut u, &mut next);
+            }
+            spent
+        })
+    });
     group.finish();
 }
 
@@ -96,6 +128,7 @@ fn main() {
             TARGET_US
         }
     };
-    let targets: Vec<(&str, f64)> = names.iter().map(|n| (n.as_str(), target(n))).collect();
+    let mut targets: Vec<(&str, f64)> = names.iter().map(|n| (n.as_str(), target(n))).collect();
+    targets.push((FROM_REST, LIFTED_TARGET_US));
     verdict::report(started, GROUP, &targets);
 }
