@@ -187,7 +187,8 @@ mod tests {
     use crate::messages::*;
     use crate::safety::*;
     use crate::spec::{
-        FrfSpec, GainSpec, InversionSpec, LawSpec, ReferenceSpec, Schedule, StageBounds, SweepEnd,
+        FrfSpec, GainSpec, InversionSpec, LawSpec, LiftedSpec, ReferenceSpec, Schedule,
+        StageBounds, SweepEnd,
     };
 
     const README: &str = include_str!("../README.md");
@@ -281,6 +282,20 @@ mod tests {
                 threshold_rel: 1e-9,
             },
             forgetting: 0.99,
+        })
+    }
+
+    fn lifted(name: &str) -> LawSpec {
+        LawSpec::Lifted(LiftedSpec {
+            name: name.into(),
+            gain: GainSpec {
+                schedule: Schedule::Harmonic,
+                floor: 0.0,
+                raised_cosine_eps: None,
+                threshold_rel: 1e-9,
+            },
+            taps: 128,
+            regularisation: 1e-3,
         })
     }
 
@@ -412,6 +427,7 @@ mod tests {
                 },
             )
             .into(),
+            config(lifted("ag-lifted"), ReferenceSpec::paper_chirp(100.0)).into(),
             config(
                 inversion("mfiic", Schedule::Constant { c: 1.0 }),
                 ReferenceSpec::Chirp {

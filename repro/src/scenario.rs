@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use ilc_core::law::change::DetectorConfig;
 use ilc_core::law::grammar::{self, Context, LawParams};
 use ilc_core::plant::{PlantSpec, TrialMode};
 use ilc_core::reference;
@@ -41,6 +42,10 @@ pub struct Scenario {
     /// `periodic` (Y = G·U exactly) or `transient` (each trial from rest).
     #[serde(default)]
     pub mode: TrialMode,
+    /// Limits every input meets: |u| ≤ u_max_rel·max|r|. None: no limits. In transient mode
+    /// the table then shows e*, the least RMS error from rest within them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub u_max_rel: Option<f64>,
     /// Standard deviations A of the output noise, one setting each.
     pub noise_std: Vec<f64>,
     /// Trial whose per-bin gains are plotted (the paper's Figure 5 uses 100).
@@ -56,6 +61,21 @@ pub struct Scenario {
     #[serde(default)]
     pub limits: Limits,
     pub laws: Vec<LawEntry>,
+    /// Detect plant changes from E_rms and restart the law on each (`[detector]`, its fields
+    /// optional); off when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detector: Option<DetectorConfig>,
+    /// Plants that take over at given trials (`[[plant_change]]` with `at` and `plant`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub plant_change: Vec<PlantChange>,
+}
+
+/// From trial `at` on, `plant` runs the trials.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantChange {
+    pub at: u64,
+    pub plant: PlantSpec,
 }
 
 fn one() -> u32 {
@@ -134,6 +154,7 @@ impl Scenario {
             seeds: 1,
             base_seed: 0,
             mode: TrialMode::Periodic,
+            u_max_rel: None,
             noise_std: PAPER_NOISE_STD.to_vec(),
             gains_at: Some(100),
             plant: PlantSpec::LinearMotor,
@@ -151,6 +172,8 @@ impl Scenario {
                 .iter()
                 .map(|name| preset_entry(name).expect("paper laws are presets"))
                 .collect(),
+            detector: None,
+            plant_change: Vec::new(),
         }
     }
 
@@ -290,7 +313,44 @@ impl Scenario {
             }
         }
         self.plant.build()?;
+        if self.u_max_rel.is_some() && (self.limits.u_min.is_some() || self.limits.u_max.is_some())
+        {
+            return bad("give `u_max_rel` or `limits.u_min`/`limits.u_max`, not both".into());
+        }
+        if let Some(rel) = self.u_max_rel {
+            if !(rel.is_finite() && rel > 0.0) {
+                return bad(format!("u_max_rel = {rel} must be finite and > 0"));
+            }
+        }
+        if let Some(d) = &self.detector {
+            d.check()?;
+        }
+        let mut after = 1;
+        for change in &self.plant_change {
+            if change.at <= after || change.at > self.trials {
+                return bad(format!(
+                    "plant_change at = {} must be after trial {after} and at most trials ({})",
+                    change.at, self.trials
+                ));
+            }
+            after = change.at;
+            change.plant.build()?;
+        }
         Ok(())
+    }
+
+    /// The limits of a setting with reference `r`: [`Scenario::limits`], with the amplitude
+    /// bounds ±u_max_rel·max|r| when `u_max_rel` is given.
+    pub fn limits(&self, r: &[f64]) -> Limits {
+        let peak = r.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        match self.u_max_rel {
+            Some(rel) => Limits {
+                u_min: Some(-rel * peak),
+                u_max: Some(rel * peak),
+                ..self.limits
+            },
+            None => self.limits,
+        }
     }
 
     /// The settings, reference-major: every reference with every noise level.
