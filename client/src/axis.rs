@@ -44,8 +44,9 @@ use clap::Args;
 use ilc_core::law::grammar::{self, Context, Family, LawParams, ScheduleKind};
 use ilc_link::Link;
 use ilc_proto::{
-    AxisConfig, AxisStatus, Guard, HoldAxis, LawSpec, Limits, Message, ReferenceSpec, ResetAxis,
-    ResumeAxis, RunSummary, Runs, RunsRequest, StageBounds, StopRule, SweepEnd,
+    AxisConfig, AxisStatus, DetectorConfig, Guard, HoldAxis, LawSpec, Limits, Message,
+    ReferenceSpec, ResetAxis, ResumeAxis, RunSummary, Runs, RunsRequest, StageBounds, StopRule,
+    SweepEnd,
 };
 use serde::Deserialize;
 
@@ -218,6 +219,15 @@ pub struct AxisParams {
     #[command(flatten)]
     #[serde(default)]
     pub guard: GuardParams,
+    /// Detect plant changes from E_rms and restart the law on each, by the default rule (an
+    /// axis file's `detector` table tunes it)
+    #[arg(long)]
+    #[serde(skip)]
+    pub detect_changes: bool,
+    /// The file's `detector` table (ratio, persist, warmup, smoothing, z).
+    #[arg(skip)]
+    #[serde(default)]
+    pub detector: Option<DetectorConfig>,
 }
 
 fn parse_range(s: &str) -> Result<(u64, u64), String> {
@@ -278,6 +288,8 @@ pub fn merge(flags: AxisParams, file: AxisParams) -> AxisParams {
             diverge_factor: f.guard.diverge_factor.or(d.guard.diverge_factor),
             abort_rms: f.guard.abort_rms.or(d.guard.abort_rms),
         },
+        detect_changes: f.detect_changes || d.detect_changes,
+        detector: f.detector.or(d.detector),
     }
 }
 
@@ -303,6 +315,12 @@ pub fn build_config(params: &AxisParams) -> Result<AxisConfig, Error> {
     ilc_proto::validate_axis_id(&id).map_err(|e| input(e.to_string()))?;
     let reference = build_reference(&params.reference)?;
     let (limits, guard) = build_envelope(&params.limits, &params.guard)?;
+    let detector = params
+        .detector
+        .or(params.detect_changes.then(DetectorConfig::default));
+    if let Some(d) = &detector {
+        ilc_core::law::change::validate(d)?;
+    }
     Ok(AxisConfig {
         id,
         law: build_law(&params.law, reference.len())?,
@@ -314,6 +332,7 @@ pub fn build_config(params: &AxisParams) -> Result<AxisConfig, Error> {
         },
         limits,
         guard,
+        detector,
     })
 }
 

@@ -72,6 +72,7 @@ pub fn outcome(outcome: ilc_proto::TrialOutcome) -> &'static str {
         ilc_proto::TrialOutcome::Learned => "learned",
         ilc_proto::TrialOutcome::Tripped => "tripped",
         ilc_proto::TrialOutcome::Held => "held",
+        ilc_proto::TrialOutcome::Restarted => "restarted",
     }
 }
 
@@ -127,8 +128,8 @@ mod tests {
         assert_eq!(utc(1_704_067_199_000), "2023-12-31T23:59:59Z");
         use ilc_proto::TrialOutcome::*;
         assert_eq!(
-            [Learned, Tripped, Held].map(outcome),
-            ["learned", "tripped", "held"]
+            [Learned, Tripped, Held, Restarted].map(outcome),
+            ["learned", "tripped", "held", "restarted"]
         );
     }
 }

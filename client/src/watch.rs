@@ -111,7 +111,8 @@ pub fn progress_line(p: &Progress) -> String {
 }
 
 /// `axis=x event=held trial=17 reason="diverged: ..." rollback_to=12` (no `rollback_to` when
-/// the input stayed), `axis=x event=resumed iteration=18`, `axis=x event=reset archived_run=1`.
+/// the input stayed), `axis=x event=resumed iteration=18`, `axis=x event=reset archived_run=1`,
+/// `axis=x event=plant-changed trial=502`.
 pub fn event_line(n: &EventNotice) -> String {
     match &n.event {
         AxisEvent::Held(hold) => {
@@ -131,6 +132,9 @@ pub fn event_line(n: &EventNotice) -> String {
         }
         AxisEvent::Reset { archived, .. } => {
             format!("axis={} event=reset archived_run={archived}", n.axis)
+        }
+        AxisEvent::PlantChanged { trial, .. } => {
+            format!("axis={} event=plant-changed trial={trial}", n.axis)
         }
     }
 }
@@ -221,6 +225,13 @@ mod tests {
                 unix_ms: 0
             })),
             "axis=x event=reset archived_run=1"
+        );
+        assert_eq!(
+            event_line(&notice(AxisEvent::PlantChanged {
+                trial: 502,
+                unix_ms: 0
+            })),
+            "axis=x event=plant-changed trial=502"
         );
     }
 }

@@ -187,8 +187,8 @@ mod tests {
     use crate::messages::*;
     use crate::safety::*;
     use crate::spec::{
-        FrfSpec, GainSpec, InversionSpec, LawSpec, LiftedSpec, ReferenceSpec, Schedule,
-        StageBounds, SweepEnd,
+        DetectorConfig, FrfSpec, GainSpec, InversionSpec, LawSpec, LiftedSpec, ReferenceSpec,
+        Schedule, StageBounds, SweepEnd,
     };
 
     const README: &str = include_str!("../README.md");
@@ -235,10 +235,11 @@ mod tests {
             gain: Some(gain()),
             unix_ms: 1_700_000_000_000 + iteration,
             clamp: iteration.is_multiple_of(2).then_some(clamp()),
-            outcome: match iteration % 3 {
+            outcome: match iteration % 4 {
                 0 => TrialOutcome::Learned,
                 1 => TrialOutcome::Tripped,
-                _ => TrialOutcome::Held,
+                2 => TrialOutcome::Held,
+                _ => TrialOutcome::Restarted,
             },
         }
     }
@@ -319,6 +320,7 @@ mod tests {
                 diverge_factor: Some(3.0),
                 abort_rms: None,
             },
+            detector: Some(DetectorConfig::default()),
         }
     }
 
@@ -493,6 +495,14 @@ mod tests {
                 event: AxisEvent::Reset {
                     archived: 1,
                     unix_ms: 2,
+                },
+            }
+            .into(),
+            EventNotice {
+                axis: "x".into(),
+                event: AxisEvent::PlantChanged {
+                    trial: 502,
+                    unix_ms: 3,
                 },
             }
             .into(),
@@ -706,6 +716,7 @@ mod tests {
                 diverge_factor: Some(3.0),
                 abort_rms: None,
             },
+            detector: None,
         });
         let u64le = |v: u64| v.to_le_bytes().to_vec();
         let f64le = |v: f64| v.to_le_bytes().to_vec();
@@ -737,6 +748,7 @@ mod tests {
             vec![1],    // guard: diverge_factor Some(
             f64le(3.0), //   3.0)
             vec![0],    // abort_rms None
+            vec![0],    // detector None
         ]
         .concat();
         assert_eq!(encode(&msg).unwrap(), expected);

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ProtoError;
 use crate::safety::{AxisEvent, ClampSummary, ClampTotals, Guard, Hold, Limits, TrialOutcome};
-use crate::spec::{LawSpec, ReferenceSpec, StageBounds};
+use crate::spec::{DetectorConfig, LawSpec, ReferenceSpec, StageBounds};
 
 /// Measured output of one trial, sent by a plant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -151,6 +151,8 @@ pub struct AxisConfig {
     pub stop: StopRule,
     pub limits: Limits,
     pub guard: Guard,
+    /// Detect plant changes and restart the law on each; `None`: never.
+    pub detector: Option<DetectorConfig>,
 }
 
 /// Mean RMS error over each stage's trials; `None` until the stage has a trial.
@@ -446,6 +448,7 @@ pub(crate) mod tests {
             stop: StopRule::default(),
             limits: Limits::default(),
             guard: Guard::default(),
+            detector: None,
         };
         let msg = Message::from(cfg.clone());
         assert_eq!(msg.name(), "CreateAxis");

@@ -142,6 +142,9 @@ pub enum TrialOutcome {
     Tripped,
     /// It was driven while the axis was held: recorded, not learned.
     Held,
+    /// Learned, and it showed the plant had changed: the law forgot its estimate and
+    /// restarted its schedule.
+    Restarted,
 }
 
 /// Something that happened to an axis besides a trial.
@@ -158,6 +161,11 @@ pub enum AxisEvent {
         archived: u64,
         unix_ms: u64,
     },
+    /// Trial `trial` showed the plant had changed; the law restarted from it.
+    PlantChanged {
+        trial: u64,
+        unix_ms: u64,
+    },
 }
 
 impl fmt::Display for AxisEvent {
@@ -170,6 +178,10 @@ impl fmt::Display for AxisEvent {
             AxisEvent::Reset { archived, .. } => {
                 write!(f, "reset: the old trials are run {archived}")
             }
+            AxisEvent::PlantChanged { trial, .. } => write!(
+                f,
+                "plant changed: trial {trial} stood out of the settled error; the law restarted"
+            ),
         }
     }
 }

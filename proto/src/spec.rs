@@ -211,6 +211,35 @@ impl ReferenceSpec {
     }
 }
 
+/// How an axis tells from its own E_rms that the plant has changed (`ilc_core::law::change`
+/// has the rule): on a change the law forgets its estimate and restarts its schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectorConfig {
+    /// E_rms over the settled level that counts as changed (> 1).
+    pub ratio: f64,
+    /// Trials in a row above it before a change is called (≥ 1).
+    pub persist: u32,
+    /// Trials after a start or change that are not tested.
+    pub warmup: u32,
+    /// Weight of a new trial in the settled level, in (0, 1].
+    pub smoothing: f64,
+    /// Standard deviations of a white-noise trial's E_rms² a change must stand out by.
+    pub z: f64,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        DetectorConfig {
+            ratio: 1.5,
+            persist: 3,
+            warmup: 5,
+            smoothing: 0.1,
+            z: 8.0,
+        }
+    }
+}
+
 /// Trial ranges (1-based, inclusive) over which the M-RMS stages E1, E2, E3 are averaged.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct StageBounds {

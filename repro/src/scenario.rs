@@ -323,7 +323,7 @@ impl Scenario {
             }
         }
         if let Some(d) = &self.detector {
-            d.check()?;
+            ilc_core::law::change::validate(d)?;
         }
         let mut after = 1;
         for change in &self.plant_change {

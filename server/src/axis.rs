@@ -12,6 +12,7 @@
 //! held, trials are recorded but not learned, until [`Axis::resume`].
 
 use ilc_core::envelope::Envelope;
+use ilc_core::law::change::ChangeDetector;
 use ilc_core::law::{self, Law};
 use ilc_core::{guard, reference, rms_error};
 use ilc_proto::{
@@ -40,6 +41,8 @@ pub struct Stats {
     pub run: u64,
     /// The input of the best trial so far, kept when the guard is on (the rollback target).
     pub best_input: Option<BestInput>,
+    /// The plant-change detector's state, when the axis has one.
+    pub detector: Option<ChangeDetector>,
 }
 
 /// The input a trial was driven with.
@@ -123,8 +126,10 @@ impl Axis {
         let mut law = law::build(&config.law, &reference)?;
         let mut u = reference.clone();
         let clamp = envelope.project(&mut u, None)?;
+        let detector = config.detector.map(ChangeDetector::new).transpose();
         let mut stats = Stats {
             run,
+            detector: detector.map_err(in_axis)?,
             ..Stats::default()
         };
         if let Some(clamp) = &clamp {
@@ -245,15 +250,17 @@ impl Axis {
                 event: Some(AxisEvent::Held(hold)),
             });
         }
-        self.learn(report, &mut record)?;
-        Ok(Outcome::Accepted {
-            record,
-            event: None,
-        })
+        let event = self.learn(report, &mut record)?;
+        Ok(Outcome::Accepted { record, event })
     }
 
-    /// Learns from trial i (driven with `current.u`) and makes u_{i+1} the current input.
-    fn learn(&mut self, report: &TrialReport, record: &mut TrialRecord) -> Result<(), Error> {
+    /// Learns from trial i (driven with `current.u`) and makes u_{i+1} the current input;
+    /// returns the plant change the trial showed, if it did.
+    fn learn(
+        &mut self,
+        report: &TrialReport,
+        record: &mut TrialRecord,
+    ) -> Result<Option<AxisEvent>, Error> {
         let mut u_next = std::mem::take(&mut self.spare);
         u_next.resize(self.reference.len(), 0.0);
         let info = match self.law.step(&report.y, record.iteration, &mut u_next) {
@@ -265,6 +272,18 @@ impl Axis {
         };
         record.gain = info.gain;
         record.outcome = TrialOutcome::Learned;
+        let n = self.reference.len();
+        let noise = self.law.noise_std();
+        let changed = self
+            .stats
+            .detector
+            .as_mut()
+            .is_some_and(|d| d.observe(record.e_rms, n, noise));
+        if changed {
+            // The law forgets its estimate and its clock; u_{i+1} is still its proposal.
+            self.law.restart();
+            record.outcome = TrialOutcome::Restarted;
+        }
         record.clamp = self.send(&mut u_next, true);
         if !self.config.guard.is_off() && self.stats.best_e_rms.is_none_or(|b| record.e_rms < b) {
             self.stats.best_input = Some(BestInput {
@@ -280,7 +299,10 @@ impl Axis {
         self.current.e_rms = Some(record.e_rms);
         self.current.clamp = record.clamp;
         self.current.held = None;
-        Ok(())
+        Ok(changed.then_some(AxisEvent::PlantChanged {
+            trial: record.iteration,
+            unix_ms: record.unix_ms,
+        }))
     }
 
     /// A trial of a held axis (the one that tripped the guard, or one driven while held):
@@ -447,7 +469,10 @@ impl Axis {
         stats.trials_done = i;
         stats.last_e_rms = Some(record.e_rms);
         // The best is over learned trials: the guard compares with it.
-        if record.outcome == TrialOutcome::Learned {
+        if matches!(
+            record.outcome,
+            TrialOutcome::Learned | TrialOutcome::Restarted
+        ) {
             stats.best_e_rms = Some(
                 stats
                     .best_e_rms
@@ -527,6 +552,7 @@ pub(crate) mod tests {
             stop,
             limits: ilc_proto::Limits::default(),
             guard: ilc_proto::Guard::default(),
+            detector: None,
         }
     }
 
@@ -948,5 +974,51 @@ pub(crate) mod tests {
             assert_eq!(err.code(), ilc_proto::ErrorCode::InvalidConfig);
             assert!(err.to_string().contains(name), "{err}");
         }
+    }
+
+    #[test]
+    fn a_plant_that_changes_is_detected_recorded_and_learned_again() {
+        let mut c = config("a", StopRule::default());
+        c.law = ilc_core::law::grammar::preset("ag-frf").unwrap();
+        c.detector = Some(ilc_proto::DetectorConfig::default());
+        let mut a = Axis::create(c).unwrap();
+        let mut before = 0.0;
+        for _ in 0..40 {
+            let r = strong_report(&a, 1.0);
+            let record = learn(&mut a, &r);
+            assert_eq!(record.outcome, TrialOutcome::Learned, "a false alarm");
+            before = record.e_rms;
+        }
+        // The plant's gain halves at trial 41.
+        let mut detected = None;
+        for _ in 0..10 {
+            let r = strong_report(&a, 0.5);
+            let Outcome::Accepted { record, event } = a.handle_report(&r, 1).unwrap() else {
+                panic!("not accepted");
+            };
+            if let Some(event) = event {
+                assert_eq!(record.outcome, TrialOutcome::Restarted);
+                assert!(
+                    matches!(event, AxisEvent::PlantChanged { trial, .. } if trial == record.iteration)
+                );
+                detected = Some(record.iteration);
+                break;
+            }
+        }
+        let at = detected.expect("the change was not detected within 10 trials");
+        assert!(at <= 45, "detected only at trial {at}");
+        // The detector's state is stored with the axis: a restored axis goes on identically.
+        let mut b = Axis::restore(&a.stored().unwrap()).unwrap();
+        let mut after = f64::INFINITY;
+        for _ in 0..30 {
+            let r = strong_report(&a, 0.5);
+            let (ra, rb) = (learn(&mut a, &r), learn(&mut b, &r));
+            assert_eq!(ra, rb);
+            after = ra.e_rms;
+        }
+        assert!(
+            after <= 1.05 * before.max(1e-9),
+            "E_rms {after:.3e} vs {before:.3e} before"
+        );
     }
 }

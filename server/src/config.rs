@@ -25,7 +25,8 @@ use ilc_core::law::grammar::{self, Context, LawParams};
 use ilc_core::reference::read_csv;
 use ilc_link::{LinkConfig, Mode};
 use ilc_proto::{
-    AxisConfig, Guard, LawSpec, Limits, ReferenceSpec, StageBounds, StopRule, DEFAULT_NAMESPACE,
+    AxisConfig, DetectorConfig, Guard, LawSpec, Limits, ReferenceSpec, StageBounds, StopRule,
+    DEFAULT_NAMESPACE,
 };
 use serde::Deserialize;
 
@@ -103,6 +104,8 @@ struct AxisSection {
     limits: Limits,
     #[serde(default)]
     guard: Guard,
+    /// `detector = {}` turns plant-change detection on with the default rule.
+    detector: Option<DetectorConfig>,
 }
 
 #[derive(Deserialize)]
@@ -187,6 +190,9 @@ impl AxisSection {
             reference_spec(self.reference, base).map_err(|m| format!("reference: {m}"))?;
         ilc_core::Envelope::new(&self.limits).map_err(|e| format!("limits: {e}"))?;
         ilc_core::guard::validate(&self.guard).map_err(|e| format!("guard: {e}"))?;
+        if let Some(d) = &self.detector {
+            ilc_core::law::change::validate(d).map_err(|e| format!("detector: {e}"))?;
+        }
         Ok(AxisConfig {
             id: self.id,
             law,
@@ -198,6 +204,7 @@ impl AxisSection {
             },
             limits: self.limits,
             guard: self.guard,
+            detector: self.detector,
         })
     }
 }

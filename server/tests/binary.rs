@@ -41,6 +41,7 @@ async fn prints_its_locator_serves_and_stops_on_sigterm() {
         stop: StopRule::default(),
         limits: Default::default(),
         guard: Default::default(),
+        detector: None,
     };
     let reply = link.request(&link.keys().admin(), &create.into()).await;
     assert!(matches!(reply, Ok(Message::AxisStatus(_))), "{reply:?}");

@@ -108,6 +108,7 @@ fn axis_config(id: &str) -> AxisConfig {
         stop: StopRule::default(),
         limits: Default::default(),
         guard: Default::default(),
+        detector: None,
     }
 }
 

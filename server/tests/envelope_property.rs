@@ -73,6 +73,7 @@ fn no_reply_is_ever_outside_the_limits() {
             stop: StopRule::default(),
             limits,
             guard: random_guard(&mut rng),
+            detector: None,
         };
         let r = ilc_core::reference::samples(&config.reference).unwrap();
         let envelope = Envelope::new(&limits).unwrap();

@@ -29,6 +29,7 @@ fn axis_config(id: &str) -> AxisConfig {
         stop: StopRule::default(),
         limits: Default::default(),
         guard: Default::default(),
+        detector: None,
     }
 }
 

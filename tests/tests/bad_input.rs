@@ -142,6 +142,7 @@ async fn oversized_creates_are_refused_and_the_server_keeps_running() {
         stop: Default::default(),
         limits: Default::default(),
         guard: Default::default(),
+        detector: None,
     };
     let admin = link.keys().admin();
     for n in [1usize << 37, usize::MAX] {

@@ -24,51 +24,25 @@ use serde::{Deserialize, Serialize};
 
 use crate::Error;
 
-/// How the detector decides.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct DetectorConfig {
-    /// E_rms over the settled level that counts as changed (> 1).
-    pub ratio: f64,
-    /// Trials in a row above it before a change is called (≥ 1).
-    pub persist: u32,
-    /// Trials after a start or change that are not tested.
-    pub warmup: u32,
-    /// Weight of a new trial in the level ℓ, in (0, 1].
-    pub smoothing: f64,
-    /// Standard deviations of a white-noise trial's E_rms² a change must stand out by.
-    pub z: f64,
-}
+/// How the detector decides: wire data (an axis's `detector`), defined in `ilc-proto`.
+pub use ilc_proto::DetectorConfig;
 
-impl Default for DetectorConfig {
-    fn default() -> Self {
-        DetectorConfig {
-            ratio: 1.5,
-            persist: 3,
-            warmup: 5,
-            smoothing: 0.1,
-            z: 8.0,
-        }
+/// Refuses a configuration that makes no sense, naming the setting.
+pub fn validate(config: &DetectorConfig) -> Result<(), Error> {
+    let bad = |m: &str| Err(Error::InvalidLaw(format!("change detector: {m}")));
+    if !(config.ratio.is_finite() && config.ratio > 1.0) {
+        return bad("ratio must be finite and > 1");
     }
-}
-
-impl DetectorConfig {
-    pub fn check(&self) -> Result<(), Error> {
-        let bad = |m: &str| Err(Error::InvalidLaw(format!("change detector: {m}")));
-        if !(self.ratio.is_finite() && self.ratio > 1.0) {
-            return bad("ratio must be finite and > 1");
-        }
-        if self.persist == 0 {
-            return bad("persist must be at least 1");
-        }
-        if !(self.smoothing > 0.0 && self.smoothing <= 1.0) {
-            return bad("smoothing must be in (0, 1]");
-        }
-        if !(self.z.is_finite() && self.z > 0.0) {
-            return bad("z must be finite and > 0");
-        }
-        Ok(())
+    if config.persist == 0 {
+        return bad("persist must be at least 1");
     }
+    if !(config.smoothing > 0.0 && config.smoothing <= 1.0) {
+        return bad("smoothing must be in (0, 1]");
+    }
+    if !(config.z.is_finite() && config.z > 0.0) {
+        return bad("z must be finite and > 0");
+    }
+    Ok(())
 }
 
 /// The detector of one axis.
@@ -85,7 +59,7 @@ pub struct ChangeDetector {
 
 impl ChangeDetector {
     pub fn new(config: DetectorConfig) -> Result<Self, Error> {
-        config.check()?;
+        validate(&config)?;
         Ok(ChangeDetector {
             config,
             level: None,

@@ -25,6 +25,7 @@ pub fn axis_config(id: String, n: usize) -> AxisConfig {
         stop: StopRule::default(),
         limits: Default::default(),
         guard: Default::default(),
+        detector: None,
     }
 }
 

@@ -71,6 +71,7 @@ pub fn axis_record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
             stop: old.config.stop,
             limits: Limits::default(),
             guard: Guard::default(),
+            detector: None,
         },
         current: NextInput {
             axis: old.current.axis,
