@@ -46,27 +46,37 @@ type Step = fn(&WriteTransaction, &Path) -> Result<(), Error>;
 
 const STEPS: [Step; STORE_SCHEMA as usize] = [v0_to_v1, v1_to_v2];
 
-/// Schema 0 → 1: every axis split into its record and its law's state, every trial record's
-/// gain made optional. A value that does not convert stops the upgrade, naming it.
-fn v0_to_v1(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
-    let bad = |what: String| {
-        move |source| Error::Upgrade {
-            path: path.into(),
-            what,
-            source: Box::new(source),
-        }
-    };
-    let mut axes = txn
-        .open_table(AXES)
-        .map_err(failed(path, "open the axes table"))?;
-    let old: Vec<(String, Vec<u8>)> = axes
-        .iter()
+/// Every (id, value) of the axes table, copied out so the table can be written.
+fn every_axis(
+    axes: &redb::Table<&str, &[u8]>,
+    path: &Path,
+) -> Result<Vec<(String, Vec<u8>)>, Error> {
+    axes.iter()
         .map_err(failed(path, "read the axes table"))?
         .map(|entry| {
             let (id, bytes) = entry.map_err(failed(path, "read the axes table"))?;
             Ok((id.value().to_string(), bytes.value().to_vec()))
         })
-        .collect::<Result<_, Error>>()?;
+        .collect()
+}
+
+/// The error for a value `what` that does not convert.
+fn cannot_upgrade(path: &Path, what: String) -> impl FnOnce(Error) -> Error + '_ {
+    move |source| Error::Upgrade {
+        path: path.into(),
+        what,
+        source: Box::new(source),
+    }
+}
+
+/// Schema 0 → 1: every axis split into its record and its law's state, every trial record's
+/// gain made optional. A value that does not convert stops the upgrade, naming it.
+fn v0_to_v1(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
+    let bad = |what: String| cannot_upgrade(path, what);
+    let mut axes = txn
+        .open_table(AXES)
+        .map_err(failed(path, "open the axes table"))?;
+    let old = every_axis(&axes, path)?;
     let mut laws = txn
         .open_table(LAW_STATE)
         .map_err(failed(path, "create the law state table"))?;
@@ -102,24 +112,11 @@ fn v0_to_v1(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
 /// Schema 1 → 2: every axis record gains empty limits and guard and run 1; every trial moves
 /// from `history` to run 1 of `trials`, learned and unclamped; `history` is dropped.
 fn v1_to_v2(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
-    let bad = |what: String| {
-        move |source| Error::Upgrade {
-            path: path.into(),
-            what,
-            source: Box::new(source),
-        }
-    };
+    let bad = |what: String| cannot_upgrade(path, what);
     let mut axes = txn
         .open_table(AXES)
         .map_err(failed(path, "open the axes table"))?;
-    let old: Vec<(String, Vec<u8>)> = axes
-        .iter()
-        .map_err(failed(path, "read the axes table"))?
-        .map(|entry| {
-            let (id, bytes) = entry.map_err(failed(path, "read the axes table"))?;
-            Ok((id.value().to_string(), bytes.value().to_vec()))
-        })
-        .collect::<Result<_, Error>>()?;
+    let old = every_axis(&axes, path)?;
     for (id, bytes) in old {
         let record = schema_v1::axis_record(&bytes).map_err(bad(format!("axis {id:?}")))?;
         axes.insert(id.as_str(), record.as_slice())
