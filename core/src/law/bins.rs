@@ -99,19 +99,7 @@ impl Bins {
     /// Checks the trial and loads Y_i; returns the measured E_rms. Nothing is changed when the
     /// trial is refused, and nothing after this can fail, so a step either happens whole or not.
     pub fn load(&mut self, y: &[f64], iteration: u64, u_next: &[f64]) -> Result<f64, Error> {
-        let n = self.len();
-        check_len("y", y, n)?;
-        check_len("u_next", u_next, n)?;
-        check_finite("y", y)?;
-        if iteration == 0 {
-            return Err(Error::BadIteration(iteration));
-        }
-        if iteration <= self.last_iteration {
-            return Err(Error::AlreadyLearned {
-                iteration,
-                last: self.last_iteration,
-            });
-        }
+        check_trial(y, u_next, self.len(), iteration, self.last_iteration)?;
         self.spectrum.forward(y, &mut self.y)?;
         Ok(rms_error(&self.reference, y))
     }
@@ -206,6 +194,27 @@ fn summarise(iteration_gain: f64, gains: &[f64]) -> GainSummary {
         summary.mean = sum / summary.bins_updated as f64;
     }
     summary
+}
+
+/// The checks every law makes of a trial before it changes anything: `y` and `u_next` have the
+/// law's `n` samples, `y` is finite, and `iteration` comes after `last`, the last trial learned.
+pub(crate) fn check_trial(
+    y: &[f64],
+    u_next: &[f64],
+    n: usize,
+    iteration: u64,
+    last: u64,
+) -> Result<(), Error> {
+    check_len("y", y, n)?;
+    check_len("u_next", u_next, n)?;
+    check_finite("y", y)?;
+    if iteration == 0 {
+        return Err(Error::BadIteration(iteration));
+    }
+    if iteration <= last {
+        return Err(Error::AlreadyLearned { iteration, last });
+    }
+    Ok(())
 }
 
 pub fn check_len(what: &'static str, x: &[f64], expected: usize) -> Result<(), Error> {

@@ -41,6 +41,7 @@ use ilc_proto::{GainSpec, LawSpec, LiftedSpec};
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
+use super::bins::check_trial;
 use super::gain::Gain;
 use super::grammar::LawParams;
 use super::spectrum::Spectrum;
@@ -580,18 +581,7 @@ impl Law for LiftedLaw {
 
     fn step(&mut self, y: &[f64], iteration: u64, u_next: &mut [f64]) -> Result<StepInfo, Error> {
         let n = self.len();
-        check_len("y", y, n)?;
-        check_len("u_next", u_next, n)?;
-        check_finite("y", y)?;
-        if iteration == 0 {
-            return Err(Error::BadIteration(iteration));
-        }
-        if iteration <= self.last_iteration {
-            return Err(Error::AlreadyLearned {
-                iteration,
-                last: self.last_iteration,
-            });
-        }
+        check_trial(y, u_next, n, iteration, self.last_iteration)?;
         // Nothing below can fail but the FFTs, which cannot for these lengths.
         let e_rms = rms_error(&self.reference, y);
         self.s_yy += dot(y, y);
