@@ -291,14 +291,7 @@ impl Axis {
                 u: self.current.u.clone(),
             });
         }
-        self.account(record);
-        let u_i = std::mem::replace(&mut self.current.u, u_next);
-        self.spare = u_i;
-        self.current.iteration = record.iteration + 1;
-        self.current.gain = info.gain;
-        self.current.e_rms = Some(record.e_rms);
-        self.current.clamp = record.clamp;
-        self.current.held = None;
+        self.advance(record, u_next, info.gain, None);
         Ok(changed.then_some(AxisEvent::PlantChanged {
             trial: record.iteration,
             unix_ms: record.unix_ms,
@@ -315,14 +308,25 @@ impl Axis {
             _ => u_next.extend_from_slice(&self.current.u),
         }
         record.clamp = self.send(&mut u_next, false);
+        self.advance(record, u_next, None, Some(hold));
+    }
+
+    /// Accounts for trial `record` and makes `u_next` the input of the next trial; u_i's
+    /// buffer is kept to write u_{i+2} into.
+    fn advance(
+        &mut self,
+        record: &TrialRecord,
+        u_next: Vec<f64>,
+        gain: Option<ilc_proto::GainSummary>,
+        held: Option<Hold>,
+    ) {
         self.account(record);
-        let u_i = std::mem::replace(&mut self.current.u, u_next);
-        self.spare = u_i;
+        self.spare = std::mem::replace(&mut self.current.u, u_next);
         self.current.iteration = record.iteration + 1;
-        self.current.gain = None;
+        self.current.gain = gain;
         self.current.e_rms = Some(record.e_rms);
         self.current.clamp = record.clamp;
-        self.current.held = Some(hold);
+        self.current.held = held;
     }
 
     /// Projects `u` onto the limits around the current input, and tells the law what is sent
