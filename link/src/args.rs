@@ -31,7 +31,24 @@ pub struct LinkArgs {
 
 impl LinkArgs {
     /// `defaults` with every field given on the command line or in the environment replaced.
-    pub fn into_config(self, defaults: LinkConfig) -> LinkConfig {
+    ///
+    /// A Zenoh file given here also beats the defaults' endpoints where it names its own
+    /// (`connect/endpoints`, `listen/endpoints`), so that a deployment file such as
+    /// `ilc-server certs` writes (`tls/…` endpoints) works without repeating them as flags.
+    pub fn into_config(self, mut defaults: LinkConfig) -> LinkConfig {
+        if let Some(file) = self
+            .zenoh_config
+            .as_ref()
+            .and_then(|path| zenoh::Config::from_file(path).ok())
+        {
+            let names = |key: &str| !crate::security::endpoints(&file, key).is_empty();
+            if names("connect/endpoints") {
+                defaults.connect.clear();
+            }
+            if names("listen/endpoints") {
+                defaults.listen.clear();
+            }
+        }
         let or = |given: Vec<String>, default: Vec<String>| {
             if given.is_empty() {
                 default

@@ -28,6 +28,20 @@ pub enum Error {
         endpoints: Vec<String>,
         timeout_ms: u128,
     },
+    /// The query was closed with no reply long before the timeout. Zenoh's access control
+    /// does exactly this to a query it refuses (the router drops it and sends the querier its
+    /// final message at once, with no error of its own), and so does a router that knows no
+    /// queryable for the key; with a server up, which serves every key it owns under a
+    /// wildcard, that leaves a denial.
+    #[error("request on {key} was denied by access control: the query closed with no reply after {after_ms} ms, long before the {timeout_ms} ms timeout (or nothing serves {key})")]
+    Denied {
+        key: String,
+        after_ms: u128,
+        timeout_ms: u128,
+    },
+    /// A security setting this build cannot honour; refused before the session opens.
+    #[error("zenoh setting {setting} cannot be honoured: {reason}")]
+    Unsupported { setting: String, reason: String },
     /// The server answered with an `ErrorReply`.
     #[error("server refused: {code}: {message}")]
     Refused { code: ErrorCode, message: String },

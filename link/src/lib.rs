@@ -9,6 +9,7 @@ mod error;
 mod handler;
 mod link;
 pub mod logging;
+pub mod security;
 
 pub use args::LinkArgs;
 pub use config::{LinkConfig, Mode, DEFAULT_TIMEOUT};

@@ -15,6 +15,11 @@ use crate::handler::QuietFifo;
 /// Grace on top of Zenoh's own query timeout before we give up on the reply channel.
 const CHANNEL_GRACE: Duration = Duration::from_millis(200);
 
+/// A query that Zenoh closes, unanswered, within this fraction of the timeout was finished
+/// by a router rather than timed out: see [`Error::Denied`]. Denials come back in
+/// milliseconds; Zenoh's own timeout closes the channel at the full timeout.
+const DENIED_FRACTION: u32 = 2;
+
 pub struct Link {
     session: zenoh::Session,
     keys: Keys,
@@ -33,6 +38,14 @@ impl Link {
             .map(|e| with_free_port(e))
             .collect::<Result<_, _>>()?;
         let zenoh_config = zenoh_config(&config)?;
+        if config.listen.is_empty() {
+            // The file's own endpoints, so that `locators` still says where we listen.
+            config.listen = zenoh_config
+                .get_json("listen/endpoints")
+                .ok()
+                .and_then(|s| serde_json::from_str(&s).ok())
+                .unwrap_or_default();
+        }
         tracing::debug!(mode = config.mode.as_str(), connect = ?config.connect, listen = ?config.listen, "opening zenoh session");
         let session = zenoh::open(zenoh_config).await.map_err(|e| Error::Open {
             mode: config.mode.as_str(),
@@ -71,13 +84,21 @@ impl Link {
     /// Sends `msg` to the queryable on `key` and decodes the first reply. An `ErrorReply`
     /// comes back as [`Error::Refused`].
     pub async fn request(&self, key: &str, msg: &Message) -> Result<Message, Error> {
+        let sent = tokio::time::Instant::now();
         let replies = self.query(key, msg, QueryTarget::BestMatching).await?;
-        let reply = tokio::time::timeout(self.config.timeout + CHANNEL_GRACE, replies.recv_async())
-            .await
-            .ok()
-            .and_then(Result::ok)
-            .ok_or_else(|| self.no_reply(key))?;
-        decode_reply(reply)
+        match tokio::time::timeout(self.config.timeout + CHANNEL_GRACE, replies.recv_async()).await
+        {
+            Ok(Ok(reply)) => decode_reply(reply),
+            // The channel closed: Zenoh finished the query without a reply.
+            Ok(Err(_)) if sent.elapsed() < self.config.timeout / DENIED_FRACTION => {
+                Err(Error::Denied {
+                    key: key.to_string(),
+                    after_ms: sent.elapsed().as_millis(),
+                    timeout_ms: self.config.timeout.as_millis(),
+                })
+            }
+            _ => Err(self.no_reply(key)),
+        }
     }
 
     /// Sends `msg` to every queryable matching `key` (a wildcard status key, say) and decodes
@@ -197,6 +218,7 @@ fn zenoh_config(config: &LinkConfig) -> Result<zenoh::Config, Error> {
         insert(&mut z, "connect/timeout_ms", &ms)?;
         insert(&mut z, "connect/exit_on_failure", "true")?;
     }
+    crate::security::check(&z)?;
     Ok(z)
 }
 
@@ -214,14 +236,14 @@ fn json_list(items: &[String]) -> String {
     format!("[{}]", items.join(","))
 }
 
-/// `tcp/HOST:0` (optionally followed by `#…` options) with 0 replaced by a port that is free
+/// `tcp/HOST:0` or `tls/HOST:0` (optionally followed by `#…` options) with 0 replaced by a port that is free
 /// now; any other endpoint unchanged.
 fn with_free_port(endpoint: &str) -> Result<String, Error> {
     let (address, options) = match endpoint.split_once('#') {
         Some((a, o)) => (a, Some(o)),
         None => (endpoint, None),
     };
-    let Some(socket) = address.strip_prefix("tcp/") else {
+    let Some((protocol @ ("tcp" | "tls"), socket)) = address.split_once('/') else {
         return Ok(endpoint.to_string());
     };
     let Some((host, "0")) = socket.rsplit_once(':') else {
@@ -231,7 +253,7 @@ fn with_free_port(endpoint: &str) -> Result<String, Error> {
         .and_then(|l| l.local_addr())
         .map_err(|e| Error::Config(format!("cannot find a free port for {endpoint}: {e}")))?
         .port();
-    let mut out = format!("tcp/{host}:{port}");
+    let mut out = format!("{protocol}/{host}:{port}");
     if let Some(options) = options {
         out.push('#');
         out.push_str(options);
@@ -258,6 +280,7 @@ mod tests {
             with_free_port("tcp/127.0.0.1:7447").unwrap(),
             "tcp/127.0.0.1:7447"
         );
+        assert!(!with_free_port("tls/localhost:0").unwrap().ends_with(":0"));
     }
 
     #[test]

@@ -86,8 +86,54 @@ async fn request_reaches_a_queryable_and_decodes_the_reply() {
 }
 
 #[tokio::test(flavor = "multi_thread")]
-async fn request_nobody_answers_is_no_reply_naming_the_key() {
+async fn a_query_closed_at_once_without_a_reply_is_denied_naming_the_key() {
+    // Nothing serves the status key: the router closes the query at once, as access control
+    // does with a query it refuses.
     let server = responder().await;
+    let endpoint = server.locators()[0].clone();
+    let client = Link::open(short(LinkConfig::client(endpoint.clone())))
+        .await
+        .unwrap();
+    let key = client.keys().status("a1");
+    let msg = Message::from(InputRequest { axis: "a1".into() });
+    match client.request(&key, &msg).await {
+        Err(err @ Error::Denied { .. }) => {
+            let Error::Denied {
+                key: k, after_ms, ..
+            } = &err
+            else {
+                unreachable!()
+            };
+            assert_eq!(k, &key);
+            assert!(*after_ms < 250, "{err}");
+            assert!(
+                err.to_string().contains("denied by access control"),
+                "{err}"
+            );
+        }
+        other => panic!("expected Denied, got {other:?}"),
+    }
+    client.close().await.unwrap();
+    server.close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_queryable_that_never_answers_is_no_reply_naming_the_key() {
+    let server = Link::open(short(LinkConfig::listener("tcp/127.0.0.1:0")))
+        .await
+        .unwrap();
+    let queryable = server
+        .session()
+        .declare_queryable(server.keys().status("*"))
+        .await
+        .unwrap();
+    // Hold every query unanswered, so only the timeout ends it.
+    let held = tokio::spawn(async move {
+        let mut held = Vec::new();
+        while let Ok(query) = queryable.recv_async().await {
+            held.push(query);
+        }
+    });
     let endpoint = server.locators()[0].clone();
     let client = Link::open(short(LinkConfig::client(endpoint.clone())))
         .await
@@ -105,6 +151,7 @@ async fn request_nobody_answers_is_no_reply_naming_the_key() {
     }
     client.close().await.unwrap();
     server.close().await.unwrap();
+    held.abort();
 }
 
 #[tokio::test(flavor = "multi_thread")]
