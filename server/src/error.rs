@@ -51,6 +51,15 @@ pub enum Error {
     },
     #[error("{0}")]
     Unexpected(String),
+    /// `ilc-server certs` was asked for something it cannot make.
+    #[error("certs: {0}")]
+    Certs(String),
+    #[error("certs: cannot {what}")]
+    CertGen {
+        what: String,
+        #[source]
+        source: rcgen::Error,
+    },
     #[error(transparent)]
     Proto(#[from] ProtoError),
     #[error("state store: {0}")]
@@ -165,6 +174,7 @@ impl Error {
             | Error::Upgrade { .. } => ErrorCode::Storage,
             Error::Batch(e) => e.code(),
             Error::Link(_) | Error::ShuttingDown => ErrorCode::Internal,
+            Error::Certs(_) | Error::CertGen { .. } => ErrorCode::InvalidConfig,
         }
     }
 }

@@ -5,6 +5,7 @@ mod error;
 
 pub mod axis;
 mod axis_task;
+pub mod certs;
 mod clock;
 pub mod committer;
 pub mod config;

@@ -10,8 +10,10 @@ use ilc_server::{Server, ServerConfig};
 
 /// ILC trial server: learns a better input for every axis after every trial.
 #[derive(Parser)]
-#[command(version)]
+#[command(version, args_conflicts_with_subcommands = true)]
 struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
     /// TOML configuration file (see server/ilc-server.example.toml); without one, an
     /// embedded default: namespace ilc, listen on tcp/127.0.0.1:7447, state in ./ilc-state
     #[arg(long, env = "ILC_SERVER_CONFIG", value_name = "FILE")]
@@ -23,6 +25,13 @@ struct Cli {
     link: LinkArgs,
 }
 
+#[derive(clap::Subcommand)]
+enum Command {
+    /// Make a lab CA, a certificate per subject (CN = its name) and the server's, and Zenoh
+    /// files for mutual TLS with access control by role (README: Secure deployment)
+    Certs(ilc_server::certs::CertsArgs),
+}
+
 /// Store reads, axis creation and the replies to status, history and admin queries run on
 /// tokio's blocking pool (trials do not: see axis_task.rs). A few threads per core serve them
 /// all; tokio's default ceiling (512) lets a burst start a thread, with its stack and malloc
@@ -30,18 +39,35 @@ struct Cli {
 const BLOCKING_THREADS_PER_CORE: usize = 4;
 
 fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    if let Some(Command::Certs(args)) = &cli.command {
+        return certs(args);
+    }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     tokio::runtime::Builder::new_multi_thread()
         .max_blocking_threads(BLOCKING_THREADS_PER_CORE * cores)
         .enable_all()
         .build()
         .context("starting the async runtime")?
-        .block_on(serve())
+        .block_on(serve(cli))
 }
 
-async fn serve() -> anyhow::Result<()> {
+fn certs(args: &ilc_server::certs::CertsArgs) -> anyhow::Result<()> {
+    let written = ilc_server::certs::write(args).context("making the lab certificates")?;
+    let mut out = std::io::stdout().lock();
+    writeln!(
+        out,
+        "server: ilc-server --zenoh-config {}",
+        written.server_config.display()
+    )?;
+    for (name, path) in &written.subject_configs {
+        writeln!(out, "{name}: --zenoh-config {}", path.display())?;
+    }
+    Ok(())
+}
+
+async fn serve(cli: Cli) -> anyhow::Result<()> {
     ilc_link::logging::init(tracing::Level::INFO);
-    let cli = Cli::parse();
     let mut config = match &cli.config {
         Some(path) => ServerConfig::load(path)?,
         None => ServerConfig::embedded_default(),
