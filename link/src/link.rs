@@ -88,6 +88,8 @@ impl Link {
         let replies = self.query(key, msg, QueryTarget::BestMatching).await?;
         match tokio::time::timeout(self.config.timeout + CHANNEL_GRACE, replies.recv_async()).await
         {
+            // Zenoh ends a query that timed out with an error reply of its own.
+            Ok(Ok(reply)) if is_timeout(&reply) => Err(self.no_reply(key)),
             Ok(Ok(reply)) => decode_reply(reply),
             // The channel closed: Zenoh finished the query without a reply.
             Ok(Err(_)) if sent.elapsed() < self.config.timeout / DENIED_FRACTION => {
@@ -165,6 +167,14 @@ impl Link {
             .await
             .map_err(|e| Error::zenoh("close the session", e))
     }
+}
+
+/// The error reply Zenoh makes itself when a query's timeout passes.
+fn is_timeout(reply: &zenoh::query::Reply) -> bool {
+    reply
+        .result()
+        .err()
+        .is_some_and(|e| e.payload().to_bytes().as_ref() == b"Timeout")
 }
 
 fn decode_reply(reply: zenoh::query::Reply) -> Result<Message, Error> {
