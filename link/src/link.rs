@@ -38,13 +38,12 @@ impl Link {
             .map(|e| with_free_port(e))
             .collect::<Result<_, _>>()?;
         let zenoh_config = zenoh_config(&config)?;
+        // The file's own endpoints, so that `locators` and errors still name them.
         if config.listen.is_empty() {
-            // The file's own endpoints, so that `locators` still says where we listen.
-            config.listen = zenoh_config
-                .get_json("listen/endpoints")
-                .ok()
-                .and_then(|s| serde_json::from_str(&s).ok())
-                .unwrap_or_default();
+            config.listen = crate::security::endpoints(&zenoh_config, "listen/endpoints");
+        }
+        if config.connect.is_empty() {
+            config.connect = crate::security::endpoints(&zenoh_config, "connect/endpoints");
         }
         tracing::debug!(mode = config.mode.as_str(), connect = ?config.connect, listen = ?config.listen, "opening zenoh session");
         let session = zenoh::open(zenoh_config).await.map_err(|e| Error::Open {

@@ -267,6 +267,8 @@ pub fn write(args: &CertsArgs) -> Result<Written, Error> {
                     "root_ca_certificate": ca_path,
                     "connect_certificate": files.path(&format!("{name}.pem")),
                     "connect_private_key": files.path(&format!("{name}-key.pem")),
+                    // Without it Zenoh's TLS client does not present its certificate.
+                    "enable_mtls": true,
                 } } },
             });
             let path = files.create(

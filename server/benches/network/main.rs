@@ -7,7 +7,8 @@
 //! ```
 //!
 //! Prints: the trial round trip (plant report → next input) p50/p99 with immediate and
-//! relaxed durability beside its baselines; where a round trip goes (the plant's link, the
+//! relaxed durability beside its baselines, and relaxed over mutual TLS with access control
+//! (what `ilc-server certs` sets up) against plain TCP; where a round trip goes (the plant's link, the
 //! server's two hand-offs and its reply send, timed on an echo that does no work, and the
 //! server's parts timed alone: codec, the axis task's learning and encoding, store commits);
 //! trials per second with 1 and 64 axes; and the resident memory of a real `ilc-server`
@@ -75,6 +76,8 @@ struct Args {
 const IMMEDIATE_OVER_BASELINE: f64 = 1.3;
 /// Relaxed round trip p50 over echo p50.
 const RELAXED_OVER_ECHO: f64 = 1.5;
+/// Relaxed round trip p50 over mutual TLS with access control, over plain TCP's.
+const TLS_OVER_TCP: f64 = 1.15;
 /// Trials per second with 64 axes, immediate durability.
 const TRIALS_PER_S_64_AXES: f64 = 5000.0;
 /// VmRSS after the trials and VmHWM of a server with 1000 axes.
@@ -107,6 +110,7 @@ async fn main() -> anyhow::Result<()> {
     latency_row(&format!("write + fsync {stored_bytes} B"), &l.fsync);
     latency_row("trial round trip, immediate", &l.immediate);
     latency_row("trial round trip, relaxed", &l.relaxed);
+    latency_row("trial round trip, relaxed, mTLS + ACL", &l.relaxed_tls);
     println!();
     latency_header("where a round trip goes (ms)");
     latency_row("echo via the plant's Link::request", &l.link_echo);
@@ -136,6 +140,13 @@ async fn main() -> anyhow::Result<()> {
         &format!("{ratio_relaxed:.2}"),
         &format!("≤ {RELAXED_OVER_ECHO:.2}"),
         ratio_relaxed <= RELAXED_OVER_ECHO,
+    );
+    let ratio_tls = l.relaxed_tls.p50() / l.relaxed.p50();
+    target_row(
+        "relaxed over mTLS + ACL / over TCP",
+        &format!("{ratio_tls:.2}"),
+        &format!("≤ {TLS_OVER_TCP:.2}"),
+        ratio_tls <= TLS_OVER_TCP,
     );
     println!();
 

@@ -5,8 +5,9 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
-use ilc_link::Link;
+use ilc_link::{Link, LinkConfig};
 use ilc_proto::{InputRequest, NextInput};
+use ilc_server::certs::{self, CertsArgs, Written};
 use ilc_server::{Durability, Server};
 
 use crate::echo::{Echo, HandoffEcho, Hops, LinkEcho};
@@ -25,13 +26,56 @@ struct Plant {
     key: String,
     input: NextInput,
     _dir: tempfile::TempDir,
+    _certs: Option<tempfile::TempDir>,
 }
 
 impl Plant {
     async fn start(args: &Args, scratch: &Path, durability: Durability) -> anyhow::Result<Plant> {
-        let (config, dir) = server_config(scratch, durability, 1, args.n)?;
+        Plant::start_with(args, scratch, durability, None).await
+    }
+
+    /// The same over mutual TLS with access control, as `ilc-server certs` sets them up.
+    async fn start_tls(
+        args: &Args,
+        scratch: &Path,
+        durability: Durability,
+    ) -> anyhow::Result<Plant> {
+        let certs = tempfile::tempdir_in(scratch)?;
+        let written = certs::write(&CertsArgs {
+            out: certs.path().join("lab"),
+            plant: vec!["ax0".into()],
+            viewer: vec![],
+            admin: vec![],
+            endpoint: "tls/127.0.0.1:7447".into(),
+            namespace: ilc_proto::DEFAULT_NAMESPACE.into(),
+        })?;
+        let mut plant =
+            Plant::start_with(args, scratch, durability, Some((&written, certs.path()))).await?;
+        plant._certs = Some(certs);
+        Ok(plant)
+    }
+
+    async fn start_with(
+        args: &Args,
+        scratch: &Path,
+        durability: Durability,
+        tls: Option<(&Written, &Path)>,
+    ) -> anyhow::Result<Plant> {
+        let (mut config, dir) = server_config(scratch, durability, 1, args.n)?;
+        if let Some((written, _)) = tls {
+            config.link.listen = vec!["tls/127.0.0.1:0".into()];
+            config.link.zenoh_config = Some(written.server_config.clone());
+        }
         let server = Server::start(config).await?;
-        let link = client_of(&server.locators()[0]).await?;
+        let link = match tls {
+            None => client_of(&server.locators()[0]).await?,
+            Some((written, _)) => {
+                let mut config = LinkConfig::client(&server.locators()[0]);
+                config.timeout = Duration::from_secs(60);
+                config.zenoh_config = Some(written.subject_configs[0].1.clone());
+                Link::open(config).await?
+            }
+        };
         let key = link.keys().trial("ax0");
         let input = next(&link, &key, InputRequest { axis: "ax0".into() }.into()).await?;
         Ok(Plant {
@@ -40,6 +84,7 @@ impl Plant {
             key,
             input,
             _dir: dir,
+            _certs: None,
         })
     }
 
@@ -76,6 +121,8 @@ pub struct Latencies {
     pub parts: [Samples; 4],
     pub immediate: Samples,
     pub relaxed: Samples,
+    /// `relaxed` over mutual TLS with access control.
+    pub relaxed_tls: Samples,
 }
 
 pub async fn latencies(
@@ -93,7 +140,8 @@ pub async fn latencies(
     let mut parts = Parts::start(scratch, args.n)?;
     let mut immediate = Plant::start(args, scratch, Durability::Immediate).await?;
     let mut relaxed = Plant::start(args, scratch, Durability::Relaxed).await?;
-    let mut times: [Vec<Duration>; 10] = Default::default();
+    let mut relaxed_tls = Plant::start_tls(args, scratch, Durability::Relaxed).await?;
+    let mut times: [Vec<Duration>; 11] = Default::default();
     for i in 0..args.warmup + args.samples {
         let [codec, axis_task, durable, lazy] = parts.sample()?;
         let taken = [
@@ -107,6 +155,7 @@ pub async fn latencies(
             lazy,
             immediate.sample().await?,
             relaxed.sample().await?,
+            relaxed_tls.sample().await?,
         ];
         if i >= args.warmup {
             for (t, d) in times.iter_mut().zip(taken) {
@@ -119,7 +168,8 @@ pub async fn latencies(
     let hops = handoff_echo.stop(args.warmup).await?;
     immediate.stop().await?;
     relaxed.stop().await?;
-    let [echo, link_echo, handoff_echo, fsync, codec, axis_task, durable, lazy, immediate, relaxed] =
+    relaxed_tls.stop().await?;
+    let [echo, link_echo, handoff_echo, fsync, codec, axis_task, durable, lazy, immediate, relaxed, relaxed_tls] =
         times.map(Samples::new);
     Ok(Latencies {
         echo,
@@ -130,5 +180,6 @@ pub async fn latencies(
         parts: [codec, axis_task, durable, lazy],
         immediate,
         relaxed,
+        relaxed_tls,
     })
 }
