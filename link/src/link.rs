@@ -20,6 +20,10 @@ const CHANNEL_GRACE: Duration = Duration::from_millis(200);
 /// milliseconds; Zenoh's own timeout closes the channel at the full timeout.
 const DENIED_FRACTION: u32 = 2;
 
+/// How long [`Link::request`] looks for a server's liveliness token before calling a
+/// query closed unanswered a denial.
+const SERVER_CHECK: Duration = Duration::from_secs(1);
+
 pub struct Link {
     session: zenoh::Session,
     keys: Keys,
@@ -92,11 +96,19 @@ impl Link {
             Ok(Ok(reply)) => decode_reply(reply),
             // The channel closed: Zenoh finished the query without a reply.
             Ok(Err(_)) if sent.elapsed() < self.config.timeout / DENIED_FRACTION => {
-                Err(Error::Denied {
-                    key: key.to_string(),
-                    after_ms: sent.elapsed().as_millis(),
-                    timeout_ms: self.config.timeout.as_millis(),
-                })
+                let after_ms = sent.elapsed().as_millis();
+                // A router with no server behind it (one restarting, say) closes the query
+                // just as fast; only with a server up is it a denial, and a plant retries
+                // a no-reply but stops at a denial.
+                if self.server_visible().await {
+                    Err(Error::Denied {
+                        key: key.to_string(),
+                        after_ms,
+                        timeout_ms: self.config.timeout.as_millis(),
+                    })
+                } else {
+                    Err(self.no_reply(key))
+                }
             }
             _ => Err(self.no_reply(key)),
         }
@@ -144,6 +156,28 @@ impl Link {
         .await
         .map_err(|e| Error::zenoh(format!("query {key}"), e))?
         .map_err(|e| Error::zenoh(format!("query {key}"), e))
+    }
+
+    /// Whether some server's liveliness token is visible. A server declares it after its
+    /// queryables, so with it visible every key the server owns is served.
+    async fn server_visible(&self) -> bool {
+        let Ok(replies) = self
+            .session
+            .liveliness()
+            .get(self.keys.server_tokens())
+            .timeout(self.config.timeout.min(SERVER_CHECK))
+            .with(QuietFifo)
+            .await
+        else {
+            return false;
+        };
+        let deadline = tokio::time::Instant::now() + SERVER_CHECK + CHANNEL_GRACE;
+        while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
+            if reply.result().is_ok() {
+                return true;
+            }
+        }
+        false
     }
 
     fn no_reply(&self, key: &str) -> Error {

@@ -88,8 +88,14 @@ async fn request_reaches_a_queryable_and_decodes_the_reply() {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_query_closed_at_once_without_a_reply_is_denied_naming_the_key() {
     // Nothing serves the status key: the router closes the query at once, as access control
-    // does with a query it refuses.
+    // does with a query it refuses; with a server's token visible, that is a denial.
     let server = responder().await;
+    let _token = server
+        .session()
+        .liveliness()
+        .declare_token(server.keys().server_token("test"))
+        .await
+        .unwrap();
     let endpoint = server.locators()[0].clone();
     let client = Link::open(short(LinkConfig::client(endpoint.clone())))
         .await
@@ -112,6 +118,24 @@ async fn a_query_closed_at_once_without_a_reply_is_denied_naming_the_key() {
             );
         }
         other => panic!("expected Denied, got {other:?}"),
+    }
+    client.close().await.unwrap();
+    server.close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_query_closed_at_once_with_no_server_up_is_no_reply() {
+    // A router without a server behind it, as while a server restarts: a plant resends.
+    let server = responder().await;
+    let endpoint = server.locators()[0].clone();
+    let client = Link::open(short(LinkConfig::client(endpoint)))
+        .await
+        .unwrap();
+    let key = client.keys().status("a1");
+    let msg = Message::from(InputRequest { axis: "a1".into() });
+    match client.request(&key, &msg).await {
+        Err(Error::NoReply { key: k, .. }) => assert_eq!(k, key),
+        other => panic!("expected NoReply, got {other:?}"),
     }
     client.close().await.unwrap();
     server.close().await.unwrap();

@@ -50,8 +50,7 @@ impl Lab {
     fn start_server(&self) -> Proc {
         let mut cmd = Command::new(binary("ilc-server"));
         cmd.arg("--zenoh-config").arg(self.file("server"));
-        let server = self.rig.start_server_from(cmd).unwrap();
-        server
+        self.rig.start_server_from(cmd).unwrap()
     }
 
     /// `binary ARGS --zenoh-config FILE-OF-SUBJECT`, with no endpoint: the file has it.
