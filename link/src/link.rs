@@ -15,6 +15,15 @@ use crate::handler::QuietFifo;
 /// Grace on top of Zenoh's own query timeout before we give up on the reply channel.
 const CHANNEL_GRACE: Duration = Duration::from_millis(200);
 
+/// A query that Zenoh closes, unanswered, within this fraction of the timeout was finished
+/// by a router rather than timed out: see [`Error::Denied`]. Denials come back in
+/// milliseconds; Zenoh's own timeout closes the channel at the full timeout.
+const DENIED_FRACTION: u32 = 2;
+
+/// How long [`Link::request`] looks for a server's liveliness token before calling a
+/// query closed unanswered a denial.
+const SERVER_CHECK: Duration = Duration::from_secs(1);
+
 pub struct Link {
     session: zenoh::Session,
     keys: Keys,
@@ -33,6 +42,13 @@ impl Link {
             .map(|e| with_free_port(e))
             .collect::<Result<_, _>>()?;
         let zenoh_config = zenoh_config(&config)?;
+        // The file's own endpoints, so that `locators` and errors still name them.
+        if config.listen.is_empty() {
+            config.listen = crate::security::endpoints(&zenoh_config, "listen/endpoints");
+        }
+        if config.connect.is_empty() {
+            config.connect = crate::security::endpoints(&zenoh_config, "connect/endpoints");
+        }
         tracing::debug!(mode = config.mode.as_str(), connect = ?config.connect, listen = ?config.listen, "opening zenoh session");
         let session = zenoh::open(zenoh_config).await.map_err(|e| Error::Open {
             mode: config.mode.as_str(),
@@ -71,13 +87,31 @@ impl Link {
     /// Sends `msg` to the queryable on `key` and decodes the first reply. An `ErrorReply`
     /// comes back as [`Error::Refused`].
     pub async fn request(&self, key: &str, msg: &Message) -> Result<Message, Error> {
+        let sent = tokio::time::Instant::now();
         let replies = self.query(key, msg, QueryTarget::BestMatching).await?;
-        let reply = tokio::time::timeout(self.config.timeout + CHANNEL_GRACE, replies.recv_async())
-            .await
-            .ok()
-            .and_then(Result::ok)
-            .ok_or_else(|| self.no_reply(key))?;
-        decode_reply(reply)
+        match tokio::time::timeout(self.config.timeout + CHANNEL_GRACE, replies.recv_async()).await
+        {
+            // Zenoh ends a query that timed out with an error reply of its own.
+            Ok(Ok(reply)) if is_timeout(&reply) => Err(self.no_reply(key)),
+            Ok(Ok(reply)) => decode_reply(reply),
+            // The channel closed: Zenoh finished the query without a reply.
+            Ok(Err(_)) if sent.elapsed() < self.config.timeout / DENIED_FRACTION => {
+                let after_ms = sent.elapsed().as_millis();
+                // A router with no server behind it (one restarting, say) closes the query
+                // just as fast; only with a server up is it a denial, and a plant retries
+                // a no-reply but stops at a denial.
+                if self.server_visible().await {
+                    Err(Error::Denied {
+                        key: key.to_string(),
+                        after_ms,
+                        timeout_ms: self.config.timeout.as_millis(),
+                    })
+                } else {
+                    Err(self.no_reply(key))
+                }
+            }
+            _ => Err(self.no_reply(key)),
+        }
     }
 
     /// Sends `msg` to every queryable matching `key` (a wildcard status key, say) and decodes
@@ -124,6 +158,28 @@ impl Link {
         .map_err(|e| Error::zenoh(format!("query {key}"), e))
     }
 
+    /// Whether some server's liveliness token is visible. A server declares it after its
+    /// queryables, so with it visible every key the server owns is served.
+    async fn server_visible(&self) -> bool {
+        let Ok(replies) = self
+            .session
+            .liveliness()
+            .get(self.keys.server_tokens())
+            .timeout(self.config.timeout.min(SERVER_CHECK))
+            .with(QuietFifo)
+            .await
+        else {
+            return false;
+        };
+        let deadline = tokio::time::Instant::now() + SERVER_CHECK + CHANNEL_GRACE;
+        while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
+            if reply.result().is_ok() {
+                return true;
+            }
+        }
+        false
+    }
+
     fn no_reply(&self, key: &str) -> Error {
         let endpoints = if self.config.connect.is_empty() {
             self.config.listen.clone()
@@ -144,6 +200,14 @@ impl Link {
             .await
             .map_err(|e| Error::zenoh("close the session", e))
     }
+}
+
+/// The error reply Zenoh makes itself when a query's timeout passes.
+fn is_timeout(reply: &zenoh::query::Reply) -> bool {
+    reply
+        .result()
+        .err()
+        .is_some_and(|e| e.payload().to_bytes().as_ref() == b"Timeout")
 }
 
 fn decode_reply(reply: zenoh::query::Reply) -> Result<Message, Error> {
@@ -197,6 +261,7 @@ fn zenoh_config(config: &LinkConfig) -> Result<zenoh::Config, Error> {
         insert(&mut z, "connect/timeout_ms", &ms)?;
         insert(&mut z, "connect/exit_on_failure", "true")?;
     }
+    crate::security::check(&z)?;
     Ok(z)
 }
 
@@ -214,14 +279,14 @@ fn json_list(items: &[String]) -> String {
     format!("[{}]", items.join(","))
 }
 
-/// `tcp/HOST:0` (optionally followed by `#…` options) with 0 replaced by a port that is free
+/// `tcp/HOST:0` or `tls/HOST:0` (optionally followed by `#…` options) with 0 replaced by a port that is free
 /// now; any other endpoint unchanged.
 fn with_free_port(endpoint: &str) -> Result<String, Error> {
     let (address, options) = match endpoint.split_once('#') {
         Some((a, o)) => (a, Some(o)),
         None => (endpoint, None),
     };
-    let Some(socket) = address.strip_prefix("tcp/") else {
+    let Some((protocol @ ("tcp" | "tls"), socket)) = address.split_once('/') else {
         return Ok(endpoint.to_string());
     };
     let Some((host, "0")) = socket.rsplit_once(':') else {
@@ -231,7 +296,7 @@ fn with_free_port(endpoint: &str) -> Result<String, Error> {
         .and_then(|l| l.local_addr())
         .map_err(|e| Error::Config(format!("cannot find a free port for {endpoint}: {e}")))?
         .port();
-    let mut out = format!("tcp/{host}:{port}");
+    let mut out = format!("{protocol}/{host}:{port}");
     if let Some(options) = options {
         out.push('#');
         out.push_str(options);
@@ -258,6 +323,7 @@ mod tests {
             with_free_port("tcp/127.0.0.1:7447").unwrap(),
             "tcp/127.0.0.1:7447"
         );
+        assert!(!with_free_port("tls/localhost:0").unwrap().ends_with(":0"));
     }
 
     #[test]
