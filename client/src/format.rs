@@ -73,6 +73,7 @@ pub fn outcome(outcome: ilc_proto::TrialOutcome) -> &'static str {
         ilc_proto::TrialOutcome::Tripped => "tripped",
         ilc_proto::TrialOutcome::Held => "held",
         ilc_proto::TrialOutcome::Restarted => "restarted",
+        ilc_proto::TrialOutcome::Failed => "failed",
     }
 }
 

@@ -162,6 +162,8 @@ pub(crate) mod tests {
             unix_ms: 1_700_000_000_000 + iteration,
             clamp: None,
             outcome: TrialOutcome::Learned,
+            drive_status: None,
+            y_hash: None,
         }
     }
 

@@ -132,6 +132,8 @@ pub(crate) mod tests {
             run: 1,
             limits: Limits::default(),
             guard: Guard::default(),
+            conflicts: 0,
+            server: "main".into(),
         }
     }
 

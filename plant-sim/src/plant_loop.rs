@@ -140,6 +140,7 @@ pub async fn run_axis<D: Drive>(
             iteration,
             y: measured.y,
             y_clean: measured.y_clean,
+            drive: None,
         };
         next = match client.report(&report).await {
             Err(Error::Refused {

@@ -21,7 +21,7 @@ use crate::messages::{Message, NextInput};
 pub const MAGIC: [u8; 4] = *b"ILC\0";
 
 /// Bumped on any change to the layout of any message.
-pub const PROTOCOL_VERSION: u16 = 3;
+pub const PROTOCOL_VERSION: u16 = 4;
 
 /// Magic plus version.
 pub const HEADER_LEN: usize = 6;
@@ -182,6 +182,7 @@ fn describe(err: &DecodeError) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::drive::DriveReport;
     use crate::limits::{MAX_AXIS_ID_LEN, MAX_HISTORY_RECORDS, MAX_SAMPLES};
     use crate::messages::tests::all_error_codes;
     use crate::messages::*;
@@ -214,6 +215,8 @@ mod tests {
             Message::RunsRequest(_) => 14,
             Message::Runs(_) => 15,
             Message::EventNotice(_) => 16,
+            Message::SignalsRequest(_) => 17,
+            Message::Signals(_) => 18,
         }
     }
 
@@ -235,12 +238,25 @@ mod tests {
             gain: Some(gain()),
             unix_ms: 1_700_000_000_000 + iteration,
             clamp: iteration.is_multiple_of(2).then_some(clamp()),
-            outcome: match iteration % 4 {
+            outcome: match iteration % 5 {
                 0 => TrialOutcome::Learned,
                 1 => TrialOutcome::Tripped,
                 2 => TrialOutcome::Held,
-                _ => TrialOutcome::Restarted,
+                3 => TrialOutcome::Restarted,
+                _ => TrialOutcome::Failed,
             },
+            drive_status: iteration.is_multiple_of(3).then_some(0x8001),
+            y_hash: (iteration != 1).then_some(0x0123_4567_89ab_cdef ^ iteration),
+        }
+    }
+
+    fn drive() -> DriveReport {
+        DriveReport {
+            status: 0x8001,
+            failed: true,
+            started_unix_ns: Some(1_700_000_000_000_000_123),
+            timestamps: Some(vec![0.0, 1e-3]),
+            message: "e-stop".into(),
         }
     }
 
@@ -332,6 +348,15 @@ mod tests {
                 iteration: 3,
                 y: vec![0.5, -1.0, 2.25],
                 y_clean: Some(vec![0.5, -1.0, 2.0]),
+                drive: None,
+            }
+            .into(),
+            TrialReport {
+                axis: "x".into(),
+                iteration: 4,
+                y: vec![0.5, -1.0],
+                y_clean: None,
+                drive: Some(drive()),
             }
             .into(),
             InputRequest { axis: "x".into() }.into(),
@@ -401,6 +426,8 @@ mod tests {
                     diverge_factor: None,
                     abort_rms: Some(5.0),
                 },
+                conflicts: 2,
+                server: "main".into(),
             }
             .into(),
             HistoryRequest {
@@ -506,6 +533,23 @@ mod tests {
                 },
             }
             .into(),
+            SignalsRequest {
+                axis: "x".into(),
+                run: Some(1),
+                iteration: 7,
+            }
+            .into(),
+            Signals {
+                axis: "x".into(),
+                run: 1,
+                iteration: 7,
+                sample_period: 1e-3,
+                reference: vec![0.0, 1.0],
+                u: vec![0.5, 2.0],
+                y: vec![0.25, 0.75],
+                drive: Some(drive()),
+            }
+            .into(),
         ]
     }
 
@@ -522,7 +566,7 @@ mod tests {
         let samples = samples();
         let mut seen: Vec<u32> = samples.iter().map(variant_index).collect();
         seen.dedup();
-        assert_eq!(seen, (0..=16).collect::<Vec<_>>(), "samples miss a variant");
+        assert_eq!(seen, (0..=18).collect::<Vec<_>>(), "samples miss a variant");
         for msg in &samples {
             let bytes = encode(msg).unwrap();
             let index = variant_index(msg);
@@ -554,11 +598,12 @@ mod tests {
             iteration: 3,
             y: vec![0.5, -1.0],
             y_clean: None,
+            drive: None,
         });
         #[rustfmt::skip]
         let expected: Vec<u8> = vec![
             0x49, 0x4c, 0x43, 0x00,                         // magic "ILC\0"
-            0x03, 0x00,                                     // version 3
+            0x04, 0x00,                                     // version 4
             0x00, 0x00, 0x00, 0x00,                         // variant 0 = TrialReport
             0x01, 0, 0, 0, 0, 0, 0, 0,                      // axis: length 1
             b'x',                                           //       "x"
@@ -567,6 +612,7 @@ mod tests {
             0, 0, 0, 0, 0, 0, 0xe0, 0x3f,                   //    0.5
             0, 0, 0, 0, 0, 0, 0xf0, 0xbf,                   //    -1.0
             0x00,                                           // y_clean: None
+            0x00,                                           // drive: None
         ];
         let bytes = encode(&msg).unwrap();
         assert_eq!(bytes, expected);
@@ -674,8 +720,8 @@ mod tests {
 
     #[test]
     fn readme_states_the_message_limit() {
-        assert_eq!(MAX_MESSAGE_BYTES, 16_842_752);
-        assert!(README.contains("`MAX_MESSAGE_BYTES` = 16,842,752"));
+        assert_eq!(MAX_MESSAGE_BYTES, 33_619_968);
+        assert!(README.contains("`MAX_MESSAGE_BYTES` = 33,619,968"));
     }
 
     /// Pins the spec enums' binary form (variant index, not the `kind` tag).
@@ -721,7 +767,7 @@ mod tests {
         let u64le = |v: u64| v.to_le_bytes().to_vec();
         let f64le = |v: f64| v.to_le_bytes().to_vec();
         let expected: Vec<u8> = [
-            vec![0x49, 0x4c, 0x43, 0x00, 0x03, 0x00],
+            vec![0x49, 0x4c, 0x43, 0x00, 0x04, 0x00],
             vec![9, 0, 0, 0], // CreateAxis
             u64le(1),
             b"a".to_vec(),
@@ -767,11 +813,11 @@ mod tests {
         let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
         bytes[4..6].copy_from_slice(&7u16.to_le_bytes());
         let err = decode(&bytes).unwrap_err();
-        assert_eq!(err, ProtoError::Version { ours: 3, theirs: 7 });
+        assert_eq!(err, ProtoError::Version { ours: 4, theirs: 7 });
         assert_eq!(err.code(), ErrorCode::BadVersion);
         let text = err.to_string();
         assert!(
-            text.contains("ours is 3") && text.contains("theirs is 7"),
+            text.contains("ours is 4") && text.contains("theirs is 7"),
             "{text}"
         );
     }
@@ -896,6 +942,7 @@ mod tests {
                 iteration: 1,
                 y: vec![1.0],
                 y_clean: None,
+                drive: None,
             }
             .into(),
         )
@@ -911,6 +958,7 @@ mod tests {
             iteration: 1,
             y: vec![0.0; MAX_MESSAGE_BYTES / 8],
             y_clean: None,
+            drive: None,
         });
         assert!(matches!(encode(&msg), Err(ProtoError::Oversize { .. })));
     }
@@ -924,6 +972,25 @@ mod tests {
             iteration: u64::MAX,
             y: full.clone(),
             y_clean: Some(full.clone()),
+            drive: Some(DriveReport {
+                timestamps: Some(full.clone()),
+                message: "m".repeat(crate::MAX_DRIVE_MESSAGE_LEN),
+                ..drive()
+            }),
+        };
+        let signals = Signals {
+            axis: id.clone(),
+            run: u64::MAX,
+            iteration: u64::MAX,
+            sample_period: 1e-3,
+            reference: full.clone(),
+            u: full.clone(),
+            y: full.clone(),
+            drive: Some(DriveReport {
+                timestamps: Some(full.clone()),
+                message: "m".repeat(crate::MAX_DRIVE_MESSAGE_LEN),
+                ..drive()
+            }),
         };
         let history = History {
             axis: id.clone(),
@@ -937,7 +1004,7 @@ mod tests {
             },
         );
         cfg.id = id;
-        for msg in [report.into(), history.into(), cfg.into()] {
+        for msg in [report.into(), signals.into(), history.into(), cfg.into()] {
             let bytes = encode(&msg).unwrap();
             assert_eq!(decode(&bytes).unwrap(), msg);
         }

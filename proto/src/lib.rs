@@ -2,6 +2,7 @@
 //! and size limits. See README.md for the layout in language-neutral terms.
 
 pub mod codec;
+pub mod drive;
 pub mod error;
 pub mod keys;
 pub mod limits;
@@ -10,6 +11,7 @@ pub mod safety;
 pub mod spec;
 
 pub use codec::{decode, decode_as, encode, HEADER_LEN, MAGIC, PROTOCOL_VERSION};
+pub use drive::{DriveReport, MAX_DRIVE_MESSAGE_LEN};
 pub use error::ProtoError;
 pub use keys::{Keys, DEFAULT_NAMESPACE};
 pub use limits::{

@@ -2,12 +2,13 @@
 
 use crate::error::ProtoError;
 
-/// Most samples in one trial (one array of `y`, `y_clean` or `u`).
+/// Most samples in one trial (one array of `y`, `y_clean`, `u` or timestamps).
 pub const MAX_SAMPLES: usize = 1 << 20;
 
-/// Largest encoded payload: a `TrialReport` carrying `y` and `y_clean` at [`MAX_SAMPLES`]
-/// each, plus slack for the header, ids and scalars.
-pub const MAX_MESSAGE_BYTES: usize = 2 * MAX_SAMPLES * size_of::<f64>() + 64 * 1024;
+/// Largest encoded payload: `Signals` carrying `reference`, `u`, `y` and the drive's
+/// `timestamps` at [`MAX_SAMPLES`] each, plus slack for the header, ids, scalars and the
+/// drive's message.
+pub const MAX_MESSAGE_BYTES: usize = 4 * MAX_SAMPLES * size_of::<f64>() + 64 * 1024;
 
 /// Longest axis id, in bytes.
 pub const MAX_AXIS_ID_LEN: usize = 64;

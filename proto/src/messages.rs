@@ -7,6 +7,7 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
+use crate::drive::DriveReport;
 use crate::error::ProtoError;
 use crate::safety::{AxisEvent, ClampSummary, ClampTotals, Guard, Hold, Limits, TrialOutcome};
 use crate::spec::{DetectorConfig, LawSpec, ReferenceSpec, StageBounds};
@@ -21,6 +22,8 @@ pub struct TrialReport {
     pub y: Vec<f64>,
     /// Noise-free output, sent only by simulators so the server can record the clean error.
     pub y_clean: Option<Vec<f64>>,
+    /// What the drive said about the trial, if it said anything.
+    pub drive: Option<DriveReport>,
 }
 
 /// Sent by a plant that (re)starts and needs the current input.
@@ -87,6 +90,9 @@ pub enum ErrorCode {
     HoldState,
     /// The server holds its `max_axes` axes already.
     TooManyAxes,
+    /// A report for an iteration already recorded, whose y differs from the recorded one:
+    /// not a resend, so another plant is driving the axis. The recorded trial stands.
+    Conflict,
 }
 
 impl ErrorCode {
@@ -109,6 +115,7 @@ impl ErrorCode {
             ErrorCode::UnknownRun => "unknown-run",
             ErrorCode::HoldState => "hold-state",
             ErrorCode::TooManyAxes => "too-many-axes",
+            ErrorCode::Conflict => "conflict",
         }
     }
 }
@@ -193,6 +200,10 @@ pub struct AxisStatus {
     pub run: u64,
     pub limits: Limits,
     pub guard: Guard,
+    /// Reports refused as [`ErrorCode::Conflict`] in this run.
+    pub conflicts: u64,
+    /// The name of the server that answered (its `<ns>/alive/server/<name>` token).
+    pub server: String,
 }
 
 /// One row of per-trial history.
@@ -207,6 +218,22 @@ pub struct TrialRecord {
     /// How the projection onto the limits changed the next input; `None` if it did not.
     pub clamp: Option<ClampSummary>,
     pub outcome: TrialOutcome,
+    /// The drive's status word, when the report carried a [`DriveReport`].
+    pub drive_status: Option<u32>,
+    /// [`y_hash`] of the trial's y, so that a resend can be told from a different report of
+    /// the same iteration; `None` for trials recorded before protocol 4.
+    pub y_hash: Option<u64>,
+}
+
+/// [`TrialRecord::y_hash`] of a measured output: FNV-1a (64-bit) over the little-endian
+/// bytes of every sample in order. Not a cryptographic hash: it tells a resend from a
+/// second plant's report, not a forgery from a resend.
+pub fn y_hash(y: &[f64]) -> u64 {
+    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+    const PRIME: u64 = 0x0000_0100_0000_01b3;
+    y.iter()
+        .flat_map(|v| v.to_le_bytes())
+        .fold(OFFSET, |h, b| (h ^ u64::from(b)).wrapping_mul(PRIME))
 }
 
 /// Published after every trial.
@@ -297,6 +324,32 @@ pub struct EventNotice {
     pub event: AxisEvent,
 }
 
+/// Ask for the signals of one recorded trial; the reply is [`Signals`].
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SignalsRequest {
+    pub axis: String,
+    /// An archived run ([`Runs`]); `None` for the run in progress.
+    pub run: Option<u64>,
+    pub iteration: u64,
+}
+
+/// One recorded trial: the input it was driven with and what was measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Signals {
+    pub axis: String,
+    pub run: u64,
+    pub iteration: u64,
+    /// Seconds between samples.
+    pub sample_period: f64,
+    /// The reference r the axis tracks; e = r − y.
+    pub reference: Vec<f64>,
+    /// The input the trial was driven with.
+    pub u: Vec<f64>,
+    /// The measured output.
+    pub y: Vec<f64>,
+    pub drive: Option<DriveReport>,
+}
+
 /// Declares [`Message`] with one variant per payload, plus the conversions to and from it.
 macro_rules! messages {
     ($($(#[$doc:meta])* $variant:ident($ty:ty),)*) => {
@@ -372,6 +425,10 @@ messages! {
     Runs(Runs),
     /// Server publication on the progress keys.
     EventNotice(EventNotice),
+    /// Client → server on the history key.
+    SignalsRequest(SignalsRequest),
+    /// Server → client, reply to [`SignalsRequest`].
+    Signals(Signals),
 }
 
 impl Message {
@@ -403,6 +460,20 @@ pub(crate) mod tests {
                 .bytes()
                 .all(|b| b.is_ascii_lowercase() || b == b'-'));
         }
+    }
+
+    /// FNV-1a's published offset basis for no input, and its value for the eight bytes of
+    /// 1.0 (`00 .. 00 f0 3f`), worked out by hand from the definition.
+    #[test]
+    fn y_hash_is_fnv1a_of_the_le_bytes() {
+        assert_eq!(y_hash(&[]), 0xcbf2_9ce4_8422_2325);
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in [0u8, 0, 0, 0, 0, 0, 0xf0, 0x3f] {
+            h = (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3);
+        }
+        assert_eq!(y_hash(&[1.0]), h);
+        assert_ne!(y_hash(&[1.0, 2.0]), y_hash(&[2.0, 1.0]));
+        assert_ne!(y_hash(&[0.0]), y_hash(&[-0.0]));
     }
 
     #[test]
@@ -475,6 +546,7 @@ pub(crate) mod tests {
             UnknownRun,
             HoldState,
             TooManyAxes,
+            Conflict,
         ]
     }
 }

@@ -145,6 +145,9 @@ pub enum TrialOutcome {
     /// Learned, and it showed the plant had changed: the law forgot its estimate and
     /// restarted its schedule.
     Restarted,
+    /// The drive reported that the trial failed: recorded, not learned; the same input is
+    /// sent again for the same iteration.
+    Failed,
 }
 
 /// Something that happened to an axis besides a trial.

@@ -15,6 +15,7 @@ use ilc_core::envelope::Envelope;
 use ilc_core::law::change::ChangeDetector;
 use ilc_core::law::{self, Law};
 use ilc_core::{guard, reference, rms_error};
+use ilc_proto::y_hash;
 use ilc_proto::{
     AxisConfig, AxisEvent, AxisStatus, ClampSummary, ClampTotals, Hold, HoldReason, NextInput,
     StageMeans, TrialOutcome, TrialRecord, TrialReport, MAX_SAMPLES,
@@ -227,6 +228,8 @@ impl Axis {
             unix_ms,
             clamp: None,
             outcome: TrialOutcome::Held,
+            drive_status: report.drive.as_ref().map(|d| d.status),
+            y_hash: Some(y_hash(&report.y)),
         };
         if let Some(hold) = self.stats.held {
             self.hold_step(&mut record, hold);
@@ -437,6 +440,9 @@ impl Axis {
             run: s.run,
             limits: self.config.limits,
             guard: self.config.guard,
+            conflicts: 0,
+            // The axis does not know its server; the axis task fills it in.
+            server: String::new(),
         }
     }
 
@@ -568,6 +574,7 @@ pub(crate) mod tests {
             axis: axis.id().into(),
             iteration: axis.current().iteration,
             y_clean: Some(y.clone()),
+            drive: None,
             y,
         }
     }
@@ -809,6 +816,7 @@ pub(crate) mod tests {
             axis: axis.id().into(),
             iteration: axis.current().iteration,
             y_clean: None,
+            drive: None,
             y,
         }
     }

@@ -49,6 +49,8 @@ pub struct Shared {
     pub session: zenoh::Session,
     pub keys: Keys,
     pub store: std::sync::Arc<Store>,
+    /// This server's name, as in its `<ns>/alive/server/<name>` token (its Zenoh id).
+    pub server: String,
 }
 
 /// Talks to one axis task; cheap to clone. The task ends when every handle is dropped.
@@ -378,6 +380,7 @@ fn status(axis: &Axis, shared: &Shared) -> AxisStatus {
     AxisStatus {
         plant_online: seen.online,
         last_seen_unix_ms: seen.last_seen_ms,
+        server: shared.server.clone(),
         ..axis.status()
     }
 }

@@ -51,6 +51,7 @@ impl Server {
             session: session.clone(),
             keys: keys.clone(),
             store,
+            server: session.zid().to_string(),
         };
         let registry = Arc::new(Registry::new(shared, config.max_axes));
         if axes.len() > config.max_axes {
@@ -68,7 +69,7 @@ impl Server {
         let front = front::start(&session, registry.clone(), stop_rx).await?;
         let token = session
             .liveliness()
-            .declare_token(keys.server_token(&session.zid().to_string()))
+            .declare_token(keys.server_token(&registry.shared.server))
             .await
             .map_err(|e| zenoh_err("declare the server token", e))?;
         tracing::info!(

@@ -98,6 +98,7 @@ fn no_reply_is_ever_outside_the_limits() {
                 iteration,
                 y: random_y(&mut rng, &axis.current().u, &r),
                 y_clean: None,
+                drive: None,
             };
             match axis.handle_report(&report, trial) {
                 Ok(Outcome::Accepted { .. }) => {}

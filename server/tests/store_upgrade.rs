@@ -65,6 +65,8 @@ fn saved_history(axis: &str) -> Vec<TrialRecord> {
                 unix_ms: row[8].parse().unwrap(),
                 clamp: None,
                 outcome: ilc_proto::TrialOutcome::Learned,
+                drive_status: None,
+                y_hash: None,
             }
         })
         .collect()

@@ -12,6 +12,7 @@ fn report(axis: &str, iteration: u64, y: Vec<f64>) -> Message {
         iteration,
         y,
         y_clean: None,
+        drive: None,
     })
 }
 

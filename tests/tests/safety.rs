@@ -69,6 +69,7 @@ async fn drive(
             iteration: trial,
             y: measured.y,
             y_clean: None,
+            drive: None,
         };
         input = next_input(link, axis, report.into()).await;
         let e = input.e_rms.expect("a reply to a trial carries its E_rms");
@@ -166,6 +167,7 @@ async fn a_forged_report_holds_the_axis_and_the_reply_is_the_best_input() {
         iteration: 21,
         y: r.iter().map(|v| 1e-7 * v).collect(),
         y_clean: None,
+        drive: None,
     };
     let reply = next_input(&link, "f", forged.into()).await;
     let hold = reply.held.expect("the forged report did not hold the axis");

@@ -42,6 +42,7 @@ pub fn report_of(input: &NextInput, gain: f64) -> Message {
         iteration: input.iteration,
         y: input.u.iter().map(|u| gain * u).collect(),
         y_clean: None,
+        drive: None,
     }
     .into()
 }

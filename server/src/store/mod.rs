@@ -389,6 +389,7 @@ mod tests {
             iteration: axis.current().iteration,
             y,
             y_clean: None,
+            drive: None,
         };
         learn(axis, &report)
     }

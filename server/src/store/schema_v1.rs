@@ -106,5 +106,7 @@ pub fn record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
         unix_ms: old.unix_ms,
         clamp: None,
         outcome: TrialOutcome::Learned,
+        drive_status: None,
+        y_hash: None,
     })?)
 }

@@ -10,6 +10,7 @@ pub fn plant(input: &NextInput) -> TrialReport {
         iteration: input.iteration,
         y: input.u.iter().map(|u| 0.5 * u).collect(),
         y_clean: None,
+        drive: None,
     }
 }
 
