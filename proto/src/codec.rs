@@ -217,6 +217,8 @@ mod tests {
             Message::EventNotice(_) => 16,
             Message::SignalsRequest(_) => 17,
             Message::Signals(_) => 18,
+            Message::ConfigRequest(_) => 19,
+            Message::AxisDefinition(_) => 20,
         }
     }
 
@@ -550,6 +552,11 @@ mod tests {
                 drive: Some(drive()),
             }
             .into(),
+            ConfigRequest { axis: "x".into() }.into(),
+            AxisDefinition {
+                config: config(lifted("ag-lifted"), ReferenceSpec::paper_chirp(100.0)),
+            }
+            .into(),
         ]
     }
 
@@ -566,7 +573,7 @@ mod tests {
         let samples = samples();
         let mut seen: Vec<u32> = samples.iter().map(variant_index).collect();
         seen.dedup();
-        assert_eq!(seen, (0..=18).collect::<Vec<_>>(), "samples miss a variant");
+        assert_eq!(seen, (0..=20).collect::<Vec<_>>(), "samples miss a variant");
         for msg in &samples {
             let bytes = encode(msg).unwrap();
             let index = variant_index(msg);

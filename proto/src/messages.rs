@@ -350,6 +350,19 @@ pub struct Signals {
     pub drive: Option<DriveReport>,
 }
 
+/// Ask for the configuration an axis was created with; the reply is [`AxisDefinition`].
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ConfigRequest {
+    pub axis: String,
+}
+
+/// Reply to [`ConfigRequest`]: what the axis tracks (its reference, sample period), its law
+/// and its limits, as created.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AxisDefinition {
+    pub config: AxisConfig,
+}
+
 /// Declares [`Message`] with one variant per payload, plus the conversions to and from it.
 macro_rules! messages {
     ($($(#[$doc:meta])* $variant:ident($ty:ty),)*) => {
@@ -429,6 +442,10 @@ messages! {
     SignalsRequest(SignalsRequest),
     /// Server → client, reply to [`SignalsRequest`].
     Signals(Signals),
+    /// Plant or client → server on the status key.
+    ConfigRequest(ConfigRequest),
+    /// Server → plant or client, reply to [`ConfigRequest`].
+    AxisDefinition(AxisDefinition),
 }
 
 impl Message {

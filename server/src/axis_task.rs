@@ -11,8 +11,8 @@
 use ilc_proto::codec::{self, encode_next_input, encode_value};
 use ilc_proto::TrialReport;
 use ilc_proto::{
-    AxisEvent, AxisStatus, ErrorReply, EventNotice, Keys, Message, NextInput, Progress, RunSummary,
-    TrialRecord,
+    AxisConfig, AxisEvent, AxisStatus, ErrorReply, EventNotice, Keys, Message, NextInput, Progress,
+    RunSummary, TrialRecord,
 };
 use tokio::sync::{mpsc, oneshot};
 use tokio::task::JoinHandle;
@@ -35,6 +35,7 @@ enum Command {
     Input(Query),
     Current(oneshot::Sender<NextInput>),
     Status(oneshot::Sender<AxisStatus>),
+    Config(oneshot::Sender<AxisConfig>),
     Reset(oneshot::Sender<Result<AxisStatus, Error>>),
     Hold(oneshot::Sender<Result<AxisStatus, Error>>),
     Resume(oneshot::Sender<Result<AxisStatus, Error>>),
@@ -103,6 +104,11 @@ impl AxisHandle {
         self.ask(Command::Status).await
     }
 
+    /// The configuration the axis was created with.
+    pub async fn config(&self) -> Result<AxisConfig, Error> {
+        self.ask(Command::Config).await
+    }
+
     /// Starts the axis again at iteration 1 in a new run; the old run's trials are kept.
     pub async fn reset(&self) -> Result<AxisStatus, Error> {
         self.ask(Command::Reset).await?
@@ -165,6 +171,9 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
             }
             Command::Status(reply) => {
                 let _ = reply.send(status(&axis, &shared));
+            }
+            Command::Config(reply) => {
+                let _ = reply.send(axis.config().clone());
             }
             Command::Reset(reply) => {
                 let result = reset(&mut axis, &shared).await;

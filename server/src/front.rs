@@ -7,7 +7,8 @@
 use std::sync::Arc;
 
 use ilc_proto::{
-    codec, ErrorReply, History, Keys, Message, ProtoError, Runs, StatusRequest, MAX_MESSAGE_BYTES,
+    codec, AxisDefinition, ErrorReply, History, Keys, Message, ProtoError, Runs, StatusRequest,
+    MAX_MESSAGE_BYTES,
 };
 use tokio::sync::watch;
 use tokio::task::{JoinHandle, JoinSet};
@@ -204,6 +205,11 @@ async fn route(registry: &Registry, leaf: Leaf, key: &str, msg: Message) -> Resu
             one(History { axis, records }.into())
         }
         (Leaf::Status, Message::StatusRequest(r)) => status(registry, key, r).await,
+        (Leaf::Status, Message::ConfigRequest(r)) => {
+            let axis = concrete_axis(keys, key, &r.axis)?;
+            let config = registry.get(axis)?.config().await?;
+            one(AxisDefinition { config }.into())
+        }
         (Leaf::Admin, Message::CreateAxis(config)) => one(registry.create(config).await?.into()),
         (Leaf::History, Message::RunsRequest(r)) => {
             let axis = concrete_axis(keys, key, &r.axis)?.to_string();
