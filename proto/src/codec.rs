@@ -535,6 +535,15 @@ mod tests {
                 },
             }
             .into(),
+            EventNotice {
+                axis: "x".into(),
+                event: AxisEvent::Conflict {
+                    trial: 5,
+                    conflicts: 2,
+                    unix_ms: 4,
+                },
+            }
+            .into(),
             SignalsRequest {
                 axis: "x".into(),
                 run: Some(1),

@@ -1,6 +1,7 @@
 //! What a drive says about a trial besides its output y: when it ran, a status word, and
 //! whether the trial failed at the drive. The server records it with the trial; a failed
-//! trial is recorded and never learned from, and its input is sent again.
+//! trial is recorded and never learned from, and its input is sent again for the next
+//! iteration.
 
 use serde::{Deserialize, Serialize};
 
@@ -15,7 +16,8 @@ pub struct DriveReport {
     pub status: u32,
     /// The trial failed at the drive (a fault, an emergency stop, a missed trigger): the
     /// server records it with outcome `Failed`, does not learn from it, and answers with the
-    /// same input for the same iteration.
+    /// same input for the next iteration (iteration numbers, and so history keys, stay
+    /// unique).
     pub failed: bool,
     /// When the drive started the trial (its trigger), in nanoseconds since the Unix epoch.
     pub started_unix_ns: Option<u64>,

@@ -93,6 +93,9 @@ pub enum ErrorCode {
     /// A report for an iteration already recorded, whose y differs from the recorded one:
     /// not a resend, so another plant is driving the axis. The recorded trial stands.
     Conflict,
+    /// A [`SignalsRequest`] for a trial whose signals the server does not hold: not recorded,
+    /// recorded without them, or the server does not keep signals (`keep_signals = false`).
+    NoSignals,
 }
 
 impl ErrorCode {
@@ -116,6 +119,7 @@ impl ErrorCode {
             ErrorCode::HoldState => "hold-state",
             ErrorCode::TooManyAxes => "too-many-axes",
             ErrorCode::Conflict => "conflict",
+            ErrorCode::NoSignals => "no-signals",
         }
     }
 }
@@ -564,6 +568,7 @@ pub(crate) mod tests {
             HoldState,
             TooManyAxes,
             Conflict,
+            NoSignals,
         ]
     }
 }

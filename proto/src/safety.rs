@@ -146,7 +146,7 @@ pub enum TrialOutcome {
     /// restarted its schedule.
     Restarted,
     /// The drive reported that the trial failed: recorded, not learned; the same input is
-    /// sent again for the same iteration.
+    /// sent again, for the next iteration.
     Failed,
 }
 
@@ -169,6 +169,13 @@ pub enum AxisEvent {
         trial: u64,
         unix_ms: u64,
     },
+    /// A report for trial `trial`, already recorded with another y, was refused as
+    /// `conflict`: a second plant is driving the axis. `conflicts` counts them in this run.
+    Conflict {
+        trial: u64,
+        conflicts: u64,
+        unix_ms: u64,
+    },
 }
 
 impl fmt::Display for AxisEvent {
@@ -184,6 +191,13 @@ impl fmt::Display for AxisEvent {
             AxisEvent::PlantChanged { trial, .. } => write!(
                 f,
                 "plant changed: trial {trial} stood out of the settled error; the law restarted"
+            ),
+            AxisEvent::Conflict {
+                trial, conflicts, ..
+            } => write!(
+                f,
+                "conflict: a report for trial {trial} differs from the recorded one (another \
+                 plant is driving the axis); refused, {conflicts} in this run"
             ),
         }
     }
