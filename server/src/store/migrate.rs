@@ -9,14 +9,15 @@
 //!   upgraded completely or not at all;
 //! - a store with no tables at all (just made) gets the tables and the current version.
 //!
-//! A change to a stored type (`AxisState`, `TrialRecord` or anything inside them) or to the
-//! tables' layout bumps [`STORE_SCHEMA`] and adds the step that converts the old values.
+//! A change to a stored type (`AxisRecord`, `TrialRecord`, the stored signals or anything
+//! inside them) or to the tables' layout bumps [`STORE_SCHEMA`], freezes the old types in a
+//! `schema_vN.rs`, and adds the step that converts the old values.
 
 use std::path::Path;
 
 use redb::{Database, ReadableTable, TableDefinition, TableHandle, WriteTransaction};
 
-use super::{failed, schema_v0, schema_v1, AXES, LAW_STATE, RUNS, TRIALS};
+use super::{failed, schema_v0, schema_v1, schema_v2, AXES, LAW_STATE, RUNS, SIGNALS, TRIALS};
 use crate::Error;
 
 /// The schema this server writes.
@@ -31,8 +32,13 @@ use crate::Error;
 /// 2. The safety envelope: an `AxisRecord`'s configuration has limits and a guard, its input
 ///    and statistics say what was clamped and whether it is held, and which run it is in;
 ///    `trials`: (axis id, run, iteration) → trial record with its clamp and outcome, in
-///    place of `history`; `runs`: (axis id, run) → summary of an archived run.
-pub const STORE_SCHEMA: u32 = 2;
+///    place of `history`; `runs`: (axis id, run) → summary of an archived run. Frozen in
+///    [`schema_v2`].
+/// 3. Protocol 4: a trial record has the drive's status word and a hash of y; an axis's
+///    statistics count the conflicting reports refused in its run and keep the hash of its
+///    last trial's y; `signals`: (axis id, run, iteration) → the trial's u, y and drive
+///    report.
+pub const STORE_SCHEMA: u32 = 3;
 
 /// Schemas 0 and 1 kept trials here, keyed (axis id, iteration).
 const HISTORY: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("history");
@@ -44,7 +50,7 @@ pub(super) const SCHEMA_KEY: &str = "schema";
 /// transaction. It converts values only; the version is written once, after the last step.
 type Step = fn(&WriteTransaction, &Path) -> Result<(), Error>;
 
-const STEPS: [Step; STORE_SCHEMA as usize] = [v0_to_v1, v1_to_v2];
+const STEPS: [Step; STORE_SCHEMA as usize] = [v0_to_v1, v1_to_v2, v2_to_v3];
 
 /// Every (id, value) of the axes table, copied out so the table can be written.
 fn every_axis(
@@ -146,6 +152,43 @@ fn v1_to_v2(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
     Ok(())
 }
 
+/// Schema 2 → 3: every axis record gains a conflict count of 0 and no hash of its last y;
+/// every trial record (of every run) gains no drive status and no hash of y. Law states and
+/// run summaries stay as they are; the `signals` table starts empty (made by [`upgrade`]).
+fn v2_to_v3(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
+    let bad = |what: String| cannot_upgrade(path, what);
+    let mut axes = txn
+        .open_table(AXES)
+        .map_err(failed(path, "open the axes table"))?;
+    let old = every_axis(&axes, path)?;
+    for (id, bytes) in old {
+        let record = schema_v2::axis_record(&bytes).map_err(bad(format!("axis {id:?}")))?;
+        axes.insert(id.as_str(), record.as_slice())
+            .map_err(failed(path, "write an axis record"))?;
+    }
+    let mut trials = txn
+        .open_table(TRIALS)
+        .map_err(failed(path, "open the trials table"))?;
+    let old: Vec<((String, u64, u64), Vec<u8>)> = trials
+        .iter()
+        .map_err(failed(path, "read the trials table"))?
+        .map(|entry| {
+            let (key, bytes) = entry.map_err(failed(path, "read the trials table"))?;
+            let (id, run, iteration) = key.value();
+            Ok(((id.to_string(), run, iteration), bytes.value().to_vec()))
+        })
+        .collect::<Result<_, Error>>()?;
+    for ((id, run, iteration), bytes) in old {
+        let record = schema_v2::record(&bytes).map_err(bad(format!(
+            "trial {iteration} of run {run} of axis {id:?}"
+        )))?;
+        trials
+            .insert((id.as_str(), run, iteration), record.as_slice())
+            .map_err(failed(path, "write a trial record"))?;
+    }
+    Ok(())
+}
+
 /// Brings the store at `path` to [`STORE_SCHEMA`], or refuses it unchanged if it is newer.
 pub(super) fn upgrade(db: &Database, path: &Path) -> Result<(), Error> {
     let found = stored_schema(db, path)?;
@@ -176,6 +219,8 @@ pub(super) fn upgrade(db: &Database, path: &Path) -> Result<(), Error> {
         .map_err(failed(path, "create the trials table"))?;
     txn.open_table(RUNS)
         .map_err(failed(path, "create the runs table"))?;
+    txn.open_table(SIGNALS)
+        .map_err(failed(path, "create the signals table"))?;
     txn.open_table(META)
         .map_err(failed(path, "create the meta table"))?
         .insert(SCHEMA_KEY, STORE_SCHEMA)

@@ -1,5 +1,5 @@
-//! Durable state in redb: per axis its record, its law's state, its per-trial history by run,
-//! and a summary of each archived run.
+//! Durable state in redb: per axis its record, its law's state, its per-trial history by run
+//! with each trial's signals (`signals.rs`), and a summary of each archived run.
 //!
 //! Values arrive encoded (the axis task encodes them, with the wire codec's body encoding
 //! [`ilc_proto::codec::encode_value`]), so a commit copies nothing.
@@ -16,6 +16,8 @@ mod file;
 mod migrate;
 mod schema_v0;
 mod schema_v1;
+pub mod schema_v2;
+mod signals;
 
 use std::path::{Path, PathBuf};
 use std::sync::{PoisonError, RwLock};
@@ -25,6 +27,7 @@ use ilc_proto::{RunSummary, TrialRecord, MAX_HISTORY_RECORDS};
 use redb::{Builder, Database, Durability, ReadableTable, TableDefinition};
 
 pub use migrate::STORE_SCHEMA;
+pub use signals::{encode as encode_signals, TrialSignals};
 
 use crate::axis::StoredAxis;
 use crate::Error;
@@ -41,6 +44,8 @@ type AxisTable = redb::ReadOnlyTable<&'static str, &'static [u8]>;
 const TRIALS: TableDefinition<(&str, u64, u64), &[u8]> = TableDefinition::new("trials");
 /// (axis id, run) → encoded [`RunSummary`] of an archived run.
 const RUNS: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("runs");
+/// (axis id, run, iteration) → encoded [`TrialSignals`] of that trial, written with its record.
+const SIGNALS: TableDefinition<(&str, u64, u64), &[u8]> = TableDefinition::new("signals");
 
 /// redb's page cache. Its default (1 GiB) would let the cache, not the axes, dominate the
 /// server's memory; history is read rarely and states are written more than read.
@@ -60,6 +65,14 @@ pub enum Write {
         run: u64,
         iteration: u64,
         record: Vec<u8>,
+    },
+    /// The signals of one trial, encoded by [`encode_signals`]; written in the same commit as
+    /// the trial's record.
+    Signals {
+        axis: String,
+        run: u64,
+        iteration: u64,
+        signals: Vec<u8>,
     },
     /// Archive a run (on reset): its trials stay, under its number, beside this encoded
     /// [`RunSummary`].
@@ -164,6 +177,9 @@ impl Store {
             let mut runs = txn
                 .open_table(RUNS)
                 .map_err(failed(&self.path, "open the runs table"))?;
+            let mut signals = txn
+                .open_table(SIGNALS)
+                .map_err(failed(&self.path, "open the signals table"))?;
             for write in writes {
                 match write {
                     Write::Axis { id, stored } => {
@@ -181,6 +197,16 @@ impl Store {
                         trials
                             .insert((axis.as_str(), *run, *iteration), record.as_slice())
                             .map_err(failed(&self.path, "write a trial record"))?;
+                    }
+                    Write::Signals {
+                        axis,
+                        run,
+                        iteration,
+                        signals: value,
+                    } => {
+                        signals
+                            .insert((axis.as_str(), *run, *iteration), value.as_slice())
+                            .map_err(failed(&self.path, "write a trial's signals"))?;
                     }
                     Write::ArchiveRun { axis, run, summary } => {
                         runs.insert((axis.as_str(), *run), summary.as_slice())
@@ -286,6 +312,33 @@ impl Store {
                 )?);
             }
             Ok(out)
+        })
+    }
+
+    /// The signals of trial `iteration` of run `run` of `axis`, if they were stored.
+    pub fn signals(
+        &self,
+        axis: &str,
+        run: u64,
+        iteration: u64,
+    ) -> Result<Option<TrialSignals>, Error> {
+        self.with_db(|db| {
+            let txn = db
+                .begin_read()
+                .map_err(failed(&self.path, "begin a read"))?;
+            let table = txn
+                .open_table(SIGNALS)
+                .map_err(failed(&self.path, "open the signals table"))?;
+            let bytes = table
+                .get((axis, run, iteration))
+                .map_err(failed(&self.path, "read the signals table"))?;
+            bytes
+                .map(|b| {
+                    let what =
+                        format!("signals of trial {iteration} of run {run} of axis {axis:?}");
+                    self.decode(b.value(), what)
+                })
+                .transpose()
         })
     }
 
@@ -484,6 +537,43 @@ mod tests {
         assert_eq!(store.history("ax03", 1, 1, None).unwrap().len(), 1);
         assert_eq!(store.history("ax03", 2, 1, None).unwrap(), vec![record]);
         assert_eq!(store.history("ax04", 2, 1, None).unwrap().len(), 0);
+    }
+
+    #[test]
+    fn signals_are_stored_beside_their_trial_in_one_commit_and_kept_by_run() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let mut axis = Axis::create(config("a", StopRule::default())).unwrap();
+        let u1 = axis.current().u.clone();
+        let y = circular_plant(&u1);
+        let drive = ilc_proto::DriveReport {
+            status: 3,
+            ..ilc_proto::DriveReport::default()
+        };
+        let record = step(&mut axis);
+        let writes = [
+            trial_write(&axis, &record),
+            Write::Signals {
+                axis: "a".into(),
+                run: 1,
+                iteration: 1,
+                signals: encode_signals(&u1, &y, Some(&drive)).unwrap(),
+            },
+            axis_write(&axis),
+        ];
+        store.commit(&writes, true).unwrap();
+        let expected = TrialSignals {
+            u: u1,
+            y,
+            drive: Some(drive),
+        };
+        assert_eq!(store.signals("a", 1, 1).unwrap(), Some(expected.clone()));
+        assert_eq!(store.signals("a", 1, 2).unwrap(), None);
+        assert_eq!(store.signals("a", 2, 1).unwrap(), None);
+        assert_eq!(store.signals("b", 1, 1).unwrap(), None);
+        drop(store);
+        let store = Store::open(dir.path()).unwrap();
+        assert_eq!(store.signals("a", 1, 1).unwrap(), Some(expected));
     }
 
     #[test]

@@ -1,5 +1,6 @@
 //! Schema 1: the layout of protocol 2's types (up to 00f94f7, before the safety envelope),
-//! frozen so that the 1 → 2 step can read it after the live types changed.
+//! frozen so that the 1 → 2 step can read it after the live types changed. That step writes
+//! schema 2's frozen types ([`super::schema_v2`]), which the 2 → 3 step reads.
 //!
 //! `LawSpec`, `ReferenceSpec`, `StageBounds`, `StopRule` and `GainSummary` are still the live
 //! types: their layout has not changed since (new variants are only ever appended).
@@ -7,11 +8,11 @@
 use ilc_proto::codec::{decode_value, encode_value};
 use ilc_proto::{
     AxisConfig, GainSummary, Guard, LawSpec, Limits, NextInput, ReferenceSpec, StageBounds,
-    StopRule, TrialOutcome, TrialRecord,
+    StopRule, TrialOutcome,
 };
 use serde::{Deserialize, Serialize};
 
-use crate::axis::{AxisRecord, Stats};
+use super::schema_v2::{Record2, Stats2, Trial2};
 use crate::Error;
 
 #[derive(Serialize, Deserialize)]
@@ -58,11 +59,11 @@ pub struct Trial1 {
     pub unix_ms: u64,
 }
 
-/// A schema-1 axis record as schema 2 stores it: no limits, no guard, not held, run 1.
+/// A schema-1 axis record as schema 2 stored it: no limits, no guard, not held, run 1.
 pub fn axis_record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
     let old: Record1 = decode_value(bytes)?;
     let s = old.stats;
-    Ok(encode_value(&AxisRecord {
+    Ok(encode_value(&Record2 {
         config: AxisConfig {
             id: old.config.id,
             law: old.config.law,
@@ -82,7 +83,7 @@ pub fn axis_record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
             clamp: None,
             held: None,
         },
-        stats: Stats {
+        stats: Stats2 {
             trials_done: s.trials_done,
             last_e_rms: s.last_e_rms,
             best_e_rms: s.best_e_rms,
@@ -90,15 +91,15 @@ pub fn axis_record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
             stage_sums: s.stage_sums,
             stopped: s.stopped,
             run: 1,
-            ..Stats::default()
+            ..Stats2::default()
         },
     })?)
 }
 
-/// A schema-1 trial record as schema 2 stores it: learned, nothing clamped.
+/// A schema-1 trial record as schema 2 stored it: learned, nothing clamped.
 pub fn record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
     let old: Trial1 = decode_value(bytes)?;
-    Ok(encode_value(&TrialRecord {
+    Ok(encode_value(&Trial2 {
         iteration: old.iteration,
         e_rms: old.e_rms,
         e_rms_noise_free: old.e_rms_noise_free,
@@ -106,7 +107,5 @@ pub fn record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
         unix_ms: old.unix_ms,
         clamp: None,
         outcome: TrialOutcome::Learned,
-        drive_status: None,
-        y_hash: None,
     })?)
 }
