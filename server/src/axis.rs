@@ -10,15 +10,20 @@
 //! ([`ilc_core::guard`]) is not learned: the axis is held, and rolls back toward the input of
 //! its best trial (within the trust region, so a rollback is an input like any other). While
 //! held, trials are recorded but not learned, until [`Axis::resume`].
+//!
+//! Nothing is taken twice: a report for a trial already recorded is a resend only if its y
+//! hashes ([`ilc_proto::y_hash`]) to the recorded trial's; otherwise it is a conflict (a
+//! second plant on the axis), refused and counted. A trial whose drive says it failed is
+//! recorded and not learned, and its input is sent again for the next iteration.
 
 use ilc_core::envelope::Envelope;
 use ilc_core::law::change::ChangeDetector;
 use ilc_core::law::{self, Law};
 use ilc_core::{guard, reference, rms_error};
-use ilc_proto::y_hash;
 use ilc_proto::{
-    AxisConfig, AxisEvent, AxisStatus, ClampSummary, ClampTotals, Hold, HoldReason, NextInput,
-    StageMeans, TrialOutcome, TrialRecord, TrialReport, MAX_SAMPLES,
+    y_hash, AxisConfig, AxisEvent, AxisStatus, ClampSummary, ClampTotals, DriveReport, ErrorCode,
+    Hold, HoldReason, NextInput, StageMeans, TrialOutcome, TrialRecord, TrialReport,
+    MAX_DRIVE_MESSAGE_LEN, MAX_SAMPLES,
 };
 use serde::{Deserialize, Serialize};
 
@@ -44,6 +49,12 @@ pub struct Stats {
     pub best_input: Option<BestInput>,
     /// The plant-change detector's state, when the axis has one.
     pub detector: Option<ChangeDetector>,
+    /// Reports refused as conflicts in this run.
+    pub conflicts: u64,
+    /// [`TrialRecord::y_hash`] of the last trial recorded, to tell a resend of it from a
+    /// conflict without reading the store; `None` before the first trial of a run, and for a
+    /// trial recorded before protocol 4.
+    pub last_y_hash: Option<u64>,
 }
 
 /// The input a trial was driven with.
@@ -81,9 +92,17 @@ pub struct StoredAxis {
 /// What a trial report did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outcome {
-    /// The report is for an iteration already learned (a resend, or a plant behind): answer
-    /// with the current input; nothing changed.
+    /// A resend of a trial already recorded (the same y): answer with the current input;
+    /// nothing changed.
     Current,
+    /// A report for trial `iteration`, older than the last: whether it is a resend depends on
+    /// that trial's recorded y, which the caller reads from the store and hands to
+    /// [`Axis::judge_resend`]. Nothing changed.
+    Older { iteration: u64 },
+    /// A report for trial `trial`, already recorded with another y: refused. The axis counted
+    /// it (`conflicts` in this run, this one included); store the axis, then answer with
+    /// [`Error::Conflict`]. Nothing else changed.
+    Conflict { trial: u64, conflicts: u64 },
     /// A new trial, accepted (learned, or recorded while held): store it, then answer with
     /// the current input. `event` is set when this trial made the axis hold.
     Accepted {
@@ -202,13 +221,19 @@ impl Axis {
         self.stats.run
     }
 
-    /// Checks `report` in full, then either leaves the axis as it is (a resend) or learns from
-    /// it. Any error leaves the axis exactly as it was.
+    /// Checks `report` in full, then either leaves the axis as it is (a resend, or an older
+    /// report to judge by the store), counts a conflict, or takes the trial. Any error leaves
+    /// the axis exactly as it was.
     pub fn handle_report(&mut self, report: &TrialReport, unix_ms: u64) -> Result<Outcome, Error> {
         self.check_report(report)?;
         let current = self.current.iteration;
+        if report.iteration + 1 == current {
+            return Ok(self.judge_resend(report, self.stats.last_y_hash));
+        }
         if report.iteration < current {
-            return Ok(Outcome::Current);
+            return Ok(Outcome::Older {
+                iteration: report.iteration,
+            });
         }
         if let Some(reason) = &self.stats.stopped {
             return Err(Error::AxisStopped {
@@ -231,6 +256,13 @@ impl Axis {
             drive_status: report.drive.as_ref().map(|d| d.status),
             y_hash: Some(y_hash(&report.y)),
         };
+        if report.drive.as_ref().is_some_and(|d| d.failed) {
+            self.failed_step(&mut record);
+            return Ok(Outcome::Accepted {
+                record,
+                event: None,
+            });
+        }
         if let Some(hold) = self.stats.held {
             self.hold_step(&mut record, hold);
             return Ok(Outcome::Accepted {
@@ -255,6 +287,29 @@ impl Axis {
         }
         let event = self.learn(report, &mut record)?;
         Ok(Outcome::Accepted { record, event })
+    }
+
+    /// A report (already checked by [`Axis::handle_report`]) for trial `report.iteration`,
+    /// which was recorded with y hash `recorded`: a resend if the hashes agree, or if the
+    /// record has none (recorded before protocol 4, or not found), else a conflict, counted.
+    pub fn judge_resend(&mut self, report: &TrialReport, recorded: Option<u64>) -> Outcome {
+        match recorded {
+            Some(hash) if hash != y_hash(&report.y) => {
+                self.stats.conflicts += 1;
+                Outcome::Conflict {
+                    trial: report.iteration,
+                    conflicts: self.stats.conflicts,
+                }
+            }
+            _ => Outcome::Current,
+        }
+    }
+
+    /// The input the trial just accepted was driven with: right after [`Axis::handle_report`]
+    /// returned [`Outcome::Accepted`], the buffer of u_i is the spare one (see
+    /// [`Axis::advance`]) until the next step.
+    pub fn driven_input(&self) -> &[f64] {
+        &self.spare
     }
 
     /// Learns from trial i (driven with `current.u`) and makes u_{i+1} the current input;
@@ -312,6 +367,19 @@ impl Axis {
         }
         record.clamp = self.send(&mut u_next, false);
         self.advance(record, u_next, None, Some(hold));
+    }
+
+    /// A trial the drive says failed: recorded, not learned (the law, the guard, the
+    /// detector, the best input and the stage statistics never see it); the same input is
+    /// sent again for the next iteration, so each trial keeps its own history key. The input
+    /// met the limits when it was sent, and sending it again changes nothing, so it is not
+    /// projected again.
+    fn failed_step(&mut self, record: &mut TrialRecord) {
+        record.outcome = TrialOutcome::Failed;
+        let mut u_next = std::mem::take(&mut self.spare);
+        u_next.clear();
+        u_next.extend_from_slice(&self.current.u);
+        self.advance(record, u_next, None, self.stats.held);
     }
 
     /// Accounts for trial `record` and makes `u_next` the input of the next trial; u_i's
@@ -440,7 +508,7 @@ impl Axis {
             run: s.run,
             limits: self.config.limits,
             guard: self.config.guard,
-            conflicts: 0,
+            conflicts: s.conflicts,
             // The axis does not know its server; the axis task fills it in.
             server: String::new(),
         }
@@ -470,6 +538,14 @@ impl Axis {
                 current,
             });
         }
+        if let Some(drive) = &report.drive {
+            check_drive(drive, n).map_err(|(code, problem)| Error::BadDriveReport {
+                axis: self.id().to_string(),
+                iteration: report.iteration,
+                code,
+                problem,
+            })?;
+        }
         Ok(())
     }
 
@@ -477,6 +553,12 @@ impl Axis {
         let stats = &mut self.stats;
         let i = record.iteration;
         stats.trials_done = i;
+        stats.last_y_hash = record.y_hash;
+        if record.outcome == TrialOutcome::Failed {
+            // Its y says nothing about the error the input gives: no E_rms figure, stage or
+            // stop rule counts it.
+            return;
+        }
         stats.last_e_rms = Some(record.e_rms);
         // The best is over learned trials: the guard compares with it.
         if matches!(
@@ -526,6 +608,47 @@ fn check_config(config: &AxisConfig) -> Result<(), Error> {
         if !(t.is_finite() && t >= 0.0) {
             return bad(format!("target_rms must be finite and >= 0, got {t}"));
         }
+    }
+    Ok(())
+}
+
+/// A drive's report must have a message of at most [`MAX_DRIVE_MESSAGE_LEN`] bytes and, if it
+/// has timestamps, one per sample, finite and non-decreasing. The error's code says which.
+fn check_drive(drive: &DriveReport, n: usize) -> Result<(), (ErrorCode, String)> {
+    if drive.message.len() > MAX_DRIVE_MESSAGE_LEN {
+        return Err((
+            ErrorCode::Malformed,
+            format!(
+                "its message has {} bytes, more than the limit of {MAX_DRIVE_MESSAGE_LEN}",
+                drive.message.len()
+            ),
+        ));
+    }
+    let Some(t) = &drive.timestamps else {
+        return Ok(());
+    };
+    if t.len() != n {
+        return Err((
+            ErrorCode::WrongLength,
+            format!("it has {} timestamps for {n} samples", t.len()),
+        ));
+    }
+    if let Some(k) = t.iter().position(|v| !v.is_finite()) {
+        return Err((
+            ErrorCode::NonFinite,
+            format!("its timestamp {k} is {}", t[k]),
+        ));
+    }
+    if let Some(k) = t.windows(2).position(|w| w[1] < w[0]) {
+        return Err((
+            ErrorCode::Malformed,
+            format!(
+                "its timestamps go back at sample {}: {} after {}",
+                k + 1,
+                t[k + 1],
+                t[k]
+            ),
+        ));
     }
     Ok(())
 }
@@ -583,7 +706,7 @@ pub(crate) mod tests {
     pub(crate) fn learn(axis: &mut Axis, report: &TrialReport) -> TrialRecord {
         match axis.handle_report(report, 42).unwrap() {
             Outcome::Accepted { record, .. } => record,
-            Outcome::Current => panic!("iteration {} was not learned", report.iteration),
+            other => panic!("iteration {} was not learned: {other:?}", report.iteration),
         }
     }
 
@@ -618,16 +741,220 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn older_report_is_answered_with_the_current_input() {
+    fn older_report_is_judged_by_its_recorded_hash() {
         let mut a = axis();
         let r1 = report(&a);
-        learn(&mut a, &r1);
+        let first = learn(&mut a, &r1);
         let r2 = report(&a);
         learn(&mut a, &r2);
         assert_eq!(a.current().iteration, 3);
-        assert_eq!(a.handle_report(&r1, 0).unwrap(), Outcome::Current);
-        assert_eq!(a.current().iteration, 3);
-        assert_eq!(a.status().iteration, 2);
+        let before = a.stored().unwrap();
+        // The axis does not hold trial 1's hash: the caller reads it from the store.
+        assert_eq!(
+            a.handle_report(&r1, 0).unwrap(),
+            Outcome::Older { iteration: 1 }
+        );
+        assert_eq!(first.y_hash, Some(y_hash(&r1.y)));
+        assert_eq!(a.judge_resend(&r1, first.y_hash), Outcome::Current);
+        // A record from before protocol 4 has no hash: a resend, as it always was.
+        let mut other = r1.clone();
+        other.y[0] += 1e-3;
+        assert_eq!(a.judge_resend(&other, None), Outcome::Current);
+        assert_eq!(a.stored().unwrap(), before);
+        assert_eq!(
+            a.judge_resend(&other, first.y_hash),
+            Outcome::Conflict {
+                trial: 1,
+                conflicts: 1
+            }
+        );
+        assert_eq!((a.current().iteration, a.status().iteration), (3, 2));
+    }
+
+    /// A second plant's report for the last trial: refused, counted, and nothing else moves —
+    /// the law's state and the current input bit for bit; the first plant's resend is still
+    /// answered as before, and the count is stored with the axis.
+    #[test]
+    fn a_conflicting_report_is_refused_counted_and_changes_nothing_else() {
+        let mut a = axis();
+        let r1 = report(&a);
+        learn(&mut a, &r1);
+        let law = a.law.save_state().unwrap();
+        let input = a.current().clone();
+        let mut second = r1.clone();
+        second.y[5] = -second.y[5];
+        second.drive = Some(DriveReport::default());
+        for n in 1..=2 {
+            assert_eq!(
+                a.handle_report(&second, 50).unwrap(),
+                Outcome::Conflict {
+                    trial: 1,
+                    conflicts: n
+                }
+            );
+        }
+        assert_eq!(a.law.save_state().unwrap(), law);
+        assert_eq!(*a.current(), input);
+        assert_eq!(a.status().conflicts, 2);
+        assert_eq!((a.status().iteration, a.status().trials_done), (1, 1));
+        assert_eq!(a.handle_report(&r1, 51).unwrap(), Outcome::Current);
+        assert_eq!(*a.current(), input);
+        let restored = Axis::restore(&a.stored().unwrap()).unwrap();
+        assert_eq!(restored.status().conflicts, 2);
+        assert_eq!(restored.stats.last_y_hash, Some(y_hash(&r1.y)));
+        // A reset starts the count again.
+        assert_eq!(a.reset_state().unwrap().status().conflicts, 0);
+    }
+
+    fn failed(mut r: TrialReport, status: u32) -> TrialReport {
+        r.drive = Some(DriveReport {
+            status,
+            failed: true,
+            message: "e-stop".into(),
+            ..DriveReport::default()
+        });
+        r
+    }
+
+    /// A failed trial is recorded with the drive's status and never learned: the law, the
+    /// best E_rms, the stage sums and the guard never see it, and the same input goes out
+    /// again for the next iteration.
+    #[test]
+    fn a_failed_trial_is_recorded_not_learned_and_its_input_sent_again() {
+        let guard = Guard {
+            diverge_factor: Some(2.0),
+            abort_rms: Some(3.0),
+        };
+        let mut a = limited(Limits::default(), guard);
+        for _ in 0..3 {
+            let r = report(&a);
+            learn(&mut a, &r);
+        }
+        let law = a.law.save_state().unwrap();
+        let (input, stats) = (a.current().clone(), a.stats.clone());
+        // A drive that tripped: y is nothing like a trial, far past the guard's limits.
+        let mut bad = failed(report(&a), 0x8001);
+        bad.y.iter_mut().for_each(|v| *v = 100.0);
+        let record = learn(&mut a, &bad);
+        assert_eq!(
+            a.driven_input(),
+            input.u,
+            "the signals' u is not the input driven"
+        );
+        assert_eq!(record.outcome, TrialOutcome::Failed);
+        assert_eq!((record.iteration, record.drive_status), (4, Some(0x8001)));
+        assert_eq!(record.e_rms, rms_error(&a.reference, &bad.y));
+        assert_eq!((record.gain, record.clamp), (None, None));
+        assert_eq!(a.law.save_state().unwrap(), law);
+        assert_eq!(a.current().iteration, 5);
+        assert_eq!(a.current().u, input.u);
+        assert_eq!(a.current().e_rms, Some(record.e_rms));
+        assert_eq!(a.status().held, None, "the guard was consulted");
+        assert_eq!(
+            a.stats,
+            Stats {
+                trials_done: 4,
+                last_y_hash: Some(y_hash(&bad.y)),
+                ..stats
+            }
+        );
+        // Driven again as trial 5, it is learned like any other.
+        let r5 = report(&a);
+        assert_eq!(learn(&mut a, &r5).outcome, TrialOutcome::Learned);
+        assert_eq!(a.driven_input(), input.u);
+        assert_ne!(a.current().u, input.u);
+        assert_ne!(a.law.save_state().unwrap(), law);
+    }
+
+    #[test]
+    fn a_failed_trial_of_a_held_axis_keeps_the_hold_and_the_input() {
+        let mut a = axis();
+        let r = report(&a);
+        learn(&mut a, &r);
+        a.hold(5).unwrap();
+        let input = a.current().clone();
+        let record = learn(&mut a, &failed(report(&a), 9));
+        assert_eq!(record.outcome, TrialOutcome::Failed);
+        assert_eq!(a.current().u, input.u);
+        assert_eq!(a.current().held, input.held);
+        assert!(a.status().held.is_some());
+    }
+
+    #[test]
+    fn the_drive_status_is_recorded_for_every_report_that_carries_one() {
+        let mut a = axis();
+        let mut r = report(&a);
+        r.drive = Some(DriveReport {
+            status: 17,
+            ..DriveReport::default()
+        });
+        let record = learn(&mut a, &r);
+        assert_eq!(
+            (record.outcome, record.drive_status),
+            (TrialOutcome::Learned, Some(17))
+        );
+        let r = report(&a);
+        assert_eq!(learn(&mut a, &r).drive_status, None);
+    }
+
+    #[test]
+    fn bad_drive_reports_are_refused_naming_the_problem_and_change_nothing() {
+        use ilc_proto::ErrorCode::*;
+        let mut a = axis();
+        let r1 = report(&a);
+        learn(&mut a, &r1);
+        let before = a.stored().unwrap();
+        let n = a.reference.len();
+        let good = DriveReport {
+            timestamps: Some((0..n).map(|k| k as f64 * 1e-3).collect()),
+            message: "m".repeat(MAX_DRIVE_MESSAGE_LEN),
+            ..DriveReport::default()
+        };
+        let with = |f: &dyn Fn(&mut DriveReport)| {
+            let mut d = good.clone();
+            f(&mut d);
+            TrialReport {
+                drive: Some(d),
+                ..report(&a)
+            }
+        };
+        let cases = [
+            (with(&|d| d.message.push('m')), Malformed, "257 bytes"),
+            (
+                with(&|d| {
+                    d.timestamps.as_mut().unwrap().pop();
+                }),
+                WrongLength,
+                "63 timestamps for 64 samples",
+            ),
+            (
+                with(&|d| d.timestamps.as_mut().unwrap()[9] = f64::NAN),
+                NonFinite,
+                "timestamp 9 is NaN",
+            ),
+            (
+                with(&|d| d.timestamps.as_mut().unwrap()[9] = 0.0),
+                Malformed,
+                "go back at sample 10",
+            ),
+        ];
+        for (bad, code, says) in cases {
+            let err = a
+                .handle_report(&bad, 0)
+                .expect_err("bad drive report accepted");
+            assert_eq!(err.code(), code, "{err}");
+            let text = err.to_string();
+            assert!(text.contains(says) && text.contains("trial 2"), "{text}");
+            assert_eq!(a.stored().unwrap(), before);
+        }
+        // The longest message and equal timestamps are fine.
+        let mut fine = good.clone();
+        fine.timestamps.as_mut().unwrap()[1] = 0.0;
+        let ok = TrialReport {
+            drive: Some(fine),
+            ..report(&a)
+        };
+        assert_eq!(learn(&mut a, &ok).iteration, 2);
     }
 
     #[test]

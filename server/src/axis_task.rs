@@ -22,7 +22,7 @@ use crate::axis::{Axis, Outcome};
 use crate::clock::unix_ms;
 use crate::committer::{Committer, Reply};
 use crate::presence::Presence;
-use crate::store::{Store, Write};
+use crate::store::{encode_signals, Store, Write};
 use crate::Error;
 
 /// Requests queued per axis before senders wait.
@@ -52,6 +52,8 @@ pub struct Shared {
     pub store: std::sync::Arc<Store>,
     /// This server's name, as in its `<ns>/alive/server/<name>` token (its Zenoh id).
     pub server: String,
+    /// Store each accepted trial's u, y and drive report ([`crate::store::TrialSignals`]).
+    pub keep_signals: bool,
 }
 
 /// Talks to one axis task; cheap to clone. The task ends when every handle is dropped.
@@ -154,12 +156,13 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
         // Replies go to queries that may have timed out; a closed channel is no error.
         match command {
             Command::Trial(report, query) => {
-                if let Some((record, event)) = trial(&mut axis, &report, query, &shared).await {
+                let (record, event) = trial(&mut axis, &report, query, &shared).await;
+                if let Some(record) = record {
                     publish(axis.id(), progress(&axis, record), &shared).await;
-                    if let Some(event) = event {
-                        tracing::warn!(axis = axis.id(), "{event}");
-                        publish(axis.id(), notice(&axis, event), &shared).await;
-                    }
+                }
+                if let Some(event) = event {
+                    tracing::warn!(axis = axis.id(), "{event}");
+                    publish(axis.id(), notice(&axis, event), &shared).await;
                 }
             }
             Command::Input(query) => {
@@ -196,29 +199,43 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
 }
 
 /// Learns from `report` and has it stored and answered; returns the record of a trial that
-/// was new and is now stored, and the hold it caused, if it did.
+/// was new and is now stored, and the event it caused (a hold, a plant change, or a conflict
+/// that was refused and counted), if it did.
 async fn trial(
     axis: &mut Axis,
     report: &TrialReport,
     query: Query,
     shared: &Shared,
-) -> Option<(TrialRecord, Option<AxisEvent>)> {
+) -> (Option<TrialRecord>, Option<AxisEvent>) {
     let now = unix_ms();
     shared.presence.report(axis.id(), now);
-    let record = match axis.handle_report(report, now) {
-        Ok(Outcome::Current) => {
+    let mut outcome = axis.handle_report(report, now);
+    if let Ok(Outcome::Older { iteration }) = outcome {
+        outcome = recorded_hash(shared, axis, iteration)
+            .await
+            .map(|recorded| axis.judge_resend(report, recorded));
+    }
+    let (record, event) = match outcome {
+        Ok(Outcome::Current | Outcome::Older { .. }) => {
             reply(&query, input_bytes(axis.current())).await;
-            return None;
+            return (None, None);
+        }
+        Ok(Outcome::Conflict { trial, conflicts }) => {
+            let event = AxisEvent::Conflict {
+                trial,
+                conflicts,
+                unix_ms: now,
+            };
+            return (None, conflict(axis, trial, event, query, shared).await);
         }
         Ok(Outcome::Accepted { record, event }) => (record, event),
         Err(e) => {
             tracing::debug!(axis = axis.id(), "trial refused: {e}");
             reply(&query, error_bytes(&e)).await;
-            return None;
+            return (None, None);
         }
     };
-    let (record, event) = record;
-    let prepared = writes(axis, &record).and_then(|writes| {
+    let prepared = writes(axis, &record, report, shared.keep_signals).and_then(|writes| {
         let bytes = encode_next_input(axis.current())?;
         Ok((writes, bytes))
     });
@@ -236,7 +253,7 @@ async fn trial(
                     outcome = ?record.outcome,
                     "trial stored"
                 );
-                return Some((record, event));
+                return (Some(record), event);
             }
             Err((e, reply)) => (e, reply.map(|r| r.query)),
         },
@@ -252,23 +269,92 @@ async fn trial(
     if let Some(query) = query {
         reply(&query, error_bytes(&e)).await;
     }
+    (None, None)
+}
+
+/// The y hash of trial `iteration` of the axis's run as stored: `None` if the record has none
+/// (recorded before protocol 4) or is not there.
+async fn recorded_hash(shared: &Shared, axis: &Axis, iteration: u64) -> Result<Option<u64>, Error> {
+    let store = shared.store.clone();
+    let (id, run) = (axis.id().to_string(), axis.run());
+    tokio::task::spawn_blocking(move || store.history(&id, run, iteration, Some(iteration)))
+        .await
+        .map_err(|e| Error::Storage(format!("history read panicked: {e}")))?
+        .map(|records| records.first().and_then(|r| r.y_hash))
+}
+
+/// A conflicting report: the count is stored, then the plant is told `conflict`. If storing
+/// fails the axis goes back to the store (the conflict is not counted) and the plant gets the
+/// storage error instead, as for a trial. Returns the event to publish once it is stored.
+async fn conflict(
+    axis: &mut Axis,
+    trial: u64,
+    event: AxisEvent,
+    query: Query,
+    shared: &Shared,
+) -> Option<AxisEvent> {
+    let refusal = Error::Conflict {
+        axis: axis.id().to_string(),
+        run: axis.run(),
+        iteration: trial,
+    };
+    let failed = match axis.stored() {
+        Ok(stored) => {
+            let write = Write::Axis {
+                id: axis.id().to_string(),
+                stored,
+            };
+            let bytes = error_bytes(&refusal);
+            match shared
+                .committer
+                .commit_and_reply(vec![write], Reply { query, bytes })
+                .await
+            {
+                Ok(()) => return Some(event),
+                Err((e, reply)) => (e, reply.map(|r| r.query)),
+            }
+        }
+        Err(e) => (e, Some(query)),
+    };
+    let (e, query) = failed;
+    tracing::error!(
+        axis = axis.id(),
+        "conflict at trial {trial} not stored: {e}"
+    );
+    back_to_stored(axis, shared);
+    if let Some(query) = query {
+        reply(&query, error_bytes(&e)).await;
+    }
     None
 }
 
-/// The store's writes for a learned trial: its record and the axis as it is now.
-fn writes(axis: &Axis, record: &TrialRecord) -> Result<Vec<Write>, Error> {
-    Ok(vec![
-        Write::Trial {
+/// The store's writes for an accepted trial: its record, its signals when they are kept, and
+/// the axis as it is now.
+fn writes(
+    axis: &Axis,
+    record: &TrialRecord,
+    report: &TrialReport,
+    keep_signals: bool,
+) -> Result<Vec<Write>, Error> {
+    let mut writes = vec![Write::Trial {
+        axis: axis.id().to_string(),
+        run: axis.run(),
+        iteration: record.iteration,
+        record: encode_value(record)?,
+    }];
+    if keep_signals {
+        writes.push(Write::Signals {
             axis: axis.id().to_string(),
             run: axis.run(),
             iteration: record.iteration,
-            record: encode_value(record)?,
-        },
-        Write::Axis {
-            id: axis.id().to_string(),
-            stored: axis.stored()?,
-        },
-    ])
+            signals: encode_signals(axis.driven_input(), &report.y, report.drive.as_ref())?,
+        });
+    }
+    writes.push(Write::Axis {
+        id: axis.id().to_string(),
+        stored: axis.stored()?,
+    });
+    Ok(writes)
 }
 
 /// After a failed commit the axis is ahead of the store: take the stored state again. If the

@@ -4,6 +4,7 @@
 //! namespace = "ilc"
 //! state_dir = "./ilc-state"
 //! durability = "immediate"          # or "relaxed" (simulation studies only)
+//! keep_signals = true               # each trial's u, y and drive report (16·N bytes a trial)
 //!
 //! [zenoh]
 //! mode = "peer"
@@ -53,6 +54,9 @@ pub struct ServerConfig {
     pub axes: Vec<AxisConfig>,
     /// Most axes the server holds; a create beyond it is refused (`too-many-axes`).
     pub max_axes: usize,
+    /// Store every accepted trial's u, y and drive report for `SignalsRequest` (16·N bytes a
+    /// trial plus the drive's report, see `store/signals.rs`); on by default.
+    pub keep_signals: bool,
 }
 
 /// [`ServerConfig::max_axes`] unless the file says otherwise: each learned axis holds about
@@ -68,10 +72,16 @@ struct FileConfig {
     #[serde(default)]
     durability: Durability,
     max_axes: Option<usize>,
+    #[serde(default = "keep_signals_default")]
+    keep_signals: bool,
     #[serde(default)]
     zenoh: ZenohSection,
     #[serde(default)]
     axis: Vec<AxisSection>,
+}
+
+fn keep_signals_default() -> bool {
+    true
 }
 
 fn default_namespace() -> String {
@@ -178,6 +188,7 @@ impl ServerConfig {
             durability: file.durability,
             axes,
             max_axes,
+            keep_signals: file.keep_signals,
         })
     }
 }
@@ -249,6 +260,7 @@ mod tests {
         assert_eq!(c.link.listen, ["tcp/127.0.0.1:7447"]);
         assert_eq!(c.state_dir, Path::new("/etc/ilc/./ilc-state"));
         assert_eq!(c.durability, Durability::Immediate);
+        assert!(c.keep_signals);
         assert_eq!(c.axes.len(), 2);
         assert_eq!(c.axes[0].law, grammar::preset("ag-mfiic").unwrap());
         assert_eq!(c.axes[0].stop.max_trials, Some(1000));
@@ -266,6 +278,9 @@ mod tests {
         assert_eq!(c.link.listen, ["tcp/127.0.0.1:7447"]);
         assert_eq!(c.state_dir, Path::new("./ilc-state"));
         assert!(c.axes.is_empty());
+        assert!(c.keep_signals, "signals are kept unless the file says not");
+        let off = ServerConfig::parse("state_dir = \"s\"\nkeep_signals = false", Path::new("."));
+        assert!(!off.unwrap().keep_signals);
     }
 
     fn one_axis(extra: &str) -> Result<ServerConfig, String> {

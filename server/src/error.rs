@@ -38,6 +38,32 @@ pub enum Error {
         got: u64,
         current: u64,
     },
+    /// A report for a trial already recorded with another y: a second plant on the axis.
+    #[error(
+        "axis {axis:?}: the report for trial {iteration} differs from the trial recorded in run \
+         {run}: another plant is driving this axis; the recorded trial stands"
+    )]
+    Conflict {
+        axis: String,
+        run: u64,
+        iteration: u64,
+    },
+    /// A trial report whose drive report does not hold together; `code` says how.
+    #[error("axis {axis:?}: the drive report of trial {iteration} is refused: {problem}")]
+    BadDriveReport {
+        axis: String,
+        iteration: u64,
+        code: ErrorCode,
+        problem: String,
+    },
+    /// A signals request the server cannot answer; `why` says why.
+    #[error("axis {axis:?}: no signals of trial {iteration} of run {run}: {why}")]
+    NoSignals {
+        axis: String,
+        run: u64,
+        iteration: u64,
+        why: String,
+    },
     #[error("axis {axis:?} has stopped learning ({reason}); reset it to start again")]
     AxisStopped { axis: String, reason: String },
     #[error("invalid axis configuration: {0}")]
@@ -163,6 +189,9 @@ impl Error {
             Error::AxisExists(_) => ErrorCode::AxisExists,
             Error::TooManyAxes { .. } => ErrorCode::TooManyAxes,
             Error::FutureIteration { .. } => ErrorCode::FutureIteration,
+            Error::Conflict { .. } => ErrorCode::Conflict,
+            Error::BadDriveReport { code, .. } => *code,
+            Error::NoSignals { .. } => ErrorCode::NoSignals,
             Error::AxisStopped { .. } => ErrorCode::AxisStopped,
             Error::HoldState(_) => ErrorCode::HoldState,
             Error::UnknownRun { .. } => ErrorCode::UnknownRun,

@@ -211,6 +211,10 @@ async fn route(registry: &Registry, leaf: Leaf, key: &str, msg: Message) -> Resu
             one(AxisDefinition { config }.into())
         }
         (Leaf::Admin, Message::CreateAxis(config)) => one(registry.create(config).await?.into()),
+        (Leaf::History, Message::SignalsRequest(r)) => {
+            concrete_axis(keys, key, &r.axis)?;
+            one(registry.signals(r).await?.into())
+        }
         (Leaf::History, Message::RunsRequest(r)) => {
             let axis = concrete_axis(keys, key, &r.axis)?.to_string();
             let runs = registry.runs(axis.clone()).await?;

@@ -3,7 +3,10 @@
 use std::collections::HashMap;
 use std::sync::{Mutex, RwLock};
 
-use ilc_proto::{AxisConfig, AxisStatus, HistoryRequest, RunSummary, TrialRecord};
+use ilc_proto::{
+    AxisConfig, AxisStatus, HistoryRequest, ReferenceSpec, RunSummary, Signals, SignalsRequest,
+    TrialRecord,
+};
 use tokio::task::JoinHandle;
 
 use crate::axis::Axis;
@@ -95,21 +98,85 @@ impl Registry {
 
     /// Trials of the run in progress, or of the archived run the request names.
     pub async fn history(&self, request: HistoryRequest) -> Result<Vec<TrialRecord>, Error> {
-        let current = self.get(&request.axis)?.run_summary().await?.run;
-        let run = request.run.unwrap_or(current);
-        if run == 0 || run > current {
-            return Err(Error::UnknownRun {
-                axis: request.axis,
-                run,
-                current,
-            });
-        }
+        let run = self.run_of(&request.axis, request.run).await?;
         let store = self.shared.store.clone();
         tokio::task::spawn_blocking(move || {
             store.history(&request.axis, run, request.from, request.to)
         })
         .await
         .map_err(|e| Error::Storage(format!("history read panicked: {e}")))?
+    }
+
+    /// Run `run` of `axis` (`None`: the run in progress), if the axis has it.
+    async fn run_of(&self, axis: &str, run: Option<u64>) -> Result<u64, Error> {
+        let current = self.get(axis)?.run_summary().await?.run;
+        let run = run.unwrap_or(current);
+        if run == 0 || run > current {
+            return Err(Error::UnknownRun {
+                axis: axis.to_string(),
+                run,
+                current,
+            });
+        }
+        Ok(run)
+    }
+
+    /// The stored signals of one trial, with the axis's reference (the same in every run: a
+    /// reset keeps the configuration) and sample period.
+    pub async fn signals(&self, request: SignalsRequest) -> Result<Signals, Error> {
+        let SignalsRequest {
+            axis,
+            run,
+            iteration,
+        } = request;
+        let run = self.run_of(&axis, run).await?;
+        let no_signals = |why: &str| Error::NoSignals {
+            axis: axis.clone(),
+            run,
+            iteration,
+            why: why.to_string(),
+        };
+        if !self.shared.keep_signals {
+            return Err(no_signals(
+                "this server does not keep signals (keep_signals = false in its configuration)",
+            ));
+        }
+        let config = self.get(&axis)?.config().await?;
+        let store = self.shared.store.clone();
+        let id = axis.clone();
+        let (stored, recorded) = tokio::task::spawn_blocking(move || {
+            let stored = store.signals(&id, run, iteration)?;
+            let recorded = match stored {
+                Some(_) => true,
+                None => !store
+                    .history(&id, run, iteration, Some(iteration))?
+                    .is_empty(),
+            };
+            Ok::<_, Error>((stored, recorded))
+        })
+        .await
+        .map_err(|e| Error::Storage(format!("signals read panicked: {e}")))??;
+        let Some(stored) = stored else {
+            return Err(no_signals(if recorded {
+                "the trial was recorded without them (before this server kept signals, or \
+                 while keep_signals was false)"
+            } else {
+                "no such trial was recorded"
+            }));
+        };
+        Ok(Signals {
+            axis,
+            run,
+            iteration,
+            sample_period: match config.reference {
+                ReferenceSpec::Chirp { sample_period, .. }
+                | ReferenceSpec::Samples { sample_period, .. } => sample_period,
+            },
+            reference: ilc_core::reference::samples(&config.reference)?,
+            u: stored.u,
+            y: stored.y,
+            drive: stored.drive,
+        })
     }
 
     /// The archived runs of an axis, then the run in progress.

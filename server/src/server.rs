@@ -52,6 +52,7 @@ impl Server {
             keys: keys.clone(),
             store,
             server: session.zid().to_string(),
+            keep_signals: config.keep_signals,
         };
         let registry = Arc::new(Registry::new(shared, config.max_axes));
         if axes.len() > config.max_axes {

@@ -134,7 +134,7 @@ async fn trial(
     let report = plant(axis.current());
     let record = match axis.handle_report(&report, 1_000 + report.iteration)? {
         Outcome::Accepted { record, .. } => record,
-        Outcome::Current => panic!("trial {} was not new", report.iteration),
+        other => panic!("trial {} was not new: {other:?}", report.iteration),
     };
     let writes = vec![
         Write::Trial {

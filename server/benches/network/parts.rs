@@ -66,7 +66,7 @@ impl Parts {
         let Outcome::Accepted { record, .. } = self.axis.handle_report(&report, 0)? else {
             bail!("a fresh report was not learned");
         };
-        let writes = trial_writes(&self.axis, &record)?;
+        let writes = trial_writes(&self.axis, &record, &report)?;
         let reply = codec::encode_next_input(self.axis.current())?;
         let axis_task = start.elapsed();
 

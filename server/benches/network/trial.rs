@@ -7,7 +7,7 @@ use ilc_proto::{
     TrialRecord, TrialReport,
 };
 use ilc_server::axis::{Axis, Outcome};
-use ilc_server::store::Write;
+use ilc_server::store::{encode_signals, Write};
 
 pub fn axis_config(id: String, n: usize) -> AxisConfig {
     AxisConfig {
@@ -47,7 +47,8 @@ pub fn report_of(input: &NextInput, gain: f64) -> Message {
     .into()
 }
 
-/// Bytes one accepted trial puts in the store: its history record and the axis state.
+/// Bytes one accepted trial puts in the store: its history record, its signals (kept by
+/// default) and the axis state.
 pub fn stored_bytes_per_trial(n: usize) -> anyhow::Result<usize> {
     let mut axis = Axis::create(axis_config("ax0".into(), n))?;
     let mut bytes = 0;
@@ -59,7 +60,11 @@ pub fn stored_bytes_per_trial(n: usize) -> anyhow::Result<usize> {
             bail!("a fresh report was not learned");
         };
         let stored = axis.stored()?;
-        bytes = codec::encode_value(&record)?.len() + stored.record.len() + stored.law.len();
+        let signals = encode_signals(axis.driven_input(), &report.y, None)?;
+        bytes = codec::encode_value(&record)?.len()
+            + signals.len()
+            + stored.record.len()
+            + stored.law.len();
     }
     Ok(bytes)
 }
@@ -71,14 +76,25 @@ pub fn axis_write(axis: &Axis) -> anyhow::Result<Write> {
     })
 }
 
-/// The writes the server makes for one learned trial.
-pub fn trial_writes(axis: &Axis, record: &TrialRecord) -> anyhow::Result<[Write; 2]> {
+/// The writes the server makes for one learned trial of `report` (signals kept, the
+/// default).
+pub fn trial_writes(
+    axis: &Axis,
+    record: &TrialRecord,
+    report: &TrialReport,
+) -> anyhow::Result<[Write; 3]> {
     Ok([
         Write::Trial {
             axis: axis.id().to_string(),
             run: axis.run(),
             iteration: record.iteration,
             record: codec::encode_value(record)?,
+        },
+        Write::Signals {
+            axis: axis.id().to_string(),
+            run: axis.run(),
+            iteration: record.iteration,
+            signals: encode_signals(axis.driven_input(), &report.y, report.drive.as_ref())?,
         },
         axis_write(axis)?,
     ])
