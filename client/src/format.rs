@@ -77,6 +77,11 @@ pub fn outcome(outcome: ilc_proto::TrialOutcome) -> &'static str {
     }
 }
 
+/// A drive's status word as eight hex digits, `-` when the report carried none.
+pub fn drive_status(status: Option<u32>) -> String {
+    status.map_or_else(|| "-".to_string(), |s| format!("{s:#010x}"))
+}
+
 /// Milliseconds since the Unix epoch now.
 pub fn now_ms() -> u64 {
     std::time::SystemTime::now()
@@ -129,8 +134,10 @@ mod tests {
         assert_eq!(utc(1_704_067_199_000), "2023-12-31T23:59:59Z");
         use ilc_proto::TrialOutcome::*;
         assert_eq!(
-            [Learned, Tripped, Held, Restarted].map(outcome),
-            ["learned", "tripped", "held", "restarted"]
+            [Learned, Tripped, Held, Restarted, Failed].map(outcome),
+            ["learned", "tripped", "held", "restarted", "failed"]
         );
+        assert_eq!(drive_status(Some(0x8001)), "0x00008001");
+        assert_eq!(drive_status(None), "-");
     }
 }

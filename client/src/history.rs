@@ -7,7 +7,7 @@ use ilc_link::Link;
 use ilc_proto::{GainSummary, History, HistoryRequest, TrialRecord, MAX_HISTORY_RECORDS};
 
 use crate::connect;
-use crate::format::{outcome, rms, table};
+use crate::format::{drive_status, outcome, rms, table};
 use crate::Error;
 
 /// Records of iterations `from..=to` (to the latest when `to` is `None`) of the run in
@@ -57,7 +57,7 @@ pub async fn fetch_run(
     }
 }
 
-const COLUMNS: [&str; 12] = [
+const COLUMNS: [&str; 13] = [
     "iteration",
     "e_rms",
     "e_rms_noise_free",
@@ -70,10 +70,13 @@ const COLUMNS: [&str; 12] = [
     "outcome",
     "clamp_samples",
     "clamp_max_shift",
+    "drive_status",
 ];
 
 /// CSV with a header row; numbers at full precision, an absent noise-free error left empty,
-/// as are the clamp columns of an input the limits did not change.
+/// as are the clamp columns of an input the limits did not change and the drive's status
+/// word (decimal) of a trial whose report carried none. `outcome` is `learned`, `tripped`,
+/// `held`, `restarted` or `failed`.
 pub fn render_csv(records: &[TrialRecord]) -> Result<String, Error> {
     let mut writer = csv::Writer::from_writer(Vec::new());
     writer.write_record(COLUMNS).map_err(Error::output)?;
@@ -96,6 +99,7 @@ pub fn render_csv(records: &[TrialRecord]) -> Result<String, Error> {
                 r.clamp.map_or_else(String::new, |c| c.samples.to_string()),
                 r.clamp
                     .map_or_else(String::new, |c| c.max_shift.to_string()),
+                r.drive_status.map_or_else(String::new, |d| d.to_string()),
             ])
             .map_err(Error::output)?;
     }
@@ -123,6 +127,7 @@ pub fn render_table(records: &[TrialRecord]) -> String {
                 r.clamp.map_or("-".into(), |c| c.samples.to_string()),
                 r.clamp
                     .map_or("-".into(), |c| format!("{:.3e}", c.max_shift)),
+                drive_status(r.drive_status),
             ]
         })
         .collect();
@@ -137,6 +142,7 @@ pub fn render_table(records: &[TrialRecord]) -> String {
             "OUTCOME",
             "CLAMPED",
             "MAX_SHIFT",
+            "DRIVE",
         ],
         &rows,
     )
@@ -176,7 +182,10 @@ pub(crate) mod tests {
             max_shift: 0.1 + 0.2,
             rms_shift: 0.01,
         });
-        let records = [record(1, 1.0 / 3.0, Some(0.1 + 0.2)), held];
+        let mut failed = record(3, 0.5, None);
+        failed.outcome = TrialOutcome::Failed;
+        failed.drive_status = Some(0x8001);
+        let records = [record(1, 1.0 / 3.0, Some(0.1 + 0.2)), held, failed];
         let text = render_csv(&records).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines[0], COLUMNS.join(","));
@@ -187,13 +196,17 @@ pub(crate) mod tests {
         ));
         assert_eq!(
             lines[1],
-            "1,0.3333333333333333,0.30000000000000004,1,0.25,0.5,1,999,1700000000001,learned,,"
+            "1,0.3333333333333333,0.30000000000000004,1,0.25,0.5,1,999,1700000000001,learned,,,"
         );
         assert_eq!(
             lines[2],
-            "2,0.02,,0.5,0.25,0.5,1,999,1700000000002,held,7,0.30000000000000004"
+            "2,0.02,,0.5,0.25,0.5,1,999,1700000000002,held,7,0.30000000000000004,"
         );
-        assert_eq!(lines.len(), 3);
+        assert_eq!(
+            lines[3],
+            "3,0.5,,0.3333333333333333,0.25,0.5,1,999,1700000000003,failed,,,32769"
+        );
+        assert_eq!(lines.len(), 4);
         // Every value reads back to the same bits.
         let mut reader = csv::Reader::from_reader(text.as_bytes());
         let first = reader.records().next().unwrap().unwrap();
@@ -209,19 +222,26 @@ pub(crate) mod tests {
             max_shift: 0.25,
             rms_shift: 0.1,
         });
-        let text = render_table(&[record(1, 0.5, None), tripped]);
+        let mut failed = record(11, 0.5, None);
+        failed.outcome = TrialOutcome::Failed;
+        failed.drive_status = Some(0x8001);
+        let text = render_table(&[record(1, 0.5, None), tripped, failed]);
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(
             lines[0],
-            "TRIAL  E_RMS     E_RMS_CLEAN  GAIN    BIN_GAIN_MEAN  BINS  OUTCOME  CLAMPED  MAX_SHIFT"
+            "TRIAL  E_RMS     E_RMS_CLEAN  GAIN    BIN_GAIN_MEAN  BINS  OUTCOME  CLAMPED  MAX_SHIFT  DRIVE"
         );
         assert_eq!(
             lines[1],
-            "1      5.000e-1  -            1.0000  0.5000         999   learned  -        -"
+            "1      5.000e-1  -            1.0000  0.5000         999   learned  -        -          -"
         );
         assert_eq!(
             lines[2],
-            "10     2.000e-2  1.000e-2     0.1000  0.5000         999   tripped  12       2.500e-1"
+            "10     2.000e-2  1.000e-2     0.1000  0.5000         999   tripped  12       2.500e-1   -"
+        );
+        assert_eq!(
+            lines[3],
+            "11     5.000e-1  -            0.0909  0.5000         999   failed   -        -          0x00008001"
         );
         assert_eq!(render_table(&[]), "no trials\n");
     }

@@ -10,6 +10,7 @@ pub mod export;
 pub mod format;
 pub mod history;
 pub mod plot;
+pub mod signals;
 pub mod status;
 pub mod watch;
 

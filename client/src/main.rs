@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
-use ilc_client::{axis, connect, export, format, history, plot, status, watch};
+use ilc_client::{axis, connect, export, format, history, plot, signals, status, watch};
 use ilc_link::LinkArgs;
 
 #[derive(Parser)]
@@ -52,6 +52,20 @@ enum Command {
         to: Option<u64>,
         /// This run (see `axis runs`) [default: the run in progress]
         #[arg(long, value_name = "K")]
+        run: Option<u64>,
+        /// CSV with a header row instead of the table
+        #[arg(long)]
+        csv: bool,
+    },
+    /// The signals of one recorded trial: t (seconds), r, u, y, e = r − y
+    Signals {
+        #[arg(long)]
+        axis: String,
+        /// The trial (iteration)
+        #[arg(long, value_name = "K")]
+        trial: u64,
+        /// This run (see `axis runs`) [default: the run in progress]
+        #[arg(long, value_name = "R")]
         run: Option<u64>,
         /// CSV with a header row instead of the table
         #[arg(long)]
@@ -197,6 +211,19 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 print!("{}", history::render_table(&records));
             }
         }
+        Command::Signals {
+            axis,
+            trial,
+            run,
+            csv,
+        } => {
+            let s = signals::fetch_signals(&link, &axis, run, trial).await?;
+            if csv {
+                print!("{}", signals::render_csv(&s)?);
+            } else {
+                print!("{}", signals::render_table(&s));
+            }
+        }
         Command::Plot { axis, output } => {
             let records = history::fetch(&link, &axis, 1, None).await?;
             plot::write_svg(&output, &plot::render_svg(&axis, &records)?)?;
@@ -334,6 +361,26 @@ mod tests {
         }
         let cli = parse(&["ilc-client", "history", "--axis", "x", "--run", "2"]);
         assert!(matches!(cli.command, Command::History { run: Some(2), .. }));
+        let cli = parse(&[
+            "ilc-client",
+            "signals",
+            "--axis",
+            "x",
+            "--trial",
+            "7",
+            "--run",
+            "2",
+            "--csv",
+        ]);
+        assert!(matches!(
+            cli.command,
+            Command::Signals {
+                trial: 7,
+                run: Some(2),
+                csv: true,
+                ..
+            }
+        ));
         let cli = parse(&["ilc-client", "history", "--axis", "x"]);
         assert!(matches!(cli.command, Command::History { run: None, .. }));
         let cli = parse(&["ilc-client", "axis", "create", "--id", "x", "--u-min", "-2"]);

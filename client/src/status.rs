@@ -84,17 +84,23 @@ pub fn render(statuses: &[AxisStatus], now_ms: u64) -> String {
     table(&HEADER, &rows)
 }
 
-/// `-` while learning; `held`, `held: <reason>` or why it stopped otherwise (both if both).
+/// `-` while learning; `held`, `held: <reason>` or why it stopped otherwise (both if both);
+/// then `CONFLICTS: <n>` when reports of another plant were refused in this run.
 fn state(s: &AxisStatus) -> String {
     let held = s.held.map(|h| match h.reason {
         HoldReason::Manual => "held".to_string(),
         reason => format!("held: {reason}"),
     });
-    match (held, &s.stopped) {
+    let state = match (held, &s.stopped) {
         (Some(held), Some(stopped)) => format!("{held}; stopped: {stopped}"),
         (Some(held), None) => held,
         (None, Some(stopped)) => stopped.clone(),
         (None, None) => "-".to_string(),
+    };
+    match (s.conflicts, state.as_str()) {
+        (0, _) => state,
+        (n, "-") => format!("CONFLICTS: {n}"),
+        (n, _) => format!("{state}; CONFLICTS: {n}"),
     }
 }
 
@@ -190,6 +196,12 @@ pub(crate) mod tests {
             state(&s),
             "held: aborted: E_rms 6.000e0 > abort_rms 5.000e0; stopped: max trials"
         );
+        s.conflicts = 2;
+        assert_eq!(
+            state(&s),
+            "held: aborted: E_rms 6.000e0 > abort_rms 5.000e0; stopped: max trials; CONFLICTS: 2"
+        );
+        s.conflicts = 0;
         let last = render(&[s], 0).lines().nth(1).unwrap().to_string();
         assert!(
             last.ends_with(
@@ -214,6 +226,7 @@ pub(crate) mod tests {
             unix_ms: 5,
         });
         held.limits.u_max = Some(2.0);
+        held.conflicts = 3;
         held.guard.abort_rms = Some(5.0);
         let all = vec![status("x"), held];
         let back: Vec<AxisStatus> = serde_json::from_str(&render_json(&all)).unwrap();
@@ -223,5 +236,10 @@ pub(crate) mod tests {
         assert_eq!(json[1]["limits"]["u_max"], 2.0);
         assert_eq!(json[1]["held"]["rollback_to"], 12);
         assert_eq!(json[1]["clamps"]["inputs"], 0);
+        assert_eq!(json[1]["conflicts"], 3);
+        assert_eq!(state(&status("x")), "-");
+        let mut x = status("x");
+        x.conflicts = 1;
+        assert_eq!(state(&x), "CONFLICTS: 1");
     }
 }

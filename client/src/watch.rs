@@ -10,7 +10,7 @@ use ilc_proto::{codec, AxisEvent, EventNotice, Message, Progress, TrialOutcome};
 use zenoh::sample::SampleKind;
 
 use crate::connect::require_server;
-use crate::format::{outcome, rms};
+use crate::format::{drive_status, outcome, rms};
 use crate::Error;
 
 /// Prints progress of `axis` (every axis if `None`) until `count` trial lines were printed,
@@ -84,8 +84,10 @@ pub async fn run(link: &Link, axis: Option<&str>, count: Option<u64>) -> Result<
 }
 
 /// `axis=x trial=12 e_rms=2.010e-2 e_rms_clean=- gain=8.333e-2 bins=999`; a law that is not
-/// per-bin ends the line at `e_rms_clean`. A trial that was not learned adds `outcome=...`,
-/// and one whose next input the limits changed adds `clamped=<samples>`.
+/// per-bin ends the line at `e_rms_clean`. A trial that was not learned adds `outcome=...`
+/// (`outcome=failed` when its drive said it failed), one whose next input the limits changed
+/// adds `clamped=<samples>`, and one whose report carried a drive status adds
+/// `drive_status=0x........`.
 pub fn progress_line(p: &Progress) -> String {
     let r = &p.record;
     let mut line = format!(
@@ -107,12 +109,16 @@ pub fn progress_line(p: &Progress) -> String {
     if let Some(c) = &r.clamp {
         line.push_str(&format!(" clamped={}", c.samples));
     }
+    if r.drive_status.is_some() {
+        line.push_str(&format!(" drive_status={}", drive_status(r.drive_status)));
+    }
     line
 }
 
 /// `axis=x event=held trial=17 reason="diverged: ..." rollback_to=12` (no `rollback_to` when
 /// the input stayed), `axis=x event=resumed iteration=18`, `axis=x event=reset archived_run=1`,
-/// `axis=x event=plant-changed trial=502`.
+/// `axis=x event=plant-changed trial=502`, `axis=x event=conflict trial=5 conflicts=1` (a
+/// second plant's report for trial 5 was refused).
 pub fn event_line(n: &EventNotice) -> String {
     match &n.event {
         AxisEvent::Held(hold) => {
@@ -136,6 +142,12 @@ pub fn event_line(n: &EventNotice) -> String {
         AxisEvent::PlantChanged { trial, .. } => {
             format!("axis={} event=plant-changed trial={trial}", n.axis)
         }
+        AxisEvent::Conflict {
+            trial, conflicts, ..
+        } => format!(
+            "axis={} event=conflict trial={trial} conflicts={conflicts}",
+            n.axis
+        ),
     }
 }
 
@@ -179,6 +191,15 @@ mod tests {
         assert_eq!(
             progress_line(&plain),
             "axis=x trial=12 e_rms=2.010e-2 e_rms_clean=1.230e-2 outcome=held clamped=5"
+        );
+        let mut failed = plain.clone();
+        failed.record.outcome = TrialOutcome::Failed;
+        failed.record.clamp = None;
+        failed.record.drive_status = Some(0x8001);
+        assert_eq!(
+            progress_line(&failed),
+            "axis=x trial=12 e_rms=2.010e-2 e_rms_clean=1.230e-2 outcome=failed \
+             drive_status=0x00008001"
         );
     }
 
@@ -232,6 +253,14 @@ mod tests {
                 unix_ms: 0
             })),
             "axis=x event=plant-changed trial=502"
+        );
+        assert_eq!(
+            event_line(&notice(AxisEvent::Conflict {
+                trial: 5,
+                conflicts: 1,
+                unix_ms: 0
+            })),
+            "axis=x event=conflict trial=5 conflicts=1"
         );
     }
 }
