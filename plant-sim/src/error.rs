@@ -37,6 +37,17 @@ pub enum Error {
         code: ErrorCode,
         message: String,
     },
+    /// The server refused a trial as `conflict`: another plant drives the axis, and the
+    /// trial it reported stands. The loop stops; the process exits non-zero.
+    #[error(
+        "axis {axis}: trial {trial} conflicts with the trial the server recorded: another plant \
+         is driving axis {axis}, so this one stops ({message})"
+    )]
+    Conflict {
+        axis: String,
+        trial: u64,
+        message: String,
+    },
     /// The server answered with something other than a `NextInput`.
     #[error("axis {axis}: expected a NextInput from the server, got a {got}")]
     Unexpected { axis: String, got: &'static str },

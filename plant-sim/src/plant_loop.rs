@@ -70,8 +70,9 @@ impl fmt::Display for Summary {
 /// Drives `axis` through trials until `options.until_trial` or forever, holding the plant's
 /// liveliness token meanwhile. Requests nobody answers are resent unchanged after a backoff
 /// (the server answers a repeated report with the same input); an `ErrorReply` stops the
-/// loop with [`Error::Refused`], except that a report the server calls a future iteration
-/// (the axis was reset meanwhile) makes the loop fetch the current input once and go on.
+/// loop with [`Error::Refused`] ([`Error::Conflict`] when another plant's trial stands in
+/// its place), except that a report the server calls a future iteration (the axis was reset
+/// meanwhile) makes the loop fetch the current input once and go on.
 pub async fn run_axis<D: Drive>(
     link: &Link,
     axis: &str,
@@ -150,6 +151,19 @@ pub async fn run_axis<D: Drive>(
             }) => {
                 tracing::warn!(axis, iteration, %message, "server is behind this trial (axis reset?); fetching its current input");
                 client.fetch_input().await?
+            }
+            // Another plant drives this axis and its trial stands: this one must stop, not
+            // retry (a retry would be refused the same way).
+            Err(Error::Refused {
+                code: ErrorCode::Conflict,
+                message,
+                ..
+            }) => {
+                return Err(Error::Conflict {
+                    axis: axis.to_string(),
+                    trial: iteration,
+                    message,
+                })
             }
             other => other?,
         };

@@ -224,3 +224,35 @@ async fn a_reset_under_a_running_plant_makes_it_follow_the_server() {
         ]
     );
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_conflict_stops_the_plant_naming_the_axis_and_trial_without_a_retry() {
+    let server = fake_server(
+        "x",
+        Box::new(|msg, _| match msg {
+            Message::InputRequest(_) => Some(input(3)),
+            _ => Some(Message::ErrorReply(ErrorReply {
+                code: ErrorCode::Conflict,
+                message: "axis \"x\": the report for trial 3 differs".into(),
+            })),
+        }),
+    )
+    .await;
+    let link = plant_link(&server.endpoint).await;
+    let err = run_axis(&link, "x", drive(), &options(10))
+        .await
+        .unwrap_err();
+    assert!(
+        matches!(&err, Error::Conflict { axis, trial: 3, .. } if axis == "x"),
+        "{err:?}"
+    );
+    let text = err.to_string();
+    assert!(
+        text.starts_with("axis x: trial 3 conflicts with the trial the server recorded")
+            && text.contains("another plant is driving axis x")
+            && text.contains("the report for trial 3 differs"),
+        "{text}"
+    );
+    // One input request, one report: a conflict is not retried.
+    assert_eq!(server.received.lock().unwrap().len(), 2);
+}
