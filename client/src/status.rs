@@ -97,10 +97,10 @@ fn state(s: &AxisStatus) -> String {
         (None, Some(stopped)) => stopped.clone(),
         (None, None) => "-".to_string(),
     };
-    match (s.conflicts, state.as_str()) {
-        (0, _) => state,
-        (n, "-") => format!("CONFLICTS: {n}"),
-        (n, _) => format!("{state}; CONFLICTS: {n}"),
+    match s.conflicts {
+        0 => state,
+        n if state == "-" => format!("CONFLICTS: {n}"),
+        n => format!("{state}; CONFLICTS: {n}"),
     }
 }
 

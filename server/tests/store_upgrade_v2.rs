@@ -45,21 +45,26 @@ struct Raw {
     runs: BTreeMap<(String, u64), Vec<u8>>,
 }
 
+/// Every (id, value) of a table keyed by axis id.
+fn by_id(
+    txn: &redb::ReadTransaction,
+    def: TableDefinition<&'static str, &'static [u8]>,
+) -> BTreeMap<String, Vec<u8>> {
+    let table = txn.open_table(def).unwrap();
+    table
+        .iter()
+        .unwrap()
+        .map(|e| {
+            let (k, v) = e.unwrap();
+            (k.value().to_string(), v.value().to_vec())
+        })
+        .collect()
+}
+
 fn raw(path: &Path) -> Raw {
     let db = redb::Database::open(path).unwrap();
     let txn = db.begin_read().unwrap();
-    let by_id = |def| -> BTreeMap<String, Vec<u8>> {
-        let table = txn.open_table(def).unwrap();
-        table
-            .iter()
-            .unwrap()
-            .map(|e| {
-                let (k, v) = e.unwrap();
-                (k.value().to_string(), v.value().to_vec())
-            })
-            .collect()
-    };
-    let (axes, laws) = (by_id(AXES_TABLE), by_id(LAW_TABLE));
+    let (axes, laws) = (by_id(&txn, AXES_TABLE), by_id(&txn, LAW_TABLE));
     let trials = txn.open_table(TRIALS_TABLE).unwrap();
     let trials = trials
         .iter()
@@ -168,8 +173,8 @@ fn the_fixture_is_a_schema_2_store() {
     tables.sort();
     assert_eq!(tables, ["axes", "law_state", "meta", "runs", "trials"]);
     let meta: TableDefinition<&str, u32> = TableDefinition::new("meta");
-    let schema = txn.open_table(meta).unwrap().get("schema").unwrap();
-    assert_eq!(schema.unwrap().value(), 2);
+    let meta = txn.open_table(meta).unwrap();
+    assert_eq!(meta.get("schema").unwrap().unwrap().value(), 2);
 }
 
 #[test]
