@@ -873,7 +873,8 @@ pub(crate) mod tests {
         learn(&mut a, &r);
         a.hold(5).unwrap();
         let input = a.current().clone();
-        let record = learn(&mut a, &failed(report(&a), 9));
+        let r = failed(report(&a), 9);
+        let record = learn(&mut a, &r);
         assert_eq!(record.outcome, TrialOutcome::Failed);
         assert_eq!(a.current().u, input.u);
         assert_eq!(a.current().held, input.held);

@@ -211,7 +211,7 @@ async fn trial(
     shared.presence.report(axis.id(), now);
     let mut outcome = axis.handle_report(report, now);
     if let Ok(Outcome::Older { iteration }) = outcome {
-        outcome = recorded_hash(shared, axis, iteration)
+        outcome = recorded_hash(shared, axis.id().to_string(), axis.run(), iteration)
             .await
             .map(|recorded| axis.judge_resend(report, recorded));
     }
@@ -274,9 +274,13 @@ async fn trial(
 
 /// The y hash of trial `iteration` of the axis's run as stored: `None` if the record has none
 /// (recorded before protocol 4) or is not there.
-async fn recorded_hash(shared: &Shared, axis: &Axis, iteration: u64) -> Result<Option<u64>, Error> {
+async fn recorded_hash(
+    shared: &Shared,
+    id: String,
+    run: u64,
+    iteration: u64,
+) -> Result<Option<u64>, Error> {
     let store = shared.store.clone();
-    let (id, run) = (axis.id().to_string(), axis.run());
     tokio::task::spawn_blocking(move || store.history(&id, run, iteration, Some(iteration)))
         .await
         .map_err(|e| Error::Storage(format!("history read panicked: {e}")))?

@@ -29,7 +29,7 @@ fn axis_config(id: &str) -> AxisConfig {
             amplitude: 1.0,
             f0: 0.0,
             f1: 50.0,
-            n: N as u64,
+            n: N,
             sample_period: 1e-3,
             sweep_end: SweepEnd::TrialEnd,
         },
