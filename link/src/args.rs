@@ -1,4 +1,8 @@
 //! The command-line and environment form of a [`LinkConfig`], shared by every binary.
+//!
+//! The flags zenoh's own examples take mean the same here: `-e/--connect`, `-l/--listen`,
+//! `-m/--mode`, `-c/--config` (Zenoh's json5 file, also `--zenoh-config`) and
+//! `--cfg KEY:VALUE` (one Zenoh setting in json5, inserted last).
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -13,23 +17,45 @@ pub struct LinkArgs {
     #[arg(long, env = "ILC_NAMESPACE")]
     pub namespace: Option<String>,
     /// Zenoh endpoint(s) to connect to, e.g. tcp/127.0.0.1:7447 (comma-separated in the env)
-    #[arg(long, env = "ILC_CONNECT", value_name = "ENDPOINT", value_delimiter = ',', num_args = 1..)]
+    #[arg(short = 'e', long, env = "ILC_CONNECT", value_name = "ENDPOINT", value_delimiter = ',', num_args = 1..)]
     pub connect: Vec<String>,
     /// Zenoh endpoint(s) to listen on, e.g. tcp/127.0.0.1:0
-    #[arg(long, env = "ILC_LISTEN", value_name = "ENDPOINT", value_delimiter = ',', num_args = 1..)]
+    #[arg(short = 'l', long, env = "ILC_LISTEN", value_name = "ENDPOINT", value_delimiter = ',', num_args = 1..)]
     pub listen: Vec<String>,
     /// Zenoh session mode
-    #[arg(long, env = "ILC_MODE", value_enum)]
+    #[arg(short = 'm', long, env = "ILC_MODE", value_enum)]
     pub mode: Option<Mode>,
     /// Zenoh's own json5 configuration file
-    #[arg(long, env = "ILC_ZENOH_CONFIG", value_name = "FILE")]
+    #[arg(
+        short = 'c',
+        long = "config",
+        visible_alias = "zenoh-config",
+        env = "ILC_ZENOH_CONFIG",
+        value_name = "FILE"
+    )]
     pub zenoh_config: Option<PathBuf>,
+    /// One Zenoh setting, KEY:VALUE with VALUE in json5 (repeatable), inserted over the file
+    /// and the flags above, e.g. --cfg 'transport/unicast/max_links:2'
+    #[arg(long, value_name = "KEY:VALUE", value_parser = parse_cfg)]
+    pub cfg: Vec<(String, String)>,
     /// Per-request timeout in milliseconds [default: 5000]
     #[arg(long, env = "ILC_TIMEOUT_MS", value_name = "MS")]
     pub timeout_ms: Option<u64>,
 }
 
+/// The clap id of the Zenoh file's flag: its field's name.
+const ZENOH_CONFIG_ID: &str = "zenoh_config";
+
 impl LinkArgs {
+    /// For a binary whose own `--config` is its own file (ilc-server's TOML): the Zenoh file
+    /// is then only `--zenoh-config`, and `-c` is left out rather than meaning something
+    /// else there.
+    pub fn leave_config_flag(cmd: clap::Command) -> clap::Command {
+        cmd.mut_arg(ZENOH_CONFIG_ID, |a| {
+            a.short(None).long("zenoh-config").visible_alias(None)
+        })
+    }
+
     /// `defaults` with every field given on the command line or in the environment replaced.
     ///
     /// A Zenoh file given here also beats the defaults' endpoints where it names its own
@@ -62,6 +88,7 @@ impl LinkArgs {
             connect: or(self.connect, defaults.connect),
             listen: or(self.listen, defaults.listen),
             zenoh_config: self.zenoh_config.or(defaults.zenoh_config),
+            cfg: defaults.cfg.into_iter().chain(self.cfg).collect(),
             timeout: self
                 .timeout_ms
                 .map(Duration::from_millis)
@@ -70,8 +97,25 @@ impl LinkArgs {
     }
 }
 
+/// `--cfg KEY:VALUE`, split at the first `:` (a value may have more: an endpoint), and
+/// tried on a default Zenoh configuration so a bad key or value is refused naming it.
+fn parse_cfg(arg: &str) -> Result<(String, String), String> {
+    let Some((key, value)) = arg
+        .split_once(':')
+        .filter(|(k, v)| !k.is_empty() && !v.is_empty())
+    else {
+        return Err("expected KEY:VALUE, e.g. transport/unicast/max_links:2".into());
+    };
+    zenoh::Config::default()
+        .insert_json5(key, value)
+        .map_err(|e| format!("zenoh refuses `{key}` = `{value}`: {e}"))?;
+    Ok((key.to_string(), value.to_string()))
+}
+
 #[cfg(test)]
 mod tests {
+    use std::path::Path;
+
     use clap::Parser;
 
     use super::*;
@@ -106,5 +150,112 @@ mod tests {
         assert_eq!(config.connect, ["tcp/127.0.0.1:2", "tcp/127.0.0.1:3"]);
         assert_eq!(config.listen, ["tcp/127.0.0.1:1"]);
         assert_eq!(config.timeout, Duration::from_millis(250));
+    }
+
+    #[test]
+    fn zenohs_short_flags_mean_the_same_here() {
+        let cli = Cli::try_parse_from([
+            "x",
+            "-e",
+            "tcp/127.0.0.1:2",
+            "-l",
+            "tcp/127.0.0.1:3",
+            "-m",
+            "peer",
+            "-c",
+            "z.json5",
+            "--cfg",
+            "transport/unicast/max_links:2",
+            "--cfg",
+            r#"connect/endpoints:["tcp/127.0.0.1:4"]"#,
+        ])
+        .unwrap();
+        let link = &cli.link;
+        assert_eq!(link.connect, ["tcp/127.0.0.1:2"]);
+        assert_eq!(link.listen, ["tcp/127.0.0.1:3"]);
+        assert_eq!(link.mode, Some(Mode::Peer));
+        assert_eq!(link.zenoh_config.as_deref(), Some(Path::new("z.json5")));
+        assert_eq!(
+            link.cfg,
+            [
+                ("transport/unicast/max_links".into(), "2".into()),
+                ("connect/endpoints".into(), r#"["tcp/127.0.0.1:4"]"#.into())
+            ]
+        );
+        for long in ["--config", "--zenoh-config"] {
+            let cli = Cli::try_parse_from(["x", long, "z.json5"]).unwrap();
+            assert_eq!(cli.link.zenoh_config.as_deref(), Some(Path::new("z.json5")));
+        }
+        let config = cli.link.clone().into_config(LinkConfig {
+            cfg: vec![("mode".into(), "\"peer\"".into())],
+            ..LinkConfig::default()
+        });
+        assert_eq!(
+            config.cfg.len(),
+            3,
+            "the defaults' settings first, then the flags'"
+        );
+        assert_eq!(config.cfg[0].0, "mode");
+    }
+
+    #[test]
+    fn a_bad_cfg_is_refused_naming_it() {
+        for (arg, says) in [
+            ("transport/unicast/max_links", "expected KEY:VALUE"),
+            (":2", "expected KEY:VALUE"),
+            ("transport/unicast/max_links:", "expected KEY:VALUE"),
+            (
+                "transport/unicast/max_linkz:2",
+                "zenoh refuses `transport/unicast/max_linkz` = `2`",
+            ),
+            (
+                "transport/unicast/max_links:two",
+                "zenoh refuses `transport/unicast/max_links` = `two`",
+            ),
+        ] {
+            let err = Cli::try_parse_from(["x", "--cfg", arg])
+                .err()
+                .unwrap_or_else(|| panic!("--cfg {arg} was accepted"))
+                .to_string();
+            assert!(
+                err.contains(&format!("'{arg}'")) && err.contains("--cfg") && err.contains(says),
+                "{arg}: {err}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_binary_with_its_own_config_keeps_zenohs_as_zenoh_config_only() {
+        #[derive(Parser)]
+        struct Server {
+            #[arg(long)]
+            config: Option<PathBuf>,
+            #[command(flatten)]
+            link: LinkArgs,
+        }
+        let cmd = LinkArgs::leave_config_flag(<Server as clap::CommandFactory>::command());
+        cmd.clone().debug_assert();
+        let parse = |args: &[&str]| {
+            cmd.clone()
+                .try_get_matches_from(args)
+                .and_then(|m| <Server as clap::FromArgMatches>::from_arg_matches(&m))
+        };
+        let server = parse(&[
+            "s",
+            "--config",
+            "s.toml",
+            "--zenoh-config",
+            "z.json5",
+            "-e",
+            "tcp/a:1",
+        ])
+        .unwrap();
+        assert_eq!(server.config.as_deref(), Some(Path::new("s.toml")));
+        assert_eq!(
+            server.link.zenoh_config.as_deref(),
+            Some(Path::new("z.json5"))
+        );
+        assert_eq!(server.link.connect, ["tcp/a:1"]);
+        assert!(parse(&["s", "-c", "z.json5"]).is_err(), "-c is not offered");
     }
 }

@@ -39,6 +39,9 @@ pub struct LinkConfig {
     pub listen: Vec<String>,
     /// Zenoh's own json5 configuration file, applied first; the fields above override it.
     pub zenoh_config: Option<PathBuf>,
+    /// Zenoh settings as (key, json5 value), as zenoh's `--cfg KEY:VALUE`: inserted last,
+    /// over the file and the fields above.
+    pub cfg: Vec<(String, String)>,
     /// How long a request waits for its reply (and a client for its first connection).
     pub timeout: Duration,
 }
@@ -52,6 +55,7 @@ impl Default for LinkConfig {
             connect: Vec::new(),
             listen: Vec::new(),
             zenoh_config: None,
+            cfg: Vec::new(),
             timeout: DEFAULT_TIMEOUT,
         }
     }

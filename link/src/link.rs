@@ -42,11 +42,11 @@ impl Link {
             .map(|e| with_free_port(e))
             .collect::<Result<_, _>>()?;
         let zenoh_config = zenoh_config(&config)?;
-        // The file's own endpoints, so that `locators` and errors still name them.
-        if config.listen.is_empty() {
+        // The file's or `--cfg`'s own endpoints, so that `locators` and errors name them.
+        if config.listen.is_empty() || !config.cfg.is_empty() {
             config.listen = crate::security::endpoints(&zenoh_config, "listen/endpoints");
         }
-        if config.connect.is_empty() {
+        if config.connect.is_empty() || !config.cfg.is_empty() {
             config.connect = crate::security::endpoints(&zenoh_config, "connect/endpoints");
         }
         tracing::debug!(mode = config.mode.as_str(), connect = ?config.connect, listen = ?config.listen, "opening zenoh session");
@@ -261,6 +261,10 @@ fn zenoh_config(config: &LinkConfig) -> Result<zenoh::Config, Error> {
         insert(&mut z, "connect/timeout_ms", &ms)?;
         insert(&mut z, "connect/exit_on_failure", "true")?;
     }
+    for (key, value) in &config.cfg {
+        z.insert_json5(key, value)
+            .map_err(|e| Error::Config(format!("--cfg {key}:{value}: {e}")))?;
+    }
     crate::security::check(&z)?;
     Ok(z)
 }
@@ -324,6 +328,48 @@ mod tests {
             "tcp/127.0.0.1:7447"
         );
         assert!(!with_free_port("tls/localhost:0").unwrap().ends_with(":0"));
+    }
+
+    #[test]
+    fn cfg_settings_go_in_last_and_a_bad_one_is_named() {
+        let config = LinkConfig {
+            mode: Mode::Client,
+            connect: vec!["tcp/127.0.0.1:9".into()],
+            cfg: vec![
+                ("transport/unicast/max_links".into(), "2".into()),
+                ("connect/endpoints".into(), r#"["tcp/127.0.0.1:10"]"#.into()),
+            ],
+            ..LinkConfig::default()
+        };
+        let z = zenoh_config(&config).unwrap();
+        assert_eq!(z.get_json("transport/unicast/max_links").unwrap(), "2");
+        assert_eq!(
+            z.get_json("connect/endpoints").unwrap(),
+            "[\"tcp/127.0.0.1:10\"]",
+            "--cfg goes in after the fields"
+        );
+        for (key, value, named) in [
+            (
+                "transport/unicast/max_linkz",
+                "2",
+                "--cfg transport/unicast/max_linkz:2: ",
+            ),
+            (
+                "transport/unicast/max_links",
+                "\"two\"",
+                "--cfg transport/unicast/max_links:\"two\": ",
+            ),
+        ] {
+            let config = LinkConfig {
+                cfg: vec![(key.into(), value.into())],
+                ..LinkConfig::default()
+            };
+            let err = zenoh_config(&config).unwrap_err().to_string();
+            assert!(
+                err.starts_with(&format!("invalid link configuration: {named}")),
+                "{err}"
+            );
+        }
     }
 
     #[test]

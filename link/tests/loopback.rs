@@ -204,3 +204,23 @@ async fn bad_namespace_is_a_config_error() {
     };
     assert!(matches!(Link::open(config).await, Err(Error::Config(_))));
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_cfg_setting_reaches_the_session() {
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        link: ilc_link::LinkArgs,
+    }
+    let server = responder().await;
+    let endpoint = server.locators()[0].clone();
+    // The defaults point at a dead port: only the --cfg endpoint can answer.
+    let cfg = format!("connect/endpoints:[\"{endpoint}\"]");
+    let cli = <Cli as clap::Parser>::try_parse_from(["x", "-m", "client", "--cfg", &cfg]).unwrap();
+    let config = short(cli.link.into_config(LinkConfig::client("tcp/127.0.0.1:9")));
+    let client = Link::open(config).await.unwrap();
+    assert_eq!(client.config().connect, [endpoint], "errors name it");
+    let msg = Message::from(InputRequest { axis: "b".into() });
+    let reply = client.request(&client.keys().trial("b"), &msg).await;
+    assert!(matches!(reply, Ok(Message::NextInput(n)) if n.iteration == 7));
+}

@@ -145,6 +145,7 @@ impl ServerConfig {
             connect: z.connect,
             listen: z.listen,
             zenoh_config: z.config_file.map(|p| base.join(p)),
+            cfg: Vec::new(),
             timeout: z
                 .timeout_ms
                 .map_or(ilc_link::DEFAULT_TIMEOUT, Duration::from_millis),

@@ -4,7 +4,7 @@ use std::io::Write as _;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use clap::Parser;
+use clap::{CommandFactory, FromArgMatches, Parser};
 use ilc_link::LinkArgs;
 use ilc_server::{Server, ServerConfig};
 
@@ -15,8 +15,14 @@ struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
     /// TOML configuration file (see server/ilc-server.example.toml); without one, an
-    /// embedded default: namespace ilc, listen on tcp/127.0.0.1:7447, state in ./ilc-state
-    #[arg(long, env = "ILC_SERVER_CONFIG", value_name = "FILE")]
+    /// embedded default: namespace ilc, listen on tcp/127.0.0.1:7447, state in ./ilc-state.
+    /// (Zenoh's own json5 file is --zenoh-config here, not zenoh's -c/--config.)
+    #[arg(
+        long,
+        visible_alias = "server-config",
+        env = "ILC_SERVER_CONFIG",
+        value_name = "FILE"
+    )]
     config: Option<PathBuf>,
     /// Directory of the state store (overrides the file's `state_dir`)
     #[arg(long, env = "ILC_STATE_DIR", value_name = "DIR")]
@@ -38,8 +44,14 @@ enum Command {
 /// arena, per request in flight, and that memory stays with the process.
 const BLOCKING_THREADS_PER_CORE: usize = 4;
 
+/// The command line: the link flags of every binary, except that `--config` is the TOML
+/// here, so Zenoh's file is `--zenoh-config` only.
+fn command() -> clap::Command {
+    LinkArgs::leave_config_flag(Cli::command())
+}
+
 fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+    let cli = Cli::from_arg_matches(&command().get_matches()).unwrap_or_else(|e| e.exit());
     if let Some(Command::Certs(args)) = &cli.command {
         return certs(args);
     }
@@ -69,7 +81,15 @@ fn certs(args: &ilc_server::certs::CertsArgs) -> anyhow::Result<()> {
 async fn serve(cli: Cli) -> anyhow::Result<()> {
     ilc_link::logging::init(tracing::Level::INFO);
     let mut config = match &cli.config {
-        Some(path) => ServerConfig::load(path)?,
+        Some(path) => {
+            let loaded = ServerConfig::load(path);
+            match path.extension().and_then(|e| e.to_str()) {
+                Some("json5" | "json") => loaded.context(
+                    "--config is ilc-server's TOML; give a Zenoh file with --zenoh-config",
+                )?,
+                _ => loaded?,
+            }
+        }
         None => ServerConfig::embedded_default(),
     };
     config.link = cli.link.into_config(config.link);
@@ -99,4 +119,39 @@ async fn shutdown_signal() -> anyhow::Result<()> {
         _ = term.recv() => {}
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::*;
+
+    #[test]
+    fn config_is_the_toml_and_zenohs_file_is_zenoh_config() {
+        command().debug_assert();
+        let parse = |args: &[&str]| {
+            command()
+                .try_get_matches_from(args)
+                .and_then(|m| Cli::from_arg_matches(&m))
+        };
+        let cli = parse(&[
+            "ilc-server",
+            "--config",
+            "s.toml",
+            "--zenoh-config",
+            "z.json5",
+            "-l",
+            "tcp/127.0.0.1:0",
+            "-m",
+            "peer",
+        ])
+        .unwrap();
+        assert_eq!(cli.config.as_deref(), Some(Path::new("s.toml")));
+        assert_eq!(cli.link.zenoh_config.as_deref(), Some(Path::new("z.json5")));
+        assert_eq!(cli.link.listen, ["tcp/127.0.0.1:0"]);
+        let cli = parse(&["ilc-server", "--server-config", "s.toml"]).unwrap();
+        assert_eq!(cli.config.as_deref(), Some(Path::new("s.toml")));
+        assert!(parse(&["ilc-server", "-c", "z.json5"]).is_err());
+    }
 }
