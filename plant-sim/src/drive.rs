@@ -2,6 +2,7 @@
 
 use crate::Error;
 use ilc_core::plant::{OutputNoise, SimulatedPlant, TransferFunction, TrialMode};
+use ilc_proto::DriveReport;
 
 /// The outcome of one trial, as sent to the server.
 #[derive(Debug, Clone, PartialEq)]
@@ -10,6 +11,8 @@ pub struct Measured {
     pub y: Vec<f64>,
     /// Noise-free output, known only to simulators.
     pub y_clean: Option<Vec<f64>>,
+    /// What the drive said about the trial (status, failure, timestamps), if anything.
+    pub drive: Option<DriveReport>,
 }
 
 /// Something that turns a trial's input into its measured output: a simulation or a bridge
@@ -65,6 +68,7 @@ impl Drive for SimDrive {
         Ok(Measured {
             y: trial.y,
             y_clean: Some(trial.y_clean),
+            drive: None,
         })
     }
 }

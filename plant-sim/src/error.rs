@@ -37,9 +37,13 @@ pub enum Error {
         code: ErrorCode,
         message: String,
     },
-    /// The server answered with something other than a `NextInput`.
-    #[error("axis {axis}: expected a NextInput from the server, got a {got}")]
-    Unexpected { axis: String, got: &'static str },
+    /// The server answered with something other than the reply asked for.
+    #[error("axis {axis}: expected a {expected} from the server, got a {got}")]
+    Unexpected {
+        axis: String,
+        expected: &'static str,
+        got: &'static str,
+    },
     /// The link failed in a way retrying cannot fix (closed session, bad wire data).
     #[error("axis {axis}: {source}")]
     Link {
@@ -69,6 +73,9 @@ pub enum Error {
         line: usize,
         reason: String,
     },
+    /// The reference file for a protocol-2 drive program could not be written.
+    #[error("reference file {}: {reason}", path.display())]
+    ReferenceFile { path: PathBuf, reason: String },
     /// The liveliness token could not be declared.
     #[error("axis {axis}: cannot declare liveliness token {key}: {reason}")]
     Liveliness {

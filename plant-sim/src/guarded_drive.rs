@@ -87,6 +87,7 @@ mod tests {
             Ok(Measured {
                 y: u.to_vec(),
                 y_clean: None,
+                drive: None,
             })
         }
     }

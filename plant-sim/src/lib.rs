@@ -7,10 +7,12 @@ pub mod exec_drive;
 pub mod guarded_drive;
 pub mod line_protocol;
 pub mod plant_loop;
+pub mod reference_file;
 
 pub use drive::{Drive, Measured, SimDrive};
 pub use dry_run::DryRun;
 pub use error::Error;
-pub use exec_drive::ExecDrive;
+pub use exec_drive::{ExecDrive, Protocol};
 pub use guarded_drive::GuardedDrive;
-pub use plant_loop::{fetch_input, run_axis, Backoff, LoopOptions, Summary};
+pub use plant_loop::{fetch_definition, fetch_input, run_axis, Backoff, LoopOptions, Summary};
+pub use reference_file::ReferenceFile;

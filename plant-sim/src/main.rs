@@ -12,7 +12,8 @@ use ilc_core::Envelope;
 use ilc_link::{Link, LinkArgs, LinkConfig};
 use ilc_plant_sim::dry_run::read_previous;
 use ilc_plant_sim::{
-    fetch_input, run_axis, Backoff, Drive, DryRun, ExecDrive, GuardedDrive, LoopOptions, SimDrive,
+    fetch_definition, fetch_input, run_axis, Backoff, Drive, DryRun, ExecDrive, GuardedDrive,
+    LoopOptions, Protocol, ReferenceFile, SimDrive,
 };
 use ilc_proto::Limits;
 use tokio::task::JoinSet;
@@ -31,7 +32,7 @@ struct Cli {
 enum Command {
     /// Simulate G(z) for one or more axes (eq. 19 of the paper unless --plant-file says otherwise)
     Sim(SimArgs),
-    /// Bridge one axis to an external drive program over the line protocol (see README.md)
+    /// Bridge one axis to an external drive program over a line protocol (see README.md)
     Bridge(BridgeArgs),
 }
 
@@ -67,6 +68,14 @@ struct BridgeArgs {
     /// Drive program, run once with `sh -c CMD`; not started with --dry-run
     #[arg(long, value_name = "CMD", required_unless_present = "dry_run")]
     exec: Option<String>,
+    /// Line protocol the drive program speaks: 2 (a header line before each trial, metadata
+    /// after y) or 1 (one line of numbers each way)
+    #[arg(long, value_name = "VERSION", default_value = "2")]
+    protocol: LineProtocol,
+    /// Protocol 2: write the axis's reference here (as <axis>.reference.csv, kept); default:
+    /// a new directory under the system's temporary directory, removed at exit
+    #[arg(long, value_name = "DIR", conflicts_with = "dry_run")]
+    reference_dir: Option<PathBuf>,
     /// Fail the axis when the program takes longer than this to answer a trial; default: wait
     #[arg(long, value_name = "MS")]
     trial_timeout_ms: Option<u64>,
@@ -81,6 +90,15 @@ struct BridgeArgs {
     limits: LimitArgs,
     #[command(flatten)]
     run: RunArgs,
+}
+
+/// `--protocol`: the versions of plant-sim/README.md's line protocol.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum LineProtocol {
+    #[value(name = "1")]
+    V1,
+    #[value(name = "2")]
+    V2,
 }
 
 /// The drive's own limits, named as in the server's axis TOML. An input outside them is not
@@ -229,35 +247,55 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     ))
                 })
                 .collect::<anyhow::Result<_>>()?;
-            drive_axes(args.run, drives).await
+            let link = connect(&args.run).await?;
+            drive_axes(link, &args.run, drives).await
         }
         Command::Bridge(args) => {
             let envelope = args.limits.envelope()?;
             if args.dry_run {
                 return dry_run(args, envelope).await;
             }
+            if args.protocol == LineProtocol::V1 && args.reference_dir.is_some() {
+                anyhow::bail!("--reference-dir is for --protocol 2; protocol 1 sends no reference");
+            }
             let exec = args
                 .exec
                 .as_deref()
                 .expect("clap requires --exec without --dry-run");
-            let drive = ExecDrive::spawn(exec, &args.axis)?
+            let link = connect(&args.run).await?;
+            let protocol = match args.protocol {
+                LineProtocol::V1 => Protocol::V1,
+                LineProtocol::V2 => {
+                    let config =
+                        fetch_definition(&link, &args.axis, args.run.options().backoff).await?;
+                    Protocol::V2(ReferenceFile::write(
+                        &config,
+                        args.reference_dir.as_deref(),
+                    )?)
+                }
+            };
+            let drive = ExecDrive::spawn(exec, &args.axis, protocol)?
                 .with_trial_timeout(args.trial_timeout_ms.map(Duration::from_millis));
             let drive = GuardedDrive::new(drive, &args.axis, envelope);
-            drive_axes(args.run, vec![(args.axis, drive)]).await
+            drive_axes(link, &args.run, vec![(args.axis, drive)]).await
         }
     }
+}
+
+/// Opens the link the run's flags describe, retrying until a server answers.
+async fn connect(run: &RunArgs) -> anyhow::Result<Arc<Link>> {
+    let config = run
+        .link
+        .clone()
+        .into_config(LinkConfig::client(DEFAULT_ENDPOINT));
+    Ok(Arc::new(open_link(config, run.options().backoff).await?))
 }
 
 /// `bridge --dry-run`: one `InputRequest`, its statistics on stdout, no drive program.
 async fn dry_run(args: BridgeArgs, envelope: Envelope) -> anyhow::Result<ExitCode> {
     let previous = args.previous.as_deref().map(read_previous).transpose()?;
-    let options = args.run.options();
-    let config = args
-        .run
-        .link
-        .into_config(LinkConfig::client(DEFAULT_ENDPOINT));
-    let link = open_link(config, options.backoff).await?;
-    let input = fetch_input(&link, &args.axis, options.backoff).await?;
+    let link = connect(&args.run).await?;
+    let input = fetch_input(&link, &args.axis, args.run.options().backoff).await?;
     let report = DryRun::new(input, &envelope, previous);
     print!("{report}");
     Ok(match &report.verdict {
@@ -279,10 +317,12 @@ fn read_plant_file(path: &Path) -> anyhow::Result<PlantSpec> {
 }
 
 /// Runs every axis concurrently on one link and prints one line per axis as it ends.
-async fn drive_axes<D: Drive>(run: RunArgs, drives: Vec<(String, D)>) -> anyhow::Result<ExitCode> {
+async fn drive_axes<D: Drive>(
+    link: Arc<Link>,
+    run: &RunArgs,
+    drives: Vec<(String, D)>,
+) -> anyhow::Result<ExitCode> {
     let options = run.options();
-    let config = run.link.into_config(LinkConfig::client(DEFAULT_ENDPOINT));
-    let link = Arc::new(open_link(config, options.backoff).await?);
     let mut tasks = JoinSet::new();
     for (axis, drive) in drives {
         let link = Arc::clone(&link);
@@ -425,6 +465,39 @@ mod tests {
             ])
             .is_err(),
             "--previous is only for --dry-run"
+        );
+    }
+
+    #[test]
+    fn the_bridge_speaks_protocol_2_unless_told_1_and_takes_zenohs_short_flags() {
+        let parse = |extra: &[&str]| {
+            let mut args = vec!["ilc-plant-sim", "bridge", "--axis", "x", "--exec", "d"];
+            args.extend_from_slice(extra);
+            match Cli::try_parse_from(args).map(|cli| cli.command) {
+                Ok(Command::Bridge(bridge)) => Ok(bridge),
+                Ok(_) => panic!("not bridge"),
+                Err(e) => Err(e),
+            }
+        };
+        let bridge = parse(&["-e", "tcp/127.0.0.1:1", "-m", "peer", "-c", "z.json5"]).unwrap();
+        assert_eq!(bridge.protocol, LineProtocol::V2);
+        assert_eq!(bridge.reference_dir, None);
+        assert_eq!(bridge.run.link.connect, ["tcp/127.0.0.1:1"]);
+        assert_eq!(
+            bridge.run.link.zenoh_config.as_deref(),
+            Some(Path::new("z.json5"))
+        );
+        let bridge = parse(&["--protocol", "1"]).unwrap();
+        assert_eq!(bridge.protocol, LineProtocol::V1);
+        let bridge = parse(&["--reference-dir", "/srv/drive"]).unwrap();
+        assert_eq!(
+            bridge.reference_dir.as_deref(),
+            Some(Path::new("/srv/drive"))
+        );
+        assert!(parse(&["--protocol", "3"]).is_err());
+        assert!(
+            parse(&["--dry-run", "--reference-dir", "/srv/drive"]).is_err(),
+            "a dry run writes no reference"
         );
     }
 

@@ -5,7 +5,10 @@ use std::fmt;
 use std::time::Duration;
 
 use ilc_link::Link;
-use ilc_proto::{validate_axis_id, ErrorCode, InputRequest, Message, NextInput, TrialReport};
+use ilc_proto::{
+    validate_axis_id, AxisConfig, AxisDefinition, ConfigRequest, ErrorCode, InputRequest, Message,
+    NextInput, ProtoError, TrialReport,
+};
 use tokio::time::{interval, MissedTickBehavior};
 
 use crate::drive::Drive;
@@ -47,6 +50,8 @@ pub struct Summary {
     pub next_iteration: u64,
     /// Measured RMS error of the last trial, as reported back by the server.
     pub last_e_rms: Option<f64>,
+    /// Trials the drive reported failed; the server sent each one's input again.
+    pub failed: u64,
 }
 
 impl fmt::Display for Summary {
@@ -59,6 +64,9 @@ impl fmt::Display for Summary {
                 "axis {}: no trials run (server is at iteration {})",
                 self.axis, self.next_iteration
             )?,
+        }
+        if self.failed > 0 {
+            write!(f, ", {} failed at the drive", self.failed)?;
         }
         if let Some(e) = self.last_e_rms {
             write!(f, ", last e_rms {e:.6e}")?;
@@ -104,6 +112,7 @@ pub async fn run_axis<D: Drive>(
         trials: None,
         next_iteration: next.iteration,
         last_e_rms: None,
+        failed: 0,
     };
     let mut ticker = options.pace.map(|period| {
         let mut ticker = interval(period);
@@ -135,12 +144,13 @@ pub async fn run_axis<D: Drive>(
                 }
             })?;
         drive = Some(returned);
+        let failed = measured.drive.as_ref().is_some_and(|d| d.failed);
         let report = TrialReport {
             axis: axis.to_string(),
             iteration,
             y: measured.y,
             y_clean: measured.y_clean,
-            drive: None,
+            drive: measured.drive,
         };
         next = match client.report(&report).await {
             Err(Error::Refused {
@@ -160,6 +170,13 @@ pub async fn run_axis<D: Drive>(
                     .map_or((iteration, iteration), |(f, _)| (f, iteration)),
             );
             summary.last_e_rms = next.e_rms;
+        } else if failed && next.iteration == iteration {
+            summary.failed += 1;
+            tracing::warn!(
+                axis,
+                trial = iteration,
+                "the drive failed the trial; driving its input again"
+            );
         } else {
             tracing::warn!(
                 axis,
@@ -221,7 +238,29 @@ pub async fn fetch_input(link: &Link, axis: &str, backoff: Backoff) -> Result<Ne
     .await
 }
 
-/// Requests on one axis's trial key, resent until answered.
+/// Asks `axis`'s status key for the configuration the axis was created with (a
+/// `ConfigRequest`), resending after each silence: its reference and sample period, for a
+/// drive program to arm its trigger and log against.
+pub async fn fetch_definition(
+    link: &Link,
+    axis: &str,
+    backoff: Backoff,
+) -> Result<AxisConfig, Error> {
+    validate_axis_id(axis).map_err(Error::AxisId)?;
+    let client = AxisClient {
+        link,
+        axis,
+        key: link.keys().status(axis),
+        backoff,
+    };
+    let msg = Message::from(ConfigRequest {
+        axis: axis.to_string(),
+    });
+    let definition: AxisDefinition = client.until_answered(&msg).await?;
+    Ok(definition.config)
+}
+
+/// Requests on one of an axis's keys, resent until answered.
 struct AxisClient<'a> {
     link: &'a Link,
     axis: &'a str,
@@ -242,17 +281,27 @@ impl AxisClient<'_> {
     }
 
     /// Sends `msg` until a reply comes, waiting longer after each silence; the message is
-    /// never changed, so the server can recognise a resend.
-    async fn until_answered(&self, msg: &Message) -> Result<NextInput, Error> {
+    /// never changed, so the server can recognise a resend. The reply must be a `T`.
+    async fn until_answered<T>(&self, msg: &Message) -> Result<T, Error>
+    where
+        T: TryFrom<Message, Error = ProtoError>,
+    {
         let mut wait = self.backoff.initial;
         loop {
             match self.link.request(&self.key, msg).await {
-                Ok(Message::NextInput(next)) => return Ok(next),
-                Ok(other) => {
-                    return Err(Error::Unexpected {
-                        axis: self.axis.to_string(),
-                        got: other.name(),
-                    })
+                Ok(reply) => {
+                    let got = reply.name();
+                    return T::try_from(reply).map_err(|e| match e {
+                        ProtoError::Unexpected { expected, .. } => Error::Unexpected {
+                            axis: self.axis.to_string(),
+                            expected,
+                            got,
+                        },
+                        other => Error::Link {
+                            axis: self.axis.to_string(),
+                            source: other.into(),
+                        },
+                    });
                 }
                 Err(ilc_link::Error::Refused { code, message }) => {
                     return Err(Error::Refused {

@@ -2,31 +2,8 @@
 
 mod common;
 
-use common::{fake_server, input};
+use common::{fake_server, input, plant_sim};
 use ilc_proto::{ErrorCode, ErrorReply, Message};
-use tokio::process::Command;
-
-async fn plant_sim(endpoint: &str, args: &[&str]) -> (Option<i32>, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ilc-plant-sim"))
-        .args(args)
-        .args([
-            "--connect",
-            endpoint,
-            "--timeout-ms",
-            "1000",
-            "--retry-initial-ms",
-            "10",
-        ])
-        .env("RUST_LOG", "off")
-        .output()
-        .await
-        .unwrap();
-    (
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 #[tokio::test(flavor = "multi_thread")]
 async fn sim_runs_to_its_last_trial_and_says_so() {
@@ -39,14 +16,15 @@ async fn sim_runs_to_its_last_trial_and_says_so() {
         }),
     )
     .await;
-    let (code, stdout, stderr) = plant_sim(
+    let out = plant_sim(
         &server.endpoint,
         &["sim", "--axis", "x", "--noise", "0.1", "--trials", "3"],
+        "off",
     )
     .await;
-    assert_eq!(code, Some(0), "{stderr}");
+    assert_eq!(out.code, Some(0), "{}", out.stderr);
     assert_eq!(
-        stdout,
+        out.stdout,
         "axis x: trials 1..=3 done, last e_rms 2.500000e-1\n"
     );
     let reports = server
@@ -71,15 +49,16 @@ async fn a_refusal_exits_non_zero_with_the_servers_message() {
         }),
     )
     .await;
-    let (code, stdout, stderr) = plant_sim(
+    let out = plant_sim(
         &server.endpoint,
         &["bridge", "--axis", "x", "--exec", "cat"],
+        "off",
     )
     .await;
-    assert_eq!(code, Some(1));
-    assert_eq!(stdout, "");
+    assert_eq!(out.code, Some(1));
+    assert_eq!(out.stdout, "");
     assert_eq!(
-        stderr,
+        out.stderr,
         "error: axis x: server refused: unknown-axis: no axis \"x\"\n"
     );
 }

@@ -1,49 +1,14 @@
 //! The bridge's own limits, end to end: the real `ilc-plant-sim` binary against a fake server
-//! that sends inputs outside them, with a drive program that logs every line it is given.
+//! that sends inputs outside them, with a drive program that logs every input it is given.
 
 mod common;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Duration;
 
-use common::fake_server;
+use common::{fake_server, plant_sim};
 use ilc_plant_sim::line_protocol::format_line;
 use ilc_proto::{ClampSummary, Hold, HoldReason, Message, NextInput};
-use tokio::process::Command;
-
-struct Output {
-    code: Option<i32>,
-    stdout: String,
-    stderr: String,
-}
-
-/// Runs the binary with `args` and the link flags for `endpoint`, failing the test rather
-/// than hanging if it does not end.
-async fn plant_sim(endpoint: &str, args: &[&str], rust_log: &str) -> Output {
-    let run = Command::new(env!("CARGO_BIN_EXE_ilc-plant-sim"))
-        .args(args)
-        .args([
-            "--connect",
-            endpoint,
-            "--timeout-ms",
-            "1000",
-            "--retry-initial-ms",
-            "10",
-        ])
-        .env("RUST_LOG", rust_log)
-        .kill_on_drop(true)
-        .output();
-    let out = tokio::time::timeout(Duration::from_secs(30), run)
-        .await
-        .expect("ilc-plant-sim did not end within 30 s")
-        .unwrap();
-    Output {
-        code: out.status.code(),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
-}
 
 fn next(iteration: u64, u: Vec<f64>) -> NextInput {
     NextInput {
@@ -65,6 +30,7 @@ async fn server_sending(inputs: Vec<NextInput>) -> common::FakeServer {
         "x",
         Box::new(move |msg, _| {
             let i = match msg {
+                Message::ConfigRequest(_) => return Some(common::definition()),
                 Message::InputRequest(_) => 0,
                 Message::TrialReport(r) => r.iteration as usize,
                 _ => return None,
@@ -75,8 +41,18 @@ async fn server_sending(inputs: Vec<NextInput>) -> common::FakeServer {
     .await
 }
 
-/// A drive program that appends every input line to `log` and answers y = u.
+/// A drive program speaking line protocol 2 that appends every input line to `log` and
+/// answers y = u.
 fn logging_drive(log: &Path) -> String {
+    format!(
+        "read -r greeting; while read -r header; do read -r line; \
+         printf '%s\\n' \"$line\" >> '{}'; printf '%s\\nend\\n' \"$line\"; done",
+        log.display()
+    )
+}
+
+/// The same in protocol 1: one line in, the same line out.
+fn logging_drive_v1(log: &Path) -> String {
     format!(
         "while read -r line; do printf '%s\\n' \"$line\" >> '{}'; printf '%s\\n' \"$line\"; done",
         log.display()
@@ -110,6 +86,12 @@ fn ramp(scale: f64) -> Vec<f64> {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn the_bridge_refuses_an_input_above_u_max_and_never_drives_it() {
+    for protocol in ["1", "2"] {
+        refuses_an_input_above_u_max(protocol).await;
+    }
+}
+
+async fn refuses_an_input_above_u_max(protocol: &str) {
     let first = ramp(1.0);
     let mut bad = ramp(1.0);
     bad[12] = 2.5;
@@ -121,14 +103,20 @@ async fn the_bridge_refuses_an_input_above_u_max_and_never_drives_it() {
     .await;
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("driven.txt");
+    let drive = match protocol {
+        "1" => logging_drive_v1(&log),
+        _ => logging_drive(&log),
+    };
     let out = plant_sim(
         &server.endpoint,
         &[
             "bridge",
             "--axis",
             "x",
+            "--protocol",
+            protocol,
             "--exec",
-            &logging_drive(&log),
+            &drive,
             "--u-min",
             "-2",
             "--u-max",

@@ -170,7 +170,9 @@ async fn a_drive_failure_names_the_axis_and_trial() {
     )
     .await;
     let link = plant_link(&server.endpoint).await;
-    let drive = ilc_plant_sim::ExecDrive::spawn("read -r line; echo 1 2", "x").unwrap();
+    let drive =
+        ilc_plant_sim::ExecDrive::spawn("read -r line; echo 1 2", "x", ilc_plant_sim::Protocol::V1)
+            .unwrap();
     let err = run_axis(&link, "x", drive, &options(10)).await.unwrap_err();
     let msg = err.to_string();
     assert!(msg.starts_with("axis x: trial 3: "), "{msg}");

@@ -1,4 +1,5 @@
-//! A fake ILC server for the plant tests: a queryable on the trial key of a loopback session.
+//! A fake ILC server for the plant tests: queryables on the trial and status keys of a
+//! loopback session.
 
 #![allow(dead_code)] // each test crate uses its own part of this
 
@@ -6,12 +7,16 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use ilc_link::{Link, LinkConfig};
-use ilc_proto::{codec, Message, NextInput};
+use ilc_proto::{
+    codec, AxisConfig, AxisDefinition, Guard, Limits, Message, NextInput, ReferenceSpec,
+    StageBounds, StopRule,
+};
+use tokio::process::Command;
 
 pub const N: usize = 16;
 
-/// What the fake server does with the k-th (0-based) message it receives: reply, or drop
-/// the query unanswered (`None`).
+/// What the fake server does with the k-th (0-based) message it receives on either key:
+/// reply, or drop the query unanswered (`None`).
 pub type Behaviour = dyn Fn(&Message, usize) -> Option<Message> + Send + Sync;
 
 pub struct FakeServer {
@@ -26,15 +31,25 @@ pub async fn fake_server(axis: &str, behaviour: Box<Behaviour>) -> FakeServer {
         .await
         .unwrap();
     let endpoint = link.locators()[0].clone();
-    let queryable = link
+    let trial = link
         .session()
         .declare_queryable(link.keys().trial(axis))
+        .await
+        .unwrap();
+    let status = link
+        .session()
+        .declare_queryable(link.keys().status(axis))
         .await
         .unwrap();
     let received = Arc::new(Mutex::new(Vec::new()));
     let log = Arc::clone(&received);
     tokio::spawn(async move {
-        while let Ok(query) = queryable.recv_async().await {
+        loop {
+            let query = tokio::select! {
+                q = trial.recv_async() => q,
+                q = status.recv_async() => q,
+            };
+            let Ok(query) = query else { break };
             let msg = codec::decode(&query.payload().unwrap().to_bytes()).unwrap();
             let k = {
                 let mut log = log.lock().unwrap();
@@ -51,6 +66,39 @@ pub async fn fake_server(axis: &str, behaviour: Box<Behaviour>) -> FakeServer {
         _link: link,
         received,
         endpoint,
+    }
+}
+
+pub struct Output {
+    pub code: Option<i32>,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+/// Runs the `ilc-plant-sim` binary with `args` and the link flags for `endpoint`, failing
+/// the test rather than hanging if it does not end.
+pub async fn plant_sim(endpoint: &str, args: &[&str], rust_log: &str) -> Output {
+    let run = Command::new(env!("CARGO_BIN_EXE_ilc-plant-sim"))
+        .args(args)
+        .args([
+            "--connect",
+            endpoint,
+            "--timeout-ms",
+            "1000",
+            "--retry-initial-ms",
+            "10",
+        ])
+        .env("RUST_LOG", rust_log)
+        .kill_on_drop(true)
+        .output();
+    let out = tokio::time::timeout(Duration::from_secs(30), run)
+        .await
+        .expect("ilc-plant-sim did not end within 30 s")
+        .unwrap();
+    Output {
+        code: out.status.code(),
+        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
     }
 }
 
@@ -75,5 +123,29 @@ pub fn input(iteration: u64) -> Message {
         e_rms: (iteration > 1).then(|| 1.0 / iteration as f64),
         clamp: None,
         held: None,
+    })
+}
+
+/// The reference of the fake server's axis: N samples, k/N, at 1 ms.
+pub fn reference() -> Vec<f64> {
+    (0..N).map(|k| k as f64 / N as f64).collect()
+}
+
+/// The reply to a `ConfigRequest`: an axis of [`reference`].
+pub fn definition() -> Message {
+    Message::AxisDefinition(AxisDefinition {
+        config: AxisConfig {
+            id: "x".into(),
+            law: ilc_core::law::grammar::preset("mfiic").unwrap(),
+            reference: ReferenceSpec::Samples {
+                sample_period: 1e-3,
+                values: reference(),
+            },
+            stages: StageBounds::default(),
+            stop: StopRule::default(),
+            limits: Limits::default(),
+            guard: Guard::default(),
+            detector: None,
+        },
     })
 }
