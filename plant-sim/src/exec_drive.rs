@@ -119,6 +119,17 @@ impl ExecDrive {
         }
     }
 
+    /// For a program gone before its first answer in protocol 2: the likely reason.
+    fn hint(&self) -> String {
+        match self.protocol {
+            Protocol::V2(_) if !self.answered => format!(
+                "; a protocol-1 program takes the greeting `{GREETING}` for an input: run the \
+                 bridge with --protocol 1"
+            ),
+            _ => String::new(),
+        }
+    }
+
     /// The trial's header and input, as written to the program.
     fn request(&self, iteration: u64, u: &[f64]) -> Result<String, Error> {
         let mut text = String::new();
@@ -172,13 +183,8 @@ impl ExecDrive {
                 let why = self.gone();
                 if started {
                     format!("{why} before ending its answer with `end`")
-                } else if matches!(self.protocol, Protocol::V2(_)) && !self.answered {
-                    format!(
-                        "{why} before answering (a protocol-1 program takes the greeting \
-                         `{GREETING}` for an input: run the bridge with --protocol 1)"
-                    )
                 } else {
-                    format!("{why} before answering")
+                    format!("{why} before answering{}", self.hint())
                 }
             }
             Ok(Err(e)) => format!("cannot read its output: {e}"),
@@ -204,7 +210,11 @@ impl Drive for ExecDrive {
             .and_then(|()| stdin.flush())
         {
             let why = self.gone();
-            return Err(self.error(iteration, format!("cannot send the input ({e}): {why}")));
+            let hint = self.hint();
+            return Err(self.error(
+                iteration,
+                format!("cannot send the input ({e}): {why}{hint}"),
+            ));
         }
         let deadline = self.trial_timeout.map(|t| Instant::now() + t);
         let measured = match self.protocol {
@@ -509,8 +519,9 @@ mod tests {
         let mut drive = ExecDrive::spawn(DOUBLER, "x", v2(dir.path(), 1)).unwrap();
         let err = drive.run_trial(1, &[1.0]).unwrap_err().to_string();
         assert!(
-            err.contains("exited (exit status: 1) before answering")
-                && err.contains("run the bridge with --protocol 1"),
+            // Before answering, or before even taking the input if it was that quick.
+            err.contains("exited (exit status: 1)")
+                && err.ends_with("for an input: run the bridge with --protocol 1"),
             "{err}"
         );
     }

@@ -170,6 +170,13 @@ pub async fn run_axis<D: Drive>(
                     .map_or((iteration, iteration), |(f, _)| (f, iteration)),
             );
             summary.last_e_rms = next.e_rms;
+            if failed {
+                tracing::warn!(
+                    axis,
+                    trial = iteration,
+                    "the server went on past a trial the drive said failed"
+                );
+            }
         } else if failed && next.iteration == iteration {
             summary.failed += 1;
             tracing::warn!(

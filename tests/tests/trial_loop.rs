@@ -1,5 +1,5 @@
-//! The real binaries on loopback: a learning run, a server crash, a stalled neighbour, the exec
-//! bridge, and a client with no server.
+//! The real binaries on loopback: a learning run, a server crash, a stalled neighbour and a
+//! client with no server (the exec bridge's drives are in bridge.rs).
 
 use std::time::Duration;
 
@@ -110,30 +110,6 @@ fn a_stalled_plant_does_not_stall_another_axis() {
     assert_eq!(rig.status("free").unwrap()["iteration"], 60);
     assert_eq!(rig.status("stuck").unwrap()["iteration"], 0);
     drop(stalled);
-}
-
-#[test]
-fn the_exec_bridge_drives_a_script() {
-    let rig = Rig::new(&axis("drive", "mfiic")).unwrap();
-    let _server = rig.start_server().unwrap();
-    // The "drive": a static gain of 0.5, one line of numbers in, one line out.
-    let script = "python3 -u -c 'import sys\nfor line in sys.stdin: print(\" \".join(repr(0.5 * float(v)) for v in line.split()), flush=True)'";
-    let bridge = Proc::spawn(rig.command(
-        "ilc-plant-sim",
-        &[
-            "bridge", "--axis", "drive", "--exec", script, "--trials", "3",
-        ],
-    ))
-    .unwrap();
-    assert!(bridge.wait(Duration::from_secs(60)).unwrap().success());
-    let history = rig.history("drive").unwrap();
-    assert_eq!(history.len(), 3);
-    // u_1 = r gives y = r/2, so E_rms,1 = RMS(r)/2; one MFIIC step inverts the gain exactly.
-    let r = reference::samples(&ReferenceSpec::paper_chirp(100.0)).unwrap();
-    let half_rms = (r.iter().map(|v| v * v).sum::<f64>() / r.len() as f64).sqrt() / 2.0;
-    assert!((history[0].1 - half_rms).abs() < 1e-12, "{}", history[0].1);
-    assert!(history[1].1 < 1e-12 && history[2].1 < 1e-12, "{history:?}");
-    assert_eq!(history[0].2, None, "a bridge reports no noise-free output");
 }
 
 #[test]
