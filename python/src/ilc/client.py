@@ -1,0 +1,191 @@
+"""Looking at axes and administering them: status, history, signals, runs, export, definition,
+create, reset, hold, resume. ``Client`` keeps one session; the module functions of the same
+names open one for a single call.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Optional, Sequence, TypeVar
+
+import numpy as np
+
+from .errors import UnexpectedReply
+from .keys import validate_axis_id
+from .link import Link
+from .messages import (
+    AxisConfig,
+    AxisDefinition,
+    AxisStatus,
+    ConfigRequest,
+    CreateAxis,
+    ExportRequest,
+    History,
+    HistoryRequest,
+    HoldAxis,
+    Message,
+    NextInput,
+    ResetAxis,
+    ResumeAxis,
+    RunsRequest,
+    Runs,
+    RunSummary,
+    Signals,
+    SignalsRequest,
+    StatusRequest,
+    TrialRecord,
+)
+from .wire import MAX_HISTORY_RECORDS
+
+M = TypeVar("M", bound=Message)
+
+
+def _nan_if_none(values) -> np.ndarray:
+    return np.array([np.nan if v is None else v for v in values], dtype=np.float64)
+
+
+@dataclasses.dataclass(eq=False)
+class HistoryTable:
+    """Per-trial records of one run, as columns. Quantities a record may lack (the noise-free
+    error, a gain, the drive's status) are float64 with NaN where absent."""
+
+    axis: str
+    records: list[TrialRecord]
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    @property
+    def iteration(self) -> np.ndarray:
+        return np.array([r.iteration for r in self.records], dtype=np.uint64)
+
+    @property
+    def e_rms(self) -> np.ndarray:
+        return np.array([r.e_rms for r in self.records], dtype=np.float64)
+
+    @property
+    def e_rms_noise_free(self) -> np.ndarray:
+        return _nan_if_none(r.e_rms_noise_free for r in self.records)
+
+    @property
+    def iteration_gain(self) -> np.ndarray:
+        return _nan_if_none(r.gain.iteration_gain if r.gain else None for r in self.records)
+
+    @property
+    def unix_ms(self) -> np.ndarray:
+        return np.array([r.unix_ms for r in self.records], dtype=np.uint64)
+
+    @property
+    def outcome(self) -> np.ndarray:
+        """Outcome names (``learned``, ``tripped``, ``held``, ``restarted``, ``failed``)."""
+        return np.array([r.outcome.value for r in self.records], dtype=str)
+
+    @property
+    def clamp_samples(self) -> np.ndarray:
+        return np.array([r.clamp.samples if r.clamp else 0 for r in self.records], dtype=np.uint32)
+
+    @property
+    def drive_status(self) -> np.ndarray:
+        return _nan_if_none(r.drive_status for r in self.records)
+
+
+class Client:
+    """One session for many requests: ``with ilc.Client(connect=...) as c: c.status()``.
+    Takes the options of :class:`ilc.link.Link`."""
+
+    def __init__(self, connect: Optional[str | Sequence[str]] = None, **link_options):
+        self.link = Link(connect, **link_options)
+        self.keys = self.link.keys
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.link.close()
+
+    def _ask(self, key: str, msg: Message, want: type[M]) -> M:
+        reply = self.link.request(key, msg)
+        if not isinstance(reply, want):
+            raise UnexpectedReply(key, want.__name__, type(reply).__name__)
+        return reply
+
+    def status(self, axis: Optional[str] = None) -> AxisStatus | list[AxisStatus]:
+        """One axis's status, or every axis's (sorted by id) when ``axis`` is None."""
+        if axis is not None:
+            return self._ask(self.keys.status(axis), StatusRequest(axis=axis), AxisStatus)
+        key = self.keys.status_all()
+        replies = self.link.request_all(key, StatusRequest(axis=None))
+        for reply in replies:
+            if not isinstance(reply, AxisStatus):
+                raise UnexpectedReply(key, "AxisStatus", type(reply).__name__)
+        return sorted(replies, key=lambda s: s.id)
+
+    def history(
+        self, axis: str, *, from_: int = 1, to: Optional[int] = None, run: Optional[int] = None
+    ) -> HistoryTable:
+        """Records of iterations ``from_..=to`` (to the latest when None) of run ``run`` (None:
+        the run in progress), fetched in pages of at most MAX_HISTORY_RECORDS."""
+        key = self.keys.history(axis)
+        records: list[TrialRecord] = []
+        next_from = from_
+        while True:
+            request = HistoryRequest(axis=axis, from_=next_from, to=to, run=run)
+            page = self._ask(key, request, History)
+            full = len(page.records) >= MAX_HISTORY_RECORDS
+            # A page must move forward; a server that repeats itself would loop us forever.
+            records.extend(r for r in page.records if r.iteration >= next_from)
+            last = records[-1].iteration if records else None
+            if full and last is not None and last >= next_from and (to is None or last < to):
+                next_from = last + 1
+            else:
+                return HistoryTable(axis=axis, records=records)
+
+    def signals(self, axis: str, trial: int, *, run: Optional[int] = None) -> Signals:
+        """The reference, input and output of one recorded trial."""
+        request = SignalsRequest(axis=axis, run=run, iteration=trial)
+        return self._ask(self.keys.history(axis), request, Signals)
+
+    def runs(self, axis: str) -> list[RunSummary]:
+        return self._ask(self.keys.history(axis), RunsRequest(axis=axis), Runs).runs
+
+    def export(self, axis: str) -> NextInput:
+        """The learned (current) input."""
+        return self._ask(self.keys.export(axis), ExportRequest(axis=axis), NextInput)
+
+    def definition(self, axis: str) -> AxisConfig:
+        """The configuration the axis was created with (reference, law, limits)."""
+        return self._ask(self.keys.status(axis), ConfigRequest(axis=axis), AxisDefinition).config
+
+    def create_axis(self, config: AxisConfig) -> AxisStatus:
+        validate_axis_id(config.id)
+        return self._ask(self.keys.admin(), CreateAxis(config=config), AxisStatus)
+
+    def reset_axis(self, axis: str) -> AxisStatus:
+        return self._ask(self.keys.admin(), ResetAxis(axis=validate_axis_id(axis)), AxisStatus)
+
+    def hold_axis(self, axis: str) -> AxisStatus:
+        return self._ask(self.keys.admin(), HoldAxis(axis=validate_axis_id(axis)), AxisStatus)
+
+    def resume_axis(self, axis: str) -> AxisStatus:
+        return self._ask(self.keys.admin(), ResumeAxis(axis=validate_axis_id(axis)), AxisStatus)
+
+
+def status(axis: Optional[str] = None, *, connect=None, **link_options) -> AxisStatus | list[AxisStatus]:
+    """:meth:`Client.status` over a session of its own."""
+    with Client(connect, **link_options) as c:
+        return c.status(axis)
+
+
+def history(axis: str, *, from_: int = 1, to=None, run=None, connect=None, **link_options) -> HistoryTable:
+    """:meth:`Client.history` over a session of its own."""
+    with Client(connect, **link_options) as c:
+        return c.history(axis, from_=from_, to=to, run=run)
+
+
+def signals(axis: str, trial: int, *, run=None, connect=None, **link_options) -> Signals:
+    """:meth:`Client.signals` over a session of its own."""
+    with Client(connect, **link_options) as c:
+        return c.signals(axis, trial, run=run)

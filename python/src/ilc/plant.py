@@ -1,0 +1,228 @@
+"""The plant loop of proto/README.md, as an iterator of trials::
+
+    for trial in ilc.Plant("x", connect="tcp/127.0.0.1:7447"):
+        trial.report(drive(trial.u))
+
+While it runs the plant holds its liveliness token ``<ns>/alive/plant/<id>``. It asks for the
+current input with an InputRequest, then for the axis's definition (reference, sample period,
+limits) with a ConfigRequest, and yields one :class:`Trial` per input. A request nobody
+answers is resent, byte for byte, after a backoff doubling from 0.1 s to 5 s (the server
+answers a resent report with the same input), as the Rust plant (plant-sim/src/plant_loop.rs)
+does. An ErrorReply raises :class:`ServerError`, except that a report the server calls a
+future iteration (the axis was reset meanwhile) makes the plant fetch the current input once
+and go on. A denied request raises :class:`Denied`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Iterator, Optional, Sequence
+
+import numpy as np
+
+from . import reference as reference_mod
+from .errors import LinkError, NoReply, ServerError, UnexpectedReply
+from .keys import validate_axis_id
+from .link import Link
+from .messages import (
+    AxisConfig,
+    AxisDefinition,
+    ConfigRequest,
+    DriveReport,
+    ErrorCode,
+    InputRequest,
+    Message,
+    NextInput,
+    TrialReport,
+    encode,
+)
+from .wire import MAX_DRIVE_MESSAGE_LEN
+
+log = logging.getLogger("ilc.plant")
+
+
+class Trial:
+    """One trial to drive: ``iteration``, the input ``u`` (read-only float64 array) and what
+    the server said with it. Drive it, then call :meth:`report` exactly once."""
+
+    def __init__(self, plant: "Plant", next_input: NextInput):
+        self._plant = plant
+        self.next_input = next_input
+        self.iteration: int = next_input.iteration
+        self.u: np.ndarray = next_input.u
+        self.u.setflags(write=False)
+        self.reply: Optional[NextInput] = None
+
+    @property
+    def reference(self) -> np.ndarray:
+        """The reference r the axis tracks (e = r − y)."""
+        return self._plant.reference
+
+    @property
+    def sample_period(self) -> float:
+        return self._plant.sample_period
+
+    @property
+    def e_rms(self) -> Optional[float]:
+        """RMS error of the trial before this one; None for iteration 1."""
+        return self.next_input.e_rms
+
+    @property
+    def held(self):
+        """The axis's Hold while it is held (``u`` is then the held input), else None."""
+        return self.next_input.held
+
+    def report(
+        self,
+        y,
+        *,
+        failed: bool = False,
+        status: int = 0,
+        timestamps=None,
+        message: str = "",
+        started_unix_ns: Optional[int] = None,
+        y_clean=None,
+    ) -> NextInput:
+        """Sends the measured output ``y`` (one sample per sample of ``u``) and returns the
+        server's answer. The drive's metadata (``failed``, ``status``, ``timestamps`` in
+        seconds since the trigger, ``message``, ``started_unix_ns``) goes with it as a
+        DriveReport whenever any of it is given. A failed trial is recorded and not learned,
+        and the next trial is the same iteration again."""
+        if self.reply is not None:
+            raise RuntimeError(f"trial {self.iteration} was reported already")
+        y = _samples("y", y, len(self.u))
+        y_clean = None if y_clean is None else _samples("y_clean", y_clean, len(self.u))
+        drive = None
+        if failed or status or timestamps is not None or message or started_unix_ns is not None:
+            if len(message.encode()) > MAX_DRIVE_MESSAGE_LEN:
+                raise ValueError(f"message is longer than {MAX_DRIVE_MESSAGE_LEN} bytes")
+            drive = DriveReport(
+                status=status,
+                failed=bool(failed),
+                started_unix_ns=started_unix_ns,
+                timestamps=None if timestamps is None else _samples("timestamps", timestamps, len(self.u)),
+                message=message,
+            )
+        report = TrialReport(
+            axis=self._plant.axis, iteration=self.iteration, y=y, y_clean=y_clean, drive=drive
+        )
+        try:
+            self.reply = self._plant._trial_request(report)
+        except ServerError as e:
+            if e.code != ErrorCode.FUTURE_ITERATION:
+                raise
+            log.warning(
+                "axis %s: server is behind trial %d (axis reset?): %s; fetching its current input",
+                self._plant.axis, self.iteration, e.message,
+            )
+            self.reply = self._plant._trial_request(InputRequest(axis=self._plant.axis))
+        return self.reply
+
+
+def _samples(what: str, values, n: int) -> np.ndarray:
+    a = np.asarray(values, dtype=np.float64)
+    if a.ndim != 1 or a.shape[0] != n:
+        raise ValueError(f"{what} has shape {a.shape}, the input has {n} samples")
+    return a
+
+
+class Plant:
+    """Drives one axis: iterate over it for its trials.
+
+    ``until``: stop once that trial number has been reported and answered (absolute, so a
+    restarted plant does not overrun); None runs until the loop is left. ``backoff``: the
+    first and the longest wait between resends, in seconds. The other options are those of
+    :class:`ilc.link.Link` (``mode``, ``namespace``, ``timeout``, ``listen``,
+    ``zenoh_config_file``).
+    """
+
+    def __init__(
+        self,
+        axis: str,
+        connect: Optional[str | Sequence[str]] = None,
+        *,
+        until: Optional[int] = None,
+        backoff: tuple[float, float] = (0.1, 5.0),
+        **link_options,
+    ):
+        self.axis = validate_axis_id(axis)
+        self.until = until
+        self.backoff = backoff
+        self._connect = connect
+        self._link_options = link_options
+        self.link: Optional[Link] = None
+        self._token = None
+        self.definition: Optional[AxisConfig] = None
+        self.reference: Optional[np.ndarray] = None
+        self.sample_period: Optional[float] = None
+
+    def __enter__(self) -> "Plant":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Drops the liveliness token and closes the session."""
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
+        if self.link is not None:
+            self.link.close()
+            self.link = None
+
+    def __iter__(self) -> Iterator[Trial]:
+        if self.link is not None:
+            raise RuntimeError(f"plant for axis {self.axis} is running already")
+        self.link = Link(self._connect, **self._link_options)
+        try:
+            token_key = self.link.keys.plant_token(self.axis)
+            try:
+                self._token = self.link.session.liveliness().declare_token(token_key)
+            except Exception as e:
+                raise LinkError(f"cannot declare the plant token {token_key}: {e}") from None
+            next_input = self._trial_request(InputRequest(axis=self.axis))
+            definition = self._until_answered(
+                self.link.keys.status(self.axis), ConfigRequest(axis=self.axis), AxisDefinition
+            )
+            self.definition = definition.config
+            self.reference = reference_mod.samples(self.definition.reference)
+            self.reference.setflags(write=False)
+            self.sample_period = reference_mod.sample_period(self.definition.reference)
+            while self.until is None or next_input.iteration <= self.until:
+                trial = Trial(self, next_input)
+                yield trial
+                if trial.reply is None:
+                    raise RuntimeError(
+                        f"trial {trial.iteration} of axis {self.axis} was not reported: "
+                        "call trial.report(y) once per trial"
+                    )
+                if trial.reply.iteration != trial.iteration + 1:
+                    log.warning(
+                        "axis %s: after trial %d the server sent the input for iteration %d",
+                        self.axis, trial.iteration, trial.reply.iteration,
+                    )
+                next_input = trial.reply
+        finally:
+            self.close()
+
+    def _trial_request(self, msg: Message) -> NextInput:
+        return self._until_answered(self.link.keys.trial(self.axis), msg, NextInput)
+
+    def _until_answered(self, key: str, msg: Message, want: type):
+        """Sends ``msg`` until a reply comes, waiting longer after each silence; the bytes
+        never change, so the server can recognise a resend."""
+        payload = encode(msg)
+        wait, longest = self.backoff
+        while True:
+            try:
+                reply = self.link.request(key, msg, payload)
+            except (NoReply, LinkError) as e:
+                log.warning("axis %s: %s; resending %s in %.1f s", self.axis, e, type(msg).__name__, wait)
+                time.sleep(wait)
+                wait = min(wait * 2, longest)
+                continue
+            if not isinstance(reply, want):
+                raise UnexpectedReply(key, want.__name__, type(reply).__name__)
+            return reply
