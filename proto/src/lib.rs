@@ -8,6 +8,9 @@ pub mod keys;
 pub mod limits;
 pub mod messages;
 pub mod safety;
+#[cfg(any(test, feature = "samples"))]
+#[doc(hidden)]
+pub mod samples;
 pub mod spec;
 
 pub use codec::{decode, decode_as, encode, HEADER_LEN, MAGIC, PROTOCOL_VERSION};
