@@ -18,6 +18,10 @@ import pytest
 
 import ilc
 
+#: Seconds a test's one-shot request waits: the server fsyncs every trial, and on a loaded
+#: 2-core machine (CI builds beside it) a commit can stall far longer than the 5 s default.
+TIMEOUT = 30.0
+
 
 def _env_path(name: str, how: str) -> Path:
     value = os.environ.get(name)
@@ -67,7 +71,7 @@ class Server:
                 break
 
     def client(self, **options) -> ilc.Client:
-        return ilc.Client(self.endpoint, **options)
+        return ilc.Client(self.endpoint, **{"timeout": TIMEOUT, **options})
 
     def stop(self) -> None:
         self.proc.terminate()

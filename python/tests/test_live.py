@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import ilc
+from conftest import TIMEOUT
 
 N, T = 400, 1e-3
 TRIALS = 30
@@ -84,7 +85,7 @@ def test_the_plant_is_given_the_reference_the_server_tracks(learned):
 
 
 def test_a_python_plant_learns_and_the_history_agrees(server, learned):
-    history = ilc.history("py", connect=server.endpoint)
+    history = ilc.history("py", connect=server.endpoint, timeout=TIMEOUT)
     assert history.iteration.tolist() == list(range(1, TRIALS + 1))
     # The server's E_rms is ours, computed from the y we sent and the reference we were given.
     assert np.allclose(history.e_rms, learned["e_rms"], rtol=1e-12, atol=0)
@@ -102,13 +103,13 @@ def test_a_python_plant_learns_and_the_history_agrees(server, learned):
 
 
 def test_status_of_one_axis_and_of_all(server, learned, client):
-    one = ilc.status("py", connect=server.endpoint, mode="client")
+    one = ilc.status("py", connect=server.endpoint, mode="client", timeout=TIMEOUT)
     assert (one.iteration, one.trials_done, one.run) == (TRIALS, TRIALS, 1)
     assert one.last_e_rms == pytest.approx(learned["e_rms"][-1], rel=1e-12)
     assert one.best_e_rms == pytest.approx(min(learned["e_rms"]), rel=1e-12)
     assert one.server, "names the server that answered"
     client.create_axis(config("other"))
-    every = ilc.status(connect=server.endpoint)
+    every = ilc.status(connect=server.endpoint, timeout=TIMEOUT)
     assert [s.id for s in every] == ["other", "py"]
     assert (every[1].iteration, every[0].iteration) == (TRIALS, 0)
 
@@ -138,7 +139,7 @@ def test_bad_reports_are_refused_by_name(client, learned, y, iteration, code):
 
 def test_an_unknown_axis_is_refused_by_name(server):
     with pytest.raises(ilc.ServerError) as e:
-        ilc.status("nope", connect=server.endpoint)
+        ilc.status("nope", connect=server.endpoint, timeout=TIMEOUT)
     assert e.value.code == ilc.ErrorCode.UNKNOWN_AXIS
 
 
@@ -183,7 +184,7 @@ def test_a_failed_trial_is_recorded_not_learned_and_driven_again(server, client)
 @PENDING_SERVER
 def test_signals_are_what_was_driven_and_measured(server, client):
     ys = drive_fresh_axis(server, client, "signalled", 3)
-    s = ilc.signals("signalled", 2, connect=server.endpoint)
+    s = ilc.signals("signalled", 2, connect=server.endpoint, timeout=TIMEOUT)
     assert (s.axis, s.run, s.iteration, s.sample_period) == ("signalled", 1, 2, T)
     assert np.array_equal(s.u, ys[2][0]) and np.array_equal(s.y, ys[2][1])
     assert np.allclose(s.reference, ilc.reference_samples(config("x").reference), rtol=0, atol=1e-12)

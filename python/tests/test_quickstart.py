@@ -7,7 +7,7 @@ import subprocess
 from pathlib import Path
 
 import ilc
-from conftest import _env_path
+from conftest import TIMEOUT, _env_path
 
 README = (Path(__file__).resolve().parents[2] / "README.md").read_text()
 
@@ -27,5 +27,5 @@ def test_the_readme_python_drive_runs_and_learns(server, capsys):
     printed = capsys.readouterr().out
     first, last, trials = re.fullmatch(r"E_rms (\S+) at trial 1, (\S+) at trial (\d+)\n", printed).groups()
     assert int(trials) == 30 and float(last) < float(first) / 5, printed
-    status = ilc.status("x", connect=server.endpoint)
+    status = ilc.status("x", connect=server.endpoint, timeout=TIMEOUT)
     assert (status.iteration, status.n, status.law) == (30, 2000, "ag-mfiic")
