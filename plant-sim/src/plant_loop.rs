@@ -184,20 +184,16 @@ pub async fn run_axis<D: Drive>(
                     .map_or((iteration, iteration), |(f, _)| (f, iteration)),
             );
             summary.last_e_rms = next.e_rms;
+            // A failed trial keeps its own iteration in the history; the server sends the
+            // same input again as the next one.
             if failed {
+                summary.failed += 1;
                 tracing::warn!(
                     axis,
                     trial = iteration,
-                    "the server went on past a trial the drive said failed"
+                    "the drive failed the trial; its input comes back for the next"
                 );
             }
-        } else if failed && next.iteration == iteration {
-            summary.failed += 1;
-            tracing::warn!(
-                axis,
-                trial = iteration,
-                "the drive failed the trial; driving its input again"
-            );
         } else {
             tracing::warn!(
                 axis,

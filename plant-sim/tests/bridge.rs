@@ -11,7 +11,7 @@ use ilc_plant_sim::reference_file::format_csv;
 use ilc_proto::{DriveReport, Message, NextInput, TrialReport};
 
 /// A fake server for axis x: its definition, `input(1)` first, and for each report the
-/// input of the next iteration, or of the same one again after a failed trial.
+/// input of the next iteration, which after a failed trial is the failed trial's input again.
 async fn server() -> common::FakeServer {
     fake_server(
         "x",
@@ -19,7 +19,7 @@ async fn server() -> common::FakeServer {
             Message::ConfigRequest(_) => Some(common::definition()),
             Message::InputRequest(_) => Some(input(1)),
             Message::TrialReport(r) if r.drive.as_ref().is_some_and(|d| d.failed) => {
-                Some(input(r.iteration))
+                Some(again(r.iteration))
             }
             Message::TrialReport(r) => Some(input(r.iteration + 1)),
             _ => None,
@@ -42,14 +42,26 @@ fn reports(server: &common::FakeServer) -> Vec<TrialReport> {
 }
 
 fn u(iteration: u64) -> Vec<f64> {
+    next_input(iteration).u
+}
+
+fn next_input(iteration: u64) -> NextInput {
     match input(iteration) {
-        Message::NextInput(next) => next.u,
+        Message::NextInput(next) => next,
         _ => unreachable!(),
     }
 }
 
+/// The reply to a failed trial `iteration`: its input again, for the next iteration.
+fn again(iteration: u64) -> Message {
+    Message::NextInput(NextInput {
+        u: u(iteration),
+        ..next_input(iteration + 1)
+    })
+}
+
 /// A protocol-2 drive in Python that logs every line it gets to `log`, answers y = u and
-/// reports its status word (the iteration); the first attempt at trial 2 fails.
+/// reports its status word (the iteration); trial 2 fails.
 fn python_drive(dir: &Path, log: &Path) -> String {
     let script = dir.join("drive.py");
     std::fs::write(
@@ -59,17 +71,15 @@ fn python_drive(dir: &Path, log: &Path) -> String {
 log = open({log:?}, "a")
 greeting = sys.stdin.readline()
 log.write(greeting)
-attempts = {{}}
 for header in sys.stdin:
     u = sys.stdin.readline()
     log.write(header + u)
     log.flush()
     trial = dict(field.split("=", 1) for field in header.split()[1:])
     i, n, t = int(trial["iteration"]), int(trial["n"]), float(trial["t"])
-    attempts[i] = attempts.get(i, 0) + 1
     print(u.strip())
     print(f"status={{i:#06x}}")
-    if i == 2 and attempts[i] == 1:
+    if i == 2:
         print("failed")
         print("message=missed trigger")
     else:
@@ -126,21 +136,17 @@ async fn the_drives_metadata_reaches_the_server_and_a_failed_trial_is_driven_aga
         message: "missed trigger".into(),
         ..DriveReport::default()
     };
-    let report = |iteration: u64, drive: DriveReport| TrialReport {
+    // The drive echoes u, so y is the input it was given: trial 3 drives trial 2's again.
+    let report = |iteration: u64, driven: u64, drive: DriveReport| TrialReport {
         axis: "x".into(),
         iteration,
-        y: u(iteration),
+        y: u(driven),
         y_clean: None,
         drive: Some(drive),
     };
     assert_eq!(
         reports(&server),
-        [
-            report(1, ok(1)),
-            report(2, failed),
-            report(2, ok(2)),
-            report(3, ok(3)),
-        ]
+        [report(1, 1, ok(1)), report(2, 2, failed), report(3, 2, ok(3))]
     );
 
     let reference = references.join("x.reference.csv");
@@ -155,8 +161,8 @@ async fn the_drives_metadata_reaches_the_server_and_a_failed_trial_is_driven_aga
         )
     };
     let mut expect = vec!["ilc-bridge 2".to_string()];
-    for i in [1, 2, 2, 3] {
-        expect.extend([header(i), format_line(&u(i))]);
+    for (i, driven) in [(1, 1), (2, 2), (3, 2)] {
+        expect.extend([header(i), format_line(&u(driven))]);
     }
     let logged = std::fs::read_to_string(&log).unwrap();
     assert_eq!(logged.lines().collect::<Vec<_>>(), expect);
@@ -171,13 +177,10 @@ async fn after_a_failed_trial_an_input_outside_the_limits_is_still_refused() {
         Box::new(move |msg, _| match msg {
             Message::ConfigRequest(_) => Some(common::definition()),
             Message::InputRequest(_) => Some(input(1)),
-            // The same iteration again, as after a failed trial, but past u_max.
+            // The next iteration, as after a failed trial, but past u_max.
             Message::TrialReport(r) => Some(Message::NextInput(NextInput {
                 u: bad.clone(),
-                ..match input(r.iteration) {
-                    Message::NextInput(next) => next,
-                    _ => unreachable!(),
-                }
+                ..next_input(r.iteration + 1)
             })),
             _ => None,
         }),
@@ -199,7 +202,7 @@ async fn after_a_failed_trial_an_input_outside_the_limits_is_still_refused() {
     assert_eq!(out.code, Some(1), "{}", out.stderr);
     assert_eq!(
         out.stderr,
-        "error: refusing to drive axis x trial 1: u[3] = 9 is above u_max = 5\n"
+        "error: refusing to drive axis x trial 2: u[3] = 9 is above u_max = 5\n"
     );
     let driven = std::fs::read_to_string(&log).unwrap();
     assert_eq!(driven, format!("{}\n", format_line(&u(1))), "driven once");
