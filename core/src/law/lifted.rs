@@ -53,6 +53,11 @@ use crate::Error;
 /// L when a law of this family does not say: eq. 19's slowest pole (|p| = 0.914) decays to
 /// 10⁻⁵ in 128 samples.
 pub const DEFAULT_TAPS: u32 = 128;
+/// Largest L a spec may ask for. Φ and its Cholesky factor are L×L for each of the two
+/// models, so L comes from a peer's `CreateAxis` straight into allocations: 1024 keeps each
+/// at 8 MiB (below one message, `ilc_proto::MAX_MESSAGE_BYTES`) and the solve per trial at
+/// about 0.2 GFLOP, far above what the study needs.
+pub const MAX_TAPS: u32 = 1024;
 /// μ relative to max|Ĝ|² when a law of this family does not say.
 pub const DEFAULT_REGULARISATION: f64 = 1e-3;
 /// Conjugate gradients stop at this relative residual, or after [`CG_MAX_ITERATIONS`].
@@ -83,8 +88,8 @@ pub(crate) fn resolve(name: String, gain: GainSpec, params: &LawParams) -> Resul
 
 fn check_spec(spec: &LiftedSpec) -> Result<(), Error> {
     let bad = |m: String| Err(Error::InvalidLaw(format!("law `{}`: {m}", spec.name)));
-    if spec.taps == 0 {
-        return bad("taps must be at least 1".into());
+    if !(1..=MAX_TAPS).contains(&spec.taps) {
+        return bad(format!("taps must be in 1..={MAX_TAPS}, got {}", spec.taps));
     }
     if !(spec.regularisation.is_finite() && spec.regularisation > 0.0) {
         return bad(format!(
@@ -805,6 +810,26 @@ mod tests {
             std::mem::swap(&mut u, &mut next);
         }
         u
+    }
+
+    /// Found by fuzzing `CreateAxis`: L = 2000 on a 2000-sample chirp asked for a 32 MB Φ,
+    /// and L = 2^20 on a 2^20-sample one would have asked for 8 TB and aborted the server.
+    #[test]
+    fn taps_beyond_the_limit_are_refused_before_anything_is_allocated() {
+        let r = sweep(2 * MAX_TAPS as usize);
+        let mut s = spec(Schedule::Harmonic, 1e-3);
+        for taps in [0, MAX_TAPS + 1, 2000, u32::MAX] {
+            s.taps = taps;
+            let err = LiftedLaw::new(&s, &r).err().expect("refused");
+            assert!(
+                matches!(&err, Error::InvalidLaw(m) if m.contains(&format!("got {taps}"))
+                    && m.contains("1..=1024")),
+                "{err}"
+            );
+        }
+        s.taps = MAX_TAPS;
+        let law = LiftedLaw::new(&s, &r).unwrap();
+        assert_eq!(law.impulse_response().len(), MAX_TAPS as usize);
     }
 
     #[test]
