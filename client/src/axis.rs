@@ -296,8 +296,13 @@ pub fn merge(flags: AxisParams, file: AxisParams) -> AxisParams {
 /// Reads an axis TOML file; a relative `csv` path in it is taken relative to the file.
 pub fn read_file(path: &Path) -> Result<AxisParams, Error> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
-    let mut params: AxisParams = toml::from_str(&text).map_err(|e| Error::file(path, e))?;
-    if let (Some(csv), Some(dir)) = (params.reference.csv.as_mut(), path.parent()) {
+    parse_file(&text, path.parent().unwrap_or(Path::new("."))).map_err(|e| Error::file(path, e))
+}
+
+/// The text of an axis file; a relative `csv` path in it is taken relative to `dir`.
+pub fn parse_file(text: &str, dir: &Path) -> Result<AxisParams, toml::de::Error> {
+    let mut params: AxisParams = toml::from_str(text)?;
+    if let Some(csv) = params.reference.csv.as_mut() {
         if csv.is_relative() {
             *csv = dir.join(&*csv);
         }
