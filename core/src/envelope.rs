@@ -18,7 +18,12 @@
 //! u_max], every f_k is convex and piecewise quadratic, so its derivative is piecewise linear
 //! and increasing. The inner minimum keeps f_{k−1}'s derivative left of its minimiser m_{k−1}
 //! shifted left by s, right of it shifted right by s, and zero in between. Then u[N−1] =
-//! argmin f_{N−1} and, going back, u[k] = clamp(m_k, u[k+1] − s, u[k+1] + s).
+//! argmin f_{N−1} and, going back, u[k] = clamp(m_k, u[k+1] − s, u[k+1] + s). The programme
+//! runs on [a, b] = [min p, max p] clamped into the box rather than on the whole box: clamping
+//! any point of B ∩ S into [a, b] keeps it in B ∩ S (clamping is monotone and 1-Lipschitz) and
+//! moves every sample toward p, so the projection lies there. On an open or wide box the
+//! pieces would otherwise never be cut off, their number would grow with k and the programme
+//! with N² (minutes per input at N = 2^20).
 //!
 //! **The trust region** enters through its multiplier λ ≥ 0: minimising ‖u − p‖² + λ‖u − u⁻‖²
 //! over B ∩ S is projecting q_t = u⁻ + t(p − u⁻), t = 1/(1 + λ), onto B ∩ S, and
@@ -329,7 +334,12 @@ impl Envelope {
             u.iter_mut().for_each(|x| *x = x.clamp(self.lo, self.hi));
             return;
         };
-        let (lo, hi) = (self.lo, self.hi);
+        let (p_min, p_max) = u
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        let (lo, hi) = (p_min.clamp(self.lo, self.hi), p_max.clamp(self.lo, self.hi));
         let mut pieces = std::mem::take(&mut self.pieces);
         let mut next = std::mem::take(&mut self.next);
         self.minimisers.clear();

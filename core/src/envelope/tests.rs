@@ -82,12 +82,16 @@ fn random_proposals_are_projected_onto_all_limits_at_once() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     for case in 0..200 {
         let n = rng.gen_range(2..64);
-        let lim = limits(
+        let mut lim = limits(
             rng.gen_range(-2.0..-0.5),
             rng.gen_range(0.5..2.0),
             rng.gen_bool(0.7).then(|| rng.gen_range(0.01..0.5)),
             rng.gen_bool(0.7).then(|| rng.gen_range(0.05..1.0)),
         );
+        // An open box too: there only the proposal's own range bounds the programme.
+        if rng.gen_bool(0.25) {
+            (lim.u_min, lim.u_max) = (None, None);
+        }
         let mut env = Envelope::new(&lim).unwrap();
         // A feasible previous input: the projection of a random one with no trust region.
         let mut first = Envelope::new(&Limits {
@@ -108,6 +112,10 @@ fn random_proposals_are_projected_onto_all_limits_at_once() {
         env.project(&mut u, Some(&prev)).unwrap();
         assert_eq!(env.check(&u, Some(&prev)), Ok(()), "case {case}: {lim:?}");
         // The variational inequality of a projection: ⟨p − u, v − u⟩ ≤ 0 for every v in C.
+        // (A p that met the limits, possible on an open box, was sent as it is: u = p.)
+        if u == p {
+            continue;
+        }
         if p.iter().all(|v| v.abs() < 100.0) {
             for v in feasible_points(&mut env, &prev, &mut rng) {
                 let inner: f64 = p
@@ -182,4 +190,29 @@ fn an_infeasible_previous_input_is_refused_and_changes_nothing() {
     let err = env.project(&mut u, Some(&[3.0, 0.0])).unwrap_err();
     assert!(matches!(err, Error::InfeasiblePrevious(_)), "{err}");
     assert_eq!(u, vec![5.0, 5.0]);
+}
+
+/// Found by fuzzing `CreateAxis`: a wide box (u_min far below) with a slew limit kept every
+/// piece of the programme alive, so projecting N samples took O(N²) steps (25 s at N = 53312,
+/// hours at N = 2^20). On the proposal's own range the pieces stay few.
+#[test]
+fn a_wide_or_open_box_keeps_the_programme_small() {
+    let n = 53312;
+    let mut env = Envelope::new(&limits(-131091.125, 0.1953125, Some(0.2), None)).unwrap();
+    let mut u = vec![1.0; n];
+    env.project(&mut u, None).unwrap();
+    assert!(u.iter().all(|&x| x == 0.1953125), "{:?}", &u[..4]);
+    assert!(env.pieces.len() <= 1, "{} pieces", env.pieces.len());
+
+    let open = Limits {
+        max_slew: Some(0.2),
+        ..Limits::default()
+    };
+    let mut env = Envelope::new(&open).unwrap();
+    let p = crate::reference::chirp(1.0, 0.0, 200.0, 4096, 1e-3);
+    let mut u = p.clone();
+    env.project(&mut u, None).unwrap();
+    assert_eq!(env.check(&u, None), Ok(()));
+    // (max p − min p)/s = 10 here; on the open box the count grew to about N.
+    assert!(env.pieces.len() <= 64, "{} pieces", env.pieces.len());
 }
