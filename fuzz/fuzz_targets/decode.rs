@@ -48,6 +48,10 @@ fuzz_target!(|data: &[u8]| {
         RunsRequest,
         Runs,
         EventNotice,
+        SignalsRequest,
+        Signals,
+        ConfigRequest,
+        AxisDefinition,
     );
     let Ok(msg) = decoded else {
         assert_eq!(matched, 0, "decode_as accepted what decode refused");

@@ -677,6 +677,46 @@ mod tests {
         }
     }
 
+    /// One record or run past the limit is refused by its count, before any item is read:
+    /// the payload ends right after the count, so reading an item would fail differently.
+    #[test]
+    fn lists_past_their_limit_are_refused_by_their_count() {
+        let cases: [(Message, usize); 2] = [
+            (
+                History {
+                    axis: "x".into(),
+                    records: vec![],
+                }
+                .into(),
+                MAX_HISTORY_RECORDS,
+            ),
+            (
+                Runs {
+                    axis: "x".into(),
+                    runs: vec![],
+                }
+                .into(),
+                crate::MAX_RUNS,
+            ),
+        ];
+        for (empty, max) in cases {
+            let mut bytes = encode(&empty).unwrap();
+            // The empty list's count is its last byte (varint 0).
+            assert_eq!(bytes.pop(), Some(0));
+            for count in [max + 1, 543_313, usize::MAX] {
+                let mut payload = bytes.clone();
+                payload.push(253);
+                payload.extend_from_slice(&(count as u64).to_le_bytes());
+                let err = decode(&payload).unwrap_err();
+                assert!(
+                    err.to_string().contains(&format!("at most {max} items")),
+                    "{}: {err}",
+                    empty.name()
+                );
+            }
+        }
+    }
+
     #[test]
     fn decode_as_checks_the_type() {
         let bytes = encode(&StatusRequest { axis: None }.into()).unwrap();

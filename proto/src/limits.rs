@@ -16,6 +16,54 @@ pub const MAX_AXIS_ID_LEN: usize = 64;
 /// Most records in one `History` reply; clients page with `from` for more.
 pub const MAX_HISTORY_RECORDS: usize = 10_000;
 
+/// Most runs of one axis (the archived ones and the run in progress): a reset past it is
+/// refused, so a `Runs` reply always fits.
+pub const MAX_RUNS: usize = 10_000;
+
+/// Serde for a list of at most `MAX` items: the length prefix is checked before anything is
+/// allocated. A legal-size payload of small items could otherwise decode to many times its
+/// own size in memory (543,313 History records, found by fuzzing the decoder).
+pub(crate) mod bounded {
+    use std::fmt;
+    use std::marker::PhantomData;
+
+    use serde::de::{Error, SeqAccess, Visitor};
+    use serde::{Deserialize, Deserializer};
+
+    pub fn deserialize<'de, D, T, const MAX: usize>(d: D) -> Result<Vec<T>, D::Error>
+    where
+        D: Deserializer<'de>,
+        T: Deserialize<'de>,
+    {
+        d.deserialize_seq(Bounded::<T, MAX>(PhantomData))
+    }
+
+    struct Bounded<T, const MAX: usize>(PhantomData<T>);
+
+    impl<'de, T: Deserialize<'de>, const MAX: usize> Visitor<'de> for Bounded<T, MAX> {
+        type Value = Vec<T>;
+
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            write!(f, "a list of at most {MAX} items")
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<T>, A::Error> {
+            let len = seq.size_hint().unwrap_or(0);
+            if len > MAX {
+                return Err(A::Error::invalid_length(len, &self));
+            }
+            let mut items = Vec::with_capacity(len);
+            while let Some(item) = seq.next_element()? {
+                if items.len() == MAX {
+                    return Err(A::Error::invalid_length(MAX + 1, &self));
+                }
+                items.push(item);
+            }
+            Ok(items)
+        }
+    }
+}
+
 /// Checks that `id` can name an axis: 1..=[`MAX_AXIS_ID_LEN`] ASCII letters, digits, `-`
 /// or `_`. Anything else could break the key expressions the id is embedded in.
 pub fn validate_axis_id(id: &str) -> Result<(), ProtoError> {

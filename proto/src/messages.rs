@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::drive::DriveReport;
 use crate::error::ProtoError;
+use crate::limits::{bounded, MAX_HISTORY_RECORDS, MAX_RUNS};
 use crate::safety::{AxisEvent, ClampSummary, ClampTotals, Guard, Hold, Limits, TrialOutcome};
 use crate::spec::{DetectorConfig, LawSpec, ReferenceSpec, StageBounds};
 
@@ -96,6 +97,8 @@ pub enum ErrorCode {
     /// A [`SignalsRequest`] for a trial whose signals the server does not hold: not recorded,
     /// recorded without them, or the server does not keep signals (`keep_signals = false`).
     NoSignals,
+    /// A reset of an axis that has [`MAX_RUNS`] runs already.
+    TooManyRuns,
 }
 
 impl ErrorCode {
@@ -120,6 +123,7 @@ impl ErrorCode {
             ErrorCode::TooManyAxes => "too-many-axes",
             ErrorCode::Conflict => "conflict",
             ErrorCode::NoSignals => "no-signals",
+            ErrorCode::TooManyRuns => "too-many-runs",
         }
     }
 }
@@ -268,6 +272,8 @@ pub struct HistoryRequest {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct History {
     pub axis: String,
+    /// At most [`MAX_HISTORY_RECORDS`](crate::limits::MAX_HISTORY_RECORDS).
+    #[serde(deserialize_with = "bounded::deserialize::<_, _, MAX_HISTORY_RECORDS>")]
     pub records: Vec<TrialRecord>,
 }
 
@@ -318,6 +324,8 @@ pub struct RunSummary {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Runs {
     pub axis: String,
+    /// At most [`MAX_RUNS`](crate::limits::MAX_RUNS).
+    #[serde(deserialize_with = "bounded::deserialize::<_, _, MAX_RUNS>")]
     pub runs: Vec<RunSummary>,
 }
 
@@ -569,6 +577,7 @@ pub(crate) mod tests {
             TooManyAxes,
             Conflict,
             NoSignals,
+            TooManyRuns,
         ]
     }
 }

@@ -465,8 +465,14 @@ impl Axis {
     }
 
     /// The axis as [`Axis::create`] would make it from the same configuration, in the next
-    /// run.
+    /// run; refused once the axis has [`MAX_RUNS`](ilc_proto::MAX_RUNS) runs.
     pub fn reset_state(&self) -> Result<Axis, Error> {
+        if self.stats.run >= ilc_proto::MAX_RUNS as u64 {
+            return Err(Error::TooManyRuns {
+                axis: self.id().to_string(),
+                max: ilc_proto::MAX_RUNS,
+            });
+        }
         Axis::create_in_run(self.config.clone(), self.stats.run + 1)
     }
 
@@ -814,6 +820,18 @@ pub(crate) mod tests {
             ..DriveReport::default()
         });
         r
+    }
+
+    /// Runs are numbered up to MAX_RUNS; the reset past it is refused and changes nothing.
+    #[test]
+    fn a_reset_past_the_last_run_is_refused() {
+        let mut a = axis();
+        a.stats.run = ilc_proto::MAX_RUNS as u64 - 1;
+        assert_eq!(a.reset_state().unwrap().run(), ilc_proto::MAX_RUNS as u64);
+        a.stats.run = ilc_proto::MAX_RUNS as u64;
+        let err = a.reset_state().unwrap_err();
+        assert_eq!(err.code(), ilc_proto::ErrorCode::TooManyRuns);
+        assert_eq!(a.run(), ilc_proto::MAX_RUNS as u64);
     }
 
     /// A failed trial is recorded with the drive's status and never learned: the law, the

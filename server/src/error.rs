@@ -32,6 +32,8 @@ pub enum Error {
     AxisExists(String),
     #[error("cannot create axis {axis:?}: the server holds its maximum of {max} axes (max_axes)")]
     TooManyAxes { axis: String, max: usize },
+    #[error("cannot reset axis {axis:?}: it has its maximum of {max} runs")]
+    TooManyRuns { axis: String, max: usize },
     #[error("axis {axis:?}: report for iteration {got}, but the current input is for iteration {current}")]
     FutureIteration {
         axis: String,
@@ -188,6 +190,7 @@ impl Error {
             Error::UnknownAxis(_) => ErrorCode::UnknownAxis,
             Error::AxisExists(_) => ErrorCode::AxisExists,
             Error::TooManyAxes { .. } => ErrorCode::TooManyAxes,
+            Error::TooManyRuns { .. } => ErrorCode::TooManyRuns,
             Error::FutureIteration { .. } => ErrorCode::FutureIteration,
             Error::Conflict { .. } => ErrorCode::Conflict,
             Error::BadDriveReport { code, .. } => *code,

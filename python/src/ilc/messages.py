@@ -52,6 +52,7 @@ class ErrorCode(Names):
     TOO_MANY_AXES = "too-many-axes"
     CONFLICT = "conflict"
     NO_SIGNALS = "no-signals"
+    TOO_MANY_RUNS = "too-many-runs"
 
 
 class TrialOutcome(Names):
