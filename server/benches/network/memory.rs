@@ -5,8 +5,9 @@ use std::process::Command;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context};
+use anyhow::bail;
 use ilc_proto::{HistoryRequest, Message};
+use ilc_tests::measure::proc_status_kb;
 use ilc_tests::{axis_toml, Rig};
 
 use crate::in_process::client_of;
@@ -101,13 +102,4 @@ pub async fn memory(args: &Args, scratch: &Path) -> anyhow::Result<Memory> {
         history_records,
         store_mb,
     })
-}
-
-fn proc_status_kb(pid: u32, field: &str) -> anyhow::Result<u64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status"))?;
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix(field)?.strip_prefix(':'))
-        .and_then(|v| v.split_whitespace().next()?.parse().ok())
-        .with_context(|| format!("no {field} in /proc/{pid}/status"))
 }

@@ -21,6 +21,10 @@ impl Samples {
         self.quantile(0.5)
     }
 
+    pub fn p99(&self) -> f64 {
+        self.quantile(0.99)
+    }
+
     fn mean(&self) -> f64 {
         self.0.iter().sum::<f64>() / self.0.len() as f64
     }
@@ -37,7 +41,7 @@ pub fn latency_row(label: &str, s: &Samples) {
     println!(
         "{label:<44} {:>9.3} {:>9.3} {:>9.3} {:>7}",
         s.p50(),
-        s.quantile(0.99),
+        s.p99(),
         s.mean(),
         s.0.len()
     );
