@@ -401,8 +401,22 @@ fn build_stages(p: &StageParams) -> StageBounds {
     }
 }
 
-pub async fn create(link: &Link, config: AxisConfig) -> Result<AxisStatus, Error> {
-    connect::request(link, &link.keys().admin(), Message::CreateAxis(config)).await
+/// Creates an axis on the server named `server`, or without one on the server whose name
+/// sorts first (a server that already serves the axis refuses it either way).
+pub async fn create(
+    link: &Link,
+    config: AxisConfig,
+    server: Option<&str>,
+) -> Result<AxisStatus, Error> {
+    let key = match server {
+        Some(name) => {
+            ilc_proto::validate_server_name(name).map_err(|e| Error::Input(e.to_string()))?;
+            connect::require_named_server(link, name).await?;
+            link.keys().admin_for(name)
+        }
+        None => link.keys().admin(),
+    };
+    connect::request(link, &key, Message::CreateAxis(config)).await
 }
 
 fn check_id(axis: &str) -> Result<(), Error> {

@@ -33,12 +33,34 @@ pub fn endpoints(link: &Link) -> Vec<String> {
 
 /// Fails with [`Error::NoServer`] unless some server's liveliness token is visible.
 pub async fn require_server(link: &Link) -> Result<(), Error> {
-    let key = link.keys().server_tokens();
+    if visible(link, &link.keys().server_tokens()).await? {
+        return Ok(());
+    }
+    Err(Error::NoServer {
+        namespace: link.keys().namespace().to_string(),
+        endpoints: endpoints(link),
+    })
+}
+
+/// Fails with [`Error::NoSuchServer`] unless the server named `name` is visible.
+pub async fn require_named_server(link: &Link, name: &str) -> Result<(), Error> {
+    if visible(link, &link.keys().server_token(name)).await? {
+        return Ok(());
+    }
+    Err(Error::NoSuchServer {
+        name: name.to_string(),
+        namespace: link.keys().namespace().to_string(),
+        endpoints: endpoints(link),
+    })
+}
+
+/// Whether a liveliness token matching `key` is visible.
+async fn visible(link: &Link, key: &str) -> Result<bool, Error> {
     let timeout = link.config().timeout;
     let replies = link
         .session()
         .liveliness()
-        .get(&key)
+        .get(key)
         .timeout(timeout)
         // The first server found is enough; replies from any other go nowhere.
         .with(QuietFifo)
@@ -51,13 +73,10 @@ pub async fn require_server(link: &Link) -> Result<(), Error> {
     let deadline = tokio::time::Instant::now() + timeout + Duration::from_millis(200);
     while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
         if reply.result().is_ok() {
-            return Ok(());
+            return Ok(true);
         }
     }
-    Err(Error::NoServer {
-        namespace: link.keys().namespace().to_string(),
-        endpoints: endpoints(link),
-    })
+    Ok(false)
 }
 
 /// One request whose reply must be `T` (an `ErrorReply` is already [`ilc_link::Error::Refused`]).

@@ -13,6 +13,15 @@ pub enum Error {
         namespace: String,
         endpoints: Vec<String>,
     },
+    /// No server of this name holds its liveliness token.
+    #[error(
+        "no ILC server named {name:?} is online in namespace {namespace:?} (tried {endpoints:?})"
+    )]
+    NoSuchServer {
+        name: String,
+        namespace: String,
+        endpoints: Vec<String>,
+    },
     /// The server sent a message other than the one the request calls for.
     #[error("expected a {expected} from the server, got a {got}")]
     Unexpected {

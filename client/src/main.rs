@@ -20,13 +20,16 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// One row per axis: law, run, iteration, last and best E_rms, E1/E2/E3, plant, last seen,
-    /// clamped inputs, held or stopped
+    /// One row per axis: the server serving it, law, run, iteration, last and best E_rms,
+    /// E1/E2/E3, plant, last seen, clamped inputs, and its state: held or stopped, two servers
+    /// answering for it (duplicate), refused by a server, or no server answering for a plant
+    /// that is online (server offline)
     Status {
         /// Only this axis
         #[arg(long)]
         axis: Option<String>,
-        /// JSON (an array of axis statuses) instead of the table
+        /// JSON (an array of axis statuses, each with servers, refused_by, answers and
+        /// server_offline) instead of the table
         #[arg(long)]
         json: bool,
     },
@@ -71,17 +74,37 @@ enum Command {
         #[arg(long)]
         csv: bool,
     },
-    /// SVG plot of E_rms against trial (log y; the noise-free error too when known)
+    /// SVG plot of E_rms against trial (log y; the noise-free error too when known), or of one
+    /// trial's input u(t) or error e(t) under its reference
     Plot {
-        #[arg(long)]
-        axis: String,
+        /// The axis, or several separated by commas, overlaid in one plot (one for u and e)
+        #[arg(long, value_delimiter = ',', required = true)]
+        axis: Vec<String>,
+        /// rms: E_rms per trial; u or e: trial K's input or error e = r - y against time,
+        /// from the signals the server kept
+        #[arg(long, value_enum, default_value = "rms")]
+        what: plot::What,
+        /// The trial (iteration) whose u or e is plotted
+        #[arg(long, value_name = "K")]
+        trial: Option<u64>,
+        /// The run of that trial (see `axis runs`) [default: the run in progress]
+        #[arg(long, value_name = "R")]
+        run: Option<u64>,
+        /// The noise floor A (the output noise's standard deviation): a dashed line at
+        /// E_rms = A [default: none drawn]
+        #[arg(long, value_name = "A")]
+        floor: Option<f64>,
         #[arg(short, long, value_name = "FILE.svg")]
         output: PathBuf,
     },
-    /// The learned input of one axis as CSV (`k,u`)
+    /// The learned input of one axis as CSV (`k,t_s,u`)
     Export {
         #[arg(long)]
         axis: String,
+        /// The sample period T in seconds for the time column t = k·T [default: the axis's,
+        /// from the server]
+        #[arg(long, value_name = "T")]
+        sample_period: Option<f64>,
         /// Write to this file instead of stdout
         #[arg(short, long, value_name = "FILE")]
         output: Option<PathBuf>,
@@ -131,6 +154,10 @@ struct CreateArgs {
     /// Print the server's status of the new axis as JSON instead of one line
     #[arg(long)]
     json: bool,
+    /// The server to create it on, by name, where several serve the namespace; default: the
+    /// one whose name sorts first
+    #[arg(long, value_name = "NAME")]
+    server: Option<String>,
     #[command(flatten)]
     params: axis::AxisParams,
 }
@@ -177,6 +204,25 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             };
             Some(axis::build_config(&axis::merge(args.params.clone(), file))?)
         }
+        Command::Plot {
+            axis,
+            what,
+            trial,
+            run,
+            floor,
+            ..
+        } => {
+            plot::check_request(axis, *floor)?;
+            plot::check_what(*what, axis, *trial, *run, *floor)?;
+            None
+        }
+        Command::Export {
+            sample_period: Some(t),
+            ..
+        } => {
+            export::check_sample_period(*t)?;
+            None
+        }
         _ => None,
     };
     let link = connect::open(connect::config(cli.link))
@@ -184,11 +230,11 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         .context("cannot reach the ILC server")?;
     match cli.command {
         Command::Status { axis, json } => {
-            let statuses = status::fetch(&link, axis.as_deref()).await?;
+            let rows = status::survey(&link, axis.as_deref()).await?;
             if json {
-                print!("{}", status::render_json(&statuses));
+                print!("{}", status::render_rows_json(&rows));
             } else {
-                print!("{}", status::render(&statuses, format::now_ms()));
+                print!("{}", status::render(&rows, format::now_ms()));
             }
         }
         Command::Watch { axis, count } => {
@@ -224,18 +270,62 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 print!("{}", signals::render_table(&s));
             }
         }
-        Command::Plot { axis, output } => {
-            let records = history::fetch(&link, &axis, 1, None).await?;
-            plot::write_svg(&output, &plot::render_svg(&axis, &records)?)?;
+        Command::Plot {
+            axis,
+            what: what @ (plot::What::U | plot::What::E),
+            trial,
+            run,
+            output,
+            ..
+        } => {
+            let (axis, trial) = (&axis[0], trial.expect("checked before connecting"));
+            let s = signals::fetch_signals(&link, axis, run, trial).await?;
+            let law = status::fetch(&link, Some(axis)).await?.remove(0).law;
+            plot::write_svg(&output, &plot::trial_svg(&s, what, Some(&law))?)?;
             println!(
-                "axis {axis}: plotted {} trials to {}",
-                records.len(),
+                "axis {axis}: plotted {what} of trial {trial} (run {}) to {}",
+                s.run,
                 output.display()
             );
         }
-        Command::Export { axis, output } => {
+        Command::Plot {
+            axis,
+            floor,
+            output,
+            ..
+        } => {
+            let mut axes = Vec::with_capacity(axis.len());
+            for id in axis {
+                let status = status::fetch(&link, Some(&id)).await?.remove(0);
+                let records = history::fetch(&link, &id, 1, None).await?;
+                axes.push(plot::AxisTrials {
+                    axis: id,
+                    law: status.law,
+                    samples: status.n,
+                    records,
+                });
+            }
+            plot::write_svg(&output, &plot::render_svg(&axes, floor)?)?;
+            for a in &axes {
+                println!(
+                    "axis {}: plotted {} trials to {}",
+                    a.axis,
+                    a.records.len(),
+                    output.display()
+                );
+            }
+        }
+        Command::Export {
+            axis,
+            sample_period,
+            output,
+        } => {
             let input = export::fetch(&link, &axis).await?;
-            let text = export::render_csv(&input)?;
+            let sample_period = match sample_period {
+                Some(t) => t,
+                None => export::fetch_sample_period(&link, &axis).await?,
+            };
+            let text = export::render_csv(&input, sample_period)?;
             match output {
                 Some(path) => {
                     std::fs::write(&path, text)
@@ -252,7 +342,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Axis(AxisCommand::Create(args)) => {
             let config = create.expect("built above");
-            let status = axis::create(&link, config).await?;
+            let status = axis::create(&link, config, args.server.as_deref()).await?;
             if args.json {
                 print!("{}", status::render_json(std::slice::from_ref(&status)));
             } else {
@@ -334,7 +424,7 @@ mod tests {
     }
 
     #[test]
-    fn new_axis_commands_and_history_run_parse() {
+    fn new_axis_commands_history_run_plot_and_export_parse() {
         let cli = parse(&["ilc-client", "axis", "reset", "--axis", "x", "--yes"]);
         assert!(matches!(
             cli.command,
@@ -383,6 +473,47 @@ mod tests {
         ));
         let cli = parse(&["ilc-client", "history", "--axis", "x"]);
         assert!(matches!(cli.command, Command::History { run: None, .. }));
+        let cli = parse(&["ilc-client", "plot", "--axis", "a,b,c", "--floor", "0.1", "-o", "p.svg"]);
+        assert!(matches!(
+            cli.command,
+            Command::Plot { ref axis, floor: Some(0.1), .. } if axis == &["a", "b", "c"]
+        ));
+        let cli = parse(&["ilc-client", "plot", "--axis", "x", "-o", "p.svg"]);
+        assert!(matches!(
+            cli.command,
+            Command::Plot {
+                floor: None,
+                what: plot::What::Rms,
+                trial: None,
+                ..
+            }
+        ));
+        let cli = parse(&[
+            "ilc-client", "plot", "--axis", "x", "--what", "e", "--trial", "9", "-o", "e.svg",
+        ]);
+        assert!(matches!(
+            cli.command,
+            Command::Plot {
+                what: plot::What::E,
+                trial: Some(9),
+                run: None,
+                ..
+            }
+        ));
+        let bad = command().try_get_matches_from([
+            "ilc-client", "plot", "--axis", "x", "--what", "y", "-o", "p.svg",
+        ]);
+        assert!(bad.is_err(), "--what takes rms, u or e");
+        let cli = parse(&["ilc-client", "export", "--axis", "x"]);
+        assert!(matches!(
+            cli.command,
+            Command::Export {
+                sample_period: None,
+                ..
+            }
+        ));
+        let cli = parse(&["ilc-client", "export", "--axis", "x", "--sample-period", "0.001"]);
+        assert!(matches!(cli.command, Command::Export { sample_period, .. } if sample_period == Some(0.001)));
         let cli = parse(&["ilc-client", "axis", "create", "--id", "x", "--u-min", "-2"]);
         let Command::Axis(AxisCommand::Create(args)) = cli.command else {
             panic!("axis create parsed as something else")

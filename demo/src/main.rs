@@ -104,17 +104,30 @@ async fn main() -> anyhow::Result<()> {
         println!("{}", summary?);
     }
 
-    let statuses = ilc_client::status::fetch(&link, None).await?;
+    let rows = ilc_client::status::survey(&link, None).await?;
     println!(
         "\n{}",
-        ilc_client::status::render(&statuses, ilc_client::format::now_ms())
+        ilc_client::status::render(&rows, ilc_client::format::now_ms())
     );
     std::fs::create_dir_all(&cli.out).with_context(|| format!("creating {}", cli.out.display()))?;
-    for (axis, _) in AXES {
-        let records = ilc_client::history::fetch(&link, axis, 1, None).await?;
-        let svg = ilc_client::plot::render_svg(axis, &records)?;
-        let path = cli.out.join(format!("{axis}.svg"));
-        ilc_client::plot::write_svg(&path, &svg)?;
+    // One plot per axis and all three overlaid, each with the noise floor A.
+    let floor = (cli.noise > 0.0).then_some(cli.noise);
+    let mut all = Vec::new();
+    for status in rows.iter().filter_map(|row| row.status.as_ref()) {
+        all.push(ilc_client::plot::AxisTrials {
+            axis: status.id.clone(),
+            law: status.law.clone(),
+            samples: status.n,
+            records: ilc_client::history::fetch(&link, &status.id, 1, None).await?,
+        });
+    }
+    let plots = all
+        .iter()
+        .map(|a| (a.axis.clone(), std::slice::from_ref(a)))
+        .chain([("all".to_string(), &all[..])]);
+    for (name, axes) in plots {
+        let path = cli.out.join(format!("{name}.svg"));
+        ilc_client::plot::write_svg(&path, &ilc_client::plot::render_svg(axes, floor)?)?;
         println!("plot: {}", path.display());
     }
     if let Ok(link) = Arc::try_unwrap(link) {

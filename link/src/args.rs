@@ -99,7 +99,7 @@ impl LinkArgs {
 
 /// `--cfg KEY:VALUE`, split at the first `:` (a value may have more: an endpoint), and
 /// tried on a default Zenoh configuration so a bad key or value is refused naming it.
-fn parse_cfg(arg: &str) -> Result<(String, String), String> {
+pub fn parse_cfg(arg: &str) -> Result<(String, String), String> {
     let Some((key, value)) = arg
         .split_once(':')
         .filter(|(k, v)| !k.is_empty() && !v.is_empty())

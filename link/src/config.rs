@@ -17,6 +17,11 @@ pub enum Mode {
     Peer,
     /// Connects to one peer or router and routes everything through it.
     Client,
+    /// Routes for the peers and clients connected to it; only `ilc-router` opens one, so
+    /// neither the `--mode` flag nor a server file offers it.
+    #[value(skip)]
+    #[serde(skip)]
+    Router,
 }
 
 impl Mode {
@@ -24,6 +29,7 @@ impl Mode {
         match self {
             Mode::Peer => "peer",
             Mode::Client => "client",
+            Mode::Router => "router",
         }
     }
 }

@@ -28,13 +28,15 @@ pub enum Error {
         endpoints: Vec<String>,
         timeout_ms: u128,
     },
-    /// The query was closed with no reply long before the timeout while a server's liveliness
-    /// token was visible. Zenoh's access control does exactly this to a query it refuses (the
-    /// router drops it and sends the querier its final message at once, with no error of its
-    /// own), and so does a router that knows no queryable for the key; with a server up, which
-    /// serves every key it owns under a wildcard, that leaves a denial. (Seeing the token
-    /// needs `liveliness_query` on `<ns>/alive/server/*`, which every role of
-    /// `ilc-server certs` has; without it a denial reads as [`Error::NoReply`].)
+    /// The query was closed with no reply long before the timeout while the server of its key
+    /// was visible (the owner token `<ns>/owner/axis/<id>/*` of a per-axis key, otherwise a
+    /// server's liveliness token). Zenoh's access control does exactly this to a query it
+    /// refuses (the router drops it and sends the querier its final message at once, with no
+    /// error of its own), and so does a router that knows no queryable for the key; with the
+    /// server up, which serves every key it owns under a wildcard, that leaves a denial.
+    /// (Seeing the tokens needs `liveliness_query` on `<ns>/alive/server/*` and
+    /// `<ns>/owner/**`, which every role of `ilc-server certs` has; without it a denial reads
+    /// as [`Error::NoReply`].)
     #[error("request on {key} was denied by access control: the query closed with no reply after {after_ms} ms, long before the {timeout_ms} ms timeout (or nothing serves {key})")]
     Denied {
         key: String,

@@ -11,7 +11,7 @@ mod link;
 pub mod logging;
 pub mod security;
 
-pub use args::LinkArgs;
+pub use args::{parse_cfg, LinkArgs};
 pub use config::{LinkConfig, Mode, DEFAULT_TIMEOUT};
 pub use error::Error;
 pub use handler::QuietFifo;

@@ -98,9 +98,9 @@ impl Link {
             Ok(Err(_)) if sent.elapsed() < self.config.timeout / DENIED_FRACTION => {
                 let after_ms = sent.elapsed().as_millis();
                 // A router with no server behind it (one restarting, say) closes the query
-                // just as fast; only with a server up is it a denial, and a plant retries
-                // a no-reply but stops at a denial.
-                if self.server_visible().await {
+                // just as fast; only with the key's server up is it a denial, and a plant
+                // retries a no-reply but stops at a denial.
+                if self.server_visible(key).await {
                     Err(Error::Denied {
                         key: key.to_string(),
                         after_ms,
@@ -158,13 +158,20 @@ impl Link {
         .map_err(|e| Error::zenoh(format!("query {key}"), e))
     }
 
-    /// Whether some server's liveliness token is visible. A server declares it after its
-    /// queryables, so with it visible every key the server owns is served.
-    async fn server_visible(&self) -> bool {
+    /// Whether the server of `key` is visible: for a per-axis key the owner token of its
+    /// axis, for any other key some server's liveliness token. A server declares either only
+    /// once it answers the keys it stands for; with several servers on one namespace, the
+    /// others say nothing about an axis one of them serves, so only its owner's token tells
+    /// a denial from a server that is down.
+    async fn server_visible(&self, key: &str) -> bool {
+        let tokens = match self.keys.axis_of(key) {
+            Some(axis) => self.keys.owners_of(axis),
+            None => self.keys.server_tokens(),
+        };
         let Ok(replies) = self
             .session
             .liveliness()
-            .get(self.keys.server_tokens())
+            .get(tokens)
             .timeout(self.config.timeout.min(SERVER_CHECK))
             .with(QuietFifo)
             .await
@@ -242,8 +249,8 @@ fn zenoh_config(config: &LinkConfig) -> Result<zenoh::Config, Error> {
     insert(&mut z, "scouting/multicast/enabled", "false")?;
     let file_sets_mode =
         config.zenoh_config.is_some() && z.get_json("mode").ok().as_deref() != Some("\"peer\"");
-    // A file's own mode stands unless the caller asked for client mode explicitly.
-    if !file_sets_mode || config.mode == Mode::Client {
+    // A file's own mode stands unless the caller asked for client (or router) mode.
+    if !file_sets_mode || config.mode != Mode::Peer {
         insert(&mut z, "mode", &json(config.mode.as_str()))?;
     }
     if !config.connect.is_empty() {

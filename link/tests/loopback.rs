@@ -88,12 +88,12 @@ async fn request_reaches_a_queryable_and_decodes_the_reply() {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_query_closed_at_once_without_a_reply_is_denied_naming_the_key() {
     // Nothing serves the status key: the router closes the query at once, as access control
-    // does with a query it refuses; with a server's token visible, that is a denial.
+    // does with a query it refuses; with the axis's owner token visible, that is a denial.
     let server = responder().await;
     let _token = server
         .session()
         .liveliness()
-        .declare_token(server.keys().server_token("test"))
+        .declare_token(server.keys().owner_token("a1", "test"))
         .await
         .unwrap();
     let endpoint = server.locators()[0].clone();

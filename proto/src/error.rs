@@ -37,6 +37,9 @@ pub enum ProtoError {
     /// See [`validate_axis_id`](crate::limits::validate_axis_id).
     #[error("invalid axis id {id:?}: {reason}")]
     InvalidAxisId { id: String, reason: &'static str },
+    /// See [`validate_server_name`](crate::keys::validate_server_name).
+    #[error("invalid server name {name:?}: {reason}")]
+    InvalidServerName { name: String, reason: &'static str },
     /// See [`Keys::new`](crate::keys::Keys::new).
     #[error("invalid key namespace {namespace:?}: {reason}")]
     InvalidNamespace {
@@ -55,9 +58,9 @@ impl ProtoError {
             ProtoError::Encode { .. } => ErrorCode::Internal,
             ProtoError::Unexpected { .. } => ErrorCode::UnexpectedMessage,
             ProtoError::Remote(reply) => reply.code,
-            ProtoError::InvalidAxisId { .. } | ProtoError::InvalidNamespace { .. } => {
-                ErrorCode::InvalidConfig
-            }
+            ProtoError::InvalidAxisId { .. }
+            | ProtoError::InvalidServerName { .. }
+            | ProtoError::InvalidNamespace { .. } => ErrorCode::InvalidConfig,
         }
     }
 }

@@ -5,13 +5,66 @@
 //! is created, and a wildcard in an id would widen the key.
 
 use crate::error::ProtoError;
-use crate::limits::validate_axis_id;
+use crate::limits::{validate_axis_id, MAX_AXIS_ID_LEN};
 
 /// Namespace used when none is configured.
 pub const DEFAULT_NAMESPACE: &str = "ilc";
 
+/// The selector parameter naming the server a query is for: `<ns>/admin?server=<name>`
+/// sends a `CreateAxis` to that server alone; see [`Keys::admin_for`].
+pub const SERVER_PARAMETER: &str = "server";
+
 /// Last chunk of each per-axis key, `<ns>/axis/<id>/<leaf>`.
 const AXIS_LEAVES: [&str; 5] = ["trial", "status", "progress", "history", "export"];
+
+/// What a server's token under `<ns>/owner/` says about one axis: the middle chunk of
+/// `<ns>/owner/<kind>/<id>/<server>`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Ownership {
+    /// `axis`: the server serves the axis (it answers every query on the axis's keys).
+    Owner,
+    /// `claim`: the server is deciding whether it may serve the axis.
+    Claim,
+    /// `refused`: the server has the axis in its configuration or store but does not serve
+    /// it, because another server does.
+    Refused,
+}
+
+impl Ownership {
+    fn chunk(self) -> &'static str {
+        match self {
+            Ownership::Owner => "axis",
+            Ownership::Claim => "claim",
+            Ownership::Refused => "refused",
+        }
+    }
+
+    fn from_chunk(chunk: &str) -> Option<Ownership> {
+        [Ownership::Owner, Ownership::Claim, Ownership::Refused]
+            .into_iter()
+            .find(|o| o.chunk() == chunk)
+    }
+}
+
+/// One token under `<ns>/owner/`, parsed by [`Keys::ownership_of`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OwnershipToken<'k> {
+    pub kind: Ownership,
+    pub axis: &'k str,
+    pub server: &'k str,
+}
+
+/// Checks that `name` can name a server in a key: the same rule as an axis id (1–64 ASCII
+/// letters, digits, `-` or `_`).
+pub fn validate_server_name(name: &str) -> Result<(), ProtoError> {
+    validate_axis_id(name).map_err(|e| match e {
+        ProtoError::InvalidAxisId { reason, .. } => ProtoError::InvalidServerName {
+            name: name.chars().take(MAX_AXIS_ID_LEN + 8).collect(),
+            reason,
+        },
+        other => other,
+    })
+}
 
 /// Builds and parses the keys of one namespace.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -102,6 +155,12 @@ impl Keys {
         format!("{}/admin", self.namespace)
     }
 
+    /// The selector of [`admin`](Self::admin) for server `name` alone (every server of a
+    /// namespace serves the admin key).
+    pub fn admin_for(&self, name: &str) -> String {
+        format!("{}?{SERVER_PARAMETER}={name}", self.admin())
+    }
+
     /// Liveliness token a plant holds while it drives `axis`.
     pub fn plant_token(&self, axis: &str) -> String {
         format!("{}/alive/plant/{axis}", self.namespace)
@@ -112,7 +171,8 @@ impl Keys {
         self.plant_token("*")
     }
 
-    /// Liveliness token a server instance holds while it runs.
+    /// Liveliness token a server holds while it runs; `name` is the server's name, unique
+    /// in the namespace.
     pub fn server_token(&self, name: &str) -> String {
         format!("{}/alive/server/{name}", self.namespace)
     }
@@ -120,6 +180,60 @@ impl Keys {
     /// Every [`server_token`](Self::server_token).
     pub fn server_tokens(&self) -> String {
         self.server_token("*")
+    }
+
+    fn ownership_token(&self, kind: Ownership, axis: &str, server: &str) -> String {
+        format!("{}/owner/{}/{axis}/{server}", self.namespace, kind.chunk())
+    }
+
+    /// The server name in a concrete [`server_token`](Self::server_token) of this namespace.
+    pub fn server_of<'k>(&self, key: &'k str) -> Option<&'k str> {
+        let name = key
+            .strip_prefix(self.namespace.as_str())?
+            .strip_prefix("/alive/server/")?;
+        validate_server_name(name).ok().map(|()| name)
+    }
+
+    /// Liveliness token a server holds while it serves `axis`; `server` is its name.
+    pub fn owner_token(&self, axis: &str, server: &str) -> String {
+        self.ownership_token(Ownership::Owner, axis, server)
+    }
+
+    /// Every [`owner_token`](Self::owner_token) of one axis.
+    pub fn owners_of(&self, axis: &str) -> String {
+        self.owner_token(axis, "*")
+    }
+
+    /// Liveliness token a server holds while it claims `axis` (at start-up, on CreateAxis).
+    pub fn claim_token(&self, axis: &str, server: &str) -> String {
+        self.ownership_token(Ownership::Claim, axis, server)
+    }
+
+    /// Liveliness token a server holds while it refuses `axis` because another serves it.
+    pub fn refused_token(&self, axis: &str, server: &str) -> String {
+        self.ownership_token(Ownership::Refused, axis, server)
+    }
+
+    /// Every owner, claim and refused token of the namespace.
+    pub fn ownership_tokens(&self) -> String {
+        format!("{}/owner/**", self.namespace)
+    }
+
+    /// The kind, axis and server of a concrete owner, claim or refused token of this
+    /// namespace. `None` for any other key.
+    pub fn ownership_of<'k>(&self, key: &'k str) -> Option<OwnershipToken<'k>> {
+        let rest = key
+            .strip_prefix(self.namespace.as_str())?
+            .strip_prefix("/owner/")?;
+        let mut chunks = rest.split('/');
+        let (kind, axis, server) = (chunks.next()?, chunks.next()?, chunks.next()?);
+        if chunks.next().is_some() {
+            return None;
+        }
+        let kind = Ownership::from_chunk(kind)?;
+        validate_axis_id(axis).ok()?;
+        validate_server_name(server).ok()?;
+        Some(OwnershipToken { kind, axis, server })
     }
 
     /// The axis id in a concrete per-axis key or plant token of this namespace, e.g. the key
@@ -154,10 +268,84 @@ mod tests {
         assert_eq!(k.history("x1"), "ilc/axis/x1/history");
         assert_eq!(k.export("x1"), "ilc/axis/x1/export");
         assert_eq!(k.admin(), "ilc/admin");
+        assert_eq!(k.admin_for("shard-a"), "ilc/admin?server=shard-a");
         assert_eq!(k.plant_token("x1"), "ilc/alive/plant/x1");
         assert_eq!(k.plant_tokens(), "ilc/alive/plant/*");
         assert_eq!(k.server_token("main"), "ilc/alive/server/main");
         assert_eq!(k.server_tokens(), "ilc/alive/server/*");
+        assert_eq!(k.owner_token("x1", "shard-a"), "ilc/owner/axis/x1/shard-a");
+        assert_eq!(k.owners_of("x1"), "ilc/owner/axis/x1/*");
+        assert_eq!(k.claim_token("x1", "shard-a"), "ilc/owner/claim/x1/shard-a");
+        assert_eq!(
+            k.refused_token("x1", "shard-a"),
+            "ilc/owner/refused/x1/shard-a"
+        );
+        assert_eq!(k.ownership_tokens(), "ilc/owner/**");
+        assert_eq!(k.server_of("ilc/alive/server/shard-a"), Some("shard-a"));
+        for key in [
+            "ilc/alive/server/*",
+            "ilc/alive/server/a/b",
+            "x/alive/server/a",
+        ] {
+            assert_eq!(k.server_of(key), None, "{key}");
+        }
+    }
+
+    #[test]
+    fn ownership_of_inverts_every_ownership_token() {
+        let k = Keys::new("lab/ilc").unwrap();
+        for (key, kind) in [
+            (k.owner_token("a-1", "s_2"), Ownership::Owner),
+            (k.claim_token("a-1", "s_2"), Ownership::Claim),
+            (k.refused_token("a-1", "s_2"), Ownership::Refused),
+        ] {
+            assert_eq!(
+                k.ownership_of(&key),
+                Some(OwnershipToken {
+                    kind,
+                    axis: "a-1",
+                    server: "s_2"
+                }),
+                "{key}"
+            );
+            assert_eq!(k.server_of(&key), None, "{key}");
+            // Not an axis key, and not a token of another namespace.
+            assert_eq!(k.axis_of(&key), None, "{key}");
+            assert_eq!(Keys::default().ownership_of(&key), None, "{key}");
+        }
+    }
+
+    #[test]
+    fn ownership_of_rejects_other_keys() {
+        let k = Keys::default();
+        for key in [
+            "ilc/owner/axis/x",
+            "ilc/owner/axis/x/s/extra",
+            "ilc/owner/other/x/s",
+            "ilc/owner/axis/*/s",
+            "ilc/owner/axis/x/*",
+            "ilc/owner/axis//s",
+            "ilc/alive/server/s",
+            "ilc/axis/x/status",
+            "ilcx/owner/axis/x/s",
+        ] {
+            assert_eq!(k.ownership_of(key), None, "{key}");
+        }
+    }
+
+    #[test]
+    fn server_names_follow_the_axis_id_rule() {
+        for name in ["main", "shard-a", "S_2", "0123abcd"] {
+            assert_eq!(validate_server_name(name), Ok(()), "{name}");
+        }
+        for name in ["", "a/b", "*", "a b", &"n".repeat(65)] {
+            let err = validate_server_name(name).unwrap_err();
+            assert!(
+                matches!(err, ProtoError::InvalidServerName { .. }),
+                "{name:?}: {err}"
+            );
+            assert!(err.to_string().contains("server name"), "{err}");
+        }
     }
 
     #[test]

@@ -16,7 +16,7 @@ pub mod spec;
 pub use codec::{decode, decode_as, encode, HEADER_LEN, MAGIC, PROTOCOL_VERSION};
 pub use drive::{DriveReport, MAX_DRIVE_MESSAGE_LEN};
 pub use error::ProtoError;
-pub use keys::{Keys, DEFAULT_NAMESPACE};
+pub use keys::{validate_server_name, Keys, Ownership, OwnershipToken, DEFAULT_NAMESPACE};
 pub use limits::{
     validate_axis_id, MAX_AXIS_ID_LEN, MAX_HISTORY_RECORDS, MAX_MESSAGE_BYTES, MAX_RUNS, MAX_SAMPLES,
 };

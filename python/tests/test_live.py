@@ -170,10 +170,11 @@ def test_a_failed_trial_is_recorded_not_learned_and_driven_again(server, client)
     for trial in ilc.Plant("failing", server.endpoint):
         reply = trial.report(np.zeros(N), failed=True, status=0x8001, message="e-stop")
         break
-    assert reply.iteration == 2
+    # Not learned: the same input comes back, for the next iteration.
+    assert trial.iteration == 2 and reply.iteration == 3
+    assert np.array_equal(reply.u, trial.u)
     last = client.history("failing").records[-1]
-    assert (last.outcome, last.drive_status) == (ilc.TrialOutcome.FAILED, 0x8001)
-    assert client.status("failing").iteration == 1
+    assert (last.iteration, last.outcome, last.drive_status) == (2, ilc.TrialOutcome.FAILED, 0x8001)
 
 
 def test_signals_are_what_was_driven_and_measured(server, client):

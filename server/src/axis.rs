@@ -829,7 +829,9 @@ pub(crate) mod tests {
         a.stats.run = ilc_proto::MAX_RUNS as u64 - 1;
         assert_eq!(a.reset_state().unwrap().run(), ilc_proto::MAX_RUNS as u64);
         a.stats.run = ilc_proto::MAX_RUNS as u64;
-        let err = a.reset_state().unwrap_err();
+        let Err(err) = a.reset_state() else {
+            panic!("a reset past MAX_RUNS was accepted");
+        };
         assert_eq!(err.code(), ilc_proto::ErrorCode::TooManyRuns);
         assert_eq!(a.run(), ilc_proto::MAX_RUNS as u64);
     }
@@ -954,7 +956,7 @@ pub(crate) mod tests {
             (
                 with(&|d| d.timestamps.as_mut().unwrap()[9] = 0.0),
                 Malformed,
-                "go back at sample 10",
+                "go back at sample 9",
             ),
         ];
         for (bad, code, says) in cases {

@@ -86,7 +86,8 @@ pub enum MatchBy {
 }
 
 /// The `access_control` block for `roles` in `namespace`: deny by default; the server sends
-/// anything of its namespace; everyone may see that a server is up; each plant may query its
+/// anything of its namespace; everyone may see that a server is up and which server serves
+/// which axis (the tokens under `<ns>/owner/`); each plant may query its
 /// own axis's trial key and hold its own liveliness token; viewers and admins may query
 /// status, history (runs included) and export, and subscribe to progress and plant
 /// liveliness; admins may also query the admin key (create, reset, hold, resume).
@@ -108,7 +109,7 @@ pub fn access_control(namespace: &str, roles: &Roles, by: MatchBy) -> Value {
                 "messages": all_messages, "key_exprs": [format!("{ns}/**")] }),
         json!({ "id": "see-servers", "flows": ["ingress"], "permission": "allow",
                 "messages": ["liveliness_query", "declare_liveliness_subscriber"],
-                "key_exprs": [format!("{ns}/alive/server/*")] }),
+                "key_exprs": [format!("{ns}/alive/server/*"), format!("{ns}/owner/**")] }),
         json!({ "id": "view", "flows": ["ingress"], "permission": "allow",
                 "messages": ["query"],
                 "key_exprs": [format!("{ns}/axis/*/status"), format!("{ns}/axis/*/history"),

@@ -2,6 +2,7 @@
 //!
 //! ```toml
 //! namespace = "ilc"
+//! name = "shard-a"                  # unique per namespace; default "main"
 //! state_dir = "./ilc-state"
 //! durability = "immediate"          # or "relaxed" (simulation studies only)
 //! keep_signals = true               # each trial's u, y and drive report (16·N bytes a trial)
@@ -44,9 +45,16 @@ mode = "peer"
 listen = ["tcp/127.0.0.1:7447"]
 "#;
 
+/// [`ServerConfig::name`] unless the file says otherwise.
+pub const DEFAULT_SERVER_NAME: &str = "main";
+
 /// A loaded configuration, ready to start a server with.
 #[derive(Debug, Clone)]
 pub struct ServerConfig {
+    /// The server's name in its liveliness and owner tokens, unique in the namespace: a
+    /// second server of the same name is refused at start-up, and of two servers claiming an
+    /// axis at the same moment the one whose name sorts first serves it.
+    pub name: String,
     pub link: LinkConfig,
     pub state_dir: PathBuf,
     pub durability: Durability,
@@ -68,6 +76,7 @@ pub const DEFAULT_MAX_AXES: usize = 1024;
 struct FileConfig {
     #[serde(default = "default_namespace")]
     namespace: String,
+    name: Option<String>,
     state_dir: PathBuf,
     #[serde(default)]
     durability: Durability,
@@ -148,6 +157,8 @@ impl ServerConfig {
     /// Parses TOML text; relative paths are taken from `base`.
     pub fn parse(text: &str, base: &Path) -> Result<ServerConfig, String> {
         let file: FileConfig = toml::from_str(text).map_err(|e| e.to_string())?;
+        let name = file.name.unwrap_or_else(|| DEFAULT_SERVER_NAME.to_string());
+        ilc_proto::validate_server_name(&name).map_err(|e| format!("name: {e}"))?;
         let z = file.zenoh;
         let link = LinkConfig {
             namespace: file.namespace,
@@ -184,6 +195,7 @@ impl ServerConfig {
             ));
         }
         Ok(ServerConfig {
+            name,
             link,
             state_dir: base.join(file.state_dir),
             durability: file.durability,
@@ -271,6 +283,18 @@ mod tests {
         for axis in &c.axes {
             crate::axis::Axis::create(axis.clone()).unwrap();
         }
+    }
+
+    #[test]
+    fn the_name_defaults_to_main_and_must_fit_a_key() {
+        let parse = |text: &str| ServerConfig::parse(text, Path::new("."));
+        assert_eq!(parse("state_dir = \"s\"").unwrap().name, "main");
+        assert_eq!(
+            parse("name = \"shard-a\"\nstate_dir = \"s\"").unwrap().name,
+            "shard-a"
+        );
+        let err = parse("name = \"a/b\"\nstate_dir = \"s\"").unwrap_err();
+        assert!(err.contains("name") && err.contains("\"a/b\""), "{err}");
     }
 
     #[test]

@@ -30,6 +30,15 @@ pub enum Error {
     UnknownAxis(String),
     #[error("axis {0:?} already exists")]
     AxisExists(String),
+    /// Another server of the namespace serves the axis.
+    #[error("axis {axis:?} already exists: server {owner:?} serves it")]
+    OwnedElsewhere { axis: String, owner: String },
+    /// Another running server has this server's name.
+    #[error(
+        "a server named {name:?} is already running on namespace {namespace:?}: give each \
+         server of a namespace its own `name`"
+    )]
+    NameTaken { name: String, namespace: String },
     #[error("cannot create axis {axis:?}: the server holds its maximum of {max} axes (max_axes)")]
     TooManyAxes { axis: String, max: usize },
     #[error("cannot reset axis {axis:?}: it has its maximum of {max} runs")]
@@ -188,7 +197,7 @@ impl Error {
             Error::StoredState { .. } | Error::Resume { .. } => ErrorCode::Storage,
             Error::File { .. } | Error::InvalidAxis(_) => ErrorCode::InvalidConfig,
             Error::UnknownAxis(_) => ErrorCode::UnknownAxis,
-            Error::AxisExists(_) => ErrorCode::AxisExists,
+            Error::AxisExists(_) | Error::OwnedElsewhere { .. } => ErrorCode::AxisExists,
             Error::TooManyAxes { .. } => ErrorCode::TooManyAxes,
             Error::TooManyRuns { .. } => ErrorCode::TooManyRuns,
             Error::FutureIteration { .. } => ErrorCode::FutureIteration,
@@ -208,7 +217,7 @@ impl Error {
             | Error::StoreTooNew { .. }
             | Error::Upgrade { .. } => ErrorCode::Storage,
             Error::Batch(e) => e.code(),
-            Error::Link(_) | Error::ShuttingDown => ErrorCode::Internal,
+            Error::Link(_) | Error::ShuttingDown | Error::NameTaken { .. } => ErrorCode::Internal,
             Error::Certs(_) | Error::CertGen { .. } => ErrorCode::InvalidConfig,
         }
     }

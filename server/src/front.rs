@@ -3,6 +3,12 @@
 //! or a broken plant never holds up anyone else. Trial-key queries go from Zenoh's callback
 //! straight into their axis's queue (see [`crate::axis_task`]); the others are answered each
 //! in a task of its own.
+//!
+//! Every server of a namespace declares the same wildcard queryables, so each query reaches
+//! them all. A server answers for the axes it serves, says nothing about the axes it leaves
+//! to another ([`Registry::defers`]), and answers `unknown-axis` for the rest. A `CreateAxis`
+//! is handled by the server its selector names (`<ns>/admin?server=<name>`), or without one
+//! by the server whose name sorts first.
 
 use std::sync::Arc;
 
@@ -100,6 +106,11 @@ async fn trial_route(
 fn queue_trial(registry: &Registry, query: Query, rt: &tokio::runtime::Handle) {
     let keys = &registry.shared.keys;
     let key = query.key_expr().as_str().to_string();
+    if keys.axis_of(&key).is_some_and(|axis| registry.defers(axis)) {
+        // Ended unanswered, off Zenoh's thread: the other server's reply is the only one.
+        rt.spawn(async move { drop(query) });
+        return;
+    }
     let routed = decode(&query)
         .map_err(Error::Proto)
         .and_then(|msg| match msg {
@@ -146,8 +157,16 @@ fn declare_error(key: &str, e: impl std::fmt::Display) -> Error {
 
 async fn answer(registry: Arc<Registry>, leaf: Leaf, query: Query) {
     let key = query.key_expr().as_str().to_string();
+    let keys = &registry.shared.keys;
+    if keys.axis_of(&key).is_some_and(|axis| registry.defers(axis)) {
+        return;
+    }
+    let target = query
+        .parameters()
+        .get(ilc_proto::keys::SERVER_PARAMETER)
+        .map(str::to_string);
     let replies = match decode(&query) {
-        Ok(msg) => route(&registry, leaf, &key, msg).await,
+        Ok(msg) => route(&registry, leaf, &key, target.as_deref(), msg).await,
         Err(e) => Err(Error::Proto(e)),
     };
     let replies = replies.unwrap_or_else(|e| {
@@ -189,11 +208,27 @@ fn decode(query: &Query) -> Result<Message, ProtoError> {
     codec::decode(&payload.to_bytes())
 }
 
+/// The replies to send; none where this server leaves the axis to another.
 type Replies = Vec<(String, Message)>;
 
-async fn route(registry: &Registry, leaf: Leaf, key: &str, msg: Message) -> Result<Replies, Error> {
+async fn route(
+    registry: &Registry,
+    leaf: Leaf,
+    key: &str,
+    target: Option<&str>,
+    msg: Message,
+) -> Result<Replies, Error> {
     let keys = &registry.shared.keys;
     let one = |m: Message| Ok(vec![(key.to_string(), m)]);
+    let admin_axis = match &msg {
+        Message::ResetAxis(r) => Some(r.axis.as_str()),
+        Message::HoldAxis(r) => Some(r.axis.as_str()),
+        Message::ResumeAxis(r) => Some(r.axis.as_str()),
+        _ => None,
+    };
+    if admin_axis.is_some_and(|axis| registry.defers(axis)) {
+        return Ok(Vec::new());
+    }
     match (leaf, msg) {
         (Leaf::Export, Message::ExportRequest(r)) => {
             let axis = concrete_axis(keys, key, &r.axis)?;
@@ -210,10 +245,15 @@ async fn route(registry: &Registry, leaf: Leaf, key: &str, msg: Message) -> Resu
             let config = registry.get(axis)?.config().await?;
             one(AxisDefinition { config }.into())
         }
-        (Leaf::Admin, Message::CreateAxis(config)) => one(registry.create(config).await?.into()),
         (Leaf::History, Message::SignalsRequest(r)) => {
             concrete_axis(keys, key, &r.axis)?;
             one(registry.signals(r).await?.into())
+        }
+        (Leaf::Admin, Message::CreateAxis(config)) => {
+            if !creates(registry, target, &config.id).await? {
+                return Ok(Vec::new());
+            }
+            one(registry.create(config).await?.into())
         }
         (Leaf::History, Message::RunsRequest(r)) => {
             let axis = concrete_axis(keys, key, &r.axis)?.to_string();
@@ -227,6 +267,18 @@ async fn route(registry: &Registry, leaf: Leaf, key: &str, msg: Message) -> Resu
             "a {} does not belong on the {leaf:?} key {key}",
             msg.name()
         ))),
+    }
+}
+
+/// Whether this server handles a `CreateAxis` of `axis`: the one `target` names, or with no
+/// name the one serving it already (to answer `axis-exists`), else, unless another server
+/// serves it, the one whose name sorts first.
+async fn creates(registry: &Registry, target: Option<&str>, axis: &str) -> Result<bool, Error> {
+    match target {
+        Some(name) => Ok(name == registry.owners.name()),
+        None if registry.get(axis).is_ok() => Ok(true),
+        None if registry.defers(axis) => Ok(false),
+        None => registry.owners.creates_unnamed().await,
     }
 }
 
@@ -254,6 +306,7 @@ async fn status(registry: &Registry, key: &str, r: StatusRequest) -> Result<Repl
             )))
         }
         (Some(id), _) => vec![(id.to_string(), registry.get(id)?)],
+        (None, Some(named)) if registry.defers(&named) => return Ok(Vec::new()),
         (None, Some(named)) => {
             let handle = registry.get(&named)?;
             vec![(named, handle)]

@@ -10,6 +10,7 @@ mod clock;
 pub mod committer;
 pub mod config;
 mod front;
+mod owners;
 mod presence;
 mod registry;
 mod server;

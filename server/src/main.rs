@@ -27,6 +27,9 @@ struct Cli {
     /// Directory of the state store (overrides the file's `state_dir`)
     #[arg(long, env = "ILC_STATE_DIR", value_name = "DIR")]
     state_dir: Option<PathBuf>,
+    /// This server's name, unique in the namespace (overrides the file's `name`; default main)
+    #[arg(long, env = "ILC_SERVER_NAME", value_name = "NAME")]
+    name: Option<String>,
     #[command(flatten)]
     link: LinkArgs,
 }
@@ -96,12 +99,29 @@ async fn serve(cli: Cli) -> anyhow::Result<()> {
     if let Some(dir) = cli.state_dir {
         config.state_dir = dir;
     }
+    if let Some(name) = cli.name {
+        ilc_proto::validate_server_name(&name).context("--name")?;
+        config.name = name;
+    }
 
     let server = Server::start(config).await.context("starting ilc-server")?;
     {
         let mut out = std::io::stdout().lock();
         for locator in server.locators() {
             writeln!(out, "ilc-server listening on {locator}")?;
+        }
+        if server.locators().is_empty() {
+            // A client of a router listens nowhere: say where it is connected instead.
+            for endpoint in server.connect_endpoints() {
+                writeln!(out, "ilc-server connected to {endpoint}")?;
+            }
+        }
+        // Also logged as errors; here for scripts, like the locators.
+        for (axis, owner) in server.refused() {
+            writeln!(
+                out,
+                "ilc-server refused axis {axis}: server {owner} serves it"
+            )?;
         }
         out.flush()?;
     }

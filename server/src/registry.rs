@@ -1,7 +1,7 @@
 //! The running axes by id, and the operations that add to them.
 
 use std::collections::HashMap;
-use std::sync::{Mutex, RwLock};
+use std::sync::{Arc, Mutex, RwLock};
 
 use ilc_proto::{
     AxisConfig, AxisStatus, HistoryRequest, ReferenceSpec, RunSummary, Signals, SignalsRequest,
@@ -11,6 +11,7 @@ use tokio::task::JoinHandle;
 
 use crate::axis::Axis;
 use crate::axis_task::{AxisHandle, Shared};
+use crate::owners::{Claimed, Owners};
 use crate::store::Write;
 use crate::Error;
 
@@ -21,17 +22,26 @@ pub struct Registry {
     admin: tokio::sync::Mutex<()>,
     max_axes: usize,
     pub shared: Shared,
+    pub owners: Arc<Owners>,
 }
 
 impl Registry {
-    pub fn new(shared: Shared, max_axes: usize) -> Registry {
+    pub fn new(shared: Shared, max_axes: usize, owners: Arc<Owners>) -> Registry {
         Registry {
             axes: RwLock::default(),
             tasks: Mutex::default(),
             admin: tokio::sync::Mutex::new(()),
             max_axes,
             shared,
+            owners,
         }
+    }
+
+    /// Whether this server leaves `axis` to another: it does not serve it, and another
+    /// server serves it (or did), or this one is still claiming it (see [`Owners::defers`]).
+    /// A query on such an axis gets no reply from here rather than `unknown-axis`.
+    pub fn defers(&self, axis: &str) -> bool {
+        self.get(axis).is_err() && self.owners.defers(axis)
     }
 
     /// Starts the task of an axis that is already stored.
@@ -65,7 +75,7 @@ impl Registry {
         all
     }
 
-    /// Creates, stores and starts a new axis.
+    /// Creates, claims (see [`crate::owners`]), stores and starts a new axis.
     pub async fn create(&self, config: AxisConfig) -> Result<AxisStatus, Error> {
         let _admin = self.admin.lock().await;
         if self.get(&config.id).is_ok() {
@@ -81,6 +91,14 @@ impl Registry {
         let axis = tokio::task::spawn_blocking(move || Axis::create(config))
             .await
             .map_err(|e| Error::Storage(format!("axis creation panicked: {e}")))??;
+        let claim = self.owners.claim(&[axis.id().to_string()]).await?;
+        let won = match claim.into_iter().next() {
+            Some(Claimed::Won(won)) => won,
+            Some(Claimed::Refused { axis, owner }) => {
+                return Err(Error::OwnedElsewhere { axis, owner })
+            }
+            None => return Err(Error::Unexpected("a claim of one axis ended empty".into())),
+        };
         let write = Write::Axis {
             id: axis.id().to_string(),
             stored: axis.stored()?,
@@ -93,6 +111,7 @@ impl Registry {
         );
         let status = axis.status();
         self.insert(axis);
+        self.owners.own(won).await?;
         Ok(status)
     }
 

@@ -1,8 +1,10 @@
-//! The running server: store, committer, axis tasks, presence and the Zenoh front, started
-//! and stopped as one. Usable in-process (`Server::start` … `shutdown`) as well as from the
-//! `ilc-server` binary.
+//! The running server: store, committer, axis tasks, presence, axis ownership and the Zenoh
+//! front, started and stopped as one. Usable in-process (`Server::start` … `shutdown`) as
+//! well as from the `ilc-server` binary.
 
+use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
+use std::time::Duration;
 
 use ilc_link::Link;
 use ilc_proto::Keys;
@@ -13,6 +15,7 @@ use crate::axis::Axis;
 use crate::axis_task::Shared;
 use crate::committer::Committer;
 use crate::config::ServerConfig;
+use crate::owners::{Claimed, Owners};
 use crate::presence::Presence;
 use crate::registry::Registry;
 use crate::store::{Store, Write};
@@ -21,6 +24,7 @@ use crate::{front, Error};
 pub struct Server {
     link: Link,
     registry: Arc<Registry>,
+    owners: Arc<Owners>,
     stop: watch::Sender<bool>,
     front: Vec<JoinHandle<()>>,
     presence_task: JoinHandle<()>,
@@ -29,15 +33,17 @@ pub struct Server {
 }
 
 impl Server {
-    /// Opens the store, resumes every stored axis, creates the configured axes the store does
-    /// not have yet, then opens the Zenoh session and starts serving.
+    /// Opens the store and reads every stored axis, opens the Zenoh session and starts the
+    /// front, then claims the stored and configured axes (see [`crate::owners`]): it resumes
+    /// the stored ones it wins, creates the configured ones it wins that the store lacks, and
+    /// leaves the others, each logged as an error naming the server that serves it.
     pub async fn start(config: ServerConfig) -> Result<Server, Error> {
         let dir = config.state_dir.clone();
         let store = tokio::task::spawn_blocking(move || Store::open(&dir))
             .await
             .map_err(|e| Error::Storage(format!("opening the store panicked: {e}")))??;
         let store = Arc::new(store);
-        let axes = load_axes(&store, &config).await?;
+        let loaded = load_axes(&store, &config).await?;
         let (committer, committer_thread) = Committer::start(store.clone(), config.durability);
 
         let link = Link::open(config.link.clone()).await?;
@@ -45,16 +51,27 @@ impl Server {
         let keys: Keys = link.keys().clone();
         let presence = Presence::default();
         let presence_task = presence.watch(&session, &keys).await?;
+        wait_connected(&link).await;
+        let owners = Owners::start(&session, &keys, &config.name, link.config().timeout).await?;
         let shared = Shared {
             committer,
             presence,
             session: session.clone(),
             keys: keys.clone(),
             store,
-            server: session.zid().to_string(),
+            server: config.name.clone(),
             keep_signals: config.keep_signals,
         };
-        let registry = Arc::new(Registry::new(shared, config.max_axes));
+        let registry = Arc::new(Registry::new(shared, config.max_axes, owners.clone()));
+        // Queries on the axes being claimed get no reply until they are served.
+        let (stop, stop_rx) = watch::channel(false);
+        let front = front::start(&session, registry.clone(), stop_rx).await?;
+        let token = session
+            .liveliness()
+            .declare_token(keys.server_token(&config.name))
+            .await
+            .map_err(|e| zenoh_err("declare the server token", e))?;
+        let axes = claim_axes(&registry, loaded).await?;
         if axes.len() > config.max_axes {
             // Stored axes are served whatever the setting: refusing them would lose them.
             tracing::warn!(
@@ -63,25 +80,27 @@ impl Server {
                 "the store holds more axes than max_axes: no axis can be created"
             );
         }
-        for axis in axes {
+        let mut won = Vec::with_capacity(axes.len());
+        for (axis, claim) in axes {
             registry.insert(axis);
+            won.push(claim);
         }
-        let (stop, stop_rx) = watch::channel(false);
-        let front = front::start(&session, registry.clone(), stop_rx).await?;
-        let token = session
-            .liveliness()
-            .declare_token(keys.server_token(&registry.shared.server))
-            .await
-            .map_err(|e| zenoh_err("declare the server token", e))?;
+        // Served first, then owned: a visible owner token means the axis is answered.
+        for claim in won {
+            owners.own(claim).await?;
+        }
         tracing::info!(
+            name = config.name,
             namespace = keys.namespace(),
             locators = ?link.locators(),
             axes = registry.all().len(),
+            refused = owners.refused().len(),
             "ilc-server started"
         );
         Ok(Server {
             link,
             registry,
+            owners,
             stop,
             front,
             presence_task,
@@ -95,13 +114,30 @@ impl Server {
         self.link.locators()
     }
 
+    /// The endpoints the server was told to connect to (its routers').
+    pub fn connect_endpoints(&self) -> Vec<String> {
+        self.link.config().connect.clone()
+    }
+
     pub fn keys(&self) -> &Keys {
         self.link.keys()
+    }
+
+    /// The axes of this server's file or store that another server serves, each with that
+    /// server's name, by axis id.
+    pub fn refused(&self) -> Vec<(String, String)> {
+        self.owners.refused()
+    }
+
+    /// The axes this server serves, by id.
+    pub fn axes(&self) -> Vec<String> {
+        self.registry.all().into_iter().map(|(id, _)| id).collect()
     }
 
     /// Stops taking queries, answers those in flight, finishes every pending commit,
     /// undeclares everything and closes the session.
     pub async fn shutdown(self) -> Result<(), Error> {
+        self.owners.release().await;
         let _ = self.stop.send(true);
         for task in self.front {
             let _ = task.await;
@@ -115,6 +151,7 @@ impl Server {
             .map_err(|e| Error::Storage(e.to_string()))?
             .map_err(|_| Error::Storage("the committer thread panicked".into()))?;
         self.presence_task.abort();
+        self.owners.stop();
         self.token
             .undeclare()
             .await
@@ -125,8 +162,13 @@ impl Server {
     }
 }
 
-/// Stored axes as they were; configured axes the store lacks are created and stored now.
-async fn load_axes(store: &Arc<Store>, config: &ServerConfig) -> Result<Vec<Axis>, Error> {
+/// Stored axes as they were, and the configured axes the store lacks, made but not stored
+/// yet: made before anything is claimed, so that a store that cannot be resumed or an axis
+/// that cannot be made stops the server before it touches the network.
+async fn load_axes(
+    store: &Arc<Store>,
+    config: &ServerConfig,
+) -> Result<(Vec<Axis>, HashSet<String>), Error> {
     let store = store.clone();
     let configured = config.axes.clone();
     tokio::task::spawn_blocking(move || {
@@ -146,31 +188,76 @@ async fn load_axes(store: &Arc<Store>, config: &ServerConfig) -> Result<Vec<Axis
                 }
             }
             axes.push(axis);
-            tracing::info!(axis = id, "resumed from the store");
         }
-        let mut fresh = Vec::new();
+        let stored: HashSet<String> = axes.iter().map(|a| a.id().to_string()).collect();
         for c in configured {
-            if !axes.iter().any(|a: &Axis| a.id() == c.id) {
-                fresh.push(Axis::create(c)?);
+            if !stored.contains(&c.id) {
+                axes.push(Axis::create(c)?);
             }
         }
-        let writes = fresh
-            .iter()
-            .map(|a| {
-                Ok(Write::Axis {
-                    id: a.id().to_string(),
-                    stored: a.stored()?,
-                })
-            })
-            .collect::<Result<Vec<_>, Error>>()?;
-        if !writes.is_empty() {
-            store.commit(&writes, true)?;
-        }
-        axes.extend(fresh);
-        Ok(axes)
+        Ok((axes, stored))
     })
     .await
     .map_err(|e| Error::Storage(format!("loading axes panicked: {e}")))?
+}
+
+/// Claims the axes [`load_axes`] gave. Returns those won, each with its claim, the ones
+/// the store lacked stored now; refuses the others.
+async fn claim_axes(
+    registry: &Registry,
+    (axes, stored): (Vec<Axis>, HashSet<String>),
+) -> Result<Vec<(Axis, crate::owners::Won)>, Error> {
+    let ids: Vec<String> = axes.iter().map(|a| a.id().to_string()).collect();
+    let mut axes: HashMap<String, Axis> =
+        axes.into_iter().map(|a| (a.id().to_string(), a)).collect();
+    let owners = &registry.owners;
+    let mut out = Vec::new();
+    for claimed in owners.claim(&ids).await? {
+        match claimed {
+            Claimed::Refused { axis, owner } => owners.refuse(&axis, &owner).await?,
+            Claimed::Won(won) => {
+                let axis = axes
+                    .remove(&won.axis)
+                    .expect("every claimed axis was loaded");
+                if stored.contains(axis.id()) {
+                    tracing::info!(axis = axis.id(), "resumed from the store");
+                } else {
+                    let write = Write::Axis {
+                        id: axis.id().to_string(),
+                        stored: axis.stored()?,
+                    };
+                    registry.shared.committer.commit(vec![write]).await?;
+                    tracing::info!(axis = axis.id(), "created from the configuration");
+                }
+                out.push((axis, won));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// With endpoints to connect to, waits up to the link timeout for the first connection, so
+/// that the claims see the servers behind it.
+async fn wait_connected(link: &Link) {
+    if link.config().connect.is_empty() {
+        return;
+    }
+    let deadline = tokio::time::Instant::now() + link.config().timeout;
+    loop {
+        let info = link.session().info();
+        if info.routers_zid().await.next().is_some() || info.peers_zid().await.next().is_some() {
+            return;
+        }
+        if tokio::time::Instant::now() >= deadline {
+            tracing::warn!(
+                connect = ?link.config().connect,
+                "no connection yet: claiming axes without seeing the servers behind these \
+                 endpoints; another server may already serve them"
+            );
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
 }
 
 fn zenoh_err(what: &str, e: impl std::fmt::Display) -> Error {

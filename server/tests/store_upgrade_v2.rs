@@ -219,7 +219,10 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
         assert_eq!(record, expected, "record of {id}");
         assert_eq!(record.current.u, saved_input(&id), "input of {id}");
         // What the 6989e1b server reported of the axis, said again by this code.
-        let mut now = serde_json::to_value(Axis::restore(&stored).unwrap().status()).unwrap();
+        // Both sides as text read back: serde_json parses a float to within an ulp (it is
+        // built without float_roundtrip), and equal f64s print the same text.
+        let text = serde_json::to_string(&Axis::restore(&stored).unwrap().status()).unwrap();
+        let mut now: serde_json::Value = serde_json::from_str(&text).unwrap();
         let mut then = status[k].clone();
         for key in ["conflicts", "server", "plant_online", "last_seen_unix_ms"] {
             now.as_object_mut().unwrap().remove(key);

@@ -10,6 +10,8 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 
+pub mod measure;
+
 /// Path of a workspace binary, built (once per test process) as `cargo test --workspace`
 /// builds it: the packages' own integration tests make cargo build their binaries, and asking
 /// for exactly that build keeps the feature set, so under `cargo test --workspace` this is a
@@ -152,7 +154,13 @@ pub fn run(mut cmd: Command, timeout: Duration) -> Result<Output> {
 /// A server on a free loopback port with its own state directory, for one test.
 pub struct Rig {
     pub dir: tempfile::TempDir,
+    /// The server's listen port; 0 for a server behind a router, which listens nowhere.
     pub port: u16,
+    /// Where plants and clients of this rig connect: the server itself, or its router.
+    pub connect: String,
+    /// The stdout line that says the server is up: it listens, or (behind a router, as a
+    /// client) it is connected.
+    ready: &'static str,
 }
 
 impl Rig {
@@ -171,7 +179,30 @@ impl Rig {
             endpoint = endpoint(port),
         );
         std::fs::write(dir.path().join("server.toml"), config)?;
-        Ok(Rig { dir, port })
+        Ok(Rig {
+            dir,
+            port,
+            connect: endpoint(port),
+            ready: "ilc-server listening on",
+        })
+    }
+
+    /// A server named `name`, a Zenoh client of the router at `router`, where this rig's
+    /// plants and clients connect too (README.md: servers behind routers are clients).
+    pub fn behind(router: &str, name: &str, axes_toml: &str) -> Result<Rig> {
+        let dir = tempfile::tempdir()?;
+        let config = format!(
+            "namespace = \"ilc\"\nname = \"{name}\"\nstate_dir = \"{state}\"\n\n[zenoh]\n\
+             mode = \"client\"\nconnect = [\"{router}\"]\n\n{axes_toml}",
+            state = dir.path().join("state").display(),
+        );
+        std::fs::write(dir.path().join("server.toml"), config)?;
+        Ok(Rig {
+            dir,
+            port: 0,
+            connect: router.to_string(),
+            ready: "ilc-server connected to",
+        })
     }
 
     pub fn endpoint(&self) -> String {
@@ -190,14 +221,15 @@ impl Rig {
             .arg("--config")
             .arg(self.dir.path().join("server.toml"));
         let server = Proc::spawn(server)?;
-        server.wait_for_line("ilc-server listening on", Duration::from_secs(30))?;
+        server.wait_for_line(self.ready, Duration::from_secs(30))?;
         Ok(server)
     }
 
-    /// An `ilc-plant-sim` (or other binary) command already pointed at this server.
+    /// An `ilc-plant-sim` (or other binary) command already pointed at this server (or at
+    /// its router).
     pub fn command(&self, binary_name: &str, args: &[&str]) -> Command {
         let mut cmd = Command::new(binary(binary_name));
-        cmd.args(args).args(["--connect", &self.endpoint()]);
+        cmd.args(args).args(["--connect", &self.connect]);
         cmd
     }
 
@@ -252,6 +284,24 @@ impl Rig {
             }
             std::thread::sleep(Duration::from_millis(100));
         }
+    }
+}
+
+/// An `ilc-router` on a free loopback port, for the servers, plants and clients of one test.
+pub struct Router {
+    pub proc: Proc,
+    pub endpoint: String,
+}
+
+impl Router {
+    /// Starts `ilc-router` and waits until it listens.
+    pub fn start() -> Result<Router> {
+        let endpoint = endpoint(free_port());
+        let mut cmd = Command::new(binary("ilc-router"));
+        cmd.args(["--listen", &endpoint]);
+        let proc = Proc::spawn(cmd)?;
+        proc.wait_for_line("ilc-router listening on", Duration::from_secs(30))?;
+        Ok(Router { proc, endpoint })
     }
 }
 

@@ -1,0 +1,85 @@
+//! `ilc-router`: a Zenoh router, so that plants, clients and several servers meet through it
+//! (README.md: "Many axes, several servers"). It is a router-mode session of the project's
+//! own link, with the link's flags, and nothing else: no namespace, no keys of its own.
+
+use std::io::Write as _;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use clap::Parser;
+use ilc_link::{Link, LinkConfig, Mode};
+
+/// Zenoh router for ILC servers, plants and clients (multicast scouting off; gossip off
+/// unless a Zenoh file turns it on).
+#[derive(Parser)]
+#[command(name = "ilc-router", version)]
+struct Cli {
+    /// Zenoh endpoint(s) to listen on, e.g. tcp/0.0.0.0:7447; port 0 picks a free port
+    /// (comma-separated in the env)
+    #[arg(short = 'l', long, env = "ILC_LISTEN", value_name = "ENDPOINT", value_delimiter = ',', num_args = 1..)]
+    listen: Vec<String>,
+    /// Other routers to connect to, e.g. tcp/10.0.0.2:7447 (comma-separated in the env)
+    #[arg(short = 'e', long, env = "ILC_CONNECT", value_name = "ENDPOINT", value_delimiter = ',', num_args = 1..)]
+    connect: Vec<String>,
+    /// Zenoh's own json5 configuration file (TLS, access control); the flags win over its
+    /// endpoints
+    #[arg(
+        short = 'c',
+        long = "config",
+        visible_alias = "zenoh-config",
+        env = "ILC_ZENOH_CONFIG",
+        value_name = "FILE"
+    )]
+    zenoh_config: Option<PathBuf>,
+    /// One Zenoh setting, KEY:VALUE with VALUE in json5 (repeatable), inserted over the file
+    /// and the flags above, e.g. --cfg 'transport/unicast/max_links:2'
+    #[arg(long, value_name = "KEY:VALUE", value_parser = ilc_link::parse_cfg)]
+    cfg: Vec<(String, String)>,
+}
+
+fn main() -> anyhow::Result<()> {
+    ilc_link::logging::init(tracing::Level::INFO);
+    let cli = Cli::parse();
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?
+        .block_on(route(cli))
+}
+
+async fn route(cli: Cli) -> anyhow::Result<()> {
+    let config = LinkConfig {
+        mode: Mode::Router,
+        listen: cli.listen,
+        connect: cli.connect,
+        zenoh_config: cli.zenoh_config,
+        cfg: cli.cfg,
+        ..LinkConfig::default()
+    };
+    let link = Link::open(config).await.context("starting ilc-router")?;
+    if link.locators().is_empty() {
+        bail!("ilc-router listens nowhere: give --listen ENDPOINT (or listen/endpoints in --zenoh-config)");
+    }
+    {
+        let mut out = std::io::stdout().lock();
+        for locator in link.locators() {
+            writeln!(out, "ilc-router listening on {locator}")?;
+        }
+        out.flush()?;
+    }
+    tracing::info!(locators = ?link.locators(), connect = ?link.config().connect, "ilc-router started");
+    shutdown_signal().await?;
+    tracing::info!("shutting down");
+    link.close().await.context("closing the router session")?;
+    Ok(())
+}
+
+async fn shutdown_signal() -> anyhow::Result<()> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut term = signal(SignalKind::terminate())?;
+    tokio::select! {
+        r = tokio::signal::ctrl_c() => r?,
+        _ = term.recv() => {}
+    }
+    Ok(())
+}

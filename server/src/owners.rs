@@ -1,0 +1,661 @@
+//! Which server serves which axis, from the liveliness tokens under `<ns>/owner/`.
+//!
+//! Several servers may share a namespace, each serving its own shard of axes. A server
+//! serves an axis only while it holds the axis's owner token `<ns>/owner/axis/<id>/<name>`,
+//! and declares that token only once it answers the axis's keys; about an axis another
+//! server serves (or served: one that is down still owns its axes) it says nothing. To get
+//! an owner token a server **claims** the axis, at start-up for the axes of its file and
+//! store, and on `CreateAxis`:
+//!
+//! 1. declare the claim token `<ns>/owner/claim/<id>/<name>` and wait [`SETTLE`];
+//! 2. read every token under `<ns>/owner/` (a liveliness query, sent on the same link after
+//!    our own declaration and answered by the router or by the peers that hold the tokens):
+//!    - another server's owner token: refuse the axis, naming that server;
+//!    - a claim by a server whose name sorts before ours: withdraw our claim, wait;
+//!    - our claim withdrawn and nobody's before ours: declare it again, wait;
+//!    - a claim by a name sorting after ours: wait for that server to withdraw;
+//!    - nothing else: we win;
+//!
+//!    and after [`POLL`] read again;
+//! 3. the winner starts serving, declares its owner token, then withdraws its claim.
+//!
+//! Two winners are impossible. From its claim on, a server holds a claim or an owner token
+//! without a gap, and it reads only while its claim is declared. Say A's winning read missed
+//! B's tokens: it reached the holder of B's tokens before B's claim, so B's own winning
+//! read, sent after that claim, reached the holder of A's tokens after A's read left it,
+//! where A's claim or owner token already was: B cannot have won. Servers that start within
+//! [`SETTLE`] of each other all see each other's claims, so the one whose name sorts first
+//! serves the axis, whoever was a millisecond earlier. A server that is still contested one
+//! link timeout after its claim refuses the axis, naming the other claimant.
+//!
+//! Through several routers a read may be answered from a router's copy of tokens declared at
+//! another. Two winners then need A's read to miss B's claim and B's read to miss A's claim
+//! or owner token; each read comes at least [`SETTLE`] after its own claim, so one of those
+//! tokens must take longer than [`SETTLE`] to cross from router to router. Should it happen,
+//! each server sees the other's owner token and logs an error naming it.
+//!
+//! A refused axis stays in the store untouched; the server holds
+//! `<ns>/owner/refused/<id>/<name>` meanwhile, so that `ilc-client status` can show it.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+
+use ilc_proto::{Keys, Ownership};
+use tokio::task::JoinHandle;
+use tokio::time::Instant;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::sample::SampleKind;
+
+use crate::Error;
+
+/// How long a claim stands before its first read: servers started this close together are
+/// told apart by name, not by who came first.
+pub const SETTLE: Duration = Duration::from_millis(250);
+
+/// Between two reads of the tokens while a claim is contested.
+pub const POLL: Duration = Duration::from_millis(50);
+
+/// How long a server waits at start-up for another server of its name to go: longer than
+/// Zenoh's default lease (10 s), after which a crashed predecessor's tokens are gone.
+pub const NAME_WAIT: Duration = Duration::from_secs(12);
+
+/// What the tokens of one axis say, other servers' only.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Others {
+    pub owners: BTreeSet<String>,
+    pub claims: BTreeSet<String>,
+}
+
+/// The next step of a claim, from [`decide`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Step {
+    /// Another server serves the axis.
+    Refuse {
+        owner: String,
+    },
+    /// A server whose name sorts first claims it too: withdraw our claim and wait.
+    Yield {
+        to: String,
+    },
+    /// Declare our claim again (it was withdrawn) and read once more.
+    Reclaim,
+    /// A server whose name sorts after ours claims it: it will withdraw.
+    Wait {
+        for_: String,
+    },
+    Win,
+}
+
+/// One step of the claim of server `me` (step 2 of the module docs); `claimed` says whether
+/// our claim token is declared.
+pub fn decide(me: &str, others: &Others, claimed: bool) -> Step {
+    if let Some(owner) = others.owners.iter().next() {
+        return Step::Refuse {
+            owner: owner.clone(),
+        };
+    }
+    if let Some(first) = others.claims.iter().next().filter(|c| c.as_str() < me) {
+        return Step::Yield { to: first.clone() };
+    }
+    if !claimed {
+        return Step::Reclaim;
+    }
+    match others.claims.iter().next() {
+        Some(later) => Step::Wait {
+            for_: later.clone(),
+        },
+        None => Step::Win,
+    }
+}
+
+/// A claim won: serve the axis, then hand this to [`Owners::own`]. Until then (or until it is
+/// dropped) the server still defers the axis to nobody: its queries get no reply.
+pub struct Won {
+    pub axis: String,
+    claim: Option<LivelinessToken>,
+    state: Arc<Mutex<State>>,
+}
+
+impl Drop for Won {
+    fn drop(&mut self) {
+        lock(&self.state).claiming.remove(&self.axis);
+    }
+}
+
+/// How one claim ended.
+pub enum Claimed {
+    Won(Won),
+    /// Another server serves the axis (or still claimed it when the wait ran out).
+    Refused {
+        axis: String,
+        owner: String,
+    },
+}
+
+pub struct Owners {
+    session: zenoh::Session,
+    keys: Keys,
+    name: String,
+    timeout: Duration,
+    state: Arc<Mutex<State>>,
+    watch: JoinHandle<()>,
+}
+
+#[derive(Default)]
+struct State {
+    /// Other servers' owner tokens now, by axis.
+    owners: HashMap<String, BTreeSet<String>>,
+    /// The last other server seen serving each axis, kept once its token is gone.
+    last_owner: HashMap<String, String>,
+    /// Axes this server is claiming.
+    claiming: HashSet<String>,
+    /// Axes this server refused, with the server that serves them.
+    refused: BTreeMap<String, String>,
+    /// This server's owner and refused tokens.
+    tokens: HashMap<String, LivelinessToken>,
+}
+
+impl Owners {
+    /// Starts following the other servers' owner tokens. Fails if another server of this
+    /// name is still visible after [`NAME_WAIT`].
+    pub async fn start(
+        session: &zenoh::Session,
+        keys: &Keys,
+        name: &str,
+        timeout: Duration,
+    ) -> Result<Arc<Owners>, Error> {
+        let state = Arc::new(Mutex::new(State::default()));
+        let subscriber = session
+            .liveliness()
+            .declare_subscriber(keys.ownership_tokens())
+            .history(true)
+            // The task is aborted at shutdown, when tokens may still come or go.
+            .with(ilc_link::QuietFifo)
+            .await
+            .map_err(|e| zenoh_err("subscribe to owner tokens", e))?;
+        let watch = {
+            let (keys, name, state) = (keys.clone(), name.to_string(), state.clone());
+            tokio::spawn(async move {
+                while let Ok(sample) = subscriber.recv_async().await {
+                    let put = sample.kind() == SampleKind::Put;
+                    follow(&keys, &name, &state, sample.key_expr().as_str(), put);
+                }
+            })
+        };
+        let owners = Arc::new(Owners {
+            session: session.clone(),
+            keys: keys.clone(),
+            name: name.to_string(),
+            timeout,
+            state,
+            watch,
+        });
+        owners.wait_for_name().await?;
+        Ok(owners)
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Whether this server says nothing about `axis` when it does not serve it: another
+    /// server serves it or did, this one refused it, or is still claiming it.
+    pub fn defers(&self, axis: &str) -> bool {
+        let state = self.lock();
+        state.claiming.contains(axis)
+            || state.refused.contains_key(axis)
+            || state.owners.get(axis).is_some_and(|o| !o.is_empty())
+            || state.last_owner.contains_key(axis)
+    }
+
+    /// The axes this server refused, with the server that serves each, by axis id.
+    pub fn refused(&self) -> Vec<(String, String)> {
+        self.lock()
+            .refused
+            .iter()
+            .map(|(a, o)| (a.clone(), o.clone()))
+            .collect()
+    }
+
+    /// Claims `axes` (module docs); every axis ends won or refused.
+    pub async fn claim(&self, axes: &[String]) -> Result<Vec<Claimed>, Error> {
+        self.lock().claiming.extend(axes.iter().cloned());
+        let claimed = self.settle_claims(axes).await;
+        let mut state = self.lock();
+        for axis in axes {
+            let won = claimed.as_ref().is_ok_and(|c| {
+                c.iter()
+                    .any(|c| matches!(c, Claimed::Won(w) if &w.axis == axis))
+            });
+            if !won {
+                state.claiming.remove(axis);
+            }
+        }
+        claimed
+    }
+
+    async fn settle_claims(&self, axes: &[String]) -> Result<Vec<Claimed>, Error> {
+        let mut pending: BTreeMap<String, Option<LivelinessToken>> = BTreeMap::new();
+        for axis in axes {
+            pending.insert(axis.clone(), Some(self.declare_claim(axis).await?));
+        }
+        tokio::time::sleep(SETTLE).await;
+        let deadline = Instant::now() + self.timeout;
+        let mut out = Vec::with_capacity(axes.len());
+        while !pending.is_empty() {
+            let view = self.read().await?;
+            let late = Instant::now() >= deadline;
+            let mut done = Vec::new();
+            for (axis, claim) in pending.iter_mut() {
+                let others = view.get(axis).cloned().unwrap_or_default();
+                let owner = match decide(&self.name, &others, claim.is_some()) {
+                    Step::Win => {
+                        let claim = claim.take().expect("a winning claim is declared");
+                        out.push(Claimed::Won(Won {
+                            axis: axis.clone(),
+                            claim: Some(claim),
+                            state: self.state.clone(),
+                        }));
+                        done.push(axis.clone());
+                        continue;
+                    }
+                    Step::Refuse { owner } => owner,
+                    Step::Yield { to } => {
+                        if let Some(token) = claim.take() {
+                            undeclare(token, axis).await;
+                        }
+                        if !late {
+                            continue;
+                        }
+                        to
+                    }
+                    Step::Reclaim => {
+                        *claim = Some(self.declare_claim(axis).await?);
+                        continue;
+                    }
+                    Step::Wait { for_ } if !late => {
+                        tracing::debug!(axis, other = for_, "claim contested; waiting");
+                        continue;
+                    }
+                    Step::Wait { for_ } => for_,
+                };
+                if let Some(token) = claim.take() {
+                    undeclare(token, axis).await;
+                }
+                out.push(Claimed::Refused {
+                    axis: axis.clone(),
+                    owner,
+                });
+                done.push(axis.clone());
+            }
+            for axis in done {
+                pending.remove(&axis);
+            }
+            if !pending.is_empty() {
+                tokio::time::sleep(POLL).await;
+            }
+        }
+        Ok(out)
+    }
+
+    /// Declares the owner token of an axis this server now serves and withdraws its claim.
+    pub async fn own(&self, mut won: Won) -> Result<(), Error> {
+        let key = self.keys.owner_token(&won.axis, &self.name);
+        let token = self
+            .session
+            .liveliness()
+            .declare_token(&key)
+            .await
+            .map_err(|e| zenoh_err(&format!("declare {key}"), e))?;
+        if let Some(claim) = won.claim.take() {
+            undeclare(claim, &won.axis).await;
+        }
+        self.lock().tokens.insert(won.axis.clone(), token);
+        Ok(())
+    }
+
+    /// Whether this server is the one to create an axis a `CreateAxis` names no server for:
+    /// the one whose name sorts first among the servers visible now.
+    pub async fn creates_unnamed(&self) -> Result<bool, Error> {
+        let keys = self.tokens(&self.keys.server_tokens()).await?;
+        let first = keys
+            .iter()
+            .filter_map(|k| self.keys.server_of(k))
+            .chain(std::iter::once(self.name.as_str()))
+            .min()
+            .map(str::to_string);
+        Ok(first.as_deref() == Some(self.name.as_str()))
+    }
+
+    /// Undeclares every owner and refused token, first thing at shutdown: from then on a
+    /// query this server leaves unanswered reads as a server that is down, not a denial.
+    pub async fn release(&self) {
+        let tokens: Vec<_> = self.lock().tokens.drain().collect();
+        for (axis, token) in tokens {
+            undeclare(token, &axis).await;
+        }
+    }
+
+    pub fn stop(&self) {
+        self.watch.abort();
+    }
+
+    async fn declare_claim(&self, axis: &str) -> Result<LivelinessToken, Error> {
+        let key = self.keys.claim_token(axis, &self.name);
+        self.session
+            .liveliness()
+            .declare_token(&key)
+            .await
+            .map_err(|e| zenoh_err(&format!("declare {key}"), e))
+    }
+
+    /// Leaves an axis of this server's file or store to `owner`, which serves it: logged as
+    /// an error naming the owner, and shown by the refused token.
+    pub async fn refuse(&self, axis: &str, owner: &str) -> Result<(), Error> {
+        tracing::error!(
+            axis,
+            owner,
+            "refusing axis {axis:?}: server {owner:?} serves it; this server leaves it \
+             untouched in its store (stop {owner:?} and restart this server to serve it here)"
+        );
+        let key = self.keys.refused_token(axis, &self.name);
+        let token = self
+            .session
+            .liveliness()
+            .declare_token(&key)
+            .await
+            .map_err(|e| zenoh_err(&format!("declare {key}"), e))?;
+        let mut state = self.lock();
+        state.refused.insert(axis.to_string(), owner.to_string());
+        state.tokens.insert(axis.to_string(), token);
+        Ok(())
+    }
+
+    /// Every other server's owner and claim tokens now, by axis.
+    async fn read(&self) -> Result<HashMap<String, Others>, Error> {
+        let mut view: HashMap<String, Others> = HashMap::new();
+        for key in self.tokens(&self.keys.ownership_tokens()).await? {
+            let Some(t) = self.keys.ownership_of(&key) else {
+                continue;
+            };
+            if t.server == self.name {
+                continue;
+            }
+            let entry = view.entry(t.axis.to_string()).or_default();
+            match t.kind {
+                Ownership::Owner => entry.owners.insert(t.server.to_string()),
+                Ownership::Claim => entry.claims.insert(t.server.to_string()),
+                Ownership::Refused => false,
+            };
+        }
+        Ok(view)
+    }
+
+    /// The keys of the liveliness tokens matching `key_expr`, once the query completes.
+    async fn tokens(&self, key_expr: &str) -> Result<Vec<String>, Error> {
+        let replies = self
+            .session
+            .liveliness()
+            .get(key_expr)
+            .timeout(self.timeout)
+            .with(ilc_link::QuietFifo)
+            .await
+            .map_err(|e| zenoh_err(&format!("query liveliness {key_expr}"), e))?;
+        let deadline = Instant::now() + self.timeout + Duration::from_millis(200);
+        let mut keys = Vec::new();
+        while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
+            if let Ok(sample) = reply.result() {
+                keys.push(sample.key_expr().as_str().to_string());
+            }
+        }
+        Ok(keys)
+    }
+
+    /// Waits up to [`NAME_WAIT`] for another server of this name to go.
+    async fn wait_for_name(&self) -> Result<(), Error> {
+        let key = self.keys.server_token(&self.name);
+        let deadline = Instant::now() + NAME_WAIT;
+        let mut warned = false;
+        while !self.tokens(&key).await?.is_empty() {
+            if Instant::now() >= deadline {
+                return Err(Error::NameTaken {
+                    name: self.name.clone(),
+                    namespace: self.keys.namespace().to_string(),
+                });
+            }
+            if !warned {
+                tracing::warn!(
+                    name = self.name,
+                    "a server of this name is visible; waiting up to {NAME_WAIT:?} for it to \
+                     go (the lease of one that crashed)"
+                );
+                warned = true;
+            }
+            tokio::time::sleep(Duration::from_millis(500)).await;
+        }
+        Ok(())
+    }
+
+    fn lock(&self) -> MutexGuard<'_, State> {
+        lock(&self.state)
+    }
+}
+
+/// One owner-token change seen by the watcher.
+fn follow(keys: &Keys, me: &str, state: &Mutex<State>, key: &str, put: bool) {
+    let Some(t) = keys.ownership_of(key) else {
+        return;
+    };
+    if t.kind != Ownership::Owner || t.server == me {
+        return;
+    }
+    let mut state = lock(state);
+    let owners = state.owners.entry(t.axis.to_string()).or_default();
+    if !put {
+        owners.remove(t.server);
+        return;
+    }
+    owners.insert(t.server.to_string());
+    state
+        .last_owner
+        .insert(t.axis.to_string(), t.server.to_string());
+    if state.tokens.contains_key(t.axis) && !state.refused.contains_key(t.axis) {
+        // Only servers that could not see each other when they claimed (a network split,
+        // or different routers) get here.
+        tracing::error!(
+            axis = t.axis,
+            other = t.server,
+            "server {:?} serves axis {:?} too: two servers answer its plant; stop one of them",
+            t.server,
+            t.axis
+        );
+    }
+}
+
+fn lock(state: &Mutex<State>) -> MutexGuard<'_, State> {
+    // Plain maps and tokens: a panic elsewhere cannot leave them inconsistent.
+    state.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+async fn undeclare(token: LivelinessToken, axis: &str) {
+    if let Err(e) = token.undeclare().await {
+        tracing::warn!(axis, "undeclaring an ownership token: {e}");
+    }
+}
+
+fn zenoh_err(what: &str, e: impl std::fmt::Display) -> Error {
+    Error::Link(ilc_link::Error::Zenoh {
+        what: what.into(),
+        reason: e.to_string(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ilc_link::{Link, LinkConfig, Mode};
+
+    fn others(owners: &[&str], claims: &[&str]) -> Others {
+        Others {
+            owners: owners.iter().map(|s| s.to_string()).collect(),
+            claims: claims.iter().map(|s| s.to_string()).collect(),
+        }
+    }
+
+    #[test]
+    fn an_owner_beats_every_claim_whatever_its_name() {
+        for claimed in [true, false] {
+            assert_eq!(
+                decide("a", &others(&["z"], &["b"]), claimed),
+                Step::Refuse { owner: "z".into() }
+            );
+        }
+    }
+
+    #[test]
+    fn of_two_claims_the_name_that_sorts_first_goes_on() {
+        assert_eq!(
+            decide("b", &others(&[], &["a", "c"]), true),
+            Step::Yield { to: "a".into() }
+        );
+        assert_eq!(
+            decide("a", &others(&[], &["b"]), true),
+            Step::Wait { for_: "b".into() }
+        );
+        assert_eq!(
+            decide("b", &others(&[], &["a"]), false),
+            Step::Yield { to: "a".into() }
+        );
+    }
+
+    #[test]
+    fn a_withdrawn_claim_is_made_again_and_an_uncontested_one_wins() {
+        assert_eq!(decide("b", &Others::default(), false), Step::Reclaim);
+        assert_eq!(decide("b", &others(&[], &["c"]), false), Step::Reclaim);
+        assert_eq!(decide("b", &Others::default(), true), Step::Win);
+    }
+
+    #[test]
+    fn the_watcher_remembers_an_owner_that_went_and_ignores_itself() {
+        let keys = Keys::default();
+        let state = Mutex::new(State::default());
+        follow(&keys, "me", &state, &keys.owner_token("x", "b"), true);
+        follow(&keys, "me", &state, &keys.owner_token("y", "me"), true);
+        follow(&keys, "me", &state, &keys.claim_token("z", "b"), true);
+        follow(&keys, "me", &state, &keys.owner_token("x", "b"), false);
+        let state = lock(&state);
+        assert!(state.owners["x"].is_empty());
+        assert_eq!(state.last_owner.get("x").map(String::as_str), Some("b"));
+        assert!(!state.owners.contains_key("y") && !state.last_owner.contains_key("y"));
+        assert!(!state.owners.contains_key("z"));
+    }
+
+    async fn router() -> Link {
+        let config = LinkConfig {
+            mode: Mode::Router,
+            ..LinkConfig::listener("tcp/127.0.0.1:0")
+        };
+        Link::open(config).await.unwrap()
+    }
+
+    async fn server(router: &Link, name: &str) -> (Link, Arc<Owners>) {
+        let link = Link::open(LinkConfig::client(router.locators()[0].clone()))
+            .await
+            .unwrap();
+        let owners = Owners::start(link.session(), link.keys(), name, Duration::from_secs(3))
+            .await
+            .unwrap();
+        (link, owners)
+    }
+
+    /// Claims `axis` after `delay`, and owns it at once if won; the owner's name either way.
+    async fn claim_after(owners: &Owners, axis: &str, delay: Duration) -> String {
+        tokio::time::sleep(delay).await;
+        let claimed = owners.claim(&[axis.to_string()]).await.unwrap();
+        match claimed.into_iter().next().unwrap() {
+            Claimed::Won(won) => {
+                owners.own(won).await.unwrap();
+                owners.name().to_string()
+            }
+            Claimed::Refused { owner, .. } => owner,
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread")]
+    async fn servers_claiming_within_the_settle_time_leave_the_axis_to_the_first_name() {
+        let r = router().await;
+        let (_la, a) = server(&r, "shard-a").await;
+        let (_lb, b) = server(&r, "shard-b").await;
+        // shard-b a little earlier each time, up to well within SETTLE.
+        for (i, ahead_ms) in [0u64, 0, 40, 120].into_iter().enumerate() {
+            let axis = format!("x{i}");
+            let (by_a, by_b) = tokio::join!(
+                claim_after(&a, &axis, Duration::from_millis(ahead_ms)),
+                claim_after(&b, &axis, Duration::ZERO)
+            );
+            assert_eq!(
+                (by_a.as_str(), by_b.as_str()),
+                ("shard-a", "shard-a"),
+                "{axis}"
+            );
+            assert!(!a.defers(&axis) && a.lock().tokens.contains_key(&axis));
+            assert!(b.defers(&axis), "{axis}");
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread")]
+    async fn a_claim_well_after_another_leaves_the_axis_to_the_first_claimant() {
+        let r = router().await;
+        let (_la, a) = server(&r, "shard-a").await;
+        let (_lb, b) = server(&r, "shard-b").await;
+        let late = SETTLE * 3;
+        let (by_a, by_b) = tokio::join!(
+            claim_after(&a, "x", late),
+            claim_after(&b, "x", Duration::ZERO)
+        );
+        assert_eq!((by_a.as_str(), by_b.as_str()), ("shard-b", "shard-b"));
+        // Several axes at once, some taken: each ends on its own.
+        let (_lc, c) = server(&r, "shard-c").await;
+        let claimed = c
+            .claim(&["x".to_string(), "fresh".to_string()])
+            .await
+            .unwrap();
+        let ends: Vec<String> = claimed
+            .into_iter()
+            .map(|c| match c {
+                Claimed::Won(won) => format!("won {}", won.axis),
+                Claimed::Refused { axis, owner } => format!("{axis} refused for {owner}"),
+            })
+            .collect();
+        assert_eq!(ends, ["won fresh", "x refused for shard-b"]);
+    }
+
+    #[tokio::test(flavor = "multi_thread")]
+    async fn a_second_server_of_one_name_is_refused() {
+        let r = router().await;
+        let (la, _a) = server(&r, "twin").await;
+        let _token = la
+            .session()
+            .liveliness()
+            .declare_token(la.keys().server_token("twin"))
+            .await
+            .unwrap();
+        let link = Link::open(LinkConfig::client(r.locators()[0].clone()))
+            .await
+            .unwrap();
+        let started = Instant::now();
+        let err = match Owners::start(link.session(), link.keys(), "twin", Duration::from_secs(3))
+            .await
+        {
+            Ok(_) => panic!("a second server named twin started"),
+            Err(e) => e,
+        };
+        assert!(matches!(err, Error::NameTaken { .. }), "{err}");
+        assert!(err.to_string().contains("\"twin\""), "{err}");
+        assert!(
+            started.elapsed() >= NAME_WAIT,
+            "gave up before a lease could pass"
+        );
+    }
+}
