@@ -14,15 +14,26 @@
 //!
 //! The update is norm-optimal ILC on Ĝ,
 //!
-//!   u_{i+1} = u_i + ρ_i·(ĜᵀĜ + μI)⁻¹·Ĝᵀ·e_i,   μ = `regularisation`·max_ω|Ĝ(e^{jω})|²,
+//!   u_{i+1} = u_i + ρ_i·(ĜᵀĜ + μI)⁻¹·Ĝᵀ·ê_i,   μ = `regularisation`·max_ω|Ĝ(e^{jω})|²,
 //!
-//! which minimises ‖e_{i+1}‖² + μ‖u_{i+1} − u_i‖² for ρ = 1. A non-minimum-phase zero makes
-//! ĜᵀĜ nearly singular (an exact inverse would grow without bound); μ leaves those directions
-//! alone. The system is solved by conjugate gradients, each product Ĝ·x and Ĝᵀ·x an FFT
-//! convolution of P ≥ N + L − 1 samples (no wrap-around), preconditioned by the circulant
-//! (|Ĝ(k)|² + μ)⁻¹. Any fixed point has Ĝᵀe = 0: with Ĝ = G that is the least-squares optimum
-//! min_u ‖r − G·u‖, whatever μ. ρ_i follows the law's schedule on a clock that counts trials
-//! since the law started or was last restarted ([`super::Law::restart`]).
+//! which minimises ‖ê_{i+1}‖² + μ‖u_{i+1} − u_i‖² for ρ = 1. ê_i is the measured error
+//! e_i = r − y_i with its noise thinned out: e_i = (r − Ĝ·u_i) − ε_i, ε_i = y_i − Ĝ·u_i the
+//! residual, what the model does not explain, and ê_i = (r − Ĝ·u_i) − S(ε_i), where S
+//! multiplies each bin ε_i(k) (P's grid) by max(0, 1 − 2v/|ε_i(k)|²), v = N·σ̂² the noise a
+//! bin of one trial carries. Once Ĝ is good the residual is mostly noise, and with e_i the
+//! 1/i average left A²/i of it in every direction u learns (noise-free E3 at 100 Hz, A = 1:
+//! 1.26·e*). A bin of noise alone keeps 6% of its energy (4·E₁(2) − e⁻² of v), a bin of
+//! mismatch with 20 times its noise power 90% of its value, so what the model misses is still
+//! learned.
+//! Noise-free (σ̂ = 0) ê_i = e_i.
+//!
+//! A non-minimum-phase zero makes ĜᵀĜ nearly singular (an exact inverse would grow without
+//! bound); μ leaves those directions alone. The system is solved by conjugate gradients, each
+//! product Ĝ·x and Ĝᵀ·x an FFT convolution of P ≥ N + L − 1 samples (no wrap-around),
+//! preconditioned by the circulant (|Ĝ(k)|² + μ)⁻¹. Any fixed point has Ĝᵀê = 0: with Ĝ = G
+//! and S(ε) = ε that is the least-squares optimum min_u ‖r − G·u‖, whatever μ. ρ_i follows
+//! the law's schedule on a clock that counts trials since the law started or was last
+//! restarted ([`super::Law::restart`]).
 //!
 //! Periodic trials. In periodic steady state U_j is circulant (y is the circular convolution
 //! of u with the period's impulse response), and a from-rest model misses the previous
@@ -35,7 +46,8 @@
 //! conjugate gradients take one iteration unless limits hold samples.
 //!
 //! Cost per trial: seven FFTs and O(L²) for the sums of both models, one Cholesky solve of
-//! L×L (O(L³/6); two on comparison trials), and six FFTs per conjugate-gradient iteration.
+//! L×L (O(L³/6); two on comparison trials), seven FFTs for ê_i and Ĝᵀê_i, and six FFTs per
+//! conjugate-gradient iteration.
 
 use ilc_proto::{GainSpec, LawSpec, LiftedSpec};
 use rustfft::num_complex::Complex64;
@@ -60,6 +72,11 @@ pub const DEFAULT_TAPS: u32 = 128;
 pub const MAX_TAPS: u32 = 1024;
 /// μ relative to max|Ĝ|² when a law of this family does not say.
 pub const DEFAULT_REGULARISATION: f64 = 1e-3;
+/// A bin of the residual keeps the factor max(0, 1 − c·v/|ε(k)|²), c this, v its noise.
+/// Chosen on the study: noise-free E3/e* at A = 1 (100 Hz) was 1.060, 1.047, 1.059 for
+/// c = 1, 2, 3 on eq. 19 and 1.200, 1.138, 1.145 on the resonance; more leaves noise in u,
+/// less cuts mismatch the law should learn.
+const RESIDUAL_SHRINK: f64 = 2.0;
 /// Conjugate gradients stop at this relative residual, or after [`CG_MAX_ITERATIONS`].
 const CG_TOLERANCE: f64 = 1e-3;
 const CG_MAX_ITERATIONS: usize = 40;
@@ -192,16 +209,16 @@ struct Model {
 }
 
 impl Model {
-    fn new(n: usize, taps: usize, circular: bool, reference: &[f64]) -> Result<Self, Error> {
+    fn new(n: usize, taps: usize, circular: bool) -> Self {
         let p = if circular { n } else { fast_len(n + taps) };
-        Ok(Model {
+        Model {
             circular,
             phi: vec![0.0; taps * taps],
             b: vec![0.0; taps],
             g: vec![0.0; taps],
             noise_var: 0.0,
-            work: Work::new(n, p, taps, reference)?,
-        })
+            work: Work::new(n, p, taps),
+        }
     }
 
     fn state_ref(&self) -> ModelRef<'_> {
@@ -249,7 +266,7 @@ impl Model {
         self.noise_var = 0.0;
     }
 
-    /// Adds trial (u, y) to Φ and b; leaves Y(k) of this grid in `work.spec2`.
+    /// Adds trial (u, y) to Φ and b.
     fn absorb(&mut self, u: &[f64], y: &[f64]) -> Result<(), Error> {
         let (n, l) = (u.len(), self.b.len());
         let w = &mut self.work;
@@ -334,8 +351,6 @@ struct Work {
     time: Vec<f64>,
     /// Ĝ(k) on P's grid.
     g_spec: Vec<Complex64>,
-    /// R(k) on P's grid.
-    r_spec: Vec<Complex64>,
     spec: Vec<Complex64>,
     spec2: Vec<Complex64>,
     /// Cholesky factor of Φ + δI.
@@ -366,25 +381,20 @@ fn fast_len(n: usize) -> usize {
 }
 
 impl Work {
-    fn new(n: usize, p: usize, taps: usize, reference: &[f64]) -> Result<Self, Error> {
-        let mut spectrum = Spectrum::new(p);
+    fn new(n: usize, p: usize, taps: usize) -> Self {
+        let spectrum = Spectrum::new(p);
         let bins = spectrum.bins();
-        let mut time = vec![0.0; p];
-        time[..n].copy_from_slice(reference);
-        let mut r_spec = vec![Complex64::default(); bins];
-        spectrum.forward(&time, &mut r_spec)?;
-        Ok(Work {
+        Work {
             p,
             spectrum,
-            time,
+            time: vec![0.0; p],
             g_spec: vec![Complex64::default(); bins],
-            r_spec,
             spec: vec![Complex64::default(); bins],
             spec2: vec![Complex64::default(); bins],
             chol: vec![0.0; taps * taps],
             cg: std::array::from_fn(|_| vec![0.0; n]),
             free: None,
-        })
+        }
     }
 
     /// X(k) of x (N samples) zero-padded to P, into `out`.
@@ -491,6 +501,15 @@ impl Work {
     }
 }
 
+/// Multiplies each bin X(k) by max(0, 1 − v/|X(k)|²): what stands out of a noise of
+/// power v per bin, the rest to 0.
+fn shrink(spec: &mut [Complex64], v: f64) {
+    for s in spec.iter_mut() {
+        let power = s.norm_sqr();
+        *s *= if power > v { 1.0 - v / power } else { 0.0 };
+    }
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -557,10 +576,7 @@ impl LiftedLaw {
             s_yy: 0.0,
             held: vec![0; n],
             active: 0,
-            models: [
-                Model::new(n, taps, false, reference)?,
-                Model::new(n, taps, true, reference)?,
-            ],
+            models: [Model::new(n, taps, false), Model::new(n, taps, true)],
         })
     }
 
@@ -622,6 +638,7 @@ impl Law for LiftedLaw {
         let trace: f64 = (0..taps).map(|i| model.phi[i * taps + i]).sum();
         let circular_mu = (taps * taps) as f64 * model.noise_var / trace.max(f64::MIN_POSITIVE);
         let circular = model.circular;
+        let noise_var = model.noise_var;
         let g = &model.g;
         let w = &mut model.work;
         let mut g_pad = vec![0.0; w.p];
@@ -629,23 +646,32 @@ impl Law for LiftedLaw {
         let mut g_spec = std::mem::take(&mut w.g_spec);
         w.spectrum.forward(&g_pad, &mut g_spec)?;
         let peak = g_spec.iter().map(|g| g.norm_sqr()).fold(0.0, f64::max);
+        w.g_spec = g_spec;
         let mu = if circular {
             circular_mu.max(1e-12 * peak)
         } else {
             self.mu_rel * peak
         }
         .max(f64::MIN_POSITIVE);
-        // Ĝᵀe from E(k) = R(k) − Y(k), Y(k) left by absorb.
-        w.spec = w
-            .r_spec
-            .iter()
-            .zip(&w.spec2)
-            .zip(&g_spec)
-            .map(|((r, y), g)| (r - y) * g.conj())
-            .collect();
-        w.g_spec = g_spec;
-        let mut rhs = vec![0.0; n];
-        w.inverse_into(false, &mut rhs)?;
+        // ê_i = r − Ĝ·u_i − S(ε_i), ε_i = y_i − Ĝ·u_i the residual (`d`), what the model
+        // does not explain, S the shrinkage by max(0, 1 − 2v/|ε_i(k)|²) per bin, v = N·σ̂²
+        // the noise a bin of one trial carries.
+        let mut model_y = vec![0.0; n];
+        w.apply(&self.u, &mut model_y, false)?;
+        let mut d: Vec<f64> = y.iter().zip(&model_y).map(|(y, m)| y - m).collect();
+        let v = RESIDUAL_SHRINK * n as f64 * noise_var;
+        if v > 0.0 {
+            let mut spec = std::mem::take(&mut w.spec);
+            w.forward(&d, &mut spec)?;
+            shrink(&mut spec, v);
+            w.spec = spec;
+            w.inverse_into(false, &mut d)?;
+        }
+        for ((e, r), d) in model_y.iter_mut().zip(&self.reference).zip(&d) {
+            *e = r - *e - d;
+        }
+        w.apply(&model_y, &mut d, true)?;
+        let rhs = d;
         // A held sample stays where the limit put it while the descent direction Ĝᵀe pushes it
         // further out; it is freed once that direction points back inside. So the fixed
         // point is the constrained optimum's, not that of a step the limits keep cutting.
@@ -963,6 +989,59 @@ mod tests {
         let frf = super::super::build(&preset("ag-frf").unwrap(), &r).unwrap();
         assert!(law.restore_state(&frf.save_state().unwrap()).is_err());
         assert_eq!(law.save_state().unwrap(), before);
+    }
+
+    #[test]
+    fn shrinking_keeps_what_stands_out_of_the_noise() {
+        let v = 2.0;
+        let mut spec = vec![
+            Complex64::new(6.0, 2.0), // |X|² = 40 = 20v: keeps 1 − 1/20
+            Complex64::new(0.0, -2.0),
+            Complex64::new(1.0, 0.5),
+        ];
+        shrink(&mut spec, v);
+        assert!(
+            (spec[0] - Complex64::new(5.7, 1.9)).norm() < 1e-12,
+            "{spec:?}"
+        );
+        assert!(
+            (spec[1] - Complex64::new(0.0, -1.0)).norm() < 1e-12,
+            "{spec:?}"
+        );
+        assert_eq!(spec[2], Complex64::new(0.0, 0.0));
+        // A bin of complex Gaussian noise of power σ² shrunk against v = 2σ² keeps
+        // 4·E₁(2) − e⁻² = 0.0603 of its power on average (E₁(2) = 0.0489005).
+        let mut noise = vec![0.0; 200_000];
+        crate::plant::OutputNoise::new(1.0, 11).add(1, &mut noise);
+        let mut bins: Vec<Complex64> = noise
+            .chunks(2)
+            .map(|c| Complex64::new(c[0], c[1]))
+            .collect();
+        let before: f64 = bins.iter().map(|b| b.norm_sqr()).sum();
+        let v = 2.0 * before / bins.len() as f64;
+        shrink(&mut bins, v);
+        let kept = bins.iter().map(|b| b.norm_sqr()).sum::<f64>() / before;
+        let want = 4.0 * 0.048_900_510_708_061_1 - (-2.0f64).exp();
+        assert!((kept - want).abs() < 0.004, "kept {kept}, want {want}");
+    }
+
+    /// With ρ_i = 1/i the measured error's noise, averaged into u, would leave A²/i in every
+    /// direction u learns: here noise-free RMS² ≈ optimum² + A²/i, 1.8 times the optimum over
+    /// trials 201–250. The residual's shrinkage keeps u within 10% of it.
+    #[test]
+    fn under_heavy_noise_the_input_keeps_little_of_it() {
+        let n = 512;
+        let r = sweep(n);
+        let mut law = LiftedLaw::new(&spec(Schedule::Harmonic, 1e-3), &r).unwrap();
+        let optimum = r[0].abs() / (n as f64).sqrt();
+        let mut sum = 0.0;
+        let mut u = run(&mut law, &r, 1, 200, 1.0);
+        for i in 201..=250 {
+            sum += rms_off(&r, &fir(&u, 1.0));
+            u = run(&mut law, &r, i, i, 1.0);
+        }
+        let mean = sum / 50.0;
+        assert!(mean < 1.1 * optimum, "{mean} vs {optimum}");
     }
 
     #[test]
