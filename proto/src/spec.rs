@@ -85,9 +85,11 @@ pub struct FrfSpec {
     pub forgetting: f64,
 }
 
-/// A lifted, time-domain law (`ag-lifted`): u_{i+1} = u_i + ρ·(ĜᵀĜ + μI)⁻¹Ĝᵀe_i, with Ĝ the
+/// A lifted, time-domain law (`ag-lifted`): u_{i+1} = u_i + ρ·(ĜᵀĜ + μI)⁻¹Ĝᵀê_i, with Ĝ the
 /// lower-triangular Toeplitz matrix of an impulse response of `taps` samples fitted by least
-/// squares to every trial so far, and μ = `regularisation`·max|Ĝ(e^{jω})|².
+/// squares to every trial so far, μ = `regularisation`·max|Ĝ(e^{jω})|², and ê_i the error
+/// r − y_i with the residual y_i − Ĝu_i shrunk per bin to what stands out of the noise
+/// (`ilc_core::law::lifted`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LiftedSpec {
     pub name: String,

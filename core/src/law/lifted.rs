@@ -18,14 +18,22 @@
 //!
 //! which minimises ‖ê_{i+1}‖² + μ‖u_{i+1} − u_i‖² for ρ = 1. ê_i is the measured error
 //! e_i = r − y_i with its noise thinned out: e_i = (r − Ĝ·u_i) − ε_i, ε_i = y_i − Ĝ·u_i the
-//! residual, what the model does not explain, and ê_i = (r − Ĝ·u_i) − S(ε_i), where S
-//! multiplies each bin ε_i(k) (P's grid) by max(0, 1 − 2v/|ε_i(k)|²), v = N·σ̂² the noise a
-//! bin of one trial carries. Once Ĝ is good the residual is mostly noise, and with e_i the
-//! 1/i average left A²/i of it in every direction u learns (noise-free E3 at 100 Hz, A = 1:
-//! 1.26·e*). A bin of noise alone keeps 6% of its energy (4·E₁(2) − e⁻² of v), a bin of
-//! mismatch with 20 times its noise power 90% of its value, so what the model misses is still
-//! learned.
-//! Noise-free (σ̂ = 0) ê_i = e_i.
+//! residual, what the model does not explain, and ê_i = (r − Ĝ·u_i) − S(ε_i). Once Ĝ is good
+//! the residual is mostly noise, and with e_i the 1/i average left A²/i of it in every
+//! direction u learns (noise-free E3 at 100 Hz, A = 1: 1.26·e*). S multiplies each bin
+//! ε_i(k) (P's grid) by the largest of three factors max(0, 1 − c·v/|X(k)|²), v = N·σ̂² the
+//! noise power of one trial's bin:
+//!
+//! - X = ε_i, c = 2: what stands out of this trial's noise. A bin of noise alone keeps 6% of
+//!   its power (4·E₁(2) − e⁻²), a bin with 20 times its noise power 90% of its value;
+//! - X = ε̄_i, the residuals' exponentially weighted mean over about 16 trials (weight
+//!   max(1/i, 1/16), noise power v·Σw²), c = 4: a mismatch that persists but one trial's
+//!   noise hides, such as a plant that has just changed;
+//! - X = the plain mean of all residuals (noise power v/i), c = 4: a persistent mismatch
+//!   however small, so that none is left behind for good.
+//!
+//! Noise-free (σ̂ = 0) ê_i = e_i. The preset's schedule is ρ_i = max(1/i, 0.01): with the
+//! noise kept out of u the floor costs little, and it lets u follow a plant that changes.
 //!
 //! A non-minimum-phase zero makes ĜᵀĜ nearly singular (an exact inverse would grow without
 //! bound); μ leaves those directions alone. The system is solved by conjugate gradients, each
@@ -46,7 +54,7 @@
 //! conjugate gradients take one iteration unless limits hold samples.
 //!
 //! Cost per trial: seven FFTs and O(L²) for the sums of both models, one Cholesky solve of
-//! L×L (O(L³/6); two on comparison trials), seven FFTs for ê_i and Ĝᵀê_i, and six FFTs per
+//! L×L (O(L³/6); two on comparison trials), nine FFTs for ê_i and Ĝᵀê_i, and six FFTs per
 //! conjugate-gradient iteration.
 
 use ilc_proto::{GainSpec, LawSpec, LiftedSpec};
@@ -73,10 +81,20 @@ pub const MAX_TAPS: u32 = 1024;
 /// μ relative to max|Ĝ|² when a law of this family does not say.
 pub const DEFAULT_REGULARISATION: f64 = 1e-3;
 /// A bin of the residual keeps the factor max(0, 1 − c·v/|ε(k)|²), c this, v its noise.
-/// Chosen on the study: noise-free E3/e* at A = 1 (100 Hz) was 1.060, 1.047, 1.059 for
-/// c = 1, 2, 3 on eq. 19 and 1.200, 1.138, 1.145 on the resonance; more leaves noise in u,
-/// less cuts mismatch the law should learn.
+/// Chosen on the study (without the two means below and the floor): noise-free E3/e* at
+/// A = 1 (100 Hz) was 1.060, 1.047, 1.059 for c = 1, 2, 3 on eq. 19 and 1.200, 1.138, 1.145
+/// on the resonance; less leaves noise in u, more cuts mismatch the law should learn.
 const RESIDUAL_SHRINK: f64 = 2.0;
+/// Trials the mean residual ε̄ remembers (its weight is max(1/i, 1/this)).
+const MISMATCH_MEMORY: f64 = 16.0;
+/// c for a bin of ε̄ or of the mean of all residuals against that mean's own noise; a bin
+/// of ε_i passes with the largest of the factors. A mismatch that persists is then learned
+/// even where one trial's noise hides it (a plant change: eq. 19's gain halved at A = 1),
+/// while a bin of noise rarely stands 4 times out of the mean's noise. Chosen on the study
+/// (100 Hz, A = 1, ρ ≥ 0.01, ε̄ only): c = 2, 4 and 8 gave 38, 40 and 46 trials to recover
+/// from the gain change, and noise-free E3/e* of 1.060, 1.044, 1.043 on eq. 19 and 1.192,
+/// 1.141, 1.137 on the resonance.
+const PERSISTENT_SHRINK: f64 = 4.0;
 /// Conjugate gradients stop at this relative residual, or after [`CG_MAX_ITERATIONS`].
 const CG_TOLERANCE: f64 = 1e-3;
 const CG_MAX_ITERATIONS: usize = 40;
@@ -154,6 +172,47 @@ pub struct State {
     pub from_rest: ModelState,
     /// The periodic model (U_j circulant).
     pub steady: ModelState,
+    /// ε̄, the weighted mean of the recent residuals ε_j = y_j − Ĝ_j·u_j (N). This and the
+    /// next two come last, so state saved before they existed fails to decode as this and
+    /// is read as [`StateV1`].
+    pub mean_residual: Vec<f64>,
+    /// Σ w_j² of ε̄'s weights: its noise is σ²·Σ w_j² per sample.
+    pub w2: f64,
+    /// The plain mean of all residuals since the start or restart (N).
+    pub all_residual: Vec<f64>,
+}
+
+/// The state as saved before the residual means: read with both means at 0 and no weight,
+/// so the next trial starts them afresh.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StateV1 {
+    pub last_iteration: u64,
+    pub u: Vec<f64>,
+    pub clock: u64,
+    pub s_yy: f64,
+    pub held: Vec<i8>,
+    pub periodic: bool,
+    pub from_rest: ModelState,
+    pub steady: ModelState,
+}
+
+impl From<StateV1> for State {
+    fn from(s: StateV1) -> Self {
+        let n = s.u.len();
+        State {
+            last_iteration: s.last_iteration,
+            u: s.u,
+            clock: s.clock,
+            s_yy: s.s_yy,
+            held: s.held,
+            periodic: s.periodic,
+            from_rest: s.from_rest,
+            steady: s.steady,
+            mean_residual: vec![0.0; n],
+            w2: 0.0,
+            all_residual: vec![0.0; n],
+        }
+    }
 }
 
 #[derive(Serialize)]
@@ -174,6 +233,9 @@ struct StateRef<'a> {
     periodic: bool,
     from_rest: ModelRef<'a>,
     steady: ModelRef<'a>,
+    mean_residual: &'a [f64],
+    w2: f64,
+    all_residual: &'a [f64],
 }
 
 /// Trials on which both models are fitted and compared: the first few, then every 16th.
@@ -191,6 +253,9 @@ pub struct LiftedLaw {
     last_iteration: u64,
     clock: u64,
     s_yy: f64,
+    mean_residual: Vec<f64>,
+    w2: f64,
+    all_residual: Vec<f64>,
     held: Vec<i8>,
     /// Index into `models` of the model in use: 0 from rest, 1 periodic.
     active: usize,
@@ -501,12 +566,12 @@ impl Work {
     }
 }
 
-/// Multiplies each bin X(k) by max(0, 1 − v/|X(k)|²): what stands out of a noise of
-/// power v per bin, the rest to 0.
-fn shrink(spec: &mut [Complex64], v: f64) {
-    for s in spec.iter_mut() {
-        let power = s.norm_sqr();
-        *s *= if power > v { 1.0 - v / power } else { 0.0 };
+/// max(0, 1 − v/|X|²) for a bin of power |X|² = `power` over a noise of power v.
+fn shrink_factor(power: f64, v: f64) -> f64 {
+    if power > v {
+        1.0 - v / power
+    } else {
+        0.0
     }
 }
 
@@ -574,6 +639,9 @@ impl LiftedLaw {
             last_iteration: 0,
             clock: 0,
             s_yy: 0.0,
+            mean_residual: vec![0.0; n],
+            w2: 0.0,
+            all_residual: vec![0.0; n],
             held: vec![0; n],
             active: 0,
             models: [Model::new(n, taps, false), Model::new(n, taps, true)],
@@ -659,12 +727,37 @@ impl Law for LiftedLaw {
         let mut model_y = vec![0.0; n];
         w.apply(&self.u, &mut model_y, false)?;
         let mut d: Vec<f64> = y.iter().zip(&model_y).map(|(y, m)| y - m).collect();
-        let v = RESIDUAL_SHRINK * n as f64 * noise_var;
+        // ε̄, an exponentially weighted mean of the residuals over the last ~MISMATCH_MEMORY
+        // trials (all of them while fewer), shows a mismatch that persists from trial to
+        // trial even where one trial's noise hides it.
+        let a = (1.0 / self.clock as f64).max(1.0 / MISMATCH_MEMORY);
+        let all = 1.0 / self.clock as f64;
+        for ((m, l), d) in self
+            .mean_residual
+            .iter_mut()
+            .zip(&mut self.all_residual)
+            .zip(&d)
+        {
+            *m += a * (d - *m);
+            *l += all * (d - *l);
+        }
+        self.w2 = (1.0 - a) * (1.0 - a) * self.w2 + a * a;
+        let v = n as f64 * noise_var;
         if v > 0.0 {
+            let mut mean = std::mem::take(&mut w.spec2);
+            w.forward(&self.mean_residual, &mut mean)?;
+            let mut long = vec![Complex64::default(); mean.len()];
+            w.forward(&self.all_residual, &mut long)?;
             let mut spec = std::mem::take(&mut w.spec);
             w.forward(&d, &mut spec)?;
-            shrink(&mut spec, v);
+            for ((s, m), l) in spec.iter_mut().zip(&mean).zip(&long) {
+                let one = shrink_factor(s.norm_sqr(), RESIDUAL_SHRINK * v);
+                let recent = shrink_factor(m.norm_sqr(), PERSISTENT_SHRINK * v * self.w2);
+                let ever = shrink_factor(l.norm_sqr(), PERSISTENT_SHRINK * v * all);
+                *s *= one.max(recent).max(ever);
+            }
             w.spec = spec;
+            w.spec2 = mean;
             w.inverse_into(false, &mut d)?;
         }
         for ((e, r), d) in model_y.iter_mut().zip(&self.reference).zip(&d) {
@@ -725,6 +818,9 @@ impl Law for LiftedLaw {
     fn restart(&mut self) {
         self.clock = 0;
         self.s_yy = 0.0;
+        self.w2 = 0.0;
+        self.mean_residual.fill(0.0);
+        self.all_residual.fill(0.0);
         self.models.iter_mut().for_each(Model::forget);
     }
 
@@ -734,6 +830,9 @@ impl Law for LiftedLaw {
             u: &self.u,
             clock: self.clock,
             s_yy: self.s_yy,
+            mean_residual: &self.mean_residual,
+            w2: self.w2,
+            all_residual: &self.all_residual,
             held: &self.held,
             periodic: self.active == 1,
             from_rest: self.models[0].state_ref(),
@@ -742,21 +841,35 @@ impl Law for LiftedLaw {
     }
 
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
-        let s: State = state::decode(bytes)?;
+        let s: State = match state::decode(bytes) {
+            Ok(s) => s,
+            Err(e) => state::decode::<StateV1>(bytes).map_err(|_| e)?.into(),
+        };
         let bad = |m: String| Err(Error::LawState(m));
         let n = self.len();
-        for (what, got) in [("u", s.u.len()), ("held", s.held.len())] {
+        for (what, got) in [
+            ("u", s.u.len()),
+            ("held", s.held.len()),
+            ("mean_residual", s.mean_residual.len()),
+            ("all_residual", s.all_residual.len()),
+        ] {
             if got != n {
                 return bad(format!("{what} has {got} entries, this law needs {n}"));
             }
         }
-        if s.u.iter().any(|v| !v.is_finite()) || !s.s_yy.is_finite() {
+        if s.u
+            .iter()
+            .chain(&s.mean_residual)
+            .chain(&s.all_residual)
+            .any(|v| !v.is_finite())
+            || !(s.s_yy.is_finite() && s.w2.is_finite())
+        {
             return bad("the state must be finite".into());
         }
         if s.held.iter().any(|h| !(-1..=1).contains(h)) {
             return bad("held must be -1, 0 or 1 per sample".into());
         }
-        if s.s_yy < 0.0 {
+        if s.s_yy < 0.0 || s.w2 < 0.0 {
             return bad("sums of squares must be >= 0".into());
         }
         if s.clock > s.last_iteration {
@@ -771,6 +884,9 @@ impl Law for LiftedLaw {
         self.u = s.u;
         self.clock = s.clock;
         self.s_yy = s.s_yy;
+        self.mean_residual = s.mean_residual;
+        self.w2 = s.w2;
+        self.all_residual = s.all_residual;
         self.held = s.held;
         self.active = usize::from(s.periodic);
         let [rest, steady] = &mut self.models;
@@ -951,6 +1067,35 @@ mod tests {
     }
 
     #[test]
+    fn state_saved_before_the_residual_means_still_restores() {
+        let n = 128;
+        let r = sweep(n);
+        let mut law = LiftedLaw::new(&spec(Schedule::Harmonic, 1e-3), &r).unwrap();
+        run(&mut law, &r, 1, 5, 0.1);
+        let s: State = state::decode(&law.save_state().unwrap()).unwrap();
+        assert!(s.mean_residual.iter().any(|v| *v != 0.0) && s.w2 > 0.0);
+        let old = StateV1 {
+            last_iteration: s.last_iteration,
+            u: s.u.clone(),
+            clock: s.clock,
+            s_yy: s.s_yy,
+            held: s.held.clone(),
+            periodic: s.periodic,
+            from_rest: s.from_rest.clone(),
+            steady: s.steady.clone(),
+        };
+        let mut resumed = LiftedLaw::new(&spec(Schedule::Harmonic, 1e-3), &r).unwrap();
+        resumed
+            .restore_state(&state::encode(&old).unwrap())
+            .unwrap();
+        let back: State = state::decode(&resumed.save_state().unwrap()).unwrap();
+        assert_eq!(back, State::from(old));
+        assert_eq!((back.u, back.from_rest), (s.u, s.from_rest));
+        assert!(back.mean_residual.iter().all(|v| *v == 0.0) && back.w2 == 0.0);
+        run(&mut resumed, &r, 6, 8, 0.1);
+    }
+
+    #[test]
     fn bad_trials_and_bad_state_are_refused_and_change_nothing() {
         let n = 64;
         let r = sweep(n);
@@ -993,41 +1138,30 @@ mod tests {
 
     #[test]
     fn shrinking_keeps_what_stands_out_of_the_noise() {
-        let v = 2.0;
-        let mut spec = vec![
-            Complex64::new(6.0, 2.0), // |X|² = 40 = 20v: keeps 1 − 1/20
-            Complex64::new(0.0, -2.0),
-            Complex64::new(1.0, 0.5),
-        ];
-        shrink(&mut spec, v);
-        assert!(
-            (spec[0] - Complex64::new(5.7, 1.9)).norm() < 1e-12,
-            "{spec:?}"
-        );
-        assert!(
-            (spec[1] - Complex64::new(0.0, -1.0)).norm() < 1e-12,
-            "{spec:?}"
-        );
-        assert_eq!(spec[2], Complex64::new(0.0, 0.0));
+        assert_eq!(shrink_factor(40.0, 2.0), 0.95);
+        assert_eq!(shrink_factor(4.0, 2.0), 0.5);
+        assert_eq!(shrink_factor(1.5, 2.0), 0.0);
+        assert_eq!(shrink_factor(1.5, 0.0), 1.0);
         // A bin of complex Gaussian noise of power σ² shrunk against v = 2σ² keeps
         // 4·E₁(2) − e⁻² = 0.0603 of its power on average (E₁(2) = 0.0489005).
-        let mut noise = vec![0.0; 200_000];
+        let mut noise = vec![0.0; 400_000];
         crate::plant::OutputNoise::new(1.0, 11).add(1, &mut noise);
-        let mut bins: Vec<Complex64> = noise
+        let power: f64 = noise.iter().map(|x| x * x).sum::<f64>() / noise.len() as f64;
+        let kept = noise
             .chunks(2)
-            .map(|c| Complex64::new(c[0], c[1]))
-            .collect();
-        let before: f64 = bins.iter().map(|b| b.norm_sqr()).sum();
-        let v = 2.0 * before / bins.len() as f64;
-        shrink(&mut bins, v);
-        let kept = bins.iter().map(|b| b.norm_sqr()).sum::<f64>() / before;
+            .map(|c| {
+                let p = c[0] * c[0] + c[1] * c[1];
+                shrink_factor(p, 4.0 * power).powi(2) * p
+            })
+            .sum::<f64>()
+            / (noise.len() as f64 * power);
         let want = 4.0 * 0.048_900_510_708_061_1 - (-2.0f64).exp();
-        assert!((kept - want).abs() < 0.004, "kept {kept}, want {want}");
+        assert!((kept - want).abs() < 0.003, "kept {kept}, want {want}");
     }
 
     /// With ρ_i = 1/i the measured error's noise, averaged into u, would leave A²/i in every
     /// direction u learns: here noise-free RMS² ≈ optimum² + A²/i, 1.8 times the optimum over
-    /// trials 201–250. The residual's shrinkage keeps u within 10% of it.
+    /// trials 201–250. The residual's shrinkage keeps u within 20% of it (1.11).
     #[test]
     fn under_heavy_noise_the_input_keeps_little_of_it() {
         let n = 512;
@@ -1041,7 +1175,39 @@ mod tests {
             u = run(&mut law, &r, i, i, 1.0);
         }
         let mean = sum / 50.0;
-        assert!(mean < 1.1 * optimum, "{mean} vs {optimum}");
+        assert!(mean < 1.2 * optimum, "{mean} vs {optimum}");
+    }
+
+    /// A disturbance that repeats every trial, 0.3 RMS over all bins, under noise of 0.5: one
+    /// trial's residual bins hold 0.36 of the noise's power, below the 2 that one trial's
+    /// shrinkage asks, so only ε̄ (16 trials, 1/31 of the noise power) shows it. Learned, the
+    /// input cancels it: the optimum is then |r[0] − d[0]|/√N. Without ε̄ most of it would stay
+    /// (4.6 times the optimum).
+    #[test]
+    fn a_repeating_disturbance_below_one_trials_noise_is_still_learned() {
+        let n = 512;
+        let r = sweep(n);
+        let mut d = vec![0.0; n];
+        crate::plant::OutputNoise::new(0.3, 5).add(0, &mut d);
+        let mut s = spec(Schedule::Harmonic, 1e-3);
+        s.gain.floor = 0.01;
+        let mut law = LiftedLaw::new(&s, &r).unwrap();
+        let optimum = (r[0] - d[0]).abs() / (n as f64).sqrt();
+        let mut u = r.clone();
+        let mut next = vec![0.0; n];
+        let mut sum = 0.0;
+        for i in 1..=300 {
+            let mut y = fir(&u, 1.0);
+            y.iter_mut().zip(&d).for_each(|(y, d)| *y += d);
+            if i > 250 {
+                sum += rms_off(&r, &y);
+            }
+            noisy(&mut y, i, 0.5);
+            law.step(&y, i, &mut next).unwrap();
+            std::mem::swap(&mut u, &mut next);
+        }
+        let mean = sum / 50.0;
+        assert!(mean < 2.0 * optimum, "{mean} vs {optimum}");
     }
 
     #[test]
