@@ -188,7 +188,8 @@ fn preset_of(name: &str) -> Option<Preset> {
         // This project's lifted time-domain law for trials from rest, on the same schedule
         // with ρ_i ≥ 0.01: its residual shrinkage keeps the noise out of u that the 1/i
         // average would, and the floor lets it follow a plant that changes (eq. 19's gain
-        // halved at A = 1, undetected: back within 5% in 40 trials instead of 67).
+        // halved at A = 1, undetected: back within 5% in 43 trials; 67 without the floor,
+        // measured with c = 2 for one trial's residual).
         "ag-lifted" => Some(Preset {
             family: Family::Lifted,
             schedule: Schedule::Harmonic,

@@ -24,8 +24,8 @@
 //! ε_i(k) (P's grid) by the largest of three factors max(0, 1 − c·v/|X(k)|²), v = N·σ̂² the
 //! noise power of one trial's bin:
 //!
-//! - X = ε_i, c = 2: what stands out of this trial's noise. A bin of noise alone keeps 6% of
-//!   its power (4·E₁(2) − e⁻²), a bin with 20 times its noise power 90% of its value;
+//! - X = ε_i, c = 3: what stands out of this trial's noise. A bin of noise alone keeps 1.8%
+//!   of its power (9·E₁(3) − 2e⁻³), a bin with 30 times its noise power 90% of its value;
 //! - X = ε̄_i, the residuals' exponentially weighted mean over about 16 trials (weight
 //!   max(1/i, 1/16), noise power v·Σw²), c = 4: a mismatch that persists but one trial's
 //!   noise hides, such as a plant that has just changed;
@@ -81,19 +81,21 @@ pub const MAX_TAPS: u32 = 1024;
 /// μ relative to max|Ĝ|² when a law of this family does not say.
 pub const DEFAULT_REGULARISATION: f64 = 1e-3;
 /// A bin of the residual keeps the factor max(0, 1 − c·v/|ε(k)|²), c this, v its noise.
-/// Chosen on the study (without the two means below and the floor): noise-free E3/e* at
-/// A = 1 (100 Hz) was 1.060, 1.047, 1.059 for c = 1, 2, 3 on eq. 19 and 1.200, 1.138, 1.145
-/// on the resonance; less leaves noise in u, more cuts mismatch the law should learn.
-const RESIDUAL_SHRINK: f64 = 2.0;
+/// Chosen on the study (100 Hz, A = 1, 5 seeds, with the two means below and ρ ≥ 0.01):
+/// c = 2, 3, 4 gave noise-free E3/e* of 1.045, 1.043, 1.046 on eq. 19 and 1.143, 1.126,
+/// 1.127 on the resonance, and 40, 43, 43 trials to recover from eq. 19's gain halved;
+/// without this factor (the means alone) 1.049, 1.128 and 43. Alone, without the means,
+/// c = 2 was best (1.047 and 1.138, against 1.059 and 1.145 for c = 3).
+const RESIDUAL_SHRINK: f64 = 3.0;
 /// Trials the mean residual ε̄ remembers (its weight is max(1/i, 1/this)).
 const MISMATCH_MEMORY: f64 = 16.0;
 /// c for a bin of ε̄ or of the mean of all residuals against that mean's own noise; a bin
 /// of ε_i passes with the largest of the factors. A mismatch that persists is then learned
 /// even where one trial's noise hides it (a plant change: eq. 19's gain halved at A = 1),
 /// while a bin of noise rarely stands 4 times out of the mean's noise. Chosen on the study
-/// (100 Hz, A = 1, ρ ≥ 0.01, ε̄ only): c = 2, 4 and 8 gave 38, 40 and 46 trials to recover
-/// from the gain change, and noise-free E3/e* of 1.060, 1.044, 1.043 on eq. 19 and 1.192,
-/// 1.141, 1.137 on the resonance.
+/// as above, with c = 3 for one trial: c = 2, 3, 4 gave 1.056, 1.042, 1.043 on eq. 19,
+/// 1.179, 1.133, 1.126 on the resonance and 40, 40, 43 trials; c = 8 (with 2 for one
+/// trial) 1.044, 1.138 and 46.
 const PERSISTENT_SHRINK: f64 = 4.0;
 /// Conjugate gradients stop at this relative residual, or after [`CG_MAX_ITERATIONS`].
 const CG_TOLERANCE: f64 = 1e-3;
@@ -1142,26 +1144,35 @@ mod tests {
         assert_eq!(shrink_factor(4.0, 2.0), 0.5);
         assert_eq!(shrink_factor(1.5, 2.0), 0.0);
         assert_eq!(shrink_factor(1.5, 0.0), 1.0);
-        // A bin of complex Gaussian noise of power σ² shrunk against v = 2σ² keeps
-        // 4·E₁(2) − e⁻² = 0.0603 of its power on average (E₁(2) = 0.0489005).
+        // A bin of complex Gaussian noise of power σ² shrunk against v = c·σ² keeps
+        // (1 − c)·e^{−c} + c²·E₁(c) of its power on average: 0.0603 for c = 2, 0.0179 for
+        // the law's c = 3 (E₁(2) = 0.0489005, E₁(3) = 0.0130484).
         let mut noise = vec![0.0; 400_000];
         crate::plant::OutputNoise::new(1.0, 11).add(1, &mut noise);
         let power: f64 = noise.iter().map(|x| x * x).sum::<f64>() / noise.len() as f64;
-        let kept = noise
-            .chunks(2)
-            .map(|c| {
-                let p = c[0] * c[0] + c[1] * c[1];
-                shrink_factor(p, 4.0 * power).powi(2) * p
-            })
-            .sum::<f64>()
-            / (noise.len() as f64 * power);
-        let want = 4.0 * 0.048_900_510_708_061_1 - (-2.0f64).exp();
-        assert!((kept - want).abs() < 0.003, "kept {kept}, want {want}");
+        for (c, e1) in [
+            (2.0, 0.048_900_510_708_061_1),
+            (RESIDUAL_SHRINK, 0.013_048_381_094_197),
+        ] {
+            let kept = noise
+                .chunks(2)
+                .map(|b| {
+                    let p = b[0] * b[0] + b[1] * b[1];
+                    shrink_factor(p, c * 2.0 * power).powi(2) * p
+                })
+                .sum::<f64>()
+                / (noise.len() as f64 * power);
+            let want = (1.0 - c) * (-c).exp() + c * c * e1;
+            assert!(
+                (kept - want).abs() < 0.1 * want,
+                "c = {c}: kept {kept}, want {want}"
+            );
+        }
     }
 
     /// With ρ_i = 1/i the measured error's noise, averaged into u, would leave A²/i in every
     /// direction u learns: here noise-free RMS² ≈ optimum² + A²/i, 1.8 times the optimum over
-    /// trials 201–250. The residual's shrinkage keeps u within 20% of it (1.11).
+    /// trials 201–250. The residual's shrinkage keeps u within 20% of it (1.07).
     #[test]
     fn under_heavy_noise_the_input_keeps_little_of_it() {
         let n = 512;
@@ -1179,10 +1190,10 @@ mod tests {
     }
 
     /// A disturbance that repeats every trial, 0.3 RMS over all bins, under noise of 0.5: one
-    /// trial's residual bins hold 0.36 of the noise's power, below the 2 that one trial's
-    /// shrinkage asks, so only ε̄ (16 trials, 1/31 of the noise power) shows it. Learned, the
-    /// input cancels it: the optimum is then |r[0] − d[0]|/√N. Without ε̄ most of it would stay
-    /// (4.6 times the optimum).
+    /// trial's residual bins hold 0.36 of the noise's power, below the 3 that one trial's
+    /// shrinkage asks, so only the residuals' means show it. Learned, the input cancels it:
+    /// the optimum is then |r[0] − d[0]|/√N. Here 1.35 times that; without the means most of
+    /// the disturbance stays (4.4 times, measured with c = 2 for one trial).
     #[test]
     fn a_repeating_disturbance_below_one_trials_noise_is_still_learned() {
         let n = 512;
