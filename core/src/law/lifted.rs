@@ -14,15 +14,34 @@
 //!
 //! The update is norm-optimal ILC on Ĝ,
 //!
-//!   u_{i+1} = u_i + ρ_i·(ĜᵀĜ + μI)⁻¹·Ĝᵀ·e_i,   μ = `regularisation`·max_ω|Ĝ(e^{jω})|²,
+//!   u_{i+1} = u_i + ρ_i·(ĜᵀĜ + μI)⁻¹·Ĝᵀ·ê_i,   μ = `regularisation`·max_ω|Ĝ(e^{jω})|²,
 //!
-//! which minimises ‖e_{i+1}‖² + μ‖u_{i+1} − u_i‖² for ρ = 1. A non-minimum-phase zero makes
-//! ĜᵀĜ nearly singular (an exact inverse would grow without bound); μ leaves those directions
-//! alone. The system is solved by conjugate gradients, each product Ĝ·x and Ĝᵀ·x an FFT
-//! convolution of P ≥ N + L − 1 samples (no wrap-around), preconditioned by the circulant
-//! (|Ĝ(k)|² + μ)⁻¹. Any fixed point has Ĝᵀe = 0: with Ĝ = G that is the least-squares optimum
-//! min_u ‖r − G·u‖, whatever μ. ρ_i follows the law's schedule on a clock that counts trials
-//! since the law started or was last restarted ([`super::Law::restart`]).
+//! which minimises ‖ê_{i+1}‖² + μ‖u_{i+1} − u_i‖² for ρ = 1. ê_i is the measured error
+//! e_i = r − y_i with its noise thinned out: e_i = (r − Ĝ·u_i) − ε_i, ε_i = y_i − Ĝ·u_i the
+//! residual, what the model does not explain, and ê_i = (r − Ĝ·u_i) − S(ε_i). Once Ĝ is good
+//! the residual is mostly noise, and with e_i the 1/i average left A²/i of it in every
+//! direction u learns (noise-free E3 at 100 Hz, A = 1: 1.26·e*). S multiplies each bin
+//! ε_i(k) (P's grid) by the largest of three factors max(0, 1 − c·v/|X(k)|²), v = N·σ̂² the
+//! noise power of one trial's bin:
+//!
+//! - X = ε_i, c = 3: what stands out of this trial's noise. A bin of noise alone keeps 1.8%
+//!   of its power (9·E₁(3) − 2e⁻³), a bin with 30 times its noise power 90% of its value;
+//! - X = ε̄_i, the residuals' exponentially weighted mean over about 16 trials (weight
+//!   max(1/i, 1/16), noise power v·Σw²), c = 4: a mismatch that persists but one trial's
+//!   noise hides, such as a plant that has just changed;
+//! - X = the plain mean of all residuals (noise power v/i), c = 4: a persistent mismatch
+//!   however small, so that none is left behind for good.
+//!
+//! Noise-free (σ̂ = 0) ê_i = e_i. The preset's schedule is ρ_i = max(1/i, 0.01): with the
+//! noise kept out of u the floor costs little, and it lets u follow a plant that changes.
+//!
+//! A non-minimum-phase zero makes ĜᵀĜ nearly singular (an exact inverse would grow without
+//! bound); μ leaves those directions alone. The system is solved by conjugate gradients, each
+//! product Ĝ·x and Ĝᵀ·x an FFT convolution of P ≥ N + L − 1 samples (no wrap-around),
+//! preconditioned by the circulant (|Ĝ(k)|² + μ)⁻¹. Any fixed point has Ĝᵀê = 0: with Ĝ = G
+//! and S(ε) = ε that is the least-squares optimum min_u ‖r − G·u‖, whatever μ. ρ_i follows
+//! the law's schedule on a clock that counts trials since the law started or was last
+//! restarted ([`super::Law::restart`]).
 //!
 //! Periodic trials. In periodic steady state U_j is circulant (y is the circular convolution
 //! of u with the period's impulse response), and a from-rest model misses the previous
@@ -35,7 +54,8 @@
 //! conjugate gradients take one iteration unless limits hold samples.
 //!
 //! Cost per trial: seven FFTs and O(L²) for the sums of both models, one Cholesky solve of
-//! L×L (O(L³/6); two on comparison trials), and six FFTs per conjugate-gradient iteration.
+//! L×L (O(L³/6); two on comparison trials), nine FFTs for ê_i and Ĝᵀê_i, and six FFTs per
+//! conjugate-gradient iteration.
 
 use ilc_proto::{GainSpec, LawSpec, LiftedSpec};
 use rustfft::num_complex::Complex64;
@@ -60,6 +80,23 @@ pub const DEFAULT_TAPS: u32 = 128;
 pub const MAX_TAPS: u32 = 1024;
 /// μ relative to max|Ĝ|² when a law of this family does not say.
 pub const DEFAULT_REGULARISATION: f64 = 1e-3;
+/// A bin of the residual keeps the factor max(0, 1 − c·v/|ε(k)|²), c this, v its noise.
+/// Chosen on the study (100 Hz, A = 1, 5 seeds, with the two means below and ρ ≥ 0.01):
+/// c = 2, 3, 4 gave noise-free E3/e* of 1.045, 1.043, 1.046 on eq. 19 and 1.143, 1.126,
+/// 1.127 on the resonance, and 40, 43, 43 trials to recover from eq. 19's gain halved;
+/// without this factor (the means alone) 1.049, 1.128 and 43. Alone, without the means,
+/// c = 2 was best (1.047 and 1.138, against 1.059 and 1.145 for c = 3).
+const RESIDUAL_SHRINK: f64 = 3.0;
+/// Trials the mean residual ε̄ remembers (its weight is max(1/i, 1/this)).
+const MISMATCH_MEMORY: f64 = 16.0;
+/// c for a bin of ε̄ or of the mean of all residuals against that mean's own noise; a bin
+/// of ε_i passes with the largest of the factors. A mismatch that persists is then learned
+/// even where one trial's noise hides it (a plant change: eq. 19's gain halved at A = 1),
+/// while a bin of noise rarely stands 4 times out of the mean's noise. Chosen on the study
+/// as above, with c = 3 for one trial: c = 2, 3, 4 gave 1.056, 1.042, 1.043 on eq. 19,
+/// 1.179, 1.133, 1.126 on the resonance and 40, 40, 43 trials; c = 8 (with 2 for one
+/// trial) 1.044, 1.138 and 46.
+const PERSISTENT_SHRINK: f64 = 4.0;
 /// Conjugate gradients stop at this relative residual, or after [`CG_MAX_ITERATIONS`].
 const CG_TOLERANCE: f64 = 1e-3;
 const CG_MAX_ITERATIONS: usize = 40;
@@ -137,6 +174,47 @@ pub struct State {
     pub from_rest: ModelState,
     /// The periodic model (U_j circulant).
     pub steady: ModelState,
+    /// ε̄, the weighted mean of the recent residuals ε_j = y_j − Ĝ_j·u_j (N). This and the
+    /// next two come last, so state saved before they existed fails to decode as this and
+    /// is read as [`StateV1`].
+    pub mean_residual: Vec<f64>,
+    /// Σ w_j² of ε̄'s weights: its noise is σ²·Σ w_j² per sample.
+    pub w2: f64,
+    /// The plain mean of all residuals since the start or restart (N).
+    pub all_residual: Vec<f64>,
+}
+
+/// The state as saved before the residual means: read with both means at 0 and no weight,
+/// so the next trial starts them afresh.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StateV1 {
+    pub last_iteration: u64,
+    pub u: Vec<f64>,
+    pub clock: u64,
+    pub s_yy: f64,
+    pub held: Vec<i8>,
+    pub periodic: bool,
+    pub from_rest: ModelState,
+    pub steady: ModelState,
+}
+
+impl From<StateV1> for State {
+    fn from(s: StateV1) -> Self {
+        let n = s.u.len();
+        State {
+            last_iteration: s.last_iteration,
+            u: s.u,
+            clock: s.clock,
+            s_yy: s.s_yy,
+            held: s.held,
+            periodic: s.periodic,
+            from_rest: s.from_rest,
+            steady: s.steady,
+            mean_residual: vec![0.0; n],
+            w2: 0.0,
+            all_residual: vec![0.0; n],
+        }
+    }
 }
 
 #[derive(Serialize)]
@@ -157,6 +235,9 @@ struct StateRef<'a> {
     periodic: bool,
     from_rest: ModelRef<'a>,
     steady: ModelRef<'a>,
+    mean_residual: &'a [f64],
+    w2: f64,
+    all_residual: &'a [f64],
 }
 
 /// Trials on which both models are fitted and compared: the first few, then every 16th.
@@ -174,6 +255,9 @@ pub struct LiftedLaw {
     last_iteration: u64,
     clock: u64,
     s_yy: f64,
+    mean_residual: Vec<f64>,
+    w2: f64,
+    all_residual: Vec<f64>,
     held: Vec<i8>,
     /// Index into `models` of the model in use: 0 from rest, 1 periodic.
     active: usize,
@@ -192,16 +276,16 @@ struct Model {
 }
 
 impl Model {
-    fn new(n: usize, taps: usize, circular: bool, reference: &[f64]) -> Result<Self, Error> {
+    fn new(n: usize, taps: usize, circular: bool) -> Self {
         let p = if circular { n } else { fast_len(n + taps) };
-        Ok(Model {
+        Model {
             circular,
             phi: vec![0.0; taps * taps],
             b: vec![0.0; taps],
             g: vec![0.0; taps],
             noise_var: 0.0,
-            work: Work::new(n, p, taps, reference)?,
-        })
+            work: Work::new(n, p, taps),
+        }
     }
 
     fn state_ref(&self) -> ModelRef<'_> {
@@ -249,7 +333,7 @@ impl Model {
         self.noise_var = 0.0;
     }
 
-    /// Adds trial (u, y) to Φ and b; leaves Y(k) of this grid in `work.spec2`.
+    /// Adds trial (u, y) to Φ and b.
     fn absorb(&mut self, u: &[f64], y: &[f64]) -> Result<(), Error> {
         let (n, l) = (u.len(), self.b.len());
         let w = &mut self.work;
@@ -334,8 +418,6 @@ struct Work {
     time: Vec<f64>,
     /// Ĝ(k) on P's grid.
     g_spec: Vec<Complex64>,
-    /// R(k) on P's grid.
-    r_spec: Vec<Complex64>,
     spec: Vec<Complex64>,
     spec2: Vec<Complex64>,
     /// Cholesky factor of Φ + δI.
@@ -366,25 +448,20 @@ fn fast_len(n: usize) -> usize {
 }
 
 impl Work {
-    fn new(n: usize, p: usize, taps: usize, reference: &[f64]) -> Result<Self, Error> {
-        let mut spectrum = Spectrum::new(p);
+    fn new(n: usize, p: usize, taps: usize) -> Self {
+        let spectrum = Spectrum::new(p);
         let bins = spectrum.bins();
-        let mut time = vec![0.0; p];
-        time[..n].copy_from_slice(reference);
-        let mut r_spec = vec![Complex64::default(); bins];
-        spectrum.forward(&time, &mut r_spec)?;
-        Ok(Work {
+        Work {
             p,
             spectrum,
-            time,
+            time: vec![0.0; p],
             g_spec: vec![Complex64::default(); bins],
-            r_spec,
             spec: vec![Complex64::default(); bins],
             spec2: vec![Complex64::default(); bins],
             chol: vec![0.0; taps * taps],
             cg: std::array::from_fn(|_| vec![0.0; n]),
             free: None,
-        })
+        }
     }
 
     /// X(k) of x (N samples) zero-padded to P, into `out`.
@@ -491,6 +568,15 @@ impl Work {
     }
 }
 
+/// max(0, 1 − v/|X|²) for a bin of power |X|² = `power` over a noise of power v.
+fn shrink_factor(power: f64, v: f64) -> f64 {
+    if power > v {
+        1.0 - v / power
+    } else {
+        0.0
+    }
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -555,12 +641,12 @@ impl LiftedLaw {
             last_iteration: 0,
             clock: 0,
             s_yy: 0.0,
+            mean_residual: vec![0.0; n],
+            w2: 0.0,
+            all_residual: vec![0.0; n],
             held: vec![0; n],
             active: 0,
-            models: [
-                Model::new(n, taps, false, reference)?,
-                Model::new(n, taps, true, reference)?,
-            ],
+            models: [Model::new(n, taps, false), Model::new(n, taps, true)],
         })
     }
 
@@ -622,6 +708,7 @@ impl Law for LiftedLaw {
         let trace: f64 = (0..taps).map(|i| model.phi[i * taps + i]).sum();
         let circular_mu = (taps * taps) as f64 * model.noise_var / trace.max(f64::MIN_POSITIVE);
         let circular = model.circular;
+        let noise_var = model.noise_var;
         let g = &model.g;
         let w = &mut model.work;
         let mut g_pad = vec![0.0; w.p];
@@ -629,23 +716,57 @@ impl Law for LiftedLaw {
         let mut g_spec = std::mem::take(&mut w.g_spec);
         w.spectrum.forward(&g_pad, &mut g_spec)?;
         let peak = g_spec.iter().map(|g| g.norm_sqr()).fold(0.0, f64::max);
+        w.g_spec = g_spec;
         let mu = if circular {
             circular_mu.max(1e-12 * peak)
         } else {
             self.mu_rel * peak
         }
         .max(f64::MIN_POSITIVE);
-        // Ĝᵀe from E(k) = R(k) − Y(k), Y(k) left by absorb.
-        w.spec = w
-            .r_spec
-            .iter()
-            .zip(&w.spec2)
-            .zip(&g_spec)
-            .map(|((r, y), g)| (r - y) * g.conj())
-            .collect();
-        w.g_spec = g_spec;
-        let mut rhs = vec![0.0; n];
-        w.inverse_into(false, &mut rhs)?;
+        // ê_i = r − Ĝ·u_i − S(ε_i), ε_i = y_i − Ĝ·u_i the residual (`d`), what the model
+        // does not explain, S the shrinkage by max(0, 1 − 2v/|ε_i(k)|²) per bin, v = N·σ̂²
+        // the noise a bin of one trial carries.
+        let mut model_y = vec![0.0; n];
+        w.apply(&self.u, &mut model_y, false)?;
+        let mut d: Vec<f64> = y.iter().zip(&model_y).map(|(y, m)| y - m).collect();
+        // ε̄, an exponentially weighted mean of the residuals over the last ~MISMATCH_MEMORY
+        // trials (all of them while fewer), shows a mismatch that persists from trial to
+        // trial even where one trial's noise hides it.
+        let a = (1.0 / self.clock as f64).max(1.0 / MISMATCH_MEMORY);
+        let all = 1.0 / self.clock as f64;
+        for ((m, l), d) in self
+            .mean_residual
+            .iter_mut()
+            .zip(&mut self.all_residual)
+            .zip(&d)
+        {
+            *m += a * (d - *m);
+            *l += all * (d - *l);
+        }
+        self.w2 = (1.0 - a) * (1.0 - a) * self.w2 + a * a;
+        let v = n as f64 * noise_var;
+        if v > 0.0 {
+            let mut mean = std::mem::take(&mut w.spec2);
+            w.forward(&self.mean_residual, &mut mean)?;
+            let mut long = vec![Complex64::default(); mean.len()];
+            w.forward(&self.all_residual, &mut long)?;
+            let mut spec = std::mem::take(&mut w.spec);
+            w.forward(&d, &mut spec)?;
+            for ((s, m), l) in spec.iter_mut().zip(&mean).zip(&long) {
+                let one = shrink_factor(s.norm_sqr(), RESIDUAL_SHRINK * v);
+                let recent = shrink_factor(m.norm_sqr(), PERSISTENT_SHRINK * v * self.w2);
+                let ever = shrink_factor(l.norm_sqr(), PERSISTENT_SHRINK * v * all);
+                *s *= one.max(recent).max(ever);
+            }
+            w.spec = spec;
+            w.spec2 = mean;
+            w.inverse_into(false, &mut d)?;
+        }
+        for ((e, r), d) in model_y.iter_mut().zip(&self.reference).zip(&d) {
+            *e = r - *e - d;
+        }
+        w.apply(&model_y, &mut d, true)?;
+        let rhs = d;
         // A held sample stays where the limit put it while the descent direction Ĝᵀe pushes it
         // further out; it is freed once that direction points back inside. So the fixed
         // point is the constrained optimum's, not that of a step the limits keep cutting.
@@ -699,6 +820,9 @@ impl Law for LiftedLaw {
     fn restart(&mut self) {
         self.clock = 0;
         self.s_yy = 0.0;
+        self.w2 = 0.0;
+        self.mean_residual.fill(0.0);
+        self.all_residual.fill(0.0);
         self.models.iter_mut().for_each(Model::forget);
     }
 
@@ -708,6 +832,9 @@ impl Law for LiftedLaw {
             u: &self.u,
             clock: self.clock,
             s_yy: self.s_yy,
+            mean_residual: &self.mean_residual,
+            w2: self.w2,
+            all_residual: &self.all_residual,
             held: &self.held,
             periodic: self.active == 1,
             from_rest: self.models[0].state_ref(),
@@ -716,21 +843,35 @@ impl Law for LiftedLaw {
     }
 
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
-        let s: State = state::decode(bytes)?;
+        let s: State = match state::decode(bytes) {
+            Ok(s) => s,
+            Err(e) => state::decode::<StateV1>(bytes).map_err(|_| e)?.into(),
+        };
         let bad = |m: String| Err(Error::LawState(m));
         let n = self.len();
-        for (what, got) in [("u", s.u.len()), ("held", s.held.len())] {
+        for (what, got) in [
+            ("u", s.u.len()),
+            ("held", s.held.len()),
+            ("mean_residual", s.mean_residual.len()),
+            ("all_residual", s.all_residual.len()),
+        ] {
             if got != n {
                 return bad(format!("{what} has {got} entries, this law needs {n}"));
             }
         }
-        if s.u.iter().any(|v| !v.is_finite()) || !s.s_yy.is_finite() {
+        if s.u
+            .iter()
+            .chain(&s.mean_residual)
+            .chain(&s.all_residual)
+            .any(|v| !v.is_finite())
+            || !(s.s_yy.is_finite() && s.w2.is_finite())
+        {
             return bad("the state must be finite".into());
         }
         if s.held.iter().any(|h| !(-1..=1).contains(h)) {
             return bad("held must be -1, 0 or 1 per sample".into());
         }
-        if s.s_yy < 0.0 {
+        if s.s_yy < 0.0 || s.w2 < 0.0 {
             return bad("sums of squares must be >= 0".into());
         }
         if s.clock > s.last_iteration {
@@ -745,6 +886,9 @@ impl Law for LiftedLaw {
         self.u = s.u;
         self.clock = s.clock;
         self.s_yy = s.s_yy;
+        self.mean_residual = s.mean_residual;
+        self.w2 = s.w2;
+        self.all_residual = s.all_residual;
         self.held = s.held;
         self.active = usize::from(s.periodic);
         let [rest, steady] = &mut self.models;
@@ -925,6 +1069,35 @@ mod tests {
     }
 
     #[test]
+    fn state_saved_before_the_residual_means_still_restores() {
+        let n = 128;
+        let r = sweep(n);
+        let mut law = LiftedLaw::new(&spec(Schedule::Harmonic, 1e-3), &r).unwrap();
+        run(&mut law, &r, 1, 5, 0.1);
+        let s: State = state::decode(&law.save_state().unwrap()).unwrap();
+        assert!(s.mean_residual.iter().any(|v| *v != 0.0) && s.w2 > 0.0);
+        let old = StateV1 {
+            last_iteration: s.last_iteration,
+            u: s.u.clone(),
+            clock: s.clock,
+            s_yy: s.s_yy,
+            held: s.held.clone(),
+            periodic: s.periodic,
+            from_rest: s.from_rest.clone(),
+            steady: s.steady.clone(),
+        };
+        let mut resumed = LiftedLaw::new(&spec(Schedule::Harmonic, 1e-3), &r).unwrap();
+        resumed
+            .restore_state(&state::encode(&old).unwrap())
+            .unwrap();
+        let back: State = state::decode(&resumed.save_state().unwrap()).unwrap();
+        assert_eq!(back, State::from(old));
+        assert_eq!((back.u, back.from_rest), (s.u, s.from_rest));
+        assert!(back.mean_residual.iter().all(|v| *v == 0.0) && back.w2 == 0.0);
+        run(&mut resumed, &r, 6, 8, 0.1);
+    }
+
+    #[test]
     fn bad_trials_and_bad_state_are_refused_and_change_nothing() {
         let n = 64;
         let r = sweep(n);
@@ -963,6 +1136,89 @@ mod tests {
         let frf = super::super::build(&preset("ag-frf").unwrap(), &r).unwrap();
         assert!(law.restore_state(&frf.save_state().unwrap()).is_err());
         assert_eq!(law.save_state().unwrap(), before);
+    }
+
+    #[test]
+    fn shrinking_keeps_what_stands_out_of_the_noise() {
+        assert_eq!(shrink_factor(40.0, 2.0), 0.95);
+        assert_eq!(shrink_factor(4.0, 2.0), 0.5);
+        assert_eq!(shrink_factor(1.5, 2.0), 0.0);
+        assert_eq!(shrink_factor(1.5, 0.0), 1.0);
+        // A bin of complex Gaussian noise of power σ² shrunk against v = c·σ² keeps
+        // (1 − c)·e^{−c} + c²·E₁(c) of its power on average: 0.0603 for c = 2, 0.0179 for
+        // the law's c = 3 (E₁(2) = 0.0489005, E₁(3) = 0.0130484).
+        let mut noise = vec![0.0; 400_000];
+        crate::plant::OutputNoise::new(1.0, 11).add(1, &mut noise);
+        let power: f64 = noise.iter().map(|x| x * x).sum::<f64>() / noise.len() as f64;
+        for (c, e1) in [
+            (2.0, 0.048_900_510_708_061_1),
+            (RESIDUAL_SHRINK, 0.013_048_381_094_197),
+        ] {
+            let kept = noise
+                .chunks(2)
+                .map(|b| {
+                    let p = b[0] * b[0] + b[1] * b[1];
+                    shrink_factor(p, c * 2.0 * power).powi(2) * p
+                })
+                .sum::<f64>()
+                / (noise.len() as f64 * power);
+            let want = (1.0 - c) * (-c).exp() + c * c * e1;
+            assert!(
+                (kept - want).abs() < 0.1 * want,
+                "c = {c}: kept {kept}, want {want}"
+            );
+        }
+    }
+
+    /// With ρ_i = 1/i the measured error's noise, averaged into u, would leave A²/i in every
+    /// direction u learns: here noise-free RMS² ≈ optimum² + A²/i, 1.8 times the optimum over
+    /// trials 201–250. The residual's shrinkage keeps u within 20% of it (1.07).
+    #[test]
+    fn under_heavy_noise_the_input_keeps_little_of_it() {
+        let n = 512;
+        let r = sweep(n);
+        let mut law = LiftedLaw::new(&spec(Schedule::Harmonic, 1e-3), &r).unwrap();
+        let optimum = r[0].abs() / (n as f64).sqrt();
+        let mut sum = 0.0;
+        let mut u = run(&mut law, &r, 1, 200, 1.0);
+        for i in 201..=250 {
+            sum += rms_off(&r, &fir(&u, 1.0));
+            u = run(&mut law, &r, i, i, 1.0);
+        }
+        let mean = sum / 50.0;
+        assert!(mean < 1.2 * optimum, "{mean} vs {optimum}");
+    }
+
+    /// A disturbance that repeats every trial, 0.3 RMS over all bins, under noise of 0.5: one
+    /// trial's residual bins hold 0.36 of the noise's power, below the 3 that one trial's
+    /// shrinkage asks, so only the residuals' means show it. Learned, the input cancels it:
+    /// the optimum is then |r[0] − d[0]|/√N. Here 1.35 times that; without the means most of
+    /// the disturbance stays (4.4 times, measured with c = 2 for one trial).
+    #[test]
+    fn a_repeating_disturbance_below_one_trials_noise_is_still_learned() {
+        let n = 512;
+        let r = sweep(n);
+        let mut d = vec![0.0; n];
+        crate::plant::OutputNoise::new(0.3, 5).add(0, &mut d);
+        let mut s = spec(Schedule::Harmonic, 1e-3);
+        s.gain.floor = 0.01;
+        let mut law = LiftedLaw::new(&s, &r).unwrap();
+        let optimum = (r[0] - d[0]).abs() / (n as f64).sqrt();
+        let mut u = r.clone();
+        let mut next = vec![0.0; n];
+        let mut sum = 0.0;
+        for i in 1..=300 {
+            let mut y = fir(&u, 1.0);
+            y.iter_mut().zip(&d).for_each(|(y, d)| *y += d);
+            if i > 250 {
+                sum += rms_off(&r, &y);
+            }
+            noisy(&mut y, i, 0.5);
+            law.step(&y, i, &mut next).unwrap();
+            std::mem::swap(&mut u, &mut next);
+        }
+        let mean = sum / 50.0;
+        assert!(mean < 2.0 * optimum, "{mean} vs {optimum}");
     }
 
     #[test]
