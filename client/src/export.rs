@@ -22,9 +22,8 @@ pub async fn fetch_sample_period(link: &Link, axis: &str) -> Result<f64, Error> 
     let definition: AxisDefinition =
         connect::request(link, &link.keys().status(axis), request.into()).await?;
     let t = match definition.config.reference {
-        ReferenceSpec::Chirp { sample_period, .. } | ReferenceSpec::Samples { sample_period, .. } => {
-            sample_period
-        }
+        ReferenceSpec::Chirp { sample_period, .. }
+        | ReferenceSpec::Samples { sample_period, .. } => sample_period,
     };
     check_sample_period(t)?;
     Ok(t)
@@ -47,10 +46,16 @@ pub fn check_sample_period(sample_period: f64) -> Result<(), Error> {
 pub fn render_csv(input: &NextInput, sample_period: f64) -> Result<String, Error> {
     check_sample_period(sample_period)?;
     let mut writer = csv::Writer::from_writer(Vec::new());
-    writer.write_record(["k", "t_s", "u"]).map_err(Error::output)?;
+    writer
+        .write_record(["k", "t_s", "u"])
+        .map_err(Error::output)?;
     for (k, u) in input.u.iter().enumerate() {
         writer
-            .write_record([k.to_string(), seconds(k as f64 * sample_period), u.to_string()])
+            .write_record([
+                k.to_string(),
+                seconds(k as f64 * sample_period),
+                u.to_string(),
+            ])
             .map_err(Error::output)?;
     }
     let bytes = writer.into_inner().map_err(Error::output)?;
@@ -106,8 +111,15 @@ mod tests {
             held: None,
         };
         let text = render_csv(&input, 1e-3).unwrap();
-        let times: Vec<&str> = text.lines().skip(1).map(|l| l.split(',').nth(1).unwrap()).collect();
-        assert_eq!(times, ["0", "0.001", "0.002", "0.003", "0.004", "0.005", "0.006", "0.007"]);
+        let times: Vec<&str> = text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(1).unwrap())
+            .collect();
+        assert_eq!(
+            times,
+            ["0", "0.001", "0.002", "0.003", "0.004", "0.005", "0.006", "0.007"]
+        );
         let text = render_csv(&input, 0.25).unwrap();
         assert_eq!(text.lines().nth(7), Some("6,1.5,0.5"));
         for bad in [0.0, -1e-3, f64::NAN, f64::INFINITY] {

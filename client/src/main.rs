@@ -473,7 +473,16 @@ mod tests {
         ));
         let cli = parse(&["ilc-client", "history", "--axis", "x"]);
         assert!(matches!(cli.command, Command::History { run: None, .. }));
-        let cli = parse(&["ilc-client", "plot", "--axis", "a,b,c", "--floor", "0.1", "-o", "p.svg"]);
+        let cli = parse(&[
+            "ilc-client",
+            "plot",
+            "--axis",
+            "a,b,c",
+            "--floor",
+            "0.1",
+            "-o",
+            "p.svg",
+        ]);
         assert!(matches!(
             cli.command,
             Command::Plot { ref axis, floor: Some(0.1), .. } if axis == &["a", "b", "c"]
@@ -489,7 +498,16 @@ mod tests {
             }
         ));
         let cli = parse(&[
-            "ilc-client", "plot", "--axis", "x", "--what", "e", "--trial", "9", "-o", "e.svg",
+            "ilc-client",
+            "plot",
+            "--axis",
+            "x",
+            "--what",
+            "e",
+            "--trial",
+            "9",
+            "-o",
+            "e.svg",
         ]);
         assert!(matches!(
             cli.command,
@@ -501,7 +519,14 @@ mod tests {
             }
         ));
         let bad = command().try_get_matches_from([
-            "ilc-client", "plot", "--axis", "x", "--what", "y", "-o", "p.svg",
+            "ilc-client",
+            "plot",
+            "--axis",
+            "x",
+            "--what",
+            "y",
+            "-o",
+            "p.svg",
         ]);
         assert!(bad.is_err(), "--what takes rms, u or e");
         let cli = parse(&["ilc-client", "export", "--axis", "x"]);
@@ -512,8 +537,17 @@ mod tests {
                 ..
             }
         ));
-        let cli = parse(&["ilc-client", "export", "--axis", "x", "--sample-period", "0.001"]);
-        assert!(matches!(cli.command, Command::Export { sample_period, .. } if sample_period == Some(0.001)));
+        let cli = parse(&[
+            "ilc-client",
+            "export",
+            "--axis",
+            "x",
+            "--sample-period",
+            "0.001",
+        ]);
+        assert!(
+            matches!(cli.command, Command::Export { sample_period, .. } if sample_period == Some(0.001))
+        );
         let cli = parse(&["ilc-client", "axis", "create", "--id", "x", "--u-min", "-2"]);
         let Command::Axis(AxisCommand::Create(args)) = cli.command else {
             panic!("axis create parsed as something else")

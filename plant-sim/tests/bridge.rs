@@ -146,7 +146,11 @@ async fn the_drives_metadata_reaches_the_server_and_a_failed_trial_is_driven_aga
     };
     assert_eq!(
         reports(&server),
-        [report(1, 1, ok(1)), report(2, 2, failed), report(3, 2, ok(3))]
+        [
+            report(1, 1, ok(1)),
+            report(2, 2, failed),
+            report(3, 2, ok(3))
+        ]
     );
 
     let reference = references.join("x.reference.csv");

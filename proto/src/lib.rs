@@ -18,7 +18,8 @@ pub use drive::{DriveReport, MAX_DRIVE_MESSAGE_LEN};
 pub use error::ProtoError;
 pub use keys::{validate_server_name, Keys, Ownership, OwnershipToken, DEFAULT_NAMESPACE};
 pub use limits::{
-    validate_axis_id, MAX_AXIS_ID_LEN, MAX_HISTORY_RECORDS, MAX_MESSAGE_BYTES, MAX_RUNS, MAX_SAMPLES,
+    validate_axis_id, MAX_AXIS_ID_LEN, MAX_HISTORY_RECORDS, MAX_MESSAGE_BYTES, MAX_RUNS,
+    MAX_SAMPLES,
 };
 pub use messages::*;
 pub use safety::*;

@@ -219,13 +219,16 @@ mod tests {
     use super::*;
 
     fn laws() -> Vec<String> {
-        ["mfiic", "nliic", "ag-mfiic", "ag-frf"].map(String::from).to_vec()
+        ["mfiic", "nliic", "ag-mfiic", "ag-frf"]
+            .map(String::from)
+            .to_vec()
     }
 
     /// Figure 5's shape: MFIIC at 1, NLIIC spread over 0.003 … 1, AG-MFIIC at 0.01 and
     /// AG-FRF scattered around it, over 1001 bins.
     fn gains() -> Vec<Series> {
-        let wiggle = |k: usize, depth: f64| 10f64.powf(depth * (((k * 37) % 101) as f64 / 50.0 - 1.0));
+        let wiggle =
+            |k: usize, depth: f64| 10f64.powf(depth * (((k * 37) % 101) as f64 / 50.0 - 1.0));
         let curves: [Box<dyn Fn(usize) -> f64>; 4] = [
             Box::new(|_| 1.0),
             Box::new(move |k| 0.05 * wiggle(k, 1.2)),
@@ -266,8 +269,14 @@ mod tests {
         assert!(((y001 - y01) - (y01 - y1)).abs() <= 2.0, "{ticks:?}");
         // AG-MFIIC's flat 0.01 lies on the 0.01 tick, distinct in colour from its neighbours.
         let green = hex(chart::look(2).color);
-        let flat = polylines(&svg).into_iter().find(|p| p.stroke == green && p.points.len() > 100).unwrap();
-        assert!(flat.points.iter().all(|p| (p.1 as f64 - log_pixel(&ticks, 0.01)).abs() <= 1.0));
+        let flat = polylines(&svg)
+            .into_iter()
+            .find(|p| p.stroke == green && p.points.len() > 100)
+            .unwrap();
+        assert!(flat
+            .points
+            .iter()
+            .all(|p| (p.1 as f64 - log_pixel(&ticks, 0.01)).abs() <= 1.0));
         let colors: Vec<String> = (0..4).map(|l| hex(chart::look(l).color)).collect();
         let markers: Vec<Option<chart::Marker>> = (0..4).map(|l| chart::look(l).marker).collect();
         for i in 0..4 {
@@ -276,7 +285,14 @@ mod tests {
             }
         }
         let names: Vec<String> = texts(&svg).into_iter().map(|t| t.content).collect();
-        for law in ["mfiic", "nliic", "ag-mfiic", "ag-frf", "gain ρ(k)", "A = 0.1"] {
+        for law in [
+            "mfiic",
+            "nliic",
+            "ag-mfiic",
+            "ag-frf",
+            "gain ρ(k)",
+            "A = 0.1",
+        ] {
             assert!(names.iter().any(|n| n == law), "{law} missing: {names:?}");
         }
     }
@@ -291,16 +307,22 @@ mod tests {
                 })
                 .collect()
         };
-        let series: Vec<Series> = [(0.024, true), (0.024, false), (0.0213, false), (0.0201, false)]
-            .iter()
-            .enumerate()
-            .map(|(l, (level, spikes))| Series {
-                points: settle(*level, *spikes),
-                look: chart::look(l),
-            })
-            .collect();
+        let series: Vec<Series> = [
+            (0.024, true),
+            (0.024, false),
+            (0.0213, false),
+            (0.0201, false),
+        ]
+        .iter()
+        .enumerate()
+        .map(|(l, (level, spikes))| Series {
+            points: settle(*level, *spikes),
+            look: chart::look(l),
+        })
+        .collect();
         let figure = Figure {
-            title: "E_rms per trial (one noise seed), chirp to 100 Hz, N = 2000, T = 0.001 s".into(),
+            title: "E_rms per trial (one noise seed), chirp to 100 Hz, N = 2000, T = 0.001 s"
+                .into(),
             legend: &legend(&laws(), true),
             x_desc: "trial",
             y_desc: "E_rms",
@@ -318,16 +340,27 @@ mod tests {
         let gap = log_pixel(&ticks, 0.0201) - log_pixel(&ticks, 0.0213);
         assert!(gap > 12.0, "{gap}: {ticks:?}");
         let near = |v: f64| ticks.iter().any(|t| t.0 / v <= 2.5 && v / t.0 <= 2.5);
-        assert!(near(0.0213) && ticks.iter().any(|t| t.0 >= 100.0), "{ticks:?}");
+        assert!(
+            near(0.0213) && ticks.iter().any(|t| t.0 >= 100.0),
+            "{ticks:?}"
+        );
         // The floor's dashes (the legend's swatch aside) lie on the pixel row of 0.02.
         let y = log_pixel(&ticks, 0.02);
         let floor: Vec<_> = polylines(&svg)
             .into_iter()
-            .filter(|p| p.stroke == hex(chart::FLOOR_COLOR) && (p.points[0].1 as f64 - y).abs() <= 1.0)
+            .filter(|p| {
+                p.stroke == hex(chart::FLOOR_COLOR) && (p.points[0].1 as f64 - y).abs() <= 1.0
+            })
             .collect();
         assert!(floor.len() >= 20, "{} dashes at y = {y}", floor.len());
         let texts = texts(&svg);
-        assert!(texts.iter().any(|t| t.content == "noise floor A"), "in the legend");
-        assert!(texts.iter().any(|t| t.content == "A = 0.02"), "the panel's caption");
+        assert!(
+            texts.iter().any(|t| t.content == "noise floor A"),
+            "in the legend"
+        );
+        assert!(
+            texts.iter().any(|t| t.content == "A = 0.02"),
+            "the panel's caption"
+        );
     }
 }

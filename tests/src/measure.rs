@@ -47,10 +47,7 @@ impl Line {
         if sxx == 0.0 {
             return None;
         }
-        let sxy: f64 = points
-            .iter()
-            .map(|p| (p.0 - x_mean) * (p.1 - y_mean))
-            .sum();
+        let sxy: f64 = points.iter().map(|p| (p.0 - x_mean) * (p.1 - y_mean)).sum();
         let slope = sxy / sxx;
         let intercept = y_mean - slope * x_mean;
         let residuals: f64 = points
@@ -76,9 +73,7 @@ mod tests {
 
     #[test]
     fn points_on_a_line_give_that_line_with_no_error() {
-        let points: Vec<(f64, f64)> = (0..5)
-            .map(|i| (i as f64, 3.0 * i as f64 + 2.0))
-            .collect();
+        let points: Vec<(f64, f64)> = (0..5).map(|i| (i as f64, 3.0 * i as f64 + 2.0)).collect();
         let line = Line::fit(&points).unwrap();
         assert!((line.slope - 3.0).abs() < 1e-12, "{line:?}");
         assert!((line.intercept - 2.0).abs() < 1e-12, "{line:?}");
@@ -92,7 +87,10 @@ mod tests {
         let line = Line::fit(&[(0.0, 0.0), (1.0, 1.0), (2.0, 0.0)]).unwrap();
         assert_eq!(line.slope, 0.0);
         assert!((line.intercept - 1.0 / 3.0).abs() < 1e-15, "{line:?}");
-        assert!((line.slope_se - (1.0f64 / 3.0).sqrt()).abs() < 1e-15, "{line:?}");
+        assert!(
+            (line.slope_se - (1.0f64 / 3.0).sqrt()).abs() < 1e-15,
+            "{line:?}"
+        );
     }
 
     #[test]
@@ -100,7 +98,10 @@ mod tests {
         assert_eq!(Line::fit(&[]), None);
         assert_eq!(Line::fit(&[(1.0, 2.0)]), None);
         assert_eq!(Line::fit(&[(1.0, 2.0), (1.0, 5.0)]), None);
-        assert!(Line::fit(&[(1.0, 2.0), (2.0, 5.0)]).unwrap().slope_se.is_nan());
+        assert!(Line::fit(&[(1.0, 2.0), (2.0, 5.0)])
+            .unwrap()
+            .slope_se
+            .is_nan());
     }
 
     #[test]

@@ -32,7 +32,7 @@ const NOISE_SEED: &str = "11";
 /// Trials start this far apart: the server is busy part of the time, not all of it.
 const PACE_MS: &str = "8";
 const KILLS: usize = 20;
-const KILL_SEED: u64 = 0x5eed_0f_c4a5;
+const KILL_SEED: u64 = 0x005e_ed0f_c4a5;
 /// Longest wait before a kill, once the plant is answered again (several trial periods,
 /// so the kill's place in a trial is spread evenly).
 const MAX_DELAY_US: u64 = 100_000;
@@ -120,7 +120,11 @@ impl Plant {
         };
         // The reader thread holds the last lines until the pipe closes.
         std::thread::sleep(Duration::from_millis(50));
-        assert!(status.success(), "plant failed ({status}); its log:\n{}", self.log());
+        assert!(
+            status.success(),
+            "plant failed ({status}); its log:\n{}",
+            self.log()
+        );
     }
 
     /// Waits until more than `seen` trials were answered.
@@ -224,7 +228,10 @@ fn a_server_killed_twenty_times_ends_exactly_as_a_run_without_faults() {
             .map(|row| row.split(',').next().unwrap().to_string())
             .collect();
         let every: Vec<String> = (1..=TRIALS).map(|i| i.to_string()).collect();
-        assert_eq!(iterations, every, "reference run of {axis}: trials 1..=TRIALS once each");
+        assert_eq!(
+            iterations, every,
+            "reference run of {axis}: trials 1..=TRIALS once each"
+        );
         assert_same_rows(
             &format!("history of {axis}"),
             &history_without_clock(&faulty, axis),

@@ -127,16 +127,27 @@ pub fn draw_log_panel<DB: DrawingBackend>(
     };
     let floor: Vec<f64> = panel.floor.into_iter().collect();
     let points = || panel.series.iter().flat_map(|s| s.points.iter());
-    let largest = points().map(|p| p.1).filter(|v| v.is_finite()).fold(0.0, f64::max);
+    let largest = points()
+        .map(|p| p.1)
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
     let from = panel.fit_x_from.unwrap_or(f64::NEG_INFINITY);
-    let fitted = log_axis::bands(points().filter(|p| p.0 >= from).map(|p| p.1), largest, &floor);
+    let fitted = log_axis::bands(
+        points().filter(|p| p.0 >= from).map(|p| p.1),
+        largest,
+        &floor,
+    );
     // A curve that is zero where it is fitted still has its earlier points to show.
     let bands = fitted.or_else(|| log_axis::bands(points().map(|p| p.1), largest, &floor));
     let Some(bands) = bands else {
         let (w, h) = area.dim_in_pixel();
         let style = TextStyle::from(("sans-serif", font).into_font())
             .pos(Pos::new(HPos::Center, VPos::Center));
-        return area.draw_text("no positive values to show", &style, (w as i32 / 2, h as i32 / 2));
+        return area.draw_text(
+            "no positive values to show",
+            &style,
+            (w as i32 / 2, h as i32 / 2),
+        );
     };
     let Some(upper) = bands.upper else {
         return band_chart(&area, panel, bands.main, Part::Whole);
@@ -213,9 +224,7 @@ fn band_chart<DB: DrawingBackend>(
         let style = s.look.color.stroke_width(1);
         for piece in log_axis::clip(&s.points, band) {
             if s.look.dashed {
-                chart.draw_series(std::iter::once(DashedPathElement::new(
-                    piece, 6, 4, style,
-                )))?;
+                chart.draw_series(std::iter::once(DashedPathElement::new(piece, 6, 4, style)))?;
             } else {
                 chart.draw_series(std::iter::once(PathElement::new(piece, style)))?;
             }
@@ -228,7 +237,7 @@ fn band_chart<DB: DrawingBackend>(
                 .points
                 .iter()
                 .enumerate()
-                .filter(|(k, p)| (k + stride - phase) % stride == 0 && band.contains(p.1))
+                .filter(|(k, p)| (k + stride - phase).is_multiple_of(stride) && band.contains(p.1))
                 .map(|(_, p)| EmptyElement::at(*p) + PathElement::new(shape.clone(), style));
             chart.draw_series(marked)?;
         }
@@ -360,7 +369,8 @@ pub fn draw_legend<DB: DrawingBackend>(
     font: u32,
 ) -> DrawResult<DB> {
     let (width, _) = area.dim_in_pixel();
-    let text = TextStyle::from(("sans-serif", font).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
+    let text =
+        TextStyle::from(("sans-serif", font).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
     for (r, row) in legend_rows(entries, width, font).iter().enumerate() {
         let widths: Vec<u32> = row
             .iter()

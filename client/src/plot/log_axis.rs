@@ -71,7 +71,10 @@ pub fn bands(fit: impl IntoIterator<Item = f64>, largest: f64, must_show: &[f64]
         return None;
     }
     sorted.sort_by(f64::total_cmp);
-    let shown = must_show.iter().copied().filter(|v| v.is_finite() && *v > 0.0);
+    let shown = must_show
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite() && *v > 0.0);
     let lo = shown.clone().fold(quantile(&sorted, Q_LOW), f64::min);
     let q_high = shown.fold(quantile(&sorted, Q_HIGH), f64::max);
     let max = sorted[sorted.len() - 1].max(q_high).max(largest);
@@ -200,7 +203,9 @@ fn covers(ticks: &[(i64, i32)], band: Band) -> bool {
 
 /// k·10ᵉ as the nearest f64 (parsed, so 2·10⁻² is exactly the double nearest 0.02).
 fn value(k: i64, e: i32) -> f64 {
-    format!("{k}e{e}").parse().expect("an integer and an exponent parse")
+    format!("{k}e{e}")
+        .parse()
+        .expect("an integer and an exponent parse")
 }
 
 /// k·10ᵉ written out: plain decimals between 10⁻⁴ and 10⁶, else scientific ("2.5e-7").
@@ -334,9 +339,23 @@ mod tests {
 
     #[test]
     fn a_short_band_gets_all_nine_and_a_narrow_one_linear_steps() {
-        let t = ticks(Band { lo: 0.018, hi: 0.065 }, 300.0, 33.0);
+        let t = ticks(
+            Band {
+                lo: 0.018,
+                hi: 0.065,
+            },
+            300.0,
+            33.0,
+        );
         assert_eq!(labels(&t), ["0.02", "0.03", "0.04", "0.05", "0.06"]);
-        let t = ticks(Band { lo: 0.0194, hi: 0.0268 }, 300.0, 33.0);
+        let t = ticks(
+            Band {
+                lo: 0.0194,
+                hi: 0.0268,
+            },
+            300.0,
+            33.0,
+        );
         assert_eq!(
             labels(&t),
             ["0.02", "0.021", "0.022", "0.023", "0.024", "0.025", "0.026"]
@@ -352,7 +371,14 @@ mod tests {
             ["1e-9", "1e-8", "1e-7", "1e-6", "1e-5", "0.0001", "0.001", "0.01", "0.1", "1"]
         );
         // The compressed upper band of a broken axis: 75 px for 1.6 decades.
-        let t = ticks(Band { lo: 0.027, hi: 1.13 }, 75.0, 33.0);
+        let t = ticks(
+            Band {
+                lo: 0.027,
+                hi: 1.13,
+            },
+            75.0,
+            33.0,
+        );
         assert_eq!(labels(&t), ["0.1", "1"]);
     }
 
@@ -376,7 +402,11 @@ mod tests {
         // Fitted to the settled values only, a start at 1 goes to the upper band too.
         let settled = bands(values[..3000].iter().copied(), 1.0, &[]).unwrap();
         assert_eq!(settled.main, calm.main);
-        assert_eq!(settled.upper.map(|u| u.hi), Some(2.0), "1.02 rounds up to 2: {settled:?}");
+        assert_eq!(
+            settled.upper.map(|u| u.hi),
+            Some(2.0),
+            "1.02 rounds up to 2: {settled:?}"
+        );
         assert_eq!(one_two_five_above(0.76), 1.0);
         assert_eq!(one_two_five_above(3.0e-3), 5.0e-3);
         assert_eq!(one_two_five_above(20.0), 20.0);
@@ -402,11 +432,20 @@ mod tests {
             (a.0 - b.0).abs() < 1e-12 && (a.1 / b.1 - 1.0).abs() < 1e-12
         };
         let first = [(1.0, 0.1), (2.0, 1.0), (3.0, 10.0)];
-        assert!(pieces[0].iter().zip(first).all(|(a, b)| close(*a, b)), "{pieces:?}");
+        assert!(
+            pieces[0].iter().zip(first).all(|(a, b)| close(*a, b)),
+            "{pieces:?}"
+        );
         assert!(close(pieces[1][0], (5.0, 10.0)) && close(pieces[1][1], (6.0, 1.0)));
         // A zero breaks the line; a segment wholly outside leaves nothing.
-        let pieces = clip(&[(0.0, 1.0), (1.0, 2.0), (2.0, 0.0), (3.0, 2.0), (4.0, 3.0)], band);
-        assert_eq!(pieces, [vec![(0.0, 1.0), (1.0, 2.0)], vec![(3.0, 2.0), (4.0, 3.0)]]);
+        let pieces = clip(
+            &[(0.0, 1.0), (1.0, 2.0), (2.0, 0.0), (3.0, 2.0), (4.0, 3.0)],
+            band,
+        );
+        assert_eq!(
+            pieces,
+            [vec![(0.0, 1.0), (1.0, 2.0)], vec![(3.0, 2.0), (4.0, 3.0)]]
+        );
         assert!(clip(&[(0.0, 100.0), (1.0, 200.0)], band).is_empty());
     }
 }

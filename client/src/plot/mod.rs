@@ -91,6 +91,14 @@ pub fn trial_svg(s: &ilc_proto::Signals, what: What, law: Option<&str>) -> Resul
     })
 }
 
+pub fn write_svg(path: &Path, svg: &str) -> Result<(), Error> {
+    std::fs::write(path, svg).map_err(|e| Error::file(path, e))
+}
+
+fn plot_err(e: impl std::fmt::Display) -> Error {
+    Error::Plot(e.to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -126,19 +134,14 @@ mod tests {
     #[test]
     fn e_is_r_minus_y_and_u_is_the_input() {
         let e = trial_svg(&signals(), What::E, Some("mfiic")).unwrap();
-        assert!(e.contains("axis x, law mfiic, trial 7: error e(t) = r(t) − y(t)"), "{e}");
+        assert!(
+            e.contains("axis x, law mfiic, trial 7: error e(t) = r(t) − y(t)"),
+            "{e}"
+        );
         assert!(e.contains("e(t): RMS 0.1768, max |e| 0.25"), "{e}");
         let u = trial_svg(&signals(), What::U, None).unwrap();
         assert!(u.contains("axis x, trial 7: input u(t)"), "{u}");
         assert!(u.contains("max |u| 2"), "{u}");
         assert!(trial_svg(&signals(), What::Rms, None).is_err());
     }
-}
-
-pub fn write_svg(path: &Path, svg: &str) -> Result<(), Error> {
-    std::fs::write(path, svg).map_err(|e| Error::file(path, e))
-}
-
-fn plot_err(e: impl std::fmt::Display) -> Error {
-    Error::Plot(e.to_string())
 }

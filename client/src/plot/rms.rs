@@ -39,7 +39,9 @@ pub fn check_request(axes: &[String], floor: Option<f64>) -> Result<(), Error> {
     for (i, axis) in axes.iter().enumerate() {
         ilc_proto::validate_axis_id(axis).map_err(|e| Error::Input(e.to_string()))?;
         if axes[..i].contains(axis) {
-            return Err(Error::Input(format!("axis {axis} is given twice in --axis")));
+            return Err(Error::Input(format!(
+                "axis {axis} is given twice in --axis"
+            )));
         }
     }
     Ok(())
@@ -79,7 +81,12 @@ pub fn render_svg(axes: &[AxisTrials], floor: Option<f64>) -> Result<String, Err
     }
     let trials = first..last.max(first + 1.0);
     let measured = panel("measured E_rms (noise included)", &measured, floor, &trials);
-    let clean = panel("noise-free E_rms (r − G·u, sent by simulators)", &clean, None, &trials);
+    let clean = panel(
+        "noise-free E_rms (r − G·u, sent by simulators)",
+        &clean,
+        None,
+        &trials,
+    );
     let height = if clean.series.is_empty() {
         HEIGHT
     } else {
@@ -187,8 +194,11 @@ mod tests {
 
     #[test]
     fn the_title_names_axis_law_samples_and_floor() {
-        let svg = render_svg(&[axis("x", "ag-mfiic", settling(0.1, 50, false))], Some(0.1))
-            .unwrap();
+        let svg = render_svg(
+            &[axis("x", "ag-mfiic", settling(0.1, 50, false))],
+            Some(0.1),
+        )
+        .unwrap();
         assert!(svg.starts_with("<svg"), "{}", &svg[..80]);
         let title = &texts(&svg)[0].content;
         assert_eq!(
@@ -197,7 +207,10 @@ mod tests {
         );
         let none = render_svg(&[axis("x", "mfiic", settling(0.1, 50, false))], None).unwrap();
         assert!(!texts(&none)[0].content.contains("floor"));
-        assert!(!none.contains(&hex(chart::FLOOR_COLOR)), "no floor line when A is unknown");
+        assert!(
+            !none.contains(&hex(chart::FLOOR_COLOR)),
+            "no floor line when A is unknown"
+        );
     }
 
     /// The floor line: the one group of ≥ 20 dashes of the floor colour on one pixel row
@@ -210,7 +223,10 @@ mod tests {
         let mut rows: Vec<(i32, usize)> = Vec::new();
         for d in &dashes {
             let y = d.points[0].1;
-            assert!(d.points.iter().all(|p| p.1 == y), "a floor dash is not level: {d:?}");
+            assert!(
+                d.points.iter().all(|p| p.1 == y),
+                "a floor dash is not level: {d:?}"
+            );
             match rows.iter_mut().find(|r| r.0 == y) {
                 Some(r) => r.1 += 1,
                 None => rows.push((y, 1)),
@@ -224,15 +240,24 @@ mod tests {
     #[test]
     fn the_floor_is_a_dashed_line_at_the_pixel_of_a() {
         for a in [0.02, 0.033] {
-            let svg = render_svg(&[axis("x", "ag-mfiic", settling(0.021, 200, false))], Some(a))
-                .unwrap();
+            let svg = render_svg(
+                &[axis("x", "ag-mfiic", settling(0.021, 200, false))],
+                Some(a),
+            )
+            .unwrap();
             let expect = log_pixel(&y_ticks(&svg), a);
             let row = floor_row(&svg);
-            assert!((row as f64 - expect).abs() <= 1.0, "floor at {row}, A = {a} at {expect}: {:?}", y_ticks(&svg));
+            assert!(
+                (row as f64 - expect).abs() <= 1.0,
+                "floor at {row}, A = {a} at {expect}: {:?}",
+                y_ticks(&svg)
+            );
             let texts = texts(&svg);
             let label = format!("noise floor A = {a}");
             assert!(texts.iter().any(|t| t.content == label), "{label}");
-            assert!(texts.iter().any(|t| t.content == "A" && (t.y - row).abs() <= 1));
+            assert!(texts
+                .iter()
+                .any(|t| t.content == "A" && (t.y - row).abs() <= 1));
         }
     }
 
@@ -274,7 +299,10 @@ mod tests {
         // On one log axis 0.021 … 180 the two levels would lie 0.29 decades of 3.9 apart,
         // about 35 px of the 480; the broken axis gives them over 100.
         assert!(y021 - y041 > 100.0, "{y041} {y021}: {ticks:?}");
-        assert!(ticks.iter().any(|t| t.0 >= 100.0), "the spikes stay in view: {ticks:?}");
+        assert!(
+            ticks.iter().any(|t| t.0 >= 100.0),
+            "the spikes stay in view: {ticks:?}"
+        );
     }
 
     #[test]
@@ -290,11 +318,25 @@ mod tests {
             texts[0].content,
             "E_rms per trial: axes frf, ag, mf, 2000 samples, noise floor A = 0.1"
         );
-        for label in ["frf (ag-frf)", "ag (ag-mfiic)", "mf (mfiic)", "noise floor A = 0.1"] {
-            assert!(texts.iter().any(|t| t.content == label), "legend lacks {label}");
+        for label in [
+            "frf (ag-frf)",
+            "ag (ag-mfiic)",
+            "mf (mfiic)",
+            "noise floor A = 0.1",
+        ] {
+            assert!(
+                texts.iter().any(|t| t.content == label),
+                "legend lacks {label}"
+            );
         }
         // The noise-free errors sit in a panel of their own, below the measured ones.
-        let caption = |start: &str| texts.iter().find(|t| t.content.starts_with(start)).unwrap().y;
+        let caption = |start: &str| {
+            texts
+                .iter()
+                .find(|t| t.content.starts_with(start))
+                .unwrap()
+                .y
+        };
         let split = caption("noise-free E_rms");
         assert!(caption("measured E_rms") < split);
         let below = |i: usize| {
@@ -306,14 +348,23 @@ mod tests {
         };
         for i in 0..3 {
             assert!(below(i).contains(&false), "no measured curve of axis {i}");
-            assert_eq!(below(i).contains(&true), i < 2, "noise-free curve of axis {i}");
+            assert_eq!(
+                below(i).contains(&true),
+                i < 2,
+                "noise-free curve of axis {i}"
+            );
         }
     }
 
     #[test]
     fn bad_requests_and_nothing_to_plot_are_errors() {
-        let err = render_svg(&[axis("x", "mfiic", vec![])], None).unwrap_err().to_string();
-        assert!(err.contains("axis x") && err.contains("nothing to plot"), "{err}");
+        let err = render_svg(&[axis("x", "mfiic", vec![])], None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("axis x") && err.contains("nothing to plot"),
+            "{err}"
+        );
         let zeros = [axis("x", "mfiic", vec![record(1, 0.0, None)])];
         assert!(render_svg(&zeros, None).is_err());
         let ok = settling(0.1, 10, false);
@@ -322,7 +373,10 @@ mod tests {
             assert!(err.to_string().contains("--floor"), "{err}");
         }
         let twice = check_request(&["x".into(), "y".into(), "x".into()], None).unwrap_err();
-        assert!(twice.to_string().contains("axis x is given twice"), "{twice}");
+        assert!(
+            twice.to_string().contains("axis x is given twice"),
+            "{twice}"
+        );
         assert!(check_request(&["bad id!".into()], None).is_err());
     }
 }

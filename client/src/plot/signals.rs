@@ -54,7 +54,11 @@ pub fn render_svg(s: &TrialSignal) -> Result<String, Error> {
     let t_end = n as f64 * s.sample_period;
     let rms = (s.values.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
     let peak = s.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let caption = format!("{symbol}(t): RMS {}, max |{symbol}| {}", sig(rms), sig(peak));
+    let caption = format!(
+        "{symbol}(t): RMS {}, max |{symbol}| {}",
+        sig(rms),
+        sig(peak)
+    );
     let r_peak = s.reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let r_caption = format!("reference r(t): max |r| {}", sig(r_peak));
 
@@ -136,12 +140,18 @@ fn trace_chart<DB: DrawingBackend>(
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
             (lo.min(*v), hi.max(*v))
         });
-    let pad = ((hi - lo) * 0.06).max(hi.abs().max(lo.abs()) * 1e-3).max(1e-12);
+    let pad = ((hi - lo) * 0.06)
+        .max(hi.abs().max(lo.abs()) * 1e-3)
+        .max(1e-12);
     let mut chart = ChartBuilder::on(area)
         .caption(trace.caption, ("sans-serif", FONT + 2))
         .margin(8)
         .margin_right(FONT * 2)
-        .x_label_area_size(if trace.x_desc.is_some() { FONT * 3 } else { FONT * 2 })
+        .x_label_area_size(if trace.x_desc.is_some() {
+            FONT * 3
+        } else {
+            FONT * 2
+        })
         .y_label_area_size(FONT * 5)
         .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))?;
     let label = |v: &f64| plain(*v);
@@ -199,7 +209,12 @@ mod tests {
             .collect()
     }
 
-    fn signal<'a>(shown: Shown, values: &'a [f64], reference: &'a [f64], t: f64) -> TrialSignal<'a> {
+    fn signal<'a>(
+        shown: Shown,
+        values: &'a [f64],
+        reference: &'a [f64],
+        t: f64,
+    ) -> TrialSignal<'a> {
         TrialSignal {
             axis: "x",
             law: Some("ag-mfiic"),
@@ -217,16 +232,34 @@ mod tests {
         let u: Vec<f64> = r.iter().map(|v| 5.5 * v).collect();
         let svg = render_svg(&signal(Shown::Input, &u, &r, 1e-3)).unwrap();
         let shown = texts(&svg);
-        assert_eq!(shown[0].content, "axis x, law ag-mfiic, trial 25: input u(t)");
+        assert_eq!(
+            shown[0].content,
+            "axis x, law ag-mfiic, trial 25: input u(t)"
+        );
         let captions: Vec<&str> = shown.iter().map(|t| t.content.as_str()).collect();
-        assert!(captions.contains(&"reference r(t): max |r| 1"), "{captions:?}");
-        assert!(captions.iter().any(|c| c.starts_with("u(t): RMS ") && c.ends_with("max |u| 5.5")), "{captions:?}");
+        assert!(
+            captions.contains(&"reference r(t): max |r| 1"),
+            "{captions:?}"
+        );
+        assert!(
+            captions
+                .iter()
+                .any(|c| c.starts_with("u(t): RMS ") && c.ends_with("max |u| 5.5")),
+            "{captions:?}"
+        );
         // e = 0.03·sin over whole periods: RMS 0.03/√2 = 0.02121.
-        let e: Vec<f64> = (0..2000).map(|k| 0.03 * (k as f64 * 0.01 * std::f64::consts::TAU).sin()).collect();
+        let e: Vec<f64> = (0..2000)
+            .map(|k| 0.03 * (k as f64 * 0.01 * std::f64::consts::TAU).sin())
+            .collect();
         let svg = render_svg(&signal(Shown::Error, &e, &r, 1e-3)).unwrap();
         let shown = texts(&svg);
         assert!(shown[0].content.ends_with("error e(t) = r(t) − y(t)"));
-        assert!(shown.iter().any(|t| t.content == "e(t): RMS 0.02121, max |e| 0.03"), "{shown:?}");
+        assert!(
+            shown
+                .iter()
+                .any(|t| t.content == "e(t): RMS 0.02121, max |e| 0.03"),
+            "{shown:?}"
+        );
     }
 
     #[test]
@@ -243,8 +276,15 @@ mod tests {
             .collect();
         let last = x_ticks.iter().copied().fold(0.0, f64::max);
         assert!(last > 0.5 && last <= 1.0, "{x_ticks:?}");
-        let curves: Vec<_> = polylines(&svg).into_iter().filter(|p| p.points.len() == 500).collect();
-        assert_eq!(curves.len(), 2, "the reference and the signal, every sample");
+        let curves: Vec<_> = polylines(&svg)
+            .into_iter()
+            .filter(|p| p.points.len() == 500)
+            .collect();
+        assert_eq!(
+            curves.len(),
+            2,
+            "the reference and the signal, every sample"
+        );
         // The two panels are stacked, reference above.
         let mid = |p: &Polyline| p.points.iter().map(|q| q.1).sum::<i32>() / 500;
         assert!(mid(&curves[0]) < mid(&curves[1]));
@@ -255,7 +295,10 @@ mod tests {
         let r = chirp(100, 1e-3);
         let short = &r[..99];
         for (s, why) in [
-            (signal(Shown::Input, short, &r, 1e-3), "99 samples of the signal but 100"),
+            (
+                signal(Shown::Input, short, &r, 1e-3),
+                "99 samples of the signal but 100",
+            ),
             (signal(Shown::Input, &[], &[], 1e-3), "no samples"),
             (signal(Shown::Input, &r, &r, 0.0), "sample period"),
             (signal(Shown::Input, &r, &r, f64::NAN), "sample period"),
@@ -265,7 +308,9 @@ mod tests {
         }
         let mut nan = r.clone();
         nan[7] = f64::NAN;
-        let err = render_svg(&signal(Shown::Error, &nan, &r, 1e-3)).unwrap_err().to_string();
+        let err = render_svg(&signal(Shown::Error, &nan, &r, 1e-3))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("signal is not finite at sample 7"), "{err}");
     }
 }

@@ -126,8 +126,13 @@ async fn main() -> anyhow::Result<()> {
     let samples = sampler.finish()?;
     let round_trips = round_trips?;
     let hwm_kb = proc_status_kb(pid, "VmHWM")?;
-    let store_mb = std::fs::metadata(rig.dir.path().join("state").join(ilc_server::store::DB_FILE))
-        .map_or(0.0, |m| m.len() as f64 / 1e6);
+    let store_mb = std::fs::metadata(
+        rig.dir
+            .path()
+            .join("state")
+            .join(ilc_server::store::DB_FILE),
+    )
+    .map_or(0.0, |m| m.len() as f64 / 1e6);
     Arc::try_unwrap(link)
         .map_err(|_| anyhow::anyhow!("link still shared"))?
         .close()
@@ -180,7 +185,9 @@ async fn main() -> anyhow::Result<()> {
         &format!("{:.0}", total as f64 / elapsed.as_secs_f64()),
     );
     if let (Some(warmed), Some(end)) = (
-        samples.iter().find(|s| s.trials >= args.warmup * args.axes as u64),
+        samples
+            .iter()
+            .find(|s| s.trials >= args.warmup * args.axes as u64),
         samples.last(),
     ) {
         figure_row("VmRSS MB after warm-up", &mb(warmed.rss_kb));

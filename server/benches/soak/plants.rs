@@ -73,6 +73,7 @@ impl Plant {
                 iteration: input.iteration,
                 y: trial.y,
                 y_clean: Some(trial.y_clean),
+                drive: None,
             };
             let sent = Instant::now();
             let reply = self.next(report.into()).await?;
@@ -100,7 +101,11 @@ impl Plant {
             .with_context(|| format!("axis {}", self.axis))?;
         match reply {
             Message::NextInput(next) => Ok(next),
-            other => bail!("axis {}: expected NextInput, got {}", self.axis, other.name()),
+            other => bail!(
+                "axis {}: expected NextInput, got {}",
+                self.axis,
+                other.name()
+            ),
         }
     }
 }
