@@ -1,7 +1,9 @@
 //! `ilc-client export`: the learned (current) input of one axis as CSV.
 
 use ilc_link::Link;
-use ilc_proto::{AxisDefinition, ConfigRequest, ExportRequest, NextInput, ReferenceSpec};
+use ilc_proto::{
+    AxisConfig, AxisDefinition, ConfigRequest, ExportRequest, NextInput, ReferenceSpec,
+};
 
 use crate::connect;
 use crate::Error;
@@ -14,14 +16,20 @@ pub async fn fetch(link: &Link, axis: &str) -> Result<NextInput, Error> {
     connect::request(link, &link.keys().export(axis), request.into()).await
 }
 
-/// The axis's sample period, from its definition on the server (`ConfigRequest`).
-pub async fn fetch_sample_period(link: &Link, axis: &str) -> Result<f64, Error> {
+/// The axis's definition on the server (`ConfigRequest`): its reference, law and limits.
+pub async fn fetch_config(link: &Link, axis: &str) -> Result<AxisConfig, Error> {
+    ilc_proto::validate_axis_id(axis).map_err(|e| Error::Input(e.to_string()))?;
     let request = ConfigRequest {
         axis: axis.to_string(),
     };
     let definition: AxisDefinition =
         connect::request(link, &link.keys().status(axis), request.into()).await?;
-    let t = match definition.config.reference {
+    Ok(definition.config)
+}
+
+/// The axis's sample period, from its definition on the server.
+pub async fn fetch_sample_period(link: &Link, axis: &str) -> Result<f64, Error> {
+    let t = match fetch_config(link, axis).await?.reference {
         ReferenceSpec::Chirp { sample_period, .. }
         | ReferenceSpec::Samples { sample_period, .. } => sample_period,
     };

@@ -296,12 +296,12 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let mut axes = Vec::with_capacity(axis.len());
             for id in axis {
-                let status = status::fetch(&link, Some(&id)).await?.remove(0);
+                let config = export::fetch_config(&link, &id).await?;
                 let records = history::fetch(&link, &id, 1, None).await?;
                 axes.push(plot::AxisTrials {
                     axis: id,
-                    law: status.law,
-                    samples: status.n,
+                    law: config.law.name().to_string(),
+                    reference: plot::describe_reference(&config.reference),
                     records,
                 });
             }

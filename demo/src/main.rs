@@ -114,10 +114,11 @@ async fn main() -> anyhow::Result<()> {
     let floor = (cli.noise > 0.0).then_some(cli.noise);
     let mut all = Vec::new();
     for status in rows.iter().filter_map(|row| row.status.as_ref()) {
+        let config = ilc_client::export::fetch_config(&link, &status.id).await?;
         all.push(ilc_client::plot::AxisTrials {
             axis: status.id.clone(),
             law: status.law.clone(),
-            samples: status.n,
+            reference: ilc_client::plot::describe_reference(&config.reference),
             records: ilc_client::history::fetch(&link, &status.id, 1, None).await?,
         });
     }

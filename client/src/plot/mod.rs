@@ -18,7 +18,7 @@ use std::path::Path;
 
 use crate::Error;
 
-pub use rms::{check_request, render_svg, AxisTrials};
+pub use rms::{check_request, describe_reference, render_svg, AxisTrials};
 
 /// What `ilc-client plot` draws.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

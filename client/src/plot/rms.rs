@@ -21,9 +21,29 @@ const FONT: u32 = 16;
 pub struct AxisTrials {
     pub axis: String,
     pub law: String,
-    /// Samples per trial.
-    pub samples: u32,
+    /// The reference, as [`describe_reference`] puts it.
+    pub reference: String,
     pub records: Vec<TrialRecord>,
+}
+
+/// A reference in a few words for a title: "chirp 0–100 Hz, 2000 samples at 1 ms", or
+/// "2000 samples at 1 ms" for one given sample by sample.
+pub fn describe_reference(spec: &ilc_proto::ReferenceSpec) -> String {
+    use ilc_proto::ReferenceSpec::*;
+    let at = |n: usize, t: f64| format!("{n} samples at {} ms", t * 1e3);
+    match spec {
+        Chirp {
+            f0,
+            f1,
+            n,
+            sample_period,
+            ..
+        } => format!("chirp {f0}–{f1} Hz, {}", at(*n, *sample_period)),
+        Samples {
+            sample_period,
+            values,
+        } => at(values.len(), *sample_period),
+    }
 }
 
 /// Refuses, before anything is fetched, a floor that cannot be drawn and an axis asked for twice.
@@ -133,7 +153,8 @@ fn panel<'a>(
     }
 }
 
-/// "E_rms per trial: axis x, law ag-mfiic, 2000 samples, noise floor A = 0.1".
+/// "E_rms per trial: axis x, law ag-mfiic, chirp 0–100 Hz, 2000 samples at 1 ms, noise floor
+/// A = 0.1"; the reference only if all axes share it.
 fn title(axes: &[AxisTrials], floor: Option<f64>) -> String {
     let mut parts = Vec::new();
     match axes {
@@ -146,10 +167,10 @@ fn title(axes: &[AxisTrials], floor: Option<f64>) -> String {
             parts.push(format!("axes {}", ids.join(", ")));
         }
     }
-    let mut samples: Vec<u32> = axes.iter().map(|a| a.samples).collect();
-    samples.dedup();
-    if let [n] = samples[..] {
-        parts.push(format!("{n} samples"));
+    let mut references: Vec<&str> = axes.iter().map(|a| a.reference.as_str()).collect();
+    references.dedup();
+    if let [reference] = references[..] {
+        parts.push(reference.to_string());
     }
     if let Some(a) = floor {
         parts.push(format!("noise floor A = {a}"));
@@ -176,9 +197,23 @@ mod tests {
         AxisTrials {
             axis: id.into(),
             law: law.into(),
-            samples: 2000,
+            reference: "chirp 0–100 Hz, 2000 samples at 1 ms".into(),
             records,
         }
+    }
+
+    #[test]
+    fn a_reference_is_described_by_its_band_samples_and_period() {
+        let chirp = ilc_proto::ReferenceSpec::paper_chirp(100.0);
+        assert_eq!(
+            describe_reference(&chirp),
+            "chirp 0–100 Hz, 2000 samples at 1 ms"
+        );
+        let samples = ilc_proto::ReferenceSpec::Samples {
+            sample_period: 5e-4,
+            values: vec![0.0; 3],
+        };
+        assert_eq!(describe_reference(&samples), "3 samples at 0.5 ms");
     }
 
     /// E_rms falling from 1 to `level` with a little wobble, over `n` trials.
@@ -203,7 +238,8 @@ mod tests {
         let title = &texts(&svg)[0].content;
         assert_eq!(
             title,
-            "E_rms per trial: axis x, law ag-mfiic, 2000 samples, noise floor A = 0.1"
+            "E_rms per trial: axis x, law ag-mfiic, chirp 0–100 Hz, 2000 samples at 1 ms, noise \
+             floor A = 0.1"
         );
         let none = render_svg(&[axis("x", "mfiic", settling(0.1, 50, false))], None).unwrap();
         assert!(!texts(&none)[0].content.contains("floor"));
@@ -316,7 +352,8 @@ mod tests {
         let texts = texts(&svg);
         assert_eq!(
             texts[0].content,
-            "E_rms per trial: axes frf, ag, mf, 2000 samples, noise floor A = 0.1"
+            "E_rms per trial: axes frf, ag, mf, chirp 0–100 Hz, 2000 samples at 1 ms, noise \
+             floor A = 0.1"
         );
         for label in [
             "frf (ag-frf)",
