@@ -25,6 +25,14 @@
 //! pieces would otherwise never be cut off, their number would grow with k and the programme
 //! with N² (minutes per input at N = 2^20).
 //!
+//! Even on [a, b] the pieces last (b − a)/s steps, so a slew limit fine against the range
+//! keeps about min(k, (b − a)/(2s)) of them: 459 k samples with s = 7·10⁻¹⁶ ran for minutes
+//! (found by fuzzing CreateAxis). Past [`MAX_PIECES`] the derivative is coarsened: each two
+//! neighbouring pieces become their chord, which is still increasing and continuous where
+//! they were, so the programme costs O(N·MAX_PIECES) and its result is the projection up to
+//! that approximation of f' (the last pass still makes it meet the limits exactly). Inputs
+//! that never need that many pieces are projected exactly as before.
+//!
 //! **The trust region** enters through its multiplier λ ≥ 0: minimising ‖u − p‖² + λ‖u − u⁻‖²
 //! over B ∩ S is projecting q_t = u⁻ + t(p − u⁻), t = 1/(1 + λ), onto B ∩ S, and
 //! RMS(P_{B∩S}(q_t) − u⁻) grows with t. So P_C(p) = P_{B∩S}(q_t) for the largest t ∈ [0, 1]
@@ -137,7 +145,12 @@ pub struct Envelope {
     pieces: Vec<Piece>,
     next: Vec<Piece>,
     minimisers: Vec<f64>,
+    /// [`MAX_PIECES`], but for tests that compare with the exact programme.
+    max_pieces: usize,
 }
+
+/// Most pieces the box-and-slew programme keeps before it coarsens its derivative.
+const MAX_PIECES: usize = 512;
 
 /// f'(x) = a·x + b on [x0, x1]: one piece of a derivative in the dynamic programme.
 #[derive(Debug, Clone, Copy)]
@@ -178,6 +191,7 @@ impl Envelope {
             target: Vec::new(),
             feasible: Vec::new(),
             pieces: Vec::new(),
+            max_pieces: MAX_PIECES,
             next: Vec::new(),
             minimisers: Vec::new(),
         })
@@ -388,6 +402,9 @@ impl Envelope {
                     });
                 }
             }
+            if pieces.len() > self.max_pieces {
+                coarsen(&mut pieces);
+            }
         }
         let n = u.len();
         u[n - 1] = zero_of(&pieces);
@@ -455,6 +472,32 @@ impl Piece {
             b: self.b - self.a * by,
         }
     }
+}
+
+/// Halves the pieces: each two neighbours become the chord from the first's start to the
+/// second's end, so the derivative stays increasing and keeps its values at the chords' ends.
+fn coarsen(pieces: &mut Vec<Piece>) {
+    let at = |p: &Piece, x: f64| p.a * x + p.b;
+    let mut kept = 0;
+    for i in (0..pieces.len()).step_by(2) {
+        let first = pieces[i];
+        let merged = match pieces.get(i + 1) {
+            Some(second) if second.x1 > first.x0 => {
+                let (y0, y1) = (at(&first, first.x0), at(second, second.x1));
+                let a = (y1 - y0) / (second.x1 - first.x0);
+                Piece {
+                    x0: first.x0,
+                    x1: second.x1,
+                    a,
+                    b: y0 - a * first.x0,
+                }
+            }
+            _ => first,
+        };
+        pieces[kept] = merged;
+        kept += 1;
+    }
+    pieces.truncate(kept);
 }
 
 /// Where an increasing piecewise-linear derivative crosses zero: the minimiser of its convex

@@ -20,13 +20,33 @@ impl<T: Send + 'static> IntoHandler<T> for QuietFifo {
     type Handler = flume::Receiver<T>;
 
     fn into_handler(self) -> (Callback<T>, Self::Handler) {
-        let (sender, receiver) = flume::bounded(CAPACITY);
-        let callback = move |t| {
-            // Err only when the receiver is gone.
-            let _ = sender.send(t);
-        };
-        (Callback::from(callback), receiver)
+        quiet(flume::bounded(CAPACITY))
     }
+}
+
+/// [`QuietFifo`] without a bound, for a query whose replies may come before its `get`
+/// returns: Zenoh answers a liveliness query for the session's own tokens inline, and a
+/// bounded channel then fills before anyone reads it and holds the query to its timeout (a
+/// server claiming 1000 axes took 60 s to start).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct QuietUnbounded;
+
+impl<T: Send + 'static> IntoHandler<T> for QuietUnbounded {
+    type Handler = flume::Receiver<T>;
+
+    fn into_handler(self) -> (Callback<T>, Self::Handler) {
+        quiet(flume::unbounded())
+    }
+}
+
+fn quiet<T: Send + 'static>(
+    (sender, receiver): (flume::Sender<T>, flume::Receiver<T>),
+) -> (Callback<T>, flume::Receiver<T>) {
+    let callback = move |t| {
+        // Err only when the receiver is gone.
+        let _ = sender.send(t);
+    };
+    (Callback::from(callback), receiver)
 }
 
 #[cfg(test)]
@@ -42,5 +62,15 @@ mod tests {
         assert_eq!(receiver.try_recv(), Ok(2));
         drop(receiver);
         callback.call(3);
+    }
+
+    #[test]
+    fn unbounded_takes_more_than_the_bound_before_anyone_reads() {
+        let (callback, receiver) = IntoHandler::<usize>::into_handler(QuietUnbounded);
+        for i in 0..4 * CAPACITY {
+            callback.call(i);
+        }
+        assert_eq!(receiver.len(), 4 * CAPACITY);
+        assert_eq!(receiver.try_recv(), Ok(0));
     }
 }

@@ -14,5 +14,5 @@ pub mod security;
 pub use args::{parse_cfg, LinkArgs};
 pub use config::{LinkConfig, Mode, DEFAULT_TIMEOUT};
 pub use error::Error;
-pub use handler::QuietFifo;
+pub use handler::{QuietFifo, QuietUnbounded};
 pub use link::Link;

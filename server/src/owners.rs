@@ -399,7 +399,7 @@ impl Owners {
             .liveliness()
             .get(key_expr)
             .timeout(self.timeout)
-            .with(ilc_link::QuietFifo)
+            .with(ilc_link::QuietUnbounded)
             .await
             .map_err(|e| zenoh_err(&format!("query liveliness {key_expr}"), e))?;
         let deadline = Instant::now() + self.timeout + Duration::from_millis(200);

@@ -212,6 +212,9 @@ async fn claim_axes(
         axes.into_iter().map(|a| (a.id().to_string(), a)).collect();
     let owners = &registry.owners;
     let mut out = Vec::new();
+    // The axes new to the store go in one commit: one fsync, not one per axis (a file of
+    // 1000 axes took longer than 30 s to start, committing them one by one).
+    let mut created = Vec::new();
     for claimed in owners.claim(&ids).await? {
         match claimed {
             Claimed::Refused { axis, owner } => owners.refuse(&axis, &owner).await?,
@@ -222,16 +225,18 @@ async fn claim_axes(
                 if stored.contains(axis.id()) {
                     tracing::info!(axis = axis.id(), "resumed from the store");
                 } else {
-                    let write = Write::Axis {
+                    created.push(Write::Axis {
                         id: axis.id().to_string(),
                         stored: axis.stored()?,
-                    };
-                    registry.shared.committer.commit(vec![write]).await?;
+                    });
                     tracing::info!(axis = axis.id(), "created from the configuration");
                 }
                 out.push((axis, won));
             }
         }
+    }
+    if !created.is_empty() {
+        registry.shared.committer.commit(created).await?;
     }
     Ok(out)
 }

@@ -216,3 +216,61 @@ fn a_wide_or_open_box_keeps_the_programme_small() {
     // (max p − min p)/s = 10 here; on the open box the count grew to about N.
     assert!(env.pieces.len() <= 64, "{} pieces", env.pieces.len());
 }
+
+/// A slew limit fine against the range kept a piece per sample alive: 459 k samples with
+/// s = 7·10⁻¹⁶ ran for minutes (found by fuzzing CreateAxis). Coarsened past MAX_PIECES,
+/// the programme stays small and its result meets the limits.
+#[test]
+fn a_slew_limit_fine_against_the_range_keeps_the_programme_small() {
+    let n = 200_000;
+    let mut env = Envelope::new(&limits(-2.0, 5.9e-39, Some(7.1e-16), None)).unwrap();
+    let mut u = crate::reference::chirp(1.0, 0.0, 100.0, n, 1e-3);
+    env.project(&mut u, None).unwrap();
+    assert_eq!(env.check(&u, None), Ok(()));
+    assert!(
+        env.pieces.len() <= MAX_PIECES,
+        "{} pieces",
+        env.pieces.len()
+    );
+}
+
+/// Where the programme needs more than MAX_PIECES pieces, the coarsened one lands next to the
+/// exact projection: no sample further than 1e-3 (the range is 2), and the distance to p
+/// within a millionth of the exact one's.
+#[test]
+fn the_coarsened_programme_is_close_to_the_exact_projection() {
+    let n = 20_000;
+    let lim = limits(-1.0, 1.0, Some(2e-4), None);
+    let p = crate::reference::chirp(1.5, 0.0, 40.0, n, 1e-3);
+    let mut exact = Envelope::new(&lim).unwrap();
+    exact.max_pieces = usize::MAX;
+    let mut want = p.clone();
+    exact.project(&mut want, None).unwrap();
+    assert!(
+        exact.pieces.len() > 4 * MAX_PIECES,
+        "the exact programme needs {} pieces, too few to test coarsening",
+        exact.pieces.len()
+    );
+    let mut env = Envelope::new(&lim).unwrap();
+    let mut got = p.clone();
+    env.project(&mut got, None).unwrap();
+    assert_eq!(env.check(&got, None), Ok(()));
+    let worst = got
+        .iter()
+        .zip(&want)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-3, "max |coarse − exact| = {worst}");
+    let dist = |u: &[f64]| {
+        u.iter()
+            .zip(&p)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+    };
+    let (d_got, d_want) = (dist(&got), dist(&want));
+    assert!(
+        d_got >= d_want * (1.0 - 1e-12),
+        "{d_got} below the exact {d_want}"
+    );
+    assert!(d_got <= d_want * (1.0 + 1e-6), "{d_got} vs exact {d_want}");
+}
