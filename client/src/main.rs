@@ -280,8 +280,11 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let (axis, trial) = (&axis[0], trial.expect("checked before connecting"));
             let s = signals::fetch_signals(&link, axis, run, trial).await?;
-            let law = status::fetch(&link, Some(axis)).await?.remove(0).law;
-            plot::write_svg(&output, &plot::trial_svg(&s, what, Some(&law))?)?;
+            let config = export::fetch_config(&link, axis).await?;
+            plot::write_svg(
+                &output,
+                &plot::trial_svg(&s, what, Some(config.law.name()))?,
+            )?;
             println!(
                 "axis {axis}: plotted {what} of trial {trial} (run {}) to {}",
                 s.run,

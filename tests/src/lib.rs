@@ -225,6 +225,11 @@ impl Rig {
         Ok(server)
     }
 
+    /// The server's `state_dir`, as this rig's configuration gives it.
+    pub fn state_dir(&self) -> PathBuf {
+        self.dir.path().join("state")
+    }
+
     /// An `ilc-plant-sim` (or other binary) command already pointed at this server (or at
     /// its router).
     pub fn command(&self, binary_name: &str, args: &[&str]) -> Command {

@@ -25,6 +25,11 @@ pub fn proc_status_kb(pid: u32, field: &str) -> Result<u64> {
         .with_context(|| format!("no {field} in /proc/{pid}/status"))
 }
 
+/// The size of a file in MB (10^6 bytes); 0 if it is not there.
+pub fn file_mb(path: &std::path::Path) -> f64 {
+    std::fs::metadata(path).map_or(0.0, |m| m.len() as f64 / 1e6)
+}
+
 /// The least-squares line through a series.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Line {

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::bail;
 use ilc_proto::{HistoryRequest, Message};
-use ilc_tests::measure::proc_status_kb;
+use ilc_tests::measure::{file_mb, proc_status_kb};
 use ilc_tests::{axis_toml, Rig};
 
 use crate::in_process::client_of;
@@ -76,13 +76,7 @@ pub async fn memory(args: &Args, scratch: &Path) -> anyhow::Result<Memory> {
     tokio::time::sleep(Duration::from_millis(500)).await;
     let rss = proc_status_kb(pid, "VmRSS")?;
     let hwm = proc_status_kb(pid, "VmHWM")?;
-    let store_mb = std::fs::metadata(
-        rig.dir
-            .path()
-            .join("state")
-            .join(ilc_server::store::DB_FILE),
-    )
-    .map_or(0.0, |m| m.len() as f64 / 1e6);
+    let store_mb = file_mb(&rig.state_dir().join(ilc_server::store::DB_FILE));
     Arc::try_unwrap(link)
         .map_err(|_| anyhow::anyhow!("link still shared"))?
         .close()

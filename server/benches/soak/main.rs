@@ -30,7 +30,7 @@ use std::time::{Duration, Instant};
 use anyhow::bail;
 use clap::Parser;
 use ilc_link::{Link, LinkConfig};
-use ilc_tests::measure::{proc_status_kb, Line};
+use ilc_tests::measure::{file_mb, proc_status_kb, Line};
 use ilc_tests::{axis_toml, Rig};
 
 use crate::report::{
@@ -126,13 +126,7 @@ async fn main() -> anyhow::Result<()> {
     let samples = sampler.finish()?;
     let round_trips = round_trips?;
     let hwm_kb = proc_status_kb(pid, "VmHWM")?;
-    let store_mb = std::fs::metadata(
-        rig.dir
-            .path()
-            .join("state")
-            .join(ilc_server::store::DB_FILE),
-    )
-    .map_or(0.0, |m| m.len() as f64 / 1e6);
+    let store_mb = file_mb(&rig.state_dir().join(ilc_server::store::DB_FILE));
     Arc::try_unwrap(link)
         .map_err(|_| anyhow::anyhow!("link still shared"))?
         .close()
