@@ -11,6 +11,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 
 pub mod measure;
+pub mod python_env;
 
 /// Path of a workspace binary, built (once per test process) as `cargo test --workspace`
 /// builds it: the packages' own integration tests make cargo build their binaries, and asking
@@ -31,14 +32,14 @@ pub fn binary(name: &str) -> PathBuf {
     dir.join(name)
 }
 
-fn workspace_root() -> PathBuf {
+pub fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .unwrap()
         .to_path_buf()
 }
 
-fn target_dir() -> PathBuf {
+pub fn target_dir() -> PathBuf {
     std::env::var_os("CARGO_TARGET_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| workspace_root().join("target"))

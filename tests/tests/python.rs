@@ -5,8 +5,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
-const INSTALL: &str = "python3 -m pip install ./python pytest (as .ci/run does)";
-
 fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
@@ -54,30 +52,12 @@ fn python_zenoh_is_pinned_to_the_release_cargo_locks() {
 #[test]
 fn the_python_package_passes_its_tests() {
     let root = repo_root();
-    let pin = python_zenoh_pin(&root);
-    let check = format!(
-        "import importlib.metadata as m, sys\n\
-         missing = []\n\
-         for dist in ('ilc', 'eclipse-zenoh', 'numpy', 'pytest'):\n\
-         \x20   try: m.version(dist)\n\
-         \x20   except m.PackageNotFoundError: missing.append(dist)\n\
-         if missing: sys.exit('not installed: ' + ', '.join(missing))\n\
-         if m.version('eclipse-zenoh') != '{pin}': sys.exit('eclipse-zenoh ' + m.version('eclipse-zenoh') + ' is installed, python/pyproject.toml pins {pin}')\n"
-    );
-    let out = Command::new("python3")
-        .args(["-c", &check])
-        .output()
-        .expect("python3 could not be started");
-    assert!(
-        out.status.success(),
-        "the Python package cannot be tested: {}install it with {INSTALL}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let python = ilc_tests::python_env::ready().unwrap_or_else(|e| panic!("{e:#}"));
 
     let dir = tempfile::tempdir().unwrap();
     let samples = dir.path().join("samples.json");
     std::fs::write(&samples, ilc_proto::samples::json()).unwrap();
-    let mut pytest = Command::new("python3");
+    let mut pytest = Command::new(&python);
     pytest
         .args([
             "-m",
