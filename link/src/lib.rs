@@ -9,9 +9,10 @@ mod error;
 mod handler;
 mod link;
 pub mod logging;
+pub mod pipe;
 pub mod security;
 
-pub use args::{parse_cfg, LinkArgs};
+pub use args::{parse_cfg, undescribed, LinkArgs};
 pub use config::{LinkConfig, Mode, DEFAULT_TIMEOUT};
 pub use error::Error;
 pub use handler::{QuietFifo, QuietUnbounded};

@@ -25,8 +25,11 @@ const ZENOH_FALSE_ALARMS: &str = "zenoh::net::routing::hat::client::token=off";
 /// `default_level` with zenoh at error level; ANSI colours only when stderr is a terminal
 /// (and `NO_COLOR` is not set), so piped or redirected logs stay plain text.
 ///
+/// A closed stdout ends the binary quietly ([`crate::pipe`]).
+///
 /// Panics if a global subscriber is already installed (call it once, first thing in `main`).
 pub fn init(default_level: Level) {
+    crate::pipe::quiet_on_closed_stdout();
     tracing_subscriber::fmt()
         .with_env_filter(filter(
             default_level,

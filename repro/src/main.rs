@@ -1,5 +1,6 @@
 //! `ilc-repro`: runs the paper's study (or a scenario file) and writes tables, CSVs and figures.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -72,8 +73,8 @@ fn main() -> Result<()> {
     written.extend(output::write_csvs(&study, &rows, &args.out)?);
     written.extend(figures::write_figures(&study, &args.out)?);
 
-    println!(
-        "scenario `{}`: {} settings × {} laws × {} seed(s) × {} trials, {:?} mode",
+    let mut report = format!(
+        "scenario `{}`: {} settings × {} laws × {} seed(s) × {} trials, {:?} mode\n",
         scenario.name,
         settings,
         scenario.laws.len(),
@@ -81,16 +82,25 @@ fn main() -> Result<()> {
         scenario.trials,
         scenario.mode
     );
-    print!("{}", tables::render(&study));
-    println!("\nwrote:");
+    report += &tables::render(&study);
+    report += "\nwrote:\n";
     for path in &written {
-        println!("  {}", path.display());
+        report += &format!("  {}\n", path.display());
     }
-    println!(
-        "wall time: {:.2} s ({:.2} s running trials on {} threads)",
+    report += &format!(
+        "wall time: {:.2} s ({:.2} s running trials on {} threads)\n",
         started.elapsed().as_secs_f64(),
         study_time.as_secs_f64(),
         rayon::current_num_threads()
     );
-    Ok(())
+    print_report(&report)
+}
+
+/// Prints the report; a closed stdout (`| head`) ends the run quietly with the conventional
+/// 141, as the other binaries do (ilc_link::pipe), since the files are written already.
+fn print_report(report: &str) -> Result<()> {
+    match std::io::stdout().lock().write_all(report.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(141),
+        other => other.context("writing the report to stdout"),
+    }
 }
