@@ -14,6 +14,8 @@ use ilc_plant_sim::{run_axis, LoopOptions, SimDrive};
 use ilc_server::{Server, ServerConfig};
 use tokio::task::JoinSet;
 
+mod verdict;
+
 /// Three laws side by side on the same motor, reference and noise: (axis id, law).
 const AXES: [(&str, &str); 3] = [("frf", "ag-frf"), ("ag", "ag-mfiic"), ("mf", "mfiic")];
 
@@ -131,9 +133,26 @@ async fn main() -> anyhow::Result<()> {
         ilc_client::plot::write_svg(&path, &ilc_client::plot::render_svg(axes, floor)?)?;
         println!("plot: {}", path.display());
     }
+    // The verdict last, where a reader's eye lands.
+    println!();
+    for axis in &all {
+        if let Some(line) = verdict::line(&axis.axis, &axis.law, &axis.records, floor) {
+            println!("{line}");
+        }
+    }
     if let Ok(link) = Arc::try_unwrap(link) {
         link.close().await?;
     }
     server.shutdown().await?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    /// Every flag and subcommand says what it is for in `--help`.
+    #[test]
+    fn every_flag_and_subcommand_has_a_description() {
+        let missing = ilc_link::undescribed(&<super::Cli as clap::CommandFactory>::command());
+        assert!(missing.is_empty(), "no description in --help: {missing:?}");
+    }
 }
