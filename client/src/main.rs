@@ -381,6 +381,13 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
 
 #[cfg(test)]
 mod tests {
+    /// Every flag and subcommand says what it is for in `--help`.
+    #[test]
+    fn every_flag_and_subcommand_has_a_description() {
+        let missing = ilc_link::undescribed(&super::command());
+        assert!(missing.is_empty(), "no description in --help: {missing:?}");
+    }
+
     use super::*;
 
     fn parse(args: &[&str]) -> Cli {

@@ -11,7 +11,9 @@ use crate::config::{LinkConfig, Mode};
 
 /// Flags win over environment variables, which win over the defaults handed to
 /// [`into_config`](Self::into_config) (for the server: its TOML file).
+/// They show under their own heading in every binary's `--help`.
 #[derive(Debug, Clone, Default, clap::Args)]
+#[command(next_help_heading = "Zenoh link")]
 pub struct LinkArgs {
     /// Key namespace [default: ilc]
     #[arg(long, env = "ILC_NAMESPACE")]
@@ -110,6 +112,31 @@ pub fn parse_cfg(arg: &str) -> Result<(String, String), String> {
         .insert_json5(key, value)
         .map_err(|e| format!("zenoh refuses `{key}` = `{value}`: {e}"))?;
     Ok((key.to_string(), value.to_string()))
+}
+
+/// Every flag, argument and subcommand of `cmd` (and of its subcommands) that `--help` would
+/// show without a description, as `path: name`; the binaries' tests want none.
+pub fn undescribed(cmd: &clap::Command) -> Vec<String> {
+    let mut missing = Vec::new();
+    collect_undescribed(cmd, cmd.get_name(), &mut missing);
+    missing
+}
+
+fn collect_undescribed(cmd: &clap::Command, path: &str, missing: &mut Vec<String>) {
+    let blank =
+        |s: Option<&clap::builder::StyledStr>| s.is_none_or(|s| s.to_string().trim().is_empty());
+    for arg in cmd.get_arguments().filter(|a| !a.is_hide_set()) {
+        if blank(arg.get_help()) && blank(arg.get_long_help()) {
+            missing.push(format!("{path}: {}", arg.get_id()));
+        }
+    }
+    for sub in cmd.get_subcommands().filter(|s| !s.is_hide_set()) {
+        let sub_path = format!("{path} {}", sub.get_name());
+        if blank(sub.get_about()) && blank(sub.get_long_about()) {
+            missing.push(sub_path.clone());
+        }
+        collect_undescribed(sub, &sub_path, missing);
+    }
 }
 
 #[cfg(test)]

@@ -375,6 +375,13 @@ async fn open_link(config: LinkConfig, backoff: Backoff) -> anyhow::Result<Link>
 
 #[cfg(test)]
 mod tests {
+    /// Every flag and subcommand says what it is for in `--help`.
+    #[test]
+    fn every_flag_and_subcommand_has_a_description() {
+        let missing = ilc_link::undescribed(&Cli::command());
+        assert!(missing.is_empty(), "no description in --help: {missing:?}");
+    }
+
     use super::*;
     use clap::CommandFactory;
 

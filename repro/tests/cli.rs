@@ -75,3 +75,37 @@ fn bad_arguments_fail_with_a_message_and_write_nothing() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/file.toml"));
     assert!(!out_dir.exists());
 }
+
+#[test]
+fn a_closed_stdout_ends_the_run_quietly_with_its_files_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = repro()
+        .args(["--trials", "120", "--laws", "mfiic", "--out"])
+        .arg(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(141), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(dir.path().join("mrms.csv").exists());
+}
+
+#[test]
+fn every_flag_has_a_description_in_help() {
+    let out = repro().arg("-h").output().unwrap();
+    let help = String::from_utf8_lossy(&out.stdout);
+    let flags: Vec<&str> = help
+        .lines()
+        .map(str::trim_start)
+        .filter(|l| l.starts_with('-'))
+        .collect();
+    assert!(flags.len() >= 5, "{help}");
+    for line in flags {
+        // clap puts the description two or more spaces after the flag on the same line.
+        assert!(line.contains("  "), "no description: `{line}` in\n{help}");
+    }
+}

@@ -83,3 +83,13 @@ async fn shutdown_signal() -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    /// Every flag and subcommand says what it is for in `--help`.
+    #[test]
+    fn every_flag_and_subcommand_has_a_description() {
+        let missing = ilc_link::undescribed(&<super::Cli as clap::CommandFactory>::command());
+        assert!(missing.is_empty(), "no description in --help: {missing:?}");
+    }
+}
