@@ -285,6 +285,65 @@ mod tests {
         }
     }
 
+    /// README.md's factory layout starts its servers from these files.
+    #[test]
+    fn the_shipped_shard_files_parse_into_disjoint_shards() {
+        let shards = [
+            include_str!("../../deploy/shard-a.toml"),
+            include_str!("../../deploy/shard-b.toml"),
+        ]
+        .map(|text| ServerConfig::parse(text, Path::new("/srv")).unwrap());
+        assert_eq!(shards[0].name, "shard-a");
+        assert_eq!(shards[1].name, "shard-b");
+        for shard in &shards {
+            assert_eq!(shard.link.mode, Mode::Client);
+            assert_eq!(shard.axes.len(), 4);
+        }
+        let ids = |c: &ServerConfig| c.axes.iter().map(|a| a.id.clone()).collect::<Vec<_>>();
+        assert_eq!(ids(&shards[0]), ["x0", "x1", "x2", "x3"]);
+        assert_eq!(ids(&shards[1]), ["y0", "y1", "y2", "y3"]);
+    }
+
+    /// The example's limits are for a motor, not a toy: on the eq. 19 motor its axes learn to
+    /// the noise floor, and the limits guard without binding on the learned inputs.
+    #[test]
+    fn the_example_axes_learn_to_the_floor_within_their_limits() {
+        use ilc_core::plant::{OutputNoise, SimulatedPlant, TransferFunction, TrialMode};
+        use ilc_core::trial_loop::{run_with, RunOptions};
+
+        let c = ServerConfig::parse(EXAMPLE, Path::new("/etc/ilc")).unwrap();
+        let noise = 0.1;
+        for axis in &c.axes {
+            let r = ilc_core::reference::samples(&axis.reference).unwrap();
+            let plant = SimulatedPlant::new(
+                TransferFunction::linear_motor(),
+                TrialMode::Periodic,
+                OutputNoise::new(noise, 1),
+                r.len(),
+            )
+            .unwrap();
+            let mut law = ilc_core::law::build(&axis.law, &r).unwrap();
+            let options = RunOptions {
+                limits: axis.limits,
+                ..RunOptions::default()
+            };
+            let run = run_with(law.as_mut(), &plant, &r, 300, options).unwrap();
+            let tail = &run.e_rms[200..];
+            let mean = tail.iter().sum::<f64>() / tail.len() as f64;
+            assert!(
+                mean < 1.15 * noise,
+                "axis {}: E_rms {mean:.4} over trials 201-300, floor {noise}",
+                axis.id
+            );
+            assert!(
+                run.clamps.inputs < 30,
+                "axis {}: the limits bound {} of 300 inputs",
+                axis.id,
+                run.clamps.inputs
+            );
+        }
+    }
+
     #[test]
     fn the_name_defaults_to_main_and_must_fit_a_key() {
         let parse = |text: &str| ServerConfig::parse(text, Path::new("."));
