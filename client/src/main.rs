@@ -45,6 +45,7 @@ enum Command {
     },
     /// Per-trial records of one axis
     History {
+        /// The axis, by id
         #[arg(long)]
         axis: String,
         /// First trial [default: 1]
@@ -62,6 +63,7 @@ enum Command {
     },
     /// The signals of one recorded trial: t (seconds), r, u, y, e = r − y
     Signals {
+        /// The axis, by id
         #[arg(long)]
         axis: String,
         /// The trial (iteration)
@@ -94,11 +96,13 @@ enum Command {
         /// E_rms = A [default: none drawn]
         #[arg(long, value_name = "A")]
         floor: Option<f64>,
+        /// Write the plot to this SVG file
         #[arg(short, long, value_name = "FILE.svg")]
         output: PathBuf,
     },
     /// The learned input of one axis as CSV (`k,t_s,u`)
     Export {
+        /// The axis, by id
         #[arg(long)]
         axis: String,
         /// The sample period T in seconds for the time column t = k·T [default: the axis's,
@@ -120,6 +124,7 @@ enum AxisCommand {
     Create(Box<CreateArgs>),
     /// Start an axis again from iteration 1, keeping its trials so far as an archived run
     Reset {
+        /// The axis, by id
         #[arg(long)]
         axis: String,
         /// Reset without asking (needed at a terminal)
@@ -128,16 +133,19 @@ enum AxisCommand {
     },
     /// Stop learning and keep answering with the current input
     Hold {
+        /// The axis, by id
         #[arg(long)]
         axis: String,
     },
     /// Learn again from the next trial of a held axis
     Resume {
+        /// The axis, by id
         #[arg(long)]
         axis: String,
     },
     /// One row per run of an axis: the archived ones, then the run in progress
     Runs {
+        /// The axis, by id
         #[arg(long)]
         axis: String,
         /// JSON (an array of run summaries) instead of the table
