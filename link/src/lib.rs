@@ -10,6 +10,7 @@ mod handler;
 mod link;
 pub mod logging;
 pub mod security;
+pub mod transport;
 
 pub use args::{parse_cfg, LinkArgs};
 pub use config::{LinkConfig, Mode, DEFAULT_TIMEOUT};

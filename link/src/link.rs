@@ -268,6 +268,7 @@ fn zenoh_config(config: &LinkConfig) -> Result<zenoh::Config, Error> {
         insert(&mut z, "connect/timeout_ms", &ms)?;
         insert(&mut z, "connect/exit_on_failure", "true")?;
     }
+    crate::transport::apply(&mut z)?;
     for (key, value) in &config.cfg {
         z.insert_json5(key, value)
             .map_err(|e| Error::Config(format!("--cfg {key}:{value}: {e}")))?;

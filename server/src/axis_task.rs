@@ -2,9 +2,10 @@
 //! requests for different axes never wait on each other.
 //!
 //! The trial path has two hand-offs. The query arrives on Zenoh's thread and goes straight into
-//! this axis's queue (one); the task learns inline (the step takes tens of µs), encodes the
-//! stored state and the reply, and hands both with the query to the committer (two), which
-//! replies to its whole batch itself after the one fsync. The task waits for that commit
+//! this axis's queue (one); the task learns, inline when the step is cheap (tens of µs) and on
+//! the bounded learning pool when it is not ([`crate::learning`]), encodes the stored state
+//! and the reply, and hands both with the query to the committer (two), which has each reply
+//! of its batch sent after the one fsync ([`crate::replies`]). The task waits for that commit
 //! before it takes the next request, so what it answers from is always what is stored; if the
 //! commit fails it goes back to the stored state and answers with the error.
 
@@ -21,6 +22,7 @@ use zenoh::query::Query;
 use crate::axis::{Axis, Outcome};
 use crate::clock::unix_ms;
 use crate::committer::{Committer, Reply};
+use crate::learning::{LearningPool, StepCost};
 use crate::presence::Presence;
 use crate::store::{encode_signals, Store, Write};
 use crate::Error;
@@ -54,6 +56,8 @@ pub struct Shared {
     pub server: String,
     /// Store each accepted trial's u, y and drive report ([`crate::store::TrialSignals`]).
     pub keep_signals: bool,
+    /// Where heavy learning steps run, apart from the async workers.
+    pub learning: LearningPool,
 }
 
 /// Talks to one axis task; cheap to clone. The task ends when every handle is dropped.
@@ -147,16 +151,29 @@ impl AxisHandle {
 /// A queued query whose axis task has gone (shutdown) still gets an answer.
 async fn refuse_closed(command: Command) {
     if let Command::Trial(_, query) | Command::Input(query) = command {
-        reply(&query, error_bytes(&Error::ShuttingDown)).await;
+        reply(query, error_bytes(&Error::ShuttingDown));
     }
 }
 
 async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
+    let mut cost = StepCost::default();
     while let Some(command) = rx.recv().await {
         // Replies go to queries that may have timed out; a closed channel is no error.
         match command {
             Command::Trial(report, query) => {
-                let (record, event) = trial(&mut axis, &report, query, &shared).await;
+                let now = unix_ms();
+                shared.presence.report(axis.id(), now);
+                let samples = axis.current().u.len();
+                let keep_signals = shared.keep_signals;
+                let ((back, report), stepped) = shared
+                    .learning
+                    .run(&mut cost, samples, (axis, report), move |(axis, report)| {
+                        step(axis, report, now, keep_signals)
+                    })
+                    .await;
+                axis = back;
+                let (record, event) =
+                    trial(&mut axis, &report, now, stepped, query, &shared).await;
                 if let Some(record) = record {
                     publish(axis.id(), progress(&axis, record), &shared).await;
                 }
@@ -167,7 +184,7 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
             }
             Command::Input(query) => {
                 shared.presence.report(axis.id(), unix_ms());
-                reply(&query, input_bytes(axis.current())).await;
+                reply(query, input_bytes(axis.current()));
             }
             Command::Current(reply) => {
                 let _ = reply.send(axis.current().clone());
@@ -198,18 +215,44 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
     tracing::debug!(axis = axis.id(), "axis task finished");
 }
 
-/// Learns from `report` and has it stored and answered; returns the record of a trial that
-/// was new and is now stored, and the event it caused (a hold, a plant change, or a conflict
-/// that was refused and counted), if it did.
+/// What [`step`] made of a report: the outcome and, for an accepted trial, the store's
+/// writes and the encoded reply.
+struct Stepped {
+    outcome: Result<Outcome, Error>,
+    prepared: Option<Result<(Vec<Write>, Vec<u8>), Error>>,
+}
+
+/// The CPU-heavy part of a trial, which may run on the learning pool: learning (with the
+/// projection) and encoding what an accepted trial stores and answers.
+fn step(axis: &mut Axis, report: &TrialReport, now: u64, keep_signals: bool) -> Stepped {
+    let outcome = axis.handle_report(report, now);
+    let prepared = match &outcome {
+        Ok(Outcome::Accepted { record, .. }) => {
+            Some(writes(axis, record, report, keep_signals).and_then(|writes| {
+                let bytes = encode_next_input(axis.current())?;
+                Ok((writes, bytes))
+            }))
+        }
+        _ => None,
+    };
+    Stepped { outcome, prepared }
+}
+
+/// Has the trial [`step`] learned from stored and answered; returns the record of a trial
+/// that was new and is now stored, and the event it caused (a hold, a plant change, or a
+/// conflict that was refused and counted), if it did.
 async fn trial(
     axis: &mut Axis,
     report: &TrialReport,
+    now: u64,
+    stepped: Stepped,
     query: Query,
     shared: &Shared,
 ) -> (Option<TrialRecord>, Option<AxisEvent>) {
-    let now = unix_ms();
-    shared.presence.report(axis.id(), now);
-    let mut outcome = axis.handle_report(report, now);
+    let Stepped {
+        mut outcome,
+        prepared,
+    } = stepped;
     if let Ok(Outcome::Older { iteration }) = outcome {
         outcome = recorded_hash(shared, axis.id().to_string(), axis.run(), iteration)
             .await
@@ -217,7 +260,7 @@ async fn trial(
     }
     let (record, event) = match outcome {
         Ok(Outcome::Current | Outcome::Older { .. }) => {
-            reply(&query, input_bytes(axis.current())).await;
+            reply(query, input_bytes(axis.current()));
             return (None, None);
         }
         Ok(Outcome::Conflict { trial, conflicts }) => {
@@ -231,14 +274,11 @@ async fn trial(
         Ok(Outcome::Accepted { record, event }) => (record, event),
         Err(e) => {
             tracing::debug!(axis = axis.id(), "trial refused: {e}");
-            reply(&query, error_bytes(&e)).await;
+            reply(query, error_bytes(&e));
             return (None, None);
         }
     };
-    let prepared = writes(axis, &record, report, shared.keep_signals).and_then(|writes| {
-        let bytes = encode_next_input(axis.current())?;
-        Ok((writes, bytes))
-    });
+    let prepared = prepared.expect("an accepted trial was prepared by its step");
     let failed = match prepared {
         Ok((writes, bytes)) => match shared
             .committer
@@ -267,7 +307,7 @@ async fn trial(
     );
     back_to_stored(axis, shared);
     if let Some(query) = query {
-        reply(&query, error_bytes(&e)).await;
+        reply(query, error_bytes(&e));
     }
     (None, None)
 }
@@ -327,7 +367,7 @@ async fn conflict(
     );
     back_to_stored(axis, shared);
     if let Some(query) = query {
-        reply(&query, error_bytes(&e)).await;
+        reply(query, error_bytes(&e));
     }
     None
 }
@@ -384,10 +424,9 @@ fn error_bytes(e: &Error) -> Vec<u8> {
     codec::encode(&Message::from(ErrorReply::from(e))).unwrap_or_default()
 }
 
-async fn reply(query: &Query, bytes: Vec<u8>) {
-    if let Err(e) = query.reply(query.key_expr().clone(), bytes).await {
-        tracing::debug!(key = %query.key_expr(), "reply not sent: {e}");
-    }
+/// Sent off this task's worker ([`crate::replies`]); the task goes on at once.
+fn reply(query: Query, bytes: Vec<u8>) {
+    crate::replies::answer(&tokio::runtime::Handle::current(), query, bytes);
 }
 
 /// A publication on the axis's progress key; losing one is logged, not an error.

@@ -1,15 +1,17 @@
 //! Group commit: one thread owns the store's writes and commits every batch pending at that
 //! moment in a single transaction (one fsync), then answers each waiter. A trial's reply
-//! travels with its writes, and this thread sends it as soon as the batch is durable: the
-//! second and last hand-off of the trial path (see [`crate::axis_task`]).
+//! travels with its writes, and this thread hands it to its own sending thread as soon as the
+//! batch is durable: the second and last hand-off of the trial path (see
+//! [`crate::axis_task`]). It never sends itself, so a querier that stopped reading holds up no
+//! commit ([`crate::replies`]).
 
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use serde::Deserialize;
+use tokio::runtime::Handle;
 use tokio::sync::{mpsc, oneshot};
 use zenoh::query::Query;
-use zenoh::Wait;
 
 use crate::store::{Store, Write};
 use crate::Error;
@@ -53,11 +55,14 @@ pub struct Committer {
 }
 
 impl Committer {
+    /// Starts the thread; replies are sent on the blocking threads of the runtime it is
+    /// started in.
     pub fn start(store: Arc<Store>, durability: Durability) -> (Committer, JoinHandle<()>) {
         let (tx, rx) = mpsc::unbounded_channel();
+        let rt = Handle::current();
         let thread = std::thread::Builder::new()
             .name("ilc-committer".into())
-            .spawn(move || run(&store, durability, rx))
+            .spawn(move || run(&store, durability, rx, &rt))
             .expect("spawn the committer thread");
         (Committer { tx }, thread)
     }
@@ -98,9 +103,12 @@ impl Committer {
     }
 }
 
-fn run(store: &Store, durability: Durability, mut rx: mpsc::UnboundedReceiver<Job>) {
+fn run(store: &Store, durability: Durability, mut rx: mpsc::UnboundedReceiver<Job>, rt: &Handle) {
     let mut commits: u64 = 0;
+    // Replies still being sent; the thread ends only once they are.
+    let mut sending: Vec<tokio::task::JoinHandle<()>> = Vec::new();
     while let Some(first) = rx.blocking_recv() {
+        sending.retain(|s| !s.is_finished());
         let mut batch = vec![first];
         while let Ok(job) = rx.try_recv() {
             batch.push(job);
@@ -124,7 +132,7 @@ fn run(store: &Store, durability: Durability, mut rx: mpsc::UnboundedReceiver<Jo
             match &result {
                 Ok(()) => {
                     if let Some(reply) = job.reply {
-                        send(reply);
+                        sending.push(crate::replies::answer(rt, reply.query, reply.bytes));
                     }
                     let _ = job.done.send(Ok(()));
                 }
@@ -134,13 +142,8 @@ fn run(store: &Store, durability: Durability, mut rx: mpsc::UnboundedReceiver<Jo
             }
         }
     }
-}
-
-/// Blocking is right here: a reply inherits the query's congestion control (`Block` for this
-/// project's requests), and this thread is nobody's async worker.
-fn send(reply: Reply) {
-    let key = reply.query.key_expr().clone();
-    if let Err(e) = reply.query.reply(key, reply.bytes).wait() {
-        tracing::debug!("reply not sent: {e}");
+    for reply in sending {
+        // A reply that panicked was logged by tokio; nothing is left to wait for.
+        let _ = rt.block_on(reply);
     }
 }

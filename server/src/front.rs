@@ -19,7 +19,6 @@ use ilc_proto::{
 use tokio::sync::watch;
 use tokio::task::{JoinHandle, JoinSet};
 use zenoh::query::Query;
-use zenoh::Wait;
 
 use crate::registry::Registry;
 use crate::Error;
@@ -108,7 +107,7 @@ fn queue_trial(registry: &Registry, query: Query, rt: &tokio::runtime::Handle) {
     let key = query.key_expr().as_str().to_string();
     if keys.axis_of(&key).is_some_and(|axis| registry.defers(axis)) {
         // Ended unanswered, off Zenoh's thread: the other server's reply is the only one.
-        rt.spawn(async move { drop(query) });
+        crate::replies::end(rt, query);
         return;
     }
     let routed = decode(&query)
@@ -129,22 +128,21 @@ fn queue_trial(registry: &Registry, query: Query, rt: &tokio::runtime::Handle) {
     match routed {
         Ok((handle, Some(report))) => handle.queue_trial(report, query, rt),
         Ok((handle, None)) => handle.queue_input(query, rt),
-        Err(e) => {
-            rt.spawn(refuse(e, query));
-        }
+        Err(e) => refuse(e, query, rt),
     }
 }
 
-async fn refuse(e: Error, query: Query) {
+fn refuse(e: Error, query: Query, rt: &tokio::runtime::Handle) {
     tracing::debug!(key = %query.key_expr(), "refused: {e}");
     let reply = Message::from(ErrorReply::from(&e));
     match codec::encode(&reply) {
         Ok(bytes) => {
-            if let Err(e) = query.reply(query.key_expr().clone(), bytes).await {
-                tracing::debug!("reply not sent: {e}");
-            }
+            crate::replies::answer(rt, query, bytes);
         }
-        Err(e) => tracing::error!("cannot encode the reply: {e}"),
+        Err(e) => {
+            tracing::error!("cannot encode the reply: {e}");
+            crate::replies::end(rt, query);
+        }
     }
 }
 
@@ -158,7 +156,9 @@ fn declare_error(key: &str, e: impl std::fmt::Display) -> Error {
 async fn answer(registry: Arc<Registry>, leaf: Leaf, query: Query) {
     let key = query.key_expr().as_str().to_string();
     let keys = &registry.shared.keys;
+    let rt = tokio::runtime::Handle::current();
     if keys.axis_of(&key).is_some_and(|axis| registry.defers(axis)) {
+        let _ = crate::replies::end(&rt, query).await;
         return;
     }
     let target = query
@@ -180,17 +180,9 @@ async fn answer(registry: Arc<Registry>, leaf: Leaf, query: Query) {
             Err(e) => tracing::error!(key, "cannot encode the reply: {e}"),
         }
     }
-    // A reply inherits the query's congestion control; under `Block` Zenoh may hold the
-    // thread until its queue drains, so that waiting stays off the async workers.
-    let sent = tokio::task::spawn_blocking(move || {
-        for (reply_key, bytes) in encoded {
-            if let Err(e) = query.reply(reply_key, bytes).wait() {
-                tracing::debug!(key, "reply not sent: {e}");
-            }
-        }
-    });
-    if let Err(e) = sent.await {
-        tracing::error!("replying panicked: {e}");
+    // Waited for (off the workers), so that shutdown answers the queries in flight.
+    if let Err(e) = crate::replies::send(&rt, query, encoded).await {
+        tracing::error!(key, "replying panicked: {e}");
     }
 }
 

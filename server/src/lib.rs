@@ -10,9 +10,11 @@ mod clock;
 pub mod committer;
 pub mod config;
 mod front;
+mod learning;
 mod owners;
 mod presence;
 mod registry;
+mod replies;
 mod server;
 pub mod store;
 

@@ -14,6 +14,7 @@ use tokio::task::JoinHandle;
 use crate::axis::Axis;
 use crate::axis_task::Shared;
 use crate::committer::Committer;
+use crate::learning::LearningPool;
 use crate::config::ServerConfig;
 use crate::owners::{Claimed, Owners};
 use crate::presence::Presence;
@@ -61,6 +62,7 @@ impl Server {
             store,
             server: config.name.clone(),
             keep_signals: config.keep_signals,
+            learning: LearningPool::for_cores(),
         };
         let registry = Arc::new(Registry::new(shared, config.max_axes, owners.clone()));
         // Queries on the axes being claimed get no reply until they are served.
