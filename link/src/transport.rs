@@ -32,8 +32,11 @@ pub const ENVELOPE_BYTES: usize = 64 * 1024;
 pub const MAX_RX_MESSAGE_BYTES: usize = MAX_MESSAGE_BYTES + ENVELOPE_BYTES;
 
 /// A healthy link frees a batch (64 KiB) in well under a millisecond on a LAN and in tens of
-/// ms on a slow one; a peer whose queue stays full for this long has stopped reading.
-pub const WAIT_BEFORE_CLOSE_US: u64 = 500_000;
+/// ms on a slow one; a peer whose queue stays full for this long has stopped reading. Zenoh's
+/// own routing may wait this long once for such a peer (2 s here stalled a healthy axis's
+/// round trip by 2.0 s); half a second closed the session of a client that was only starved
+/// of CPU, at a load of 14 on two cores, while it took an 8 MB reply.
+pub const WAIT_BEFORE_CLOSE_US: u64 = 1_000_000;
 
 /// A handshake on a LAN or loopback takes milliseconds, a TLS one across a WAN well under a
 /// second.
@@ -96,7 +99,7 @@ mod tests {
                 &z,
                 "transport/link/tx/queue/congestion_control/block/wait_before_close"
             ),
-            "500000"
+            "1000000"
         );
 
         let mut z = zenoh::Config::default();

@@ -22,7 +22,7 @@ use zenoh::query::Query;
 use crate::axis::{Axis, Outcome};
 use crate::clock::unix_ms;
 use crate::committer::{Committer, Reply};
-use crate::learning::{LearningPool, StepCost};
+use crate::learning::LearningPool;
 use crate::presence::Presence;
 use crate::store::{encode_signals, Store, Write};
 use crate::Error;
@@ -156,7 +156,6 @@ async fn refuse_closed(command: Command) {
 }
 
 async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
-    let mut cost = StepCost::default();
     while let Some(command) = rx.recv().await {
         // Replies go to queries that may have timed out; a closed channel is no error.
         match command {
@@ -167,7 +166,7 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
                 let keep_signals = shared.keep_signals;
                 let ((back, report), stepped) = shared
                     .learning
-                    .run(&mut cost, samples, (axis, report), move |(axis, report)| {
+                    .run(samples, (axis, report), move |(axis, report)| {
                         step(axis, report, now, keep_signals)
                     })
                     .await;
