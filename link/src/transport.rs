@@ -56,8 +56,14 @@ pub(crate) fn apply(z: &mut zenoh::Config) -> Result<(), Error> {
             "transport/link/tx/queue/congestion_control/block/wait_before_close",
             WAIT_BEFORE_CLOSE_US.to_string(),
         ),
-        ("transport/unicast/accept_timeout", ACCEPT_TIMEOUT_MS.to_string()),
-        ("transport/unicast/accept_pending", ACCEPT_PENDING.to_string()),
+        (
+            "transport/unicast/accept_timeout",
+            ACCEPT_TIMEOUT_MS.to_string(),
+        ),
+        (
+            "transport/unicast/accept_pending",
+            ACCEPT_PENDING.to_string(),
+        ),
         (MAX_MESSAGE_SIZE, MAX_RX_MESSAGE_BYTES.to_string()),
     ] {
         if z.get_json(key).ok() == zenoh_default.get_json(key).ok() {
@@ -108,7 +114,11 @@ mod tests {
         z.insert_json5(MAX_MESSAGE_SIZE, "1000000").unwrap();
         apply(&mut z).unwrap();
         assert_eq!(get(&z, "transport/unicast/accept_timeout"), "7000");
-        assert_eq!(get(&z, MAX_MESSAGE_SIZE), "1000000", "a smaller limit stands");
+        assert_eq!(
+            get(&z, MAX_MESSAGE_SIZE),
+            "1000000",
+            "a smaller limit stands"
+        );
 
         let mut z = zenoh::Config::default();
         z.insert_json5(MAX_MESSAGE_SIZE, "2000000000").unwrap();

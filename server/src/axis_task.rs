@@ -171,8 +171,7 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
                     })
                     .await;
                 axis = back;
-                let (record, event) =
-                    trial(&mut axis, &report, now, stepped, query, &shared).await;
+                let (record, event) = trial(&mut axis, &report, now, stepped, query, &shared).await;
                 if let Some(record) = record {
                     publish(axis.id(), progress(&axis, record), &shared).await;
                 }
@@ -226,12 +225,12 @@ struct Stepped {
 fn step(axis: &mut Axis, report: &TrialReport, now: u64, keep_signals: bool) -> Stepped {
     let outcome = axis.handle_report(report, now);
     let prepared = match &outcome {
-        Ok(Outcome::Accepted { record, .. }) => {
-            Some(writes(axis, record, report, keep_signals).and_then(|writes| {
+        Ok(Outcome::Accepted { record, .. }) => Some(
+            writes(axis, record, report, keep_signals).and_then(|writes| {
                 let bytes = encode_next_input(axis.current())?;
                 Ok((writes, bytes))
-            }))
-        }
+            }),
+        ),
         _ => None,
     };
     Stepped { outcome, prepared }

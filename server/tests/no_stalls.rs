@@ -184,12 +184,26 @@ async fn a_peer_that_stops_reading_does_not_slow_another_axis() {
     .unwrap();
     let endpoint = server.locators()[0].clone();
     let healthy = client(&endpoint).await;
-    let mut input = next_input(&healthy, InputRequest { axis: "healthy".into() }.into()).await;
+    let mut input = next_input(
+        &healthy,
+        InputRequest {
+            axis: "healthy".into(),
+        }
+        .into(),
+    )
+    .await;
     let before = round_trips(&healthy, &mut input, Duration::from_secs(3)).await;
 
     let relay = StallingRelay::start(&endpoint);
     let slow = Arc::new(client(&relay.endpoint).await);
-    let wide = next_input(&slow, InputRequest { axis: "wide".into() }.into()).await;
+    let wide = next_input(
+        &slow,
+        InputRequest {
+            axis: "wide".into(),
+        }
+        .into(),
+    )
+    .await;
     relay.stop_reading();
     // Exports fill the link first, then the committer and the axis task have a reply for it.
     let mut in_flight = tokio::task::JoinSet::new();
@@ -252,13 +266,24 @@ async fn heavy_learning_does_not_slow_a_small_axis() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(server_config(
         dir.path(),
-        vec![axis_config("small", 2000), heavy("heavy-a"), heavy("heavy-b")],
+        vec![
+            axis_config("small", 2000),
+            heavy("heavy-a"),
+            heavy("heavy-b"),
+        ],
     ))
     .await
     .unwrap();
     let endpoint = server.locators()[0].clone();
     let small = client(&endpoint).await;
-    let mut input = next_input(&small, InputRequest { axis: "small".into() }.into()).await;
+    let mut input = next_input(
+        &small,
+        InputRequest {
+            axis: "small".into(),
+        }
+        .into(),
+    )
+    .await;
     let before = round_trips(&small, &mut input, Duration::from_secs(3)).await;
 
     let mut learning = tokio::task::JoinSet::new();

@@ -40,8 +40,7 @@ async fn an_oversize_payload_is_not_buffered_and_the_server_keeps_serving() {
     // Zenoh drops the message before the server sees it: no reply but Zenoh's own timeout.
     let reply = tokio::time::timeout(Duration::from_secs(15), replies.recv_async()).await;
     let answered = matches!(&reply, Ok(Ok(r)) if r.result().is_ok());
-    let peak_growth_mb =
-        (proc_status_kb(pid, "VmHWM").unwrap() as f64 - rss_before as f64) / 1e3;
+    let peak_growth_mb = (proc_status_kb(pid, "VmHWM").unwrap() as f64 - rss_before as f64) / 1e3;
     let kept_growth_mb = (proc_status_kb(pid, "VmRSS").unwrap() as f64 - rss_before as f64) / 1e3;
     println!(
         "a {PAYLOAD_MB} MB payload: server peak RSS +{peak_growth_mb:.0} MB, kept \
