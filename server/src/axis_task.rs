@@ -213,11 +213,14 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
     tracing::debug!(axis = axis.id(), "axis task finished");
 }
 
-/// What [`step`] made of a report: the outcome and, for an accepted trial, the store's
-/// writes and the encoded reply.
+/// An accepted trial's writes for the store and its encoded reply.
+type Prepared = (Vec<Write>, Vec<u8>);
+
+/// What [`step`] made of a report: the outcome and, for an accepted trial, what it stores
+/// and answers.
 struct Stepped {
     outcome: Result<Outcome, Error>,
-    prepared: Option<Result<(Vec<Write>, Vec<u8>), Error>>,
+    prepared: Option<Result<Prepared, Error>>,
 }
 
 /// The CPU-heavy part of a trial, which may run on the learning pool: learning (with the
