@@ -11,6 +11,7 @@ mod link;
 pub mod logging;
 pub mod pipe;
 pub mod security;
+pub mod transport;
 
 pub use args::{parse_cfg, undescribed, LinkArgs};
 pub use config::{LinkConfig, Mode, DEFAULT_TIMEOUT};
