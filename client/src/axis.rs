@@ -30,9 +30,12 @@
 //! u_max = 2.0
 //! max_slew = 0.2   # largest |u[k+1] − u[k]|
 //! max_change_rms = 0.5  # largest RMS(u_{i+1} − u_i)
+//! boundary = "from-rest" # max_slew across trials: "periodic" (u[N−1] → u[0]) or "from-rest"
+//! u_rest = 0.0     # from-rest: u_rest → u[0] and u[N−1] → u_rest
 //! [guard]          # when the axis holds instead of learning (ilc_core::guard)
 //! diverge_factor = 3.0  # E_rms above this × the best so far
 //! abort_rms = 5.0
+//! gain_drop = 10.0 # ‖y‖/‖u‖ below a tenth of its running estimate (a dead sensor)
 //! ```
 //!
 //! Resetting throws nothing away (the old trials become an archived run), but it restarts a
@@ -44,7 +47,7 @@ use clap::Args;
 use ilc_core::law::grammar::{self, Context, Family, LawParams, ScheduleKind};
 use ilc_link::Link;
 use ilc_proto::{
-    AxisConfig, AxisStatus, DetectorConfig, Guard, HoldAxis, LawSpec, Limits, Message,
+    AxisConfig, AxisStatus, Boundary, DetectorConfig, Guard, HoldAxis, LawSpec, Limits, Message,
     ReferenceSpec, ResetAxis, ResumeAxis, RunSummary, Runs, RunsRequest, StageBounds, StopRule,
     SweepEnd,
 };
@@ -180,6 +183,13 @@ pub struct LimitParams {
     /// Largest RMS of the change from one trial's input to the next
     #[arg(long, value_name = "DU")]
     pub max_change_rms: Option<f64>,
+    /// How trials join, for --max-slew across the boundary: periodic (u[N−1] to u[0]) or
+    /// from-rest (from --u-rest to u[0] and back from u[N−1])
+    #[arg(long, value_name = "JOIN")]
+    pub boundary: Option<Boundary>,
+    /// The value the drive rests at between from-rest trials [default: 0]
+    #[arg(long, value_name = "U", allow_negative_numbers = true)]
+    pub u_rest: Option<f64>,
 }
 
 /// When the axis holds instead of learning, the `guard` table of an axis file.
@@ -192,6 +202,10 @@ pub struct GuardParams {
     /// Hold when a trial's E_rms is above this
     #[arg(long, value_name = "E")]
     pub abort_rms: Option<f64>,
+    /// Hold when a trial's plant gain ‖y‖/‖u‖ drops below 1/this of its running estimate (a
+    /// dead sensor; above 1)
+    #[arg(long, value_name = "F")]
+    pub gain_drop: Option<f64>,
 }
 
 /// Everything `axis create` can be told, from flags or a file.
@@ -283,10 +297,13 @@ pub fn merge(flags: AxisParams, file: AxisParams) -> AxisParams {
             u_max: f.limits.u_max.or(d.limits.u_max),
             max_slew: f.limits.max_slew.or(d.limits.max_slew),
             max_change_rms: f.limits.max_change_rms.or(d.limits.max_change_rms),
+            boundary: f.limits.boundary.or(d.limits.boundary),
+            u_rest: f.limits.u_rest.or(d.limits.u_rest),
         },
         guard: GuardParams {
             diverge_factor: f.guard.diverge_factor.or(d.guard.diverge_factor),
             abort_rms: f.guard.abort_rms.or(d.guard.abort_rms),
+            gain_drop: f.guard.gain_drop.or(d.guard.gain_drop),
         },
         detect_changes: f.detect_changes || d.detect_changes,
         detector: f.detector.or(d.detector),
@@ -342,16 +359,19 @@ pub fn build_config(params: &AxisParams) -> Result<AxisConfig, Error> {
 }
 
 /// Limits and guard as sent, refused here (naming the setting) if the server would refuse them.
-fn build_envelope(l: &LimitParams, g: &GuardParams) -> Result<(Limits, Guard), Error> {
+pub fn build_envelope(l: &LimitParams, g: &GuardParams) -> Result<(Limits, Guard), Error> {
     let limits = Limits {
         u_min: l.u_min,
         u_max: l.u_max,
         max_slew: l.max_slew,
         max_change_rms: l.max_change_rms,
+        boundary: l.boundary,
+        u_rest: l.u_rest,
     };
     let guard = Guard {
         diverge_factor: g.diverge_factor,
         abort_rms: g.abort_rms,
+        gain_drop: g.gain_drop,
     };
     ilc_core::Envelope::new(&limits)?;
     ilc_core::guard::validate(&guard)?;
@@ -676,6 +696,8 @@ mod tests {
                 u_max: Some(2.0),
                 max_slew: Some(0.2),
                 max_change_rms: Some(0.5),
+                boundary: None,
+                u_rest: None,
             }
         );
         assert_eq!(
@@ -683,6 +705,7 @@ mod tests {
             Guard {
                 diverge_factor: Some(3.0),
                 abort_rms: Some(5.0),
+                gain_drop: None,
             }
         );
 
@@ -704,6 +727,8 @@ mod tests {
                 u_max: Some(1.5),
                 max_slew: Some(0.1),
                 max_change_rms: None,
+                boundary: None,
+                u_rest: None,
             }
         );
         assert_eq!(config.guard.diverge_factor, Some(4.0));

@@ -9,6 +9,7 @@ mod error;
 pub mod export;
 pub mod format;
 pub mod history;
+pub mod limits;
 pub mod plot;
 pub mod signals;
 pub mod status;

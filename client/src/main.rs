@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
-use ilc_client::{axis, connect, export, format, history, plot, signals, status, watch};
+use ilc_client::{axis, connect, export, format, history, limits, plot, signals, status, watch};
 use ilc_link::LinkArgs;
 
 #[derive(Parser)]
@@ -109,7 +109,7 @@ enum Command {
         #[arg(short, long, value_name = "FILE")]
         output: Option<PathBuf>,
     },
-    /// Create, reset, hold or resume an axis, or list its runs
+    /// Create, reset, hold, resume or remove an axis, change its limits, or list its runs
     #[command(subcommand)]
     Axis(AxisCommand),
 }
@@ -135,6 +135,18 @@ enum AxisCommand {
     Resume {
         #[arg(long)]
         axis: String,
+    },
+    /// Change an axis's limits and guard, live and stored: only the settings given (and those
+    /// --unset names) change; the current input is projected onto the new limits at once
+    Limits(Box<limits::LimitsArgs>),
+    /// Take an axis out of its server and store, archiving its runs (readable by history
+    /// --run); refused while its plant is online
+    Remove {
+        #[arg(long)]
+        axis: String,
+        /// Remove without asking (needed at a terminal)
+        #[arg(long)]
+        yes: bool,
     },
     /// One row per run of an axis: the archived ones, then the run in progress
     Runs {
@@ -366,6 +378,19 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Axis(AxisCommand::Resume { axis }) => {
             println!("{}", axis::resumed_line(&axis::resume(&link, &axis).await?));
+        }
+        Command::Axis(AxisCommand::Limits(args)) => {
+            if args.is_empty() {
+                anyhow::bail!("axis limits: give a setting to change (--u-max, …) or --unset");
+            }
+            let before = status::fetch(&link, Some(&args.axis)).await?.remove(0);
+            let (new_limits, new_guard) = limits::apply((before.limits, before.guard), &args)?;
+            let after = limits::set(&link, &args.axis, new_limits, new_guard).await?;
+            print!("{}", limits::changed_lines(&before, &after));
+        }
+        Command::Axis(AxisCommand::Remove { axis, yes }) => {
+            limits::confirm_remove(&axis, yes, std::io::stdin().is_terminal())?;
+            println!("{}", limits::removed_line(&limits::remove(&link, &axis).await?));
         }
         Command::Axis(AxisCommand::Runs { axis, json }) => {
             let runs = axis::runs(&link, &axis).await?;

@@ -3,7 +3,8 @@
 //! one check).
 //!
 //! Targets: amplitude and slew ≤ 200 µs; with a trust region that binds too ≤ 1 ms (it
-//! repeats the amplitude-and-slew projection once per step of its root search). After criterion's report each
+//! repeats the amplitude-and-slew projection once per step of its root search). The boundary
+//! cases (from rest, periodic) have no target yet: they are measured. After criterion's report each
 //! median is printed beside its target, with MISSED when it misses.
 
 use std::hint::black_box;
@@ -12,7 +13,7 @@ use std::time::SystemTime;
 use criterion::{criterion_group, BatchSize, Criterion};
 use ilc_core::envelope::Envelope;
 use ilc_core::reference::chirp;
-use ilc_proto::Limits;
+use ilc_proto::{Boundary, Limits};
 
 const N: usize = 2000;
 const GROUP: &str = "envelope_project_n2000";
@@ -29,12 +30,14 @@ fn proposal(r: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-fn cases() -> [(&'static str, Limits); 3] {
+fn cases() -> [(&'static str, Limits); 5] {
     let box_slew = Limits {
         u_min: Some(-2.0),
         u_max: Some(2.0),
         max_slew: Some(0.2),
         max_change_rms: None,
+        boundary: None,
+        u_rest: None,
     };
     [
         (
@@ -49,6 +52,22 @@ fn cases() -> [(&'static str, Limits); 3] {
             "all_limits",
             Limits {
                 max_change_rms: Some(0.1),
+                ..box_slew
+            },
+        ),
+        // The slew across the boundary too: from rest at 0, and periodic (the root search
+        // over u[0], two programmes a step, whenever the plain chain does not close).
+        (
+            "from_rest",
+            Limits {
+                boundary: Some(Boundary::FromRest),
+                ..box_slew
+            },
+        ),
+        (
+            "periodic",
+            Limits {
+                boundary: Some(Boundary::Periodic),
                 ..box_slew
             },
         ),

@@ -3,7 +3,9 @@
 //! # The set
 //! For a previous input u⁻ the limits define a closed convex set C = B ∩ S ∩ T:
 //! - the box B = {u : u_min ≤ u[k] ≤ u_max},
-//! - the slew set S = {u : |u[k+1] − u[k]| ≤ s}, within one trial,
+//! - the slew set S = {u : |u[k+1] − u[k]| ≤ s}, within one trial and across its boundary as
+//!   the axis's `boundary` says: periodic adds |u[0] − u[N−1]| ≤ s; from-rest adds
+//!   |u[0] − u_rest| ≤ s and |u[N−1] − u_rest| ≤ s; none adds nothing,
 //! - the trust region T = {u : RMS(u − u⁻) ≤ c} (none without u⁻, as for the first input).
 //!
 //! u⁻ itself lies in C whenever it was sent under the same limits, so C is never empty.
@@ -25,6 +27,28 @@
 //! pieces would otherwise never be cut off, their number would grow with k and the programme
 //! with N² (minutes per input at N = 2^20).
 //!
+//! **From rest** the two end conditions are bounds on single samples: u[0] and u[N−1] each lie
+//! in R = [u_rest − s, u_rest + s]. The programme takes them as they are: f_0 lives on
+//! [a, b] ∩ R, and f_{N−1} is cut to [a, b] ∩ R before its minimiser is taken. Going back,
+//! clamp(m_k, u[k+1] − s, u[k+1] + s) stays in f_k's domain (m_k lies in it, and the window
+//! meets it), so the result is the exact projection. [a, b] is then widened to hold u_rest,
+//! which the validation keeps in the box: clamping into it still moves nothing away from p or
+//! R.
+//!
+//! **Periodic** trials close the chain into a cycle. Fix u[0] = c: what is left is a chain
+//! u[1..N] with both ends in W_c = [c − s, c + s], solved exactly as above. Its value
+//! F(c) = (c − p_0)² + min {…} is the partial minimum of a convex problem over a convex set,
+//! so F is convex in c, and the projection is the chain for the c that minimises F over
+//! [a, b]. F is piecewise quadratic (the programme's value is, and so is its minimum over a
+//! window that moves with c), so Brent's method finds its minimiser: golden sections, and
+//! parabolic steps that land on the vertex of a quadratic piece exactly; where the minimiser
+//! sits at a kink the golden sections close in on it to within 10⁻¹² of |c|. (The derivative
+//! from the programme at each end does not serve: where the chain is tight all the way round
+//! F is not differentiable, and the ends' partial derivatives do not add up to its slope.)
+//! Each step is one programme, about 10–60 a projection. A proposal whose plain chain
+//! projection already closes the cycle within s is projected by that chain alone (the
+//! projection onto a larger set that lands in the smaller one is the projection onto it).
+//!
 //! Even on [a, b] the pieces last (b − a)/s steps, so a slew limit fine against the range
 //! keeps about min(k, (b − a)/(2s)) of them: 459 k samples with s = 7·10⁻¹⁶ ran for minutes
 //! (found by fuzzing CreateAxis). Past [`MAX_PIECES`] the derivative is coarsened: each two
@@ -40,13 +64,14 @@
 //!
 //! A last pass makes the result meet the limits exactly in f64 arithmetic, the way
 //! [`Envelope::check`] tests them, where rounding left it a few ulps out: it clamps u[0] into
-//! the box and each u[k+1] into [max(u_min, u[k] − s), min(u_max, u[k] + s)] (never empty while
-//! u[k] is in the box), and if the trust region is still exceeded pulls the input further
+//! the box (and R from rest) and each u[k+1] into [max(u_min, u[k] − s), min(u_max, u[k] + s)]
+//! (never empty while u[k] is in the box), u[N−1] also into R or [u[0] − s, u[0] + s] where
+//! that window is not empty, and if the trust region is still exceeded pulls the input further
 //! toward u⁻, which meets every limit.
 
 use std::fmt;
 
-use ilc_proto::{ClampSummary, Limits};
+use ilc_proto::{Boundary, ClampSummary, Limits};
 
 use crate::Error;
 
@@ -55,6 +80,9 @@ use crate::Error;
 const RMS_TOLERANCE: f64 = 1e-12;
 const T_TOLERANCE: f64 = 1e-15;
 const MAX_ROOT_STEPS: usize = 100;
+/// The periodic projection's search for u[0] stops once its bracket is within this fraction
+/// of |c| (plus as much of the range): exact on a quadratic piece of F, within it at a kink.
+const CYCLE_TOLERANCE: f64 = 1e-12;
 
 /// Why an input does not meet the limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,10 +109,37 @@ pub enum Violation {
         step: f64,
         max_slew: f64,
     },
+    /// A step across the trial boundary: `join` names which.
+    BoundarySlew {
+        join: Join,
+        step: f64,
+        max_slew: f64,
+    },
     Change {
         rms: f64,
         max_change_rms: f64,
     },
+}
+
+/// Where one trial's input joins the drive's state before or after it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Join {
+    /// From u[N−1] of one periodic trial to u[0] of the next.
+    Wrap,
+    /// From the rest value to u[0].
+    FromRest,
+    /// From u[N−1] back to the rest value.
+    ToRest,
+}
+
+impl fmt::Display for Join {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Join::Wrap => "u[N−1] − u[0] (periodic trials)",
+            Join::FromRest => "u[0] − u_rest (from rest)",
+            Join::ToRest => "u[N−1] − u_rest (back to rest)",
+        })
+    }
 }
 
 impl fmt::Display for Violation {
@@ -116,6 +171,14 @@ impl fmt::Display for Violation {
                 "u[{}] − u[{index}] = {step} exceeds max_slew = {max_slew}",
                 index + 1
             ),
+            Violation::BoundarySlew {
+                join,
+                step,
+                max_slew,
+            } => write!(
+                f,
+                "{join} = {step} exceeds max_slew = {max_slew} across the trial boundary"
+            ),
             Violation::Change {
                 rms,
                 max_change_rms,
@@ -141,6 +204,8 @@ pub struct Envelope {
     target: Vec<f64>,
     /// The best point found inside the trust region so far.
     feasible: Vec<f64>,
+    /// The point a periodic projection minimises over u[0] for.
+    cycle_point: Vec<f64>,
     /// The dynamic programme's derivative pieces and minimisers.
     pieces: Vec<Piece>,
     next: Vec<Piece>,
@@ -183,6 +248,26 @@ impl Envelope {
         if lo > hi {
             return bad(format!("u_min = {lo} is above u_max = {hi}"));
         }
+        if let Some(rest) = limits.u_rest {
+            if limits.boundary != Some(Boundary::FromRest) {
+                return bad(format!(
+                    "u_rest = {rest} applies only to boundary = \"from-rest\", and the boundary \
+                     is {}",
+                    limits.boundary.map_or("not set".to_string(), |b| format!("\"{b}\""))
+                ));
+            }
+            if !rest.is_finite() {
+                return bad("u_rest must be a finite number".into());
+            }
+        }
+        if let Some(rest) = limits.rest() {
+            if rest < lo || rest > hi {
+                return bad(format!(
+                    "u_rest = {rest} is outside [u_min, u_max] = [{lo}, {hi}]: the drive would \
+                     rest outside its own limits"
+                ));
+            }
+        }
         Ok(Envelope {
             limits: *limits,
             lo,
@@ -190,6 +275,7 @@ impl Envelope {
             proposal: Vec::new(),
             target: Vec::new(),
             feasible: Vec::new(),
+            cycle_point: Vec::new(),
             pieces: Vec::new(),
             max_pieces: MAX_PIECES,
             next: Vec::new(),
@@ -230,6 +316,29 @@ impl Envelope {
                         step: w[1] - w[0],
                         max_slew: s,
                     });
+                }
+            }
+            if let (Some(&first), Some(&last)) = (u.first(), u.last()) {
+                let ends = match self.limits.boundary {
+                    None => [None, None],
+                    Some(Boundary::Periodic) => [Some((Join::Wrap, first, last)), None],
+                    Some(Boundary::FromRest) => {
+                        let rest = self.limits.rest().unwrap_or(0.0);
+                        [
+                            Some((Join::FromRest, rest, first)),
+                            Some((Join::ToRest, rest, last)),
+                        ]
+                    }
+                };
+                // `at` must lie within s of `from`, written as the repair pass clamps it.
+                for (join, from, at) in ends.into_iter().flatten() {
+                    if at > from + s || at < from - s {
+                        return Err(Violation::BoundarySlew {
+                            join,
+                            step: at - from,
+                            max_slew: s,
+                        });
+                    }
                 }
             }
         }
@@ -342,29 +451,152 @@ impl Envelope {
         self.target = proposal;
     }
 
-    /// u = P_{B∩S}(u), exactly (up to rounding), by the dynamic programme in the module docs.
+    /// u = P_{B∩S}(u), exactly (up to rounding), by the dynamic programmes in the module docs.
     fn box_and_slew(&mut self, u: &mut [f64]) {
         let Some(s) = self.limits.max_slew else {
             u.iter_mut().for_each(|x| *x = x.clamp(self.lo, self.hi));
             return;
         };
+        let rest = self.limits.rest();
         let (p_min, p_max) = u
             .iter()
+            .chain(&rest)
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
                 (a.min(x), b.max(x))
             });
-        let (lo, hi) = (p_min.clamp(self.lo, self.hi), p_max.clamp(self.lo, self.hi));
+        let range = (p_min.clamp(self.lo, self.hi), p_max.clamp(self.lo, self.hi));
+        if range.0 == range.1 {
+            u.fill(range.0);
+            return;
+        }
+        match (self.limits.boundary, rest) {
+            (Some(Boundary::FromRest), Some(rest)) => {
+                let ends = (range.0.max(rest - s), range.1.min(rest + s));
+                self.chain(u, ends, range, s);
+                self.settle(u, ends, s);
+            }
+            (Some(Boundary::Periodic), _) if u.len() > 1 => self.cycle(u, range, s),
+            _ => {
+                self.chain(u, range, range, s);
+                self.settle(u, range, s);
+            }
+        }
+    }
+
+    /// The periodic projection: the chain alone if it closes the cycle within s, else the
+    /// chain from the u[0] = c that minimises F(c) (module docs).
+    fn cycle(&mut self, u: &mut [f64], range: (f64, f64), s: f64) {
+        let mut p = std::mem::take(&mut self.cycle_point);
+        p.clear();
+        p.extend_from_slice(u);
+        self.chain(u, range, range, s);
+        self.settle(u, range, s);
+        let n = u.len();
+        if u[n - 1] > u[0] + s || u[n - 1] < u[0] - s {
+            let c = self.minimise_cycle(&p, u, range, s);
+            self.cycle_at(&p, c, u, range, s);
+        }
+        self.cycle_point = p;
+    }
+
+    /// Writes into `u` the chain through u[0] = c and returns F(c) = ‖u − p‖².
+    fn cycle_at(&mut self, p: &[f64], c: f64, u: &mut [f64], range: (f64, f64), s: f64) -> f64 {
+        let window = (range.0.max(c - s), range.1.min(c + s));
+        u[0] = c;
+        self.chain(&p[1..], window, range, s);
+        self.settle(&mut u[1..], window, s);
+        u.iter().zip(p).map(|(x, q)| (x - q) * (x - q)).sum()
+    }
+
+    /// argmin F over the range by Brent's method: golden sections, and parabolic steps that
+    /// land on the minimiser of a quadratic piece of F exactly; `u` is scratch.
+    fn minimise_cycle(&mut self, p: &[f64], u: &mut [f64], range: (f64, f64), s: f64) -> f64 {
+        const GOLD: f64 = 0.381_966_011_250_105;
+        let (mut a, mut b) = range;
+        let zeps = CYCLE_TOLERANCE * (a.abs() + b.abs() + s);
+        let mut best = [(a, self.cycle_at(p, a, u, range, s)), (b, self.cycle_at(p, b, u, range, s))];
+        best.sort_by(|x, y| x.1.total_cmp(&y.1));
+        let mut x = a + GOLD * (b - a);
+        let mut fx = self.cycle_at(p, x, u, range, s);
+        let (mut w, mut fw, mut v, mut fv) = (x, fx, x, fx);
+        let (mut d, mut e) = (0.0_f64, 0.0_f64);
+        for _ in 0..MAX_ROOT_STEPS {
+            let xm = 0.5 * (a + b);
+            let tol1 = CYCLE_TOLERANCE * x.abs() + zeps;
+            let tol2 = 2.0 * tol1;
+            if (x - xm).abs() <= tol2 - 0.5 * (b - a) {
+                break;
+            }
+            let mut golden = true;
+            if e.abs() > tol1 {
+                let r = (x - w) * (fx - fv);
+                let mut q = (x - v) * (fx - fw);
+                let mut step = (x - v) * q - (x - w) * r;
+                q = 2.0 * (q - r);
+                if q > 0.0 {
+                    step = -step;
+                }
+                q = q.abs();
+                let previous = e;
+                e = d;
+                if step.abs() < (0.5 * q * previous).abs() && step > q * (a - x) && step < q * (b - x)
+                {
+                    d = step / q;
+                    golden = false;
+                    let at = x + d;
+                    if at - a < tol2 || b - at < tol2 {
+                        d = tol1.copysign(xm - x);
+                    }
+                }
+            }
+            if golden {
+                e = if x >= xm { a - x } else { b - x };
+                d = GOLD * e;
+            }
+            let at = if d.abs() >= tol1 { x + d } else { x + tol1.copysign(d) };
+            let f_at = self.cycle_at(p, at, u, range, s);
+            if f_at <= fx {
+                if at >= x {
+                    a = x;
+                } else {
+                    b = x;
+                }
+                (v, fv, w, fw, x, fx) = (w, fw, x, fx, at, f_at);
+            } else {
+                if at < x {
+                    a = at;
+                } else {
+                    b = at;
+                }
+                if f_at <= fw || w == x {
+                    (v, fv, w, fw) = (w, fw, at, f_at);
+                } else if f_at <= fv || v == x || v == w {
+                    (v, fv) = (at, f_at);
+                }
+            }
+        }
+        if fx <= best[0].1 {
+            x
+        } else {
+            best[0].0
+        }
+    }
+
+    /// The programme over `p` (the point to project) with its first sample in `first` and
+    /// every sample in the range: leaves f_{N−1}' in `pieces` and m_0 … m_{N−2} in
+    /// `minimisers`.
+    fn chain(&mut self, p: &[f64], first: (f64, f64), (lo, hi): (f64, f64), s: f64) {
         let mut pieces = std::mem::take(&mut self.pieces);
         let mut next = std::mem::take(&mut self.next);
         self.minimisers.clear();
         pieces.clear();
         pieces.push(Piece {
-            x0: lo,
-            x1: hi,
+            x0: first.0,
+            x1: first.1,
             a: 2.0,
-            b: -2.0 * u[0],
+            b: -2.0 * p[0],
         });
-        for &p in &u[1..] {
+        for &p in &p[1..] {
             let m = zero_of(&pieces);
             self.minimisers.push(m);
             next.clear();
@@ -406,19 +638,28 @@ impl Envelope {
                 coarsen(&mut pieces);
             }
         }
-        let n = u.len();
-        u[n - 1] = zero_of(&pieces);
-        for k in (0..n - 1).rev() {
-            let after = u[k + 1];
-            u[k] = self.minimisers[k].clamp(after - s, after + s);
-        }
         self.pieces = pieces;
         self.next = next;
     }
 
+    /// After [`Envelope::chain`]: u[N−1] = argmin f_{N−1} over `last`, then back along the
+    /// minimisers.
+    fn settle(&mut self, u: &mut [f64], last: (f64, f64), s: f64) {
+        let n = u.len();
+        self.pieces.retain_mut(|piece| {
+            (piece.x0, piece.x1) = (piece.x0.max(last.0), piece.x1.min(last.1));
+            piece.x0 <= piece.x1
+        });
+        u[n - 1] = zero_of(&self.pieces).clamp(last.0, last.1);
+        for k in (0..n - 1).rev() {
+            let after = u[k + 1];
+            u[k] = self.minimisers[k].clamp(after - s, after + s);
+        }
+    }
+
     /// Makes `u` meet the limits exactly; it moves a projection only by rounding.
     fn repair(&self, u: &mut [f64], trust: Option<(f64, &[f64])>) {
-        self.box_and_slew_pass(u);
+        self.boundary_pass(u);
         let Some((c, prev)) = trust else {
             return;
         };
@@ -434,7 +675,7 @@ impl Envelope {
             for ((x, &p), &q) in u.iter_mut().zip(prev).zip(&target) {
                 *x = p + t * (q - p);
             }
-            self.box_and_slew_pass(u);
+            self.boundary_pass(u);
             if rms_diff(u, prev) <= c {
                 return;
             }
@@ -443,22 +684,93 @@ impl Envelope {
         u.copy_from_slice(prev);
     }
 
-    fn box_and_slew_pass(&self, u: &mut [f64]) {
-        let Some(first) = u.first_mut() else {
+    /// The forward pass; where rounding along a chain that is tight all the way round (or from
+    /// rest and back) left the last sample's window empty by a few ulps, the last sample is
+    /// put in its boundary window and the samples before it are pulled after it, each by the
+    /// few ulps that make the step meet the check as written.
+    fn boundary_pass(&self, u: &mut [f64]) {
+        if self.box_and_slew_pass(u) {
+            return;
+        }
+        let (Some(s), Some(&before)) = (self.limits.max_slew, u.len().checked_sub(2).map(|k| &u[k]))
+        else {
             return;
         };
-        *first = first.clamp(self.lo, self.hi);
-        match self.limits.max_slew {
-            None => u[1..]
-                .iter_mut()
-                .for_each(|x| *x = x.clamp(self.lo, self.hi)),
-            Some(s) => {
-                for k in 1..u.len() {
-                    let before = u[k - 1];
-                    u[k] = u[k].clamp(self.lo.max(before - s), self.hi.min(before + s));
+        let n = u.len();
+        let (e0, e1) = self.end_window(u).expect("only a boundary window can be empty");
+        u[n - 1] = before.clamp(e0.max(self.lo), e1.min(self.hi));
+        let (lo0, hi0) = self.first_window();
+        for k in (0..n - 1).rev() {
+            let next = u[k + 1];
+            let mut x = u[k];
+            for _ in 0..64 {
+                if x + s < next {
+                    x = x.next_up();
+                } else if x - s > next {
+                    x = x.next_down();
+                } else {
+                    break;
                 }
             }
+            let (lo, hi) = if k == 0 { (lo0, hi0) } else { (self.lo, self.hi) };
+            if x == u[k] || x < lo || x > hi {
+                return;
+            }
+            u[k] = x;
         }
+    }
+
+    /// Where u[0] may lie: the box, and R from rest.
+    fn first_window(&self) -> (f64, f64) {
+        match (self.limits.rest(), self.limits.max_slew) {
+            (Some(r), Some(s)) => (self.lo.max(r - s), self.hi.min(r + s)),
+            _ => (self.lo, self.hi),
+        }
+    }
+
+    /// Where u[N−1] must lie for the step across the boundary: R from rest, within s of u[0]
+    /// for periodic trials.
+    fn end_window(&self, u: &[f64]) -> Option<(f64, f64)> {
+        let s = self.limits.max_slew?;
+        match (self.limits.boundary, self.limits.rest()) {
+            (Some(Boundary::FromRest), Some(r)) => Some((r - s, r + s)),
+            (Some(Boundary::Periodic), _) => Some((u[0] - s, u[0] + s)),
+            _ => None,
+        }
+    }
+
+    /// Clamps u[0] into the box (and R from rest) and each u[k+1] into the slew window of
+    /// u[k], u[N−1] also into its boundary window. Returns false when that last window was
+    /// empty (by rounding).
+    fn box_and_slew_pass(&self, u: &mut [f64]) -> bool {
+        let Some(first) = u.first_mut() else {
+            return true;
+        };
+        let (lo0, hi0) = self.first_window();
+        *first = first.clamp(lo0, hi0);
+        let Some(s) = self.limits.max_slew else {
+            u[1..]
+                .iter_mut()
+                .for_each(|x| *x = x.clamp(self.lo, self.hi));
+            return true;
+        };
+        let n = u.len();
+        let mut fits = true;
+        for k in 1..n {
+            let before = u[k - 1];
+            let (mut lo, mut hi) = (self.lo.max(before - s), self.hi.min(before + s));
+            if k == n - 1 {
+                if let Some((e0, e1)) = self.end_window(u) {
+                    if lo.max(e0) <= hi.min(e1) {
+                        (lo, hi) = (lo.max(e0), hi.min(e1));
+                    } else {
+                        fits = false;
+                    }
+                }
+            }
+            u[k] = u[k].clamp(lo, hi);
+        }
+        fits
     }
 }
 

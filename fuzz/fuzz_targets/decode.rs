@@ -52,6 +52,8 @@ fuzz_target!(|data: &[u8]| {
         Signals,
         ConfigRequest,
         AxisDefinition,
+        SetLimits,
+        RemoveAxis,
     );
     let Ok(msg) = decoded else {
         assert_eq!(matched, 0, "decode_as accepted what decode refused");

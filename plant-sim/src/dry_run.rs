@@ -126,6 +126,8 @@ fn describe(limits: &Limits) -> String {
     ]
     .into_iter()
     .filter_map(|(name, v)| v.map(|v| format!("{name} = {v}")))
+    .chain(limits.boundary.map(|b| format!("boundary = {b}")))
+    .chain(limits.rest().map(|r| format!("u_rest = {r}")))
     .collect();
     if set.is_empty() {
         "no limits given".to_string()
@@ -163,7 +165,7 @@ pub fn read_previous(path: &Path) -> Result<Vec<f64>, Error> {
 
 #[cfg(test)]
 mod tests {
-    use ilc_proto::{ClampSummary, Hold, HoldReason};
+    use ilc_proto::{Boundary, ClampSummary, Hold, HoldReason};
 
     use super::*;
 
@@ -234,6 +236,39 @@ mod tests {
         let run = DryRun::new(next(vec![]), &envelope, Some(vec![1.0]));
         assert_eq!(run.max_abs(), None);
         assert_eq!(run.rms_change(), Some(Err(1)));
+    }
+
+    /// The ramp, stepping 1.0 from its end back to its start against max_slew 0.01,
+    /// and a trial that starts 1.0 away from rest: both refused across the boundary.
+    #[test]
+    fn the_slew_limit_holds_across_the_trial_boundary() {
+        let ramp: Vec<f64> = (0..=100).map(|k| k as f64 / 100.0).collect();
+        for (boundary, u_rest, want) in [
+            (Boundary::Periodic, None, "u[N−1] − u[0] (periodic trials) = 1"),
+            (Boundary::FromRest, Some(1.0), "u[0] − u_rest (from rest) = -1"),
+        ] {
+            let envelope = Envelope::new(&Limits {
+                max_slew: Some(0.01 + 1e-12),
+                boundary: Some(boundary),
+                u_rest,
+                ..Limits::default()
+            })
+            .unwrap();
+            let run = DryRun::new(next(ramp.clone()), &envelope, None);
+            assert!(!run.passes(), "{boundary}");
+            let text = run.to_string();
+            assert!(text.contains(want), "{text}");
+        }
+        let envelope = Envelope::new(&Limits {
+            max_slew: Some(0.01 + 1e-12),
+            boundary: Some(Boundary::FromRest),
+            ..Limits::default()
+        })
+        .unwrap();
+        let run = DryRun::new(next(vec![0.0, 0.005, 0.0]), &envelope, None);
+        assert!(run.passes());
+        let text = run.to_string();
+        assert!(text.contains("boundary = from-rest, u_rest = 0)"), "{text}");
     }
 
     #[test]

@@ -15,7 +15,7 @@ use ilc_plant_sim::{
     fetch_definition, fetch_input, run_axis, Backoff, Drive, DryRun, ExecDrive, GuardedDrive,
     LoopOptions, Protocol, ReferenceFile, SimDrive,
 };
-use ilc_proto::Limits;
+use ilc_proto::{Boundary, Limits};
 use tokio::task::JoinSet;
 
 /// Where plants connect when no endpoint is given: a server on this machine.
@@ -117,6 +117,13 @@ struct LimitArgs {
     /// Refuse an input whose RMS change from the last input driven is above C
     #[arg(long, value_name = "C", allow_negative_numbers = true)]
     max_change_rms: Option<f64>,
+    /// How the drive joins trials, for --max-slew across the boundary: periodic (u[N−1] to
+    /// u[0]) or from-rest (from --u-rest to u[0], and from u[N−1] back)
+    #[arg(long, value_name = "JOIN")]
+    boundary: Option<Boundary>,
+    /// The value the drive rests at between from-rest trials [default: 0]
+    #[arg(long, value_name = "U", allow_negative_numbers = true)]
+    u_rest: Option<f64>,
 }
 
 impl LimitArgs {
@@ -167,7 +174,18 @@ impl LimitArgs {
             u_max: self.u_max,
             max_slew: self.max_slew,
             max_change_rms: self.max_change_rms,
+            boundary: self.boundary,
+            u_rest: self.u_rest,
         };
+        if self.boundary.is_some() || self.u_rest.is_some() {
+            Envelope::new(&limits).with_context(|| {
+                format!(
+                    "--boundary {} --u-rest {}",
+                    self.boundary.map_or("(none)".into(), |b| b.to_string()),
+                    self.u_rest.map_or("(none)".into(), |v| v.to_string())
+                )
+            })?;
+        }
         // Each alone is fine, so only the pair can clash.
         Envelope::new(&limits).with_context(|| {
             format!(
@@ -450,6 +468,8 @@ mod tests {
                 u_max: Some(2.0),
                 max_slew: Some(0.5),
                 max_change_rms: Some(0.1),
+                boundary: None,
+                u_rest: None,
             }
         );
         assert!(

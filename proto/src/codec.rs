@@ -21,7 +21,7 @@ use crate::messages::{Message, NextInput};
 pub const MAGIC: [u8; 4] = *b"ILC\0";
 
 /// Bumped on any change to the layout of any message.
-pub const PROTOCOL_VERSION: u16 = 4;
+pub const PROTOCOL_VERSION: u16 = 5;
 
 /// Magic plus version.
 pub const HEADER_LEN: usize = 6;
@@ -186,7 +186,7 @@ mod tests {
     use crate::limits::{MAX_AXIS_ID_LEN, MAX_HISTORY_RECORDS, MAX_SAMPLES};
     use crate::messages::tests::all_error_codes;
     use crate::messages::*;
-    use crate::safety::{Guard, Limits};
+    use crate::safety::{Boundary, Guard, Limits};
     use crate::samples::{config, drive, frf, messages as samples, record};
     use crate::spec::{FrfSpec, GainSpec, LawSpec, ReferenceSpec, Schedule, StageBounds};
 
@@ -217,6 +217,8 @@ mod tests {
             Message::Signals(_) => 18,
             Message::ConfigRequest(_) => 19,
             Message::AxisDefinition(_) => 20,
+            Message::SetLimits(_) => 21,
+            Message::RemoveAxis(_) => 22,
         }
     }
 
@@ -233,7 +235,7 @@ mod tests {
         let samples = samples();
         let mut seen: Vec<u32> = samples.iter().map(variant_index).collect();
         seen.dedup();
-        assert_eq!(seen, (0..=20).collect::<Vec<_>>(), "samples miss a variant");
+        assert_eq!(seen, (0..=22).collect::<Vec<_>>(), "samples miss a variant");
         for msg in &samples {
             let bytes = encode(msg).unwrap();
             let index = variant_index(msg);
@@ -270,7 +272,7 @@ mod tests {
         #[rustfmt::skip]
         let expected: Vec<u8> = vec![
             0x49, 0x4c, 0x43, 0x00,                         // magic "ILC\0"
-            0x04, 0x00,                                     // version 4
+            0x05, 0x00,                                     // version 5
             0x00, 0x00, 0x00, 0x00,                         // variant 0 = TrialReport
             0x01, 0, 0, 0, 0, 0, 0, 0,                      // axis: length 1
             b'x',                                           //       "x"
@@ -424,17 +426,20 @@ mod tests {
                 u_max: Some(2.0),
                 max_slew: None,
                 max_change_rms: None,
+                boundary: Some(Boundary::FromRest),
+                u_rest: Some(0.5),
             },
             guard: Guard {
                 diverge_factor: Some(3.0),
                 abort_rms: None,
+                gain_drop: Some(10.0),
             },
             detector: None,
         });
         let u64le = |v: u64| v.to_le_bytes().to_vec();
         let f64le = |v: f64| v.to_le_bytes().to_vec();
         let expected: Vec<u8> = [
-            vec![0x49, 0x4c, 0x43, 0x00, 0x04, 0x00],
+            vec![0x49, 0x4c, 0x43, 0x00, 0x05, 0x00],
             vec![9, 0, 0, 0], // CreateAxis
             u64le(1),
             b"a".to_vec(),
@@ -458,9 +463,15 @@ mod tests {
             vec![0, 1], // limits: u_min None, u_max Some(
             f64le(2.0), //   2.0)
             vec![0, 0], // max_slew None, max_change_rms None
-            vec![1],    // guard: diverge_factor Some(
-            f64le(3.0), //   3.0)
-            vec![0],    // abort_rms None
+            vec![1],    // boundary Some(
+            vec![1, 0, 0, 0], // Boundary::FromRest)
+            vec![1],          // u_rest Some(
+            f64le(0.5),       //   0.5)
+            vec![1],          // guard: diverge_factor Some(
+            f64le(3.0),       //   3.0)
+            vec![0],          // abort_rms None
+            vec![1],          // gain_drop Some(
+            f64le(10.0),      //   10.0)
             vec![0],    // detector None
         ]
         .concat();
@@ -480,11 +491,11 @@ mod tests {
         let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
         bytes[4..6].copy_from_slice(&7u16.to_le_bytes());
         let err = decode(&bytes).unwrap_err();
-        assert_eq!(err, ProtoError::Version { ours: 4, theirs: 7 });
+        assert_eq!(err, ProtoError::Version { ours: 5, theirs: 7 });
         assert_eq!(err.code(), ErrorCode::BadVersion);
         let text = err.to_string();
         assert!(
-            text.contains("ours is 4") && text.contains("theirs is 7"),
+            text.contains("ours is 5") && text.contains("theirs is 7"),
             "{text}"
         );
     }

@@ -99,6 +99,8 @@ pub enum ErrorCode {
     NoSignals,
     /// A reset of an axis that has [`MAX_RUNS`] runs already.
     TooManyRuns,
+    /// A [`RemoveAxis`] of an axis whose plant is online (its liveliness token is present).
+    AxisInUse,
 }
 
 impl ErrorCode {
@@ -124,6 +126,7 @@ impl ErrorCode {
             ErrorCode::Conflict => "conflict",
             ErrorCode::NoSignals => "no-signals",
             ErrorCode::TooManyRuns => "too-many-runs",
+            ErrorCode::AxisInUse => "axis-in-use",
         }
     }
 }
@@ -368,11 +371,31 @@ pub struct ConfigRequest {
     pub axis: String,
 }
 
-/// Reply to [`ConfigRequest`]: what the axis tracks (its reference, sample period), its law
-/// and its limits, as created.
+/// Reply to [`ConfigRequest`]: what the axis tracks (its reference, sample period) and its law,
+/// as created, with its limits and guard as they are now (a [`SetLimits`] or the server's file
+/// may have changed them since).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AxisDefinition {
     pub config: AxisConfig,
+}
+
+/// Replace an axis's limits and guard, live and stored; the reply is an [`AxisStatus`]. The
+/// current input is projected onto the new limits at once: the next input sent meets them,
+/// even where that takes a larger step than the old trust region allowed (the new limits win).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SetLimits {
+    pub axis: String,
+    pub limits: Limits,
+    pub guard: Guard,
+}
+
+/// Take an axis out of the server and its store, archiving the run in progress: every run's
+/// trials stay readable by [`HistoryRequest`] with `run` set, and [`RunsRequest`] lists them.
+/// Refused with [`ErrorCode::AxisInUse`] while the axis's plant is online. The reply is
+/// [`Runs`]: the axis's runs, all archived now.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RemoveAxis {
+    pub axis: String,
 }
 
 /// Declares [`Message`] with one variant per payload, plus the conversions to and from it.
@@ -458,6 +481,10 @@ messages! {
     ConfigRequest(ConfigRequest),
     /// Server → plant or client, reply to [`ConfigRequest`].
     AxisDefinition(AxisDefinition),
+    /// Client → server on the admin key; the reply is an [`AxisStatus`].
+    SetLimits(SetLimits),
+    /// Client → server on the admin key; the reply is [`Runs`].
+    RemoveAxis(RemoveAxis),
 }
 
 impl Message {
@@ -578,6 +605,7 @@ pub(crate) mod tests {
             Conflict,
             NoSignals,
             TooManyRuns,
+            AxisInUse,
         ]
     }
 }

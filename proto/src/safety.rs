@@ -10,8 +10,9 @@ use serde::{Deserialize, Serialize};
 /// Bounds on every input an axis sends. Each is optional; none set means no limit.
 ///
 /// An input u meets them when, for every sample k, u_min ≤ u[k] ≤ u_max and
-/// u[k] − max_slew ≤ u[k+1] ≤ u[k] + max_slew (in f64 arithmetic, as written), and
-/// RMS(u − u_prev) ≤ max_change_rms against the input sent before it.
+/// u[k] − max_slew ≤ u[k+1] ≤ u[k] + max_slew (in f64 arithmetic, as written), the same
+/// across the trial boundary as `boundary` says, and RMS(u − u_prev) ≤ max_change_rms against
+/// the input sent before it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Limits {
@@ -21,12 +22,75 @@ pub struct Limits {
     pub max_slew: Option<f64>,
     /// Largest RMS of u_{i+1} − u_i between one input and the next (a trust region).
     pub max_change_rms: Option<f64>,
+    /// How one trial joins the next, for `max_slew`: the drive's step from u[N−1] to u[0]
+    /// ([`Boundary::Periodic`]), or from `u_rest` to u[0] and from u[N−1] back to `u_rest`
+    /// ([`Boundary::FromRest`]).
+    ///
+    /// `None` checks nothing across the boundary, as protocol 4 did, and a server warns when an
+    /// axis has a `max_slew` without it. It is not defaulted to either kind because each is
+    /// wrong for the other's drives: from-rest at 0 would bar a periodic drive from any offset
+    /// at its ends and still let its wrap-around step reach 2·max_slew, while periodic leaves
+    /// the step from rest unchecked. A default would also change the inputs of every axis
+    /// stored before protocol 5 at the next start. Only the operator knows how the drive
+    /// joins its trials, so the operator says it.
+    pub boundary: Option<Boundary>,
+    /// The value a drive rests at between trials, for [`Boundary::FromRest`] only (refused
+    /// with any other boundary); `None` there is 0. Must lie within [u_min, u_max].
+    pub u_rest: Option<f64>,
+}
+
+/// How the trials of a drive join, for the slew limit across the trial boundary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Boundary {
+    /// Trials follow each other without a pause: u[N−1] of one is followed by u[0] of the
+    /// next, so |u[0] − u[N−1]| ≤ max_slew.
+    Periodic,
+    /// Each trial starts from and returns to rest at `u_rest`: |u[0] − u_rest| ≤ max_slew and
+    /// |u_rest − u[N−1]| ≤ max_slew.
+    FromRest,
+}
+
+impl Boundary {
+    /// The name in TOML, JSON and flags.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Boundary::Periodic => "periodic",
+            Boundary::FromRest => "from-rest",
+        }
+    }
+}
+
+impl fmt::Display for Boundary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Boundary {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Boundary, String> {
+        match s {
+            "periodic" => Ok(Boundary::Periodic),
+            "from-rest" => Ok(Boundary::FromRest),
+            other => Err(format!(
+                "boundary {other:?} is neither \"periodic\" nor \"from-rest\""
+            )),
+        }
+    }
 }
 
 impl Limits {
     /// No bound is set.
     pub fn is_unlimited(&self) -> bool {
         *self == Limits::default()
+    }
+
+    /// The rest value the ends of a trial are slew-limited against: `u_rest` (0 unless set)
+    /// for a from-rest boundary, `None` otherwise.
+    pub fn rest(&self) -> Option<f64> {
+        (self.boundary == Some(Boundary::FromRest)).then(|| self.u_rest.unwrap_or(0.0))
     }
 }
 
@@ -38,6 +102,10 @@ pub struct Guard {
     pub diverge_factor: Option<f64>,
     /// Hold when a trial's E_rms exceeds this.
     pub abort_rms: Option<f64>,
+    /// Hold when a trial's apparent plant gain ‖y‖/‖u‖ falls below 1/gain_drop of the running
+    /// estimate (a dead sensor, an open loop): such a trial never diverges from its own best,
+    /// and a law learning from it drives the input to its limits.
+    pub gain_drop: Option<f64>,
 }
 
 impl Guard {
@@ -90,6 +158,13 @@ pub enum HoldReason {
     Aborted { e_rms: f64, abort_rms: f64 },
     /// An operator asked for it.
     Manual,
+    /// The trial's apparent plant gain ‖y‖/‖u‖ fell below 1/`gain_drop` of the running
+    /// estimate.
+    GainDropped {
+        gain: f64,
+        estimate: f64,
+        gain_drop: f64,
+    },
 }
 
 impl fmt::Display for HoldReason {
@@ -107,6 +182,15 @@ impl fmt::Display for HoldReason {
                 write!(f, "aborted: E_rms {e_rms:.3e} > abort_rms {abort_rms:.3e}")
             }
             HoldReason::Manual => f.write_str("held by hand"),
+            HoldReason::GainDropped {
+                gain,
+                estimate,
+                gain_drop,
+            } => write!(
+                f,
+                "gain dropped: the plant's apparent gain ‖y‖/‖u‖ = {gain:.3e} is below 1/{gain_drop} \
+                 of its estimate {estimate:.3e} (a dead sensor or an open loop?)"
+            ),
         }
     }
 }

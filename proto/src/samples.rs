@@ -122,10 +122,13 @@ pub(crate) fn config(law: LawSpec, reference: ReferenceSpec) -> AxisConfig {
             u_max: Some(2.0),
             max_slew: None,
             max_change_rms: Some(0.5),
+            boundary: Some(Boundary::Periodic),
+            u_rest: None,
         },
         guard: Guard {
             diverge_factor: Some(3.0),
             abort_rms: None,
+            gain_drop: Some(10.0),
         },
         detector: Some(DetectorConfig::default()),
     }
@@ -212,10 +215,13 @@ pub fn messages() -> Vec<Message> {
                 u_max: Some(1.0),
                 max_slew: Some(0.1),
                 max_change_rms: None,
+                boundary: Some(Boundary::FromRest),
+                u_rest: Some(-0.25),
             },
             guard: Guard {
                 diverge_factor: None,
                 abort_rms: Some(5.0),
+                gain_drop: None,
             },
             conflicts: 2,
             server: "main".into(),
@@ -302,6 +308,15 @@ pub fn messages() -> Vec<Message> {
         .into(),
         EventNotice {
             axis: "x".into(),
+            event: AxisEvent::Held(hold(HoldReason::GainDropped {
+                gain: 1e-7,
+                estimate: 0.98,
+                gain_drop: 10.0,
+            })),
+        }
+        .into(),
+        EventNotice {
+            axis: "x".into(),
             event: AxisEvent::Resumed {
                 iteration: 18,
                 unix_ms: 1,
@@ -355,6 +370,24 @@ pub fn messages() -> Vec<Message> {
             config: config(lifted("ag-lifted"), ReferenceSpec::paper_chirp(100.0)),
         }
         .into(),
+        SetLimits {
+            axis: "x".into(),
+            limits: Limits {
+                u_min: Some(-1.0),
+                u_max: Some(1.0),
+                max_slew: Some(0.05),
+                max_change_rms: Some(0.1),
+                boundary: Some(Boundary::FromRest),
+                u_rest: None,
+            },
+            guard: Guard {
+                diverge_factor: Some(3.0),
+                abort_rms: Some(2.0),
+                gain_drop: Some(10.0),
+            },
+        }
+        .into(),
+        RemoveAxis { axis: "x".into() }.into(),
     ]
 }
 

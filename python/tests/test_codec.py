@@ -23,12 +23,12 @@ def wire_error(data) -> ilc.WireError:
 def test_bad_magic_short_payloads_and_versions():
     assert wire_error(b"hello world").code == "malformed"
     assert "magic" in str(wire_error(b"hello world"))
-    for short in (b"", b"I", b"ILC\0\x04"):
+    for short in (b"", b"I", b"ILC\0\x05"):
         assert "header" in str(wire_error(short))
     data = encoded(ilc.InputRequest(axis="x"))
     data[4:6] = struct.pack("<H", 7)
     err = wire_error(data)
-    assert err.code == "bad-version" and "ours is 4, theirs is 7" in str(err)
+    assert err.code == "bad-version" and "ours is 5, theirs is 7" in str(err)
 
 
 def test_trailing_bytes_and_unknown_variants_are_malformed():
@@ -38,8 +38,8 @@ def test_trailing_bytes_and_unknown_variants_are_malformed():
     data[6:10] = struct.pack("<I", 99)
     assert "unknown variant 99 of Message" in str(wire_error(data))
     data = encoded(ilc.ErrorReply(code=ilc.ErrorCode.CONFLICT, message=""))
-    data[10:14] = struct.pack("<I", 19)
-    assert "unknown variant 19 of ErrorCode" in str(wire_error(data))
+    data[10:14] = struct.pack("<I", 20)
+    assert "unknown variant 20 of ErrorCode" in str(wire_error(data))
 
 
 def test_bad_bool_option_tag_and_utf8_are_malformed():

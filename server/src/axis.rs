@@ -11,6 +11,13 @@
 //! its best trial (within the trust region, so a rollback is an input like any other). While
 //! held, trials are recorded but not learned, until [`Axis::resume`].
 //!
+//! The operator's limits win: [`Axis::set_limits`] projects the current input onto new limits
+//! at once, without the trust region of the old ones. A reset keeps the trust region: the new
+//! run's first inputs step from the last input sent toward its start (the reference projected
+//! onto the limits) within `max_change_rms`, recorded and not learned, as a rollback does;
+//! learning starts with the trial driven with the start itself. A trial whose apparent plant
+//! gain drops below the guard's `gain_drop` rule is not learned either, and holds the axis.
+//!
 //! Nothing is taken twice: a report for a trial already recorded is a resend only if its y
 //! hashes ([`ilc_proto::y_hash`]) to the recorded trial's; otherwise it is a conflict (a
 //! second plant on the axis), refused and counted. A trial whose drive says it failed is
@@ -19,11 +26,12 @@
 use ilc_core::envelope::Envelope;
 use ilc_core::law::change::ChangeDetector;
 use ilc_core::law::{self, Law};
-use ilc_core::{guard, reference, rms_error};
+use ilc_core::guard::{self, GainEstimate};
+use ilc_core::{reference, rms_error};
 use ilc_proto::{
     y_hash, AxisConfig, AxisEvent, AxisStatus, ClampSummary, ClampTotals, DriveReport, ErrorCode,
-    Hold, HoldReason, NextInput, StageMeans, TrialOutcome, TrialRecord, TrialReport,
-    MAX_DRIVE_MESSAGE_LEN, MAX_SAMPLES,
+    Guard, Hold, HoldReason, Limits, NextInput, StageMeans, TrialOutcome, TrialRecord,
+    TrialReport, MAX_DRIVE_MESSAGE_LEN, MAX_SAMPLES,
 };
 use serde::{Deserialize, Serialize};
 
@@ -55,6 +63,12 @@ pub struct Stats {
     /// conflict without reading the store; `None` before the first trial of a run, and for a
     /// trial recorded before protocol 4.
     pub last_y_hash: Option<u64>,
+    /// The running estimate of the plant's apparent gain ‖y‖/‖u‖ over the learned trials, for
+    /// the guard's `gain_drop` rule.
+    pub gain_estimate: GainEstimate,
+    /// Set after a reset while the inputs step toward the run's start (the reference projected
+    /// onto the limits), which is this: learning starts with the trial driven with it.
+    pub start: Option<Vec<f64>>,
 }
 
 /// The input a trial was driven with.
@@ -129,7 +143,9 @@ impl Axis {
         Axis::create_in_run(config, 1)
     }
 
-    fn create_in_run(config: AxisConfig, run: u64) -> Result<Axis, Error> {
+    /// [`Axis::create`] in run `run`: an axis created again under the id of a removed one
+    /// starts in the run after the removed one's, whose trials stay in the store.
+    pub fn create_in_run(config: AxisConfig, run: u64) -> Result<Axis, Error> {
         ilc_proto::validate_axis_id(&config.id)?;
         let reference = reference::samples(&config.reference)?;
         if reference.len() > MAX_SAMPLES {
@@ -143,6 +159,7 @@ impl Axis {
         let in_axis = |source| Error::InvalidAxis(format!("axis {:?}: {source}", config.id));
         guard::validate(&config.guard).map_err(in_axis)?;
         let mut envelope = Envelope::new(&config.limits).map_err(in_axis)?;
+        warn_unchecked_boundary(&config);
         let mut law = law::build(&config.law, &reference)?;
         let mut u = reference.clone();
         let clamp = envelope.project(&mut u, None)?;
@@ -270,7 +287,20 @@ impl Axis {
                 event: None,
             });
         }
-        if let Some(reason) = guard::verdict(&self.config.guard, e_rms, self.stats.best_e_rms) {
+        if let Some(start) = self.stats.start.take() {
+            if start != self.current.u {
+                self.start_step(&mut record, start);
+                return Ok(Outcome::Accepted {
+                    record,
+                    event: None,
+                });
+            }
+        }
+        let gain = guard::apparent_gain(&report.y, &self.current.u);
+        let verdict = guard::verdict(&self.config.guard, e_rms, self.stats.best_e_rms).or_else(
+            || guard::gain_verdict(&self.config.guard, gain, &self.stats.gain_estimate),
+        );
+        if let Some(reason) = verdict {
             let hold = Hold {
                 reason,
                 trial: current,
@@ -286,6 +316,7 @@ impl Axis {
             });
         }
         let event = self.learn(report, &mut record)?;
+        self.stats.gain_estimate.learn(gain);
         Ok(Outcome::Accepted { record, event })
     }
 
@@ -367,6 +398,17 @@ impl Axis {
         }
         record.clamp = self.send(&mut u_next, false);
         self.advance(record, u_next, None, Some(hold));
+    }
+
+    /// A trial of a run that has not reached its start yet (after a reset): recorded, not
+    /// learned (outcome `Held`); the next input steps toward the start within the limits.
+    fn start_step(&mut self, record: &mut TrialRecord, start: Vec<f64>) {
+        let mut u_next = std::mem::take(&mut self.spare);
+        u_next.clear();
+        u_next.extend_from_slice(&start);
+        self.stats.start = Some(start);
+        record.clamp = self.send(&mut u_next, false);
+        self.advance(record, u_next, None, None);
     }
 
     /// A trial the drive says failed: recorded, not learned (the law, the guard, the
@@ -473,7 +515,70 @@ impl Axis {
                 max: ilc_proto::MAX_RUNS,
             });
         }
-        Axis::create_in_run(self.config.clone(), self.stats.run + 1)
+        let mut fresh = Axis::create_in_run(self.config.clone(), self.stats.run + 1)?;
+        fresh.start_from(&self.current.u);
+        Ok(fresh)
+    }
+
+    /// Makes the first input of a fresh run the first step from `last` (the input sent before
+    /// the reset) toward the run's start, where the trust region does not reach that far.
+    fn start_from(&mut self, last: &[f64]) {
+        if self.envelope.check(&self.current.u, Some(last)).is_ok() {
+            return;
+        }
+        let start = self.current.u.clone();
+        let mut u = start.clone();
+        match self.envelope.project(&mut u, Some(last)) {
+            Ok(clamp) => {
+                if let Some(clamp) = &clamp {
+                    self.stats.clamps.add(clamp);
+                }
+                self.current.clamp = clamp;
+            }
+            Err(e) => {
+                // The last input met the limits when it was sent: stay there, step from it.
+                tracing::error!(axis = self.id(), "the reset starts from the last input: {e}");
+                u.copy_from_slice(last);
+            }
+        }
+        if let Err(e) = self.law.set_input(&u) {
+            tracing::error!(axis = self.id(), "the law cannot take the input sent: {e}");
+        }
+        self.current.u = u;
+        self.stats.start = Some(start);
+    }
+
+    /// Replaces the limits and the guard, refusing (and changing nothing) if either is
+    /// invalid. The current input is projected onto the new limits at once, without the old
+    /// trust region: the new limits win. Returns how the projection moved it, if it did.
+    pub fn set_limits(&mut self, limits: Limits, guard: Guard) -> Result<Option<ClampSummary>, Error> {
+        let in_axis = |source| Error::InvalidAxis(format!("axis {:?}: {source}", self.id()));
+        guard::validate(&guard).map_err(in_axis)?;
+        let mut envelope = Envelope::new(&limits).map_err(in_axis)?;
+        let mut u = self.current.u.clone();
+        // Only a previous input fails a projection, and there is none here; should rounding
+        // still defeat it, nothing has changed yet.
+        let clamp = envelope.project(&mut u, None)?;
+        self.envelope = envelope;
+        self.config.limits = limits;
+        self.config.guard = guard;
+        warn_unchecked_boundary(&self.config);
+        if let Some(summary) = &clamp {
+            if let Err(e) = self.law.set_input(&u) {
+                tracing::error!(axis = self.id(), "the law cannot take the input sent: {e}");
+            }
+            self.stats.clamps.add(summary);
+            self.current.u = u;
+            self.current.clamp = clamp;
+            tracing::warn!(
+                axis = self.id(),
+                samples = summary.samples,
+                max_shift = summary.max_shift,
+                rms_shift = summary.rms_shift,
+                "the current input did not meet the new limits: projected onto them"
+            );
+        }
+        Ok(clamp)
     }
 
     /// This run's summary, as the runs table keeps it once the run is archived.
@@ -597,6 +702,18 @@ impl Axis {
     }
 }
 
+/// Says so when a slew limit stops at the trial boundary because the axis does not say how its
+/// trials join.
+fn warn_unchecked_boundary(config: &AxisConfig) {
+    if config.limits.max_slew.is_some() && config.limits.boundary.is_none() {
+        tracing::warn!(
+            axis = config.id,
+            "max_slew is not checked across the trial boundary: set limits.boundary to \
+             \"periodic\" or \"from-rest\" (with u_rest) to say how the drive joins trials"
+        );
+    }
+}
+
 fn check_config(config: &AxisConfig) -> Result<(), Error> {
     let bad = |m: String| Err(Error::InvalidAxis(format!("axis {:?}: {m}", config.id)));
     let st = &config.stages;
@@ -667,7 +784,7 @@ fn check_samples(what: &'static str, x: &[f64], n: usize) -> Result<(), Error> {
 #[cfg(test)]
 pub(crate) mod tests {
     use ilc_core::law::testing::circular_plant;
-    use ilc_proto::{Guard, Limits, ReferenceSpec, StageBounds, StopRule, SweepEnd};
+    use ilc_proto::{Boundary, Guard, Limits, ReferenceSpec, StageBounds, StopRule, SweepEnd};
 
     use super::*;
 
@@ -844,6 +961,7 @@ pub(crate) mod tests {
         let guard = Guard {
             diverge_factor: Some(2.0),
             abort_rms: Some(3.0),
+            gain_drop: None,
         };
         let mut a = limited(Limits::default(), guard);
         for _ in 0..3 {
@@ -1176,6 +1294,8 @@ pub(crate) mod tests {
             u_max: Some(0.5),
             max_slew: Some(0.3),
             max_change_rms: Some(0.2),
+            boundary: None,
+            u_rest: None,
         };
         let mut a = limited(limits, Guard::default());
         let envelope = Envelope::new(&limits).unwrap();
@@ -1207,6 +1327,8 @@ pub(crate) mod tests {
             u_max: Some(100.0),
             max_slew: Some(100.0),
             max_change_rms: Some(100.0),
+            boundary: None,
+            u_rest: None,
         };
         let mut a = limited(wide, Guard::default());
         let mut b = limited(Limits::default(), Guard::default());
@@ -1224,6 +1346,7 @@ pub(crate) mod tests {
         let guard = Guard {
             diverge_factor: Some(3.0),
             abort_rms: Some(5.0),
+            gain_drop: None,
         };
         let mut a = limited(Limits::default(), guard);
         for _ in 0..4 {
@@ -1380,5 +1503,233 @@ pub(crate) mod tests {
             after <= 1.05 * before.max(1e-9),
             "E_rms {after:.3e} vs {before:.3e} before"
         );
+    }
+
+    fn max_abs(u: &[f64]) -> f64 {
+        u.iter().fold(0.0, |m, v| m.max(v.abs()))
+    }
+
+    /// The issue's numbers: with max_change_rms = 0.1, the first input after a reset changed
+    /// by an RMS of 1.54. Now every input steps within 0.1 from the last one sent toward the
+    /// new start, recorded and not learned, and learning starts from the start itself.
+    #[test]
+    fn a_reset_moves_to_the_new_start_within_the_trust_region() {
+        let limits = Limits {
+            u_min: Some(-3.0),
+            u_max: Some(3.0),
+            max_change_rms: Some(0.1),
+            ..Limits::default()
+        };
+        let envelope = Envelope::new(&limits).unwrap();
+        let mut a = limited(limits, Guard::default());
+        // A weak plant: the law pushes the input well away from r.
+        for _ in 0..40 {
+            let r = strong_report(&a, 0.3);
+            learn(&mut a, &r);
+        }
+        let start = a.reference.clone();
+        let gap = rms_error(&a.current().u, &start);
+        assert!(gap > 0.5, "the input stayed near r: {gap}");
+        let mut previous = a.current().u.clone();
+        let mut b = a.reset_state().unwrap();
+        assert_eq!((b.run(), b.current().iteration), (2, 1));
+        let mut steps = 0;
+        while b.current().u != start {
+            assert_eq!(envelope.check(&b.current().u, Some(&previous)), Ok(()));
+            previous = b.current().u.clone();
+            let r = strong_report(&b, 1.0);
+            let record = learn(&mut b, &r);
+            assert_eq!(record.outcome, TrialOutcome::Held, "learned before the start");
+            steps += 1;
+            assert!(steps < 100, "never arrived");
+        }
+        assert_eq!(envelope.check(&b.current().u, Some(&previous)), Ok(()));
+        assert!(steps >= (gap / 0.1) as usize, "{steps} steps for a gap of {gap}");
+        // The trial driven with the start is the first one learned, as in a fresh run.
+        let r = strong_report(&b, 1.0);
+        assert_eq!(learn(&mut b, &r).outcome, TrialOutcome::Learned);
+        // A restart in the middle of the way goes on the same way.
+        let mut c = a.reset_state().unwrap();
+        let r = strong_report(&c, 1.0);
+        learn(&mut c, &r);
+        let mut d = Axis::restore(&c.stored().unwrap()).unwrap();
+        let r = strong_report(&c, 1.0);
+        assert_eq!(learn(&mut c, &r), learn(&mut d, &r));
+        assert_eq!(c.current(), d.current());
+        // Without a trust region the new run starts at r at once, as before.
+        let mut free = limited(Limits::default(), Guard::default());
+        let r = strong_report(&free, 0.3);
+        learn(&mut free, &r);
+        assert_eq!(free.reset_state().unwrap().current().u, start);
+    }
+
+    /// The issue's dead sensor: y = 1e-7·r from trial 1 never diverges from its own best, and
+    /// without gain_drop the law drives the input to its limits. With it the axis holds at
+    /// once and the input stays where it was.
+    #[test]
+    fn a_dead_sensor_holds_the_axis_at_once() {
+        let limits = Limits {
+            u_min: Some(-2.0),
+            u_max: Some(2.0),
+            max_change_rms: Some(0.5),
+            ..Limits::default()
+        };
+        let dead = |a: &Axis| TrialReport {
+            axis: a.id().into(),
+            iteration: a.current().iteration,
+            y: a.reference.iter().map(|v| 1e-7 * v).collect(),
+            y_clean: None,
+            drive: None,
+        };
+        let mut unguarded = limited(
+            limits,
+            Guard {
+                diverge_factor: Some(3.0),
+                ..Guard::default()
+            },
+        );
+        for _ in 0..10 {
+            let r = dead(&unguarded);
+            assert_eq!(learn(&mut unguarded, &r).outcome, TrialOutcome::Learned);
+        }
+        assert!(max_abs(&unguarded.current().u) > 1.99, "the law did not run away");
+
+        let guard = Guard {
+            diverge_factor: Some(3.0),
+            gain_drop: Some(10.0),
+            ..Guard::default()
+        };
+        let mut a = limited(limits, guard);
+        let first = a.current().u.clone();
+        let r = dead(&a);
+        let Outcome::Accepted { record, event } = a.handle_report(&r, 1).unwrap() else {
+            panic!("not accepted");
+        };
+        assert_eq!(record.outcome, TrialOutcome::Tripped);
+        let Some(AxisEvent::Held(hold)) = event else {
+            panic!("no hold: {event:?}");
+        };
+        assert!(
+            matches!(hold.reason, HoldReason::GainDropped { gain, estimate, gain_drop }
+                if gain < 1e-6 && estimate == 1.0 && gain_drop == 10.0),
+            "{hold}"
+        );
+        assert!(hold.to_string().contains("gain dropped"), "{hold}");
+        for _ in 0..20 {
+            let r = dead(&a);
+            assert_eq!(learn(&mut a, &r).outcome, TrialOutcome::Held);
+            assert_eq!(a.current().u, first);
+        }
+        // A live plant (gain about 0.75) never trips it.
+        let gain_only = Guard {
+            gain_drop: Some(10.0),
+            ..Guard::default()
+        };
+        let mut live = limited(limits, gain_only);
+        for _ in 0..30 {
+            let r = strong_report(&live, 1.0);
+            assert_eq!(learn(&mut live, &r).outcome, TrialOutcome::Learned);
+        }
+    }
+
+    /// Limits tightened from ±3 to ±1 (the issue's): the current input is projected at once,
+    /// and every input after it meets the new limits, trust region included.
+    #[test]
+    fn tightened_limits_take_effect_at_once() {
+        let wide = Limits {
+            u_min: Some(-3.0),
+            u_max: Some(3.0),
+            max_change_rms: Some(0.5),
+            ..Limits::default()
+        };
+        let mut a = limited(wide, Guard::default());
+        for _ in 0..20 {
+            let r = strong_report(&a, 0.3);
+            learn(&mut a, &r);
+        }
+        assert!(max_abs(&a.current().u) > 1.5, "{}", max_abs(&a.current().u));
+        let tight = Limits {
+            u_min: Some(-1.0),
+            u_max: Some(1.0),
+            max_slew: Some(0.5),
+            max_change_rms: Some(0.1),
+            boundary: Some(Boundary::Periodic),
+            u_rest: None,
+        };
+        let guard = Guard {
+            gain_drop: Some(10.0),
+            ..Guard::default()
+        };
+        let clamp = a.set_limits(tight, guard).unwrap();
+        assert!(clamp.is_some_and(|c| c.samples > 0));
+        let envelope = Envelope::new(&tight).unwrap();
+        assert_eq!(envelope.check(&a.current().u, None), Ok(()));
+        assert_eq!((a.status().limits, a.status().guard), (tight, guard));
+        assert_eq!(a.config().limits, tight);
+        let mut previous = a.current().u.clone();
+        for _ in 0..10 {
+            let r = strong_report(&a, 0.3);
+            learn(&mut a, &r);
+            assert_eq!(envelope.check(&a.current().u, Some(&previous)), Ok(()));
+            previous = a.current().u.clone();
+        }
+        // Stored and restored with them.
+        let b = Axis::restore(&a.stored().unwrap()).unwrap();
+        assert_eq!(b.config().limits, tight);
+    }
+
+    #[test]
+    fn bad_limits_and_guards_set_live_are_refused_and_change_nothing() {
+        let mut a = limited(Limits::default(), Guard::default());
+        let r = report(&a);
+        learn(&mut a, &r);
+        let before = a.stored().unwrap();
+        let box_ = Limits {
+            u_min: Some(-1.0),
+            u_max: Some(1.0),
+            max_slew: Some(0.1),
+            ..Limits::default()
+        };
+        for (limits, guard, name) in [
+            (
+                box_,
+                Guard {
+                    gain_drop: Some(1.0),
+                    ..Guard::default()
+                },
+                "gain_drop",
+            ),
+            (
+                Limits {
+                    boundary: Some(Boundary::FromRest),
+                    u_rest: Some(2.0),
+                    ..box_
+                },
+                Guard::default(),
+                "u_rest = 2 is outside",
+            ),
+            (
+                Limits {
+                    boundary: Some(Boundary::Periodic),
+                    u_rest: Some(0.0),
+                    ..box_
+                },
+                Guard::default(),
+                "from-rest",
+            ),
+            (
+                Limits {
+                    u_min: Some(2.0),
+                    ..box_
+                },
+                Guard::default(),
+                "u_min",
+            ),
+        ] {
+            let err = a.set_limits(limits, guard).unwrap_err();
+            assert_eq!(err.code(), ilc_proto::ErrorCode::InvalidConfig);
+            assert!(err.to_string().contains(name), "{err}");
+            assert_eq!(a.stored().unwrap(), before);
+        }
     }
 }

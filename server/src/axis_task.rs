@@ -11,8 +11,8 @@
 use ilc_proto::codec::{self, encode_next_input, encode_value};
 use ilc_proto::TrialReport;
 use ilc_proto::{
-    AxisConfig, AxisEvent, AxisStatus, ErrorReply, EventNotice, Keys, Message, NextInput, Progress,
-    RunSummary, TrialRecord,
+    AxisConfig, AxisEvent, AxisStatus, ErrorReply, EventNotice, Guard, Keys, Limits, Message,
+    NextInput, Progress, RunSummary, TrialRecord,
 };
 use tokio::sync::{mpsc, oneshot};
 use tokio::task::JoinHandle;
@@ -40,6 +40,9 @@ enum Command {
     Hold(oneshot::Sender<Result<AxisStatus, Error>>),
     Resume(oneshot::Sender<Result<AxisStatus, Error>>),
     Run(oneshot::Sender<RunSummary>),
+    SetLimits(Limits, Guard, oneshot::Sender<Result<AxisStatus, Error>>),
+    /// Archive the run in progress and delete the axis from the store; the task then ends.
+    Remove(oneshot::Sender<Result<(), Error>>),
 }
 
 /// What every axis task shares.
@@ -131,6 +134,19 @@ impl AxisHandle {
         self.ask(Command::Run).await
     }
 
+    /// Replaces the limits and guard, the current input projected onto them at once; stored
+    /// before it answers.
+    pub async fn set_limits(&self, limits: Limits, guard: Guard) -> Result<AxisStatus, Error> {
+        self.ask(|reply| Command::SetLimits(limits, guard, reply))
+            .await?
+    }
+
+    /// Archives the run in progress and deletes the axis from the store; the task ends once
+    /// that is stored, refusing whatever was queued behind it as `unknown-axis`.
+    pub async fn remove(&self) -> Result<(), Error> {
+        self.ask(Command::Remove).await?
+    }
+
     async fn ask<T>(
         &self,
         command: impl FnOnce(oneshot::Sender<T>) -> Command,
@@ -146,8 +162,14 @@ impl AxisHandle {
 
 /// A queued query whose axis task has gone (shutdown) still gets an answer.
 async fn refuse_closed(command: Command) {
+    refuse(command, &Error::ShuttingDown).await;
+}
+
+/// Answers a queued query with `error`; any other command's reply channel is dropped, which
+/// its asker reads as the task gone.
+async fn refuse(command: Command, error: &Error) {
     if let Command::Trial(_, query) | Command::Input(query) = command {
-        reply(&query, error_bytes(&Error::ShuttingDown)).await;
+        reply(&query, error_bytes(error)).await;
     }
 }
 
@@ -192,6 +214,23 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
             }
             Command::Run(reply) => {
                 let _ = reply.send(axis.run_summary(None));
+            }
+            Command::SetLimits(limits, guard, reply) => {
+                let result = set_limits(&mut axis, limits, guard, &shared).await;
+                let _ = reply.send(result);
+            }
+            Command::Remove(reply) => {
+                let result = remove(&axis, &shared).await;
+                let removed = result.is_ok();
+                let _ = reply.send(result);
+                if removed {
+                    rx.close();
+                    let gone = Error::UnknownAxis(axis.id().to_string());
+                    while let Some(command) = rx.recv().await {
+                        refuse(command, &gone).await;
+                    }
+                    break;
+                }
             }
         }
     }
@@ -451,6 +490,55 @@ async fn reset(axis: &mut Axis, shared: &Shared) -> Result<AxisStatus, Error> {
     };
     publish(axis.id(), notice(axis, event), shared).await;
     Ok(status(axis, shared))
+}
+
+/// New limits and guard, stored before they are answered; undone if storing fails. The change
+/// is logged old -> new.
+async fn set_limits(
+    axis: &mut Axis,
+    limits: Limits,
+    guard: Guard,
+    shared: &Shared,
+) -> Result<AxisStatus, Error> {
+    let old = (axis.config().limits, axis.config().guard);
+    axis.set_limits(limits, guard)?;
+    let write = Write::Axis {
+        id: axis.id().to_string(),
+        stored: axis.stored()?,
+    };
+    if let Err(e) = shared.committer.commit(vec![write]).await {
+        back_to_stored(axis, shared);
+        return Err(e);
+    }
+    tracing::warn!(
+        axis = axis.id(),
+        "limits changed by an operator: {:?} -> {limits:?}; guard {:?} -> {guard:?}",
+        old.0,
+        old.1
+    );
+    Ok(status(axis, shared))
+}
+
+/// Archives the run in progress and deletes the axis, in one commit.
+async fn remove(axis: &Axis, shared: &Shared) -> Result<(), Error> {
+    let writes = vec![
+        Write::ArchiveRun {
+            axis: axis.id().to_string(),
+            run: axis.run(),
+            summary: encode_value(&axis.run_summary(Some(unix_ms())))?,
+        },
+        Write::RemoveAxis {
+            id: axis.id().to_string(),
+        },
+    ];
+    shared.committer.commit(writes).await?;
+    tracing::warn!(
+        axis = axis.id(),
+        run = axis.run(),
+        "axis removed: its runs 1 to {} stay in the store (history --run)",
+        axis.run()
+    );
+    Ok(())
 }
 
 /// Holds or resumes the axis; the change is stored before it is answered or published, and

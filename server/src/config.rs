@@ -280,6 +280,9 @@ mod tests {
         assert_eq!(c.axes[0].reference, ReferenceSpec::paper_chirp(100.0));
         assert_eq!(c.axes[1].law, grammar::nliic(268.0));
         assert_eq!(c.axes[1].stages, StageBounds::default());
+        assert_eq!(c.axes[0].limits.boundary, Some(ilc_proto::Boundary::FromRest));
+        assert_eq!(c.axes[0].limits.rest(), Some(0.0));
+        assert_eq!(c.axes[0].guard.gain_drop, Some(10.0));
         for axis in &c.axes {
             crate::axis::Axis::create(axis.clone()).unwrap();
         }
@@ -352,6 +355,29 @@ mod tests {
         let err = ServerConfig::parse("state_dir = \"s\"\ndurability = \"fast\"", Path::new("."))
             .unwrap_err();
         assert!(err.contains("durability") || err.contains("fast"), "{err}");
+    }
+
+    #[test]
+    fn boundary_and_gain_drop_are_read_and_bad_ones_refused_naming_them() {
+        let c = one_axis(
+            "law = \"mfiic\"\nlimits = { max_slew = 0.1, boundary = \"periodic\" }\n\
+             guard = { gain_drop = 20.0 }",
+        )
+        .unwrap();
+        assert_eq!(c.axes[0].limits.boundary, Some(ilc_proto::Boundary::Periodic));
+        assert_eq!(c.axes[0].guard.gain_drop, Some(20.0));
+        for (extra, name) in [
+            ("limits = { boundary = \"loop\" }", "loop"),
+            ("limits = { u_rest = 0.5 }", "u_rest"),
+            (
+                "limits = { u_max = 1.0, boundary = \"from-rest\", u_rest = 1.5 }",
+                "u_rest = 1.5 is outside",
+            ),
+            ("guard = { gain_drop = 1.0 }", "gain_drop"),
+        ] {
+            let err = one_axis(&format!("law = \"mfiic\"\n{extra}")).unwrap_err();
+            assert!(err.contains("axis[0]") && err.contains(name), "{extra}: {err}");
+        }
     }
 
     #[test]

@@ -88,6 +88,12 @@ pub enum Error {
         run: u64,
         current: u64,
     },
+    /// A remove of an axis whose plant is online.
+    #[error(
+        "axis {0:?} is in use: its plant is online; stop the plant (or hold the axis and stop \
+         it) before removing the axis"
+    )]
+    AxisInUse(String),
     #[error("{0}")]
     Unexpected(String),
     /// `ilc-server certs` was asked for something it cannot make.
@@ -208,6 +214,7 @@ impl Error {
             Error::HoldState(_) => ErrorCode::HoldState,
             Error::UnknownRun { .. } => ErrorCode::UnknownRun,
             Error::Unexpected(_) => ErrorCode::UnexpectedMessage,
+            Error::AxisInUse(_) => ErrorCode::AxisInUse,
             Error::Proto(e) => e.code(),
             Error::Storage(_)
             | Error::DamagedStore { .. }

@@ -224,6 +224,8 @@ async fn route(
         Message::ResetAxis(r) => Some(r.axis.as_str()),
         Message::HoldAxis(r) => Some(r.axis.as_str()),
         Message::ResumeAxis(r) => Some(r.axis.as_str()),
+        Message::SetLimits(r) => Some(r.axis.as_str()),
+        Message::RemoveAxis(r) => Some(r.axis.as_str()),
         _ => None,
     };
     if admin_axis.is_some_and(|axis| registry.defers(axis)) {
@@ -263,6 +265,14 @@ async fn route(
         (Leaf::Admin, Message::ResetAxis(r)) => one(registry.get(&r.axis)?.reset().await?.into()),
         (Leaf::Admin, Message::HoldAxis(r)) => one(registry.get(&r.axis)?.hold().await?.into()),
         (Leaf::Admin, Message::ResumeAxis(r)) => one(registry.get(&r.axis)?.resume().await?.into()),
+        (Leaf::Admin, Message::SetLimits(r)) => {
+            let handle = registry.get(&r.axis)?;
+            one(handle.set_limits(r.limits, r.guard).await?.into())
+        }
+        (Leaf::Admin, Message::RemoveAxis(r)) => {
+            let runs = registry.remove(&r.axis).await?;
+            one(Runs { axis: r.axis, runs }.into())
+        }
         (leaf, msg) => Err(Error::Unexpected(format!(
             "a {} does not belong on the {leaf:?} key {key}",
             msg.name()

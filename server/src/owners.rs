@@ -328,6 +328,14 @@ impl Owners {
         Ok(first.as_deref() == Some(self.name.as_str()))
     }
 
+    /// Undeclares the owner token of an axis this server no longer serves (removed).
+    pub async fn disown(&self, axis: &str) {
+        let token = self.lock().tokens.remove(axis);
+        if let Some(token) = token {
+            undeclare(token, axis).await;
+        }
+    }
+
     /// Undeclares every owner and refused token, first thing at shutdown: from then on a
     /// query this server leaves unanswered reads as a server that is down, not a denial.
     pub async fn release(&self) {

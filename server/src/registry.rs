@@ -88,9 +88,12 @@ impl Registry {
                 max: self.max_axes,
             });
         }
-        let axis = tokio::task::spawn_blocking(move || Axis::create(config))
-            .await
-            .map_err(|e| Error::Storage(format!("axis creation panicked: {e}")))??;
+        let store = self.shared.store.clone();
+        let axis = tokio::task::spawn_blocking(move || {
+            Axis::create_in_run(config.clone(), next_run(&store, &config.id)?)
+        })
+        .await
+        .map_err(|e| Error::Storage(format!("axis creation panicked: {e}")))??;
         let claim = self.owners.claim(&[axis.id().to_string()]).await?;
         let won = match claim.into_iter().next() {
             Some(Claimed::Won(won)) => won,
@@ -115,6 +118,39 @@ impl Registry {
         Ok(status)
     }
 
+    /// Takes axis `id` out of the server and its store, archiving the run in progress; its
+    /// runs stay readable. Refused while its plant is online; nothing changes then, nor when
+    /// the store refuses the change. Returns the axis's runs, all archived now.
+    pub async fn remove(&self, id: &str) -> Result<Vec<RunSummary>, Error> {
+        let _admin = self.admin.lock().await;
+        let handle = self.get(id)?;
+        if self.shared.presence.get(id).online {
+            return Err(Error::AxisInUse(id.to_string()));
+        }
+        // Out of the map first, so nothing new is routed to it; back in if the store refuses.
+        self.axes
+            .write()
+            .unwrap_or_else(|p| p.into_inner())
+            .remove(id);
+        if let Err(e) = handle.remove().await {
+            self.axes
+                .write()
+                .unwrap_or_else(|p| p.into_inner())
+                .insert(id.to_string(), handle);
+            return Err(e);
+        }
+        self.owners.disown(id).await;
+        self.archived_runs(id.to_string()).await
+    }
+
+    /// The archived runs of an axis as stored.
+    async fn archived_runs(&self, axis: String) -> Result<Vec<RunSummary>, Error> {
+        let store = self.shared.store.clone();
+        tokio::task::spawn_blocking(move || store.runs(&axis))
+            .await
+            .map_err(|e| Error::Storage(format!("runs read panicked: {e}")))?
+    }
+
     /// Trials of the run in progress, or of the archived run the request names.
     pub async fn history(&self, request: HistoryRequest) -> Result<Vec<TrialRecord>, Error> {
         let run = self.run_of(&request.axis, request.run).await?;
@@ -126,9 +162,27 @@ impl Registry {
         .map_err(|e| Error::Storage(format!("history read panicked: {e}")))?
     }
 
-    /// Run `run` of `axis` (`None`: the run in progress), if the axis has it.
+    /// Run `run` of `axis` (`None`: the run in progress), if the axis has it. A removed axis
+    /// (one not served whose runs are stored) has its archived runs and none in progress.
     async fn run_of(&self, axis: &str, run: Option<u64>) -> Result<u64, Error> {
-        let current = self.get(axis)?.run_summary().await?.run;
+        let handle = match self.get(axis) {
+            Ok(handle) => handle,
+            Err(unknown) => {
+                let last = self.archived_runs(axis.to_string()).await?.last().map(|r| r.run);
+                return match (last, run) {
+                    (Some(current), Some(run)) if run == 0 || run > current => {
+                        Err(Error::UnknownRun {
+                            axis: axis.to_string(),
+                            run,
+                            current,
+                        })
+                    }
+                    (Some(_), Some(run)) => Ok(run),
+                    _ => Err(unknown),
+                };
+            }
+        };
+        let current = handle.run_summary().await?.run;
         let run = run.unwrap_or(current);
         if run == 0 || run > current {
             return Err(Error::UnknownRun {
@@ -198,14 +252,18 @@ impl Registry {
         })
     }
 
-    /// The archived runs of an axis, then the run in progress.
+    /// The archived runs of an axis, then the run in progress; a removed axis's archived
+    /// runs alone.
     pub async fn runs(&self, axis: String) -> Result<Vec<RunSummary>, Error> {
-        let current = self.get(&axis)?.run_summary().await?;
-        let store = self.shared.store.clone();
-        let mut runs = tokio::task::spawn_blocking(move || store.runs(&axis))
-            .await
-            .map_err(|e| Error::Storage(format!("runs read panicked: {e}")))??;
-        runs.push(current);
+        let current = match self.get(&axis) {
+            Ok(handle) => Some(handle.run_summary().await?),
+            Err(unknown) => {
+                let runs = self.archived_runs(axis).await?;
+                return if runs.is_empty() { Err(unknown) } else { Ok(runs) };
+            }
+        };
+        let mut runs = self.archived_runs(axis).await?;
+        runs.extend(current);
         Ok(runs)
     }
 
@@ -217,4 +275,10 @@ impl Registry {
             let _ = task.await;
         }
     }
+}
+
+/// The run a new axis `id` starts in: 1, or the one after the last run a removed axis of that
+/// id left in the store, so its trials are never overwritten.
+pub fn next_run(store: &crate::store::Store, id: &str) -> Result<u64, Error> {
+    Ok(store.runs(id)?.last().map_or(1, |r| r.run + 1))
 }

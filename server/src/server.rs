@@ -162,29 +162,34 @@ impl Server {
     }
 }
 
-/// Stored axes as they were, and the configured axes the store lacks, made but not stored
-/// yet: made before anything is claimed, so that a store that cannot be resumed or an axis
-/// that cannot be made stops the server before it touches the network.
-async fn load_axes(
-    store: &Arc<Store>,
-    config: &ServerConfig,
-) -> Result<(Vec<Axis>, HashSet<String>), Error> {
+/// The axes [`load_axes`] made: every stored and configured one, which of them the store
+/// holds, and which stored ones the file's limits or guard changed (to be stored again).
+struct Loaded {
+    axes: Vec<Axis>,
+    stored: HashSet<String>,
+    changed: HashSet<String>,
+}
+
+/// Stored axes with the file's limits and guard applied (the operator's file wins over the
+/// store at every start, each change logged old -> new), and the configured axes the store
+/// lacks, made but not stored yet: made before anything is claimed, so that a store that
+/// cannot be resumed or an axis that cannot be made stops the server before it touches the
+/// network.
+async fn load_axes(store: &Arc<Store>, config: &ServerConfig) -> Result<Loaded, Error> {
     let store = store.clone();
     let configured = config.axes.clone();
     tokio::task::spawn_blocking(move || {
         let mut axes = Vec::new();
+        let mut changed = HashSet::new();
         for (id, stored) in store.axes()? {
-            let axis = Axis::restore(&stored).map_err(|source| Error::Resume {
+            let resume = |source| Error::Resume {
                 axis: id.clone(),
                 source: Box::new(source),
-            })?;
+            };
+            let mut axis = Axis::restore(&stored).map_err(resume)?;
             if let Some(c) = configured.iter().find(|c| c.id == id) {
-                if c != axis.config() {
-                    tracing::warn!(
-                        axis = id,
-                        "configuration differs from the stored axis; continuing with the stored \
-                         one (reset the axis to apply the file's)"
-                    );
+                if apply_file_limits(&mut axis, c).map_err(resume)? {
+                    changed.insert(id.clone());
                 }
             }
             axes.push(axis);
@@ -192,21 +197,63 @@ async fn load_axes(
         let stored: HashSet<String> = axes.iter().map(|a| a.id().to_string()).collect();
         for c in configured {
             if !stored.contains(&c.id) {
-                axes.push(Axis::create(c)?);
+                let run = crate::registry::next_run(&store, &c.id)?;
+                axes.push(Axis::create_in_run(c, run)?);
             }
         }
-        Ok((axes, stored))
+        Ok(Loaded {
+            axes,
+            stored,
+            changed,
+        })
     })
     .await
     .map_err(|e| Error::Storage(format!("loading axes panicked: {e}")))?
 }
 
+/// Gives a stored axis the limits and guard its `[[axis]]` table has, if they differ, and says
+/// so; returns whether they did. The rest of the table applies only to a new run (a reset).
+fn apply_file_limits(axis: &mut Axis, file: &ilc_proto::AxisConfig) -> Result<bool, Error> {
+    let stored = axis.config().clone();
+    let changed = (stored.limits, stored.guard) != (file.limits, file.guard);
+    if changed {
+        axis.set_limits(file.limits, file.guard)?;
+        tracing::warn!(
+            axis = axis.id(),
+            "the file's limits and guard replace the stored ones: limits {:?} -> {:?}; guard \
+             {:?} -> {:?}",
+            stored.limits,
+            file.limits,
+            stored.guard,
+            file.guard
+        );
+    }
+    let rest_differs = ilc_proto::AxisConfig {
+        limits: file.limits,
+        guard: file.guard,
+        ..stored
+    } != *file;
+    if rest_differs {
+        tracing::warn!(
+            axis = axis.id(),
+            "configuration differs from the stored axis; continuing with the stored one but \
+             for its limits and guard (reset the axis to apply the file's)"
+        );
+    }
+    Ok(changed)
+}
+
 /// Claims the axes [`load_axes`] gave. Returns those won, each with its claim, the ones
-/// the store lacked stored now; refuses the others.
+/// the store lacked (or whose limits the file changed) stored now; refuses the others.
 async fn claim_axes(
     registry: &Registry,
-    (axes, stored): (Vec<Axis>, HashSet<String>),
+    loaded: Loaded,
 ) -> Result<Vec<(Axis, crate::owners::Won)>, Error> {
+    let Loaded {
+        axes,
+        stored,
+        changed,
+    } = loaded;
     let ids: Vec<String> = axes.iter().map(|a| a.id().to_string()).collect();
     let mut axes: HashMap<String, Axis> =
         axes.into_iter().map(|a| (a.id().to_string(), a)).collect();
@@ -214,7 +261,7 @@ async fn claim_axes(
     let mut out = Vec::new();
     // The axes new to the store go in one commit: one fsync, not one per axis (a file of
     // 1000 axes took longer than 30 s to start, committing them one by one).
-    let mut created = Vec::new();
+    let mut writes = Vec::new();
     for claimed in owners.claim(&ids).await? {
         match claimed {
             Claimed::Refused { axis, owner } => owners.refuse(&axis, &owner).await?,
@@ -225,18 +272,20 @@ async fn claim_axes(
                 if stored.contains(axis.id()) {
                     tracing::info!(axis = axis.id(), "resumed from the store");
                 } else {
-                    created.push(Write::Axis {
+                    tracing::info!(axis = axis.id(), "created from the configuration");
+                }
+                if !stored.contains(axis.id()) || changed.contains(axis.id()) {
+                    writes.push(Write::Axis {
                         id: axis.id().to_string(),
                         stored: axis.stored()?,
                     });
-                    tracing::info!(axis = axis.id(), "created from the configuration");
                 }
                 out.push((axis, won));
             }
         }
     }
-    if !created.is_empty() {
-        registry.shared.committer.commit(created).await?;
+    if !writes.is_empty() {
+        registry.shared.committer.commit(writes).await?;
     }
     Ok(out)
 }
@@ -270,4 +319,80 @@ fn zenoh_err(what: &str, e: impl std::fmt::Display) -> Error {
         what: what.into(),
         reason: e.to_string(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use ilc_core::Envelope;
+
+    use super::*;
+
+    fn file(limits: &str) -> ServerConfig {
+        let text = format!(
+            "state_dir = \"s\"\n[[axis]]\nid = \"x\"\nlaw = \"mfiic\"\n\
+             reference = {{ kind = \"chirp\", amplitude = 3.0, f0 = 0.0, f1 = 10.0, n = 64, \
+             sample_period = 0.001 }}\nlimits = {limits}\n"
+        );
+        ServerConfig::parse(&text, Path::new(".")).unwrap()
+    }
+
+    /// The issue's: limits tightened from ±3 to ±1 in the file, the stored axis still sent
+    /// |u| = 3. The file's limits now apply at start, and the current input meets them.
+    #[tokio::test]
+    async fn the_files_limits_apply_to_a_stored_axis_at_every_start() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Arc::new(Store::open(dir.path()).unwrap());
+        let wide = file("{ u_min = -3.0, u_max = 3.0 }");
+        let axis = Axis::create(wide.axes[0].clone()).unwrap();
+        assert!(axis.current().u.iter().any(|v| v.abs() > 2.0));
+        let write = Write::Axis {
+            id: "x".into(),
+            stored: axis.stored().unwrap(),
+        };
+        store.commit(&[write], true).unwrap();
+
+        let tight = file("{ u_min = -1.0, u_max = 1.0, max_change_rms = 0.1 }");
+        let loaded = load_axes(&store, &tight).await.unwrap();
+        assert!(loaded.stored.contains("x") && loaded.changed.contains("x"));
+        let axis = &loaded.axes[0];
+        assert_eq!(axis.config().limits, tight.axes[0].limits);
+        let envelope = Envelope::new(&tight.axes[0].limits).unwrap();
+        assert_eq!(envelope.check(&axis.current().u, None), Ok(()));
+
+        // Stored with them, the next start with the same file changes nothing.
+        let write = Write::Axis {
+            id: "x".into(),
+            stored: axis.stored().unwrap(),
+        };
+        store.commit(&[write], true).unwrap();
+        let same = load_axes(&store, &tight).await.unwrap();
+        assert!(same.changed.is_empty());
+        assert_eq!(same.axes[0].current(), axis.current());
+    }
+
+    /// An axis removed (its runs archived, its record gone) but still in the file is created
+    /// again in the run after its last, so its old trials are not overwritten.
+    #[tokio::test]
+    async fn a_removed_axis_listed_in_the_file_comes_back_in_a_new_run() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Arc::new(Store::open(dir.path()).unwrap());
+        let config = file("{ u_max = 5.0 }");
+        let axis = Axis::create(config.axes[0].clone()).unwrap();
+        let summary = ilc_proto::codec::encode_value(&axis.run_summary(Some(1))).unwrap();
+        store
+            .commit(
+                &[Write::ArchiveRun {
+                    axis: "x".into(),
+                    run: 1,
+                    summary,
+                }],
+                true,
+            )
+            .unwrap();
+        let loaded = load_axes(&store, &config).await.unwrap();
+        assert!(!loaded.stored.contains("x"));
+        assert_eq!(loaded.axes[0].run(), 2, "run 1's trials would be overwritten");
+    }
 }

@@ -19,6 +19,8 @@ fn random_limits(rng: &mut ChaCha8Rng) -> Limits {
         u_max: maybe(rng, 0.2, 3.0),
         max_slew: maybe(rng, 0.01, 1.0),
         max_change_rms: maybe(rng, 0.01, 1.0),
+        boundary: None,
+        u_rest: None,
     }
 }
 

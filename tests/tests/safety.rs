@@ -86,6 +86,8 @@ async fn mfiic_at_noise_1_never_receives_an_input_outside_the_limits() {
         u_max: Some(2.0),
         max_slew: Some(0.2),
         max_change_rms: None,
+        boundary: None,
+        u_rest: None,
     };
     let rig = Rig::new(&axis(
         "m",
@@ -125,6 +127,8 @@ async fn limits_that_never_bind_give_the_unlimited_run_exactly() {
         u_max: Some(100.0),
         max_slew: None,
         max_change_rms: None,
+        boundary: None,
+        u_rest: None,
     };
     let rig = Rig::new(&axis(
         "g",

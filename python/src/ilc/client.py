@@ -20,16 +20,20 @@ from .messages import (
     ConfigRequest,
     CreateAxis,
     ExportRequest,
+    Guard,
     History,
     HistoryRequest,
     HoldAxis,
+    Limits,
     Message,
     NextInput,
+    RemoveAxis,
     ResetAxis,
     ResumeAxis,
     RunsRequest,
     Runs,
     RunSummary,
+    SetLimits,
     Signals,
     SignalsRequest,
     StatusRequest,
@@ -171,6 +175,17 @@ class Client:
 
     def resume_axis(self, axis: str) -> AxisStatus:
         return self._ask(self.keys.admin(), ResumeAxis(axis=validate_axis_id(axis)), AxisStatus)
+
+    def set_limits(self, axis: str, limits: Limits, guard: Guard) -> AxisStatus:
+        """Replaces the axis's limits and guard (all of them: read them from :meth:`status`
+        first to change one); the current input is projected onto the new limits at once."""
+        request = SetLimits(axis=validate_axis_id(axis), limits=limits, guard=guard)
+        return self._ask(self.keys.admin(), request, AxisStatus)
+
+    def remove_axis(self, axis: str) -> list[RunSummary]:
+        """Takes the axis out of its server, archiving its runs; refused (axis-in-use) while
+        its plant is online. Returns its runs, readable by :meth:`history` with ``run``."""
+        return self._ask(self.keys.admin(), RemoveAxis(axis=validate_axis_id(axis)), Runs).runs
 
 
 def status(axis: Optional[str] = None, *, connect=None, **link_options) -> AxisStatus | list[AxisStatus]:

@@ -11,7 +11,7 @@ from typing import Optional
 
 import numpy as np
 
-from .schema import Names, Struct, Variant, struct, variant, wire
+from .schema import Names, Struct, Variant, codec_of, struct, variant, wire
 from .wire import (
     BOOL,
     F64,
@@ -53,6 +53,7 @@ class ErrorCode(Names):
     CONFLICT = "conflict"
     NO_SIGNALS = "no-signals"
     TOO_MANY_RUNS = "too-many-runs"
+    AXIS_IN_USE = "axis-in-use"
 
 
 class TrialOutcome(Names):
@@ -72,6 +73,14 @@ class SweepEnd(Names):
     LAST_SAMPLE = "last-sample"
 
 
+class Boundary(Names):
+    """How trials join, for max_slew across the boundary: u[N−1] → u[0] (periodic), or
+    u_rest → u[0] and u[N−1] → u_rest (from-rest)."""
+
+    PERIODIC = "periodic"
+    FROM_REST = "from-rest"
+
+
 # --- the safety envelope -----------------------------------------------------------------
 
 
@@ -81,12 +90,15 @@ class Limits(Struct):
     u_max: Optional[float] = wire(Opt(F64), None)
     max_slew: Optional[float] = wire(Opt(F64), None)
     max_change_rms: Optional[float] = wire(Opt(F64), None)
+    boundary: Optional[Boundary] = wire(Opt(codec_of(Boundary)), None)
+    u_rest: Optional[float] = wire(Opt(F64), None)
 
 
 @struct
 class Guard(Struct):
     diverge_factor: Optional[float] = wire(Opt(F64), None)
     abort_rms: Optional[float] = wire(Opt(F64), None)
+    gain_drop: Optional[float] = wire(Opt(F64), None)
 
 
 @struct
@@ -123,6 +135,13 @@ class Aborted(HoldReason):
 @variant(2)
 class Manual(HoldReason):
     pass
+
+
+@variant(3)
+class GainDropped(HoldReason):
+    gain: float = wire(F64)
+    estimate: float = wire(F64)
+    gain_drop: float = wire(F64)
 
 
 @struct
@@ -502,6 +521,18 @@ class ConfigRequest(Message):
 @variant(20)
 class AxisDefinition(Message):
     config: AxisConfig = wire(AxisConfig)
+
+
+@variant(21)
+class SetLimits(Message):
+    axis: str = wire(STR)
+    limits: Limits = wire(Limits, factory=Limits)
+    guard: Guard = wire(Guard, factory=Guard)
+
+
+@variant(22)
+class RemoveAxis(Message):
+    axis: str = wire(STR)
 
 
 def encode(msg: Message) -> bytes:

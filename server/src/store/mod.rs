@@ -81,6 +81,9 @@ pub enum Write {
         run: u64,
         summary: Vec<u8>,
     },
+    /// Delete an axis's record and law state (`axis remove`); its runs' trials, signals and
+    /// summaries stay.
+    RemoveAxis { id: String },
 }
 
 pub struct Store {
@@ -211,6 +214,12 @@ impl Store {
                     Write::ArchiveRun { axis, run, summary } => {
                         runs.insert((axis.as_str(), *run), summary.as_slice())
                             .map_err(failed(&self.path, "write a run summary"))?;
+                    }
+                    Write::RemoveAxis { id } => {
+                        axes.remove(id.as_str())
+                            .map_err(failed(&self.path, "delete an axis record"))?;
+                        laws.remove(id.as_str())
+                            .map_err(failed(&self.path, "delete a law state"))?;
                     }
                 }
             }
