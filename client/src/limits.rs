@@ -69,7 +69,10 @@ pub fn apply(current: (Limits, Guard), args: &LimitsArgs) -> Result<(Limits, Gua
         if given.iter().any(|(s, set)| s == setting && *set) {
             return Err(Error::Input(format!(
                 "--{} is both given and unset",
-                setting.to_possible_value().expect("no skipped settings").get_name()
+                setting
+                    .to_possible_value()
+                    .expect("no skipped settings")
+                    .get_name()
             )));
         }
     }
@@ -101,7 +104,12 @@ pub fn apply(current: (Limits, Guard), args: &LimitsArgs) -> Result<(Limits, Gua
 }
 
 /// Sends the new limits and guard; the reply is the axis's status with them.
-pub async fn set(link: &Link, axis: &str, limits: Limits, guard: Guard) -> Result<AxisStatus, Error> {
+pub async fn set(
+    link: &Link,
+    axis: &str,
+    limits: Limits,
+    guard: Guard,
+) -> Result<AxisStatus, Error> {
     ilc_proto::validate_axis_id(axis).map_err(|e| Error::Input(e.to_string()))?;
     let request = SetLimits {
         axis: axis.to_string(),
@@ -115,19 +123,30 @@ pub async fn set(link: &Link, axis: &str, limits: Limits, guard: Guard) -> Resul
 pub fn changed_lines(before: &AxisStatus, after: &AxisStatus) -> String {
     let show = |v: Option<String>| v.unwrap_or_else(|| "none".into());
     let f = |v: Option<f64>| v.map(|v| v.to_string());
-    let (b, a) = ((&before.limits, &before.guard), (&after.limits, &after.guard));
+    let (b, a) = (
+        (&before.limits, &before.guard),
+        (&after.limits, &after.guard),
+    );
     let rows = [
         ("u_min", f(b.0.u_min), f(a.0.u_min)),
         ("u_max", f(b.0.u_max), f(a.0.u_max)),
         ("max_slew", f(b.0.max_slew), f(a.0.max_slew)),
-        ("max_change_rms", f(b.0.max_change_rms), f(a.0.max_change_rms)),
+        (
+            "max_change_rms",
+            f(b.0.max_change_rms),
+            f(a.0.max_change_rms),
+        ),
         (
             "boundary",
             b.0.boundary.map(|v| v.to_string()),
             a.0.boundary.map(|v| v.to_string()),
         ),
         ("u_rest", f(b.0.u_rest), f(a.0.u_rest)),
-        ("diverge_factor", f(b.1.diverge_factor), f(a.1.diverge_factor)),
+        (
+            "diverge_factor",
+            f(b.1.diverge_factor),
+            f(a.1.diverge_factor),
+        ),
         ("abort_rms", f(b.1.abort_rms), f(a.1.abort_rms)),
         ("gain_drop", f(b.1.gain_drop), f(a.1.gain_drop)),
     ];
@@ -218,8 +237,16 @@ mod tests {
     #[test]
     fn flags_change_only_what_they_name_and_unset_drops_a_setting() {
         let a = args(&[
-            "--u-min", "-1", "--u-max", "1", "--boundary", "from-rest", "--gain-drop", "10",
-            "--unset", "abort-rms",
+            "--u-min",
+            "-1",
+            "--u-max",
+            "1",
+            "--boundary",
+            "from-rest",
+            "--gain-drop",
+            "10",
+            "--unset",
+            "abort-rms",
         ]);
         let (l, g) = apply(current(), &a).unwrap();
         assert_eq!(

@@ -390,7 +390,10 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Axis(AxisCommand::Remove { axis, yes }) => {
             limits::confirm_remove(&axis, yes, std::io::stdin().is_terminal())?;
-            println!("{}", limits::removed_line(&limits::remove(&link, &axis).await?));
+            println!(
+                "{}",
+                limits::removed_line(&limits::remove(&link, &axis).await?)
+            );
         }
         Command::Axis(AxisCommand::Runs { axis, json }) => {
             let runs = axis::runs(&link, &axis).await?;

@@ -253,7 +253,9 @@ impl Envelope {
                 return bad(format!(
                     "u_rest = {rest} applies only to boundary = \"from-rest\", and the boundary \
                      is {}",
-                    limits.boundary.map_or("not set".to_string(), |b| format!("\"{b}\""))
+                    limits
+                        .boundary
+                        .map_or("not set".to_string(), |b| format!("\"{b}\""))
                 ));
             }
             if !rest.is_finite() {
@@ -514,7 +516,10 @@ impl Envelope {
         const GOLD: f64 = 0.381_966_011_250_105;
         let (mut a, mut b) = range;
         let zeps = CYCLE_TOLERANCE * (a.abs() + b.abs() + s);
-        let mut best = [(a, self.cycle_at(p, a, u, range, s)), (b, self.cycle_at(p, b, u, range, s))];
+        let mut best = [
+            (a, self.cycle_at(p, a, u, range, s)),
+            (b, self.cycle_at(p, b, u, range, s)),
+        ];
         best.sort_by(|x, y| x.1.total_cmp(&y.1));
         let mut x = a + GOLD * (b - a);
         let mut fx = self.cycle_at(p, x, u, range, s);
@@ -539,7 +544,9 @@ impl Envelope {
                 q = q.abs();
                 let previous = e;
                 e = d;
-                if step.abs() < (0.5 * q * previous).abs() && step > q * (a - x) && step < q * (b - x)
+                if step.abs() < (0.5 * q * previous).abs()
+                    && step > q * (a - x)
+                    && step < q * (b - x)
                 {
                     d = step / q;
                     golden = false;
@@ -553,7 +560,11 @@ impl Envelope {
                 e = if x >= xm { a - x } else { b - x };
                 d = GOLD * e;
             }
-            let at = if d.abs() >= tol1 { x + d } else { x + tol1.copysign(d) };
+            let at = if d.abs() >= tol1 {
+                x + d
+            } else {
+                x + tol1.copysign(d)
+            };
             let f_at = self.cycle_at(p, at, u, range, s);
             if f_at <= fx {
                 if at >= x {
@@ -692,12 +703,15 @@ impl Envelope {
         if self.box_and_slew_pass(u) {
             return;
         }
-        let (Some(s), Some(&before)) = (self.limits.max_slew, u.len().checked_sub(2).map(|k| &u[k]))
+        let (Some(s), Some(&before)) =
+            (self.limits.max_slew, u.len().checked_sub(2).map(|k| &u[k]))
         else {
             return;
         };
         let n = u.len();
-        let (e0, e1) = self.end_window(u).expect("only a boundary window can be empty");
+        let (e0, e1) = self
+            .end_window(u)
+            .expect("only a boundary window can be empty");
         u[n - 1] = before.clamp(e0.max(self.lo), e1.min(self.hi));
         let (lo0, hi0) = self.first_window();
         for k in (0..n - 1).rev() {
@@ -712,7 +726,11 @@ impl Envelope {
                     break;
                 }
             }
-            let (lo, hi) = if k == 0 { (lo0, hi0) } else { (self.lo, self.hi) };
+            let (lo, hi) = if k == 0 {
+                (lo0, hi0)
+            } else {
+                (self.lo, self.hi)
+            };
             if x == u[k] || x < lo || x > hi {
                 return;
             }

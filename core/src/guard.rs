@@ -72,7 +72,11 @@ pub fn apparent_gain(y: &[f64], u: &[f64]) -> Option<f64> {
 }
 
 /// Why a trial whose apparent gain is `gain` trips the `gain_drop` rule, given the estimate.
-pub fn gain_verdict(guard: &Guard, gain: Option<f64>, estimate: &GainEstimate) -> Option<HoldReason> {
+pub fn gain_verdict(
+    guard: &Guard,
+    gain: Option<f64>,
+    estimate: &GainEstimate,
+) -> Option<HoldReason> {
     let (gain_drop, gain) = (guard.gain_drop?, gain?);
     let estimate = estimate.value();
     // A gain that is not a number trips it too.

@@ -244,8 +244,16 @@ mod tests {
     fn the_slew_limit_holds_across_the_trial_boundary() {
         let ramp: Vec<f64> = (0..=100).map(|k| k as f64 / 100.0).collect();
         for (boundary, u_rest, want) in [
-            (Boundary::Periodic, None, "u[N−1] − u[0] (periodic trials) = 1"),
-            (Boundary::FromRest, Some(1.0), "u[0] − u_rest (from rest) = -1"),
+            (
+                Boundary::Periodic,
+                None,
+                "u[N−1] − u[0] (periodic trials) = 1",
+            ),
+            (
+                Boundary::FromRest,
+                Some(1.0),
+                "u[0] − u_rest (from rest) = -1",
+            ),
         ] {
             let envelope = Envelope::new(&Limits {
                 max_slew: Some(0.01 + 1e-12),

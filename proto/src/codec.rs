@@ -460,10 +460,10 @@ mod tests {
             vec![1],
             u64le(9),
             vec![0],
-            vec![0, 1], // limits: u_min None, u_max Some(
-            f64le(2.0), //   2.0)
-            vec![0, 0], // max_slew None, max_change_rms None
-            vec![1],    // boundary Some(
+            vec![0, 1],       // limits: u_min None, u_max Some(
+            f64le(2.0),       //   2.0)
+            vec![0, 0],       // max_slew None, max_change_rms None
+            vec![1],          // boundary Some(
             vec![1, 0, 0, 0], // Boundary::FromRest)
             vec![1],          // u_rest Some(
             f64le(0.5),       //   0.5)
@@ -472,7 +472,7 @@ mod tests {
             vec![0],          // abort_rms None
             vec![1],          // gain_drop Some(
             f64le(10.0),      //   10.0)
-            vec![0],    // detector None
+            vec![0],          // detector None
         ]
         .concat();
         assert_eq!(encode(&msg).unwrap(), expected);

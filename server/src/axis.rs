@@ -24,14 +24,14 @@
 //! recorded and not learned, and its input is sent again for the next iteration.
 
 use ilc_core::envelope::Envelope;
+use ilc_core::guard::{self, GainEstimate};
 use ilc_core::law::change::ChangeDetector;
 use ilc_core::law::{self, Law};
-use ilc_core::guard::{self, GainEstimate};
 use ilc_core::{reference, rms_error};
 use ilc_proto::{
     y_hash, AxisConfig, AxisEvent, AxisStatus, ClampSummary, ClampTotals, DriveReport, ErrorCode,
-    Guard, Hold, HoldReason, Limits, NextInput, StageMeans, TrialOutcome, TrialRecord,
-    TrialReport, MAX_DRIVE_MESSAGE_LEN, MAX_SAMPLES,
+    Guard, Hold, HoldReason, Limits, NextInput, StageMeans, TrialOutcome, TrialRecord, TrialReport,
+    MAX_DRIVE_MESSAGE_LEN, MAX_SAMPLES,
 };
 use serde::{Deserialize, Serialize};
 
@@ -297,9 +297,8 @@ impl Axis {
             }
         }
         let gain = guard::apparent_gain(&report.y, &self.current.u);
-        let verdict = guard::verdict(&self.config.guard, e_rms, self.stats.best_e_rms).or_else(
-            || guard::gain_verdict(&self.config.guard, gain, &self.stats.gain_estimate),
-        );
+        let verdict = guard::verdict(&self.config.guard, e_rms, self.stats.best_e_rms)
+            .or_else(|| guard::gain_verdict(&self.config.guard, gain, &self.stats.gain_estimate));
         if let Some(reason) = verdict {
             let hold = Hold {
                 reason,
@@ -537,7 +536,10 @@ impl Axis {
             }
             Err(e) => {
                 // The last input met the limits when it was sent: stay there, step from it.
-                tracing::error!(axis = self.id(), "the reset starts from the last input: {e}");
+                tracing::error!(
+                    axis = self.id(),
+                    "the reset starts from the last input: {e}"
+                );
                 u.copy_from_slice(last);
             }
         }
@@ -551,7 +553,11 @@ impl Axis {
     /// Replaces the limits and the guard, refusing (and changing nothing) if either is
     /// invalid. The current input is projected onto the new limits at once, without the old
     /// trust region: the new limits win. Returns how the projection moved it, if it did.
-    pub fn set_limits(&mut self, limits: Limits, guard: Guard) -> Result<Option<ClampSummary>, Error> {
+    pub fn set_limits(
+        &mut self,
+        limits: Limits,
+        guard: Guard,
+    ) -> Result<Option<ClampSummary>, Error> {
         let in_axis = |source| Error::InvalidAxis(format!("axis {:?}: {source}", self.id()));
         guard::validate(&guard).map_err(in_axis)?;
         let mut envelope = Envelope::new(&limits).map_err(in_axis)?;
@@ -1539,12 +1545,19 @@ pub(crate) mod tests {
             previous = b.current().u.clone();
             let r = strong_report(&b, 1.0);
             let record = learn(&mut b, &r);
-            assert_eq!(record.outcome, TrialOutcome::Held, "learned before the start");
+            assert_eq!(
+                record.outcome,
+                TrialOutcome::Held,
+                "learned before the start"
+            );
             steps += 1;
             assert!(steps < 100, "never arrived");
         }
         assert_eq!(envelope.check(&b.current().u, Some(&previous)), Ok(()));
-        assert!(steps >= (gap / 0.1) as usize, "{steps} steps for a gap of {gap}");
+        assert!(
+            steps >= (gap / 0.1) as usize,
+            "{steps} steps for a gap of {gap}"
+        );
         // The trial driven with the start is the first one learned, as in a fresh run.
         let r = strong_report(&b, 1.0);
         assert_eq!(learn(&mut b, &r).outcome, TrialOutcome::Learned);
@@ -1592,7 +1605,10 @@ pub(crate) mod tests {
             let r = dead(&unguarded);
             assert_eq!(learn(&mut unguarded, &r).outcome, TrialOutcome::Learned);
         }
-        assert!(max_abs(&unguarded.current().u) > 1.99, "the law did not run away");
+        assert!(
+            max_abs(&unguarded.current().u) > 1.99,
+            "the law did not run away"
+        );
 
         let guard = Guard {
             diverge_factor: Some(3.0),

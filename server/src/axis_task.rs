@@ -220,7 +220,7 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
                 let _ = reply.send(result);
             }
             Command::Remove(reply) => {
-                let result = remove(&axis, &shared).await;
+                let result = remove(&mut axis, &shared).await;
                 let removed = result.is_ok();
                 let _ = reply.send(result);
                 if removed {
@@ -520,7 +520,7 @@ async fn set_limits(
 }
 
 /// Archives the run in progress and deletes the axis, in one commit.
-async fn remove(axis: &Axis, shared: &Shared) -> Result<(), Error> {
+async fn remove(axis: &mut Axis, shared: &Shared) -> Result<(), Error> {
     let writes = vec![
         Write::ArchiveRun {
             axis: axis.id().to_string(),

@@ -280,7 +280,10 @@ mod tests {
         assert_eq!(c.axes[0].reference, ReferenceSpec::paper_chirp(100.0));
         assert_eq!(c.axes[1].law, grammar::nliic(268.0));
         assert_eq!(c.axes[1].stages, StageBounds::default());
-        assert_eq!(c.axes[0].limits.boundary, Some(ilc_proto::Boundary::FromRest));
+        assert_eq!(
+            c.axes[0].limits.boundary,
+            Some(ilc_proto::Boundary::FromRest)
+        );
         assert_eq!(c.axes[0].limits.rest(), Some(0.0));
         assert_eq!(c.axes[0].guard.gain_drop, Some(10.0));
         for axis in &c.axes {
@@ -364,7 +367,10 @@ mod tests {
              guard = { gain_drop = 20.0 }",
         )
         .unwrap();
-        assert_eq!(c.axes[0].limits.boundary, Some(ilc_proto::Boundary::Periodic));
+        assert_eq!(
+            c.axes[0].limits.boundary,
+            Some(ilc_proto::Boundary::Periodic)
+        );
         assert_eq!(c.axes[0].guard.gain_drop, Some(20.0));
         for (extra, name) in [
             ("limits = { boundary = \"loop\" }", "loop"),
@@ -376,7 +382,10 @@ mod tests {
             ("guard = { gain_drop = 1.0 }", "gain_drop"),
         ] {
             let err = one_axis(&format!("law = \"mfiic\"\n{extra}")).unwrap_err();
-            assert!(err.contains("axis[0]") && err.contains(name), "{extra}: {err}");
+            assert!(
+                err.contains("axis[0]") && err.contains(name),
+                "{extra}: {err}"
+            );
         }
     }
 

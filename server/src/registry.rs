@@ -168,7 +168,11 @@ impl Registry {
         let handle = match self.get(axis) {
             Ok(handle) => handle,
             Err(unknown) => {
-                let last = self.archived_runs(axis.to_string()).await?.last().map(|r| r.run);
+                let last = self
+                    .archived_runs(axis.to_string())
+                    .await?
+                    .last()
+                    .map(|r| r.run);
                 return match (last, run) {
                     (Some(current), Some(run)) if run == 0 || run > current => {
                         Err(Error::UnknownRun {
@@ -259,7 +263,11 @@ impl Registry {
             Ok(handle) => Some(handle.run_summary().await?),
             Err(unknown) => {
                 let runs = self.archived_runs(axis).await?;
-                return if runs.is_empty() { Err(unknown) } else { Ok(runs) };
+                return if runs.is_empty() {
+                    Err(unknown)
+                } else {
+                    Ok(runs)
+                };
             }
         };
         let mut runs = self.archived_runs(axis).await?;

@@ -393,6 +393,10 @@ mod tests {
             .unwrap();
         let loaded = load_axes(&store, &config).await.unwrap();
         assert!(!loaded.stored.contains("x"));
-        assert_eq!(loaded.axes[0].run(), 2, "run 1's trials would be overwritten");
+        assert_eq!(
+            loaded.axes[0].run(),
+            2,
+            "run 1's trials would be overwritten"
+        );
     }
 }

@@ -106,7 +106,11 @@ async fn limits_set_live_take_effect_at_once_and_are_stored() {
     let (code, message) = refused(ask(&link, &admin, bad.into()).await);
     assert_eq!(code, ErrorCode::InvalidConfig);
     assert!(message.contains("gain_drop"), "{message}");
-    assert_eq!(input(&link, "x").await, first, "a refusal changed the input");
+    assert_eq!(
+        input(&link, "x").await,
+        first,
+        "a refusal changed the input"
+    );
     let unknown = SetLimits {
         axis: "nope".into(),
         limits: Limits::default(),
@@ -136,7 +140,10 @@ async fn limits_set_live_take_effect_at_once_and_are_stored() {
     // A forged report cannot take it past them either.
     let mut forged = plant(&now);
     forged.y.iter_mut().for_each(|y| *y *= 1e-3);
-    let next = match ask(&link, &link.keys().trial("x"), forged.into()).await.unwrap() {
+    let next = match ask(&link, &link.keys().trial("x"), forged.into())
+        .await
+        .unwrap()
+    {
         Message::NextInput(n) => n,
         other => panic!("expected NextInput, got {other:?}"),
     };
@@ -172,7 +179,15 @@ async fn a_removed_axis_leaves_its_runs_readable() {
     }
     let remove = || RemoveAxis { axis: "x".into() }.into();
     let (code, _) = refused(
-        ask(&link, &admin, RemoveAxis { axis: "nope".into() }.into()).await,
+        ask(
+            &link,
+            &admin,
+            RemoveAxis {
+                axis: "nope".into(),
+            }
+            .into(),
+        )
+        .await,
     );
     assert_eq!(code, ErrorCode::UnknownAxis);
 
@@ -191,7 +206,10 @@ async fn a_removed_axis_leaves_its_runs_readable() {
     }
     let (code, message) = refused(ask(&link, &admin, remove()).await);
     assert_eq!(code, ErrorCode::AxisInUse);
-    assert!(message.contains("\"x\"") && message.contains("plant"), "{message}");
+    assert!(
+        message.contains("\"x\"") && message.contains("plant"),
+        "{message}"
+    );
     assert_eq!(input(&link, "x").await, u);
     token.undeclare().await.unwrap();
     for _ in 0..200 {

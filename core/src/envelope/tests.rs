@@ -137,8 +137,11 @@ fn random_proposals_are_projected_onto_all_limits_at_once() {
                 // bound allows the bisection's last step and rounding.
                 let off = inner / norm(&p, &u);
                 // The periodic search for u[0] inside the trust region's root search lands within
-            // about 10⁻⁹ of the projection (1.3·10⁻⁹ the worst of these cases).
-            assert!(off <= 1e-8, "case {case}: ⟨p − u, v − u⟩/‖p − u‖ = {off} {lim:?}");
+                // about 10⁻⁹ of the projection (1.3·10⁻⁹ the worst of these cases).
+                assert!(
+                    off <= 1e-8,
+                    "case {case}: ⟨p − u, v − u⟩/‖p − u‖ = {off} {lim:?}"
+                );
             }
         }
     }
@@ -326,11 +329,7 @@ fn dykstra_periodic(p: &[f64], lim: &Limits, rounds: usize) -> Vec<f64> {
 #[test]
 fn from_rest_starts_and_ends_within_the_slew_of_rest() {
     // argmin ‖u − 1‖ starting and ending within 0.2 of rest 0, steps of 0.2 at most.
-    let lim = joined(
-        limits(-2.0, 2.0, Some(0.2), None),
-        Boundary::FromRest,
-        None,
-    );
+    let lim = joined(limits(-2.0, 2.0, Some(0.2), None), Boundary::FromRest, None);
     let mut env = Envelope::new(&lim).unwrap();
     let mut u = vec![1.0; 4];
     env.project(&mut u, None).unwrap();
@@ -407,7 +406,10 @@ fn a_ramp_steps_back_within_the_slew_between_periodic_trials() {
 fn boundary_limits_that_cannot_be_met_are_refused_naming_the_setting() {
     let lim = limits(-1.0, 1.0, Some(0.1), None);
     for (bad, name) in [
-        (joined(lim, Boundary::FromRest, Some(1.5)), "u_rest = 1.5 is outside"),
+        (
+            joined(lim, Boundary::FromRest, Some(1.5)),
+            "u_rest = 1.5 is outside",
+        ),
         (joined(lim, Boundary::FromRest, Some(f64::NAN)), "u_rest"),
         (joined(lim, Boundary::Periodic, Some(0.0)), "from-rest"),
         (
@@ -438,8 +440,14 @@ fn check_names_the_boundary_step() {
         None,
     ))
     .unwrap();
-    let msg = periodic.check(&[0.0, 0.1, 0.2], None).unwrap_err().to_string();
-    assert!(msg.contains("u[N−1] − u[0]") && msg.contains("0.2"), "{msg}");
+    let msg = periodic
+        .check(&[0.0, 0.1, 0.2], None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("u[N−1] − u[0]") && msg.contains("0.2"),
+        "{msg}"
+    );
     let rest = Envelope::new(&joined(
         limits(-1.0, 1.0, Some(0.1), None),
         Boundary::FromRest,
@@ -447,8 +455,14 @@ fn check_names_the_boundary_step() {
     ))
     .unwrap();
     let msg = rest.check(&[0.0, 0.1], None).unwrap_err().to_string();
-    assert!(msg.contains("u[0] − u_rest") && msg.contains("-0.5"), "{msg}");
-    let msg = rest.check(&[0.5, 0.45, 0.38], None).unwrap_err().to_string();
+    assert!(
+        msg.contains("u[0] − u_rest") && msg.contains("-0.5"),
+        "{msg}"
+    );
+    let msg = rest
+        .check(&[0.5, 0.45, 0.38], None)
+        .unwrap_err()
+        .to_string();
     assert!(msg.contains("back to rest"), "{msg}");
     // Without a boundary nothing is checked across it, as before protocol 5.
     let none = Envelope::new(&limits(-1.0, 1.0, Some(0.1), None)).unwrap();
@@ -517,7 +531,10 @@ fn random_proposals_are_projected_onto_the_limits_with_their_boundary() {
             let off = inner / norm;
             // The periodic search for u[0] inside the trust region's root search lands within
             // about 10⁻⁹ of the projection (1.3·10⁻⁹ the worst of these cases).
-            assert!(off <= 1e-8, "case {case}: ⟨p − u, v − u⟩/‖p − u‖ = {off} {lim:?}");
+            assert!(
+                off <= 1e-8,
+                "case {case}: ⟨p − u, v − u⟩/‖p − u‖ = {off} {lim:?}"
+            );
             let (dv, du) = (sq_dist(&v, &p), sq_dist(&u, &p));
             assert!(
                 dv >= du - 2e-8 * norm,
@@ -543,5 +560,3 @@ fn boundary_limits_never_reached_change_nothing_bit_for_bit() {
         assert_eq!(u, before);
     }
 }
-
-
