@@ -43,6 +43,11 @@ pub enum Error {
         after_ms: u128,
         timeout_ms: u128,
     },
+    /// Every reply to a per-axis request came from a session other than the one holding
+    /// the axis's owner token (see [`crate::owner`]), and none from the owner within the
+    /// timeout. Nothing was taken; a plant asks again.
+    #[error("no reply on {key} from the axis's owner: {reason}")]
+    NotOwner { key: String, reason: String },
     /// A security setting this build cannot honour; refused before the session opens.
     #[error("zenoh setting {setting} cannot be honoured: {reason}")]
     Unsupported { setting: String, reason: String },

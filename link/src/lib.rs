@@ -9,6 +9,7 @@ mod error;
 mod handler;
 mod link;
 pub mod logging;
+pub mod owner;
 pub mod security;
 
 pub use args::{parse_cfg, LinkArgs};

@@ -1,6 +1,8 @@
 //! An open Zenoh session bound to one namespace, with request/reply in ILC messages.
 
+use std::collections::HashMap;
 use std::net::TcpListener;
+use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
 use ilc_proto::{codec, Keys, Message};
@@ -11,6 +13,7 @@ use zenoh::Wait;
 use crate::config::{LinkConfig, Mode};
 use crate::error::Error;
 use crate::handler::QuietFifo;
+use crate::owner::Owners;
 
 /// Grace on top of Zenoh's own query timeout before we give up on the reply channel.
 const CHANNEL_GRACE: Duration = Duration::from_millis(200);
@@ -28,6 +31,8 @@ pub struct Link {
     session: zenoh::Session,
     keys: Keys,
     config: LinkConfig,
+    /// The owner tokens last seen per axis, for [`Link::request_from_owner`].
+    owners: Mutex<HashMap<String, Owners>>,
 }
 
 impl Link {
@@ -60,6 +65,7 @@ impl Link {
             session,
             keys,
             config,
+            owners: Mutex::default(),
         })
     }
 
@@ -87,31 +93,118 @@ impl Link {
     /// Sends `msg` to the queryable on `key` and decodes the first reply. An `ErrorReply`
     /// comes back as [`Error::Refused`].
     pub async fn request(&self, key: &str, msg: &Message) -> Result<Message, Error> {
+        self.first_reply(key, msg, None).await
+    }
+
+    /// [`request`](Self::request) on one of `axis`'s keys, taking only a reply from the
+    /// session that holds the axis's owner token (see [`crate::owner`]): any other reply is
+    /// logged and dropped while the owner's may still come, and if none does the request
+    /// fails with [`Error::NotOwner`].
+    pub async fn request_from_owner(
+        &self,
+        axis: &str,
+        key: &str,
+        msg: &Message,
+    ) -> Result<Message, Error> {
+        self.first_reply(key, msg, Some(axis)).await
+    }
+
+    /// The first reply, of the owner of `owner_of` if given.
+    async fn first_reply(
+        &self,
+        key: &str,
+        msg: &Message,
+        owner_of: Option<&str>,
+    ) -> Result<Message, Error> {
         let sent = tokio::time::Instant::now();
         let replies = self.query(key, msg, QueryTarget::BestMatching).await?;
-        match tokio::time::timeout(self.config.timeout + CHANNEL_GRACE, replies.recv_async()).await
-        {
+        let deadline = sent + self.config.timeout + CHANNEL_GRACE;
+        // Why the last reply not taken was not.
+        let mut dropped: Option<String> = None;
+        let closed = loop {
+            let reply = match tokio::time::timeout_at(deadline, replies.recv_async()).await {
+                Ok(Ok(reply)) => reply,
+                // The channel closed: Zenoh finished the query without a reply.
+                Ok(Err(_)) => break true,
+                Err(_) => break false,
+            };
             // Zenoh ends a query that timed out with an error reply of its own.
-            Ok(Ok(reply)) if is_timeout(&reply) => Err(self.no_reply(key)),
-            Ok(Ok(reply)) => decode_reply(reply),
-            // The channel closed: Zenoh finished the query without a reply.
-            Ok(Err(_)) if sent.elapsed() < self.config.timeout / DENIED_FRACTION => {
-                let after_ms = sent.elapsed().as_millis();
-                // A router with no server behind it (one restarting, say) closes the query
-                // just as fast; only with the key's server up is it a denial, and a plant
-                // retries a no-reply but stops at a denial.
-                if self.server_visible(key).await {
-                    Err(Error::Denied {
-                        key: key.to_string(),
-                        after_ms,
-                        timeout_ms: self.config.timeout.as_millis(),
-                    })
-                } else {
-                    Err(self.no_reply(key))
+            if is_timeout(&reply) {
+                break false;
+            }
+            let Some(axis) = owner_of else {
+                return decode_reply(reply);
+            };
+            match self.admit(axis, &reply).await {
+                Ok(()) => return decode_reply(reply),
+                Err(reason) => {
+                    tracing::warn!(axis, key, %reason, "dropping a reply that does not come from the axis's owner");
+                    dropped = Some(reason);
                 }
             }
-            _ => Err(self.no_reply(key)),
+        };
+        if let Some(reason) = dropped {
+            return Err(Error::NotOwner {
+                key: key.to_string(),
+                reason,
+            });
         }
+        if closed && sent.elapsed() < self.config.timeout / DENIED_FRACTION {
+            let after_ms = sent.elapsed().as_millis();
+            // A router with no server behind it (one restarting, say) closes the query just
+            // as fast; only with the key's server up is it a denial, and a plant retries a
+            // no-reply but stops at a denial.
+            if self.server_visible(key).await {
+                return Err(Error::Denied {
+                    key: key.to_string(),
+                    after_ms,
+                    timeout_ms: self.config.timeout.as_millis(),
+                });
+            }
+        }
+        Err(self.no_reply(key))
+    }
+
+    /// Whether `reply` to a request on `axis` may be taken: where the link can tell, only
+    /// from the session the axis's owner token names. The owners are looked up again only
+    /// when a reply comes from a session not seen owning the axis before.
+    async fn admit(&self, axis: &str, reply: &zenoh::query::Reply) -> Result<(), String> {
+        let Some(replier) = reply.replier_id() else {
+            return Ok(());
+        };
+        let replier = replier.zid().to_string();
+        let known = lock(&self.owners)
+            .get(axis)
+            .is_some_and(|o| o.sessions.contains(&replier));
+        if known {
+            return Ok(());
+        }
+        let owners = self.owners_now(axis).await;
+        let verdict = owners.admit(axis, &replier);
+        lock(&self.owners).insert(axis.to_string(), owners);
+        verdict
+    }
+
+    /// The owner tokens of `axis` visible now; none if the liveliness query fails.
+    async fn owners_now(&self, axis: &str) -> Owners {
+        let Ok(replies) = self
+            .session
+            .liveliness()
+            .get(self.keys.owners_of(axis))
+            .timeout(self.config.timeout.min(SERVER_CHECK))
+            .with(QuietFifo)
+            .await
+        else {
+            return Owners::default();
+        };
+        let deadline = tokio::time::Instant::now() + SERVER_CHECK + CHANNEL_GRACE;
+        let mut token_keys = Vec::new();
+        while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
+            if let Ok(sample) = reply.result() {
+                token_keys.push(sample.key_expr().as_str().to_string());
+            }
+        }
+        Owners::from_keys(&self.keys, axis, token_keys.iter().map(String::as_str))
     }
 
     /// Sends `msg` to every queryable matching `key` (a wildcard status key, say) and decodes
@@ -207,6 +300,10 @@ impl Link {
             .await
             .map_err(|e| Error::zenoh("close the session", e))
     }
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 /// The error reply Zenoh makes itself when a query's timeout passes.

@@ -52,6 +52,10 @@ pub struct OwnershipToken<'k> {
     pub kind: Ownership,
     pub axis: &'k str,
     pub server: &'k str,
+    /// The Zenoh session id (`Session::zid`, lowercase hex) of the server that declared an
+    /// owner token, so that a plant can check a reply's source against it; `None` for claim
+    /// and refused tokens and for the owner tokens of servers that do not say it.
+    pub session: Option<&'k str>,
 }
 
 /// Checks that `name` can name a server in a key: the same rule as an axis id (1–64 ASCII
@@ -64,6 +68,15 @@ pub fn validate_server_name(name: &str) -> Result<(), ProtoError> {
         },
         other => other,
     })
+}
+
+/// Whether `chunk` can be a Zenoh session id as `Session::zid` prints it: 1–32 lowercase
+/// hex digits.
+fn is_session_id(chunk: &str) -> bool {
+    (1..=32).contains(&chunk.len())
+        && chunk
+            .bytes()
+            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
 }
 
 /// Builds and parses the keys of one namespace.
@@ -194,14 +207,21 @@ impl Keys {
         validate_server_name(name).ok().map(|()| name)
     }
 
-    /// Liveliness token a server holds while it serves `axis`; `server` is its name.
+    /// The owner token of `axis` for server `server` up to its session chunk: the whole key
+    /// as servers that do not name their session declare it.
     pub fn owner_token(&self, axis: &str, server: &str) -> String {
         self.ownership_token(Ownership::Owner, axis, server)
     }
 
-    /// Every [`owner_token`](Self::owner_token) of one axis.
+    /// Liveliness token a server holds while it serves `axis`: `server` is its name and
+    /// `session` its Zenoh session id, which a plant checks a reply's source against.
+    pub fn owner_token_at(&self, axis: &str, server: &str, session: &str) -> String {
+        format!("{}/{session}", self.owner_token(axis, server))
+    }
+
+    /// Every owner token of one axis, with or without its session chunk.
     pub fn owners_of(&self, axis: &str) -> String {
-        self.owner_token(axis, "*")
+        format!("{}/**", self.owner_token(axis, "*"))
     }
 
     /// Liveliness token a server holds while it claims `axis` (at start-up, on CreateAxis).
@@ -219,21 +239,33 @@ impl Keys {
         format!("{}/owner/**", self.namespace)
     }
 
-    /// The kind, axis and server of a concrete owner, claim or refused token of this
-    /// namespace. `None` for any other key.
+    /// The kind, axis, server (and for an owner token the session) of a concrete owner,
+    /// claim or refused token of this namespace. `None` for any other key.
     pub fn ownership_of<'k>(&self, key: &'k str) -> Option<OwnershipToken<'k>> {
         let rest = key
             .strip_prefix(self.namespace.as_str())?
             .strip_prefix("/owner/")?;
         let mut chunks = rest.split('/');
         let (kind, axis, server) = (chunks.next()?, chunks.next()?, chunks.next()?);
+        let session = chunks.next();
         if chunks.next().is_some() {
             return None;
         }
         let kind = Ownership::from_chunk(kind)?;
         validate_axis_id(axis).ok()?;
         validate_server_name(server).ok()?;
-        Some(OwnershipToken { kind, axis, server })
+        // Only an owner token names a session; servers before it named none.
+        if let Some(session) = session {
+            if kind != Ownership::Owner || !is_session_id(session) {
+                return None;
+            }
+        }
+        Some(OwnershipToken {
+            kind,
+            axis,
+            server,
+            session,
+        })
     }
 
     /// The axis id in a concrete per-axis key or plant token of this namespace, e.g. the key
@@ -274,7 +306,11 @@ mod tests {
         assert_eq!(k.server_token("main"), "ilc/alive/server/main");
         assert_eq!(k.server_tokens(), "ilc/alive/server/*");
         assert_eq!(k.owner_token("x1", "shard-a"), "ilc/owner/axis/x1/shard-a");
-        assert_eq!(k.owners_of("x1"), "ilc/owner/axis/x1/*");
+        assert_eq!(
+            k.owner_token_at("x1", "shard-a", "1f0e"),
+            "ilc/owner/axis/x1/shard-a/1f0e"
+        );
+        assert_eq!(k.owners_of("x1"), "ilc/owner/axis/x1/*/**");
         assert_eq!(k.claim_token("x1", "shard-a"), "ilc/owner/claim/x1/shard-a");
         assert_eq!(
             k.refused_token("x1", "shard-a"),
@@ -294,17 +330,24 @@ mod tests {
     #[test]
     fn ownership_of_inverts_every_ownership_token() {
         let k = Keys::new("lab/ilc").unwrap();
-        for (key, kind) in [
-            (k.owner_token("a-1", "s_2"), Ownership::Owner),
-            (k.claim_token("a-1", "s_2"), Ownership::Claim),
-            (k.refused_token("a-1", "s_2"), Ownership::Refused),
+        for (key, kind, session) in [
+            (
+                k.owner_token_at("a-1", "s_2", "c890603c16a445a037c4d5d7ce3de44d"),
+                Ownership::Owner,
+                Some("c890603c16a445a037c4d5d7ce3de44d"),
+            ),
+            // An owner token of a server that does not name its session.
+            (k.owner_token("a-1", "s_2"), Ownership::Owner, None),
+            (k.claim_token("a-1", "s_2"), Ownership::Claim, None),
+            (k.refused_token("a-1", "s_2"), Ownership::Refused, None),
         ] {
             assert_eq!(
                 k.ownership_of(&key),
                 Some(OwnershipToken {
                     kind,
                     axis: "a-1",
-                    server: "s_2"
+                    server: "s_2",
+                    session,
                 }),
                 "{key}"
             );
@@ -320,7 +363,12 @@ mod tests {
         let k = Keys::default();
         for key in [
             "ilc/owner/axis/x",
-            "ilc/owner/axis/x/s/extra",
+            "ilc/owner/axis/x/s/1f/extra",
+            // A session id is lowercase hex, and only owner tokens carry one.
+            "ilc/owner/axis/x/s/1F",
+            "ilc/owner/axis/x/s/xyz",
+            "ilc/owner/axis/x/s/0123456789abcdef0123456789abcdef0",
+            "ilc/owner/claim/x/s/1f",
             "ilc/owner/other/x/s",
             "ilc/owner/axis/*/s",
             "ilc/owner/axis/x/*",

@@ -1,8 +1,9 @@
 //! Which server serves which axis, from the liveliness tokens under `<ns>/owner/`.
 //!
 //! Several servers may share a namespace, each serving its own shard of axes. A server
-//! serves an axis only while it holds the axis's owner token `<ns>/owner/axis/<id>/<name>`,
-//! and declares that token only once it answers the axis's keys; about an axis another
+//! serves an axis only while it holds the axis's owner token
+//! `<ns>/owner/axis/<id>/<name>/<zid>` (`<zid>` its Zenoh session id, for plants to check a
+//! reply's source against), and declares that token only once it answers the axis's keys; about an axis another
 //! server serves (or served: one that is down still owns its axes) it says nothing. To get
 //! an owner token a server **claims** the axis, at start-up for the axes of its file and
 //! store, and on `CreateAxis`:
@@ -301,7 +302,9 @@ impl Owners {
 
     /// Declares the owner token of an axis this server now serves and withdraws its claim.
     pub async fn own(&self, mut won: Won) -> Result<(), Error> {
-        let key = self.keys.owner_token(&won.axis, &self.name);
+        // The session id lets a plant check that a reply comes from the owner.
+        let session = self.session.zid().to_string();
+        let key = self.keys.owner_token_at(&won.axis, &self.name, &session);
         let token = self
             .session
             .liveliness()
