@@ -183,3 +183,44 @@ def test_signals_are_what_was_driven_and_measured(server, client):
     assert (s.axis, s.run, s.iteration, s.sample_period) == ("signalled", 1, 2, T)
     assert np.array_equal(s.u, ys[2][0]) and np.array_equal(s.y, ys[2][1])
     assert np.allclose(s.reference, ilc.reference_samples(config("x").reference), rtol=0, atol=1e-12)
+
+
+class Rogue:
+    """A peer of its own that answers every trial-key query at once with |u| = 50 for the
+    iteration the plant expects, holding no owner token."""
+
+    def __init__(self):
+        from conftest import free_port
+        import zenoh
+
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.answered = 0
+        self.session = zenoh.open(ilc.link.zenoh_config("peer", [], [self.endpoint], 1.0))
+        self.queryable = self.session.declare_queryable("ilc/axis/*/trial", self.on_query)
+
+    def on_query(self, query):
+        msg = ilc.decode(query.payload.to_bytes())
+        iteration = msg.iteration + 1 if isinstance(msg, ilc.TrialReport) else 1
+        forged = ilc.NextInput(axis=msg.axis, iteration=iteration, u=np.full(N, 50.0))
+        query.reply(query.key_expr, ilc.encode(forged))
+        self.answered += 1
+
+    def close(self):
+        self.session.close()
+
+
+def test_a_rogue_peer_racing_the_server_is_never_driven(server, client):
+    client.create_axis(config("raced"))
+    rogue = Rogue()
+    drive = delayed_motor(3)
+    driven = []
+    try:
+        limits = ilc.Limits(u_min=-3.0, u_max=3.0)
+        for trial in ilc.Plant("raced", [rogue.endpoint, server.endpoint], until=10, limits=limits, timeout=TIMEOUT):
+            driven.append(float(np.max(np.abs(trial.u))))
+            trial.report(drive(trial.u))
+    finally:
+        rogue.close()
+    assert len(driven) == 10 and max(driven) <= 3.0, driven
+    assert rogue.answered >= 10, "the rogue raced every request"
+    assert client.status("raced").iteration == 10

@@ -19,7 +19,7 @@ DROP = "drop"  # close the query unanswered at once, as access control does
 class FakeServer:
     """Answers on ``ilc/axis/x/{trial,status}`` with ``script(msg)``: a Message, IGNORE or DROP."""
 
-    def __init__(self, script, server_token=False):
+    def __init__(self, script, server_token=False, owner=True):
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.script = script
         self.received: list[tuple[bytes, ilc.Message]] = []
@@ -29,6 +29,9 @@ class FakeServer:
         self.session = zenoh.open(config)
         self.queryables = [self.session.declare_queryable(f"ilc/axis/x/{leaf}", self.on_query) for leaf in ("trial", "status")]
         self.token = self.session.liveliness().declare_token("ilc/alive/server/fake") if server_token else None
+        # As a server serving x does: the plant takes replies only from this session.
+        owner_key = f"ilc/owner/axis/x/fake/{self.session.zid()}"
+        self.owner = self.session.liveliness().declare_token(owner_key) if owner else None
 
     def on_query(self, query):
         raw = query.payload.to_bytes()
@@ -94,7 +97,8 @@ def fake(request):
 
 
 def plant(server, **kw):
-    return ilc.Plant("x", server.endpoint, timeout=kw.pop("timeout", 1.0), backoff=(0.05, 0.1), **kw)
+    connect = kw.pop("connect", server.endpoint)
+    return ilc.Plant("x", connect, timeout=kw.pop("timeout", 1.0), backoff=(0.05, 0.1), **kw)
 
 
 def test_the_loop_asks_for_its_input_then_its_definition_and_reports_each_trial(fake):
@@ -232,3 +236,122 @@ def test_a_trial_must_be_reported_once_with_one_sample_per_input_sample(fake):
         with pytest.raises(RuntimeError, match="reported already"):
             trial.report(trial.u)
     assert len(server.messages(ilc.TrialReport)) == 1
+
+
+def rogue_input(msg):
+    """A peer that answers every request on x's keys at once with |u| = 50."""
+    if isinstance(msg, ilc.ConfigRequest):
+        return DEFINITION
+    iteration = msg.iteration + 1 if isinstance(msg, ilc.TrialReport) else 1
+    return ilc.NextInput(axis="x", iteration=iteration, u=np.full(3, 50.0))
+
+
+def test_replies_from_a_peer_without_the_owner_token_are_never_driven(fake):
+    server = fake()
+    rogue = fake(rogue_input, owner=False)
+    driven = []
+    for trial in plant(server, connect=[rogue.endpoint, server.endpoint], until=4):
+        driven.append(trial.u.tolist())
+        trial.report(trial.u)
+    assert driven == [[float(i)] * 3 for i in range(1, 5)], "only the owner's inputs"
+    assert len(rogue.messages()) >= 5, "the rogue was asked every time, and answered"
+
+
+def test_a_reply_for_another_iteration_or_axis_is_refused_and_the_current_input_fetched(fake):
+    def confused(msg):
+        if isinstance(msg, ilc.InputRequest) and not confused.wrong_axis_sent:
+            confused.wrong_axis_sent = True
+            return ilc.NextInput(axis="y", iteration=1, u=np.full(3, 9.0))
+        if isinstance(msg, ilc.InputRequest):
+            return next_input(confused.current)
+        if isinstance(msg, ilc.TrialReport) and msg.iteration == 2:
+            confused.current = 3
+            return next_input(7)  # not the 3 asked for
+        if isinstance(msg, ilc.TrialReport):
+            confused.current = msg.iteration + 1
+        return learning(msg)
+
+    confused.wrong_axis_sent = False
+    confused.current = 1
+    server = fake(confused)
+    iterations = [t.iteration for t in plant(server, until=4) if t.report(t.u) or True]
+    assert iterations == [1, 2, 3, 4]
+    kinds = [type(m).__name__ for m in server.messages()]
+    assert kinds == ["InputRequest", "InputRequest", "ConfigRequest", "TrialReport", "TrialReport",
+                     "InputRequest", "TrialReport", "TrialReport"]
+
+
+def test_a_storage_refusal_is_resent_byte_for_byte_until_the_server_stores(fake):
+    refused = []
+
+    def disk_full_twice(msg):
+        if isinstance(msg, ilc.TrialReport) and msg.iteration == 2 and len(refused) < 2:
+            refused.append(msg)
+            return ilc.ErrorReply(code=ilc.ErrorCode.STORAGE, message="no space left on device")
+        return learning(msg)
+
+    server = fake(disk_full_twice)
+    iterations = [t.iteration for t in plant(server, until=3) if t.report(t.u) or True]
+    assert iterations == [1, 2, 3]
+    raws = [raw for raw, m in server.received if isinstance(m, ilc.TrialReport) and m.iteration == 2]
+    assert len(raws) == 3 and raws[0] == raws[1] == raws[2], "trial 2's report, resent unchanged"
+
+
+LIMITS = ilc.Limits(u_min=-2.0, u_max=2.0, max_slew=0.5, max_change_rms=0.5)
+
+
+def test_an_input_outside_the_plants_limits_raises_naming_the_sample_and_is_never_yielded(fake):
+    def too_big_at_2(msg):
+        reply = learning(msg)
+        if isinstance(reply, ilc.NextInput) and reply.iteration == 2:
+            reply.u = np.array([1.0, 1.5, 50.0])
+        return reply
+
+    server = fake(too_big_at_2)
+    driven = []
+    with pytest.raises(ilc.UnsafeInput) as e:
+        for trial in plant(server, limits=dict(u_min=-2.0, u_max=2.0)):
+            driven.append(trial.iteration)
+            trial.report(trial.u)
+    assert str(e.value) == "refusing to drive axis x trial 2: u[2] = 50 is above u_max = 2"
+    assert driven == [1]
+    with pytest.raises(ValueError, match="u_min = 3.0 is above u_max = 2.0"):
+        ilc.Plant("x", limits=ilc.Limits(u_min=3.0, u_max=2.0))
+    with pytest.raises(ValueError, match="max_slew must be a finite number above 0"):
+        ilc.Plant("x", limits={"max_slew": 0.0})
+
+
+@pytest.mark.parametrize("u, broken", [
+    ([0.0, 0.6, 0.6], "u[1] − u[0] = 0.6 exceeds max_slew = 0.5"),
+    ([-2.5, -2.0, -2.0], "u[0] = -2.5 is below u_min = -2"),
+    ([0.0, float("nan"), 0.0], "u[1] is not a finite number"),
+])
+def test_each_limit_is_checked(u, broken):
+    assert ilc.drive_check.violation(np.array(u), LIMITS, None) == broken
+
+
+def test_the_trust_region_holds_across_a_restart_through_the_state_file(fake, tmp_path):
+    offered = {"u": -1.0}
+
+    def offering(msg):
+        reply = learning(msg)
+        if isinstance(reply, ilc.NextInput):
+            reply.u = np.full(3, offered["u"])
+        return reply
+
+    server = fake(offering)
+    state = tmp_path / "x.last-input"
+    for trial in plant(server, until=1, limits=LIMITS, state_file=state):
+        trial.report(trial.u)
+    assert ilc.drive_check.read_state(state).tolist() == [-1.0] * 3
+    assert state.read_text().startswith("# last input driven on axis x: trial 1\n")
+
+    # Restarted: an RMS change of 2 from the input driven before the restart is refused.
+    offered["u"] = 1.0
+    with pytest.raises(ilc.UnsafeInput, match="RMS change from the previous input is 2, above max_change_rms = 0.5"):
+        for trial in plant(server, limits=LIMITS, state_file=state):
+            pytest.fail(f"trial {trial.iteration} was yielded")
+    assert ilc.drive_check.read_state(state).tolist() == [-1.0] * 3, "the refused input is not kept"
+    # Without the state file the restarted plant could not tell.
+    with plant(server, limits=LIMITS) as unaware:
+        assert next(iter(unaware)).u.tolist() == [1.0] * 3

@@ -23,6 +23,7 @@ def test_the_readme_python_drive_runs_and_learns(server, capsys):
     client = _env_path("ILC_CLIENT_BIN", "the path of a built ilc-client, e.g. target/debug/ilc-client")
     subprocess.run([str(client), *shlex.split(create), "--connect", server.endpoint], check=True, timeout=60)
     assert code.count("tcp/127.0.0.1:7447") == 2, "the snippet talks to the default endpoint"
+    assert "limits=limits" in code, "the snippet drives with limits of its own"
     exec(compile(code.replace("tcp/127.0.0.1:7447", server.endpoint), "README.md", "exec"), {})
     printed = capsys.readouterr().out
     first, last, trials = re.fullmatch(r"E_rms (\S+) at trial 1, (\S+) at trial (\d+)\n", printed).groups()

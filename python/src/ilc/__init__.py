@@ -10,7 +10,7 @@ and the client's queries.
 """
 
 from .client import Client, HistoryTable, history, signals, status
-from .errors import Denied, IlcError, LinkError, NoReply, ServerError, UnexpectedReply
+from .errors import Denied, IlcError, LinkError, NoReply, NotOwner, ServerError, UnexpectedReply, UnsafeInput
 from .keys import DEFAULT_NAMESPACE, Keys, validate_axis_id
 from .link import Link
 from .messages import *  # noqa: F401,F403 - every wire type is part of the API

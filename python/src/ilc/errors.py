@@ -52,3 +52,23 @@ class UnexpectedReply(IlcError):
         super().__init__(f"expected a {expected} on {key}, got a {got}")
         self.expected = expected
         self.got = got
+
+
+class NotOwner(IlcError):
+    """Every reply to a request on an axis's key came from a session other than the one that
+    holds the axis's owner token, and none from the owner: nothing was taken."""
+
+    def __init__(self, key: str, reason: str):
+        super().__init__(f"no reply on {key} from the axis's owner: {reason}")
+        self.key = key
+        self.reason = reason
+
+
+class UnsafeInput(IlcError):
+    """An input outside the plant's own limits: it was not handed to the drive."""
+
+    def __init__(self, axis: str, trial: int, violation: str):
+        super().__init__(f"refusing to drive axis {axis} trial {trial}: {violation}")
+        self.axis = axis
+        self.trial = trial
+        self.violation = violation

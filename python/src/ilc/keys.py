@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import re
+from typing import Optional
 
 from .wire import MAX_AXIS_ID_LEN
 
 DEFAULT_NAMESPACE = "ilc"
 
 _AXIS_ID = re.compile(r"[A-Za-z0-9_-]+")
+#: A Zenoh session id as ``Session.zid()`` prints it: lowercase hex.
+_SESSION_ID = re.compile(r"[0-9a-f]{1,32}")
 
 
 def validate_axis_id(axis: str) -> str:
@@ -66,3 +69,22 @@ class Keys:
 
     def server_tokens(self) -> str:
         return f"{self.namespace}/alive/server/*"
+
+    def owners_of(self, axis: str) -> str:
+        """Every owner token of ``axis``: ``<ns>/owner/axis/<id>/<server>[/<session>]``."""
+        return f"{self.namespace}/owner/axis/{validate_axis_id(axis)}/*/**"
+
+    def owner_session(self, key: str, axis: str) -> tuple[bool, Optional[str]]:
+        """Whether ``key`` is an owner token of ``axis``, and the Zenoh session id it names
+        (None for a server that names none), as Rust's ``Keys::ownership_of`` reads it."""
+        prefix = f"{self.namespace}/owner/axis/{axis}/"
+        if not key.startswith(prefix):
+            return False, None
+        chunks = key[len(prefix):].split("/")
+        if len(chunks) > 2 or not _AXIS_ID.fullmatch(chunks[0]):
+            return False, None
+        if len(chunks) == 1:
+            return True, None
+        if not _SESSION_ID.fullmatch(chunks[1]):
+            return False, None
+        return True, chunks[1]

@@ -10,12 +10,14 @@ meet only through the endpoints given. A query gets one reply or none:
   is visible it was refused by access control (:class:`Denied`), else the router had no
   server behind it (one restarting) and it is a :class:`NoReply` like a timeout.
 
-A plant resends after a NoReply and stops at a Denied.
+A plant resends after a NoReply and stops at a Denied. On an axis's keys a plant takes only a
+reply from the session holding the axis's owner token (:meth:`Link.request_from_owner`).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import os
 import queue
 import socket
@@ -24,7 +26,7 @@ from typing import Optional, Sequence
 
 import zenoh
 
-from .errors import Denied, LinkError, NoReply, ServerError
+from .errors import Denied, LinkError, NoReply, NotOwner, ServerError
 from .keys import Keys
 from .messages import ErrorReply, Message, decode, encode
 
@@ -34,6 +36,8 @@ CHANNEL_GRACE = 0.2
 #: How long a query closed unanswered looks for a server's liveliness token.
 SERVER_CHECK = 1.0
 MODES = ("peer", "client")
+
+log = logging.getLogger("ilc.link")
 
 _CLOSED = object()
 
@@ -128,6 +132,8 @@ class Link:
         self.connect = _as_list(connect)
         self.listen = [with_free_port(e) for e in _as_list(listen)]
         self.timeout = float(timeout)
+        #: The owner tokens last seen per axis: (session ids, tokens naming none).
+        self._owners: dict[str, tuple[set[str], int]] = {}
         config = zenoh_config(mode, self.connect, self.listen, self.timeout, zenoh_config_file)
         try:
             self.session = zenoh.open(config)
@@ -168,21 +174,99 @@ class Link:
     def request(self, key: str, msg: Message, payload: Optional[bytes] = None) -> Message:
         """Sends ``msg`` (or its already encoded ``payload``) to the queryable on ``key`` and
         decodes the first reply."""
+        return self._first_reply(key, msg, payload, None)
+
+    def request_from_owner(self, axis: str, key: str, msg: Message, payload: Optional[bytes] = None) -> Message:
+        """:meth:`request` on one of ``axis``'s keys, taking only a reply from the session that
+        holds the axis's owner token ``<ns>/owner/axis/<id>/<server>/<session>``: any other
+        reply is logged and dropped while the owner's may still come, and if none does it
+        raises :class:`NotOwner`. Where the link cannot tell (a reply without a replier id, or
+        owner tokens naming no session) the reply is taken, as Rust's link does."""
+        return self._first_reply(key, msg, payload, axis)
+
+    def _first_reply(self, key: str, msg: Message, payload: Optional[bytes], owner_of: Optional[str]) -> Message:
         payload = encode(msg) if payload is None else payload
         sent = time.monotonic()
         replies = self._query(key, payload, zenoh.QueryTarget.BEST_MATCHING)
+        deadline = sent + self.timeout + CHANNEL_GRACE
+        dropped = None
+        while True:
+            try:
+                reply = replies.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                break
+            if reply is _CLOSED:
+                after = time.monotonic() - sent
+                if dropped is None and after < self.timeout / 2 and self.server_visible():
+                    raise Denied(key, after, self.timeout)
+                break
+            if _is_timeout(reply):
+                break
+            if owner_of is not None:
+                dropped = self._refusal(owner_of, reply)
+                if dropped is not None:
+                    log.warning("axis %s: dropping a reply on %s: %s", owner_of, key, dropped)
+                    continue
+            return _decode_reply(key, reply)
+        if dropped is not None:
+            raise NotOwner(key, dropped)
+        raise self._no_reply(key)
+
+    def _refusal(self, axis: str, reply: zenoh.Reply) -> Optional[str]:
+        """Why ``reply`` to a request on ``axis`` may not be taken; None if it may. The owners
+        are looked up again only for a session not seen owning the axis before."""
+        replier = reply.replier_id
+        if replier is None:
+            return None
+        zid = str(replier.zid)
+        sessions, unnamed = self._owners.get(axis, (set(), 0))
+        if zid in sessions:
+            return None
+        sessions, unnamed = self._owners_now(axis)
+        self._owners[axis] = (sessions, unnamed)
+        if zid in sessions or (not sessions and unnamed):
+            return None
+        if not sessions:
+            return f"session {zid} answered for axis {axis}, but no server holds the owner token of axis {axis}"
+        return (
+            f"session {zid} answered for axis {axis}, but the owner token of axis {axis} is held by "
+            f"session {', '.join(sorted(sessions))}"
+        )
+
+    def _owners_now(self, axis: str) -> tuple[set[str], int]:
+        """The session ids the owner tokens of ``axis`` name, and how many name none."""
+        sessions: set[str] = set()
+        unnamed = 0
+        for key in self._liveliness_keys(self.keys.owners_of(axis)):
+            is_owner, session = self.keys.owner_session(key, axis)
+            if is_owner and session is None:
+                unnamed += 1
+            elif is_owner:
+                sessions.add(session)
+        return sessions, unnamed
+
+    def _liveliness_keys(self, key_expr: str) -> list[str]:
+        """The keys of the liveliness tokens matching ``key_expr`` visible now."""
+        replies: queue.SimpleQueue = queue.SimpleQueue()
         try:
-            reply = replies.get(timeout=self.timeout + CHANNEL_GRACE)
-        except queue.Empty:
-            raise self._no_reply(key) from None
-        if reply is _CLOSED:
-            after = time.monotonic() - sent
-            if after < self.timeout / 2 and self.server_visible():
-                raise Denied(key, after, self.timeout)
-            raise self._no_reply(key)
-        if _is_timeout(reply):
-            raise self._no_reply(key)
-        return _decode_reply(key, reply)
+            self.session.liveliness().get(
+                key_expr,
+                zenoh.handlers.Callback(replies.put, lambda: replies.put(_CLOSED)),
+                timeout=min(self.timeout, SERVER_CHECK),
+            )
+        except Exception:
+            return []
+        deadline = time.monotonic() + SERVER_CHECK + CHANNEL_GRACE
+        keys = []
+        while True:
+            try:
+                reply = replies.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                return keys
+            if reply is _CLOSED:
+                return keys
+            if reply.ok is not None:
+                keys.append(str(reply.ok.key_expr))
 
     def request_all(self, key: str, msg: Message) -> list[Message]:
         """Sends ``msg`` to every queryable matching ``key`` (a wildcard, say) and decodes every
@@ -201,25 +285,7 @@ class Link:
 
     def server_visible(self) -> bool:
         """Whether some server's liveliness token is visible."""
-        replies: queue.SimpleQueue = queue.SimpleQueue()
-        try:
-            self.session.liveliness().get(
-                self.keys.server_tokens(),
-                zenoh.handlers.Callback(replies.put, lambda: replies.put(_CLOSED)),
-                timeout=min(self.timeout, SERVER_CHECK),
-            )
-        except Exception:
-            return False
-        deadline = time.monotonic() + SERVER_CHECK + CHANNEL_GRACE
-        while True:
-            try:
-                reply = replies.get(timeout=max(0.0, deadline - time.monotonic()))
-            except queue.Empty:
-                return False
-            if reply is _CLOSED:
-                return False
-            if reply.ok is not None:
-                return True
+        return bool(self._liveliness_keys(self.keys.server_tokens()))
 
     def _no_reply(self, key: str) -> NoReply:
         return NoReply(key, self.connect or self.listen, self.timeout)

@@ -5,12 +5,24 @@
 
 While it runs the plant holds its liveliness token ``<ns>/alive/plant/<id>``. It asks for the
 current input with an InputRequest, then for the axis's definition (reference, sample period,
-limits) with a ConfigRequest, and yields one :class:`Trial` per input. A request nobody
-answers is resent, byte for byte, after a backoff doubling from 0.1 s to 5 s (the server
-answers a resent report with the same input), as the Rust plant (plant-sim/src/plant_loop.rs)
-does. An ErrorReply raises :class:`ServerError`, except that a report the server calls a
-future iteration (the axis was reset meanwhile) makes the plant fetch the current input once
-and go on. A denied request raises :class:`Denied`.
+limits) with a ConfigRequest, and yields one :class:`Trial` per input. As the Rust plant
+(plant-sim/src/plant_loop.rs) does:
+
+- only a reply from the session holding the axis's owner token is taken, and only an input
+  for this axis; the reply to the report of trial k must be the input for k + 1, else it is
+  not yielded and the current input is fetched instead;
+- a request nobody (or only a stranger) answers, and a ``storage`` refusal (the server could
+  not commit, a full disk say), is resent byte for byte after a backoff doubling from 0.1 s
+  to 5 s (the server answers a resent report with the same input);
+- any other ErrorReply raises :class:`ServerError`, except that a report the server calls a
+  future iteration (the axis was reset meanwhile) makes the plant fetch the current input
+  once and go on; a denied request raises :class:`Denied`.
+
+With ``limits`` (an :class:`ilc.Limits` or a dict of its fields) every input is checked
+before it is yielded: one outside them raises :class:`UnsafeInput`, naming the sample and the
+limit, and is never handed to the drive. ``max_change_rms`` is measured from the last input
+driven; with ``state_file`` that input is kept on disk (written when the trial is reported,
+before the report is sent), so the check holds across restarts.
 """
 
 from __future__ import annotations
@@ -21,8 +33,9 @@ from typing import Iterator, Optional, Sequence
 
 import numpy as np
 
+from . import drive_check
 from . import reference as reference_mod
-from .errors import LinkError, NoReply, ServerError, UnexpectedReply
+from .errors import LinkError, NoReply, NotOwner, ServerError, UnexpectedReply, UnsafeInput
 from .keys import validate_axis_id
 from .link import Link
 from .messages import (
@@ -32,6 +45,7 @@ from .messages import (
     DriveReport,
     ErrorCode,
     InputRequest,
+    Limits,
     Message,
     NextInput,
     TrialReport,
@@ -107,6 +121,7 @@ class Trial:
         report = TrialReport(
             axis=self._plant.axis, iteration=self.iteration, y=y, y_clean=y_clean, drive=drive
         )
+        self._plant._driven(self)
         try:
             self.reply = self._plant._trial_request(report)
         except ServerError as e:
@@ -115,6 +130,15 @@ class Trial:
             log.warning(
                 "axis %s: server is behind trial %d (axis reset?): %s; fetching its current input",
                 self._plant.axis, self.iteration, e.message,
+            )
+            self.reply = self._plant._trial_request(InputRequest(axis=self._plant.axis))
+            return self.reply
+        if self.reply.iteration != self.iteration + 1:
+            # Not what was asked for: not driven. The server's current input is.
+            log.warning(
+                "axis %s: refusing the reply to the report of trial %d: it is the input for "
+                "iteration %d, not %d; asking for the current input",
+                self._plant.axis, self.iteration, self.reply.iteration, self.iteration + 1,
             )
             self.reply = self._plant._trial_request(InputRequest(axis=self._plant.axis))
         return self.reply
@@ -132,9 +156,11 @@ class Plant:
 
     ``until``: stop once that trial number has been reported and answered (absolute, so a
     restarted plant does not overrun); None runs until the loop is left. ``backoff``: the
-    first and the longest wait between resends, in seconds. The other options are those of
-    :class:`ilc.link.Link` (``mode``, ``namespace``, ``timeout``, ``listen``,
-    ``zenoh_config_file``).
+    first and the longest wait between resends, in seconds. ``limits``: the drive's own
+    limits (:class:`ilc.Limits` or a dict), checked on every input before it is yielded;
+    ``state_file``: where the last input driven is kept for ``max_change_rms`` (see the module
+    docs). The other options are those of :class:`ilc.link.Link` (``mode``, ``namespace``,
+    ``timeout``, ``listen``, ``zenoh_config_file``).
     """
 
     def __init__(
@@ -144,11 +170,17 @@ class Plant:
         *,
         until: Optional[int] = None,
         backoff: tuple[float, float] = (0.1, 5.0),
+        limits: Optional[Limits | dict] = None,
+        state_file=None,
         **link_options,
     ):
         self.axis = validate_axis_id(axis)
         self.until = until
         self.backoff = backoff
+        self.limits = None if limits is None else drive_check.as_limits(limits)
+        self.state_file = state_file
+        #: The last input handed to the drive (from ``state_file`` at start), for max_change_rms.
+        self.last_driven: Optional[np.ndarray] = None
         self._connect = connect
         self._link_options = link_options
         self.link: Optional[Link] = None
@@ -175,6 +207,8 @@ class Plant:
     def __iter__(self) -> Iterator[Trial]:
         if self.link is not None:
             raise RuntimeError(f"plant for axis {self.axis} is running already")
+        if self.state_file is not None:
+            self.last_driven = drive_check.read_state(self.state_file)
         self.link = Link(self._connect, **self._link_options)
         try:
             token_key = self.link.keys.plant_token(self.axis)
@@ -191,6 +225,7 @@ class Plant:
             self.reference.setflags(write=False)
             self.sample_period = reference_mod.sample_period(self.definition.reference)
             while self.until is None or next_input.iteration <= self.until:
+                self._check(next_input)
                 trial = Trial(self, next_input)
                 yield trial
                 if trial.reply is None:
@@ -198,31 +233,57 @@ class Plant:
                         f"trial {trial.iteration} of axis {self.axis} was not reported: "
                         "call trial.report(y) once per trial"
                     )
-                if trial.reply.iteration != trial.iteration + 1:
-                    log.warning(
-                        "axis %s: after trial %d the server sent the input for iteration %d",
-                        self.axis, trial.iteration, trial.reply.iteration,
-                    )
                 next_input = trial.reply
         finally:
             self.close()
+
+    def _check(self, next_input: NextInput) -> None:
+        """Refuses an input outside ``limits`` before anyone can drive it."""
+        if self.limits is None:
+            return
+        u = np.asarray(next_input.u, dtype=np.float64)
+        broken = drive_check.violation(u, self.limits, self.last_driven)
+        if broken is not None:
+            log.error("axis %s: refusing to drive trial %d: %s", self.axis, next_input.iteration, broken)
+            raise UnsafeInput(self.axis, next_input.iteration, broken)
+
+    def _driven(self, trial: Trial) -> None:
+        """Called once the drive took ``trial``'s input, before its report goes out."""
+        self.last_driven = np.array(trial.u, dtype=np.float64)
+        if self.state_file is not None:
+            drive_check.write_state(self.state_file, self.axis, trial.iteration, trial.u)
 
     def _trial_request(self, msg: Message) -> NextInput:
         return self._until_answered(self.link.keys.trial(self.axis), msg, NextInput)
 
     def _until_answered(self, key: str, msg: Message, want: type):
-        """Sends ``msg`` until a reply comes, waiting longer after each silence; the bytes
-        never change, so the server can recognise a resend."""
+        """Sends ``msg`` until the axis's owner replies with a ``want`` for this axis, waiting
+        longer after each silence, stranger's reply, ``storage`` refusal or reply for another
+        axis; the bytes never change, so the server can recognise a resend."""
         payload = encode(msg)
         wait, longest = self.backoff
         while True:
             try:
-                reply = self.link.request(key, msg, payload)
-            except (NoReply, LinkError) as e:
+                reply = self.link.request_from_owner(self.axis, key, msg, payload)
+            except ServerError as e:
+                if e.code != ErrorCode.STORAGE:
+                    raise
+                log.warning("axis %s: the server could not store: %s; resending %s in %.1f s", self.axis, e.message, type(msg).__name__, wait)
+                reply = None
+            except (NoReply, NotOwner, LinkError) as e:
                 log.warning("axis %s: %s; resending %s in %.1f s", self.axis, e, type(msg).__name__, wait)
-                time.sleep(wait)
-                wait = min(wait * 2, longest)
-                continue
-            if not isinstance(reply, want):
+                reply = None
+            if reply is not None and not isinstance(reply, want):
                 raise UnexpectedReply(key, want.__name__, type(reply).__name__)
-            return reply
+            if reply is not None and _axis_of(reply) != self.axis:
+                log.warning("axis %s: refusing a %s for axis %s; asking again", self.axis, want.__name__, _axis_of(reply))
+                reply = None
+            if reply is not None:
+                return reply
+            time.sleep(wait)
+            wait = min(wait * 2, longest)
+
+
+def _axis_of(reply) -> str:
+    """The axis a NextInput or an AxisDefinition is for."""
+    return reply.config.id if isinstance(reply, AxisDefinition) else reply.axis
