@@ -24,7 +24,11 @@ pub struct Owners {
 
 impl Owners {
     /// Sorts the token keys of a liveliness query on `Keys::owners_of(axis)`.
-    pub fn from_keys<'k>(keys: &Keys, axis: &str, token_keys: impl IntoIterator<Item = &'k str>) -> Owners {
+    pub fn from_keys<'k>(
+        keys: &Keys,
+        axis: &str,
+        token_keys: impl IntoIterator<Item = &'k str>,
+    ) -> Owners {
         let mut owners = Owners::default();
         for key in token_keys {
             let Some(t) = keys.ownership_of(key) else {
