@@ -135,7 +135,8 @@ fn describe(limits: &Limits) -> String {
 }
 
 /// Reads an input from a file of whitespace-separated numbers: one sample per line, or the
-/// bridge's own one-line form.
+/// bridge's own one-line form; lines starting with `#` are comments (a bridge's state file
+/// starts with one).
 pub fn read_previous(path: &Path) -> Result<Vec<f64>, Error> {
     let text = std::fs::read_to_string(path).map_err(|source| Error::PreviousRead {
         path: path.to_path_buf(),
@@ -143,6 +144,9 @@ pub fn read_previous(path: &Path) -> Result<Vec<f64>, Error> {
     })?;
     let mut values = Vec::new();
     for (i, line) in text.lines().enumerate() {
+        if line.starts_with('#') {
+            continue;
+        }
         for word in line.split_whitespace() {
             let bad = |reason: String| Error::PreviousContent {
                 path: path.to_path_buf(),
@@ -240,7 +244,7 @@ mod tests {
     fn previous_inputs_are_read_one_per_line_and_bad_ones_named() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("prev.txt");
-        std::fs::write(&path, "0.5\n-1e-3\n\n2\n").unwrap();
+        std::fs::write(&path, "# from trial 6\n0.5\n-1e-3\n\n2\n").unwrap();
         assert_eq!(read_previous(&path).unwrap(), [0.5, -1e-3, 2.0]);
         std::fs::write(&path, "0.5\n1 oops\n").unwrap();
         let err = read_previous(&path).unwrap_err().to_string();

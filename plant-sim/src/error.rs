@@ -84,6 +84,9 @@ pub enum Error {
         line: usize,
         reason: String,
     },
+    /// The bridge's state file (the last input driven) could not be kept.
+    #[error("state file {}: {reason}", path.display())]
+    StateFile { path: PathBuf, reason: String },
     /// The reference file for a protocol-2 drive program could not be written.
     #[error("reference file {}: {reason}", path.display())]
     ReferenceFile { path: PathBuf, reason: String },

@@ -9,17 +9,19 @@
 use ilc_core::Envelope;
 
 use crate::drive::{Drive, Measured};
+use crate::state_file::StateFile;
 use crate::Error;
 
 /// A [`Drive`] that drives only inputs meeting its [`Envelope`]. The trust region
 /// (`max_change_rms`) is measured from the last input this wrapper actually handed to the
-/// drive; before the first there is none.
+/// drive; before the first there is none, unless a [`StateFile`] kept it from an earlier run.
 #[derive(Debug)]
 pub struct GuardedDrive<D> {
     inner: D,
     axis: String,
     envelope: Envelope,
     last_driven: Option<Vec<f64>>,
+    state: Option<StateFile>,
 }
 
 impl<D: Drive> GuardedDrive<D> {
@@ -29,7 +31,19 @@ impl<D: Drive> GuardedDrive<D> {
             axis: axis.to_string(),
             envelope,
             last_driven: None,
+            state: None,
         }
+    }
+
+    /// Starts from the input `state` kept, if any, and keeps each input driven there once
+    /// the drive has taken it, before the trial is reported.
+    pub fn with_state(mut self, state: StateFile) -> Result<Self, Error> {
+        self.last_driven = state.load()?;
+        if self.last_driven.is_some() {
+            tracing::info!(axis = self.axis, file = %state.path().display(), "the trust region starts from the last input driven before");
+        }
+        self.state = Some(state);
+        Ok(self)
     }
 
     /// The last input handed to the drive, if any.
@@ -61,7 +75,19 @@ impl<D: Drive> Drive for GuardedDrive<D> {
             }
             slot => *slot = Some(u.to_vec()),
         }
-        self.inner.run_trial(iteration, u)
+        let measured = self.inner.run_trial(iteration, u);
+        let Some(state) = &self.state else {
+            return measured;
+        };
+        // Kept before the report: a restart then measures from this input.
+        match (state.store(&self.axis, iteration, u), measured) {
+            (Ok(()), measured) => measured,
+            (Err(e), Ok(_)) => Err(e),
+            (Err(e), Err(trial)) => {
+                tracing::error!(axis = self.axis, trial = iteration, error = %e, "cannot keep the input driven");
+                Err(trial)
+            }
+        }
     }
 }
 

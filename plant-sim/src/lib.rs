@@ -8,6 +8,7 @@ pub mod guarded_drive;
 pub mod line_protocol;
 pub mod plant_loop;
 pub mod reference_file;
+pub mod state_file;
 
 pub use drive::{Drive, Measured, SimDrive};
 pub use dry_run::DryRun;
@@ -16,3 +17,4 @@ pub use exec_drive::{ExecDrive, Protocol};
 pub use guarded_drive::GuardedDrive;
 pub use plant_loop::{fetch_definition, fetch_input, run_axis, Backoff, LoopOptions, Summary};
 pub use reference_file::ReferenceFile;
+pub use state_file::StateFile;

@@ -13,7 +13,7 @@ use ilc_link::{Link, LinkArgs, LinkConfig};
 use ilc_plant_sim::dry_run::read_previous;
 use ilc_plant_sim::{
     fetch_definition, fetch_input, run_axis, Backoff, Drive, DryRun, ExecDrive, GuardedDrive,
-    LoopOptions, Protocol, ReferenceFile, SimDrive,
+    LoopOptions, Protocol, ReferenceFile, SimDrive, StateFile,
 };
 use ilc_proto::Limits;
 use tokio::task::JoinSet;
@@ -86,10 +86,52 @@ struct BridgeArgs {
     /// With --dry-run: the input driven before, one sample per line, for --max-change-rms
     #[arg(long, value_name = "FILE", requires = "dry_run")]
     previous: Option<PathBuf>,
+    // The bridge's own limits are required (issue 17): a real drive gets nothing unchecked.
+    /// Drive whatever the server sends, with no limits of the bridge's own (for a drive that
+    /// enforces its own); without it --u-min, --u-max and --max-slew are required
+    #[arg(long, conflicts_with_all = ["u_min", "u_max", "max_slew", "max_change_rms"])]
+    no_limits: bool,
+    /// Keep the last input driven in DIR/<axis>.last-input, so that --max-change-rms holds
+    /// across restarts (required with it); with --dry-run, the previous input unless
+    /// --previous is given
+    #[arg(long, value_name = "DIR")]
+    state_dir: Option<PathBuf>,
     #[command(flatten)]
     limits: LimitArgs,
     #[command(flatten)]
     run: RunArgs,
+}
+
+impl BridgeArgs {
+    /// Refuses a bridge that would drive with less checking than it must: without its own
+    /// amplitude and slew limits (unless --no-limits), or with a trust region it could not
+    /// hold across a restart.
+    fn check_own_limits(&self) -> anyhow::Result<()> {
+        let limits = &self.limits;
+        let missing: Vec<&str> = [
+            ("--u-min", limits.u_min),
+            ("--u-max", limits.u_max),
+            ("--max-slew", limits.max_slew),
+        ]
+        .into_iter()
+        .filter_map(|(flag, value)| value.is_none().then_some(flag))
+        .collect();
+        if !self.no_limits && !missing.is_empty() {
+            anyhow::bail!(
+                "the bridge needs limits of its own for the drive: {} not given (give the \
+                 drive's real --u-min, --u-max and --max-slew, or --no-limits to drive whatever \
+                 the server sends)",
+                missing.join(", ")
+            );
+        }
+        if limits.max_change_rms.is_some() && self.state_dir.is_none() {
+            anyhow::bail!(
+                "--max-change-rms needs --state-dir DIR: the last input driven is kept there, \
+                 so that the trust region holds across restarts of the bridge"
+            );
+        }
+        Ok(())
+    }
 }
 
 /// `--protocol`: the versions of plant-sim/README.md's line protocol.
@@ -258,6 +300,12 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             if args.protocol == LineProtocol::V1 && args.reference_dir.is_some() {
                 anyhow::bail!("--reference-dir is for --protocol 2; protocol 1 sends no reference");
             }
+            args.check_own_limits()?;
+            let state = args
+                .state_dir
+                .as_deref()
+                .map(|dir| StateFile::in_dir(dir, &args.axis))
+                .transpose()?;
             let exec = args
                 .exec
                 .as_deref()
@@ -276,7 +324,10 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             };
             let drive = ExecDrive::spawn(exec, &args.axis, protocol)?
                 .with_trial_timeout(args.trial_timeout_ms.map(Duration::from_millis));
-            let drive = GuardedDrive::new(drive, &args.axis, envelope);
+            let mut drive = GuardedDrive::new(drive, &args.axis, envelope);
+            if let Some(state) = state {
+                drive = drive.with_state(state)?;
+            }
             drive_axes(link, &args.run, vec![(args.axis, drive)]).await
         }
     }
@@ -293,7 +344,11 @@ async fn connect(run: &RunArgs) -> anyhow::Result<Arc<Link>> {
 
 /// `bridge --dry-run`: one `InputRequest`, its statistics on stdout, no drive program.
 async fn dry_run(args: BridgeArgs, envelope: Envelope) -> anyhow::Result<ExitCode> {
-    let previous = args.previous.as_deref().map(read_previous).transpose()?;
+    let previous = match (&args.previous, &args.state_dir) {
+        (Some(path), _) => Some(read_previous(path)?),
+        (None, Some(dir)) => StateFile::in_dir(dir, &args.axis)?.load()?,
+        (None, None) => None,
+    };
     let link = connect(&args.run).await?;
     let input = fetch_input(&link, &args.axis, args.run.options().backoff).await?;
     let report = DryRun::new(input, &envelope, previous);

@@ -21,6 +21,14 @@ pub struct Backoff {
     pub max: Duration,
 }
 
+impl Backoff {
+    /// Sleeps for `wait`, then doubles it up to `max` for the next time.
+    async fn pause(&self, wait: &mut Duration) {
+        tokio::time::sleep(*wait).await;
+        *wait = (*wait * 2).min(self.max);
+    }
+}
+
 impl Default for Backoff {
     fn default() -> Self {
         Backoff {
@@ -76,11 +84,15 @@ impl fmt::Display for Summary {
 }
 
 /// Drives `axis` through trials until `options.until_trial` or forever, holding the plant's
-/// liveliness token meanwhile. Requests nobody answers are resent unchanged after a backoff
-/// (the server answers a repeated report with the same input); an `ErrorReply` stops the
-/// loop with [`Error::Refused`] ([`Error::Conflict`] when another plant's trial stands in
-/// its place), except that a report the server calls a future iteration (the axis was reset
-/// meanwhile) makes the loop fetch the current input once and go on.
+/// liveliness token meanwhile. Only replies from the session holding the axis's owner token
+/// are taken ([`Link::request_from_owner`]), and only a `NextInput` for this axis; the reply
+/// to the report of trial k must be the input for k + 1, else it is not driven and the
+/// current input is fetched instead. Requests nobody (or only a stranger) answers, and
+/// `storage` refusals, are resent unchanged after a backoff (the server answers a repeated
+/// report with the same input); any other `ErrorReply` stops the loop with
+/// [`Error::Refused`] ([`Error::Conflict`] when another plant's trial stands in its place),
+/// except that a report the server calls a future iteration (the axis was reset meanwhile)
+/// makes the loop fetch the current input once and go on.
 pub async fn run_axis<D: Drive>(
     link: &Link,
     axis: &str,
@@ -175,6 +187,19 @@ pub async fn run_axis<D: Drive>(
                     message,
                 })
             }
+            Ok(reply) if reply.iteration != iteration + 1 => {
+                // Not what was asked for: not driven. The server's current input is.
+                tracing::warn!(
+                    axis,
+                    trial = iteration,
+                    got = reply.iteration,
+                    "refusing the reply to the report of trial {iteration}: it is the input \
+                     for iteration {}, not {}; asking for the current input",
+                    reply.iteration,
+                    iteration + 1
+                );
+                client.fetch_input().await?
+            }
             other => other?,
         };
         if next.iteration == iteration + 1 {
@@ -194,13 +219,6 @@ pub async fn run_axis<D: Drive>(
                     "the drive failed the trial; its input comes back for the next"
                 );
             }
-        } else {
-            tracing::warn!(
-                axis,
-                iteration,
-                next = next.iteration,
-                "server moved to another iteration"
-            );
         }
         summary.next_iteration = next.iteration;
         tracing::info!(axis, trial = iteration, e_rms = ?next.e_rms, "trial reported");
@@ -273,8 +291,20 @@ pub async fn fetch_definition(
     let msg = Message::from(ConfigRequest {
         axis: axis.to_string(),
     });
-    let definition: AxisDefinition = client.until_answered(&msg).await?;
-    Ok(definition.config)
+    let mut wait = backoff.initial;
+    loop {
+        let definition: AxisDefinition = client.until_answered(&msg).await?;
+        if definition.config.id == axis {
+            return Ok(definition.config);
+        }
+        tracing::warn!(
+            axis,
+            got = definition.config.id,
+            retry_in_ms = wait.as_millis() as u64,
+            "refusing the definition of another axis; asking again"
+        );
+        backoff.pause(&mut wait).await;
+    }
 }
 
 /// Requests on one of an axis's keys, resent until answered.
@@ -290,22 +320,48 @@ impl AxisClient<'_> {
         let msg = Message::from(InputRequest {
             axis: self.axis.to_string(),
         });
-        self.until_answered(&msg).await
+        self.next_input(&msg).await
     }
 
     async fn report(&self, report: &TrialReport) -> Result<NextInput, Error> {
-        self.until_answered(&Message::from(report.clone())).await
+        self.next_input(&Message::from(report.clone())).await
     }
 
-    /// Sends `msg` until a reply comes, waiting longer after each silence; the message is
-    /// never changed, so the server can recognise a resend. The reply must be a `T`.
+    /// The `NextInput` answering `msg`, which must be for this axis: one for another axis
+    /// is refused (logged, not driven) and `msg` sent again after a backoff.
+    async fn next_input(&self, msg: &Message) -> Result<NextInput, Error> {
+        let mut wait = self.backoff.initial;
+        loop {
+            let next: NextInput = self.until_answered(msg).await?;
+            if next.axis == self.axis {
+                return Ok(next);
+            }
+            tracing::warn!(
+                axis = self.axis,
+                got = next.axis,
+                request = msg.name(),
+                retry_in_ms = wait.as_millis() as u64,
+                "refusing an input for another axis; asking again"
+            );
+            self.backoff.pause(&mut wait).await;
+        }
+    }
+
+    /// Sends `msg` until the axis's owner replies, waiting longer after each silence; the
+    /// message is never changed, so the server can recognise a resend. A `storage` refusal
+    /// (the server could not commit, a full disk say) is resent the same way: the server
+    /// changed nothing and takes the resend once it can store again. The reply must be a `T`.
     async fn until_answered<T>(&self, msg: &Message) -> Result<T, Error>
     where
         T: TryFrom<Message, Error = ProtoError>,
     {
         let mut wait = self.backoff.initial;
         loop {
-            match self.link.request(&self.key, msg).await {
+            match self
+                .link
+                .request_from_owner(self.axis, &self.key, msg)
+                .await
+            {
                 Ok(reply) => {
                     let got = reply.name();
                     return T::try_from(reply).map_err(|e| match e {
@@ -320,6 +376,12 @@ impl AxisClient<'_> {
                         },
                     });
                 }
+                Err(ilc_link::Error::Refused {
+                    code: ErrorCode::Storage,
+                    message,
+                }) => {
+                    tracing::warn!(axis = self.axis, request = msg.name(), %message, retry_in_ms = wait.as_millis() as u64, "the server could not store; resending");
+                }
                 Err(ilc_link::Error::Refused { code, message }) => {
                     return Err(Error::Refused {
                         axis: self.axis.to_string(),
@@ -327,10 +389,12 @@ impl AxisClient<'_> {
                         message,
                     })
                 }
-                Err(e @ (ilc_link::Error::NoReply { .. } | ilc_link::Error::Zenoh { .. })) => {
+                Err(
+                    e @ (ilc_link::Error::NoReply { .. }
+                    | ilc_link::Error::NotOwner { .. }
+                    | ilc_link::Error::Zenoh { .. }),
+                ) => {
                     tracing::warn!(axis = self.axis, request = msg.name(), error = %e, retry_in_ms = wait.as_millis() as u64, "no answer; resending");
-                    tokio::time::sleep(wait).await;
-                    wait = (wait * 2).min(self.backoff.max);
                 }
                 Err(source) => {
                     return Err(Error::Link {
@@ -339,6 +403,7 @@ impl AxisClient<'_> {
                     })
                 }
             }
+            self.backoff.pause(&mut wait).await;
         }
     }
 }

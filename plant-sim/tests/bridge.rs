@@ -112,6 +112,7 @@ async fn the_drives_metadata_reaches_the_server_and_a_failed_trial_is_driven_aga
             references.to_str().unwrap(),
             "--trials",
             "3",
+            "--no-limits",
         ],
         "off",
     )
@@ -199,7 +200,19 @@ async fn after_a_failed_trial_an_input_outside_the_limits_is_still_refused() {
     );
     let out = plant_sim(
         &server.endpoint,
-        &["bridge", "--axis", "x", "--exec", &drive, "--u-max", "5"],
+        &[
+            "bridge",
+            "--axis",
+            "x",
+            "--exec",
+            &drive,
+            "--u-min",
+            "-5",
+            "--u-max",
+            "5",
+            "--max-slew",
+            "100",
+        ],
         "off",
     )
     .await;
@@ -224,7 +237,7 @@ async fn bad_metadata_stops_the_axis_naming_the_trial_and_line() {
                  printf '%s\\nfailed\\nstatus=on\\nend\\n' \"$u\"; done";
     let out = plant_sim(
         &server.endpoint,
-        &["bridge", "--axis", "x", "--exec", drive],
+        &["bridge", "--axis", "x", "--exec", drive, "--no-limits"],
         "off",
     )
     .await;
@@ -254,6 +267,7 @@ async fn protocol_1_asks_for_no_definition_and_reports_no_metadata() {
             "cat",
             "--trials",
             "2",
+            "--no-limits",
         ],
         "off",
     )

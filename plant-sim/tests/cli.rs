@@ -51,7 +51,7 @@ async fn a_refusal_exits_non_zero_with_the_servers_message() {
     .await;
     let out = plant_sim(
         &server.endpoint,
-        &["bridge", "--axis", "x", "--exec", "cat"],
+        &["bridge", "--axis", "x", "--exec", "cat", "--no-limits"],
         "off",
     )
     .await;

@@ -172,8 +172,16 @@ async fn the_bridge_refuses_a_change_too_far_from_the_last_input_it_drove() {
             "x",
             "--exec",
             &logging_drive(&log),
+            "--u-min",
+            "-10",
+            "--u-max",
+            "10",
+            "--max-slew",
+            "10",
             "--max-change-rms",
             "0.5",
+            "--state-dir",
+            dir.path().to_str().unwrap(),
         ],
         "off",
     )
@@ -206,6 +214,10 @@ async fn a_first_input_with_too_steep_a_slew_reaches_no_drive() {
             "x",
             "--exec",
             &logging_drive(&log),
+            "--u-min",
+            "-10",
+            "--u-max",
+            "10",
             "--max-slew",
             "0.5",
         ],
@@ -356,4 +368,146 @@ async fn bad_limit_flags_are_refused_at_start_up_naming_the_flag() {
         }
     }
     assert!(!marker.exists(), "the drive program was started");
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn the_bridge_refuses_to_start_without_its_own_limits_unless_told_not_to_check() {
+    let dir = tempfile::tempdir().unwrap();
+    let marker: PathBuf = dir.path().join("started");
+    let exec = format!("touch '{}'; cat", marker.display());
+    let state_dir = dir.path().join("state");
+    let state = state_dir.to_str().unwrap();
+    let cases: [(&[&str], &str); 4] = [
+        (&[], "--u-min, --u-max, --max-slew not given"),
+        (&["--u-min", "-2", "--u-max", "2"], "--max-slew not given"),
+        (
+            &["--u-max", "2", "--max-slew", "0.5", "--state-dir", state],
+            "--u-min not given",
+        ),
+        (
+            &[
+                "--u-min",
+                "-2",
+                "--u-max",
+                "2",
+                "--max-slew",
+                "0.5",
+                "--max-change-rms",
+                "1",
+            ],
+            "--max-change-rms needs --state-dir DIR",
+        ),
+    ];
+    for (flags, named) in cases {
+        let mut args = vec!["bridge", "--axis", "x", "--exec", exec.as_str()];
+        args.extend_from_slice(flags);
+        // Nothing listens here: the bridge must stop before any connection.
+        let out = plant_sim("tcp/127.0.0.1:9", &args, "off").await;
+        assert_eq!(out.code, Some(1), "{args:?}: {}", out.stderr);
+        assert!(
+            out.stderr.starts_with("error: ") && out.stderr.contains(named),
+            "{args:?}: {}",
+            out.stderr
+        );
+    }
+    // --no-limits says so explicitly, and cannot be mixed with limits.
+    let out = plant_sim(
+        "tcp/127.0.0.1:9",
+        &[
+            "bridge",
+            "--axis",
+            "x",
+            "--exec",
+            &exec,
+            "--no-limits",
+            "--u-max",
+            "2",
+        ],
+        "off",
+    )
+    .await;
+    assert_eq!(out.code, Some(2), "{}", out.stderr);
+    assert!(out.stderr.contains("--no-limits"), "{}", out.stderr);
+    assert!(!marker.exists(), "the drive program was started");
+    assert!(
+        !state_dir.exists(),
+        "a refused bridge created its state directory"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_bridge_restarted_with_its_state_file_refuses_a_change_too_far_from_the_last_input_it_drove(
+) {
+    let flat = |v: f64| vec![v; common::N];
+    // The axis is at trial 1 (input 0) for the first run; the second run finds it at trial 2
+    // with an input an RMS change of 0.9 away (a reset, a forged report, another plant).
+    let first = server_sending(vec![next(1, flat(0.0)), next(2, flat(0.9))]).await;
+    let second = server_sending(vec![
+        next(2, flat(0.9)),
+        next(2, flat(0.9)),
+        next(3, flat(0.9)),
+    ])
+    .await;
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("driven.txt");
+    let bridge = |state: &Path, trials: &'static str| -> Vec<String> {
+        [
+            "bridge",
+            "--axis",
+            "x",
+            "--exec",
+            &logging_drive(&log),
+            "--u-min",
+            "-2",
+            "--u-max",
+            "2",
+            "--max-slew",
+            "1",
+            "--max-change-rms",
+            "0.5",
+            "--state-dir",
+            state.to_str().unwrap(),
+            "--trials",
+            trials,
+        ]
+        .map(String::from)
+        .into()
+    };
+    let state = dir.path().join("state");
+    let args = bridge(&state, "1");
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = plant_sim(&first.endpoint, &args, "off").await;
+    assert_eq!(out.code, Some(0), "{}", out.stderr);
+    let kept = std::fs::read_to_string(state.join("x.last-input")).unwrap();
+    assert!(
+        kept.starts_with("# last input driven on axis x: trial 1\n"),
+        "{kept}"
+    );
+
+    // Restarted: the trust region is measured from the input driven before the restart.
+    let out = plant_sim(&second.endpoint, &args, "off").await;
+    assert_eq!(out.code, Some(1), "{}", out.stderr);
+    assert_eq!(
+        out.stderr,
+        "error: refusing to drive axis x trial 2: the RMS change from the previous input is \
+         0.9, above max_change_rms = 0.5\n"
+    );
+    assert_eq!(
+        driven(&log),
+        [format_line(&flat(0.0))],
+        "trial 2 was driven"
+    );
+    assert_eq!(reported(&second), Vec::<u64>::new());
+    assert_eq!(
+        std::fs::read_to_string(state.join("x.last-input")).unwrap(),
+        kept,
+        "the refused input was kept"
+    );
+
+    // A bridge with no state yet has nothing to measure from, and drives it.
+    let fresh = bridge(&dir.path().join("fresh"), "2");
+    let fresh: Vec<&str> = fresh.iter().map(String::as_str).collect();
+    let out = plant_sim(&second.endpoint, &fresh, "off").await;
+    assert_eq!(out.code, Some(0), "{}", out.stderr);
+    assert_eq!(reported(&second), [2]);
 }

@@ -5,7 +5,7 @@ mod common;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use common::{fake_server, input, plant_link, N};
+use common::{fake_server, input, plant_link, plant_link_to, rogue, N};
 use ilc_core::plant::{OutputNoise, SimulatedPlant, TransferFunction, TrialMode};
 use ilc_plant_sim::{run_axis, Backoff, Error, LoopOptions, SimDrive};
 use ilc_proto::{ErrorCode, ErrorReply, Message};
@@ -257,4 +257,148 @@ async fn a_conflict_stops_the_plant_naming_the_axis_and_trial_without_a_retry() 
     );
     // One input request, one report: a conflict is not retried.
     assert_eq!(server.received.lock().unwrap().len(), 2);
+}
+
+/// Records every input it drives and answers y = u.
+#[derive(Clone, Default)]
+struct Recorder(Arc<Mutex<Vec<(u64, Vec<f64>)>>>);
+
+impl ilc_plant_sim::Drive for Recorder {
+    fn run_trial(&mut self, iteration: u64, u: &[f64]) -> Result<ilc_plant_sim::Measured, Error> {
+        self.0.lock().unwrap().push((iteration, u.to_vec()));
+        Ok(ilc_plant_sim::Measured {
+            y: u.to_vec(),
+            y_clean: None,
+            drive: None,
+        })
+    }
+}
+
+/// The fake server's inputs: the current one for an InputRequest, the next for a report.
+fn learning(msg: &Message, _: usize) -> Option<Message> {
+    match msg {
+        Message::InputRequest(_) => Some(input(1)),
+        Message::TrialReport(r) => Some(input(r.iteration + 1)),
+        _ => None,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn replies_from_a_peer_without_the_owner_token_are_never_driven() {
+    let server = fake_server("x", Box::new(learning)).await;
+    // Answers every request at once with |u| = 50 for the iteration asked.
+    let stranger = rogue(
+        "x",
+        Box::new(|msg, _| {
+            let Some(Message::NextInput(mut next)) = learning(msg, 0) else {
+                return None;
+            };
+            next.u = vec![50.0; N];
+            Some(next.into())
+        }),
+    )
+    .await;
+    let link = plant_link_to(&[&stranger.endpoint, &server.endpoint]).await;
+    let drive = Recorder::default();
+    let summary = run_axis(&link, "x", drive.clone(), &options(4))
+        .await
+        .unwrap();
+    assert_eq!(summary.trials, Some((1, 4)));
+    let driven = drive.0.lock().unwrap();
+    let iterations: Vec<u64> = driven.iter().map(|(i, _)| *i).collect();
+    assert_eq!(iterations, [1, 2, 3, 4]);
+    for (i, u) in driven.iter() {
+        let Message::NextInput(owners) = input(*i) else {
+            unreachable!()
+        };
+        assert_eq!(*u, owners.u, "trial {i} was not the owner's input");
+    }
+    assert!(
+        stranger.received.lock().unwrap().len() >= 5,
+        "the stranger was asked every time"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_reply_for_another_iteration_or_axis_is_refused_and_the_current_input_fetched() {
+    let server = fake_server(
+        "x",
+        Box::new(|msg, k| match msg {
+            // The first answer names another axis.
+            Message::InputRequest(_) if k == 0 => {
+                let Some(Message::NextInput(mut other)) = learning(msg, k) else {
+                    unreachable!()
+                };
+                other.axis = "y".into();
+                Some(other.into())
+            }
+            Message::InputRequest(_) if k > 1 => Some(input(3)),
+            // Trial 2's report is answered with the input for iteration 7, not 3.
+            Message::TrialReport(r) if r.iteration == 2 => Some(input(7)),
+            _ => learning(msg, k),
+        }),
+    )
+    .await;
+    let link = plant_link(&server.endpoint).await;
+    let drive = Recorder::default();
+    let summary = run_axis(&link, "x", drive.clone(), &options(3))
+        .await
+        .unwrap();
+    assert_eq!(summary.trials, Some((1, 3)));
+    let driven: Vec<u64> = drive.0.lock().unwrap().iter().map(|(i, _)| *i).collect();
+    assert_eq!(driven, [1, 2, 3], "neither y's input nor iteration 7's");
+    let asked: Vec<(&str, u64)> = server
+        .received
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|m| match m {
+            Message::TrialReport(r) => ("report", r.iteration),
+            other => (other.name(), 0),
+        })
+        .collect();
+    assert_eq!(
+        asked,
+        [
+            ("InputRequest", 0),
+            ("InputRequest", 0),
+            ("report", 1),
+            ("report", 2),
+            ("InputRequest", 0),
+            ("report", 3)
+        ]
+    );
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_storage_refusal_is_resent_unchanged_until_the_server_stores() {
+    let server = fake_server(
+        "x",
+        Box::new(|msg, k| match msg {
+            // The report of trial 2 finds the server's disk full twice.
+            Message::TrialReport(r) if r.iteration == 2 && k < 4 => {
+                Some(Message::ErrorReply(ErrorReply {
+                    code: ErrorCode::Storage,
+                    message: "cannot commit: No space left on device".into(),
+                }))
+            }
+            _ => learning(msg, k),
+        }),
+    )
+    .await;
+    let link = plant_link(&server.endpoint).await;
+    let summary = run_axis(&link, "x", drive(), &options(3)).await.unwrap();
+    assert_eq!(summary.trials, Some((1, 3)));
+    let reports: Vec<_> = server
+        .received
+        .lock()
+        .unwrap()
+        .iter()
+        .filter_map(|m| match m {
+            Message::TrialReport(r) if r.iteration == 2 => Some(r.clone()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(reports.len(), 3, "refused twice, then taken");
+    assert!(reports.iter().all(|r| *r == reports[0]), "resent unchanged");
 }

@@ -29,6 +29,21 @@ fn readme_drive(dir: &Path, name: &str) -> String {
     format!("python3 {}", path.display())
 }
 
+/// The drive's own limits as plant-sim/README.md's first bridge command gives them, its
+/// state kept in `bridge-state` (relative: the bridge runs in the rig's directory).
+const README_LIMITS: [&str; 10] = [
+    "--u-min",
+    "-3",
+    "--u-max",
+    "3",
+    "--max-slew",
+    "1.5",
+    "--max-change-rms",
+    "1",
+    "--state-dir",
+    "bridge-state",
+];
+
 /// The records of the run in progress, straight from the server.
 fn records(rig: &Rig, axis: &str) -> Vec<TrialRecord> {
     let runtime = tokio::runtime::Runtime::new().unwrap();
@@ -70,13 +85,12 @@ fn the_readme_protocol_2_drive_learns_and_its_status_is_recorded() {
     let rig = Rig::new(&ilc_tests::axis_toml("drive", "mfiic", 2000)).unwrap();
     let _server = rig.start_server().unwrap();
     let drive = readme_drive(rig.dir.path(), "v2-python-drive");
-    let mut bridge = rig.command(
-        "ilc-plant-sim",
-        &[
-            "bridge", "--axis", "drive", "--exec", &drive, "--trials", "3",
-        ],
-    );
-    bridge.env("RUST_LOG", "off");
+    let mut args = vec![
+        "bridge", "--axis", "drive", "--exec", &drive, "--trials", "3",
+    ];
+    args.extend(README_LIMITS);
+    let mut bridge = rig.command("ilc-plant-sim", &args);
+    bridge.env("RUST_LOG", "off").current_dir(rig.dir.path());
     let out = run(bridge, Duration::from_secs(60)).unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
@@ -88,6 +102,12 @@ fn the_readme_protocol_2_drive_learns_and_its_status_is_recorded() {
 
     let records = records(&rig, "drive");
     assert_learned_the_half_gain(&records);
+    let kept = std::fs::read_to_string(rig.dir.path().join("bridge-state/drive.last-input"));
+    assert!(
+        kept.unwrap()
+            .starts_with("# last input driven on axis drive: trial 3\n"),
+        "the last input driven is kept"
+    );
     assert!(
         records.iter().all(|t| t.drive_status == Some(0)),
         "the drive's status=0x0000 is recorded: {records:?}"
@@ -129,6 +149,12 @@ fn the_readme_protocol_1_drive_learns_with_protocol_1() {
         "3",
         "--protocol",
         "1",
+        "--u-min",
+        "-3",
+        "--u-max",
+        "3",
+        "--max-slew",
+        "1.5",
     ];
     let out = run(rig.command("ilc-plant-sim", &args), Duration::from_secs(60)).unwrap();
     assert!(
@@ -141,7 +167,8 @@ fn the_readme_protocol_1_drive_learns_with_protocol_1() {
     assert!(records.iter().all(|t| t.drive_status.is_none()));
 
     // The same program under the default protocol fails at once, and says why.
-    let args = ["bridge", "--axis", "drive", "--exec", &drive];
+    let mut args = vec!["bridge", "--axis", "drive", "--exec", &drive];
+    args.extend(&README_LIMITS[..6]);
     let out = run(rig.command("ilc-plant-sim", &args), Duration::from_secs(60)).unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());

@@ -102,6 +102,7 @@ fn a_stalled_plant_does_not_stall_another_axis() {
             "stuck",
             "--exec",
             "read line; sleep 600",
+            "--no-limits",
         ],
     ))
     .unwrap();

@@ -22,15 +22,41 @@ pub type Behaviour = dyn Fn(&Message, usize) -> Option<Message> + Send + Sync;
 pub struct FakeServer {
     /// Keeps the session (and its queryable) alive.
     _link: Link,
+    /// The owner token of its axis, if it holds one.
+    _owner: Option<zenoh::liveliness::LivelinessToken>,
     pub received: Arc<Mutex<Vec<Message>>>,
     pub endpoint: String,
 }
 
+/// A server serving `axis`: it holds the axis's owner token, naming its session.
 pub async fn fake_server(axis: &str, behaviour: Box<Behaviour>) -> FakeServer {
+    serve(axis, behaviour, true).await
+}
+
+/// A peer answering on `axis`'s keys without holding its owner token.
+pub async fn rogue(axis: &str, behaviour: Box<Behaviour>) -> FakeServer {
+    serve(axis, behaviour, false).await
+}
+
+async fn serve(axis: &str, behaviour: Box<Behaviour>, owner: bool) -> FakeServer {
     let link = Link::open(LinkConfig::listener("tcp/127.0.0.1:0"))
         .await
         .unwrap();
     let endpoint = link.locators()[0].clone();
+    let owner = match owner {
+        true => {
+            let session = link.session().zid().to_string();
+            let key = link.keys().owner_token_at(axis, "fake", &session);
+            Some(
+                link.session()
+                    .liveliness()
+                    .declare_token(key)
+                    .await
+                    .unwrap(),
+            )
+        }
+        false => None,
+    };
     let trial = link
         .session()
         .declare_queryable(link.keys().trial(axis))
@@ -64,6 +90,7 @@ pub async fn fake_server(axis: &str, behaviour: Box<Behaviour>) -> FakeServer {
     });
     FakeServer {
         _link: link,
+        _owner: owner,
         received,
         endpoint,
     }
@@ -103,8 +130,13 @@ pub async fn plant_sim(endpoint: &str, args: &[&str], rust_log: &str) -> Output 
 }
 
 pub async fn plant_link(endpoint: &str) -> Link {
+    plant_link_to(&[endpoint]).await
+}
+
+/// A plant's link to several peers at once.
+pub async fn plant_link_to(endpoints: &[&str]) -> Link {
     Link::open(LinkConfig {
-        connect: vec![endpoint.to_string()],
+        connect: endpoints.iter().map(|e| e.to_string()).collect(),
         timeout: Duration::from_millis(500),
         ..LinkConfig::default()
     })
