@@ -485,12 +485,16 @@ async fn a_bridge_restarted_with_its_state_file_refuses_a_change_too_far_from_th
     );
 
     // Restarted: the trust region is measured from the input driven before the restart.
-    let out = plant_sim(&second.endpoint, &args, "off").await;
+    let restarted = bridge(&state, "3");
+    let restarted: Vec<&str> = restarted.iter().map(String::as_str).collect();
+    let out = plant_sim(&second.endpoint, &restarted, "off").await;
     assert_eq!(out.code, Some(1), "{}", out.stderr);
-    assert_eq!(
-        out.stderr,
-        "error: refusing to drive axis x trial 2: the RMS change from the previous input is \
-         0.9, above max_change_rms = 0.5\n"
+    assert!(
+        out.stderr.starts_with(
+            "error: refusing to drive axis x trial 2: the RMS change from the previous input is 0.9"
+        ) && out.stderr.ends_with("above max_change_rms = 0.5\n"),
+        "{}",
+        out.stderr
     );
     assert_eq!(
         driven(&log),

@@ -16,7 +16,7 @@ use tokio::process::Command;
 pub const N: usize = 16;
 
 /// What the fake server does with the k-th (0-based) message it receives on either key:
-/// reply, or drop the query unanswered (`None`).
+/// reply, or leave the query unanswered until it times out (`None`).
 pub type Behaviour = dyn Fn(&Message, usize) -> Option<Message> + Send + Sync;
 
 pub struct FakeServer {
@@ -70,6 +70,7 @@ async fn serve(axis: &str, behaviour: Box<Behaviour>, owner: bool) -> FakeServer
     let received = Arc::new(Mutex::new(Vec::new()));
     let log = Arc::clone(&received);
     tokio::spawn(async move {
+        let mut unanswered = Vec::new();
         loop {
             let query = tokio::select! {
                 q = trial.recv_async() => q,
@@ -82,9 +83,14 @@ async fn serve(axis: &str, behaviour: Box<Behaviour>, owner: bool) -> FakeServer
                 log.push(msg.clone());
                 log.len() - 1
             };
-            if let Some(reply) = behaviour(&msg, k) {
-                let bytes = codec::encode(&reply).unwrap();
-                query.reply(query.key_expr().clone(), bytes).await.unwrap();
+            match behaviour(&msg, k) {
+                Some(reply) => {
+                    let bytes = codec::encode(&reply).unwrap();
+                    query.reply(query.key_expr().clone(), bytes).await.unwrap();
+                }
+                // Kept open until it times out: a lost reply, not a query closed at once
+                // (which, with the owner token visible, reads as a denial).
+                None => unanswered.push(query),
             }
         }
     });
