@@ -301,11 +301,10 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 anyhow::bail!("--reference-dir is for --protocol 2; protocol 1 sends no reference");
             }
             args.check_own_limits()?;
-            let state = args
-                .state_dir
-                .as_deref()
-                .map(|dir| StateFile::in_dir(dir, &args.axis))
-                .transpose()?;
+            let state = match &args.state_dir {
+                Some(dir) => Some(StateFile::in_dir(dir, &args.axis)?),
+                None => None,
+            };
             let exec = args
                 .exec
                 .as_deref()

@@ -259,9 +259,12 @@ async fn a_conflict_stops_the_plant_naming_the_axis_and_trial_without_a_retry() 
     assert_eq!(server.received.lock().unwrap().len(), 2);
 }
 
+/// Trial number and input of each trial driven.
+type Driven = Vec<(u64, Vec<f64>)>;
+
 /// Records every input it drives and answers y = u.
 #[derive(Clone, Default)]
-struct Recorder(Arc<Mutex<Vec<(u64, Vec<f64>)>>>);
+struct Recorder(Arc<Mutex<Driven>>);
 
 impl ilc_plant_sim::Drive for Recorder {
     fn run_trial(&mut self, iteration: u64, u: &[f64]) -> Result<ilc_plant_sim::Measured, Error> {
