@@ -10,6 +10,7 @@ mod handler;
 mod link;
 pub mod logging;
 pub mod pipe;
+pub mod owner;
 pub mod security;
 pub mod transport;
 
