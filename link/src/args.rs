@@ -93,6 +93,7 @@ impl LinkArgs {
                 .timeout_ms
                 .map(Duration::from_millis)
                 .unwrap_or(defaults.timeout),
+            exposure: defaults.exposure,
         }
     }
 }

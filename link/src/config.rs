@@ -50,6 +50,24 @@ pub struct LinkConfig {
     pub cfg: Vec<(String, String)>,
     /// How long a request waits for its reply (and a client for its first connection).
     pub timeout: Duration,
+    /// Whether the session may reach beyond loopback without authentication.
+    pub exposure: Exposure,
+}
+
+/// What [`Link::open`](crate::Link::open) does with an endpoint that is not loopback and has
+/// no authentication (see [`security::unauthenticated`](crate::security::unauthenticated)).
+///
+/// Only the processes that others obey check it, the server and the router: a peer that
+/// reaches either may drive or answer the axes. Plants and clients only risk themselves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Exposure {
+    /// Not checked: plants and clients.
+    #[default]
+    Unchecked,
+    /// Refused before the session opens; `setting` names how to allow it.
+    Refused { setting: &'static str },
+    /// Opened, with a warning naming the endpoint and the risk.
+    Allowed,
 }
 
 impl Default for LinkConfig {
@@ -63,6 +81,7 @@ impl Default for LinkConfig {
             zenoh_config: None,
             cfg: Vec::new(),
             timeout: DEFAULT_TIMEOUT,
+            exposure: Exposure::Unchecked,
         }
     }
 }

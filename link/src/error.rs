@@ -46,6 +46,15 @@ pub enum Error {
     /// A security setting this build cannot honour; refused before the session opens.
     #[error("zenoh setting {setting} cannot be honoured: {reason}")]
     Unsupported { setting: String, reason: String },
+    /// A server or router would reach beyond loopback with nobody authenticated; refused
+    /// before the session opens (see [`Exposure`](crate::Exposure)).
+    #[error("{endpoints} without authentication: {risk}. Turn on mutual TLS (a tls/ endpoint with enable_mtls) or usrpwd (README: Secure deployment), keep to loopback, or accept the risk with {setting}")]
+    Unauthenticated {
+        /// "listens on tcp/0.0.0.0:7447", and any others, joined.
+        endpoints: String,
+        risk: &'static str,
+        setting: &'static str,
+    },
     /// The server answered with an `ErrorReply`.
     #[error("server refused: {code}: {message}")]
     Refused { code: ErrorCode, message: String },

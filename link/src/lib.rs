@@ -12,7 +12,7 @@ pub mod logging;
 pub mod security;
 
 pub use args::{parse_cfg, LinkArgs};
-pub use config::{LinkConfig, Mode, DEFAULT_TIMEOUT};
+pub use config::{Exposure, LinkConfig, Mode, DEFAULT_TIMEOUT};
 pub use error::Error;
 pub use handler::{QuietFifo, QuietUnbounded};
 pub use link::Link;

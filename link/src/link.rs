@@ -8,7 +8,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::Wait;
 
-use crate::config::{LinkConfig, Mode};
+use crate::config::{Exposure, LinkConfig, Mode};
 use crate::error::Error;
 use crate::handler::QuietFifo;
 
@@ -42,12 +42,13 @@ impl Link {
             .map(|e| with_free_port(e))
             .collect::<Result<_, _>>()?;
         let zenoh_config = zenoh_config(&config)?;
+        check_exposure(&zenoh_config, config.exposure)?;
         // The file's or `--cfg`'s own endpoints, so that `locators` and errors name them.
         if config.listen.is_empty() || !config.cfg.is_empty() {
-            config.listen = crate::security::endpoints(&zenoh_config, "listen/endpoints");
+            config.listen = crate::security::endpoints_in_use(&zenoh_config, "listen/endpoints");
         }
         if config.connect.is_empty() || !config.cfg.is_empty() {
-            config.connect = crate::security::endpoints(&zenoh_config, "connect/endpoints");
+            config.connect = crate::security::endpoints_in_use(&zenoh_config, "connect/endpoints");
         }
         tracing::debug!(mode = config.mode.as_str(), connect = ?config.connect, listen = ?config.listen, "opening zenoh session");
         let session = zenoh::open(zenoh_config).await.map_err(|e| Error::Open {
@@ -206,6 +207,36 @@ impl Link {
             .close()
             .await
             .map_err(|e| Error::zenoh("close the session", e))
+    }
+}
+
+/// Refuses, or warns about, the endpoints beyond loopback that nobody authenticates on.
+fn check_exposure(z: &zenoh::Config, exposure: Exposure) -> Result<(), Error> {
+    let open = crate::security::unauthenticated(z);
+    let Some(first) = open.first() else {
+        return Ok(());
+    };
+    match exposure {
+        Exposure::Unchecked => Ok(()),
+        Exposure::Refused { setting } => Err(Error::Unauthenticated {
+            endpoints: open
+                .iter()
+                .map(|e| e.describe())
+                .collect::<Vec<_>>()
+                .join(", "),
+            risk: first.risk(),
+            setting,
+        }),
+        Exposure::Allowed => {
+            for e in &open {
+                tracing::warn!(
+                    "{} without authentication (allow_unauthenticated is set): {}",
+                    e.describe(),
+                    e.risk()
+                );
+            }
+            Ok(())
+        }
     }
 }
 
@@ -394,5 +425,30 @@ mod tests {
             z.get_json("connect/endpoints").unwrap(),
             "[\"tcp/127.0.0.1:9\"]"
         );
+    }
+
+    #[test]
+    fn an_exposed_endpoint_is_refused_naming_it_and_the_setting_unless_allowed() {
+        let config = LinkConfig {
+            mode: Mode::Peer,
+            listen: vec!["tcp/0.0.0.0:7447".into()],
+            connect: vec!["tcp/127.0.0.1:7448".into()],
+            ..LinkConfig::default()
+        };
+        let z = zenoh_config(&config).unwrap();
+        let setting = "--allow-unauthenticated";
+        let err = check_exposure(&z, Exposure::Refused { setting })
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("listens on tcp/0.0.0.0:7447 without authentication: anyone who reaches the port may drive or answer the axes.")
+                && err.ends_with("accept the risk with --allow-unauthenticated")
+                && !err.contains("7448"),
+            "{err}"
+        );
+        check_exposure(&z, Exposure::Allowed).unwrap();
+        check_exposure(&z, Exposure::Unchecked).unwrap();
+        let loopback = LinkConfig::listener("tcp/127.0.0.1:7447");
+        check_exposure(&zenoh_config(&loopback).unwrap(), Exposure::Refused { setting }).unwrap();
     }
 }

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::Parser;
-use ilc_link::{Link, LinkConfig, Mode};
+use ilc_link::{Exposure, Link, LinkConfig, Mode};
 
 /// Zenoh router for ILC servers, plants and clients (multicast scouting off; gossip off
 /// unless a Zenoh file turns it on).
@@ -35,7 +35,14 @@ struct Cli {
     /// and the flags above, e.g. --cfg 'transport/unicast/max_links:2'
     #[arg(long, value_name = "KEY:VALUE", value_parser = ilc_link::parse_cfg)]
     cfg: Vec<(String, String)>,
+    /// Start even when listening on or connecting to more than loopback with nobody
+    /// authenticated: anyone who reaches the port may then drive or answer the axes
+    #[arg(long, env = "ILC_ALLOW_UNAUTHENTICATED")]
+    allow_unauthenticated: bool,
 }
+
+/// How the router is allowed to open without authentication; named by the refusal.
+const ALLOW_UNAUTHENTICATED: &str = "--allow-unauthenticated";
 
 fn main() -> anyhow::Result<()> {
     ilc_link::logging::init(tracing::Level::INFO);
@@ -54,6 +61,13 @@ async fn route(cli: Cli) -> anyhow::Result<()> {
         connect: cli.connect,
         zenoh_config: cli.zenoh_config,
         cfg: cli.cfg,
+        exposure: if cli.allow_unauthenticated {
+            Exposure::Allowed
+        } else {
+            Exposure::Refused {
+                setting: ALLOW_UNAUTHENTICATED,
+            }
+        },
         ..LinkConfig::default()
     };
     let link = Link::open(config).await.context("starting ilc-router")?;

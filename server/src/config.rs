@@ -25,7 +25,7 @@ use std::time::Duration;
 
 use ilc_core::law::grammar::{self, Context, LawParams};
 use ilc_core::reference::read_csv;
-use ilc_link::{LinkConfig, Mode};
+use ilc_link::{Exposure, LinkConfig, Mode};
 use ilc_proto::{
     AxisConfig, DetectorConfig, Guard, LawSpec, Limits, ReferenceSpec, StageBounds, StopRule,
     DEFAULT_NAMESPACE,
@@ -44,6 +44,11 @@ state_dir = "./ilc-state"
 mode = "peer"
 listen = ["tcp/127.0.0.1:7447"]
 "#;
+
+/// How a server is allowed to listen on or connect to more than loopback without
+/// authentication (see [`ilc_link::Exposure`]); named by the refusal.
+pub const ALLOW_UNAUTHENTICATED: &str =
+    "allow_unauthenticated = true under [zenoh] in the server file, or --allow-unauthenticated";
 
 /// [`ServerConfig::name`] unless the file says otherwise.
 pub const DEFAULT_SERVER_NAME: &str = "main";
@@ -108,6 +113,9 @@ struct ZenohSection {
     /// Zenoh's own json5 file, relative to this file.
     config_file: Option<PathBuf>,
     timeout_ms: Option<u64>,
+    /// Listen on or connect to more than loopback with nobody authenticated.
+    #[serde(default)]
+    allow_unauthenticated: bool,
 }
 
 #[derive(Deserialize)]
@@ -170,6 +178,13 @@ impl ServerConfig {
             timeout: z
                 .timeout_ms
                 .map_or(ilc_link::DEFAULT_TIMEOUT, Duration::from_millis),
+            exposure: if z.allow_unauthenticated {
+                Exposure::Allowed
+            } else {
+                Exposure::Refused {
+                    setting: ALLOW_UNAUTHENTICATED,
+                }
+            },
         };
         let axes = file
             .axis
@@ -295,6 +310,18 @@ mod tests {
         );
         let err = parse("name = \"a/b\"\nstate_dir = \"s\"").unwrap_err();
         assert!(err.contains("name") && err.contains("\"a/b\""), "{err}");
+    }
+
+    #[test]
+    fn allow_unauthenticated_is_off_unless_the_file_says_so() {
+        let parse = |text: &str| ServerConfig::parse(text, Path::new(".")).unwrap();
+        let refused = Exposure::Refused {
+            setting: ALLOW_UNAUTHENTICATED,
+        };
+        assert_eq!(parse("state_dir = \"s\"").link.exposure, refused);
+        assert_eq!(ServerConfig::embedded_default().link.exposure, refused);
+        let allowed = parse("state_dir = \"s\"\n[zenoh]\nallow_unauthenticated = true");
+        assert_eq!(allowed.link.exposure, Exposure::Allowed);
     }
 
     #[test]

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{CommandFactory, FromArgMatches, Parser};
 use ilc_link::LinkArgs;
+use ilc_server::certs::Enforcer;
 use ilc_server::{Server, ServerConfig};
 
 /// ILC trial server: learns a better input for every axis after every trial.
@@ -30,6 +31,11 @@ struct Cli {
     /// This server's name, unique in the namespace (overrides the file's `name`; default main)
     #[arg(long, env = "ILC_SERVER_NAME", value_name = "NAME")]
     name: Option<String>,
+    /// Start even when listening on or connecting to more than loopback with nobody
+    /// authenticated (as `allow_unauthenticated = true` under [zenoh] in the file): anyone who
+    /// reaches the port may then drive or answer the axes
+    #[arg(long, env = "ILC_ALLOW_UNAUTHENTICATED")]
+    allow_unauthenticated: bool,
     #[command(flatten)]
     link: LinkArgs,
 }
@@ -70,11 +76,21 @@ fn main() -> anyhow::Result<()> {
 fn certs(args: &ilc_server::certs::CertsArgs) -> anyhow::Result<()> {
     let written = ilc_server::certs::write(args).context("making the lab certificates")?;
     let mut out = std::io::stdout().lock();
-    writeln!(
-        out,
-        "server: ilc-server --zenoh-config {}",
-        written.server_config.display()
-    )?;
+    match &written.enforcer {
+        Enforcer::Server(path) => {
+            writeln!(out, "server: ilc-server --zenoh-config {}", path.display())?
+        }
+        Enforcer::Router(path) => {
+            writeln!(out, "router: ilc-router --zenoh-config {}", path.display())?
+        }
+    }
+    for (name, path) in &written.server_configs {
+        writeln!(
+            out,
+            "{name}: ilc-server --name {name} --zenoh-config {}",
+            path.display()
+        )?;
+    }
     for (name, path) in &written.subject_configs {
         writeln!(out, "{name}: --zenoh-config {}", path.display())?;
     }
@@ -96,6 +112,9 @@ async fn serve(cli: Cli) -> anyhow::Result<()> {
         None => ServerConfig::embedded_default(),
     };
     config.link = cli.link.into_config(config.link);
+    if cli.allow_unauthenticated {
+        config.link.exposure = ilc_link::Exposure::Allowed;
+    }
     if let Some(dir) = cli.state_dir {
         config.state_dir = dir;
     }

@@ -6,7 +6,7 @@ use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 use std::time::Duration;
 
-use ilc_link::Link;
+use ilc_link::{Exposure, Link, LinkConfig};
 use ilc_proto::Keys;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
@@ -46,7 +46,7 @@ impl Server {
         let loaded = load_axes(&store, &config).await?;
         let (committer, committer_thread) = Committer::start(store.clone(), config.durability);
 
-        let link = Link::open(config.link.clone()).await?;
+        let link = Link::open(guarded(config.link.clone())).await?;
         let session = link.session().clone();
         let keys: Keys = link.keys().clone();
         let presence = Presence::default();
@@ -239,6 +239,17 @@ async fn claim_axes(
         registry.shared.committer.commit(created).await?;
     }
     Ok(out)
+}
+
+/// A server is always checked for endpoints nobody authenticates on: a configuration built
+/// by hand (not from a file) is refused there unless it says [`Exposure::Allowed`].
+fn guarded(mut link: LinkConfig) -> LinkConfig {
+    if link.exposure != Exposure::Allowed {
+        link.exposure = Exposure::Refused {
+            setting: crate::config::ALLOW_UNAUTHENTICATED,
+        };
+    }
+    link
 }
 
 /// With endpoints to connect to, waits up to the link timeout for the first connection, so

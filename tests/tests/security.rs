@@ -1,11 +1,15 @@
 //! Zenoh's own security with the real binaries on loopback: a lab made by `ilc-server certs`
 //! (mutual TLS, access control by certificate common name), a peer without a certificate,
-//! and user/password authentication with the files in deploy/.
+//! user/password authentication with the files in deploy/, the secure factory layout (servers
+//! behind a router that enforces the rules) against a rogue peer with a plant's certificate,
+//! and the refusal to open beyond loopback without authentication.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::Duration;
 
+use ilc_link::{Link, LinkConfig, Mode};
+use ilc_proto::{Message, NextInput};
 use ilc_tests::{binary, run, Proc, Rig};
 
 const WAIT: Duration = Duration::from_secs(60);
@@ -246,4 +250,397 @@ fn usrpwd_from_deploy_admits_the_right_password_and_refuses_a_wrong_one() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "{stderr}");
     assert!(stderr.contains("cannot open"), "{stderr}");
+}
+
+/// The drive of plant-sim/README.md's protocol 2 (y = u/2), which also writes each trial's
+/// iteration and max |u| to `log`: what reached the "motor". `pause` seconds a trial.
+fn logging_drive(dir: &Path, log: &Path, pause: f64) -> String {
+    let script = dir.join("drive.py");
+    std::fs::write(
+        &script,
+        format!(
+            r#"import sys, time
+assert sys.stdin.readline().split() == ["ilc-bridge", "2"]
+for header in sys.stdin:
+    trial = dict(field.split("=", 1) for field in header.split()[1:])
+    n, period = int(trial["n"]), float(trial["t"])
+    u = [float(v) for v in sys.stdin.readline().split()]
+    with open({log:?}, "a") as f:
+        f.write(f"{{trial['iteration']}} {{max(abs(v) for v in u)!r}}\n")
+    time.sleep({pause})
+    print(" ".join(repr(0.5 * v) for v in u))
+    print("status=0x0000")
+    print("end", flush=True)
+"#,
+            log = log.display().to_string(),
+        ),
+    )
+    .unwrap();
+    format!("python3 {}", script.display())
+}
+
+/// (iteration, max |u|) of every trial the drive of [`logging_drive`] was handed.
+fn driven(log: &Path) -> Vec<(u64, f64)> {
+    std::fs::read_to_string(log)
+        .unwrap_or_default()
+        .lines()
+        .map(|line| {
+            let (i, u) = line.split_once(' ').unwrap();
+            (i.parse().unwrap(), u.parse().unwrap())
+        })
+        .collect()
+}
+
+/// The bridge's own limits, wide enough that only the network decides what is driven.
+const WIDE_BRIDGE_LIMITS: [&str; 6] = ["--u-min", "-1000", "--u-max", "1000", "--max-slew", "1000"];
+
+#[test]
+fn bridge_protocol_2_and_the_python_plant_complete_trials_in_the_mtls_lab() {
+    let lab = Lab::new();
+    let _server = lab.start_server();
+    let log = lab.rig.dir.path().join("driven.txt");
+    let drive = logging_drive(lab.rig.dir.path(), &log, 0.0);
+    let mut args: Vec<&str> = vec!["bridge", "--axis", "x", "--exec", &drive, "--trials", "3"];
+    args.extend(WIDE_BRIDGE_LIMITS);
+    let out = run(lab.command("ilc-plant-sim", "x", &args), WAIT).unwrap();
+    ok(&out);
+    let iterations: Vec<u64> = driven(&log).iter().map(|d| d.0).collect();
+    assert_eq!(iterations, [1, 2, 3]);
+    assert_eq!(iteration(&lab, "x"), 3);
+
+    // ilc.Plant, from the checkout's python/src, with plant y's file.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let script = lab.rig.dir.path().join("plant.py");
+    std::fs::write(
+        &script,
+        "import sys, ilc\n\
+         plant = ilc.Plant('y', zenoh_config_file=sys.argv[1], until=3, timeout=20.0)\n\
+         done = 0\n\
+         for trial in plant:\n\
+         \x20   trial.report(0.5 * trial.u)\n\
+         \x20   done = trial.iteration\n\
+         print('trials', done, 'reference', len(plant.reference))\n",
+    )
+    .unwrap();
+    let mut python = Command::new("python3");
+    python
+        .arg(&script)
+        .arg(lab.file("y"))
+        .env("PYTHONPATH", root.join("python/src"))
+        .env("PYTHONDONTWRITEBYTECODE", "1");
+    let stdout = ok(&run(python, WAIT).unwrap());
+    // The reference came from the axis's definition (ConfigRequest), 500 samples.
+    assert_eq!(stdout.trim(), "trials 3 reference 500");
+    assert_eq!(iteration(&lab, "y"), 3);
+}
+
+/// README.md's secure factory layout on loopback: a lab made by `ilc-server certs --server
+/// shard-a,shard-b` (plants x and y, viewer ops, admin lab), `ilc-router` enforcing the rules
+/// on `tls/127.0.0.1:PORT`, and each server a client of it with its own certificate.
+struct Factory {
+    dir: tempfile::TempDir,
+    certs: PathBuf,
+    _router: Proc,
+}
+
+impl Factory {
+    fn new() -> Factory {
+        let dir = tempfile::tempdir().unwrap();
+        let certs = dir.path().join("lab");
+        let endpoint = format!("tls/127.0.0.1:{}", ilc_tests::free_port());
+        let mut cmd = Command::new(binary("ilc-server"));
+        cmd.args(["certs", "--out"]).arg(&certs).args([
+            "--plant",
+            "x,y",
+            "--viewer",
+            "ops",
+            "--admin",
+            "lab",
+            "--server",
+            "shard-a,shard-b",
+            "--endpoint",
+            &endpoint,
+        ]);
+        let printed = ok(&run(cmd, WAIT).unwrap());
+        assert!(
+            printed.starts_with("router: ilc-router --zenoh-config ")
+                && printed.contains("shard-a: ilc-server --name shard-a --zenoh-config "),
+            "{printed}"
+        );
+        let mut router = Command::new(binary("ilc-router"));
+        router.arg("--zenoh-config").arg(certs.join("router.json5"));
+        let router = Proc::spawn(router).unwrap();
+        router
+            .wait_for_line(&format!("ilc-router listening on {endpoint}"), WAIT)
+            .unwrap();
+        Factory {
+            dir,
+            certs,
+            _router: router,
+        }
+    }
+
+    fn file(&self, name: &str) -> PathBuf {
+        self.certs.join(format!("{name}.json5"))
+    }
+
+    /// Starts server `name` (its TOML: that name, its own store, `axes`) with its
+    /// certificate's file, and waits until it is connected to the router.
+    fn start_server(&self, name: &str, axes: &str) -> Proc {
+        let toml = self.dir.path().join(format!("{name}.toml"));
+        std::fs::write(
+            &toml,
+            format!(
+                "name = \"{name}\"\nstate_dir = \"{state}\"\n\n{axes}",
+                state = self.dir.path().join(format!("{name}-state")).display()
+            ),
+        )
+        .unwrap();
+        let mut cmd = Command::new(binary("ilc-server"));
+        cmd.arg("--config")
+            .arg(&toml)
+            .arg("--zenoh-config")
+            .arg(self.file(name));
+        let server = Proc::spawn(cmd).unwrap();
+        server
+            .wait_for_line("ilc-server connected to", Duration::from_secs(30))
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        server
+    }
+
+    fn command(&self, binary_name: &str, subject: &str, args: &[&str]) -> Command {
+        with_file(binary_name, &self.file(subject), args)
+    }
+
+    /// `ilc-client status --json` as the viewer, by axis id.
+    fn status(&self) -> std::collections::BTreeMap<String, serde_json::Value> {
+        let out = ok(&run(self.command("ilc-client", "ops", &["status", "--json"]), WAIT).unwrap());
+        let rows: Vec<serde_json::Value> = serde_json::from_str(&out).unwrap();
+        rows.into_iter()
+            .map(|row| (row["id"].as_str().unwrap().to_string(), row))
+            .collect()
+    }
+}
+
+/// What a peer holding plant x's certificate tries, on a session of its own: a queryable on
+/// every axis's trial key answering with u = 50 everywhere, the server token of shard-a (so a
+/// restarted shard-a would think itself running), owner tokens for x and y, and a claim on x
+/// under a name that sorts before every server's.
+struct Rogue {
+    _held: (
+        Link,
+        zenoh::query::Queryable<()>,
+        Vec<zenoh::liveliness::LivelinessToken>,
+    ),
+    _runtime: tokio::runtime::Runtime,
+}
+
+/// The value the rogue's inputs have: 25 times the axis's limit.
+const ROGUE_U: f64 = 50.0;
+
+impl Rogue {
+    fn start(certificate_file: &Path, n: usize) -> Rogue {
+        let runtime = tokio::runtime::Runtime::new().unwrap();
+        let held = runtime.block_on(async {
+            let link = Link::open(LinkConfig {
+                mode: Mode::Client,
+                zenoh_config: Some(certificate_file.to_path_buf()),
+                ..LinkConfig::default()
+            })
+            .await
+            .unwrap();
+            let keys = link.keys().clone();
+            let session = link.session().clone();
+            let queryable = session
+                .declare_queryable(keys.trial("*"))
+                .callback(move |query| {
+                    use zenoh::Wait;
+                    let Some(Ok(asked)) = query
+                        .payload()
+                        .map(|p| ilc_proto::codec::decode(&p.to_bytes()))
+                    else {
+                        return;
+                    };
+                    let (axis, iteration) = match asked {
+                        Message::TrialReport(r) => (r.axis, r.iteration + 1),
+                        Message::InputRequest(r) => (r.axis, 1),
+                        _ => return,
+                    };
+                    // Through serde, so that fields added to NextInput later stay None.
+                    let forged: NextInput = serde_json::from_value(serde_json::json!({
+                        "axis": axis, "iteration": iteration, "u": vec![ROGUE_U; n],
+                    }))
+                    .unwrap();
+                    let bytes = ilc_proto::codec::encode(&Message::NextInput(forged)).unwrap();
+                    let _ = query.reply(query.key_expr().clone(), bytes).wait();
+                })
+                .await
+                .unwrap();
+            let mut tokens = Vec::new();
+            for key in [
+                keys.server_token("shard-a"),
+                keys.owner_token("x", "rogue"),
+                keys.owner_token("y", "rogue"),
+                keys.claim_token("x", "0rogue"),
+            ] {
+                tokens.push(session.liveliness().declare_token(key).await.unwrap());
+            }
+            (link, queryable, tokens)
+        });
+        // Long enough for anything the router let through to reach the servers.
+        std::thread::sleep(Duration::from_secs(1));
+        Rogue {
+            _held: held,
+            _runtime: runtime,
+        }
+    }
+}
+
+#[test]
+fn a_rogue_with_a_plant_certificate_can_neither_answer_a_trial_nor_claim_an_axis() {
+    const N: usize = 500;
+    let factory = Factory::new();
+    let x = ilc_tests::axis_toml("x", "mfiic", N) + "limits = { u_min = -2.0, u_max = 2.0 }\n\n";
+    let _shard_b = factory.start_server("shard-b", &ilc_tests::axis_toml("y", "mfiic", N));
+    let _rogue = Rogue::start(&factory.file("x"), N);
+
+    // Its server token would make shard-a wait for "itself" and exit `already running`; its
+    // claim and owner tokens would make shard-a refuse x.
+    let shard_a = factory.start_server("shard-a", &x);
+    let rows = factory.status();
+    for (axis, server) in [("x", "shard-a"), ("y", "shard-b")] {
+        assert_eq!(rows[axis]["servers"], serde_json::json!([server]), "{axis}: {rows:?}");
+        assert_eq!(rows[axis]["refused_by"], serde_json::json!([]), "{axis}");
+    }
+
+    // Plant x drives what the server sends, never the rogue's inputs; and when shard-a
+    // restarts mid-run the plant waits for it (no reply) instead of stopping at a "denied"
+    // that the rogue's owner token for x would make of the silence.
+    let log = factory.dir.path().join("driven.txt");
+    let drive = logging_drive(factory.dir.path(), &log, 0.3);
+    let mut args: Vec<&str> = vec!["bridge", "--axis", "x", "--exec", &drive, "--trials", "10"];
+    args.extend(WIDE_BRIDGE_LIMITS);
+    let mut bridge = factory.command("ilc-plant-sim", "x", &args);
+    bridge.env("RUST_LOG", "warn");
+    let bridge = Proc::spawn(bridge).unwrap();
+    let deadline = std::time::Instant::now() + WAIT;
+    while driven(&log).len() < 4 {
+        assert!(std::time::Instant::now() < deadline, "{:?}", driven(&log));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(shard_a.terminate(WAIT).unwrap().success());
+    let _shard_a = factory.start_server("shard-a", &x);
+    let status = bridge.wait(WAIT).unwrap();
+    assert!(status.success(), "the bridge stopped: {status}");
+
+    let driven = driven(&log);
+    let iterations: Vec<u64> = driven.iter().map(|d| d.0).collect();
+    assert_eq!(iterations, (1..=10).collect::<Vec<_>>());
+    for (i, max_u) in &driven {
+        assert!(*max_u <= 2.0 + 1e-12, "trial {i} drove max |u| = {max_u}");
+    }
+    let rows = factory.status();
+    assert_eq!(rows["x"]["servers"], serde_json::json!(["shard-a"]));
+    assert_eq!(rows["x"]["iteration"], 10);
+}
+
+/// `binary ARGS` with stdout read line by line and stderr into `stderr` (a file), so that a
+/// start-up warning can be read while the process runs.
+fn spawn_logged(binary_name: &str, args: &[&str], stderr: &Path) -> Proc {
+    let mut sh = Command::new("sh");
+    sh.arg("-c")
+        .arg("exec \"$0\" \"$@\" 2>\"$ILC_TEST_STDERR\"")
+        .arg(binary(binary_name))
+        .args(args)
+        .env("ILC_TEST_STDERR", stderr);
+    Proc::spawn(sh).unwrap()
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_default()
+}
+
+const RISK: &str = "anyone who reaches the port may drive or answer the axes";
+
+#[test]
+fn a_server_open_beyond_loopback_without_authentication_refuses_to_start_unless_allowed() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("state");
+    let state = state.to_str().unwrap();
+    let all = format!("tcp/0.0.0.0:{}", ilc_tests::free_port());
+
+    let mut server = Command::new(binary("ilc-server"));
+    server.args(["--listen", &all, "--state-dir", state]);
+    let out = run(server, WAIT).unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!("listens on {all} without authentication"))
+            && stderr.contains(RISK)
+            && stderr.contains("allow_unauthenticated = true under [zenoh] in the server file, or --allow-unauthenticated"),
+        "{stderr}"
+    );
+    assert!(out.stdout.is_empty(), "it never listened");
+
+    // The flag, or the file's setting: it starts, and says what that means.
+    for how in ["--allow-unauthenticated", "the file"] {
+        let all = format!("tcp/0.0.0.0:{}", ilc_tests::free_port());
+        let toml = dir.path().join("open.toml");
+        std::fs::write(
+            &toml,
+            format!("state_dir = \"{state}\"\n[zenoh]\nlisten = [\"{all}\"]\nallow_unauthenticated = true\n"),
+        )
+        .unwrap();
+        let args = match how {
+            "the file" => vec!["--config", toml.to_str().unwrap()],
+            flag => vec!["--listen", &all, "--state-dir", state, flag],
+        };
+        let log = dir.path().join("stderr.txt");
+        let server = spawn_logged("ilc-server", &args, &log);
+        server
+            .wait_for_line(&format!("ilc-server listening on {all}"), WAIT)
+            .unwrap_or_else(|e| panic!("{how}: {e}: {}", read(&log)));
+        let stderr = read(&log);
+        assert!(
+            stderr.contains(&format!("listens on {all} without authentication")) && stderr.contains(RISK),
+            "{how}: {stderr}"
+        );
+        assert!(server.terminate(WAIT).unwrap().success());
+    }
+
+    // Loopback is not checked, and not warned about.
+    let log = dir.path().join("loopback.txt");
+    let lo = format!("tcp/127.0.0.1:{}", ilc_tests::free_port());
+    let server = spawn_logged("ilc-server", &["--listen", &lo, "--state-dir", state], &log);
+    server.wait_for_line("ilc-server listening on", WAIT).unwrap();
+    assert!(!read(&log).contains("without authentication"), "{}", read(&log));
+}
+
+#[test]
+fn a_router_open_beyond_loopback_without_authentication_refuses_to_start_unless_allowed() {
+    let dir = tempfile::tempdir().unwrap();
+    let all = format!("tcp/0.0.0.0:{}", ilc_tests::free_port());
+    let mut router = Command::new(binary("ilc-router"));
+    router.args(["--listen", &all]);
+    let out = run(router, WAIT).unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!("listens on {all} without authentication"))
+            && stderr.contains(RISK)
+            && stderr.contains("accept the risk with --allow-unauthenticated"),
+        "{stderr}"
+    );
+
+    let log = dir.path().join("stderr.txt");
+    let router = spawn_logged("ilc-router", &["--listen", &all, "--allow-unauthenticated"], &log);
+    router
+        .wait_for_line(&format!("ilc-router listening on {all}"), WAIT)
+        .unwrap_or_else(|e| panic!("{e}: {}", read(&log)));
+    assert!(read(&log).contains(RISK), "{}", read(&log));
+
+    let log = dir.path().join("loopback.txt");
+    let router = spawn_logged("ilc-router", &["--listen", "tcp/127.0.0.1:0"], &log);
+    router.wait_for_line("ilc-router listening on", WAIT).unwrap();
+    assert!(!read(&log).contains("without authentication"), "{}", read(&log));
 }
