@@ -449,6 +449,10 @@ mod tests {
         check_exposure(&z, Exposure::Allowed).unwrap();
         check_exposure(&z, Exposure::Unchecked).unwrap();
         let loopback = LinkConfig::listener("tcp/127.0.0.1:7447");
-        check_exposure(&zenoh_config(&loopback).unwrap(), Exposure::Refused { setting }).unwrap();
+        check_exposure(
+            &zenoh_config(&loopback).unwrap(),
+            Exposure::Refused { setting },
+        )
+        .unwrap();
     }
 }

@@ -96,9 +96,7 @@ impl Unauthenticated {
     pub fn risk(&self) -> &'static str {
         match self.direction {
             Direction::Listen => "anyone who reaches the port may drive or answer the axes",
-            Direction::Connect => {
-                "whoever answers at that address may drive or answer the axes"
-            }
+            Direction::Connect => "whoever answers at that address may drive or answer the axes",
         }
     }
 }
@@ -332,7 +330,9 @@ mod tests {
             "a peer with no listen endpoints"
         );
         // ... but a client's is nothing.
-        assert!(open(r#"{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:1"] } }"#).is_empty());
+        assert!(
+            open(r#"{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:1"] } }"#).is_empty()
+        );
         // TLS without client certificates lets anyone in.
         assert_eq!(
             open(

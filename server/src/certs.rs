@@ -176,9 +176,11 @@ pub fn access_control(namespace: &str, roles: &Roles, by: MatchBy) -> Value {
                               "subjects": ids(&roles.admins) }));
     }
     if !roles.servers.is_empty() {
-        rules.push(json!({ "id": "serve", "flows": ["ingress"], "permission": "allow",
+        rules.push(
+            json!({ "id": "serve", "flows": ["ingress"], "permission": "allow",
                            "messages": ["declare_queryable", "reply"],
-                           "key_exprs": [format!("{ns}/**")] }));
+                           "key_exprs": [format!("{ns}/**")] }),
+        );
         rules.push(json!({ "id": "server-tokens", "flows": ["ingress"], "permission": "allow",
                            "messages": ["liveliness_token"],
                            "key_exprs": [format!("{ns}/alive/server/*"), format!("{ns}/owner/**")] }));
@@ -196,9 +198,11 @@ pub fn access_control(namespace: &str, roles: &Roles, by: MatchBy) -> Value {
                            "key_exprs": [format!("{ns}/axis/{plant}/trial")] }));
         // The plant's own axis's definition (ConfigRequest), which bridge protocol 2 and
         // ilc.Plant ask for; the status key also answers StatusRequest for that axis.
-        rules.push(json!({ "id": format!("{rule}-config"), "flows": ["ingress"],
+        rules.push(
+            json!({ "id": format!("{rule}-config"), "flows": ["ingress"],
                            "permission": "allow", "messages": ["query"],
-                           "key_exprs": [format!("{ns}/axis/{plant}/status")] }));
+                           "key_exprs": [format!("{ns}/axis/{plant}/status")] }),
+        );
         rules.push(json!({ "id": format!("{rule}-alive"), "flows": ["ingress"],
                            "permission": "allow", "messages": ["liveliness_token"],
                            "key_exprs": [format!("{ns}/alive/plant/{plant}")] }));
@@ -505,7 +509,10 @@ mod tests {
         assert!(policies.iter().all(|p| p["id"] != "admins"));
         let rules = acl["rules"].as_array().unwrap();
         let rule = |id: &str| rules.iter().find(|r| r["id"] == id).unwrap();
-        assert_eq!(rule("plant-x-trial")["key_exprs"], json!(["ilc/axis/x/trial"]));
+        assert_eq!(
+            rule("plant-x-trial")["key_exprs"],
+            json!(["ilc/axis/x/trial"])
+        );
         assert_eq!(
             rule("plant-x-config")["key_exprs"],
             json!(["ilc/axis/x/status"]),
@@ -525,7 +532,11 @@ mod tests {
     fn allowed(acl: &Value, subject: &str) -> Vec<(String, String, String)> {
         let mut out = Vec::new();
         for policy in acl["policies"].as_array().unwrap() {
-            if !policy["subjects"].as_array().unwrap().contains(&json!(subject)) {
+            if !policy["subjects"]
+                .as_array()
+                .unwrap()
+                .contains(&json!(subject))
+            {
                 continue;
             }
             for id in policy["rules"].as_array().unwrap() {
@@ -580,11 +591,17 @@ mod tests {
         for subject in ["x", "ops", "lab"] {
             let coming_in: Vec<_> = allowed(&acl, subject)
                 .into_iter()
-                .filter(|(flow, message, _)| flow == "ingress" && server_only.contains(&message.as_str()))
+                .filter(|(flow, message, _)| {
+                    flow == "ingress" && server_only.contains(&message.as_str())
+                })
                 .collect();
             // A plant's own liveliness token is the only token anyone but a server holds.
             let expected: Vec<(String, String, String)> = if subject == "x" {
-                vec![("ingress".into(), "liveliness_token".into(), "lab2/ilc/alive/plant/x".into())]
+                vec![(
+                    "ingress".into(),
+                    "liveliness_token".into(),
+                    "lab2/ilc/alive/plant/x".into(),
+                )]
             } else {
                 vec![]
             };
@@ -613,7 +630,11 @@ mod tests {
             .get_json("transport/link/tls/listen_certificate")
             .unwrap()
             .contains("ilc-router.pem"));
-        let servers: Vec<&str> = written.server_configs.iter().map(|s| s.0.as_str()).collect();
+        let servers: Vec<&str> = written
+            .server_configs
+            .iter()
+            .map(|s| s.0.as_str())
+            .collect();
         assert_eq!(servers, ["shard-a", "shard-b"]);
         for (name, path) in &written.server_configs {
             let z = zenoh::Config::from_file(path).unwrap();

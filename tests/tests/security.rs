@@ -414,7 +414,11 @@ impl Factory {
 
     /// `ilc-client status --json` as the viewer, by axis id.
     fn status(&self) -> std::collections::BTreeMap<String, serde_json::Value> {
-        let out = ok(&run(self.command("ilc-client", "ops", &["status", "--json"]), WAIT).unwrap());
+        let out = ok(&run(
+            self.command("ilc-client", "ops", &["status", "--json"]),
+            WAIT,
+        )
+        .unwrap());
         let rows: Vec<serde_json::Value> = serde_json::from_str(&out).unwrap();
         rows.into_iter()
             .map(|row| (row["id"].as_str().unwrap().to_string(), row))
@@ -509,7 +513,11 @@ fn a_rogue_with_a_plant_certificate_can_neither_answer_a_trial_nor_claim_an_axis
     let shard_a = factory.start_server("shard-a", &x);
     let rows = factory.status();
     for (axis, server) in [("x", "shard-a"), ("y", "shard-b")] {
-        assert_eq!(rows[axis]["servers"], serde_json::json!([server]), "{axis}: {rows:?}");
+        assert_eq!(
+            rows[axis]["servers"],
+            serde_json::json!([server]),
+            "{axis}: {rows:?}"
+        );
         assert_eq!(rows[axis]["refused_by"], serde_json::json!([]), "{axis}");
     }
 
@@ -602,7 +610,8 @@ fn a_server_open_beyond_loopback_without_authentication_refuses_to_start_unless_
             .unwrap_or_else(|e| panic!("{how}: {e}: {}", read(&log)));
         let stderr = read(&log);
         assert!(
-            stderr.contains(&format!("listens on {all} without authentication")) && stderr.contains(RISK),
+            stderr.contains(&format!("listens on {all} without authentication"))
+                && stderr.contains(RISK),
             "{how}: {stderr}"
         );
         assert!(server.terminate(WAIT).unwrap().success());
@@ -612,8 +621,14 @@ fn a_server_open_beyond_loopback_without_authentication_refuses_to_start_unless_
     let log = dir.path().join("loopback.txt");
     let lo = format!("tcp/127.0.0.1:{}", ilc_tests::free_port());
     let server = spawn_logged("ilc-server", &["--listen", &lo, "--state-dir", state], &log);
-    server.wait_for_line("ilc-server listening on", WAIT).unwrap();
-    assert!(!read(&log).contains("without authentication"), "{}", read(&log));
+    server
+        .wait_for_line("ilc-server listening on", WAIT)
+        .unwrap();
+    assert!(
+        !read(&log).contains("without authentication"),
+        "{}",
+        read(&log)
+    );
 }
 
 #[test]
@@ -633,7 +648,11 @@ fn a_router_open_beyond_loopback_without_authentication_refuses_to_start_unless_
     );
 
     let log = dir.path().join("stderr.txt");
-    let router = spawn_logged("ilc-router", &["--listen", &all, "--allow-unauthenticated"], &log);
+    let router = spawn_logged(
+        "ilc-router",
+        &["--listen", &all, "--allow-unauthenticated"],
+        &log,
+    );
     router
         .wait_for_line(&format!("ilc-router listening on {all}"), WAIT)
         .unwrap_or_else(|e| panic!("{e}: {}", read(&log)));
@@ -641,6 +660,12 @@ fn a_router_open_beyond_loopback_without_authentication_refuses_to_start_unless_
 
     let log = dir.path().join("loopback.txt");
     let router = spawn_logged("ilc-router", &["--listen", "tcp/127.0.0.1:0"], &log);
-    router.wait_for_line("ilc-router listening on", WAIT).unwrap();
-    assert!(!read(&log).contains("without authentication"), "{}", read(&log));
+    router
+        .wait_for_line("ilc-router listening on", WAIT)
+        .unwrap();
+    assert!(
+        !read(&log).contains("without authentication"),
+        "{}",
+        read(&log)
+    );
 }
