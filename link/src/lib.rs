@@ -15,7 +15,7 @@ pub mod security;
 pub mod transport;
 
 pub use args::{parse_cfg, undescribed, LinkArgs};
-pub use config::{LinkConfig, Mode, DEFAULT_TIMEOUT};
+pub use config::{Exposure, LinkConfig, Mode, DEFAULT_TIMEOUT};
 pub use error::Error;
 pub use handler::{QuietFifo, QuietUnbounded};
 pub use link::Link;
