@@ -74,26 +74,36 @@ enum Command {
         #[arg(long)]
         csv: bool,
     },
-    /// SVG plot of E_rms against trial (log y; the noise-free error too when known), or of one
-    /// trial's input u(t) or error e(t) under its reference
+    /// SVG plot of E_rms against trial (log y; the noise-free error too when known) of axes
+    /// and runs overlaid, or of one trial's input u(t) with the axis's limits, error e(t) or
+    /// output y(t), with its reference
     Plot {
-        /// The axis, or several separated by commas, overlaid in one plot (one for u and e)
+        /// The axis, or several separated by commas, overlaid in one plot (one for u, e, y)
         #[arg(long, value_delimiter = ',', required = true)]
         axis: Vec<String>,
-        /// rms: E_rms per trial; u or e: trial K's input or error e = r - y against time,
-        /// from the signals the server kept
+        /// rms: E_rms per trial; u, e or y: trial K's input (limits dashed, the samples they
+        /// bind marked), error e = r - y or output y over r, against time, from the signals
+        /// the server kept
         #[arg(long, value_enum, default_value = "rms")]
         what: plot::What,
-        /// The trial (iteration) whose u or e is plotted
+        /// The trial (iteration) whose u, e or y is plotted
         #[arg(long, value_name = "K")]
         trial: Option<u64>,
-        /// The run of that trial (see `axis runs`) [default: the run in progress]
-        #[arg(long, value_name = "R")]
-        run: Option<u64>,
+        /// The run (see `axis runs`) [default: the run in progress]; for rms several,
+        /// separated by commas, each its own line (also spelt --runs)
+        #[arg(long, alias = "runs", value_delimiter = ',', value_name = "R")]
+        run: Vec<u64>,
+        /// Only trials A to B, both included (`A..`: from A on); for rms
+        #[arg(long, value_name = "A..B")]
+        trials: Option<plot::TrialRange>,
+        /// Trials on a log scale; for rms
+        #[arg(long)]
+        log_x: bool,
         /// The noise floor A (the output noise's standard deviation): a dashed line at
         /// E_rms = A [default: none drawn]
         #[arg(long, value_name = "A")]
         floor: Option<f64>,
+        /// The SVG file to write
         #[arg(short, long, value_name = "FILE.svg")]
         output: PathBuf,
     },
@@ -209,11 +219,20 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             what,
             trial,
             run,
+            trials,
+            log_x,
             floor,
             ..
         } => {
-            plot::check_request(axis, *floor)?;
-            plot::check_what(*what, axis, *trial, *run, *floor)?;
+            plot::check_floor_and_axes(axis, *floor)?;
+            let request = plot::Request {
+                trial: *trial,
+                runs: run.clone(),
+                floor: *floor,
+                trials: *trials,
+                log_x: *log_x,
+            };
+            plot::check_what(*what, axis, &request)?;
             None
         }
         Command::Export {
@@ -272,19 +291,17 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Plot {
             axis,
-            what: what @ (plot::What::U | plot::What::E),
+            what: what @ (plot::What::U | plot::What::E | plot::What::Y),
             trial,
             run,
             output,
             ..
         } => {
             let (axis, trial) = (&axis[0], trial.expect("checked before connecting"));
-            let s = signals::fetch_signals(&link, axis, run, trial).await?;
+            let s = signals::fetch_signals(&link, axis, run.first().copied(), trial).await?;
             let config = export::fetch_config(&link, axis).await?;
-            plot::write_svg(
-                &output,
-                &plot::trial_svg(&s, what, Some(config.law.name()))?,
-            )?;
+            let svg = plot::trial_svg(&s, what, Some(config.law.name()), &config.limits)?;
+            plot::write_svg(&output, &svg)?;
             println!(
                 "axis {axis}: plotted {what} of trial {trial} (run {}) to {}",
                 s.run,
@@ -293,27 +310,44 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Plot {
             axis,
+            run,
+            trials,
+            log_x,
             floor,
             output,
             ..
         } => {
-            let mut axes = Vec::with_capacity(axis.len());
+            let runs: Vec<Option<u64>> = match run[..] {
+                [] => vec![None],
+                _ => run.iter().copied().map(Some).collect(),
+            };
+            let (from, to) = trials.map_or((1, None), |t| (t.first, t.last));
+            let mut curves = Vec::with_capacity(axis.len() * runs.len());
             for id in axis {
                 let config = export::fetch_config(&link, &id).await?;
-                let records = history::fetch(&link, &id, 1, None).await?;
-                axes.push(plot::AxisTrials {
-                    axis: id,
-                    law: config.law.name().to_string(),
-                    reference: plot::describe_reference(&config.reference),
-                    records,
-                });
+                for &run in &runs {
+                    let records = history::fetch_run(&link, &id, run, from, to).await?;
+                    curves.push(plot::AxisTrials {
+                        axis: id.clone(),
+                        run,
+                        law: config.law.name().to_string(),
+                        reference: plot::describe_reference(&config.reference),
+                        records,
+                    });
+                }
             }
-            plot::write_svg(&output, &plot::render_svg(&axes, floor)?)?;
-            for a in &axes {
+            let options = plot::RmsOptions {
+                floor,
+                trials,
+                log_x,
+            };
+            plot::write_svg(&output, &plot::render_svg(&curves, &options)?)?;
+            for c in &curves {
+                let run = c.run.map(|k| format!(" run {k}")).unwrap_or_default();
                 println!(
-                    "axis {}: plotted {} trials to {}",
-                    a.axis,
-                    a.records.len(),
+                    "axis {}{run}: plotted {} trials to {}",
+                    c.axis,
+                    c.records.len(),
                     output.display()
                 );
             }
@@ -517,21 +551,37 @@ mod tests {
             Command::Plot {
                 what: plot::What::E,
                 trial: Some(9),
-                run: None,
+                ref run,
                 ..
-            }
+            } if run.is_empty()
         ));
-        let bad = command().try_get_matches_from([
-            "ilc-client",
-            "plot",
-            "--axis",
-            "x",
-            "--what",
-            "y",
-            "-o",
-            "p.svg",
+        let cli = parse(&[
+            "ilc-client", "plot", "--axis", "x", "--runs", "1,2", "--trials", "5..40",
+            "--log-x", "-o", "p.svg",
         ]);
-        assert!(bad.is_err(), "--what takes rms, u or e");
+        assert!(matches!(
+            cli.command,
+            Command::Plot { ref run, trials: Some(t), log_x: true, .. }
+                if run == &[1, 2] && t == plot::TrialRange { first: 5, last: Some(40) }
+        ));
+        let cli = parse(&[
+            "ilc-client", "plot", "--axis", "x", "--what", "y", "--trial", "3", "--run", "2",
+            "-o", "y.svg",
+        ]);
+        assert!(matches!(
+            cli.command,
+            Command::Plot { what: plot::What::Y, ref run, .. } if run == &[2]
+        ));
+        for trials in ["0..5", "9..3", "5", "a..b", "..5"] {
+            let bad = command().try_get_matches_from([
+                "ilc-client", "plot", "--axis", "x", "--trials", trials, "-o", "p.svg",
+            ]);
+            assert!(bad.is_err(), "--trials {trials} is refused");
+        }
+        let bad = command().try_get_matches_from([
+            "ilc-client", "plot", "--axis", "x", "--what", "v", "-o", "p.svg",
+        ]);
+        assert!(bad.is_err(), "--what takes rms, u, e or y");
         let cli = parse(&["ilc-client", "export", "--axis", "x"]);
         assert!(matches!(
             cli.command,

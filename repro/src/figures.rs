@@ -202,6 +202,8 @@ fn render(figure: &Figure) -> Result<String, String> {
                     series: &panel.series,
                     fit_x_from: panel.fit_x_from,
                     floor: panel.floor,
+                    may_break: true,
+                    log_x: false,
                     font: FONT,
                 },
             )?;

@@ -10,10 +10,13 @@
 //! The legend sits above the chart, never on the data; the noise floor is a dashed line over
 //! the curves, named in the legend and marked `A` at the right edge. Only labelled ticks get
 //! grid lines (no minor grid). A broken axis (see `log_axis`) is drawn as two charts sharing
-//! the x axis, with `//` marks at the break.
+//! the x axis, with `//` marks at the break; a panel may refuse the break (`may_break`) and
+//! show all its points on one scale. The x axis is linear, or logarithmic with 1-2-5 ticks.
 
 use std::ops::Range;
 
+use plotters::coord::ranged1d::{Ranged, ValueFormatter};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
@@ -62,6 +65,8 @@ pub struct Look {
     pub color: RGBColor,
     pub dashed: bool,
     pub marker: Option<Marker>,
+    /// The legend draws a line swatch (else the marker alone: marked samples).
+    pub line: bool,
 }
 
 /// The look of the `i`-th series: its own colour and marker, solid.
@@ -70,6 +75,7 @@ pub fn look(i: usize) -> Look {
         color: PALETTE[i % PALETTE.len()],
         dashed: false,
         marker: Some(MARKERS[i % MARKERS.len()]),
+        line: true,
     }
 }
 
@@ -79,6 +85,7 @@ pub fn floor_entry(label: String) -> (String, Look) {
         color: FLOOR_COLOR,
         dashed: true,
         marker: None,
+        line: true,
     };
     (label, look)
 }
@@ -104,6 +111,11 @@ pub struct LogPanel<'a> {
     pub fit_x_from: Option<f64>,
     /// The noise floor: a dashed horizontal line at y = A, labelled.
     pub floor: Option<f64>,
+    /// Spikes far above the fitted range may break the y axis (see `log_axis`); `false`:
+    /// one band from the smallest point to the largest, fitted to all of them.
+    pub may_break: bool,
+    /// x on a log scale (every x > 0), ticks 1-2-5 per decade.
+    pub log_x: bool,
     /// Label font size in pixels; captions are a little larger.
     pub font: u32,
 }
@@ -132,13 +144,17 @@ pub fn draw_log_panel<DB: DrawingBackend>(
         .filter(|v| v.is_finite())
         .fold(0.0, f64::max);
     let from = panel.fit_x_from.unwrap_or(f64::NEG_INFINITY);
-    let fitted = log_axis::bands(
-        points().filter(|p| p.0 >= from).map(|p| p.1),
-        largest,
-        &floor,
-    );
-    // A curve that is zero where it is fitted still has its earlier points to show.
-    let bands = fitted.or_else(|| log_axis::bands(points().map(|p| p.1), largest, &floor));
+    let bands = if panel.may_break {
+        let fitted = log_axis::bands(
+            points().filter(|p| p.0 >= from).map(|p| p.1),
+            largest,
+            &floor,
+        );
+        // A curve that is zero where it is fitted still has its earlier points to show.
+        fitted.or_else(|| log_axis::bands(points().map(|p| p.1), largest, &floor))
+    } else {
+        log_axis::whole(points().map(|p| p.1), &floor)
+    };
     let Some(bands) = bands else {
         let (w, h) = area.dim_in_pixel();
         let style = TextStyle::from(("sans-serif", font).into_font())
@@ -167,11 +183,46 @@ fn x_label_area(font: u32) -> u32 {
     font * 3 + 4
 }
 
+/// Pixels between x tick labels at least, on a log x axis.
+fn x_label_gap(font: u32) -> f64 {
+    font as f64 * 4.0
+}
+
 fn band_chart<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &LogPanel,
     band: Band,
     part: Part,
+) -> DrawResult<DB> {
+    let range = panel.x_range.clone();
+    if !panel.log_x {
+        let x: RangedCoordf64 = range.into();
+        return band_chart_on(area, panel, band, part, x, &|v: &f64| plain(*v));
+    }
+    let (w, _) = area.dim_in_pixel();
+    let width = w.saturating_sub(panel.font * 7).max(1) as f64;
+    let ticks = log_axis::ticks(
+        Band {
+            lo: range.start,
+            hi: range.end,
+        },
+        width,
+        x_label_gap(panel.font),
+    );
+    let keys: Vec<f64> = ticks.iter().map(|t| t.value).collect();
+    let x = range.log_scale().with_key_points(keys);
+    band_chart_on(area, panel, band, part, x, &|v: &f64| {
+        nearest_label(&ticks, *v)
+    })
+}
+
+fn band_chart_on<DB: DrawingBackend, X: Ranged<ValueType = f64> + ValueFormatter<f64>>(
+    area: &DrawingArea<DB, Shift>,
+    panel: &LogPanel,
+    band: Band,
+    part: Part,
+    x: X,
+    x_label: &dyn Fn(&f64) -> String,
 ) -> DrawResult<DB> {
     let font = panel.font;
     let (margin_top, margin_bottom) = match part {
@@ -195,18 +246,17 @@ fn band_chart<DB: DrawingBackend>(
         .x_label_area_size(x_area)
         .y_label_area_size(font * 5)
         .build_cartesian_2d(
-            panel.x_range.clone(),
+            x,
             (band.lo..band.hi).log_scale().with_key_points(tick_values),
         )?;
     let y_label = |v: &f64| nearest_label(&ticks, *v);
-    let x_label = |v: &f64| plain(*v);
     let mut mesh = chart.configure_mesh();
     mesh.bold_line_style(GRID)
         .light_line_style(TRANSPARENT)
         .label_style(("sans-serif", font))
         .axis_desc_style(("sans-serif", font))
         .y_label_formatter(&y_label)
-        .x_label_formatter(&x_label)
+        .x_label_formatter(x_label)
         .x_labels(8);
     if part == Part::Upper {
         mesh.disable_x_axis();
@@ -284,7 +334,7 @@ fn down_triangle(color: RGBColor) -> Polygon<(i32, i32)> {
 
 /// The outline of marker `m`, `r` pixels in radius, as one path in pixel offsets (the
 /// cross retraces its centre), so every kind draws as the same element type.
-fn marker_shape(m: Marker, r: i32) -> Vec<(i32, i32)> {
+pub fn marker_shape(m: Marker, r: i32) -> Vec<(i32, i32)> {
     match m {
         Marker::Circle => (0..=8)
             .map(|k| {
@@ -382,10 +432,10 @@ pub fn draw_legend<DB: DrawingBackend>(
             let (label, look) = &entries[i];
             let line = vec![(x, y), (x + SWATCH as i32, y)];
             let style = look.color.stroke_width(2);
-            if look.dashed {
-                area.draw(&DashedPathElement::new(line, 6, 4, style))?;
-            } else {
-                area.draw(&PathElement::new(line, style))?;
+            match (look.line, look.dashed) {
+                (false, _) => {}
+                (true, true) => area.draw(&DashedPathElement::new(line, 6, 4, style))?,
+                (true, false) => area.draw(&PathElement::new(line, style))?,
             }
             if let Some(m) = look.marker {
                 let centre = (x + SWATCH as i32 / 2, y);

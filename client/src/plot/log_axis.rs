@@ -11,12 +11,18 @@
 //! log axis would give the fitted range less than two thirds of the height. Points below
 //! q₋ are clipped to the bottom edge (the drawing marks them).
 //!
+//! A panel that must not break (a noise-free learning curve, whose transient is the point of
+//! the plot) gets [`whole`]: one band from the smallest to the largest point, nothing clipped.
+//!
 //! Ticks: of the candidate sequences — every 3rd, 2nd or 1st decade; 1-2-5 per decade;
 //! 1…9 per decade; for bands narrower than a factor [`LINEAR_MAX_RATIO`] linear steps
 //! s·10ᵉ, s ∈ {1, 2, 5} — the one with the most ticks whose neighbours stay at least
 //! `min_gap` pixels apart, preferring those that put a tick within a factor 2.5 of every
 //! value in the band (1-2-5 does: its widest step is 2 → 5). Labels are exact decimals
-//! ("0.02", "5", "2000"), scientific outside 10⁻⁴ … 10⁶ ("2e-5").
+//! ("0.02", "5", "2000"), scientific outside 10⁻⁴ … 10⁶ ("2e-5"). A band too short for two
+//! ticks at `min_gap` (the compressed band of a broken axis) takes them at half that gap,
+//! where labels still do not overlap, so every band has at least two labels to read its
+//! scale from.
 
 /// Quantiles of the pooled points that bound the main band.
 const Q_LOW: f64 = 0.005;
@@ -93,6 +99,28 @@ pub fn bands(fit: impl IntoIterator<Item = f64>, largest: f64, must_show: &[f64]
     Some(Bands { main, upper })
 }
 
+/// One band over every positive finite value of `values` and `must_show`, smallest to
+/// largest, padded a little: nothing is clipped and the axis is never broken. `None` when
+/// there is no such value.
+pub fn whole(values: impl IntoIterator<Item = f64>, must_show: &[f64]) -> Option<Bands> {
+    let (lo, hi) = values
+        .into_iter()
+        .chain(must_show.iter().copied())
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold(None, |range: Option<(f64, f64)>, v| match range {
+            None => Some((v, v)),
+            Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
+        })?;
+    let pad = 10f64.powf((0.04 * (hi / lo).log10()).max(0.02));
+    Some(Bands {
+        main: Band {
+            lo: lo / pad,
+            hi: hi * pad,
+        },
+        upper: None,
+    })
+}
+
 /// The smallest of 1, 2, 5 · 10ᵉ at or above `v` (> 0).
 fn one_two_five_above(v: f64) -> f64 {
     let e = v.log10().floor() as i32;
@@ -111,6 +139,23 @@ fn quantile(sorted: &[f64], p: f64) -> f64 {
 /// Labelled ticks for `band` drawn `height` pixels tall, neighbours at least `min_gap`
 /// pixels apart where any candidate allows it.
 pub fn ticks(band: Band, height: f64, min_gap: f64) -> Vec<Tick> {
+    let comfortable = pick(band, height, min_gap);
+    let ticks = if comfortable.len() >= 2 {
+        comfortable
+    } else {
+        pick(band, height, min_gap / 2.0)
+    };
+    ticks
+        .iter()
+        .map(|&(k, e)| Tick {
+            value: value(k, e),
+            label: decimal(k, e),
+        })
+        .collect()
+}
+
+/// The candidate sequence [`ticks`] takes at `min_gap`.
+fn pick(band: Band, height: f64, min_gap: f64) -> Vec<(i64, i32)> {
     let per_decade = height / band.log_span();
     let candidates = candidates(band);
     let fits = |t: &&Vec<(i64, i32)>| min_log_gap(t) * per_decade >= min_gap;
@@ -124,15 +169,7 @@ pub fn ticks(band: Band, height: f64, min_gap: f64) -> Vec<Tick> {
         .max_by_key(|t| t.len())
         .or_else(|| candidates.iter().rev().filter(fits).max_by_key(|t| t.len()))
         .or_else(|| candidates.iter().min_by_key(|t| t.len()));
-    best.map(|t| {
-        t.iter()
-            .map(|&(k, e)| Tick {
-                value: value(k, e),
-                label: decimal(k, e),
-            })
-            .collect()
-    })
-    .unwrap_or_default()
+    best.cloned().unwrap_or_default()
 }
 
 /// Every candidate sequence inside `band`, ticks as k·10ᵉ.
@@ -447,5 +484,37 @@ mod tests {
             [vec![(0.0, 1.0), (1.0, 2.0)], vec![(3.0, 2.0), (4.0, 3.0)]]
         );
         assert!(clip(&[(0.0, 100.0), (1.0, 200.0)], band).is_empty());
+    }
+
+    /// Every band gets two labelled ticks or more: compressed bands of 60 px and up, spans
+    /// from a factor 1.3 to six decades, at the gap the charts use (2.2 × a 16 px font).
+    #[test]
+    fn every_band_gets_at_least_two_ticks() {
+        for height in (60..=400).step_by(20) {
+            for lo in [0.013, 0.027, 0.1, 0.31, 2.2] {
+                for ratio in [1.3, 2.0, 4.5, 15.0, 40.0, 74.0, 1e3, 1e6] {
+                    let band = Band { lo, hi: lo * ratio };
+                    let t = ticks(band, height as f64, 35.2);
+                    assert!(t.len() >= 2, "{band:?} in {height} px: {:?}", labels(&t));
+                }
+            }
+        }
+        // Where the comfortable gap leaves one tick, half of it gives 1-2-5.
+        let t = ticks(Band { lo: 0.13, hi: 2.0 }, 80.0, 35.2);
+        assert_eq!(labels(&t), ["0.2", "0.5", "1", "2"]);
+    }
+
+    #[test]
+    fn a_whole_band_spans_every_point_and_never_breaks() {
+        let values = [1.0, 0.5, 0.2, 0.08, 0.031, 0.03, 0.03];
+        let b = whole(values, &[]).unwrap();
+        assert!(b.upper.is_none());
+        assert!(b.main.lo < 0.03 && b.main.lo > 0.025 && b.main.hi > 1.0 && b.main.hi < 1.2, "{b:?}");
+        assert!(whole([0.5], &[0.01]).unwrap().main.contains(0.01));
+        assert_eq!(whole([0.0, -1.0, f64::NAN], &[]), None);
+        // The same points, fitted and allowed to break, put the start in a band of its own.
+        let settled: Vec<f64> = (0..100).map(|i| 0.03 + 0.97 * (-(i as f64) / 12.0).exp()).collect();
+        assert!(bands(settled[50..].iter().copied(), 1.0, &[]).unwrap().upper.is_some());
+        assert!(whole(settled.iter().copied(), &[]).unwrap().main.contains(1.0));
     }
 }
