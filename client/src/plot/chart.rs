@@ -183,6 +183,9 @@ fn x_label_area(font: u32) -> u32 {
     font * 3 + 4
 }
 
+/// The x axis runs this share of the x range past the first and last x.
+const X_MARGIN: f64 = 0.015;
+
 /// Pixels between x tick labels at least, on a log x axis.
 fn x_label_gap(font: u32) -> f64 {
     font as f64 * 4.0
@@ -194,13 +197,17 @@ fn band_chart<DB: DrawingBackend>(
     band: Band,
     part: Part,
 ) -> DrawResult<DB> {
-    let range = panel.x_range.clone();
+    // A margin of 1.5 % each side keeps the first and last markers off the axes.
+    let (start, end) = (panel.x_range.start, panel.x_range.end);
     if !panel.log_x {
-        let x: RangedCoordf64 = range.into();
+        let pad = X_MARGIN * (end - start);
+        let x: RangedCoordf64 = ((start - pad)..(end + pad)).into();
         return band_chart_on(area, panel, band, part, x, &|v: &f64| plain(*v));
     }
     let (w, _) = area.dim_in_pixel();
     let width = w.saturating_sub(panel.font * 7).max(1) as f64;
+    let factor = (end / start).powf(X_MARGIN);
+    let range = (start / factor)..(end * factor);
     let ticks = log_axis::ticks(
         Band {
             lo: range.start,

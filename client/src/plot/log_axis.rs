@@ -21,8 +21,8 @@
 //! value in the band (1-2-5 does: its widest step is 2 → 5). Labels are exact decimals
 //! ("0.02", "5", "2000"), scientific outside 10⁻⁴ … 10⁶ ("2e-5"). A band too short for two
 //! ticks at `min_gap` (the compressed band of a broken axis) takes them at half that gap,
-//! where labels still do not overlap, so every band has at least two labels to read its
-//! scale from.
+//! where labels still do not overlap, or else the lowest and highest of the densest
+//! sequence, so every band has at least two labels to read its scale from.
 
 /// Quantiles of the pooled points that bound the main band.
 const Q_LOW: f64 = 0.005;
@@ -140,10 +140,18 @@ fn quantile(sorted: &[f64], p: f64) -> f64 {
 /// pixels apart where any candidate allows it.
 pub fn ticks(band: Band, height: f64, min_gap: f64) -> Vec<Tick> {
     let comfortable = pick(band, height, min_gap);
+    let tight = || pick(band, height, min_gap / 2.0);
     let ticks = if comfortable.len() >= 2 {
         comfortable
+    } else if tight().len() >= 2 {
+        tight()
     } else {
-        pick(band, height, min_gap / 2.0)
+        // Too short for any sequence: the lowest and highest tick of the densest one.
+        candidates(band)
+            .into_iter()
+            .max_by_key(|t| t.len())
+            .filter(|t| t.len() >= 2)
+            .map_or(comfortable, |t| vec![t[0], t[t.len() - 1]])
     };
     ticks
         .iter()

@@ -137,18 +137,33 @@ impl Picture {
         RGBColor(self.rgb[i], self.rgb[i + 1], self.rgb[i + 2])
     }
 
-    /// The rows of column `x` that are exactly `color`.
-    pub fn rows_of(&self, x: u32, color: RGBColor) -> Vec<u32> {
-        (0..self.height)
-            .filter(|&y| self.pixel(x, y) == color)
-            .collect()
+    /// Pixel (x, y) is `color`, or `color` blended at least half into white: the bitmap
+    /// backend draws sloped lines anti-aliased, two pixels a column in shares of the colour.
+    pub fn is(&self, x: u32, y: u32, color: RGBColor) -> bool {
+        let p = self.pixel(x, y);
+        let (p, c) = ([p.0, p.1, p.2], [color.0, color.1, color.2]);
+        let strongest = (0..3).max_by_key(|&i| 255 - c[i] as i32).expect("three channels");
+        let room = 255.0 - c[strongest] as f64;
+        if room < 1.0 {
+            return p == c;
+        }
+        let share = (255.0 - p[strongest] as f64) / room;
+        share >= 0.5
+            && share <= 1.0 + 1e-9
+            && (0..3).all(|i| {
+                let expect = 255.0 - share * (255.0 - c[i] as f64);
+                (p[i] as f64 - expect).abs() <= 12.0
+            })
     }
 
-    /// How many pixels of row `y` are exactly `color`.
+    /// The rows of column `x` that are `color` (see [`Picture::is`]).
+    pub fn rows_of(&self, x: u32, color: RGBColor) -> Vec<u32> {
+        (0..self.height).filter(|&y| self.is(x, y, color)).collect()
+    }
+
+    /// How many pixels of row `y` are `color`.
     pub fn count_in_row(&self, y: u32, color: RGBColor) -> usize {
-        (0..self.width)
-            .filter(|&x| self.pixel(x, y) == color)
-            .count()
+        (0..self.width).filter(|&x| self.is(x, y, color)).count()
     }
 
     /// Which of `colors` occur in column `x`.
@@ -156,7 +171,32 @@ impl Picture {
         colors
             .iter()
             .copied()
-            .filter(|&c| (0..self.height).any(|y| self.pixel(x, y) == c))
+            .filter(|&c| (0..self.height).any(|y| self.is(x, y, c)))
+            .collect()
+    }
+
+    /// The rows where `color` covers at least `share` of the width, neighbouring rows (a
+    /// line two or three pixels thick) taken as one: (first row, last row) of each.
+    pub fn lines_across(&self, color: RGBColor, share: f64) -> Vec<(u32, u32)> {
+        let mut lines: Vec<(u32, u32)> = Vec::new();
+        for y in 0..self.height {
+            if (self.count_in_row(y, color) as f64) < share * self.width as f64 {
+                continue;
+            }
+            match lines.last_mut() {
+                Some(line) if line.1 + 1 == y => line.1 = y,
+                _ => lines.push((y, y)),
+            }
+        }
+        lines
+    }
+
+    /// The rows of `rows` where the grid colour runs along at least half of the columns
+    /// `columns`: the charts draw a grid line at each labelled tick only.
+    pub fn grid_rows(&self, columns: std::ops::Range<u32>, rows: std::ops::RangeInclusive<u32>) -> Vec<u32> {
+        let grid = RGBColor(225, 225, 225);
+        let half = (columns.end - columns.start) as usize / 2;
+        rows.filter(|&y| columns.clone().filter(|&x| self.pixel(x, y) == grid).count() >= half)
             .collect()
     }
 
@@ -181,13 +221,6 @@ impl Picture {
             }
         }
         runs
-    }
-
-    /// Tick marks left of the axis line at column `axis_x` between `rows`: rows where the
-    /// pixels 2 to 4 left of it are black.
-    pub fn ticks_left_of(&self, axis_x: u32, rows: std::ops::RangeInclusive<u32>) -> Vec<u32> {
-        rows.filter(|&y| (2..=4).all(|d| self.pixel(axis_x - d, y) == BLACK))
-            .collect()
     }
 
     /// The labels drawn within `dy` rows of `y`, left of column `x`.

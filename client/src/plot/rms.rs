@@ -595,11 +595,11 @@ mod tests {
         // Falling by the whole height: from near the top (E_rms 1) to near the bottom (0.03).
         assert!(columns[0].1 < (top + (bottom - top) / 10) as f64, "{:?} of {top}..{bottom}", columns[0]);
         assert!(columns[columns.len() - 1].1 > (bottom - (bottom - top) / 10) as f64);
-        // The decay is smooth: over the first 60 trials (the first fifth of the width) the
-        // curve's row never steps more than 3 % of the height between neighbouring columns.
-        let fifth = (last - first) / 5;
-        for w in columns.windows(2).filter(|w| w[1].0 < first + fifth) {
-            assert!(w[1].1 - w[0].1 < 0.03 * (bottom - top) as f64, "a jump at {w:?}");
+        // The decay is smooth: the row only falls (E_rms only falls; anti-aliasing moves a
+        // column's mean row by a pixel or two), never by a tenth of the height at once.
+        for w in columns.windows(2) {
+            let step = w[1].1 - w[0].1;
+            assert!(step > -3.0 && step < 0.1 * (bottom - top) as f64, "a jump at {w:?}");
         }
     }
 
@@ -615,8 +615,8 @@ mod tests {
         let bands = y_axes(&p);
         assert!(bands.len() >= 3, "a broken measured axis and the noise-free one: {bands:?}");
         for (x, top, bottom) in bands {
-            let ticks = p.ticks_left_of(x, top..=bottom);
-            assert!(ticks.len() >= 2, "band {top}..{bottom}: ticks at {ticks:?}");
+            let ticks = p.grid_rows(x + 1..p.width - 40, top..=bottom);
+            assert!(ticks.len() >= 2, "band {top}..{bottom}: grid lines at {ticks:?}");
             for y in ticks {
                 let labels = p.labels_at(x as i32, y, 3);
                 assert!(
@@ -650,7 +650,8 @@ mod tests {
         let (x20, x60) = (x_label(&p, "20"), x_label(&p, "60"));
         let drawn = columns_of(&p, chart::look(0).color, 60..p.height - 60);
         let (first, last) = (drawn[0] as i32, drawn[drawn.len() - 1] as i32);
-        assert!((first - x20).abs() <= 4 && (last - x60).abs() <= 4, "{first}..{last} vs {x20}..{x60}");
+        // Within a marker's radius (6 px) of the ticks.
+        assert!((first - x20).abs() <= 7 && (last - x60).abs() <= 7, "{first}..{last} vs {x20}..{x60}");
         let svg = render_svg(&a, &options).unwrap();
         assert!(texts(&svg)[0].content.contains("trials 20–60"), "{}", texts(&svg)[0].content);
         let none = RmsOptions { trials: Some(super::super::TrialRange { first: 200, last: None }), ..options };

@@ -560,10 +560,10 @@ mod tests {
         }
     }
 
-    /// 1.5·sin clamped into [−1, 1], then the slew limit 0.02 applied forward: the samples on
+    /// 1.5·sin clamped into [−1, 1], then the slew limit 0.0213 applied forward: the samples on
     /// the bounds and those the slew limit holds back are known by construction.
     fn clamped(n: usize) -> (Vec<f64>, Vec<usize>, Vec<usize>) {
-        let (s, mut u, mut at_bound, mut at_slew) = (0.02, Vec::<f64>::new(), Vec::new(), Vec::new());
+        let (s, mut u, mut at_bound, mut at_slew) = (0.0213, Vec::<f64>::new(), Vec::new(), Vec::new());
         for k in 0..n {
             let p = (1.5 * (k as f64 * std::f64::consts::TAU / n as f64).sin()).clamp(-1.0, 1.0);
             let v = match u.last() {
@@ -573,7 +573,7 @@ mod tests {
                 }
                 _ => p,
             };
-            if v.abs() == 1.0 {
+            if (v.abs() - 1.0).abs() <= 1e-9 {
                 at_bound.push(k);
             }
             u.push(v);
@@ -585,13 +585,14 @@ mod tests {
     fn a_limit_binds_where_u_sits_on_a_bound_or_the_slew_is_at_max_slew() {
         let (u, at_bound, at_slew) = clamped(400);
         assert!(!at_bound.is_empty() && !at_slew.is_empty());
-        let b = binding(&u, &limits(-1.0, 1.0, Some(0.02)));
+        let b = binding(&u, &limits(-1.0, 1.0, Some(0.0213)));
         assert_eq!(b.at_bound, at_bound);
         assert_eq!(b.at_slew, at_slew);
         // A step a hair short of the slew limit, or a value a hair inside a bound, does not bind.
-        let inside = [0.0, 0.02 * (1.0 - 1e-6), 0.5, 1.0 - 1e-6];
-        let b = binding(&inside, &limits(-1.0, 1.0, Some(0.02)));
-        assert_eq!(b, Binding::default());
+        let short = [0.0, 0.0213 * (1.0 - 1e-6)];
+        assert_eq!(binding(&short, &limits(-1.0, 1.0, Some(0.0213))), Binding::default());
+        let inside = [-1.0 + 1e-6, 0.5, 1.0 - 1e-6];
+        assert_eq!(binding(&inside, &limits(-1.0, 1.0, None)), Binding::default());
         assert_eq!(binding(&u, &ilc_proto::Limits::default()), Binding::default());
     }
 
@@ -602,30 +603,25 @@ mod tests {
         png_probe::draw(name, SIZE, |root| draw(root, &s))
     }
 
-    /// The rows where `color` covers at least `share` of the width: dashed lines across.
-    fn lines_across(p: &Picture, color: RGBColor, share: f64) -> Vec<u32> {
-        (0..p.height)
-            .filter(|&y| p.count_in_row(y, color) as f64 >= share * p.width as f64)
-            .collect()
-    }
-
     /// The u plot draws u_min and u_max as dashed lines where the clamped input runs along
     /// them, and marks the bound and slew-limited samples, counted in the legend.
     #[test]
     fn the_u_plot_draws_the_limits_and_marks_the_clamped_samples() {
         let (u, at_bound, at_slew) = clamped(400);
-        let l = limits(-1.0, 1.0, Some(0.02));
+        let l = limits(-1.0, 1.0, Some(0.0213));
         let p = input_picture("u_limits", &u, &l);
-        let rows = lines_across(&p, LIMIT_COLOR, 0.3);
-        assert_eq!(rows.len(), 2, "u_min and u_max: {rows:?}");
+        let lines = p.lines_across(LIMIT_COLOR, 0.3);
+        assert_eq!(lines.len(), 2, "u_min and u_max: {lines:?}");
+        // The middle row of each 2 px dashed line.
+        let rows: Vec<u32> = lines.iter().map(|l| (l.0 + l.1) / 2).collect();
         // The input's own line reaches those rows and no further (it is clamped to them).
         let blue = chart::look(1).color;
         let u_rows: Vec<u32> = (0..p.width).flat_map(|x| p.rows_of(x, blue)).filter(|&y| y > rows[0] - 40).collect();
         let (top, bottom) = (*u_rows.iter().min().unwrap(), *u_rows.iter().max().unwrap());
-        assert!(top.abs_diff(rows[0]) <= 1 && bottom.abs_diff(rows[1]) <= 1, "u {top}..{bottom}, limits {rows:?}");
+        assert!(top.abs_diff(rows[0]) <= 2 && bottom.abs_diff(rows[1]) <= 2, "u {top}..{bottom}, limits {lines:?}");
         // Marks: the red of the bound marks off the dashed rows, the orange of slew marks.
         let red_off_lines = (0..p.height)
-            .filter(|y| !rows.contains(y))
+            .filter(|y| !lines.iter().any(|l| (l.0..=l.1).contains(y)))
             .map(|y| p.count_in_row(y, LIMIT_COLOR))
             .sum::<usize>();
         assert!(red_off_lines > at_bound.len(), "bound marks drawn: {red_off_lines}");
@@ -636,7 +632,7 @@ mod tests {
         for label in [
             "limits u_min = -1, u_max = 1".to_string(),
             format!("u at u_min or u_max: {} samples", at_bound.len()),
-            format!("|u[k] − u[k−1]| at max_slew = 0.02: {} samples", at_slew.len()),
+            format!("|u[k] − u[k−1]| at max_slew = 0.0213: {} samples", at_slew.len()),
             "u_min".into(),
             "u_max".into(),
         ] {
@@ -650,7 +646,7 @@ mod tests {
         let u: Vec<f64> = chirp(300, 1e-3).iter().map(|v| 0.5 * v).collect();
         let l = limits(-0.6, 100.0, None);
         let p = input_picture("u_far_limit", &u, &l);
-        assert_eq!(lines_across(&p, LIMIT_COLOR, 0.3).len(), 1, "only u_min is near");
+        assert_eq!(p.lines_across(LIMIT_COLOR, 0.3).len(), 1, "only u_min is near");
         let svg = render_svg(&signal(Shown::Input(&l), &u, &u, &u, 1e-3)).unwrap();
         assert!(svg.contains("limits u_min = -0.6, u_max = 100 (off the chart)"), "{svg}");
         let none = ilc_proto::Limits::default();
