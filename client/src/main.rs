@@ -556,8 +556,17 @@ mod tests {
             } if run.is_empty()
         ));
         let cli = parse(&[
-            "ilc-client", "plot", "--axis", "x", "--runs", "1,2", "--trials", "5..40",
-            "--log-x", "-o", "p.svg",
+            "ilc-client",
+            "plot",
+            "--axis",
+            "x",
+            "--runs",
+            "1,2",
+            "--trials",
+            "5..40",
+            "--log-x",
+            "-o",
+            "p.svg",
         ]);
         assert!(matches!(
             cli.command,
@@ -565,8 +574,18 @@ mod tests {
                 if run == &[1, 2] && t == plot::TrialRange { first: 5, last: Some(40) }
         ));
         let cli = parse(&[
-            "ilc-client", "plot", "--axis", "x", "--what", "y", "--trial", "3", "--run", "2",
-            "-o", "y.svg",
+            "ilc-client",
+            "plot",
+            "--axis",
+            "x",
+            "--what",
+            "y",
+            "--trial",
+            "3",
+            "--run",
+            "2",
+            "-o",
+            "y.svg",
         ]);
         assert!(matches!(
             cli.command,
@@ -574,12 +593,26 @@ mod tests {
         ));
         for trials in ["0..5", "9..3", "5", "a..b", "..5"] {
             let bad = command().try_get_matches_from([
-                "ilc-client", "plot", "--axis", "x", "--trials", trials, "-o", "p.svg",
+                "ilc-client",
+                "plot",
+                "--axis",
+                "x",
+                "--trials",
+                trials,
+                "-o",
+                "p.svg",
             ]);
             assert!(bad.is_err(), "--trials {trials} is refused");
         }
         let bad = command().try_get_matches_from([
-            "ilc-client", "plot", "--axis", "x", "--what", "v", "-o", "p.svg",
+            "ilc-client",
+            "plot",
+            "--axis",
+            "x",
+            "--what",
+            "v",
+            "-o",
+            "p.svg",
         ]);
         assert!(bad.is_err(), "--what takes rms, u, e or y");
         let cli = parse(&["ilc-client", "export", "--axis", "x"]);

@@ -137,16 +137,23 @@ fn the_client_plots_runs_trials_limits_and_y() {
     let plant = |trials: &str| {
         let args = ["sim", "--axis", "c", "--noise", "0.01", "--trials", trials];
         let out = run(rig.command("ilc-plant-sim", &args), Duration::from_secs(60)).unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     };
     plant("6");
-    rig.client(&["axis", "reset", "--axis", "c", "--yes"]).unwrap();
+    rig.client(&["axis", "reset", "--axis", "c", "--yes"])
+        .unwrap();
     plant("4");
     let file = |name: &str| rig.dir.path().join(name).to_str().unwrap().to_string();
 
     let runs = file("runs.svg");
     let said = rig
-        .client(&["plot", "--axis", "c", "--runs", "1,2", "--log-x", "-o", &runs])
+        .client(&[
+            "plot", "--axis", "c", "--runs", "1,2", "--log-x", "-o", &runs,
+        ])
         .unwrap();
     assert!(said.contains("axis c run 1: plotted 6 trials"), "{said}");
     assert!(said.contains("axis c run 2: plotted 4 trials"), "{said}");
@@ -154,23 +161,41 @@ fn the_client_plots_runs_trials_limits_and_y() {
     assert!(svg.contains("c run 1 (ag-mfiic)") && svg.contains("c run 2 (ag-mfiic)"));
 
     let said = rig
-        .client(&["plot", "--axis", "c", "--run", "1", "--trials", "2..5", "-o", &file("r1.svg")])
+        .client(&[
+            "plot",
+            "--axis",
+            "c",
+            "--run",
+            "1",
+            "--trials",
+            "2..5",
+            "-o",
+            &file("r1.svg"),
+        ])
         .unwrap();
     assert!(said.contains("axis c run 1: plotted 4 trials"), "{said}");
 
     let u = file("u.svg");
-    rig.client(&["plot", "--axis", "c", "--what", "u", "--trial", "3", "--run", "1", "-o", &u])
-        .unwrap();
+    rig.client(&[
+        "plot", "--axis", "c", "--what", "u", "--trial", "3", "--run", "1", "-o", &u,
+    ])
+    .unwrap();
     let svg = std::fs::read_to_string(&u).unwrap();
     assert!(svg.contains("limits u_min = -0.5, u_max = 0.5"), "{svg}");
     assert!(svg.contains("run 1, trial 3: input u(t)"));
     let y = file("y.svg");
-    rig.client(&["plot", "--axis", "c", "--what", "y", "--trial", "2", "-o", &y])
-        .unwrap();
-    assert!(std::fs::read_to_string(&y).unwrap().contains("output y(t) over reference r(t)"));
+    rig.client(&[
+        "plot", "--axis", "c", "--what", "y", "--trial", "2", "-o", &y,
+    ])
+    .unwrap();
+    assert!(std::fs::read_to_string(&y)
+        .unwrap()
+        .contains("output y(t) over reference r(t)"));
 
     let refused = file("refused.svg");
-    let args = ["plot", "--axis", "c", "--what", "u", "--trial", "1", "--runs", "1,2", "-o", &refused];
+    let args = [
+        "plot", "--axis", "c", "--what", "u", "--trial", "1", "--runs", "1,2", "-o", &refused,
+    ];
     let out = run(rig.command("ilc-client", &args), Duration::from_secs(30)).unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--run names 2"));

@@ -517,12 +517,23 @@ mod tests {
         let values = [1.0, 0.5, 0.2, 0.08, 0.031, 0.03, 0.03];
         let b = whole(values, &[]).unwrap();
         assert!(b.upper.is_none());
-        assert!(b.main.lo < 0.03 && b.main.lo > 0.025 && b.main.hi > 1.0 && b.main.hi < 1.2, "{b:?}");
+        assert!(
+            b.main.lo < 0.03 && b.main.lo > 0.025 && b.main.hi > 1.0 && b.main.hi < 1.2,
+            "{b:?}"
+        );
         assert!(whole([0.5], &[0.01]).unwrap().main.contains(0.01));
         assert_eq!(whole([0.0, -1.0, f64::NAN], &[]), None);
         // The same points, fitted and allowed to break, put the start in a band of its own.
-        let settled: Vec<f64> = (0..100).map(|i| 0.03 + 0.97 * (-(i as f64) / 12.0).exp()).collect();
-        assert!(bands(settled[50..].iter().copied(), 1.0, &[]).unwrap().upper.is_some());
-        assert!(whole(settled.iter().copied(), &[]).unwrap().main.contains(1.0));
+        let settled: Vec<f64> = (0..100)
+            .map(|i| 0.03 + 0.97 * (-(i as f64) / 12.0).exp())
+            .collect();
+        assert!(bands(settled[50..].iter().copied(), 1.0, &[])
+            .unwrap()
+            .upper
+            .is_some());
+        assert!(whole(settled.iter().copied(), &[])
+            .unwrap()
+            .main
+            .contains(1.0));
     }
 }

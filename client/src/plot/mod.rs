@@ -115,9 +115,9 @@ pub fn check_what(what: What, axes: &[String], request: &Request) -> Result<(), 
         return refuse("runs are numbered from 1 (see `axis runs`); --run names 0".into());
     }
     match what {
-        What::Rms if request.trial.is_some() => refuse(
-            "--trial goes with --what u, e or y; an E_rms plot takes --trials A..B".into(),
-        ),
+        What::Rms if request.trial.is_some() => {
+            refuse("--trial goes with --what u, e or y; an E_rms plot takes --trials A..B".into())
+        }
         What::Rms => Ok(()),
         _ if axes.len() != 1 => refuse(format!(
             "--what {what} plots one axis's trial; --axis names {}",
@@ -225,25 +225,41 @@ mod tests {
         for what in [What::U, What::E, What::Y] {
             assert!(check_what(what, &one, &ask(Some(3), &[1])).is_ok());
         }
-        let err = |what, axes: &[String], r: Request| check_what(what, axes, &r).unwrap_err().to_string();
+        let err =
+            |what, axes: &[String], r: Request| check_what(what, axes, &r).unwrap_err().to_string();
         assert!(err(What::Rms, &one, ask(Some(3), &[])).contains("--trial goes with"));
         assert!(err(What::Rms, &one, ask(None, &[2, 1, 2])).contains("run 2 is given twice"));
         assert!(err(What::Rms, &one, ask(None, &[0])).contains("numbered from 1"));
         assert!(err(What::E, &two, ask(Some(3), &[])).contains("--axis names 2"));
         assert!(err(What::U, &one, ask(None, &[])).contains("needs --trial K"));
         assert!(err(What::Y, &one, ask(Some(3), &[1, 2])).contains("--run names 2"));
-        let floor = Request { floor: Some(0.1), ..ask(Some(1), &[]) };
+        let floor = Request {
+            floor: Some(0.1),
+            ..ask(Some(1), &[])
+        };
         assert!(err(What::E, &one, floor).contains("--floor"));
-        let trials = Request { trials: range, ..ask(Some(1), &[]) };
+        let trials = Request {
+            trials: range,
+            ..ask(Some(1), &[])
+        };
         assert!(err(What::U, &one, trials).contains("--trials goes with --what rms"));
-        let log_x = Request { log_x: true, ..ask(Some(1), &[]) };
+        let log_x = Request {
+            log_x: true,
+            ..ask(Some(1), &[])
+        };
         assert!(err(What::Y, &one, log_x).contains("--log-x"));
     }
 
     #[test]
     fn trial_ranges_parse_and_bad_ones_are_refused() {
         let t: TrialRange = "5..40".parse().unwrap();
-        assert_eq!(t, TrialRange { first: 5, last: Some(40) });
+        assert_eq!(
+            t,
+            TrialRange {
+                first: 5,
+                last: Some(40)
+            }
+        );
         assert!(t.contains(5) && t.contains(40) && !t.contains(4) && !t.contains(41));
         assert_eq!(t.to_string(), "5–40");
         let open: TrialRange = "7..".parse().unwrap();
@@ -269,9 +285,15 @@ mod tests {
         assert!(u.contains("axis x, run 1, trial 7: input u(t)"), "{u}");
         assert!(u.contains("max |u| 2"), "{u}");
         let y = trial_svg(&signals(), What::Y, None, &none).unwrap();
-        assert!(y.contains("trial 7: output y(t) over reference r(t)"), "{y}");
+        assert!(
+            y.contains("trial 7: output y(t) over reference r(t)"),
+            "{y}"
+        );
         // y = (0, 0.75, 0.5, −0.25): RMS √(0.875/4) = 0.4677; e as above.
-        assert!(y.contains("y(t): RMS 0.4677; e = r − y: RMS 0.1768, max |e| 0.25"), "{y}");
+        assert!(
+            y.contains("y(t): RMS 0.4677; e = r − y: RMS 0.1768, max |e| 0.25"),
+            "{y}"
+        );
         assert!(trial_svg(&signals(), What::Rms, None, &none).is_err());
     }
 }

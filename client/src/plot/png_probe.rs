@@ -142,7 +142,9 @@ impl Picture {
     pub fn is(&self, x: u32, y: u32, color: RGBColor) -> bool {
         let p = self.pixel(x, y);
         let (p, c) = ([p.0, p.1, p.2], [color.0, color.1, color.2]);
-        let strongest = (0..3).max_by_key(|&i| 255 - c[i] as i32).expect("three channels");
+        let strongest = (0..3)
+            .max_by_key(|&i| 255 - c[i] as i32)
+            .expect("three channels");
         let room = 255.0 - c[strongest] as f64;
         if room < 1.0 {
             return p == c;
@@ -193,11 +195,21 @@ impl Picture {
 
     /// The rows of `rows` where the grid colour runs along at least half of the columns
     /// `columns`: the charts draw a grid line at each labelled tick only.
-    pub fn grid_rows(&self, columns: std::ops::Range<u32>, rows: std::ops::RangeInclusive<u32>) -> Vec<u32> {
+    pub fn grid_rows(
+        &self,
+        columns: std::ops::Range<u32>,
+        rows: std::ops::RangeInclusive<u32>,
+    ) -> Vec<u32> {
         let grid = RGBColor(225, 225, 225);
         let half = (columns.end - columns.start) as usize / 2;
-        rows.filter(|&y| columns.clone().filter(|&x| self.pixel(x, y) == grid).count() >= half)
-            .collect()
+        rows.filter(|&y| {
+            columns
+                .clone()
+                .filter(|&x| self.pixel(x, y) == grid)
+                .count()
+                >= half
+        })
+        .collect()
     }
 
     /// The y axis lines: columns with a vertical run of black at least `len` tall, as

@@ -145,7 +145,8 @@ impl Plot {
         };
         root.fill(&WHITE)?;
         let root = root.titled(&self.title, ("sans-serif", FONT + 6))?;
-        let (legend, body) = root.split_vertically(chart::legend_height(&self.entries, WIDTH, FONT));
+        let (legend, body) =
+            root.split_vertically(chart::legend_height(&self.entries, WIDTH, FONT));
         chart::draw_legend(&legend, &self.entries, FONT)?;
         if self.clean.is_empty() {
             chart::draw_log_panel(&body, &measured)
@@ -186,7 +187,10 @@ fn build(axes: &[AxisTrials], options: &RmsOptions) -> Result<Plot, Error> {
         let records: Vec<&TrialRecord> = a.records.iter().filter(wanted).collect();
         let points = positive(records.iter().map(|r| (r.iteration, Some(r.e_rms))));
         if points.is_empty() {
-            let within = options.trials.map(|t| format!(" in trials {t}")).unwrap_or_default();
+            let within = options
+                .trials
+                .map(|t| format!(" in trials {t}"))
+                .unwrap_or_default();
             return Err(Error::Input(format!(
                 "{} has no trials with a positive E_rms{within} yet; nothing to plot",
                 name(a)
@@ -545,7 +549,11 @@ mod tests {
             .map(|i| {
                 let clean = 0.03 + 0.97 * (-(i as f64) / 12.0).exp();
                 let wobble = 1.0 + 0.03 * ((i * 7 % 11) as f64 / 5.0 - 1.0);
-                let measured = if i == 150 { 40.0 } else { (clean * clean + 0.01).sqrt() * wobble };
+                let measured = if i == 150 {
+                    40.0
+                } else {
+                    (clean * clean + 0.01).sqrt() * wobble
+                };
                 record(i, measured, Some(clean))
             })
             .collect()
@@ -573,33 +581,57 @@ mod tests {
         let p = draw(
             "rms_transient",
             &[axis("x", "ag-mfiic", transient(300))],
-            &RmsOptions { floor: Some(0.1), ..RmsOptions::default() },
+            &RmsOptions {
+                floor: Some(0.1),
+                ..RmsOptions::default()
+            },
         );
         let axes = y_axes(&p);
         let split = p.height * 55 / 100;
         let below: Vec<_> = axes.iter().filter(|a| a.1 > split).collect();
         let above: Vec<_> = axes.iter().filter(|a| a.2 < split).collect();
         assert_eq!(below.len(), 1, "one unbroken noise-free axis: {axes:?}");
-        assert_eq!(above.len(), 2, "the measured axis breaks at its spike: {axes:?}");
+        assert_eq!(
+            above.len(),
+            2,
+            "the measured axis breaks at its spike: {axes:?}"
+        );
         let (axis_x, top, bottom) = *below[0];
         let red = chart::look(0).color;
         let columns: Vec<(u32, f64)> = (axis_x + 2..p.width)
             .filter_map(|x| {
-                let rows: Vec<u32> = p.rows_of(x, red).into_iter().filter(|y| (top..=bottom).contains(y)).collect();
+                let rows: Vec<u32> = p
+                    .rows_of(x, red)
+                    .into_iter()
+                    .filter(|y| (top..=bottom).contains(y))
+                    .collect();
                 (!rows.is_empty()).then(|| (x, rows.iter().sum::<u32>() as f64 / rows.len() as f64))
             })
             .collect();
         let (first, last) = (columns[0].0, columns[columns.len() - 1].0);
-        assert!(columns.len() as u32 >= (last - first) * 9 / 10, "the curve has gaps");
-        assert!(first <= axis_x + 8, "the first trial is at the left edge: {first} vs {axis_x}");
+        assert!(
+            columns.len() as u32 >= (last - first) * 9 / 10,
+            "the curve has gaps"
+        );
+        assert!(
+            first <= axis_x + 8,
+            "the first trial is at the left edge: {first} vs {axis_x}"
+        );
         // Falling by the whole height: from near the top (E_rms 1) to near the bottom (0.03).
-        assert!(columns[0].1 < (top + (bottom - top) / 10) as f64, "{:?} of {top}..{bottom}", columns[0]);
+        assert!(
+            columns[0].1 < (top + (bottom - top) / 10) as f64,
+            "{:?} of {top}..{bottom}",
+            columns[0]
+        );
         assert!(columns[columns.len() - 1].1 > (bottom - (bottom - top) / 10) as f64);
         // The decay is smooth: the row only falls (E_rms only falls; anti-aliasing moves a
         // column's mean row by a pixel or two), never by a tenth of the height at once.
         for w in columns.windows(2) {
             let step = w[1].1 - w[0].1;
-            assert!(step > -3.0 && step < 0.1 * (bottom - top) as f64, "a jump at {w:?}");
+            assert!(
+                step > -3.0 && step < 0.1 * (bottom - top) as f64,
+                "a jump at {w:?}"
+            );
         }
     }
 
@@ -613,10 +645,16 @@ mod tests {
         ];
         let p = draw("rms_bands", &axes, &RmsOptions::default());
         let bands = y_axes(&p);
-        assert!(bands.len() >= 3, "a broken measured axis and the noise-free one: {bands:?}");
+        assert!(
+            bands.len() >= 3,
+            "a broken measured axis and the noise-free one: {bands:?}"
+        );
         for (x, top, bottom) in bands {
             let ticks = p.grid_rows(x + 1..p.width - 40, top..=bottom);
-            assert!(ticks.len() >= 2, "band {top}..{bottom}: grid lines at {ticks:?}");
+            assert!(
+                ticks.len() >= 2,
+                "band {top}..{bottom}: grid lines at {ticks:?}"
+            );
             for y in ticks {
                 let labels = p.labels_at(x as i32, y, 3);
                 assert!(
@@ -630,8 +668,14 @@ mod tests {
     /// The x position of the x tick label `text` (labels are centred on their tick; the
     /// lowest of the texts so written, below the chart, is the x axis's).
     fn x_label(p: &Picture, text: &str) -> i32 {
-        let found = p.texts.iter().filter(|t| t.text == text).max_by_key(|t| t.y);
-        found.unwrap_or_else(|| panic!("no label {text}: {:?}", p.texts)).x
+        let found = p
+            .texts
+            .iter()
+            .filter(|t| t.text == text)
+            .max_by_key(|t| t.y);
+        found
+            .unwrap_or_else(|| panic!("no label {text}: {:?}", p.texts))
+            .x
     }
 
     /// The columns where `color` is drawn between rows `rows`.
@@ -643,30 +687,67 @@ mod tests {
 
     #[test]
     fn a_range_of_trials_spans_the_x_axis() {
-        let trials = Some(super::super::TrialRange { first: 20, last: Some(60) });
-        let options = RmsOptions { trials, ..RmsOptions::default() };
+        let trials = Some(super::super::TrialRange {
+            first: 20,
+            last: Some(60),
+        });
+        let options = RmsOptions {
+            trials,
+            ..RmsOptions::default()
+        };
         let a = [axis("x", "mfiic", settling(0.1, 100, false))];
         let p = draw("rms_trials", &a, &options);
         let (x20, x60) = (x_label(&p, "20"), x_label(&p, "60"));
         let drawn = columns_of(&p, chart::look(0).color, 60..p.height - 60);
         let (first, last) = (drawn[0] as i32, drawn[drawn.len() - 1] as i32);
         // Within a marker's radius (6 px) of the ticks.
-        assert!((first - x20).abs() <= 7 && (last - x60).abs() <= 7, "{first}..{last} vs {x20}..{x60}");
+        assert!(
+            (first - x20).abs() <= 7 && (last - x60).abs() <= 7,
+            "{first}..{last} vs {x20}..{x60}"
+        );
         let svg = render_svg(&a, &options).unwrap();
-        assert!(texts(&svg)[0].content.contains("trials 20–60"), "{}", texts(&svg)[0].content);
-        let none = RmsOptions { trials: Some(super::super::TrialRange { first: 200, last: None }), ..options };
+        assert!(
+            texts(&svg)[0].content.contains("trials 20–60"),
+            "{}",
+            texts(&svg)[0].content
+        );
+        let none = RmsOptions {
+            trials: Some(super::super::TrialRange {
+                first: 200,
+                last: None,
+            }),
+            ..options
+        };
         let err = render_svg(&a, &none).unwrap_err().to_string();
-        assert!(err.contains("axis x has no trials with a positive E_rms in trials 200 on"), "{err}");
+        assert!(
+            err.contains("axis x has no trials with a positive E_rms in trials 200 on"),
+            "{err}"
+        );
     }
 
     #[test]
     fn log_x_gives_each_decade_the_same_width() {
-        let options = RmsOptions { log_x: true, ..RmsOptions::default() };
-        let p = draw("rms_log_x", &[axis("x", "mfiic", settling(0.1, 1000, false))], &options);
-        let (x1, x10, x100, x1000) = (x_label(&p, "1"), x_label(&p, "10"), x_label(&p, "100"), x_label(&p, "1000"));
+        let options = RmsOptions {
+            log_x: true,
+            ..RmsOptions::default()
+        };
+        let p = draw(
+            "rms_log_x",
+            &[axis("x", "mfiic", settling(0.1, 1000, false))],
+            &options,
+        );
+        let (x1, x10, x100, x1000) = (
+            x_label(&p, "1"),
+            x_label(&p, "10"),
+            x_label(&p, "100"),
+            x_label(&p, "1000"),
+        );
         let decade = x10 - x1;
         assert!(decade > 100, "{x1} {x10}");
-        assert!((x100 - x10 - decade).abs() <= 2 && (x1000 - x100 - decade).abs() <= 2, "{x1} {x10} {x100} {x1000}");
+        assert!(
+            (x100 - x10 - decade).abs() <= 2 && (x1000 - x100 - decade).abs() <= 2,
+            "{x1} {x10} {x100} {x1000}"
+        );
         // 1-2-5 between the decades.
         for label in ["2", "5", "20", "50", "200", "500"] {
             x_label(&p, label);
@@ -686,15 +767,36 @@ mod tests {
         // Columns of the chart's right half (settled, the two levels a factor 3 apart) where
         // both colours are drawn.
         let (lo, hi) = (p.width / 2, p.width - 60);
-        let both = (lo..hi).filter(|&x| p.colors_in_column(x, &colors).len() == 2).count();
-        assert!(both as u32 > (hi - lo) * 8 / 10, "two lines in {both} of {} columns", hi - lo);
+        let both = (lo..hi)
+            .filter(|&x| p.colors_in_column(x, &colors).len() == 2)
+            .count();
+        assert!(
+            both as u32 > (hi - lo) * 8 / 10,
+            "two lines in {both} of {} columns",
+            hi - lo
+        );
         let svg = render_svg(&curves, &RmsOptions::default()).unwrap();
         let texts = texts(&svg);
-        assert!(texts[0].content.starts_with("E_rms per trial: axis x, law mfiic, runs 1, 2"), "{}", texts[0].content);
+        assert!(
+            texts[0]
+                .content
+                .starts_with("E_rms per trial: axis x, law mfiic, runs 1, 2"),
+            "{}",
+            texts[0].content
+        );
         for label in ["x run 1 (mfiic)", "x run 2 (mfiic)"] {
-            assert!(texts.iter().any(|t| t.content == label), "legend lacks {label}");
+            assert!(
+                texts.iter().any(|t| t.content == label),
+                "legend lacks {label}"
+            );
         }
-        let twice = render_svg(&[curves[0].clone(), curves[0].clone()], &RmsOptions::default());
-        assert!(twice.unwrap_err().to_string().contains("axis x run 1 is given twice"));
+        let twice = render_svg(
+            &[curves[0].clone(), curves[0].clone()],
+            &RmsOptions::default(),
+        );
+        assert!(twice
+            .unwrap_err()
+            .to_string()
+            .contains("axis x run 1 is given twice"));
     }
 }

@@ -77,7 +77,9 @@ pub struct Binding {
 pub fn binding(u: &[f64], limits: &ilc_proto::Limits) -> Binding {
     let scale = u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let tol = BIND_TOLERANCE * scale.max(f64::MIN_POSITIVE);
-    let at = |v: f64, bound: Option<f64>| bound.is_some_and(|b| (v - b).abs() <= tol.max(BIND_TOLERANCE * b.abs()));
+    let at = |v: f64, bound: Option<f64>| {
+        bound.is_some_and(|b| (v - b).abs() <= tol.max(BIND_TOLERANCE * b.abs()))
+    };
     let at_bound = (0..u.len())
         .filter(|&k| at(u[k], limits.u_min) || at(u[k], limits.u_max))
         .collect();
@@ -104,15 +106,31 @@ pub fn render_svg(s: &TrialSignal) -> Result<String, Error> {
 }
 
 /// Draws `s` (checked: see [`render_svg`]) on `root`.
-pub fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &TrialSignal) -> chart::DrawResult<DB> {
+pub fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    s: &TrialSignal,
+) -> chart::DrawResult<DB> {
     let error: Vec<f64> = s.reference.iter().zip(s.y).map(|(r, y)| r - y).collect();
     let (symbol, name, unit, values) = match s.shown {
         Shown::Input(_) => ("u", "input u(t)", "u [drive units]", s.u),
-        Shown::Error => ("e", "error e(t) = r(t) − y(t)", "e [output units]", &error[..]),
-        Shown::Output => ("y", "output y(t) over reference r(t)", "r, y [output units]", s.y),
+        Shown::Error => (
+            "e",
+            "error e(t) = r(t) − y(t)",
+            "e [output units]",
+            &error[..],
+        ),
+        Shown::Output => (
+            "y",
+            "output y(t) over reference r(t)",
+            "r, y [output units]",
+            s.y,
+        ),
     };
     let law = s.law.map(|l| format!(", law {l}")).unwrap_or_default();
-    let title = format!("axis {}{law}, run {}, trial {}: {name}", s.axis, s.run, s.trial);
+    let title = format!(
+        "axis {}{law}, run {}, trial {}: {name}",
+        s.axis, s.run, s.trial
+    );
     let t_end = values.len() as f64 * s.sample_period;
     let r_caption = format!("reference r(t): max |r| {}", sig(peak(s.reference)));
     let reference = Trace {
@@ -160,13 +178,31 @@ pub fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &TrialSignal) 
         Shown::Error => {
             let (_, h) = root.dim_in_pixel();
             let (top, bottom) = root.split_vertically((h as f64 * REFERENCE_SHARE) as u32);
-            trace_chart(&top, &Panel::alone(&r_caption, "r [output units]", reference, None), t_end, &time)?;
-            let caption = format!("{symbol}(t): RMS {}, max |{symbol}| {}", sig(rms(values)), sig(peak(values)));
-            trace_chart(&bottom, &Panel::alone(&caption, unit, signal, Some("time t [s]")), t_end, &time)
+            trace_chart(
+                &top,
+                &Panel::alone(&r_caption, "r [output units]", reference, None),
+                t_end,
+                &time,
+            )?;
+            let caption = format!(
+                "{symbol}(t): RMS {}, max |{symbol}| {}",
+                sig(rms(values)),
+                sig(peak(values))
+            );
+            trace_chart(
+                &bottom,
+                &Panel::alone(&caption, unit, signal, Some("time t [s]")),
+                t_end,
+                &time,
+            )
         }
         Shown::Input(limits) => {
             let bound = binding(values, limits);
-            let caption = format!("{symbol}(t): RMS {}, max |{symbol}| {}", sig(rms(values)), sig(peak(values)));
+            let caption = format!(
+                "{symbol}(t): RMS {}, max |{symbol}| {}",
+                sig(rms(values)),
+                sig(peak(values))
+            );
             let mut panel = Panel::alone(&caption, unit, signal, Some("time t [s]"));
             let (lo, hi) = span(values);
             let reach = hi - lo;
@@ -233,7 +269,12 @@ pub fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &TrialSignal) 
             chart::draw_legend(&legend, &entries, FONT)?;
             let (_, h) = body.dim_in_pixel();
             let (top, bottom) = body.split_vertically((h as f64 * REFERENCE_SHARE) as u32);
-            trace_chart(&top, &Panel::alone(&r_caption, "r [output units]", reference, None), t_end, &time)?;
+            trace_chart(
+                &top,
+                &Panel::alone(&r_caption, "r [output units]", reference, None),
+                t_end,
+                &time,
+            )?;
             trace_chart(&bottom, &panel, t_end, &time)
         }
     }
@@ -302,7 +343,12 @@ struct Panel<'a> {
 }
 
 impl<'a> Panel<'a> {
-    fn alone(caption: &str, y_desc: &'a str, trace: Trace<'a>, x_desc: Option<&'a str>) -> Panel<'a> {
+    fn alone(
+        caption: &str,
+        y_desc: &'a str,
+        trace: Trace<'a>,
+        x_desc: Option<&'a str>,
+    ) -> Panel<'a> {
         Panel {
             caption: caption.to_string(),
             y_desc,
@@ -315,7 +361,11 @@ impl<'a> Panel<'a> {
 }
 
 fn span(values: &[f64]) -> (f64, f64) {
-    values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(*v), hi.max(*v)))
+    values
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(*v), hi.max(*v))
+        })
 }
 
 fn rms(values: &[f64]) -> f64 {
@@ -337,7 +387,9 @@ fn trace_chart<DB: DrawingBackend>(
         .iter()
         .map(|t| span(t.values))
         .chain(panel.levels.iter().map(|l| (l.0, l.0)))
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (a, b)| (lo.min(a), hi.max(b)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (a, b)| {
+            (lo.min(a), hi.max(b))
+        });
     let pad = ((hi - lo) * 0.06)
         .max(hi.abs().max(lo.abs()) * 1e-3)
         .max(1e-12);
@@ -563,7 +615,8 @@ mod tests {
     /// 1.5·sin clamped into [−1, 1], then the slew limit 0.0213 applied forward: the samples on
     /// the bounds and those the slew limit holds back are known by construction.
     fn clamped(n: usize) -> (Vec<f64>, Vec<usize>, Vec<usize>) {
-        let (s, mut u, mut at_bound, mut at_slew) = (0.0213, Vec::<f64>::new(), Vec::new(), Vec::new());
+        let (s, mut u, mut at_bound, mut at_slew) =
+            (0.0213, Vec::<f64>::new(), Vec::new(), Vec::new());
         for k in 0..n {
             let p = (1.5 * (k as f64 * std::f64::consts::TAU / n as f64).sin()).clamp(-1.0, 1.0);
             let v = match u.last() {
@@ -590,10 +643,19 @@ mod tests {
         assert_eq!(b.at_slew, at_slew);
         // A step a hair short of the slew limit, or a value a hair inside a bound, does not bind.
         let short = [0.0, 0.0213 * (1.0 - 1e-6)];
-        assert_eq!(binding(&short, &limits(-1.0, 1.0, Some(0.0213))), Binding::default());
+        assert_eq!(
+            binding(&short, &limits(-1.0, 1.0, Some(0.0213))),
+            Binding::default()
+        );
         let inside = [-1.0 + 1e-6, 0.5, 1.0 - 1e-6];
-        assert_eq!(binding(&inside, &limits(-1.0, 1.0, None)), Binding::default());
-        assert_eq!(binding(&u, &ilc_proto::Limits::default()), Binding::default());
+        assert_eq!(
+            binding(&inside, &limits(-1.0, 1.0, None)),
+            Binding::default()
+        );
+        assert_eq!(
+            binding(&u, &ilc_proto::Limits::default()),
+            Binding::default()
+        );
     }
 
     fn input_picture(name: &str, u: &[f64], l: &ilc_proto::Limits) -> Picture {
@@ -616,23 +678,37 @@ mod tests {
         let rows: Vec<u32> = lines.iter().map(|l| (l.0 + l.1) / 2).collect();
         // The input's own line reaches those rows and no further (it is clamped to them).
         let blue = chart::look(1).color;
-        let u_rows: Vec<u32> = (0..p.width).flat_map(|x| p.rows_of(x, blue)).filter(|&y| y > rows[0] - 40).collect();
+        let u_rows: Vec<u32> = (0..p.width)
+            .flat_map(|x| p.rows_of(x, blue))
+            .filter(|&y| y > rows[0] - 40)
+            .collect();
         let (top, bottom) = (*u_rows.iter().min().unwrap(), *u_rows.iter().max().unwrap());
-        assert!(top.abs_diff(rows[0]) <= 2 && bottom.abs_diff(rows[1]) <= 2, "u {top}..{bottom}, limits {lines:?}");
+        assert!(
+            top.abs_diff(rows[0]) <= 2 && bottom.abs_diff(rows[1]) <= 2,
+            "u {top}..{bottom}, limits {lines:?}"
+        );
         // Marks: the red of the bound marks off the dashed rows, the orange of slew marks.
         let red_off_lines = (0..p.height)
             .filter(|y| !lines.iter().any(|l| (l.0..=l.1).contains(y)))
             .map(|y| p.count_in_row(y, LIMIT_COLOR))
             .sum::<usize>();
-        assert!(red_off_lines > at_bound.len(), "bound marks drawn: {red_off_lines}");
-        let orange = (0..p.height).map(|y| p.count_in_row(y, SLEW_COLOR)).sum::<usize>();
+        assert!(
+            red_off_lines > at_bound.len(),
+            "bound marks drawn: {red_off_lines}"
+        );
+        let orange = (0..p.height)
+            .map(|y| p.count_in_row(y, SLEW_COLOR))
+            .sum::<usize>();
         assert!(orange > at_slew.len(), "slew marks drawn: {orange}");
         let svg = render_svg(&signal(Shown::Input(&l), &u, &u, &u, 1e-3)).unwrap();
         let texts: Vec<String> = texts(&svg).into_iter().map(|t| t.content).collect();
         for label in [
             "limits u_min = -1, u_max = 1".to_string(),
             format!("u at u_min or u_max: {} samples", at_bound.len()),
-            format!("|u[k] − u[k−1]| at max_slew = 0.0213: {} samples", at_slew.len()),
+            format!(
+                "|u[k] − u[k−1]| at max_slew = 0.0213: {} samples",
+                at_slew.len()
+            ),
             "u_min".into(),
             "u_max".into(),
         ] {
@@ -646,9 +722,16 @@ mod tests {
         let u: Vec<f64> = chirp(300, 1e-3).iter().map(|v| 0.5 * v).collect();
         let l = limits(-0.6, 100.0, None);
         let p = input_picture("u_far_limit", &u, &l);
-        assert_eq!(p.lines_across(LIMIT_COLOR, 0.3).len(), 1, "only u_min is near");
+        assert_eq!(
+            p.lines_across(LIMIT_COLOR, 0.3).len(),
+            1,
+            "only u_min is near"
+        );
         let svg = render_svg(&signal(Shown::Input(&l), &u, &u, &u, 1e-3)).unwrap();
-        assert!(svg.contains("limits u_min = -0.6, u_max = 100 (off the chart)"), "{svg}");
+        assert!(
+            svg.contains("limits u_min = -0.6, u_max = 100 (off the chart)"),
+            "{svg}"
+        );
         let none = ilc_proto::Limits::default();
         let svg = render_svg(&signal(Shown::Input(&none), &u, &u, &u, 1e-3)).unwrap();
         assert!(svg.contains("u(t); the axis sets no u_min or u_max"));
@@ -659,18 +742,30 @@ mod tests {
     fn the_y_plot_draws_y_over_r() {
         let r = chirp(500, 1e-3);
         // y lags r by 5 samples: the two lines part where r moves fast.
-        let y: Vec<f64> = (0..500usize).map(|k| r[k.saturating_sub(5)] * 0.9).collect();
+        let y: Vec<f64> = (0..500usize)
+            .map(|k| r[k.saturating_sub(5)] * 0.9)
+            .collect();
         let s = signal(Shown::Output, &r, &y, &r, 1e-3);
         let p = png_probe::draw("y_over_r", SIZE, |root| draw(root, &s));
         let colors = [REFERENCE_COLOR, chart::look(1).color];
         let (lo, hi) = (p.width / 5, p.width * 4 / 5);
-        let both = (lo..hi).filter(|&x| p.colors_in_column(x, &colors).len() == 2).count();
-        assert!(both as u32 > (hi - lo) * 9 / 10, "both lines in {both} of {} columns", hi - lo);
+        let both = (lo..hi)
+            .filter(|&x| p.colors_in_column(x, &colors).len() == 2)
+            .count();
+        assert!(
+            both as u32 > (hi - lo) * 9 / 10,
+            "both lines in {both} of {} columns",
+            hi - lo
+        );
         // One panel: one y axis.
         let axes = p.vertical_black_runs(100);
         assert_eq!(axes.len(), 1, "{axes:?}");
         let texts: Vec<String> = p.texts.iter().map(|t| t.text.clone()).collect();
-        for label in ["r(t), the reference", "y(t), measured", "r, y [output units]"] {
+        for label in [
+            "r(t), the reference",
+            "y(t), measured",
+            "r, y [output units]",
+        ] {
             assert!(texts.iter().any(|t| t == label), "{label} not in {texts:?}");
         }
     }
