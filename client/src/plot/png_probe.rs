@@ -150,8 +150,7 @@ impl Picture {
             return p == c;
         }
         let share = (255.0 - p[strongest] as f64) / room;
-        share >= 0.5
-            && share <= 1.0 + 1e-9
+        (0.5..=1.0 + 1e-9).contains(&share)
             && (0..3).all(|i| {
                 let expect = 255.0 - share * (255.0 - c[i] as f64);
                 (p[i] as f64 - expect).abs() <= 12.0
