@@ -181,7 +181,11 @@ fn the_client_plots_runs_trials_limits_and_y() {
     ])
     .unwrap();
     let svg = std::fs::read_to_string(&u).unwrap();
-    assert!(svg.contains("limits u_min = -0.5, u_max = 0.5"), "{svg}");
+    // Drawn, or named "(off the chart)" when the input keeps far inside them.
+    assert!(
+        svg.contains("u_min = -0.5") && svg.contains("u_max = 0.5"),
+        "{svg}"
+    );
     assert!(svg.contains("run 1, trial 3: input u(t)"));
     let y = file("y.svg");
     rig.client(&[
