@@ -119,18 +119,23 @@ async fn main() -> anyhow::Result<()> {
         let config = ilc_client::export::fetch_config(&link, &status.id).await?;
         all.push(ilc_client::plot::AxisTrials {
             axis: status.id.clone(),
+            run: None,
             law: status.law.clone(),
             reference: ilc_client::plot::describe_reference(&config.reference),
             records: ilc_client::history::fetch(&link, &status.id, 1, None).await?,
         });
     }
+    let options = ilc_client::plot::RmsOptions {
+        floor,
+        ..Default::default()
+    };
     let plots = all
         .iter()
         .map(|a| (a.axis.clone(), std::slice::from_ref(a)))
         .chain([("all".to_string(), &all[..])]);
     for (name, axes) in plots {
         let path = cli.out.join(format!("{name}.svg"));
-        ilc_client::plot::write_svg(&path, &ilc_client::plot::render_svg(axes, floor)?)?;
+        ilc_client::plot::write_svg(&path, &ilc_client::plot::render_svg(axes, &options)?)?;
         println!("plot: {}", path.display());
     }
     // The verdict last, where a reader's eye lands.

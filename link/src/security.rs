@@ -120,8 +120,8 @@ pub fn unauthenticated(z: &zenoh::Config) -> Vec<Unauthenticated> {
         (Direction::Connect, "connect/endpoints", proves_itself),
     ] {
         for endpoint in endpoints_in_use(z, key) {
-            let tls = endpoint.starts_with("tls/");
-            if !is_loopback(&endpoint) && !(tls && mtls) && !usrpwd {
+            let authenticated = usrpwd || (mtls && endpoint.starts_with("tls/"));
+            if !(authenticated || is_loopback(&endpoint)) {
                 out.push(Unauthenticated {
                     direction,
                     endpoint,
