@@ -45,7 +45,7 @@ use ilc_core::law::grammar::{self, Context, Family, LawParams, ScheduleKind};
 use ilc_link::Link;
 use ilc_proto::{
     AxisConfig, AxisStatus, DetectorConfig, Guard, HoldAxis, LawSpec, Limits, Message,
-    ReferenceSpec, ResetAxis, ResumeAxis, RunSummary, Runs, RunsRequest, StageBounds, StopRule,
+    HandoverAxis, ReferenceSpec, ResetAxis, ResumeAxis, RunSummary, Runs, RunsRequest, StageBounds, StopRule,
     SweepEnd,
 };
 use serde::Deserialize;
@@ -457,6 +457,32 @@ pub async fn resume(link: &Link, axis: &str) -> Result<AxisStatus, Error> {
         axis: axis.to_string(),
     };
     connect::request(link, &link.keys().admin(), request.into()).await
+}
+
+/// Hands `axis` over to server `to`; the reply is `to`'s status of the axis.
+pub async fn handover(link: &Link, axis: &str, to: &str) -> Result<AxisStatus, Error> {
+    check_id(axis)?;
+    ilc_proto::validate_server_name(to).map_err(|e| Error::Input(e.to_string()))?;
+    let request = HandoverAxis {
+        axis: axis.to_string(),
+        to: to.to_string(),
+    };
+    connect::request(link, &link.keys().admin(), request.into()).await
+}
+
+/// `axis x handed over to shard-b: next trial 61`, then why it stopped (or is out of
+/// service) there, if it has.
+pub fn handed_over_line(status: &AxisStatus) -> String {
+    let mut line = format!(
+        "axis {} handed over to {}: next trial {}",
+        status.id,
+        status.server,
+        status.iteration + 1
+    );
+    if let Some(why) = &status.stopped {
+        line.push_str(&format!("; {why}"));
+    }
+    line
 }
 
 /// The axis's archived runs in order, then the run in progress.

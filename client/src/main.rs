@@ -109,7 +109,7 @@ enum Command {
         #[arg(short, long, value_name = "FILE")]
         output: Option<PathBuf>,
     },
-    /// Create, reset, hold or resume an axis, or list its runs
+    /// Create, reset, hold, resume or hand over an axis, or list its runs
     #[command(subcommand)]
     Axis(AxisCommand),
 }
@@ -135,6 +135,15 @@ enum AxisCommand {
     Resume {
         #[arg(long)]
         axis: String,
+    },
+    /// Give an axis to server NAME: every other server leaves it to NAME from now on (the one
+    /// serving it stops), and NAME takes it from its store or its file. NAME must be running
+    Handover {
+        #[arg(long)]
+        axis: String,
+        /// The server to serve the axis, by name
+        #[arg(long, value_name = "NAME")]
+        to: String,
     },
     /// One row per run of an axis: the archived ones, then the run in progress
     Runs {
@@ -367,6 +376,9 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Axis(AxisCommand::Resume { axis }) => {
             println!("{}", axis::resumed_line(&axis::resume(&link, &axis).await?));
         }
+        Command::Axis(AxisCommand::Handover { axis, to }) => {
+            println!("{}", axis::handed_over_line(&axis::handover(&link, &axis, &to).await?));
+        }
         Command::Axis(AxisCommand::Runs { axis, json }) => {
             let runs = axis::runs(&link, &axis).await?;
             if json {
@@ -452,6 +464,19 @@ mod tests {
             };
             assert_eq!(parsed_hold, hold, "{verb}");
         }
+        let cli = parse(&[
+            "ilc-client",
+            "axis",
+            "handover",
+            "--axis",
+            "x",
+            "--to",
+            "shard-b",
+        ]);
+        assert!(matches!(
+            cli.command,
+            Command::Axis(AxisCommand::Handover { axis, to }) if axis == "x" && to == "shard-b"
+        ));
         let cli = parse(&["ilc-client", "history", "--axis", "x", "--run", "2"]);
         assert!(matches!(cli.command, Command::History { run: Some(2), .. }));
         let cli = parse(&[

@@ -52,6 +52,7 @@ fuzz_target!(|data: &[u8]| {
         Signals,
         ConfigRequest,
         AxisDefinition,
+        HandoverAxis,
     );
     let Ok(msg) = decoded else {
         assert_eq!(matched, 0, "decode_as accepted what decode refused");

@@ -217,6 +217,7 @@ mod tests {
             Message::Signals(_) => 18,
             Message::ConfigRequest(_) => 19,
             Message::AxisDefinition(_) => 20,
+            Message::HandoverAxis(_) => 21,
         }
     }
 
@@ -233,7 +234,7 @@ mod tests {
         let samples = samples();
         let mut seen: Vec<u32> = samples.iter().map(variant_index).collect();
         seen.dedup();
-        assert_eq!(seen, (0..=20).collect::<Vec<_>>(), "samples miss a variant");
+        assert_eq!(seen, (0..=21).collect::<Vec<_>>(), "samples miss a variant");
         for msg in &samples {
             let bytes = encode(msg).unwrap();
             let index = variant_index(msg);

@@ -99,6 +99,9 @@ pub enum ErrorCode {
     NoSignals,
     /// A reset of an axis that has [`MAX_RUNS`] runs already.
     TooManyRuns,
+    /// The axis's stored state is damaged (the message names the record): its server keeps
+    /// it, answers nothing but this, and sends no input.
+    OutOfService,
 }
 
 impl ErrorCode {
@@ -124,6 +127,7 @@ impl ErrorCode {
             ErrorCode::Conflict => "conflict",
             ErrorCode::NoSignals => "no-signals",
             ErrorCode::TooManyRuns => "too-many-runs",
+            ErrorCode::OutOfService => "out-of-service",
         }
     }
 }
@@ -375,6 +379,15 @@ pub struct AxisDefinition {
     pub config: AxisConfig,
 }
 
+/// Give an axis to server `to` (admin key; every server acts on it): each other server
+/// leaves the axis to `to` from then on, across its restarts, and the one serving it stops;
+/// `to` takes it, from its store or its file. The reply, from `to`, is an [`AxisStatus`].
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HandoverAxis {
+    pub axis: String,
+    pub to: String,
+}
+
 /// Declares [`Message`] with one variant per payload, plus the conversions to and from it.
 macro_rules! messages {
     ($($(#[$doc:meta])* $variant:ident($ty:ty),)*) => {
@@ -458,6 +471,8 @@ messages! {
     ConfigRequest(ConfigRequest),
     /// Server → plant or client, reply to [`ConfigRequest`].
     AxisDefinition(AxisDefinition),
+    /// Client → server on the admin key.
+    HandoverAxis(HandoverAxis),
 }
 
 impl Message {
@@ -578,6 +593,7 @@ pub(crate) mod tests {
             Conflict,
             NoSignals,
             TooManyRuns,
+            OutOfService,
         ]
     }
 }

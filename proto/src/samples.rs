@@ -355,6 +355,11 @@ pub fn messages() -> Vec<Message> {
             config: config(lifted("ag-lifted"), ReferenceSpec::paper_chirp(100.0)),
         }
         .into(),
+        HandoverAxis {
+            axis: "x".into(),
+            to: "shard-b".into(),
+        }
+        .into(),
     ]
 }
 

@@ -38,8 +38,8 @@ def test_trailing_bytes_and_unknown_variants_are_malformed():
     data[6:10] = struct.pack("<I", 99)
     assert "unknown variant 99 of Message" in str(wire_error(data))
     data = encoded(ilc.ErrorReply(code=ilc.ErrorCode.CONFLICT, message=""))
-    data[10:14] = struct.pack("<I", 19)
-    assert "unknown variant 19 of ErrorCode" in str(wire_error(data))
+    data[10:14] = struct.pack("<I", 99)
+    assert "unknown variant 99 of ErrorCode" in str(wire_error(data))
 
 
 def test_bad_bool_option_tag_and_utf8_are_malformed():

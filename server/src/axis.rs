@@ -188,7 +188,38 @@ impl Axis {
         axis.law.restore_state(&stored.law).map_err(fits)?;
         axis.current = record.current;
         axis.stats = record.stats;
+        axis.check_restored()?;
         Ok(axis)
+    }
+
+    /// The restored input is answered as it is, without a projection, and the best input is
+    /// the rollback's target: both must meet the stored limits (finite, within amplitude and
+    /// slew; the trust region needs the input before, which is not stored).
+    ///
+    /// One that does not is refused, taking the axis out of service, rather than projected
+    /// onto the limits: it met them when it was sent, so the store is damaged (or was before
+    /// its checksums), and its projection would be an input no law proposed, as far from
+    /// what the drive last did as the damage made it, which the trust region cannot bound
+    /// without the input before.
+    fn check_restored(&self) -> Result<(), Error> {
+        let refuse = |iteration, what: &str, violation: String| Error::RestoredInput {
+            axis: self.id().to_string(),
+            iteration,
+            violation: format!("{what}: {violation}"),
+        };
+        let n = self.reference.len();
+        let current = &self.current;
+        self.envelope
+            .check(&current.u, None)
+            .map_err(|v| refuse(current.iteration, "the current input", v.to_string()))?;
+        if let Some(best) = &self.stats.best_input {
+            law::check_len("stored best input", &best.u, n)
+                .map_err(|e| refuse(best.iteration, "the best input", e.to_string()))?;
+            self.envelope
+                .check(&best.u, None)
+                .map_err(|v| refuse(best.iteration, "the best input", v.to_string()))?;
+        }
+        Ok(())
     }
 
     /// The axis as the store should keep it now.

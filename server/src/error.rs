@@ -135,6 +135,29 @@ pub enum Error {
         #[source]
         source: ProtoError,
     },
+    /// A stored value that fails its checksum or does not decode, or one of an axis's two
+    /// records (its record and its law's state) without the other.
+    #[error("state store {}: the record {key} of table {table:?} {problem}", path.display())]
+    DamagedRecord {
+        path: PathBuf,
+        table: String,
+        key: String,
+        problem: String,
+    },
+    /// A stored input that does not meet the stored limits: never sent.
+    #[error("axis {axis:?}: the stored input for trial {iteration} breaks the axis's limits: {violation}")]
+    RestoredInput {
+        axis: String,
+        iteration: u64,
+        violation: String,
+    },
+    /// An axis this server has but cannot serve: its stored state is damaged (`reason`
+    /// names the record). It answers every query with this, and no other server takes it.
+    #[error(
+        "axis {axis:?} is out of service on this server: {reason}; restore the state store \
+         from a backup (the other axes serve on)"
+    )]
+    OutOfService { axis: String, reason: String },
     /// The store was written by a newer server, with a layout this one does not know.
     #[error(
         "state store {}: schema version {found} is newer than this server's {supported}; run \
@@ -214,8 +237,11 @@ impl Error {
             | Error::StoreFile { .. }
             | Error::Store { .. }
             | Error::StoredValue { .. }
+            | Error::DamagedRecord { .. }
+            | Error::RestoredInput { .. }
             | Error::StoreTooNew { .. }
             | Error::Upgrade { .. } => ErrorCode::Storage,
+            Error::OutOfService { .. } => ErrorCode::OutOfService,
             Error::Batch(e) => e.code(),
             Error::Link(_) | Error::ShuttingDown | Error::NameTaken { .. } => ErrorCode::Internal,
             Error::Certs(_) | Error::CertGen { .. } => ErrorCode::InvalidConfig,

@@ -263,6 +263,11 @@ async fn route(
         (Leaf::Admin, Message::ResetAxis(r)) => one(registry.get(&r.axis)?.reset().await?.into()),
         (Leaf::Admin, Message::HoldAxis(r)) => one(registry.get(&r.axis)?.hold().await?.into()),
         (Leaf::Admin, Message::ResumeAxis(r)) => one(registry.get(&r.axis)?.resume().await?.into()),
+        // Every server acts on a handover; only its `to` server answers.
+        (Leaf::Admin, Message::HandoverAxis(r)) => match registry.handover(r).await? {
+            Some(status) => one(status.into()),
+            None => Ok(Vec::new()),
+        },
         (leaf, msg) => Err(Error::Unexpected(format!(
             "a {} does not belong on the {leaf:?} key {key}",
             msg.name()
@@ -299,23 +304,26 @@ fn concrete_axis<'a>(keys: &Keys, key: &str, named: &'a str) -> Result<&'a str, 
 /// `axis = None`; each reply on that axis's own status key.
 async fn status(registry: &Registry, key: &str, r: StatusRequest) -> Result<Replies, Error> {
     let keys = &registry.shared.keys;
+    let every = keys.axis_of(key).is_none() && r.axis.is_none();
     let targets = match (keys.axis_of(key), r.axis) {
         (Some(id), Some(named)) if id != named => {
             return Err(Error::Unexpected(format!(
                 "request names axis {named:?} but was sent to the key of axis {id:?}"
             )))
         }
-        (Some(id), _) => vec![(id.to_string(), registry.get(id)?)],
+        (Some(id), _) => vec![id.to_string()],
         (None, Some(named)) if registry.defers(&named) => return Ok(Vec::new()),
-        (None, Some(named)) => {
-            let handle = registry.get(&named)?;
-            vec![(named, handle)]
-        }
-        (None, None) => registry.all(),
+        (None, Some(named)) => vec![named],
+        (None, None) => registry.ids(),
     };
     let mut replies = Vec::with_capacity(targets.len());
-    for (id, handle) in targets {
-        replies.push((keys.status(&id), handle.status().await?.into()));
+    for id in targets {
+        match registry.status(&id).await {
+            Ok(status) => replies.push((keys.status(&id), status.into())),
+            // Handed over since the list was taken.
+            Err(Error::UnknownAxis(_)) if every => {}
+            Err(e) => return Err(e),
+        }
     }
     Ok(replies)
 }

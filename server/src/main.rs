@@ -117,11 +117,13 @@ async fn serve(cli: Cli) -> anyhow::Result<()> {
             }
         }
         // Also logged as errors; here for scripts, like the locators.
-        for (axis, owner) in server.refused() {
-            writeln!(
-                out,
-                "ilc-server refused axis {axis}: server {owner} serves it"
-            )?;
+        for (axis, owner, serving) in server.refusals() {
+            let why = match (owner.is_empty(), serving) {
+                (true, _) => "the record of who serves it is damaged".to_string(),
+                (false, true) => format!("server {owner} serves it"),
+                (false, false) => format!("server {owner} served it and was not seen to release it"),
+            };
+            writeln!(out, "ilc-server refused axis {axis}: {why}")?;
         }
         out.flush()?;
     }

@@ -36,6 +36,27 @@
 //!
 //! A refused axis stays in the store untouched; the server holds
 //! `<ns>/owner/refused/<id>/<name>` meanwhile, so that `ilc-client status` can show it.
+//!
+//! **Memory across restarts.** A server that is down holds no tokens, so a server that
+//! starts while another is down would see nothing and take the sleeping server's axes with
+//! fresh state. Each server therefore records in its store (`owners` table) every axis it
+//! has seen another server serve, with that server's name, and forgets it when it serves the
+//! axis itself. At start-up (and on `CreateAxis`) an axis remembered as served by server S is
+//! left to S, refused naming it, until S is seen to **release** it: S's
+//! `<ns>/alive/server/S` token is visible and S holds neither an owner nor a claim token for
+//! the axis. A server declares its alive token only after it has declared its claims, so a
+//! server that is starting never looks released. The check is made when the axis is
+//! claimed: a release seen later is not acted on until this server restarts. A remembered
+//! record that fails its checksum leaves the axis to nobody (refused, the record named) in
+//! the same way.
+//!
+//! **Handover.** `HandoverAxis { axis, to }` (`ilc-client axis handover`) goes to every
+//! server. Each one other than `to` remembers `to` as the axis's owner, and if it serves the
+//! axis it stops serving it (its task finishes what it has queued) and withdraws its owner
+//! token. Server `to` forgets whom it remembered, waits up to one link timeout for any other
+//! owner token of the axis to go, then claims the axis as above, from its store or its file,
+//! and answers with its status. A server that is down at the time of a handover is not
+//! told: started again, it still takes the axes of its store whose new owner is down.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -47,6 +68,8 @@ use tokio::time::Instant;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::sample::SampleKind;
 
+use crate::committer::Committer;
+use crate::store::Write;
 use crate::Error;
 
 /// How long a claim stands before its first read: servers started this close together are
@@ -126,10 +149,12 @@ impl Drop for Won {
 /// How one claim ended.
 pub enum Claimed {
     Won(Won),
-    /// Another server serves the axis (or still claimed it when the wait ran out).
+    /// Another server serves the axis (or still claimed it when the wait ran out), or it is
+    /// remembered as serving it (`serving` false: down, or not seen to release it).
     Refused {
         axis: String,
         owner: String,
+        serving: bool,
     },
 }
 
@@ -140,32 +165,59 @@ pub struct Owners {
     timeout: Duration,
     state: Arc<Mutex<State>>,
     watch: JoinHandle<()>,
+    /// Where what is remembered of other servers' axes is stored; `None`: kept in memory.
+    committer: Option<Committer>,
 }
 
 #[derive(Default)]
 struct State {
     /// Other servers' owner tokens now, by axis.
     owners: HashMap<String, BTreeSet<String>>,
-    /// The last other server seen serving each axis, kept once its token is gone.
+    /// The last other server seen serving each axis, kept once its token is gone, and in the
+    /// store across restarts.
     last_owner: HashMap<String, String>,
+    /// Axes whose stored owner record is damaged, with the error naming it: left to nobody.
+    unknown_owner: HashMap<String, String>,
     /// Axes this server is claiming.
     claiming: HashSet<String>,
-    /// Axes this server refused, with the server that serves them.
-    refused: BTreeMap<String, String>,
+    /// Axes this server refused, with the server that serves them (or is remembered as
+    /// serving them: `false`).
+    refused: BTreeMap<String, (String, bool)>,
     /// This server's owner and refused tokens.
     tokens: HashMap<String, LivelinessToken>,
 }
 
 impl Owners {
-    /// Starts following the other servers' owner tokens. Fails if another server of this
-    /// name is still visible after [`NAME_WAIT`].
+    /// Starts following the other servers' owner tokens, remembering `remembered` (read from
+    /// the store: each axis's owner, or the error of its damaged record) and storing what it
+    /// sees through `committer`. Fails if another server of this name is still visible after
+    /// [`NAME_WAIT`].
     pub async fn start(
         session: &zenoh::Session,
         keys: &Keys,
         name: &str,
         timeout: Duration,
+        remembered: Vec<(String, Result<String, Error>)>,
+        committer: Option<Committer>,
     ) -> Result<Arc<Owners>, Error> {
-        let state = Arc::new(Mutex::new(State::default()));
+        let mut state = State::default();
+        for (axis, owner) in remembered {
+            match owner {
+                Ok(owner) => {
+                    state.last_owner.insert(axis, owner);
+                }
+                Err(e) => {
+                    tracing::error!(
+                        axis,
+                        "the record of who serves axis {axis:?} is damaged: {e}; this server \
+                         leaves the axis to whoever serves it (hand it over with `ilc-client \
+                         axis handover --axis {axis} --to NAME`)"
+                    );
+                    state.unknown_owner.insert(axis, crate::chain(&e));
+                }
+            }
+        }
+        let state = Arc::new(Mutex::new(state));
         let subscriber = session
             .liveliness()
             .declare_subscriber(keys.ownership_tokens())
@@ -176,10 +228,14 @@ impl Owners {
             .map_err(|e| zenoh_err("subscribe to owner tokens", e))?;
         let watch = {
             let (keys, name, state) = (keys.clone(), name.to_string(), state.clone());
+            let committer = committer.clone();
             tokio::spawn(async move {
                 while let Ok(sample) = subscriber.recv_async().await {
                     let put = sample.kind() == SampleKind::Put;
-                    follow(&keys, &name, &state, sample.key_expr().as_str(), put);
+                    let seen = follow(&keys, &name, &state, sample.key_expr().as_str(), put);
+                    if let Some((axis, server)) = seen {
+                        remember(committer.as_ref(), &axis, Some(server)).await;
+                    }
                 }
             })
         };
@@ -190,6 +246,7 @@ impl Owners {
             timeout,
             state,
             watch,
+            committer,
         });
         owners.wait_for_name().await?;
         Ok(owners)
@@ -207,21 +264,25 @@ impl Owners {
             || state.refused.contains_key(axis)
             || state.owners.get(axis).is_some_and(|o| !o.is_empty())
             || state.last_owner.contains_key(axis)
+            || state.unknown_owner.contains_key(axis)
     }
 
-    /// The axes this server refused, with the server that serves each, by axis id.
-    pub fn refused(&self) -> Vec<(String, String)> {
+    /// The axes this server refused, by axis id, each with the server that serves it (or is
+    /// remembered as serving it: `false`).
+    pub fn refused(&self) -> Vec<(String, String, bool)> {
         self.lock()
             .refused
             .iter()
-            .map(|(a, o)| (a.clone(), o.clone()))
+            .map(|(a, (o, serving))| (a.clone(), o.clone(), *serving))
             .collect()
     }
 
-    /// Claims `axes` (module docs); every axis ends won or refused.
+    /// Claims `axes` (module docs); every axis ends won or refused. An axis remembered as
+    /// another server's that this server has not seen it release is refused at once.
     pub async fn claim(&self, axes: &[String]) -> Result<Vec<Claimed>, Error> {
-        self.lock().claiming.extend(axes.iter().cloned());
-        let claimed = self.settle_claims(axes).await;
+        let (mut left, free) = self.unreleased(axes).await?;
+        self.lock().claiming.extend(free.iter().cloned());
+        let claimed = self.settle_claims(&free).await;
         let mut state = self.lock();
         for axis in axes {
             let won = claimed.as_ref().is_ok_and(|c| {
@@ -232,7 +293,66 @@ impl Owners {
                 state.claiming.remove(axis);
             }
         }
-        claimed
+        drop(state);
+        let mut claimed = claimed?;
+        claimed.append(&mut left);
+        Ok(claimed)
+    }
+
+    /// Splits `axes` into those left to the server remembered as serving them, which has not
+    /// released them (module docs), and the others.
+    async fn unreleased(&self, axes: &[String]) -> Result<(Vec<Claimed>, Vec<String>), Error> {
+        let remembered: Vec<(String, String)> = {
+            let state = self.lock();
+            axes.iter()
+                .filter_map(|a| {
+                    let owner = state.last_owner.get(a).cloned();
+                    let owner = owner.or_else(|| state.unknown_owner.get(a).map(|_| String::new()));
+                    owner.map(|o| (a.clone(), o))
+                })
+                .collect()
+        };
+        if remembered.is_empty() {
+            return Ok((Vec::new(), axes.to_vec()));
+        }
+        let alive: BTreeSet<String> = self
+            .tokens(&self.keys.server_tokens())
+            .await?
+            .iter()
+            .filter_map(|k| self.keys.server_of(k).map(str::to_string))
+            .collect();
+        let view = self.read().await?;
+        let mut left = Vec::new();
+        for (axis, owner) in remembered {
+            let others = view.get(&axis).cloned().unwrap_or_default();
+            let holds = others.owners.contains(&owner) || others.claims.contains(&owner);
+            if !owner.is_empty() && alive.contains(&owner) && !holds {
+                tracing::info!(
+                    axis,
+                    owner,
+                    "server {owner:?}, remembered as serving axis {axis:?}, is up and has \
+                     released it: claiming it"
+                );
+            } else {
+                let serving = others.owners.contains(&owner);
+                left.push(Claimed::Refused {
+                    axis,
+                    owner,
+                    serving,
+                });
+            }
+        }
+        // The released ones are forgotten once this server owns them ([`Owners::own`]).
+        let free = axes
+            .iter()
+            .filter(|a| {
+                !left
+                    .iter()
+                    .any(|c| matches!(c, Claimed::Refused { axis, .. } if axis == *a))
+            })
+            .cloned()
+            .collect();
+        Ok((left, free))
     }
 
     async fn settle_claims(&self, axes: &[String]) -> Result<Vec<Claimed>, Error> {
@@ -286,6 +406,7 @@ impl Owners {
                 out.push(Claimed::Refused {
                     axis: axis.clone(),
                     owner,
+                    serving: true,
                 });
                 done.push(axis.clone());
             }
@@ -311,8 +432,69 @@ impl Owners {
         if let Some(claim) = won.claim.take() {
             undeclare(claim, &won.axis).await;
         }
-        self.lock().tokens.insert(won.axis.clone(), token);
+        let forget = {
+            let mut state = self.lock();
+            state.tokens.insert(won.axis.clone(), token);
+            state.last_owner.remove(&won.axis).is_some()
+                | state.unknown_owner.remove(&won.axis).is_some()
+        };
+        if forget {
+            remember(self.committer.as_ref(), &won.axis, None).await;
+        }
         Ok(())
+    }
+
+    /// Hands `axis` over to server `to` (module docs), on a server other than `to`: `to` is
+    /// remembered as its owner, and this server's own token for it withdrawn (the caller has
+    /// stopped serving it). Returns whether this server was serving it.
+    pub async fn hand_over(&self, axis: &str, to: &str) -> bool {
+        let token = {
+            let mut state = self.lock();
+            state.last_owner.insert(axis.to_string(), to.to_string());
+            state.unknown_owner.remove(axis);
+            if let Some(refusal) = state.refused.get_mut(axis) {
+                *refusal = (to.to_string(), false);
+            }
+            if state.refused.contains_key(axis) {
+                None
+            } else {
+                state.tokens.remove(axis)
+            }
+        };
+        remember(self.committer.as_ref(), axis, Some(to.to_string())).await;
+        let served = token.is_some();
+        if let Some(token) = token {
+            undeclare(token, axis).await;
+        }
+        served
+    }
+
+    /// On server `to` of a handover: forgets whom `axis` was left to, withdraws the refused
+    /// token, and waits up to one link timeout for every other server's owner token of the
+    /// axis to go. Returns the server still serving it, if one is.
+    pub async fn take_over(&self, axis: &str) -> Result<Option<String>, Error> {
+        let (token, forgotten) = {
+            let mut state = self.lock();
+            let forgotten = state.last_owner.remove(axis).is_some()
+                | state.unknown_owner.remove(axis).is_some();
+            let token = state.refused.remove(axis).and_then(|_| state.tokens.remove(axis));
+            (token, forgotten)
+        };
+        if let Some(token) = token {
+            undeclare(token, axis).await;
+        }
+        if forgotten {
+            remember(self.committer.as_ref(), axis, None).await;
+        }
+        let deadline = Instant::now() + self.timeout;
+        loop {
+            let others = self.read().await?.remove(axis).unwrap_or_default();
+            match others.owners.into_iter().next() {
+                None => return Ok(None),
+                Some(owner) if Instant::now() >= deadline => return Ok(Some(owner)),
+                Some(_) => tokio::time::sleep(POLL).await,
+            }
+        }
     }
 
     /// Whether this server is the one to create an axis a `CreateAxis` names no server for:
@@ -350,15 +532,33 @@ impl Owners {
             .map_err(|e| zenoh_err(&format!("declare {key}"), e))
     }
 
-    /// Leaves an axis of this server's file or store to `owner`, which serves it: logged as
-    /// an error naming the owner, and shown by the refused token.
-    pub async fn refuse(&self, axis: &str, owner: &str) -> Result<(), Error> {
-        tracing::error!(
-            axis,
-            owner,
-            "refusing axis {axis:?}: server {owner:?} serves it; this server leaves it \
-             untouched in its store (stop {owner:?} and restart this server to serve it here)"
-        );
+    /// Leaves an axis of this server's file or store to `owner`, which serves it or is
+    /// remembered as serving it (an empty `owner`: a damaged record says nobody knows who):
+    /// logged as an error naming the owner, and shown by the refused token.
+    pub async fn refuse(&self, axis: &str, owner: &str, serving: bool) -> Result<(), Error> {
+        let unknown = self.lock().unknown_owner.get(axis).cloned();
+        let me = &self.name;
+        let handover = format!("`ilc-client axis handover --axis {axis} --to {me}`");
+        match (serving, unknown) {
+            (true, _) => tracing::error!(
+                axis,
+                owner,
+                "refusing axis {axis:?}: server {owner:?} serves it; this server leaves it \
+                 untouched in its store (stop {owner:?} and run {handover} to serve it here)"
+            ),
+            (false, Some(why)) if owner.is_empty() => tracing::error!(
+                axis,
+                "refusing axis {axis:?}: the record of who serves it is damaged ({why}); this \
+                 server leaves it untouched in its store (run {handover} to serve it here)"
+            ),
+            (false, _) => tracing::error!(
+                axis,
+                owner,
+                "refusing axis {axis:?}: server {owner:?} served it and has not been seen to \
+                 release it (it is down, or still starting); this server leaves it untouched \
+                 in its store (run {handover} to serve it here)"
+            ),
+        }
         let key = self.keys.refused_token(axis, &self.name);
         let token = self
             .session
@@ -367,7 +567,9 @@ impl Owners {
             .await
             .map_err(|e| zenoh_err(&format!("declare {key}"), e))?;
         let mut state = self.lock();
-        state.refused.insert(axis.to_string(), owner.to_string());
+        state
+            .refused
+            .insert(axis.to_string(), (owner.to_string(), serving));
         state.tokens.insert(axis.to_string(), token);
         Ok(())
     }
@@ -442,24 +644,31 @@ impl Owners {
     }
 }
 
-/// One owner-token change seen by the watcher.
-fn follow(keys: &Keys, me: &str, state: &Mutex<State>, key: &str, put: bool) {
-    let Some(t) = keys.ownership_of(key) else {
-        return;
-    };
+/// One owner-token change seen by the watcher; returns the (axis, server) to store when it
+/// shows an owner not remembered yet.
+fn follow(
+    keys: &Keys,
+    me: &str,
+    state: &Mutex<State>,
+    key: &str,
+    put: bool,
+) -> Option<(String, String)> {
+    let t = keys.ownership_of(key)?;
     if t.kind != Ownership::Owner || t.server == me {
-        return;
+        return None;
     }
     let mut state = lock(state);
     let owners = state.owners.entry(t.axis.to_string()).or_default();
     if !put {
         owners.remove(t.server);
-        return;
+        return None;
     }
     owners.insert(t.server.to_string());
-    state
+    state.unknown_owner.remove(t.axis);
+    let before = state
         .last_owner
         .insert(t.axis.to_string(), t.server.to_string());
+    let new = (before.as_deref() != Some(t.server)).then(|| (t.axis.to_string(), t.server.to_string()));
     if state.tokens.contains_key(t.axis) && !state.refused.contains_key(t.axis) {
         // Only servers that could not see each other when they claimed (a network split,
         // or different routers) get here.
@@ -469,6 +678,27 @@ fn follow(keys: &Keys, me: &str, state: &Mutex<State>, key: &str, put: bool) {
             "server {:?} serves axis {:?} too: two servers answer its plant; stop one of them",
             t.server,
             t.axis
+        );
+    }
+    new
+}
+
+/// Stores `server` as the one serving `axis` (`None`: forgets it); a failure is logged, and the
+/// memory stays in RAM until the next restart.
+async fn remember(committer: Option<&Committer>, axis: &str, server: Option<String>) {
+    let Some(committer) = committer else {
+        return;
+    };
+    let write = Write::Owner {
+        axis: axis.to_string(),
+        server: server.clone(),
+    };
+    if let Err(e) = committer.commit(vec![write]).await {
+        tracing::error!(
+            axis,
+            ?server,
+            "cannot store who serves axis {axis:?}; after a restart this server may not \
+             remember it: {e}"
         );
     }
 }
@@ -540,10 +770,17 @@ mod tests {
     fn the_watcher_remembers_an_owner_that_went_and_ignores_itself() {
         let keys = Keys::default();
         let state = Mutex::new(State::default());
-        follow(&keys, "me", &state, &keys.owner_token("x", "b"), true);
-        follow(&keys, "me", &state, &keys.owner_token("y", "me"), true);
-        follow(&keys, "me", &state, &keys.claim_token("z", "b"), true);
-        follow(&keys, "me", &state, &keys.owner_token("x", "b"), false);
+        let seen = |key: String, put| follow(&keys, "me", &state, &key, put);
+        assert_eq!(
+            seen(keys.owner_token("x", "b"), true),
+            Some(("x".into(), "b".into()))
+        );
+        assert_eq!(seen(keys.owner_token("y", "me"), true), None);
+        assert_eq!(seen(keys.claim_token("z", "b"), true), None);
+        assert_eq!(seen(keys.owner_token("x", "b"), false), None);
+        // Seen again: already remembered, nothing to store.
+        assert_eq!(seen(keys.owner_token("x", "b"), true), None);
+        seen(keys.owner_token("x", "b"), false);
         let state = lock(&state);
         assert!(state.owners["x"].is_empty());
         assert_eq!(state.last_owner.get("x").map(String::as_str), Some("b"));
@@ -563,9 +800,16 @@ mod tests {
         let link = Link::open(LinkConfig::client(router.locators()[0].clone()))
             .await
             .unwrap();
-        let owners = Owners::start(link.session(), link.keys(), name, Duration::from_secs(3))
-            .await
-            .unwrap();
+        let owners = Owners::start(
+            link.session(),
+            link.keys(),
+            name,
+            Duration::from_secs(3),
+            Vec::new(),
+            None,
+        )
+        .await
+        .unwrap();
         (link, owners)
     }
 
@@ -625,7 +869,7 @@ mod tests {
             .into_iter()
             .map(|c| match c {
                 Claimed::Won(won) => format!("won {}", won.axis),
-                Claimed::Refused { axis, owner } => format!("{axis} refused for {owner}"),
+                Claimed::Refused { axis, owner, .. } => format!("{axis} refused for {owner}"),
             })
             .collect();
         assert_eq!(ends, ["won fresh", "x refused for shard-b"]);
@@ -645,9 +889,15 @@ mod tests {
             .await
             .unwrap();
         let started = Instant::now();
-        let err = match Owners::start(link.session(), link.keys(), "twin", Duration::from_secs(3))
-            .await
-        {
+        let started = Owners::start(
+            link.session(),
+            link.keys(),
+            "twin",
+            Duration::from_secs(3),
+            Vec::new(),
+            None,
+        );
+        let err = match started.await {
             Ok(_) => panic!("a second server named twin started"),
             Err(e) => e,
         };

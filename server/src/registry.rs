@@ -1,11 +1,19 @@
-//! The running axes by id, and the operations that add to them.
+//! The running axes by id, the axes out of service, and the operations that add to them or
+//! hand them to another server.
+//!
+//! An axis is **out of service** when its stored state cannot be served: a record that fails
+//! its checksum or does not decode, a law state that does not fit, a stored input that breaks
+//! the limits. The server still claims and owns it, so no other server takes it with fresh
+//! state, but it sends no input: every query on it is answered with `out-of-service` and the
+//! reason naming the record, and the status of all axes lists it with the reason in place of
+//! why it stopped. The other axes serve on.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::sync::{Arc, Mutex, RwLock};
 
 use ilc_proto::{
-    AxisConfig, AxisStatus, HistoryRequest, ReferenceSpec, RunSummary, Signals, SignalsRequest,
-    TrialRecord,
+    AxisConfig, AxisStatus, ClampTotals, Guard, HandoverAxis, HistoryRequest, Limits,
+    ReferenceSpec, RunSummary, Signals, SignalsRequest, StageMeans, TrialRecord,
 };
 use tokio::task::JoinHandle;
 
@@ -17,6 +25,10 @@ use crate::Error;
 
 pub struct Registry {
     axes: RwLock<HashMap<String, AxisHandle>>,
+    /// Axes owned but out of service (module docs), with why.
+    out_of_service: RwLock<BTreeMap<String, String>>,
+    /// The axes of the server's file, for a handover of one the store lacks.
+    configured: Vec<AxisConfig>,
     tasks: Mutex<Vec<JoinHandle<()>>>,
     /// Serialises axis creation so two creates of one id cannot both succeed.
     admin: tokio::sync::Mutex<()>,
@@ -26,9 +38,16 @@ pub struct Registry {
 }
 
 impl Registry {
-    pub fn new(shared: Shared, max_axes: usize, owners: Arc<Owners>) -> Registry {
+    pub fn new(
+        shared: Shared,
+        max_axes: usize,
+        owners: Arc<Owners>,
+        configured: Vec<AxisConfig>,
+    ) -> Registry {
         Registry {
             axes: RwLock::default(),
+            out_of_service: RwLock::default(),
+            configured,
             tasks: Mutex::default(),
             admin: tokio::sync::Mutex::new(()),
             max_axes,
@@ -41,7 +60,22 @@ impl Registry {
     /// server serves it (or did), or this one is still claiming it (see [`Owners::defers`]).
     /// A query on such an axis gets no reply from here rather than `unknown-axis`.
     pub fn defers(&self, axis: &str) -> bool {
-        self.get(axis).is_err() && self.owners.defers(axis)
+        self.get(axis).is_err() && !self.is_out_of_service(axis) && self.owners.defers(axis)
+    }
+
+    fn is_out_of_service(&self, axis: &str) -> bool {
+        read(&self.out_of_service).contains_key(axis)
+    }
+
+    /// Keeps `axis` out of service (module docs) for `reason`, logged at ERROR.
+    pub fn insert_out_of_service(&self, axis: &str, reason: &Error) {
+        let reason = crate::chain(reason);
+        tracing::error!(
+            axis,
+            "axis {axis:?} is out of service: {reason}; it sends no input, and the other axes \
+             serve on (restore the state store from a backup)"
+        );
+        write(&self.out_of_service).insert(axis.to_string(), reason);
     }
 
     /// Starts the task of an axis that is already stored.
@@ -58,7 +92,14 @@ impl Registry {
             .insert(id, handle);
     }
 
+    /// The handle of a served axis; an out-of-service one is refused with its reason.
     pub fn get(&self, id: &str) -> Result<AxisHandle, Error> {
+        if let Some(reason) = read(&self.out_of_service).get(id) {
+            return Err(Error::OutOfService {
+                axis: id.to_string(),
+                reason: reason.clone(),
+            });
+        }
         self.axes
             .read()
             .unwrap_or_else(|p| p.into_inner())
@@ -67,12 +108,51 @@ impl Registry {
             .ok_or_else(|| Error::UnknownAxis(id.to_string()))
     }
 
-    /// Every axis, in id order.
+    /// Every served axis, in id order.
     pub fn all(&self) -> Vec<(String, AxisHandle)> {
         let axes = self.axes.read().unwrap_or_else(|p| p.into_inner());
         let mut all: Vec<_> = axes.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
         all.sort_by(|a, b| a.0.cmp(&b.0));
         all
+    }
+
+    /// Every axis this server owns, served or out of service, in id order.
+    pub fn ids(&self) -> Vec<String> {
+        let mut ids: Vec<String> = self.all().into_iter().map(|(id, _)| id).collect();
+        ids.extend(read(&self.out_of_service).keys().cloned());
+        ids.sort();
+        ids
+    }
+
+    /// The status of an axis this server owns. Out of service, it says so and why in place
+    /// of why it stopped, and nothing else (its record may not even decode).
+    pub async fn status(&self, id: &str) -> Result<AxisStatus, Error> {
+        let reason = read(&self.out_of_service).get(id).cloned();
+        let Some(reason) = reason else {
+            return self.get(id)?.status().await;
+        };
+        let seen = self.shared.presence.get(id);
+        Ok(AxisStatus {
+            id: id.to_string(),
+            law: "-".into(),
+            n: 0,
+            iteration: 0,
+            trials_done: 0,
+            last_e_rms: None,
+            best_e_rms: None,
+            last_e_rms_noise_free: None,
+            stages: StageMeans::default(),
+            plant_online: seen.online,
+            last_seen_unix_ms: seen.last_seen_ms,
+            stopped: Some(format!("OUT OF SERVICE: {reason}")),
+            held: None,
+            clamps: ClampTotals::default(),
+            run: 0,
+            limits: Limits::default(),
+            guard: Guard::default(),
+            conflicts: 0,
+            server: self.shared.server.clone(),
+        })
     }
 
     /// Creates, claims (see [`crate::owners`]), stores and starts a new axis.
@@ -94,7 +174,7 @@ impl Registry {
         let claim = self.owners.claim(&[axis.id().to_string()]).await?;
         let won = match claim.into_iter().next() {
             Some(Claimed::Won(won)) => won,
-            Some(Claimed::Refused { axis, owner }) => {
+            Some(Claimed::Refused { axis, owner, .. }) => {
                 return Err(Error::OwnedElsewhere { axis, owner })
             }
             None => return Err(Error::Unexpected("a claim of one axis ended empty".into())),
@@ -209,12 +289,104 @@ impl Registry {
         Ok(runs)
     }
 
+    /// Hands `axis` over to server `to` (see [`crate::owners`]). On `to`: takes the axis, from
+    /// the store or else the file, and returns its status. On any other server: stops serving
+    /// it if it does, remembers `to` as its owner, and returns `None` (no reply).
+    pub async fn handover(&self, request: HandoverAxis) -> Result<Option<AxisStatus>, Error> {
+        let HandoverAxis { axis, to } = request;
+        ilc_proto::validate_axis_id(&axis)?;
+        ilc_proto::keys::validate_server_name(&to)?;
+        let _admin = self.admin.lock().await;
+        if to != self.owners.name() {
+            let removed = write(&self.axes).remove(&axis).is_some()
+                | write(&self.out_of_service).remove(&axis).is_some();
+            let owned = self.owners.hand_over(&axis, &to).await;
+            if removed || owned {
+                tracing::warn!(
+                    axis,
+                    to,
+                    "axis {axis:?} handed over to server {to:?}: this server no longer serves it"
+                );
+            }
+            return Ok(None);
+        }
+        if self.get(&axis).is_ok() || self.is_out_of_service(&axis) {
+            return self.status(&axis).await.map(Some);
+        }
+        if let Some(owner) = self.owners.take_over(&axis).await? {
+            self.owners.refuse(&axis, &owner, true).await?;
+            return Err(Error::OwnedElsewhere { axis, owner });
+        }
+        let store = self.shared.store.clone();
+        let configured = self.configured.iter().find(|c| c.id == axis).cloned();
+        let id = axis.clone();
+        let loaded = tokio::task::spawn_blocking(move || match store.axis(&id) {
+            Ok(Some(stored)) => Ok(Loaded::Stored(Axis::restore(&stored))),
+            Err(e) => Ok(Loaded::Stored(Err(e))),
+            Ok(None) => match configured {
+                Some(config) => Axis::create(config).map(Loaded::Created),
+                None => Err(Error::InvalidAxis(format!(
+                    "cannot take axis {id:?}: this server has it neither in its store nor in \
+                     its file"
+                ))),
+            },
+        })
+        .await
+        .map_err(|e| Error::Storage(format!("loading a handed-over axis panicked: {e}")))??;
+        let won = match self.owners.claim(std::slice::from_ref(&axis)).await?.pop() {
+            Some(Claimed::Won(won)) => won,
+            Some(Claimed::Refused {
+                axis,
+                owner,
+                serving,
+            }) => {
+                self.owners.refuse(&axis, &owner, serving).await?;
+                return Err(Error::OwnedElsewhere { axis, owner });
+            }
+            None => return Err(Error::Unexpected("a claim of one axis ended empty".into())),
+        };
+        match loaded {
+            Loaded::Stored(Ok(axis)) => {
+                tracing::info!(axis = axis.id(), "taken over, resumed from the store");
+                self.insert(axis);
+            }
+            Loaded::Stored(Err(e)) => self.insert_out_of_service(&axis, &e),
+            Loaded::Created(axis) => {
+                let write = Write::Axis {
+                    id: axis.id().to_string(),
+                    stored: axis.stored()?,
+                };
+                self.shared.committer.commit(vec![write]).await?;
+                tracing::info!(axis = axis.id(), "taken over, created from the configuration");
+                self.insert(axis);
+            }
+        }
+        self.owners.own(won).await?;
+        self.status(&axis).await.map(Some)
+    }
+
     /// Drops every handle and waits for the axis tasks to finish what they have queued.
     pub async fn close(&self) {
-        self.axes.write().unwrap_or_else(|p| p.into_inner()).clear();
+        write(&self.axes).clear();
         let tasks = std::mem::take(&mut *self.tasks.lock().unwrap_or_else(|p| p.into_inner()));
         for task in tasks {
             let _ = task.await;
         }
     }
+}
+
+/// A handed-over axis as this server has it: stored (resumed, or why it is out of service),
+/// or made from the file.
+enum Loaded {
+    Stored(Result<Axis, Error>),
+    Created(Axis),
+}
+
+// Plain maps: a panic elsewhere cannot leave them inconsistent.
+fn read<T>(lock: &RwLock<T>) -> std::sync::RwLockReadGuard<'_, T> {
+    lock.read().unwrap_or_else(|p| p.into_inner())
+}
+
+fn write<T>(lock: &RwLock<T>) -> std::sync::RwLockWriteGuard<'_, T> {
+    lock.write().unwrap_or_else(|p| p.into_inner())
 }

@@ -35,8 +35,11 @@ pub struct Server {
 impl Server {
     /// Opens the store and reads every stored axis, opens the Zenoh session and starts the
     /// front, then claims the stored and configured axes (see [`crate::owners`]): it resumes
-    /// the stored ones it wins, creates the configured ones it wins that the store lacks, and
-    /// leaves the others, each logged as an error naming the server that serves it.
+    /// the stored ones it wins, keeps those whose stored state is damaged out of service (see
+    /// [`crate::registry`]), creates the configured ones it wins that the store lacks, and
+    /// leaves the others, each logged as an error naming the server that serves it (or
+    /// served it, and has not released it). Its alive token follows its claims, so that no
+    /// other server takes it for one that released its axes.
     pub async fn start(config: ServerConfig) -> Result<Server, Error> {
         let dir = config.state_dir.clone();
         let store = tokio::task::spawn_blocking(move || Store::open(&dir))
@@ -44,6 +47,12 @@ impl Server {
             .map_err(|e| Error::Storage(format!("opening the store panicked: {e}")))??;
         let store = Arc::new(store);
         let loaded = load_axes(&store, &config).await?;
+        let remembered = {
+            let store = store.clone();
+            tokio::task::spawn_blocking(move || store.owners())
+                .await
+                .map_err(|e| Error::Storage(format!("reading the owners panicked: {e}")))??
+        };
         let (committer, committer_thread) = Committer::start(store.clone(), config.durability);
 
         let link = Link::open(config.link.clone()).await?;
@@ -52,7 +61,15 @@ impl Server {
         let presence = Presence::default();
         let presence_task = presence.watch(&session, &keys).await?;
         wait_connected(&link).await;
-        let owners = Owners::start(&session, &keys, &config.name, link.config().timeout).await?;
+        let owners = Owners::start(
+            &session,
+            &keys,
+            &config.name,
+            link.config().timeout,
+            remembered,
+            Some(committer.clone()),
+        )
+        .await?;
         let shared = Shared {
             committer,
             presence,
@@ -62,16 +79,23 @@ impl Server {
             server: config.name.clone(),
             keep_signals: config.keep_signals,
         };
-        let registry = Arc::new(Registry::new(shared, config.max_axes, owners.clone()));
+        let registry = Arc::new(Registry::new(
+            shared,
+            config.max_axes,
+            owners.clone(),
+            config.axes.clone(),
+        ));
         // Queries on the axes being claimed get no reply until they are served.
         let (stop, stop_rx) = watch::channel(false);
         let front = front::start(&session, registry.clone(), stop_rx).await?;
+        let axes = claim_axes(&registry, loaded).await?;
+        // Declared after the claims and before the owner tokens replace them: a server seen
+        // alive without a token for an axis has released it (see [`crate::owners`]).
         let token = session
             .liveliness()
             .declare_token(keys.server_token(&config.name))
             .await
             .map_err(|e| zenoh_err("declare the server token", e))?;
-        let axes = claim_axes(&registry, loaded).await?;
         if axes.len() > config.max_axes {
             // Stored axes are served whatever the setting: refusing them would lose them.
             tracing::warn!(
@@ -82,7 +106,10 @@ impl Server {
         }
         let mut won = Vec::with_capacity(axes.len());
         for (axis, claim) in axes {
-            registry.insert(axis);
+            match axis {
+                Ok(axis) => registry.insert(axis),
+                Err((id, e)) => registry.insert_out_of_service(&id, &e),
+            }
             won.push(claim);
         }
         // Served first, then owned: a visible owner token means the axis is answered.
@@ -126,12 +153,26 @@ impl Server {
     /// The axes of this server's file or store that another server serves, each with that
     /// server's name, by axis id.
     pub fn refused(&self) -> Vec<(String, String)> {
+        self.refusals().into_iter().map(|(a, o, _)| (a, o)).collect()
+    }
+
+    /// [`Server::refused`], each with whether its owner serves it now (`false`: it is
+    /// remembered as serving it, and was not seen to release it; see [`crate::owners`]).
+    pub fn refusals(&self) -> Vec<(String, String, bool)> {
         self.owners.refused()
     }
 
     /// The axes this server serves, by id.
     pub fn axes(&self) -> Vec<String> {
         self.registry.all().into_iter().map(|(id, _)| id).collect()
+    }
+
+    /// The axes this server owns but keeps out of service, by id.
+    pub fn out_of_service(&self) -> Vec<String> {
+        let serving = self.axes();
+        let mut ids = self.registry.ids();
+        ids.retain(|id| !serving.contains(id));
+        ids
     }
 
     /// Stops taking queries, answers those in flight, finishes every pending commit,
@@ -162,22 +203,41 @@ impl Server {
     }
 }
 
-/// Stored axes as they were, and the configured axes the store lacks, made but not stored
-/// yet: made before anything is claimed, so that a store that cannot be resumed or an axis
-/// that cannot be made stops the server before it touches the network.
+/// An axis loaded for claiming: resumed or made, or the id of a stored one that cannot be
+/// served, with why.
+type Loaded = Result<Axis, (String, Error)>;
+
+/// Stored axes as they were (or why each cannot be), and the configured axes the store lacks,
+/// made but not stored yet: made before anything is claimed, so that an axis that cannot be
+/// made stops the server before it touches the network. A store that redb repaired has every
+/// record checked first, each damaged one logged.
 async fn load_axes(
     store: &Arc<Store>,
     config: &ServerConfig,
-) -> Result<(Vec<Axis>, HashSet<String>), Error> {
+) -> Result<(Vec<Loaded>, HashSet<String>), Error> {
     let store = store.clone();
     let configured = config.axes.clone();
     tokio::task::spawn_blocking(move || {
+        if store.recovery().repaired {
+            check_repaired(&store)?;
+        }
         let mut axes = Vec::new();
-        for (id, stored) in store.axes()? {
-            let axis = Axis::restore(&stored).map_err(|source| Error::Resume {
-                axis: id.clone(),
-                source: Box::new(source),
-            })?;
+        let mut stored = HashSet::new();
+        for (id, loaded) in store.each_axis()? {
+            stored.insert(id.clone());
+            let resumed = loaded.and_then(|s| Axis::restore(&s)).map_err(|source| {
+                Error::Resume {
+                    axis: id.clone(),
+                    source: Box::new(source),
+                }
+            });
+            let axis = match resumed {
+                Ok(axis) => axis,
+                Err(e) => {
+                    axes.push(Err((id, e)));
+                    continue;
+                }
+            };
             if let Some(c) = configured.iter().find(|c| c.id == id) {
                 if c != axis.config() {
                     tracing::warn!(
@@ -187,12 +247,11 @@ async fn load_axes(
                     );
                 }
             }
-            axes.push(axis);
+            axes.push(Ok(axis));
         }
-        let stored: HashSet<String> = axes.iter().map(|a| a.id().to_string()).collect();
         for c in configured {
             if !stored.contains(&c.id) {
-                axes.push(Axis::create(c)?);
+                axes.push(Ok(Axis::create(c)?));
             }
         }
         Ok((axes, stored))
@@ -201,15 +260,40 @@ async fn load_axes(
     .map_err(|e| Error::Storage(format!("loading axes panicked: {e}")))?
 }
 
+/// After redb repaired the store: every record of every table checked, the damaged ones
+/// logged at ERROR (a damaged axis is then out of service, a damaged trial answered as an
+/// error when read).
+fn check_repaired(store: &Store) -> Result<(), Error> {
+    let (checked, damaged) = store.verify()?;
+    for e in &damaged {
+        tracing::error!("after the repair: {e}");
+    }
+    let path = store.path().display();
+    if damaged.is_empty() {
+        tracing::warn!(%path, checked, "after the repair every stored record passed its checksum");
+    } else {
+        tracing::error!(
+            %path,
+            checked,
+            damaged = damaged.len(),
+            "after the repair some stored records fail their checksums (each logged above)"
+        );
+    }
+    Ok(())
+}
+
 /// Claims the axes [`load_axes`] gave. Returns those won, each with its claim, the ones
 /// the store lacked stored now; refuses the others.
 async fn claim_axes(
     registry: &Registry,
-    (axes, stored): (Vec<Axis>, HashSet<String>),
-) -> Result<Vec<(Axis, crate::owners::Won)>, Error> {
-    let ids: Vec<String> = axes.iter().map(|a| a.id().to_string()).collect();
-    let mut axes: HashMap<String, Axis> =
-        axes.into_iter().map(|a| (a.id().to_string(), a)).collect();
+    (axes, stored): (Vec<Loaded>, HashSet<String>),
+) -> Result<Vec<(Loaded, crate::owners::Won)>, Error> {
+    let id_of = |a: &Loaded| match a {
+        Ok(axis) => axis.id().to_string(),
+        Err((id, _)) => id.clone(),
+    };
+    let ids: Vec<String> = axes.iter().map(id_of).collect();
+    let mut axes: HashMap<String, Loaded> = axes.into_iter().map(|a| (id_of(&a), a)).collect();
     let owners = &registry.owners;
     let mut out = Vec::new();
     // The axes new to the store go in one commit: one fsync, not one per axis (a file of
@@ -217,19 +301,27 @@ async fn claim_axes(
     let mut created = Vec::new();
     for claimed in owners.claim(&ids).await? {
         match claimed {
-            Claimed::Refused { axis, owner } => owners.refuse(&axis, &owner).await?,
+            Claimed::Refused {
+                axis,
+                owner,
+                serving,
+            } => owners.refuse(&axis, &owner, serving).await?,
             Claimed::Won(won) => {
                 let axis = axes
                     .remove(&won.axis)
                     .expect("every claimed axis was loaded");
-                if stored.contains(axis.id()) {
-                    tracing::info!(axis = axis.id(), "resumed from the store");
-                } else {
-                    created.push(Write::Axis {
-                        id: axis.id().to_string(),
-                        stored: axis.stored()?,
-                    });
-                    tracing::info!(axis = axis.id(), "created from the configuration");
+                match &axis {
+                    Err(_) => {}
+                    Ok(axis) if stored.contains(axis.id()) => {
+                        tracing::info!(axis = axis.id(), "resumed from the store");
+                    }
+                    Ok(axis) => {
+                        created.push(Write::Axis {
+                            id: axis.id().to_string(),
+                            stored: axis.stored()?,
+                        });
+                        tracing::info!(axis = axis.id(), "created from the configuration");
+                    }
                 }
                 out.push((axis, won));
             }

@@ -6,7 +6,7 @@ use std::time::Duration;
 use ilc_link::{Error as LinkError, Link, LinkConfig, Mode};
 use ilc_proto::{
     AxisConfig, AxisStatus, ErrorCode, HoldAxis, Message, ReferenceSpec, StageBounds,
-    StatusRequest, StopRule, SweepEnd,
+    StatusRequest, StopRule, SweepEnd, TrialReport,
 };
 use ilc_server::{Server, ServerConfig};
 
@@ -196,4 +196,165 @@ async fn two_servers_started_at_once_with_one_axis_serve_it_once() {
     client.close().await.unwrap();
     c.shutdown().await.unwrap();
     d.shutdown().await.unwrap();
+}
+
+async fn input(client: &Link, axis: &str) -> Result<Message, LinkError> {
+    let request = ilc_proto::InputRequest { axis: axis.into() };
+    client
+        .request(&client.keys().trial(axis), &request.into())
+        .await
+}
+
+/// Trials of `axis` driven by the plant y = 0.5·u until `count` are done; the next input.
+async fn drive(client: &Link, axis: &str, count: u64) -> ilc_proto::NextInput {
+    loop {
+        let Ok(Message::NextInput(next)) = input(client, axis).await else {
+            panic!("no input for {axis}")
+        };
+        if next.iteration > count {
+            return next;
+        }
+        let report = TrialReport {
+            axis: axis.into(),
+            iteration: next.iteration,
+            y: next.u.iter().map(|u| 0.5 * u).collect(),
+            y_clean: None,
+            drive: None,
+        };
+        client
+            .request(&client.keys().trial(axis), &report.into())
+            .await
+            .unwrap();
+    }
+}
+
+/// The takeover of issue 17: shard-a serves x and goes down; shard-b, which has x in its
+/// file too, restarts and must leave x to it (no iteration-1 input), until shard-a is back
+/// and serves x with its trials, or an admin hands x over to shard-b.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_restarted_server_leaves_a_sleeping_owners_axis_until_it_is_handed_over() {
+    let r = router().await;
+    let (da, db) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let client = Link::open(behind(&r)).await.unwrap();
+    let a = Server::start(config(&r, "shard-a", &da, &["x"]))
+        .await
+        .unwrap();
+    let b = Server::start(config(&r, "shard-b", &db, &["x", "y"]))
+        .await
+        .unwrap();
+    assert_eq!(b.refused(), [("x".to_string(), "shard-a".to_string())]);
+    assert_eq!(drive(&client, "x", 6).await.iteration, 7);
+
+    // shard-a down, shard-b restarted: x is left to shard-a, and nobody answers for it.
+    a.shutdown().await.unwrap();
+    b.shutdown().await.unwrap();
+    let b = Server::start(config(&r, "shard-b", &db, &["x", "y"]))
+        .await
+        .unwrap();
+    assert_eq!(b.axes(), ["y"]);
+    assert_eq!(
+        b.refusals(),
+        [("x".to_string(), "shard-a".to_string(), false)]
+    );
+    let unanswered = input(&client, "x").await;
+    assert!(
+        matches!(
+            unanswered,
+            Err(LinkError::NoReply { .. } | LinkError::Denied { .. })
+        ),
+        "{unanswered:?}"
+    );
+
+    // shard-a back: it serves x where it left off; shard-b still leaves it.
+    let a = Server::start(config(&r, "shard-a", &da, &["x"]))
+        .await
+        .unwrap();
+    assert_eq!(a.axes(), ["x"]);
+    assert_eq!(drive(&client, "x", 8).await.iteration, 9);
+    assert_eq!(b.axes(), ["y"]);
+
+    // Handed over while shard-a serves it: shard-a stops, shard-b takes it (from its file:
+    // the trials stay in shard-a's store), and every server knows from then on.
+    let handover = ilc_proto::HandoverAxis {
+        axis: "x".into(),
+        to: "shard-b".into(),
+    };
+    let reply = client
+        .request(&client.keys().admin(), &Message::from(handover))
+        .await
+        .unwrap();
+    assert!(
+        matches!(&reply, Message::AxisStatus(s) if s.id == "x" && s.server == "shard-b"),
+        "{reply:?}"
+    );
+    assert_eq!(b.axes(), ["x", "y"]);
+    assert!(a.axes().is_empty(), "{:?}", a.axes());
+    let Ok(Message::NextInput(next)) = input(&client, "x").await else {
+        panic!("x is not served")
+    };
+    assert_eq!(next.iteration, 1, "shard-b's own x");
+    let ids: Vec<String> = statuses(&client).await.into_iter().map(|s| s.id).collect();
+    assert_eq!(ids, ["x", "y"], "each axis answered once");
+
+    // shard-a restarted leaves x to shard-b, and shard-b restarted keeps it.
+    a.shutdown().await.unwrap();
+    let a = Server::start(config(&r, "shard-a", &da, &["x"]))
+        .await
+        .unwrap();
+    assert!(a.axes().is_empty());
+    assert_eq!(
+        a.refusals(),
+        [("x".to_string(), "shard-b".to_string(), true)]
+    );
+    b.shutdown().await.unwrap();
+    let b = Server::start(config(&r, "shard-b", &db, &["x", "y"]))
+        .await
+        .unwrap();
+    assert_eq!(b.axes(), ["x", "y"]);
+
+    client.close().await.unwrap();
+    a.shutdown().await.unwrap();
+    b.shutdown().await.unwrap();
+}
+
+/// The other way out of a wait for a sleeping owner: handed over while it is down.
+#[tokio::test(flavor = "multi_thread")]
+async fn an_axis_of_a_server_that_is_down_is_taken_on_a_handover() {
+    let r = router().await;
+    let (da, db) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let client = Link::open(behind(&r)).await.unwrap();
+    let a = Server::start(config(&r, "shard-a", &da, &["x"]))
+        .await
+        .unwrap();
+    let b = Server::start(config(&r, "shard-b", &db, &["x"]))
+        .await
+        .unwrap();
+    a.shutdown().await.unwrap();
+    b.shutdown().await.unwrap();
+    let b = Server::start(config(&r, "shard-b", &db, &["x"]))
+        .await
+        .unwrap();
+    assert!(b.axes().is_empty());
+    // A handover to a server that is not running is answered by nobody.
+    let to_nobody = ilc_proto::HandoverAxis {
+        axis: "x".into(),
+        to: "shard-z".into(),
+    };
+    let unanswered = client
+        .request(&client.keys().admin(), &Message::from(to_nobody))
+        .await;
+    assert!(unanswered.is_err(), "{unanswered:?}");
+    assert!(b.axes().is_empty());
+    let handover = ilc_proto::HandoverAxis {
+        axis: "x".into(),
+        to: "shard-b".into(),
+    };
+    let reply = client
+        .request(&client.keys().admin(), &Message::from(handover))
+        .await
+        .unwrap();
+    assert!(matches!(&reply, Message::AxisStatus(s) if s.id == "x"), "{reply:?}");
+    assert_eq!(b.axes(), ["x"]);
+    client.close().await.unwrap();
+    b.shutdown().await.unwrap();
 }

@@ -12,7 +12,7 @@ use ilc_proto::codec::{decode_value, encode_value};
 use ilc_proto::{ClampSummary, GainSummary, RunSummary, TrialOutcome, TrialRecord};
 use ilc_server::axis::{Axis, AxisRecord, Outcome, Stats};
 use ilc_server::store::schema_v2::{Record2, Trial2};
-use ilc_server::store::{Store, Write, DB_FILE, STORE_SCHEMA};
+use ilc_server::store::{Store, Write, CHECKSUM_BYTES, DB_FILE, STORE_SCHEMA};
 use redb::{ReadableTable, TableDefinition, TableHandle};
 
 const AXES_TABLE: TableDefinition<&str, &[u8]> = TableDefinition::new("axes");
@@ -198,7 +198,7 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
         let record: AxisRecord = decode_value(&stored.record).unwrap();
         let s = old.stats;
         let expected = AxisRecord {
-            config: old.config,
+            config: old.config.into(),
             current: old.current,
             stats: Stats {
                 trials_done: s.trials_done,
@@ -312,10 +312,15 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
     }
     drop(store);
 
-    // The run summaries, which the upgrade does not convert, byte for byte; one new trial
-    // and its signals per axis.
+    // The run summaries, which the upgrade does not convert, byte for byte behind their
+    // checksums; one new trial and its signals per axis.
     let after = raw(&path);
-    assert_eq!(after.runs, before.runs);
+    let unsealed: BTreeMap<_, Vec<u8>> = after
+        .runs
+        .iter()
+        .map(|(k, v)| (k.clone(), v[CHECKSUM_BYTES..].to_vec()))
+        .collect();
+    assert_eq!(unsealed, before.runs);
     let db = redb::Database::open(&path).unwrap();
     let txn = db.begin_read().unwrap();
     let signals = txn.open_table(SIGNALS_TABLE).unwrap();

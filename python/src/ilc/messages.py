@@ -53,6 +53,7 @@ class ErrorCode(Names):
     CONFLICT = "conflict"
     NO_SIGNALS = "no-signals"
     TOO_MANY_RUNS = "too-many-runs"
+    OUT_OF_SERVICE = "out-of-service"
 
 
 class TrialOutcome(Names):
@@ -502,6 +503,12 @@ class ConfigRequest(Message):
 @variant(20)
 class AxisDefinition(Message):
     config: AxisConfig = wire(AxisConfig)
+
+
+@variant(21)
+class HandoverAxis(Message):
+    axis: str = wire(STR)
+    to: str = wire(STR)
 
 
 def encode(msg: Message) -> bytes:

@@ -150,19 +150,21 @@ fn guarded(
             what: "cannot open the store".into(),
             source: Box::new(e.into()),
         }),
-        Err(panic) => {
-            let why = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "no message".into())
-                .replace('\n', " ");
-            Err(Error::DamagedStore {
-                path: path.into(),
-                problem: format!("made redb fail while opening it ({why})"),
-            })
-        }
+        Err(panic) => Err(Error::DamagedStore {
+            path: path.into(),
+            problem: format!("made redb fail while opening it ({})", panic_text(&panic)),
+        }),
     }
+}
+
+/// The message of a caught panic, on one line.
+pub(super) fn panic_text(panic: &Box<dyn std::any::Any + Send>) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "no message".into())
+        .replace('\n', " ")
 }
 
 #[cfg(test)]

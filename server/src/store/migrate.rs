@@ -17,7 +17,11 @@ use std::path::Path;
 
 use redb::{Database, ReadableTable, TableDefinition, TableHandle, WriteTransaction};
 
-use super::{failed, schema_v0, schema_v1, schema_v2, AXES, LAW_STATE, RUNS, SIGNALS, TRIALS};
+use super::checksum::{seal, Key};
+use super::{
+    failed, schema_v0, schema_v1, schema_v2, schema_v3, AXES, LAW_STATE, OWNERS, RUNS, SIGNALS,
+    TRIALS,
+};
 use crate::Error;
 
 /// The schema this server writes.
@@ -37,8 +41,12 @@ use crate::Error;
 /// 3. Protocol 4: a trial record has the drive's status word and a hash of y; an axis's
 ///    statistics count the conflicting reports refused in its run and keep the hash of its
 ///    last trial's y; `signals`: (axis id, run, iteration) → the trial's u, y and drive
-///    report.
-pub const STORE_SCHEMA: u32 = 3;
+///    report. Frozen in [`schema_v3`].
+/// 4. Every value sealed with a checksum over its table, key and bytes
+///    ([`super::checksum`]); the axis record's configuration in the live layout (protocol 5's
+///    limits and guard); `owners`: axis id → the server last seen serving it (see
+///    [`crate::owners`]).
+pub const STORE_SCHEMA: u32 = 4;
 
 /// Schemas 0 and 1 kept trials here, keyed (axis id, iteration).
 const HISTORY: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("history");
@@ -50,7 +58,7 @@ pub(super) const SCHEMA_KEY: &str = "schema";
 /// transaction. It converts values only; the version is written once, after the last step.
 type Step = fn(&WriteTransaction, &Path) -> Result<(), Error>;
 
-const STEPS: [Step; STORE_SCHEMA as usize] = [v0_to_v1, v1_to_v2, v2_to_v3];
+const STEPS: [Step; STORE_SCHEMA as usize] = [v0_to_v1, v1_to_v2, v2_to_v3, v3_to_v4];
 
 /// Every (id, value) of the axes table, copied out so the table can be written.
 fn every_axis(
@@ -189,6 +197,98 @@ fn v2_to_v3(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
     Ok(())
 }
 
+/// Schema 3 → 4: every axis record converted to the live layout and sealed; every law state,
+/// trial record, run summary and trial's signals sealed as it is. The `owners` table starts
+/// empty (made by [`upgrade`]). A value already damaged before the upgrade is sealed as it
+/// is: the checks of what is restored ([`crate::axis::Axis::restore`]) still apply to it.
+fn v3_to_v4(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
+    let bad = |what: String| cannot_upgrade(path, what);
+    let mut buf = Vec::new();
+    let mut axes = txn
+        .open_table(AXES)
+        .map_err(failed(path, "open the axes table"))?;
+    for (id, bytes) in every_axis(&axes, path)? {
+        let record = schema_v3::axis_record(&bytes).map_err(bad(format!("axis {id:?}")))?;
+        seal(AXES.name(), Key::Axis(&id), &record, &mut buf);
+        axes.insert(id.as_str(), buf.as_slice())
+            .map_err(failed(path, "write an axis record"))?;
+    }
+    let mut laws = txn
+        .open_table(LAW_STATE)
+        .map_err(failed(path, "open the law state table"))?;
+    for (id, bytes) in every_axis(&laws, path)? {
+        seal(LAW_STATE.name(), Key::Axis(&id), &bytes, &mut buf);
+        laws.insert(id.as_str(), buf.as_slice())
+            .map_err(failed(path, "write a law state"))?;
+    }
+    let mut runs = txn
+        .open_table(RUNS)
+        .map_err(failed(path, "open the runs table"))?;
+    let old: Vec<((String, u64), Vec<u8>)> = runs
+        .iter()
+        .map_err(failed(path, "read the runs table"))?
+        .map(|entry| {
+            let (key, bytes) = entry.map_err(failed(path, "read the runs table"))?;
+            let (id, run) = key.value();
+            Ok(((id.to_string(), run), bytes.value().to_vec()))
+        })
+        .collect::<Result<_, Error>>()?;
+    for ((id, run), bytes) in old {
+        seal(RUNS.name(), Key::Run(&id, run), &bytes, &mut buf);
+        runs.insert((id.as_str(), run), buf.as_slice())
+            .map_err(failed(path, "write a run summary"))?;
+    }
+    seal_by_trial(txn, TRIALS, path)?;
+    seal_by_trial(txn, SIGNALS, path)
+}
+
+/// Values read and sealed at a time from a table keyed by trial: the signals of 256 trials of
+/// N = 2000 are some 8 MB.
+const SEAL_CHUNK: usize = 256;
+
+/// Seals every value of a table keyed (axis id, run, iteration), a chunk at a time so that a
+/// large signals table is never all in memory.
+fn seal_by_trial(
+    txn: &WriteTransaction,
+    def: TableDefinition<(&str, u64, u64), &[u8]>,
+    path: &Path,
+) -> Result<(), Error> {
+    let what = format!("the {} table", def.name());
+    let mut table = txn
+        .open_table(def)
+        .map_err(failed(path, format!("open {what}")))?;
+    let mut buf = Vec::new();
+    let mut after: Option<(String, u64, u64)> = None;
+    loop {
+        let range = match &after {
+            None => table.range::<(&str, u64, u64)>(..),
+            Some((id, run, iteration)) => table.range::<(&str, u64, u64)>((
+                std::ops::Bound::Excluded((id.as_str(), *run, *iteration)),
+                std::ops::Bound::Unbounded,
+            )),
+        }
+        .map_err(failed(path, format!("read {what}")))?;
+        let chunk: Vec<((String, u64, u64), Vec<u8>)> = range
+            .take(SEAL_CHUNK)
+            .map(|entry| {
+                let (key, bytes) = entry.map_err(failed(path, format!("read {what}")))?;
+                let (id, run, iteration) = key.value();
+                Ok(((id.to_string(), run, iteration), bytes.value().to_vec()))
+            })
+            .collect::<Result<_, Error>>()?;
+        let Some((last, _)) = chunk.last() else {
+            return Ok(());
+        };
+        after = Some(last.clone());
+        for ((id, run, iteration), bytes) in &chunk {
+            seal(def.name(), Key::Trial(id, *run, *iteration), bytes, &mut buf);
+            table
+                .insert((id.as_str(), *run, *iteration), buf.as_slice())
+                .map_err(failed(path, format!("write {what}")))?;
+        }
+    }
+}
+
 /// Brings the store at `path` to [`STORE_SCHEMA`], or refuses it unchanged if it is newer.
 pub(super) fn upgrade(db: &Database, path: &Path) -> Result<(), Error> {
     let found = stored_schema(db, path)?;
@@ -203,9 +303,10 @@ pub(super) fn upgrade(db: &Database, path: &Path) -> Result<(), Error> {
         Some(STORE_SCHEMA) => return Ok(()),
         _ => {}
     }
-    let txn = db
+    let mut txn = db
         .begin_write()
         .map_err(failed(path, "begin the upgrade"))?;
+    txn.set_two_phase_commit(true);
     if let Some(from) = found {
         for step in &STEPS[from as usize..] {
             step(&txn, path)?;
@@ -221,6 +322,8 @@ pub(super) fn upgrade(db: &Database, path: &Path) -> Result<(), Error> {
         .map_err(failed(path, "create the runs table"))?;
     txn.open_table(SIGNALS)
         .map_err(failed(path, "create the signals table"))?;
+    txn.open_table(OWNERS)
+        .map_err(failed(path, "create the owners table"))?;
     txn.open_table(META)
         .map_err(failed(path, "create the meta table"))?
         .insert(SCHEMA_KEY, STORE_SCHEMA)

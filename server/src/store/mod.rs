@@ -1,31 +1,55 @@
 //! Durable state in redb: per axis its record, its law's state, its per-trial history by run
-//! with each trial's signals (`signals.rs`), and a summary of each archived run.
+//! with each trial's signals (`signals.rs`), a summary of each archived run, and which other
+//! server was last seen serving it (`owners`, see [`crate::owners`]).
 //!
 //! Values arrive encoded (the axis task encodes them, with the wire codec's body encoding
-//! [`ilc_proto::codec::encode_value`]), so a commit copies nothing.
-//! Every change goes through [`Store::commit`], one write transaction for a whole batch, so
-//! the trials of many axes share one fsync (see [`crate::committer`]).
+//! [`ilc_proto::codec::encode_value`]); the store seals each with a checksum over its table,
+//! key and bytes (`checksum.rs`) and checks it on every read, so a value changed in the file
+//! is refused naming its table and key, never taken. Every change goes through
+//! [`Store::commit`], one write transaction for a whole batch, so the trials of many axes
+//! share one fsync (see [`crate::committer`]).
 //!
 //! A new store is made only where no file exists; an existing file is opened, never made
 //! anew, and one that is empty, truncated or not a redb file is refused (`file.rs`). What is
 //! stored carries a schema version, and older stores are upgraded on open (`migrate.rs`).
 //! After a failed write (a full disk) the database is opened again before its next use, so the
 //! store recovers by itself once the cause is gone.
+//!
+//! **Crash recovery.** redb commits in one phase by default: the new commit's header goes out
+//! with its pages in one fsync, and on the next open after an unclean shutdown a commit whose
+//! pages fail redb's own checksums is taken for a torn write and silently dropped, falling
+//! back to the commit before it. A commit damaged *after* it was acknowledged (a flipped byte
+//! in its pages, say) is then dropped the same way: the last acknowledged trial is lost
+//! without a word. Durable commits here are therefore two-phase
+//! (`WriteTransaction::set_two_phase_commit`): pages first, fsync, then the header, fsync
+//! again. A primary commit that fails its checksums after that is damage, and redb refuses the
+//! file instead of falling back. The cost is the second fsync per commit (measured in the
+//! store's `two_phase_commit_costs_one_more_fsync` bench test). Every repair redb does on open
+//! is logged ([`Recovery`]), a fall-back to the previous commit (of a file last written by
+//! one-phase commits) at ERROR, and after any repair every record of every table is checked
+//! before the server serves.
 
+mod checksum;
 mod file;
 mod migrate;
 mod schema_v0;
 mod schema_v1;
 pub mod schema_v2;
+pub mod schema_v3;
 mod signals;
 
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
-use std::sync::{PoisonError, RwLock};
+use std::sync::{Arc, Mutex, PoisonError, RwLock};
 
 use ilc_proto::codec::decode_value;
 use ilc_proto::{RunSummary, TrialRecord, MAX_HISTORY_RECORDS};
-use redb::{Builder, Database, Durability, ReadableTable, TableDefinition};
+use redb::{
+    Builder, Database, Durability, ReadableTable, RepairSession, TableDefinition, TableHandle,
+};
 
+pub use checksum::CHECKSUM_BYTES;
+use checksum::{seal, unseal, Key};
 pub use migrate::STORE_SCHEMA;
 pub use signals::{encode as encode_signals, TrialSignals};
 
@@ -36,8 +60,10 @@ use crate::Error;
 const AXES: TableDefinition<&str, &[u8]> = TableDefinition::new("axes");
 /// Axis id → the law's encoded state.
 const LAW_STATE: TableDefinition<&str, &[u8]> = TableDefinition::new("law_state");
+/// Axis id → the name of the other server last seen serving it (UTF-8).
+const OWNERS: TableDefinition<&str, &[u8]> = TableDefinition::new("owners");
 
-/// Either of the two tables above, open for reading.
+/// A table keyed by axis id, open for reading.
 type AxisTable = redb::ReadOnlyTable<&'static str, &'static [u8]>;
 /// (axis id, run, iteration) → encoded [`TrialRecord`]. A reset starts a new run; the old
 /// run's trials stay.
@@ -81,6 +107,20 @@ pub enum Write {
         run: u64,
         summary: Vec<u8>,
     },
+    /// Remember `server` as the one serving `axis` (`Some`), or forget who did (`None`).
+    Owner {
+        axis: String,
+        server: Option<String>,
+    },
+}
+
+/// What redb did to the file on open, after an unclean shutdown (see the module docs).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Recovery {
+    /// redb repaired the file: rebuilt its allocator state, checking every page's checksum.
+    pub repaired: bool,
+    /// The last commit failed its checksums and redb fell back to the one before it.
+    pub fell_back: bool,
 }
 
 pub struct Store {
@@ -88,6 +128,7 @@ pub struct Store {
     /// `None` after a failed write until the next use opens the file again: after an I/O
     /// error redb refuses every later transaction ("Previous I/O error occurred").
     db: RwLock<Option<Database>>,
+    recovery: Recovery,
 }
 
 impl Store {
@@ -106,29 +147,35 @@ impl Store {
             what: "cannot tell whether the store file exists",
             source,
         })?;
-        let db = if exists {
-            let db = open_existing(&path)?;
+        let (db, recovery) = if exists {
+            let (db, recovery) = open_existing(&path)?;
             tracing::info!(path = %path.display(), "opened the state store");
-            db
+            (db, recovery)
         } else {
-            let db = file::create(&builder(), &path)?;
+            let db = file::create(&builder(&Arc::default()), &path)?;
             migrate::upgrade(&db, &path)?;
             tracing::info!(
                 path = %path.display(),
                 schema = STORE_SCHEMA,
                 "no store file there: created a new state store"
             );
-            db
+            (db, Recovery::default())
         };
         Ok(Store {
             path,
             db: RwLock::new(Some(db)),
+            recovery,
         })
     }
 
     /// The store file.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// What redb's recovery did when this store was opened.
+    pub fn recovery(&self) -> Recovery {
+        self.recovery
     }
 
     /// The schema version stored in the file.
@@ -142,8 +189,9 @@ impl Store {
     }
 
     /// Applies `writes` in one transaction: all of them or none. `durable = false` skips the
-    /// fsync (redb `Durability::None`). After a failure of redb (a full disk, say) the next
-    /// use of the store opens the file again, so a later commit can succeed.
+    /// fsync (redb `Durability::None`); a durable commit is two-phase (module docs). After a
+    /// failure of redb (a full disk, say) the next use of the store opens the file again, so
+    /// a later commit can succeed.
     pub fn commit(&self, writes: &[Write], durable: bool) -> Result<(), Error> {
         let result = self.with_db(|db| self.write(db, writes, durable));
         if let Err(e @ Error::Store { .. }) = &result {
@@ -161,7 +209,9 @@ impl Store {
         let mut txn = db
             .begin_write()
             .map_err(failed(&self.path, "begin a write"))?;
-        if !durable {
+        if durable {
+            txn.set_two_phase_commit(true);
+        } else {
             txn.set_durability(Durability::None);
         }
         {
@@ -180,12 +230,18 @@ impl Store {
             let mut signals = txn
                 .open_table(SIGNALS)
                 .map_err(failed(&self.path, "open the signals table"))?;
+            let mut owners = txn
+                .open_table(OWNERS)
+                .map_err(failed(&self.path, "open the owners table"))?;
+            let mut buf = Vec::new();
             for write in writes {
                 match write {
                     Write::Axis { id, stored } => {
-                        axes.insert(id.as_str(), stored.record.as_slice())
+                        seal(AXES.name(), Key::Axis(id), &stored.record, &mut buf);
+                        axes.insert(id.as_str(), buf.as_slice())
                             .map_err(failed(&self.path, "write an axis record"))?;
-                        laws.insert(id.as_str(), stored.law.as_slice())
+                        seal(LAW_STATE.name(), Key::Axis(id), &stored.law, &mut buf);
+                        laws.insert(id.as_str(), buf.as_slice())
                             .map_err(failed(&self.path, "write a law state"))?;
                     }
                     Write::Trial {
@@ -194,8 +250,10 @@ impl Store {
                         iteration,
                         record,
                     } => {
+                        let key = Key::Trial(axis, *run, *iteration);
+                        seal(TRIALS.name(), key, record, &mut buf);
                         trials
-                            .insert((axis.as_str(), *run, *iteration), record.as_slice())
+                            .insert((axis.as_str(), *run, *iteration), buf.as_slice())
                             .map_err(failed(&self.path, "write a trial record"))?;
                     }
                     Write::Signals {
@@ -204,13 +262,30 @@ impl Store {
                         iteration,
                         signals: value,
                     } => {
+                        let key = Key::Trial(axis, *run, *iteration);
+                        seal(SIGNALS.name(), key, value, &mut buf);
                         signals
-                            .insert((axis.as_str(), *run, *iteration), value.as_slice())
+                            .insert((axis.as_str(), *run, *iteration), buf.as_slice())
                             .map_err(failed(&self.path, "write a trial's signals"))?;
                     }
                     Write::ArchiveRun { axis, run, summary } => {
-                        runs.insert((axis.as_str(), *run), summary.as_slice())
+                        seal(RUNS.name(), Key::Run(axis, *run), summary, &mut buf);
+                        runs.insert((axis.as_str(), *run), buf.as_slice())
                             .map_err(failed(&self.path, "write a run summary"))?;
+                    }
+                    Write::Owner {
+                        axis,
+                        server: Some(server),
+                    } => {
+                        seal(OWNERS.name(), Key::Axis(axis), server.as_bytes(), &mut buf);
+                        owners
+                            .insert(axis.as_str(), buf.as_slice())
+                            .map_err(failed(&self.path, "write an axis's owner"))?;
+                    }
+                    Write::Owner { axis, server: None } => {
+                        owners
+                            .remove(axis.as_str())
+                            .map_err(failed(&self.path, "forget an axis's owner"))?;
                     }
                 }
             }
@@ -218,34 +293,70 @@ impl Store {
         txn.commit().map_err(failed(&self.path, "commit"))
     }
 
-    /// Every stored axis, in id order.
+    /// Every stored axis, in id order; the first damaged one fails the call, naming it.
     pub fn axes(&self) -> Result<Vec<(String, StoredAxis)>, Error> {
+        self.each_axis()?
+            .into_iter()
+            .map(|(id, stored)| stored.map(|s| (id, s)))
+            .collect()
+    }
+
+    /// Every stored axis, in id order, each as stored or with the error that takes it out of
+    /// service: a record or law state that fails its checksum, or one of the two missing.
+    /// Only a table that cannot be read at all fails the whole call.
+    pub fn each_axis(&self) -> Result<Vec<(String, Result<StoredAxis, Error>)>, Error> {
         self.with_db(|db| {
             let (axes, laws) = self.axis_tables(db)?;
-            let mut out = Vec::new();
-            for entry in axes
-                .iter()
-                .map_err(failed(&self.path, "read the axes table"))?
-            {
-                let (id, record) = entry.map_err(failed(&self.path, "read the axes table"))?;
-                let id = id.value().to_string();
-                let stored = self.with_law(&laws, &id, record.value())?;
-                out.push((id, stored));
-            }
-            Ok(out)
+            let mut ids = self.ids(&axes, "axes")?;
+            ids.extend(self.ids(&laws, "law state")?);
+            ids.sort();
+            ids.dedup();
+            Ok(ids
+                .into_iter()
+                .map(|id| {
+                    let stored = self.stored_axis(&axes, &laws, &id).and_then(|stored| {
+                        stored.ok_or_else(|| Error::Unexpected("listed, then gone".into()))
+                    });
+                    (id, stored)
+                })
+                .collect())
         })
     }
 
-    /// The stored axis `id`, if there is one.
+    /// The stored axis `id`, if there is one; an error if its record or law state is damaged.
     pub fn axis(&self, id: &str) -> Result<Option<StoredAxis>, Error> {
         self.with_db(|db| {
             let (axes, laws) = self.axis_tables(db)?;
-            let record = axes
-                .get(id)
-                .map_err(failed(&self.path, "read the axes table"))?;
-            record
-                .map(|record| self.with_law(&laws, id, record.value()))
-                .transpose()
+            self.stored_axis(&axes, &laws, id)
+        })
+    }
+
+    /// Every axis whose owner this server remembers, each with the server's name or what is
+    /// wrong with the record.
+    pub fn owners(&self) -> Result<Vec<(String, Result<String, Error>)>, Error> {
+        self.with_db(|db| {
+            let txn = db
+                .begin_read()
+                .map_err(failed(&self.path, "begin a read"))?;
+            let table = txn
+                .open_table(OWNERS)
+                .map_err(failed(&self.path, "open the owners table"))?;
+            let mut out = Vec::new();
+            for entry in table
+                .iter()
+                .map_err(failed(&self.path, "read the owners table"))?
+            {
+                let (id, bytes) = entry.map_err(failed(&self.path, "read the owners table"))?;
+                let id = id.value().to_string();
+                let name = self
+                    .payload(OWNERS.name(), Key::Axis(&id), bytes.value())
+                    .and_then(|p| {
+                        String::from_utf8(p.to_vec())
+                            .map_err(|_| self.damaged(OWNERS.name(), Key::Axis(&id), "is not UTF-8"))
+                    });
+                out.push((id, name));
+            }
+            Ok(out)
         })
     }
 
@@ -263,19 +374,43 @@ impl Store {
         Ok((axes, laws))
     }
 
-    /// Axis `id`'s record with its law's state; an axis without one is a damaged store.
-    fn with_law(&self, laws: &AxisTable, id: &str, record: &[u8]) -> Result<StoredAxis, Error> {
+    fn ids(&self, table: &AxisTable, what: &str) -> Result<Vec<String>, Error> {
+        let read = format!("read the {what} table");
+        table
+            .iter()
+            .map_err(failed(&self.path, read.clone()))?
+            .map(|entry| {
+                let (id, _) = entry.map_err(failed(&self.path, read.clone()))?;
+                Ok(id.value().to_string())
+            })
+            .collect()
+    }
+
+    /// Axis `id`'s record with its law's state, both checked. One without the other is
+    /// damage: a record is never written without its law's state, nor a state without its
+    /// record.
+    fn stored_axis(
+        &self,
+        axes: &AxisTable,
+        laws: &AxisTable,
+        id: &str,
+    ) -> Result<Option<StoredAxis>, Error> {
+        let record = axes
+            .get(id)
+            .map_err(failed(&self.path, "read the axes table"))?;
         let law = laws
             .get(id)
-            .map_err(failed(&self.path, "read the law state table"))?
-            .ok_or_else(|| Error::DamagedStore {
-                path: self.path.clone(),
-                problem: format!("has axis {id:?} without its law state"),
-            })?;
-        Ok(StoredAxis {
-            record: record.to_vec(),
-            law: law.value().to_vec(),
-        })
+            .map_err(failed(&self.path, "read the law state table"))?;
+        let key = Key::Axis(id);
+        match (record, law) {
+            (None, None) => Ok(None),
+            (Some(_), None) => Err(self.damaged(LAW_STATE.name(), key, "is missing")),
+            (None, Some(_)) => Err(self.damaged(AXES.name(), key, "is missing")),
+            (Some(record), Some(law)) => Ok(Some(StoredAxis {
+                record: self.payload(AXES.name(), key, record.value())?.to_vec(),
+                law: self.payload(LAW_STATE.name(), key, law.value())?.to_vec(),
+            })),
+        }
     }
 
     /// Records of run `run` of `axis` for iterations `from..=to`, at most
@@ -306,10 +441,8 @@ impl Store {
             {
                 let (key, bytes) = entry.map_err(failed(&self.path, "read the trials table"))?;
                 let (_, run, iteration) = key.value();
-                out.push(self.decode(
-                    bytes.value(),
-                    format!("stored trial {iteration} of run {run} of axis {axis:?}"),
-                )?);
+                let key = Key::Trial(axis, run, iteration);
+                out.push(self.decode(TRIALS.name(), key, bytes.value())?);
             }
             Ok(out)
         })
@@ -332,12 +465,9 @@ impl Store {
             let bytes = table
                 .get((axis, run, iteration))
                 .map_err(failed(&self.path, "read the signals table"))?;
+            let key = Key::Trial(axis, run, iteration);
             bytes
-                .map(|b| {
-                    let what =
-                        format!("signals of trial {iteration} of run {run} of axis {axis:?}");
-                    self.decode(b.value(), what)
-                })
+                .map(|b| self.decode(SIGNALS.name(), key, b.value()))
                 .transpose()
         })
     }
@@ -357,60 +487,165 @@ impl Store {
                 .map_err(failed(&self.path, "read the runs table"))?
             {
                 let (key, bytes) = entry.map_err(failed(&self.path, "read the runs table"))?;
-                let what = format!("run {} of axis {axis:?}", key.value().1);
-                out.push(self.decode(bytes.value(), what)?);
+                let key = Key::Run(axis, key.value().1);
+                out.push(self.decode(RUNS.name(), key, bytes.value())?);
             }
             Ok(out)
         })
     }
 
+    /// Checks every value of every table: how many were checked, and the error of each that
+    /// fails its checksum. Reads the whole file: run after redb repaired it.
+    pub fn verify(&self) -> Result<(u64, Vec<Error>), Error> {
+        self.with_db(|db| {
+            let txn = db
+                .begin_read()
+                .map_err(failed(&self.path, "begin a read"))?;
+            let mut checked = 0;
+            let mut damaged = Vec::new();
+            let mut check = |table: &str, key: Key<'_>, bytes: &[u8]| {
+                checked += 1;
+                if let Err(e) = self.payload(table, key, bytes) {
+                    damaged.push(e);
+                }
+            };
+            for def in [AXES, LAW_STATE, OWNERS] {
+                let read = format!("read the {} table", def.name());
+                let table = txn
+                    .open_table(def)
+                    .map_err(failed(&self.path, read.clone()))?;
+                for entry in table.iter().map_err(failed(&self.path, read.clone()))? {
+                    let (k, v) = entry.map_err(failed(&self.path, read.clone()))?;
+                    check(def.name(), Key::Axis(k.value()), v.value());
+                }
+            }
+            let runs = txn
+                .open_table(RUNS)
+                .map_err(failed(&self.path, "read the runs table"))?;
+            for entry in runs
+                .iter()
+                .map_err(failed(&self.path, "read the runs table"))?
+            {
+                let (k, v) = entry.map_err(failed(&self.path, "read the runs table"))?;
+                let (id, run) = k.value();
+                check(RUNS.name(), Key::Run(id, run), v.value());
+            }
+            for def in [TRIALS, SIGNALS] {
+                let read = format!("read the {} table", def.name());
+                let table = txn
+                    .open_table(def)
+                    .map_err(failed(&self.path, read.clone()))?;
+                for entry in table.iter().map_err(failed(&self.path, read.clone()))? {
+                    let (k, v) = entry.map_err(failed(&self.path, read.clone()))?;
+                    let (id, run, iteration) = k.value();
+                    check(def.name(), Key::Trial(id, run, iteration), v.value());
+                }
+            }
+            Ok((checked, damaged))
+        })
+    }
+
+    /// The payload of a value of `table` under `key`, or the error naming the record.
+    fn payload<'v>(&self, table: &str, key: Key<'_>, stored: &'v [u8]) -> Result<&'v [u8], Error> {
+        unseal(table, key, stored).map_err(|problem| self.damaged(table, key, &problem))
+    }
+
+    fn damaged(&self, table: &str, key: Key<'_>, problem: &str) -> Error {
+        Error::DamagedRecord {
+            path: self.path.clone(),
+            table: table.to_string(),
+            key: key.to_string(),
+            problem: problem.to_string(),
+        }
+    }
+
     fn decode<T: serde::de::DeserializeOwned>(
         &self,
-        bytes: &[u8],
-        what: String,
+        table: &str,
+        key: Key<'_>,
+        stored: &[u8],
     ) -> Result<T, Error> {
-        decode_value(bytes).map_err(|source| Error::StoredValue {
-            path: self.path.clone(),
-            what,
-            source,
+        decode_value(self.payload(table, key, stored)?).map_err(|source| {
+            self.damaged(table, key, &format!("does not decode ({source})"))
         })
     }
 
     /// Runs `f` on the open database, opening the file again first if a failed write closed
     /// it. Readers share the lock; the reopen takes it alone, so no transaction of the old
-    /// database is alive when the new one opens.
+    /// database is alive when the new one opens. A panic of redb on a damaged page is an error
+    /// naming the file, not a crash of the server.
     fn with_db<T>(&self, f: impl FnOnce(&Database) -> Result<T, Error>) -> Result<T, Error> {
+        let guarded = |db: &Database| {
+            catch_unwind(AssertUnwindSafe(|| f(db))).unwrap_or_else(|panic| {
+                Err(Error::DamagedStore {
+                    path: self.path.clone(),
+                    problem: format!("made redb fail while reading it ({})", file::panic_text(&panic)),
+                })
+            })
+        };
         {
             let db = self.db.read().unwrap_or_else(PoisonError::into_inner);
             if let Some(db) = db.as_ref() {
-                return f(db);
+                return guarded(db);
             }
         }
         let mut db = self.db.write().unwrap_or_else(PoisonError::into_inner);
         let db = match &mut *db {
             Some(db) => db,
             empty => {
-                let reopened = open_existing(&self.path)?;
+                let (reopened, _) = open_existing(&self.path)?;
                 tracing::info!(path = %self.path.display(), "state store opened again");
                 empty.insert(reopened)
             }
         };
-        f(db)
+        guarded(db)
     }
 }
 
-fn builder() -> Builder {
+/// The repair progress redb reports once it has found the last commit damaged and before it
+/// falls back to the previous one (redb 2.6's `Database::do_repair`); a plain repair reports
+/// 0.0, 0.6 and 0.9.
+const FALL_BACK_PROGRESS: f64 = 0.3;
+
+/// A builder whose repair callback notes what redb's recovery did into `seen`.
+fn builder(seen: &Arc<Mutex<Recovery>>) -> Builder {
     let mut builder = Database::builder();
     builder.set_cache_size(CACHE_BYTES);
+    let seen = seen.clone();
+    builder.set_repair_callback(move |session: &mut RepairSession| {
+        let mut seen = seen.lock().unwrap_or_else(PoisonError::into_inner);
+        if !seen.repaired {
+            tracing::warn!(
+                "the state store was not closed cleanly: redb is checking every page and \
+                 rebuilding its allocator state"
+            );
+        }
+        seen.repaired = true;
+        if session.progress() == FALL_BACK_PROGRESS {
+            seen.fell_back = true;
+        }
+    });
     builder
 }
 
-/// Opens a store file that exists (checked first, never made anew) and brings it to
-/// [`STORE_SCHEMA`].
-fn open_existing(path: &Path) -> Result<Database, Error> {
-    let db = file::open_existing(&builder(), path)?;
+/// Opens a store file that exists (checked first, never made anew), logs what redb's recovery
+/// did, and brings it to [`STORE_SCHEMA`].
+fn open_existing(path: &Path) -> Result<(Database, Recovery), Error> {
+    let seen = Arc::new(Mutex::new(Recovery::default()));
+    let db = file::open_existing(&builder(&seen), path)?;
+    let recovery = *seen.lock().unwrap_or_else(PoisonError::into_inner);
+    if recovery.fell_back {
+        tracing::error!(
+            path = %path.display(),
+            "redb found the last commit of the state store damaged and fell back to the commit \
+             before it: what was acknowledged in that last commit (a trial, say) is lost; the \
+             plants' next reports show which"
+        );
+    } else if recovery.repaired {
+        tracing::warn!(path = %path.display(), "redb repaired the state store: no commit lost");
+    }
     migrate::upgrade(&db, path)?;
-    Ok(db)
+    Ok((db, recovery))
 }
 
 /// Maps a redb failure to an error naming the file and what was being done.

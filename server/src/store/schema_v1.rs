@@ -7,12 +7,12 @@
 
 use ilc_proto::codec::{decode_value, encode_value};
 use ilc_proto::{
-    AxisConfig, GainSummary, Guard, LawSpec, Limits, NextInput, ReferenceSpec, StageBounds,
-    StopRule, TrialOutcome,
+    GainSummary, LawSpec, NextInput, ReferenceSpec, StageBounds, StopRule, TrialOutcome,
 };
 use serde::{Deserialize, Serialize};
 
 use super::schema_v2::{Record2, Stats2, Trial2};
+use super::schema_v3::{AxisConfig3, Guard3, Limits3};
 use crate::Error;
 
 #[derive(Serialize, Deserialize)]
@@ -64,14 +64,14 @@ pub fn axis_record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
     let old: Record1 = decode_value(bytes)?;
     let s = old.stats;
     Ok(encode_value(&Record2 {
-        config: AxisConfig {
+        config: AxisConfig3 {
             id: old.config.id,
             law: old.config.law,
             reference: old.config.reference,
             stages: old.config.stages,
             stop: old.config.stop,
-            limits: Limits::default(),
-            guard: Guard::default(),
+            limits: Limits3::default(),
+            guard: Guard3::default(),
             detector: None,
         },
         current: NextInput {

@@ -2,24 +2,27 @@
 //! trials the drive's status and a hash of y), frozen so that the 2 → 3 step can read it
 //! after the live types changed. Public so that tests can read a schema-2 store.
 //!
-//! `AxisConfig`, `NextInput`, `GainSummary`, `ClampSummary`, `ClampTotals`, `Hold`,
-//! `TrialOutcome`, `BestInput` and `ChangeDetector` are still the live types: their layout has
-//! not changed since (`TrialOutcome` only gained a variant at the end). Run summaries and law
-//! states did not change either: they are kept as they are.
+//! The 2 → 3 step writes schema 3's frozen types ([`super::schema_v3`]), which the 3 → 4 step
+//! reads. The configuration is schema 3's ([`AxisConfig3`]); `NextInput`, `GainSummary`,
+//! `ClampSummary`, `ClampTotals`, `Hold`, `TrialOutcome`, `BestInput` and `ChangeDetector` are
+//! still the live types: their layout has not changed since (`TrialOutcome` only gained a
+//! variant at the end). Run summaries and law states did not change either: they are kept as
+//! they are.
 
 use ilc_core::law::change::ChangeDetector;
 use ilc_proto::codec::{decode_value, encode_value};
 use ilc_proto::{
-    AxisConfig, ClampSummary, ClampTotals, GainSummary, Hold, NextInput, TrialOutcome, TrialRecord,
+    ClampSummary, ClampTotals, GainSummary, Hold, NextInput, TrialOutcome, TrialRecord,
 };
 use serde::{Deserialize, Serialize};
 
-use crate::axis::{AxisRecord, BestInput, Stats};
+use super::schema_v3::{AxisConfig3, Record3, Stats3};
+use crate::axis::BestInput;
 use crate::Error;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Record2 {
-    pub config: AxisConfig,
+    pub config: AxisConfig3,
     pub current: NextInput,
     pub stats: Stats2,
 }
@@ -50,15 +53,15 @@ pub struct Trial2 {
     pub outcome: TrialOutcome,
 }
 
-/// A schema-2 axis record as schema 3 stores it: no conflicts counted, no hash of the last
+/// A schema-2 axis record as schema 3 stored it: no conflicts counted, no hash of the last
 /// trial's y (so a report for it is taken as a resend, as schema 2 did).
 pub fn axis_record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
     let old: Record2 = decode_value(bytes)?;
     let s = old.stats;
-    Ok(encode_value(&AxisRecord {
+    Ok(encode_value(&Record3 {
         config: old.config,
         current: old.current,
-        stats: Stats {
+        stats: Stats3 {
             trials_done: s.trials_done,
             last_e_rms: s.last_e_rms,
             best_e_rms: s.best_e_rms,
@@ -76,7 +79,7 @@ pub fn axis_record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
     })?)
 }
 
-/// A schema-2 trial record as schema 3 stores it: no drive status, no hash of y.
+/// A schema-2 trial record as schema 3 (and 4) stores it: no drive status, no hash of y.
 pub fn record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
     let old: Trial2 = decode_value(bytes)?;
     Ok(encode_value(&TrialRecord {
