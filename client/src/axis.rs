@@ -44,9 +44,9 @@ use clap::Args;
 use ilc_core::law::grammar::{self, Context, Family, LawParams, ScheduleKind};
 use ilc_link::Link;
 use ilc_proto::{
-    AxisConfig, AxisStatus, DetectorConfig, Guard, HoldAxis, LawSpec, Limits, Message,
-    HandoverAxis, ReferenceSpec, ResetAxis, ResumeAxis, RunSummary, Runs, RunsRequest, StageBounds, StopRule,
-    SweepEnd,
+    AxisConfig, AxisStatus, DetectorConfig, Guard, HandoverAxis, HoldAxis, LawSpec, Limits,
+    Message, ReferenceSpec, ResetAxis, ResumeAxis, RunSummary, Runs, RunsRequest, StageBounds,
+    StopRule, SweepEnd,
 };
 use serde::Deserialize;
 

@@ -377,7 +377,10 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             println!("{}", axis::resumed_line(&axis::resume(&link, &axis).await?));
         }
         Command::Axis(AxisCommand::Handover { axis, to }) => {
-            println!("{}", axis::handed_over_line(&axis::handover(&link, &axis, &to).await?));
+            println!(
+                "{}",
+                axis::handed_over_line(&axis::handover(&link, &axis, &to).await?)
+            );
         }
         Command::Axis(AxisCommand::Runs { axis, json }) => {
             let runs = axis::runs(&link, &axis).await?;

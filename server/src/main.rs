@@ -121,7 +121,9 @@ async fn serve(cli: Cli) -> anyhow::Result<()> {
             let why = match (owner.is_empty(), serving) {
                 (true, _) => "the record of who serves it is damaged".to_string(),
                 (false, true) => format!("server {owner} serves it"),
-                (false, false) => format!("server {owner} served it and was not seen to release it"),
+                (false, false) => {
+                    format!("server {owner} served it and was not seen to release it")
+                }
             };
             writeln!(out, "ilc-server refused axis {axis}: {why}")?;
         }

@@ -165,8 +165,9 @@ pub struct Owners {
     timeout: Duration,
     state: Arc<Mutex<State>>,
     watch: JoinHandle<()>,
-    /// Where what is remembered of other servers' axes is stored; `None`: kept in memory.
-    committer: Option<Committer>,
+    /// Where what is remembered of other servers' axes is stored; `None`: kept in memory, and
+    /// once stopped (the server's committer ends only when every handle of it is gone).
+    committer: Arc<Mutex<Option<Committer>>>,
 }
 
 #[derive(Default)]
@@ -218,6 +219,7 @@ impl Owners {
             }
         }
         let state = Arc::new(Mutex::new(state));
+        let committer = Arc::new(Mutex::new(committer));
         let subscriber = session
             .liveliness()
             .declare_subscriber(keys.ownership_tokens())
@@ -234,6 +236,7 @@ impl Owners {
                     let put = sample.kind() == SampleKind::Put;
                     let seen = follow(&keys, &name, &state, sample.key_expr().as_str(), put);
                     if let Some((axis, server)) = seen {
+                        let committer = lock(&committer).clone();
                         remember(committer.as_ref(), &axis, Some(server)).await;
                     }
                 }
@@ -439,7 +442,7 @@ impl Owners {
                 | state.unknown_owner.remove(&won.axis).is_some()
         };
         if forget {
-            remember(self.committer.as_ref(), &won.axis, None).await;
+            remember(self.committer().as_ref(), &won.axis, None).await;
         }
         Ok(())
     }
@@ -461,7 +464,7 @@ impl Owners {
                 state.tokens.remove(axis)
             }
         };
-        remember(self.committer.as_ref(), axis, Some(to.to_string())).await;
+        remember(self.committer().as_ref(), axis, Some(to.to_string())).await;
         let served = token.is_some();
         if let Some(token) = token {
             undeclare(token, axis).await;
@@ -477,14 +480,17 @@ impl Owners {
             let mut state = self.lock();
             let forgotten = state.last_owner.remove(axis).is_some()
                 | state.unknown_owner.remove(axis).is_some();
-            let token = state.refused.remove(axis).and_then(|_| state.tokens.remove(axis));
+            let token = state
+                .refused
+                .remove(axis)
+                .and_then(|_| state.tokens.remove(axis));
             (token, forgotten)
         };
         if let Some(token) = token {
             undeclare(token, axis).await;
         }
         if forgotten {
-            remember(self.committer.as_ref(), axis, None).await;
+            remember(self.committer().as_ref(), axis, None).await;
         }
         let deadline = Instant::now() + self.timeout;
         loop {
@@ -519,8 +525,15 @@ impl Owners {
         }
     }
 
+    /// Stops following the tokens and storing what is seen: first thing at shutdown, after
+    /// [`Owners::release`], so that the committer can finish.
     pub fn stop(&self) {
         self.watch.abort();
+        lock(&self.committer).take();
+    }
+
+    fn committer(&self) -> Option<Committer> {
+        lock(&self.committer).clone()
     }
 
     async fn declare_claim(&self, axis: &str) -> Result<LivelinessToken, Error> {
@@ -668,7 +681,8 @@ fn follow(
     let before = state
         .last_owner
         .insert(t.axis.to_string(), t.server.to_string());
-    let new = (before.as_deref() != Some(t.server)).then(|| (t.axis.to_string(), t.server.to_string()));
+    let new =
+        (before.as_deref() != Some(t.server)).then(|| (t.axis.to_string(), t.server.to_string()));
     if state.tokens.contains_key(t.axis) && !state.refused.contains_key(t.axis) {
         // Only servers that could not see each other when they claimed (a network split,
         // or different routers) get here.
@@ -703,8 +717,8 @@ async fn remember(committer: Option<&Committer>, axis: &str, server: Option<Stri
     }
 }
 
-fn lock(state: &Mutex<State>) -> MutexGuard<'_, State> {
-    // Plain maps and tokens: a panic elsewhere cannot leave them inconsistent.
+fn lock<T>(state: &Mutex<T>) -> MutexGuard<'_, T> {
+    // Plain maps, tokens and handles: a panic elsewhere cannot leave them inconsistent.
     state.lock().unwrap_or_else(|p| p.into_inner())
 }
 
@@ -889,7 +903,7 @@ mod tests {
             .await
             .unwrap();
         let started = Instant::now();
-        let started = Owners::start(
+        let second = Owners::start(
             link.session(),
             link.keys(),
             "twin",
@@ -897,7 +911,7 @@ mod tests {
             Vec::new(),
             None,
         );
-        let err = match started.await {
+        let err = match second.await {
             Ok(_) => panic!("a second server named twin started"),
             Err(e) => e,
         };

@@ -357,7 +357,10 @@ impl Registry {
                     stored: axis.stored()?,
                 };
                 self.shared.committer.commit(vec![write]).await?;
-                tracing::info!(axis = axis.id(), "taken over, created from the configuration");
+                tracing::info!(
+                    axis = axis.id(),
+                    "taken over, created from the configuration"
+                );
                 self.insert(axis);
             }
         }

@@ -153,7 +153,10 @@ impl Server {
     /// The axes of this server's file or store that another server serves, each with that
     /// server's name, by axis id.
     pub fn refused(&self) -> Vec<(String, String)> {
-        self.refusals().into_iter().map(|(a, o, _)| (a, o)).collect()
+        self.refusals()
+            .into_iter()
+            .map(|(a, o, _)| (a, o))
+            .collect()
     }
 
     /// [`Server::refused`], each with whether its owner serves it now (`false`: it is
@@ -179,6 +182,7 @@ impl Server {
     /// undeclares everything and closes the session.
     pub async fn shutdown(self) -> Result<(), Error> {
         self.owners.release().await;
+        self.owners.stop();
         let _ = self.stop.send(true);
         for task in self.front {
             let _ = task.await;
@@ -192,7 +196,6 @@ impl Server {
             .map_err(|e| Error::Storage(e.to_string()))?
             .map_err(|_| Error::Storage("the committer thread panicked".into()))?;
         self.presence_task.abort();
-        self.owners.stop();
         self.token
             .undeclare()
             .await
@@ -225,12 +228,12 @@ async fn load_axes(
         let mut stored = HashSet::new();
         for (id, loaded) in store.each_axis()? {
             stored.insert(id.clone());
-            let resumed = loaded.and_then(|s| Axis::restore(&s)).map_err(|source| {
-                Error::Resume {
+            let resumed = loaded
+                .and_then(|s| Axis::restore(&s))
+                .map_err(|source| Error::Resume {
                     axis: id.clone(),
                     source: Box::new(source),
-                }
-            });
+                });
             let axis = match resumed {
                 Ok(axis) => axis,
                 Err(e) => {

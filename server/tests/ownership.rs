@@ -353,7 +353,10 @@ async fn an_axis_of_a_server_that_is_down_is_taken_on_a_handover() {
         .request(&client.keys().admin(), &Message::from(handover))
         .await
         .unwrap();
-    assert!(matches!(&reply, Message::AxisStatus(s) if s.id == "x"), "{reply:?}");
+    assert!(
+        matches!(&reply, Message::AxisStatus(s) if s.id == "x"),
+        "{reply:?}"
+    );
     assert_eq!(b.axes(), ["x"]);
     client.close().await.unwrap();
     b.shutdown().await.unwrap();

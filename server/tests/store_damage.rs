@@ -13,9 +13,9 @@ use common::plant;
 use ilc_link::{Error as LinkError, Link, LinkConfig};
 use ilc_proto::codec::{decode_value, encode_value};
 use ilc_proto::{
-    AxisConfig, AxisStatus, ErrorCode, HistoryRequest, InputRequest, Limits, Message,
-    NextInput, ReferenceSpec, ResetAxis, RunsRequest, SignalsRequest, StageBounds,
-    StatusRequest, StopRule, SweepEnd,
+    AxisConfig, AxisStatus, ErrorCode, HistoryRequest, InputRequest, Limits, Message, NextInput,
+    ReferenceSpec, ResetAxis, RunsRequest, SignalsRequest, StageBounds, StatusRequest, StopRule,
+    SweepEnd,
 };
 use ilc_server::axis::{Axis, AxisRecord, BestInput, StoredAxis};
 use ilc_server::store::{Store, Write, CHECKSUM_BYTES, DB_FILE};
@@ -68,7 +68,12 @@ macro_rules! flip {
         let txn = db.begin_write().unwrap();
         {
             let mut table = txn.open_table($table).unwrap();
-            let mut value = table.get($key).unwrap().expect("the value is stored").value().to_vec();
+            let mut value = table
+                .get($key)
+                .unwrap()
+                .expect("the value is stored")
+                .value()
+                .to_vec();
             value[CHECKSUM_BYTES + $at] ^= 1;
             table.insert($key, value.as_slice()).unwrap();
         }
@@ -79,7 +84,8 @@ macro_rules! flip {
 /// One trial of `axis`, stored as the server stores it (record, signals, axis).
 fn step(store: &Store, axis: &mut Axis) {
     let report = plant(axis.current());
-    let ilc_server::axis::Outcome::Accepted { record, .. } = axis.handle_report(&report, 1).unwrap()
+    let ilc_server::axis::Outcome::Accepted { record, .. } =
+        axis.handle_report(&report, 1).unwrap()
     else {
         panic!("the trial was not new")
     };
@@ -287,19 +293,29 @@ fn open_damaged(dir: &Path, original: &BTreeMap<String, StoredAxis>, what: &str)
         Ok(axes) => axes,
         Err(e) => {
             let text = ilc_server::chain(&e);
-            assert!(text.contains(&path), "{what}: the refusal names no file: {text}");
+            assert!(
+                text.contains(&path),
+                "{what}: the refusal names no file: {text}"
+            );
             seen.refused_store += 1;
             return seen;
         }
     };
     let ids: Vec<&String> = axes.iter().map(|(id, _)| id).collect();
     for id in original.keys() {
-        assert!(ids.contains(&id), "{what}: axis {id} went missing without a word");
+        assert!(
+            ids.contains(&id),
+            "{what}: axis {id} went missing without a word"
+        );
     }
     for (id, stored) in axes {
         match stored {
             Ok(stored) => {
-                assert_eq!(original.get(&id), Some(&stored), "{what}: axis {id} served changed");
+                assert_eq!(
+                    original.get(&id),
+                    Some(&stored),
+                    "{what}: axis {id} served changed"
+                );
                 let axis = Axis::restore(&stored).unwrap();
                 let envelope = ilc_core::envelope::Envelope::new(&limits()).unwrap();
                 envelope.check(&axis.current().u, None).unwrap();
@@ -331,7 +347,11 @@ fn zeroed_pages_and_flipped_bytes_of_a_real_store_never_serve_a_changed_axis() {
         let mut damaged = bytes.clone();
         damaged[page * 4096..(page + 1) * 4096].fill(0);
         std::fs::write(dir.path().join(DB_FILE), &damaged).unwrap();
-        add(open_damaged(dir.path(), &original, &format!("page {page} zeroed")));
+        add(open_damaged(
+            dir.path(),
+            &original,
+            &format!("page {page} zeroed"),
+        ));
     }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
     for _ in 0..300 {
@@ -340,7 +360,11 @@ fn zeroed_pages_and_flipped_bytes_of_a_real_store_never_serve_a_changed_axis() {
         let at = rng.gen_range(0..damaged.len());
         damaged[at] ^= 1 << rng.gen_range(0..8);
         std::fs::write(dir.path().join(DB_FILE), &damaged).unwrap();
-        add(open_damaged(dir.path(), &original, &format!("byte {at} flipped")));
+        add(open_damaged(
+            dir.path(),
+            &original,
+            &format!("byte {at} flipped"),
+        ));
     }
     eprintln!("{total:?}");
     // The damage reached axis records, which were refused, not served.
@@ -389,7 +413,9 @@ async fn a_server_keeps_a_damaged_axis_out_of_service_and_serves_the_others() {
         }
     }
     let reset = ResetAxis { axis: "c".into() };
-    link.request(&link.keys().admin(), &reset.into()).await.unwrap();
+    link.request(&link.keys().admin(), &reset.into())
+        .await
+        .unwrap();
     link.close().await.unwrap();
     server.shutdown().await.unwrap();
 
@@ -415,7 +441,10 @@ async fn a_server_keeps_a_damaged_axis_out_of_service_and_serves_the_others() {
     for result in [asked, reported] {
         let (code, message) = refusal(result);
         assert_eq!(code, ErrorCode::OutOfService);
-        assert!(message.contains("axis \"b\" is out of service"), "{message}");
+        assert!(
+            message.contains("axis \"b\" is out of service"),
+            "{message}"
+        );
         assert!(message.contains("table \"axes\""), "{message}");
     }
     assert_eq!(input(&link, "a").await.unwrap().iteration, 3);
@@ -477,7 +506,15 @@ fn forged_store(forge: impl Fn(&mut AxisRecord)) -> tempfile::TempDir {
             forge(&mut record);
             stored.record = encode_value(&record).unwrap();
         }
-        store.commit(&[Write::Axis { id: id.into(), stored }], true).unwrap();
+        store
+            .commit(
+                &[Write::Axis {
+                    id: id.into(),
+                    stored,
+                }],
+                true,
+            )
+            .unwrap();
     }
     dir
 }
@@ -502,15 +539,26 @@ async fn a_restored_input_outside_the_limits_is_never_sent() {
     for (what, forge) in forgeries {
         let dir = forged_store(forge);
         let stored = Store::open(dir.path()).unwrap().axis("b").unwrap().unwrap();
-        let err = Axis::restore(&stored).err().unwrap_or_else(|| panic!("{what}: restored"));
-        assert!(matches!(err, Error::RestoredInput { .. }), "{what}: {err:?}");
-        assert!(err.to_string().contains("breaks the axis's limits"), "{what}: {err}");
+        let err = Axis::restore(&stored)
+            .err()
+            .unwrap_or_else(|| panic!("{what}: restored"));
+        assert!(
+            matches!(err, Error::RestoredInput { .. }),
+            "{what}: {err:?}"
+        );
+        assert!(
+            err.to_string().contains("breaks the axis's limits"),
+            "{what}: {err}"
+        );
 
         let (server, link) = start(dir.path()).await;
         assert_eq!(server.out_of_service(), ["b"], "{what}");
         let (code, message) = refusal(input(&link, "b").await.map(Message::from));
         assert_eq!(code, ErrorCode::OutOfService, "{what}");
-        assert!(message.contains("breaks the axis's limits"), "{what}: {message}");
+        assert!(
+            message.contains("breaks the axis's limits"),
+            "{what}: {message}"
+        );
         assert_eq!(input(&link, "a").await.unwrap().iteration, 1, "{what}");
         link.close().await.unwrap();
         server.shutdown().await.unwrap();

@@ -114,7 +114,10 @@ mod tests {
             }
         }
         let short = unseal("axes", Key::Axis("x"), &stored[..3]).unwrap_err();
-        assert!(short.contains("shorter than its 4-byte checksum"), "{short}");
+        assert!(
+            short.contains("shorter than its 4-byte checksum"),
+            "{short}"
+        );
     }
 
     #[test]

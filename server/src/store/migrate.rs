@@ -281,7 +281,12 @@ fn seal_by_trial(
         };
         after = Some(last.clone());
         for ((id, run, iteration), bytes) in &chunk {
-            seal(def.name(), Key::Trial(id, *run, *iteration), bytes, &mut buf);
+            seal(
+                def.name(),
+                Key::Trial(id, *run, *iteration),
+                bytes,
+                &mut buf,
+            );
             table
                 .insert((id.as_str(), *run, *iteration), buf.as_slice())
                 .map_err(failed(path, format!("write {what}")))?;

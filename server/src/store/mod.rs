@@ -23,8 +23,8 @@
 //! without a word. Durable commits here are therefore two-phase
 //! (`WriteTransaction::set_two_phase_commit`): pages first, fsync, then the header, fsync
 //! again. A primary commit that fails its checksums after that is damage, and redb refuses the
-//! file instead of falling back. The cost is the second fsync per commit (measured in the
-//! store's `two_phase_commit_costs_one_more_fsync` bench test). Every repair redb does on open
+//! file instead of falling back. The cost is a second fsync per durable commit (one commit
+//! carries every trial pending at that moment, see [`crate::committer`]). Every repair redb does on open
 //! is logged ([`Recovery`]), a fall-back to the previous commit (of a file last written by
 //! one-phase commits) at ERROR, and after any repair every record of every table is checked
 //! before the server serves.
@@ -351,8 +351,9 @@ impl Store {
                 let name = self
                     .payload(OWNERS.name(), Key::Axis(&id), bytes.value())
                     .and_then(|p| {
-                        String::from_utf8(p.to_vec())
-                            .map_err(|_| self.damaged(OWNERS.name(), Key::Axis(&id), "is not UTF-8"))
+                        String::from_utf8(p.to_vec()).map_err(|_| {
+                            self.damaged(OWNERS.name(), Key::Axis(&id), "is not UTF-8")
+                        })
                     });
                 out.push((id, name));
             }
@@ -565,9 +566,8 @@ impl Store {
         key: Key<'_>,
         stored: &[u8],
     ) -> Result<T, Error> {
-        decode_value(self.payload(table, key, stored)?).map_err(|source| {
-            self.damaged(table, key, &format!("does not decode ({source})"))
-        })
+        decode_value(self.payload(table, key, stored)?)
+            .map_err(|source| self.damaged(table, key, &format!("does not decode ({source})")))
     }
 
     /// Runs `f` on the open database, opening the file again first if a failed write closed
@@ -579,7 +579,10 @@ impl Store {
             catch_unwind(AssertUnwindSafe(|| f(db))).unwrap_or_else(|panic| {
                 Err(Error::DamagedStore {
                     path: self.path.clone(),
-                    problem: format!("made redb fail while reading it ({})", file::panic_text(&panic)),
+                    problem: format!(
+                        "made redb fail while reading it ({})",
+                        file::panic_text(&panic)
+                    ),
                 })
             })
         };
