@@ -579,9 +579,15 @@ fn a_dirty_store_is_repaired_and_checked_and_a_damaged_last_commit_is_never_drop
     let original = make_store(made.path(), 64);
     let path = made.path().join(DB_FILE);
 
-    // Crashed after a commit: repaired, nothing lost.
+    // Crashed after a commit: repaired, nothing lost. (Crashed before any commit, redb needs
+    // no repair: the allocator state saved at the last clean close still holds.)
     let dirty = {
         let store = Store::open(made.path()).unwrap();
+        let write = Write::Owner {
+            axis: "e".into(),
+            server: Some("shard-y".into()),
+        };
+        store.commit(&[write], true).unwrap();
         let copy = crashed_copy(&path);
         drop(store);
         copy

@@ -647,7 +647,13 @@ fn open_existing(path: &Path) -> Result<(Database, Recovery), Error> {
     } else if recovery.repaired {
         tracing::warn!(path = %path.display(), "redb repaired the state store: no commit lost");
     }
-    migrate::upgrade(&db, path)?;
+    // redb asserts on some damaged pages it meets only now, reading the tables.
+    catch_unwind(AssertUnwindSafe(|| migrate::upgrade(&db, path))).unwrap_or_else(|panic| {
+        Err(Error::DamagedStore {
+            path: path.into(),
+            problem: format!("made redb fail while reading it ({})", file::panic_text(&panic)),
+        })
+    })?;
     Ok((db, recovery))
 }
 
