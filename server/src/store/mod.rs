@@ -605,6 +605,25 @@ impl Store {
     }
 }
 
+impl Drop for Store {
+    /// redb writes its allocator state on close and asserts on some damaged pages then too: a
+    /// panic there is logged, not carried into whoever dropped the store.
+    fn drop(&mut self) {
+        let db = self
+            .db
+            .get_mut()
+            .unwrap_or_else(PoisonError::into_inner)
+            .take();
+        if let Err(panic) = catch_unwind(AssertUnwindSafe(move || drop(db))) {
+            tracing::error!(
+                path = %self.path.display(),
+                "redb failed closing the state store, which is damaged ({})",
+                file::panic_text(&panic)
+            );
+        }
+    }
+}
+
 /// The repair progress redb reports once it has found the last commit damaged and before it
 /// falls back to the previous one (redb 2.6's `Database::do_repair`); a plain repair reports
 /// 0.0, 0.6 and 0.9.
