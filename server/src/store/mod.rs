@@ -670,7 +670,10 @@ fn open_existing(path: &Path) -> Result<(Database, Recovery), Error> {
     catch_unwind(AssertUnwindSafe(|| migrate::upgrade(&db, path))).unwrap_or_else(|panic| {
         Err(Error::DamagedStore {
             path: path.into(),
-            problem: format!("made redb fail while reading it ({})", file::panic_text(&panic)),
+            problem: format!(
+                "made redb fail while reading it ({})",
+                file::panic_text(&panic)
+            ),
         })
     })?;
     Ok((db, recovery))
