@@ -122,7 +122,8 @@ enum Command {
         #[arg(short, long, value_name = "FILE")]
         output: Option<PathBuf>,
     },
-    /// Create, reset, hold, resume or remove an axis, change its limits, or list its runs
+    /// Create, reset, hold, resume, remove or hand over an axis, change its limits, or list its
+    /// runs
     #[command(subcommand)]
     Axis(AxisCommand),
 }
@@ -158,11 +159,22 @@ enum AxisCommand {
     /// Take an axis out of its server and store, archiving its runs (readable by history
     /// --run); refused while its plant is online
     Remove {
+        /// The axis, by id
         #[arg(long)]
         axis: String,
         /// Remove without asking (needed at a terminal)
         #[arg(long)]
         yes: bool,
+    },
+    /// Give an axis to server NAME: every other server leaves it to NAME from now on (the one
+    /// serving it stops), and NAME takes it from its store or its file. NAME must be running
+    Handover {
+        /// The axis, by id
+        #[arg(long)]
+        axis: String,
+        /// The server to serve the axis, by name
+        #[arg(long, value_name = "NAME")]
+        to: String,
     },
     /// One row per run of an axis: the archived ones, then the run in progress
     Runs {
@@ -436,6 +448,12 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 limits::removed_line(&limits::remove(&link, &axis).await?)
             );
         }
+        Command::Axis(AxisCommand::Handover { axis, to }) => {
+            println!(
+                "{}",
+                axis::handed_over_line(&axis::handover(&link, &axis, &to).await?)
+            );
+        }
         Command::Axis(AxisCommand::Runs { axis, json }) => {
             let runs = axis::runs(&link, &axis).await?;
             if json {
@@ -528,6 +546,19 @@ mod tests {
             };
             assert_eq!(parsed_hold, hold, "{verb}");
         }
+        let cli = parse(&[
+            "ilc-client",
+            "axis",
+            "handover",
+            "--axis",
+            "x",
+            "--to",
+            "shard-b",
+        ]);
+        assert!(matches!(
+            cli.command,
+            Command::Axis(AxisCommand::Handover { axis, to }) if axis == "x" && to == "shard-b"
+        ));
         let cli = parse(&["ilc-client", "history", "--axis", "x", "--run", "2"]);
         assert!(matches!(cli.command, Command::History { run: Some(2), .. }));
         let cli = parse(&[

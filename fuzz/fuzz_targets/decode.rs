@@ -54,6 +54,7 @@ fuzz_target!(|data: &[u8]| {
         AxisDefinition,
         SetLimits,
         RemoveAxis,
+        HandoverAxis,
     );
     let Ok(msg) = decoded else {
         assert_eq!(matched, 0, "decode_as accepted what decode refused");

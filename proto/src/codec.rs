@@ -219,6 +219,7 @@ mod tests {
             Message::AxisDefinition(_) => 20,
             Message::SetLimits(_) => 21,
             Message::RemoveAxis(_) => 22,
+            Message::HandoverAxis(_) => 23,
         }
     }
 
@@ -235,7 +236,7 @@ mod tests {
         let samples = samples();
         let mut seen: Vec<u32> = samples.iter().map(variant_index).collect();
         seen.dedup();
-        assert_eq!(seen, (0..=22).collect::<Vec<_>>(), "samples miss a variant");
+        assert_eq!(seen, (0..=23).collect::<Vec<_>>(), "samples miss a variant");
         for msg in &samples {
             let bytes = encode(msg).unwrap();
             let index = variant_index(msg);

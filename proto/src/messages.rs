@@ -101,6 +101,9 @@ pub enum ErrorCode {
     TooManyRuns,
     /// A [`RemoveAxis`] of an axis whose plant is online (its liveliness token is present).
     AxisInUse,
+    /// The axis's stored state is damaged (the message names the record): its server keeps
+    /// it, answers nothing but this, and sends no input.
+    OutOfService,
 }
 
 impl ErrorCode {
@@ -127,6 +130,7 @@ impl ErrorCode {
             ErrorCode::NoSignals => "no-signals",
             ErrorCode::TooManyRuns => "too-many-runs",
             ErrorCode::AxisInUse => "axis-in-use",
+            ErrorCode::OutOfService => "out-of-service",
         }
     }
 }
@@ -398,6 +402,15 @@ pub struct RemoveAxis {
     pub axis: String,
 }
 
+/// Give an axis to server `to` (admin key; every server acts on it): each other server
+/// leaves the axis to `to` from then on, across its restarts, and the one serving it stops;
+/// `to` takes it, from its store or its file. The reply, from `to`, is an [`AxisStatus`].
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HandoverAxis {
+    pub axis: String,
+    pub to: String,
+}
+
 /// Declares [`Message`] with one variant per payload, plus the conversions to and from it.
 macro_rules! messages {
     ($($(#[$doc:meta])* $variant:ident($ty:ty),)*) => {
@@ -485,6 +498,8 @@ messages! {
     SetLimits(SetLimits),
     /// Client → server on the admin key; the reply is [`Runs`].
     RemoveAxis(RemoveAxis),
+    /// Client → server on the admin key.
+    HandoverAxis(HandoverAxis),
 }
 
 impl Message {
@@ -606,6 +621,7 @@ pub(crate) mod tests {
             NoSignals,
             TooManyRuns,
             AxisInUse,
+            OutOfService,
         ]
     }
 }

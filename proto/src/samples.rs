@@ -388,6 +388,11 @@ pub fn messages() -> Vec<Message> {
         }
         .into(),
         RemoveAxis { axis: "x".into() }.into(),
+        HandoverAxis {
+            axis: "x".into(),
+            to: "shard-b".into(),
+        }
+        .into(),
     ]
 }
 

@@ -54,6 +54,7 @@ class ErrorCode(Names):
     NO_SIGNALS = "no-signals"
     TOO_MANY_RUNS = "too-many-runs"
     AXIS_IN_USE = "axis-in-use"
+    OUT_OF_SERVICE = "out-of-service"
 
 
 class TrialOutcome(Names):
@@ -533,6 +534,12 @@ class SetLimits(Message):
 @variant(22)
 class RemoveAxis(Message):
     axis: str = wire(STR)
+
+
+@variant(23)
+class HandoverAxis(Message):
+    axis: str = wire(STR)
+    to: str = wire(STR)
 
 
 def encode(msg: Message) -> bytes:
