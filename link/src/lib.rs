@@ -9,8 +9,8 @@ mod error;
 mod handler;
 mod link;
 pub mod logging;
-pub mod pipe;
 pub mod owner;
+pub mod pipe;
 pub mod security;
 pub mod transport;
 

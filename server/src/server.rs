@@ -342,8 +342,7 @@ async fn claim_axes(
         Err((id, _)) => id.clone(),
     };
     let ids: Vec<String> = axes.iter().map(id_of).collect();
-    let mut axes: HashMap<String, LoadedAxis> =
-        axes.into_iter().map(|a| (id_of(&a), a)).collect();
+    let mut axes: HashMap<String, LoadedAxis> = axes.into_iter().map(|a| (id_of(&a), a)).collect();
     let owners = &registry.owners;
     let mut out = Vec::new();
     // The axes new to the store go in one commit: one fsync, not one per axis (a file of
@@ -460,7 +459,7 @@ mod tests {
         let tight = file("{ u_min = -1.0, u_max = 1.0, max_change_rms = 0.1 }");
         let loaded = load_axes(&store, &tight).await.unwrap();
         assert!(loaded.stored.contains("x") && loaded.changed.contains("x"));
-        let axis = &loaded.axes[0];
+        let axis = loaded.axes[0].as_ref().unwrap();
         assert_eq!(axis.config().limits, tight.axes[0].limits);
         let envelope = Envelope::new(&tight.axes[0].limits).unwrap();
         assert_eq!(envelope.check(&axis.current().u, None), Ok(()));
@@ -473,7 +472,7 @@ mod tests {
         store.commit(&[write], true).unwrap();
         let same = load_axes(&store, &tight).await.unwrap();
         assert!(same.changed.is_empty());
-        assert_eq!(same.axes[0].current(), axis.current());
+        assert_eq!(same.axes[0].as_ref().unwrap().current(), axis.current());
     }
 
     /// An axis removed (its runs archived, its record gone) but still in the file is created
@@ -498,7 +497,7 @@ mod tests {
         let loaded = load_axes(&store, &config).await.unwrap();
         assert!(!loaded.stored.contains("x"));
         assert_eq!(
-            loaded.axes[0].run(),
+            loaded.axes[0].as_ref().unwrap().run(),
             2,
             "run 1's trials would be overwritten"
         );

@@ -28,6 +28,7 @@ fn random_guard(rng: &mut ChaCha8Rng) -> Guard {
     Guard {
         diverge_factor: rng.gen_bool(0.5).then(|| rng.gen_range(1.5..10.0)),
         abort_rms: rng.gen_bool(0.3).then(|| rng.gen_range(0.5..10.0)),
+        gain_drop: None,
     }
 }
 

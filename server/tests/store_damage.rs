@@ -519,9 +519,12 @@ fn forged_store(forge: impl Fn(&mut AxisRecord)) -> tempfile::TempDir {
     dir
 }
 
+/// A change made to a stored axis record, as a forger would.
+type Forgery = Box<dyn Fn(&mut AxisRecord)>;
+
 #[tokio::test(flavor = "multi_thread")]
 async fn a_restored_input_outside_the_limits_is_never_sent() {
-    let forgeries: [(&str, Box<dyn Fn(&mut AxisRecord)>); 5] = [
+    let forgeries: [(&str, Forgery); 5] = [
         ("above u_max", Box::new(|r| r.current.u[10] = 5.5e19)),
         ("not finite", Box::new(|r| r.current.u[20] = -f64::INFINITY)),
         ("slew", Box::new(|r| r.current.u[30] += 1.0)),

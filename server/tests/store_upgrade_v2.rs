@@ -214,6 +214,8 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
                 detector: s.detector,
                 conflicts: 0,
                 last_y_hash: None,
+                // What protocol 5 added: as a fresh axis has them.
+                ..Stats::default()
             },
         };
         assert_eq!(record, expected, "record of {id}");

@@ -46,6 +46,7 @@ impl Plant {
             plant: vec!["ax0".into()],
             viewer: vec![],
             admin: vec![],
+            server: vec![],
             endpoint: "tls/127.0.0.1:7447".into(),
             namespace: ilc_proto::DEFAULT_NAMESPACE.into(),
         })?;
@@ -64,7 +65,10 @@ impl Plant {
         let (mut config, dir) = server_config(scratch, durability, 1, args.n)?;
         if let Some((written, _)) = tls {
             config.link.listen = vec!["tls/127.0.0.1:0".into()];
-            config.link.zenoh_config = Some(written.server_config.clone());
+            let certs::Enforcer::Server(file) = &written.enforcer else {
+                anyhow::bail!("a lab without --server is enforced by its server");
+            };
+            config.link.zenoh_config = Some(file.clone());
         }
         let server = Server::start(config).await?;
         let link = match tls {

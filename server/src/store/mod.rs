@@ -77,6 +77,9 @@ const SIGNALS: TableDefinition<(&str, u64, u64), &[u8]> = TableDefinition::new("
 /// server's memory; history is read rarely and states are written more than read.
 const CACHE_BYTES: usize = 16 << 20;
 
+/// One stored item by its axis id: the item, or what is wrong with its record.
+pub type Entry<T> = (String, Result<T, Error>);
+
 /// File inside the state directory.
 pub const DB_FILE: &str = "ilc-state.redb";
 
@@ -313,7 +316,7 @@ impl Store {
     /// Every stored axis, in id order, each as stored or with the error that takes it out of
     /// service: a record or law state that fails its checksum, or one of the two missing.
     /// Only a table that cannot be read at all fails the whole call.
-    pub fn each_axis(&self) -> Result<Vec<(String, Result<StoredAxis, Error>)>, Error> {
+    pub fn each_axis(&self) -> Result<Vec<Entry<StoredAxis>>, Error> {
         self.with_db(|db| {
             let (axes, laws) = self.axis_tables(db)?;
             let mut ids = self.ids(&axes, "axes")?;
@@ -342,7 +345,7 @@ impl Store {
 
     /// Every axis whose owner this server remembers, each with the server's name or what is
     /// wrong with the record.
-    pub fn owners(&self) -> Result<Vec<(String, Result<String, Error>)>, Error> {
+    pub fn owners(&self) -> Result<Vec<Entry<String>>, Error> {
         self.with_db(|db| {
             let txn = db
                 .begin_read()

@@ -75,7 +75,6 @@ pub fn axis_record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
             detector: s.detector,
             conflicts: 0,
             last_y_hash: None,
-            ..Stats::default()
         },
     })?)
 }
