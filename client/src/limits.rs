@@ -15,6 +15,7 @@ use crate::{connect, Error};
 /// `axis limits`: the flags of `axis create`'s limits and guard, and settings to drop.
 #[derive(Debug, Clone, Args)]
 pub struct LimitsArgs {
+    /// The axis, by id
     #[arg(long)]
     pub axis: String,
     #[command(flatten)]
