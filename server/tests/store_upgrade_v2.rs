@@ -230,6 +230,19 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
             now.as_object_mut().unwrap().remove(key);
             then.as_object_mut().unwrap().remove(key);
         }
+        // Protocol 5's settings, unset on an upgraded axis: the 6989e1b status had none.
+        for (part, key) in [
+            ("limits", "boundary"),
+            ("limits", "u_rest"),
+            ("guard", "gain_drop"),
+        ] {
+            let removed = now[part].as_object_mut().unwrap().remove(key);
+            assert_eq!(
+                removed,
+                Some(serde_json::Value::Null),
+                "{part}.{key} of {id}"
+            );
+        }
         assert_eq!(now, then, "status of {id}");
     }
 
