@@ -250,6 +250,7 @@ struct RunArgs {
     /// First wait before resending an unanswered request; doubles up to --retry-max-ms
     #[arg(long, default_value_t = 100, value_name = "MS")]
     retry_initial_ms: u64,
+    /// Longest wait between resends
     #[arg(long, default_value_t = 5000, value_name = "MS")]
     retry_max_ms: u64,
     #[command(flatten)]
