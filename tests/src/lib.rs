@@ -17,11 +17,15 @@ pub mod python_env;
 /// builds it: the packages' own integration tests make cargo build their binaries, and asking
 /// for exactly that build keeps the feature set, so under `cargo test --workspace` this is a
 /// no-op instead of a second build of every dependency.
+///
+/// The cargo inside runs without the variables cargo sets for a test process
+/// ([`outer_cargo`]): ring's build script reruns when `CARGO_MANIFEST_DIR` changes, so with
+/// them the inner build rebuilt ring, rustls and all of zenoh, and the next outer build did it
+/// again, some 7 minutes each way on two cores.
 pub fn binary(name: &str) -> PathBuf {
     static BUILT: OnceLock<PathBuf> = OnceLock::new();
     let dir = BUILT.get_or_init(|| {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
+        let status = outer_cargo()
             .args(["test", "--workspace", "--no-run", "--quiet"])
             .current_dir(workspace_root())
             .status()
@@ -30,6 +34,33 @@ pub fn binary(name: &str) -> PathBuf {
         target_dir().join("debug")
     });
     dir.join(name)
+}
+
+/// `cargo` with the environment of the cargo that started this test, not the variables it
+/// set for the test itself (the package's `CARGO_MANIFEST_DIR`, `CARGO_PKG_*`, …), which
+/// build scripts may watch.
+pub fn outer_cargo() -> Command {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut cmd = Command::new(cargo);
+    for (key, _) in std::env::vars_os() {
+        let Some(key) = key.to_str() else { continue };
+        let set_for_the_test = matches!(
+            key,
+            "CARGO_MANIFEST_DIR"
+                | "CARGO_MANIFEST_PATH"
+                | "CARGO_CRATE_NAME"
+                | "CARGO_BIN_NAME"
+                | "CARGO_PRIMARY_PACKAGE"
+                | "CARGO_TARGET_TMPDIR"
+                | "CARGO_RUSTC_CURRENT_DIR"
+                | "OUT_DIR"
+        ) || key.starts_with("CARGO_PKG_")
+            || key.starts_with("CARGO_BIN_EXE_");
+        if set_for_the_test {
+            cmd.env_remove(key);
+        }
+    }
+    cmd
 }
 
 pub fn workspace_root() -> PathBuf {

@@ -4,10 +4,10 @@
 //! again with everything above it: zenoh and its 300-odd crates, minutes on two cores. So every
 //! package in zenoh's dependency closure must have the same features in each binary's own
 //! build as in the workspace's test build; workspace-hack/Cargo.toml evens them out. This reads
-//! cargo's own resolution (`cargo tree`), which is what a build would compile.
+//! cargo's own resolution (`cargo tree`), which is what a build would compile; and then asks
+//! cargo itself, running the README's next commands after the test build.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::process::Command;
 
 /// The binaries the README runs by `cargo run -p`/`cargo install --path`, each with zenoh.
 const BINARIES: [&str; 5] = [
@@ -20,8 +20,7 @@ const BINARIES: [&str; 5] = [
 
 /// `cargo tree ARGS` with one `name version [features]` line per package, no duplicates.
 fn tree(args: &[&str]) -> String {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let out = Command::new(cargo)
+    let out = ilc_tests::outer_cargo()
         .arg("tree")
         .args(args)
         .args(["--locked", "--prefix", "none", "-f", "{p} [{f}]"])
@@ -83,6 +82,41 @@ fn each_binary_builds_zenoh_with_the_features_of_the_test_build() {
             "`cargo build -p {binary}` would compile these again with other features than \
              `cargo test --workspace` (add them to workspace-hack/Cargo.toml):\n{}",
             differ.join("\n")
+        );
+    }
+}
+
+/// The `zenoh*` crates that `cargo ARGS -v` compiled (rather than found fresh).
+fn zenoh_compiled_by(args: &[&str]) -> Vec<String> {
+    let out = ilc_tests::outer_cargo()
+        .args(args)
+        .arg("-v")
+        .current_dir(ilc_tests::workspace_root())
+        .output()
+        .expect("cargo starts");
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "cargo {args:?}: {log}");
+    log.lines()
+        .filter_map(|l| l.trim_start().strip_prefix("Compiling "))
+        .filter(|krate| krate.starts_with("zenoh"))
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn the_readmes_next_cargo_commands_compile_no_zenoh_crate_again() {
+    // The test build, as `cargo test --workspace` made it.
+    ilc_tests::binary("ilc-server");
+    for args in [
+        &["test", "--workspace", "--no-run"][..],
+        &["build", "-p", "ilc-server"],
+        &["build", "-p", "ilc-plant-sim"],
+    ] {
+        let compiled = zenoh_compiled_by(args);
+        assert!(
+            compiled.is_empty(),
+            "`cargo {}` after the test build compiled {compiled:?} again",
+            args.join(" ")
         );
     }
 }
