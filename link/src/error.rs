@@ -3,6 +3,27 @@
 use ilc_proto::{ErrorCode, ProtoError};
 use thiserror::Error;
 
+/// How a request ended without a reply.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unanswered {
+    /// Zenoh's own timeout ended it.
+    TimedOut { timeout_ms: u128 },
+    /// Zenoh closed it with no reply long before the timeout.
+    Closed { after_ms: u128 },
+}
+
+impl std::fmt::Display for Unanswered {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Unanswered::TimedOut { timeout_ms } => write!(f, "none within {timeout_ms} ms"),
+            Unanswered::Closed { after_ms } => write!(
+                f,
+                "closed unanswered after {after_ms} ms, as when nothing reachable serves the key"
+            ),
+        }
+    }
+}
+
 #[derive(Debug, Error)]
 pub enum Error {
     /// The link configuration cannot work (bad namespace, bad endpoint, bad Zenoh key).
@@ -21,12 +42,14 @@ pub enum Error {
         listen: Vec<String>,
         reason: String,
     },
-    /// Nobody answered a request in time.
-    #[error("no reply on {key} within {timeout_ms} ms (endpoints {endpoints:?}); is the server running?")]
+    /// Nobody answered a request: it timed out, or Zenoh closed it unanswered at once
+    /// because nothing reachable serves the key (no route yet, or a router with no server
+    /// behind it).
+    #[error("no reply on {key}: {ended} (endpoints {endpoints:?}); is the server running?")]
     NoReply {
         key: String,
         endpoints: Vec<String>,
-        timeout_ms: u128,
+        ended: Unanswered,
     },
     /// The query was closed with no reply long before the timeout while the server of its key
     /// was visible (the owner token `<ns>/owner/axis/<id>/*` of a per-axis key, otherwise a
@@ -72,12 +95,46 @@ pub enum Error {
 }
 
 impl Error {
-    pub(crate) fn zenoh(what: impl Into<String>, err: impl std::fmt::Display) -> Self {
+    /// A Zenoh call's failure, its text without Zenoh's source locations ([`zenoh_reason`]).
+    pub fn zenoh(what: impl Into<String>, err: impl std::fmt::Display) -> Self {
         Error::Zenoh {
             what: what.into(),
-            reason: err.to_string(),
+            reason: zenoh_reason(err),
         }
     }
+}
+
+/// A Zenoh error's text without the `at …/orchestrator.rs:388.` that Zenoh appends to each
+/// cause: where in Zenoh's source it was raised says nothing to a user.
+pub fn zenoh_reason(err: impl std::fmt::Display) -> String {
+    let text = err.to_string();
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text.as_str();
+    while let Some(at) = rest.find(" at ") {
+        let after = &rest[at + 4..];
+        let token = &after[..after.find(' ').unwrap_or(after.len())];
+        out.push_str(&rest[..at]);
+        if is_source_location(token) {
+            // Keep the sentence's full stop, drop the location.
+            if token.ends_with('.') && !out.ends_with(['.', '!', '?']) {
+                out.push('.');
+            }
+        } else {
+            out.push_str(" at ");
+            out.push_str(token);
+        }
+        rest = &after[token.len()..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// `path/file.rs:123` with an optional trailing full stop.
+fn is_source_location(token: &str) -> bool {
+    let token = token.strip_suffix('.').unwrap_or(token);
+    token
+        .rsplit_once(".rs:")
+        .is_some_and(|(_, line)| !line.is_empty() && line.bytes().all(|b| b.is_ascii_digit()))
 }
 
 impl From<ProtoError> for Error {
@@ -90,5 +147,22 @@ impl From<ProtoError> for Error {
             },
             other => Error::Proto(other),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zenoh_source_locations_are_dropped_and_the_rest_kept() {
+        assert_eq!(
+            zenoh_reason(
+                "Timeout! at /root/.cargo/registry/src/index/zenoh-1.10.2/src/net/runtime/orchestrator.rs:388. - Caused by refused at tcp/127.0.0.1:7447"
+            ),
+            "Timeout! - Caused by refused at tcp/127.0.0.1:7447"
+        );
+        assert_eq!(zenoh_reason("no route at all"), "no route at all");
+        assert_eq!(zenoh_reason("bad at x.rs:12"), "bad");
     }
 }

@@ -5,17 +5,19 @@
 
 mod args;
 mod config;
+mod denials;
 mod error;
 mod handler;
 mod link;
 pub mod logging;
 pub mod owner;
 pub mod pipe;
+mod reach;
 pub mod security;
 pub mod transport;
 
 pub use args::{parse_cfg, undescribed, LinkArgs};
 pub use config::{Exposure, LinkConfig, Mode, DEFAULT_TIMEOUT};
-pub use error::Error;
+pub use error::{zenoh_reason, Error, Unanswered};
 pub use handler::{QuietFifo, QuietUnbounded};
 pub use link::Link;

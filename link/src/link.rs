@@ -11,7 +11,7 @@ use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::Wait;
 
 use crate::config::{Exposure, LinkConfig, Mode};
-use crate::error::Error;
+use crate::error::{Error, Unanswered};
 use crate::handler::QuietFifo;
 use crate::owner::Owners;
 
@@ -56,11 +56,21 @@ impl Link {
             config.connect = crate::security::endpoints_in_use(&zenoh_config, "connect/endpoints");
         }
         tracing::debug!(mode = config.mode.as_str(), connect = ?config.connect, listen = ?config.listen, "opening zenoh session");
+        if config.mode == Mode::Client {
+            if let Some(reason) = crate::reach::all_refused(&config.connect).await {
+                return Err(Error::Open {
+                    mode: config.mode.as_str(),
+                    connect: config.connect.clone(),
+                    listen: config.listen.clone(),
+                    reason,
+                });
+            }
+        }
         let session = zenoh::open(zenoh_config).await.map_err(|e| Error::Open {
             mode: config.mode.as_str(),
             connect: config.connect.clone(),
             listen: config.listen.clone(),
-            reason: e.to_string(),
+            reason: crate::error::zenoh_reason(e),
         })?;
         Ok(Link {
             session,
@@ -111,12 +121,63 @@ impl Link {
     }
 
     /// The first reply, of the owner of `owner_of` if given.
+    ///
+    /// A query closed unanswered at once, with the key's server visible, is sent once more
+    /// before it is called a denial: a router's denial repeats, while a query sent in the
+    /// moment a dropped link was being re-established (the route not yet back, the server's
+    /// tokens already seen) is answered the second time.
     async fn first_reply(
         &self,
         key: &str,
         msg: &Message,
         owner_of: Option<&str>,
     ) -> Result<Message, Error> {
+        let mut sent_again = false;
+        loop {
+            let sent = tokio::time::Instant::now();
+            let closed = match self.attempt(key, msg, owner_of).await? {
+                Attempt::Answered(reply) => return Ok(reply),
+                Attempt::Unanswered { closed } => closed,
+            };
+            let after = sent.elapsed();
+            if !closed {
+                return Err(self.no_reply(key, self.timed_out()));
+            }
+            let unanswered = Unanswered::Closed {
+                after_ms: after.as_millis(),
+            };
+            if after >= self.config.timeout / DENIED_FRACTION {
+                return Err(self.no_reply(key, unanswered));
+            }
+            // A router with no server behind it (one restarting, say) closes the query just
+            // as fast; only with the key's server up is it a denial, and a plant retries a
+            // no-reply but stops at a denial.
+            if !self.server_visible(key).await {
+                return Err(self.no_reply(key, unanswered));
+            }
+            if sent_again {
+                return Err(Error::Denied {
+                    key: key.to_string(),
+                    after_ms: after.as_millis(),
+                    timeout_ms: self.config.timeout.as_millis(),
+                });
+            }
+            tracing::debug!(
+                key,
+                "query closed unanswered with its server visible: sending it once more"
+            );
+            sent_again = true;
+        }
+    }
+
+    /// One query: its first reply (of the owner of `owner_of` if given), or how it ended
+    /// without one.
+    async fn attempt(
+        &self,
+        key: &str,
+        msg: &Message,
+        owner_of: Option<&str>,
+    ) -> Result<Attempt, Error> {
         let sent = tokio::time::Instant::now();
         let replies = self.query(key, msg, QueryTarget::BestMatching).await?;
         let deadline = sent + self.config.timeout + CHANNEL_GRACE;
@@ -134,36 +195,23 @@ impl Link {
                 break false;
             }
             let Some(axis) = owner_of else {
-                return decode_reply(reply);
+                return decode_reply(reply).map(Attempt::Answered);
             };
             match self.admit(axis, &reply).await {
-                Ok(()) => return decode_reply(reply),
+                Ok(()) => return decode_reply(reply).map(Attempt::Answered),
                 Err(reason) => {
                     tracing::warn!(axis, key, %reason, "dropping a reply that does not come from the axis's owner");
                     dropped = Some(reason);
                 }
             }
         };
-        if let Some(reason) = dropped {
-            return Err(Error::NotOwner {
+        match dropped {
+            Some(reason) => Err(Error::NotOwner {
                 key: key.to_string(),
                 reason,
-            });
+            }),
+            None => Ok(Attempt::Unanswered { closed }),
         }
-        if closed && sent.elapsed() < self.config.timeout / DENIED_FRACTION {
-            let after_ms = sent.elapsed().as_millis();
-            // A router with no server behind it (one restarting, say) closes the query just
-            // as fast; only with the key's server up is it a denial, and a plant retries a
-            // no-reply but stops at a denial.
-            if self.server_visible(key).await {
-                return Err(Error::Denied {
-                    key: key.to_string(),
-                    after_ms,
-                    timeout_ms: self.config.timeout.as_millis(),
-                });
-            }
-        }
-        Err(self.no_reply(key))
     }
 
     /// Whether `reply` to a request on `axis` may be taken: where the link can tell, only
@@ -281,7 +329,13 @@ impl Link {
         false
     }
 
-    fn no_reply(&self, key: &str) -> Error {
+    fn timed_out(&self) -> Unanswered {
+        Unanswered::TimedOut {
+            timeout_ms: self.config.timeout.as_millis(),
+        }
+    }
+
+    fn no_reply(&self, key: &str, ended: Unanswered) -> Error {
         let endpoints = if self.config.connect.is_empty() {
             self.config.listen.clone()
         } else {
@@ -290,7 +344,7 @@ impl Link {
         Error::NoReply {
             key: key.to_string(),
             endpoints,
-            timeout_ms: self.config.timeout.as_millis(),
+            ended,
         }
     }
 
@@ -301,6 +355,15 @@ impl Link {
             .await
             .map_err(|e| Error::zenoh("close the session", e))
     }
+}
+
+/// How one query ended.
+enum Attempt {
+    Answered(Message),
+    /// No reply taken; `closed` when Zenoh closed the query rather than it timing out.
+    Unanswered {
+        closed: bool,
+    },
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -366,7 +429,7 @@ fn zenoh_config(config: &LinkConfig) -> Result<zenoh::Config, Error> {
     let mut z = match &config.zenoh_config {
         Some(path) => zenoh::Config::from_file(path).map_err(|e| Error::ZenohFile {
             path: path.display().to_string(),
-            reason: e.to_string(),
+            reason: crate::error::zenoh_reason(e),
         })?,
         None => {
             let mut z = zenoh::Config::default();

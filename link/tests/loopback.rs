@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use ilc_link::{Error, Link, LinkConfig};
+use ilc_link::{Error, Link, LinkConfig, Unanswered};
 use ilc_proto::{codec, ErrorCode, ErrorReply, InputRequest, Message, NextInput};
 
 fn short(mut config: LinkConfig) -> LinkConfig {
@@ -134,7 +134,11 @@ async fn a_query_closed_at_once_with_no_server_up_is_no_reply() {
     let key = client.keys().status("a1");
     let msg = Message::from(InputRequest { axis: "a1".into() });
     match client.request(&key, &msg).await {
-        Err(Error::NoReply { key: k, .. }) => assert_eq!(k, key),
+        Err(Error::NoReply { key: k, ended, .. }) => {
+            assert_eq!(k, key);
+            assert!(matches!(ended, Unanswered::Closed { .. }), "{ended:?}");
+            assert!(ended.to_string().contains("closed unanswered"), "{ended}");
+        }
         other => panic!("expected NoReply, got {other:?}"),
     }
     client.close().await.unwrap();
@@ -166,10 +170,13 @@ async fn a_queryable_that_never_answers_is_no_reply_naming_the_key() {
     let msg = Message::from(InputRequest { axis: "a1".into() });
     match client.request(&key, &msg).await {
         Err(Error::NoReply {
-            key: k, endpoints, ..
+            key: k,
+            endpoints,
+            ended,
         }) => {
             assert_eq!(k, key);
             assert_eq!(endpoints, vec![endpoint]);
+            assert!(matches!(ended, Unanswered::TimedOut { .. }), "{ended:?}");
         }
         other => panic!("expected NoReply, got {other:?}"),
     }
@@ -187,9 +194,19 @@ async fn client_to_a_dead_endpoint_fails_naming_it() {
         .unwrap()
         .port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    match Link::open(short(LinkConfig::client(endpoint.clone()))).await {
+    // A refused connection is told at once, not after the connect timeout.
+    let mut config = LinkConfig::client(endpoint.clone());
+    config.timeout = Duration::from_secs(30);
+    let started = std::time::Instant::now();
+    match Link::open(config).await {
         Err(err @ Error::Open { .. }) => {
             assert!(err.to_string().contains(&endpoint), "{err}");
+            assert!(err.to_string().contains("connection refused"), "{err}");
+            assert!(
+                started.elapsed() < Duration::from_secs(10),
+                "refused only after {:?}",
+                started.elapsed()
+            );
         }
         Err(other) => panic!("expected Error::Open, got {other}"),
         Ok(_) => panic!("a client opened with nothing listening on {endpoint}"),
