@@ -4,7 +4,11 @@ use std::ffi::OsString;
 use std::io::IsTerminal;
 
 use tracing::Level;
-use tracing_subscriber::EnvFilter;
+use tracing_subscriber::layer::SubscriberExt;
+use tracing_subscriber::util::SubscriberInitExt;
+use tracing_subscriber::{EnvFilter, Layer};
+
+use crate::denials::Denials;
 
 /// Zenoh logs a routine "Gossip is disabled" warning at every peer start; at error level by
 /// default, a zenoh line in the log always means trouble.
@@ -19,27 +23,38 @@ const ZENOH_DEFAULT: &str = "zenoh=error";
 /// (`hat/client/token.rs`) finds no token 0, logs this ERROR, and then undeclares by the key
 /// anyway, so nothing is lost. An `ilc-client watch` started while plants run prints it once
 /// for every plant that stops later.
-const ZENOH_FALSE_ALARMS: &str = "zenoh::net::routing::hat::client::token=off";
+///
+/// The same ERROR at a peer or router that enforces access control (`hat/peer`,
+/// `hat/broker`): a session whose token declaration was denied undeclares it later, and the
+/// enforcer, which never registered it, finds nothing to remove. The denial itself is logged
+/// at INFO ([`crate::denials`]). These are those modules' only ERROR lines.
+const ZENOH_FALSE_ALARMS: &str = "zenoh::net::routing::hat::client::token=off,\
+                                  zenoh::net::routing::hat::peer::token=off,\
+                                  zenoh::net::routing::hat::broker::token=off";
 
 /// Installs the global subscriber for a binary: `RUST_LOG` if it parses, otherwise
 /// `default_level` with zenoh at error level; ANSI colours only when stderr is a terminal
 /// (and `NO_COLOR` is not set), so piped or redirected logs stay plain text.
 ///
-/// A closed stdout ends the binary quietly ([`crate::pipe`]).
+/// Access-control denials are logged at INFO ([`crate::denials`]). A closed stdout ends the
+/// binary quietly ([`crate::pipe`]).
 ///
 /// Panics if a global subscriber is already installed (call it once, first thing in `main`).
 pub fn init(default_level: Level) {
     crate::pipe::quiet_on_closed_stdout();
-    tracing_subscriber::fmt()
-        .with_env_filter(filter(
-            default_level,
-            std::env::var("RUST_LOG").ok().as_deref(),
-        ))
+    let log = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
         .with_ansi(use_ansi(
             std::io::stderr().is_terminal(),
             std::env::var_os("NO_COLOR"),
         ))
+        .with_filter(filter(
+            default_level,
+            std::env::var("RUST_LOG").ok().as_deref(),
+        ));
+    tracing_subscriber::registry()
+        .with(log)
+        .with(Denials.with_filter(Denials::filter()))
         .init();
 }
 
@@ -78,7 +93,9 @@ mod tests {
             directives(filter(Level::WARN, None)),
             [
                 "warn",
+                "zenoh::net::routing::hat::broker::token=off",
                 "zenoh::net::routing::hat::client::token=off",
+                "zenoh::net::routing::hat::peer::token=off",
                 "zenoh=error"
             ]
         );
@@ -87,7 +104,9 @@ mod tests {
             directives(filter(Level::INFO, Some("info,zenoh=loud"))),
             [
                 "info",
+                "zenoh::net::routing::hat::broker::token=off",
                 "zenoh::net::routing::hat::client::token=off",
+                "zenoh::net::routing::hat::peer::token=off",
                 "zenoh=error"
             ]
         );
@@ -97,14 +116,24 @@ mod tests {
     fn rust_log_wins_except_for_the_false_alarm_unless_it_names_it() {
         assert_eq!(
             directives(filter(Level::INFO, Some("debug"))),
-            ["debug", "zenoh::net::routing::hat::client::token=off"]
+            [
+                "debug",
+                "zenoh::net::routing::hat::broker::token=off",
+                "zenoh::net::routing::hat::client::token=off",
+                "zenoh::net::routing::hat::peer::token=off"
+            ]
         );
         assert_eq!(
             directives(filter(
                 Level::INFO,
                 Some("info,zenoh::net::routing::hat::client::token=error")
             )),
-            ["info", "zenoh::net::routing::hat::client::token=error"]
+            [
+                "info",
+                "zenoh::net::routing::hat::broker::token=off",
+                "zenoh::net::routing::hat::client::token=error",
+                "zenoh::net::routing::hat::peer::token=off"
+            ]
         );
     }
 
