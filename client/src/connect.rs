@@ -65,10 +65,7 @@ async fn visible(link: &Link, key: &str) -> Result<bool, Error> {
         // The first server found is enough; replies from any other go nowhere.
         .with(QuietFifo)
         .await
-        .map_err(|e| ilc_link::Error::Zenoh {
-            what: format!("query liveliness {key}"),
-            reason: e.to_string(),
-        })?;
+        .map_err(|e| ilc_link::Error::zenoh(format!("query liveliness {key}"), e))?;
     // The channel closes when the query completes; a grace bounds the wait regardless.
     let deadline = tokio::time::Instant::now() + timeout + Duration::from_millis(200);
     while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {

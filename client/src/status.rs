@@ -186,10 +186,7 @@ async fn liveliness(link: &Link, key_expr: &str) -> Result<Vec<String>, Error> {
         .timeout(timeout)
         .with(QuietFifo)
         .await
-        .map_err(|e| ilc_link::Error::Zenoh {
-            what: format!("query liveliness {key_expr}"),
-            reason: e.to_string(),
-        })?;
+        .map_err(|e| ilc_link::Error::zenoh(format!("query liveliness {key_expr}"), e))?;
     let deadline = tokio::time::Instant::now() + timeout + std::time::Duration::from_millis(200);
     let mut keys = Vec::new();
     while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {

@@ -20,14 +20,8 @@ pub async fn run(link: &Link, axis: Option<&str>, count: Option<u64>) -> Result<
     if let Some(axis) = axis {
         ilc_proto::validate_axis_id(axis).map_err(|e| Error::Input(e.to_string()))?;
     }
-    let zenoh_err = |what: String| {
-        move |e: zenoh::Error| {
-            Error::Link(ilc_link::Error::Zenoh {
-                what,
-                reason: e.to_string(),
-            })
-        }
-    };
+    let zenoh_err =
+        |what: String| move |e: zenoh::Error| Error::Link(ilc_link::Error::zenoh(what, e));
     let progress_key = axis.map_or_else(|| keys.progress_all(), |a| keys.progress(a));
     let plant_key = axis.map_or_else(|| keys.plant_tokens(), |a| keys.plant_token(a));
     // Both stop receiving while samples may still arrive: at --count, Ctrl-C, or when the

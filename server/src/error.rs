@@ -280,3 +280,8 @@ pub fn chain(err: &dyn std::error::Error) -> String {
     }
     message
 }
+
+/// A failed Zenoh call of the server's own, as the link's error.
+pub(crate) fn zenoh_err(what: &str, e: impl std::fmt::Display) -> Error {
+    Error::Link(ilc_link::Error::zenoh(what, e))
+}

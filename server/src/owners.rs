@@ -70,6 +70,7 @@ use zenoh::liveliness::LivelinessToken;
 use zenoh::sample::SampleKind;
 
 use crate::committer::Committer;
+use crate::error::zenoh_err;
 use crate::store::Write;
 use crate::Error;
 
@@ -737,13 +738,6 @@ async fn undeclare(token: LivelinessToken, axis: &str) {
     if let Err(e) = token.undeclare().await {
         tracing::warn!(axis, "undeclaring an ownership token: {e}");
     }
-}
-
-fn zenoh_err(what: &str, e: impl std::fmt::Display) -> Error {
-    Error::Link(ilc_link::Error::Zenoh {
-        what: what.into(),
-        reason: e.to_string(),
-    })
 }
 
 #[cfg(test)]

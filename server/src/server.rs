@@ -15,6 +15,7 @@ use crate::axis::Axis;
 use crate::axis_task::Shared;
 use crate::committer::Committer;
 use crate::config::ServerConfig;
+use crate::error::zenoh_err;
 use crate::learning::LearningPool;
 use crate::owners::{Claimed, Owners};
 use crate::presence::Presence;
@@ -415,13 +416,6 @@ async fn wait_connected(link: &Link) {
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-}
-
-fn zenoh_err(what: &str, e: impl std::fmt::Display) -> Error {
-    Error::Link(ilc_link::Error::Zenoh {
-        what: what.into(),
-        reason: e.to_string(),
-    })
 }
 
 #[cfg(test)]
