@@ -1,6 +1,7 @@
 //! A look at the next input before a real drive gets it: its size, whether it meets the
 //! bridge's limits, and what the server says about clamping and holds. Nothing is driven or
 //! reported, so an operator can check a new axis or new limits without moving the motor.
+//! Figures are printed to six significant digits ([`sig6`]).
 
 use std::fmt;
 use std::path::Path;
@@ -35,6 +36,14 @@ impl DryRun {
 
     pub fn passes(&self) -> bool {
         self.verdict.is_ok()
+    }
+
+    /// Whether any limit was given to check the input against.
+    pub fn checked(&self) -> bool {
+        let l = &self.limits;
+        [l.u_min, l.u_max, l.max_slew, l.max_change_rms]
+            .iter()
+            .any(Option::is_some)
     }
 
     /// The largest |u[k]| and its k; `None` for an empty input.
@@ -81,16 +90,16 @@ impl fmt::Display for DryRun {
             input.u.len()
         )?;
         match self.max_abs() {
-            Some((k, v)) => writeln!(f, "max |u|: {v} at u[{k}]")?,
+            Some((k, v)) => writeln!(f, "max |u|: {} at u[{k}]", sig6(v))?,
             None => writeln!(f, "max |u|: none (no samples)")?,
         }
         match self.max_slew() {
-            Some((k, v)) => writeln!(f, "max slew: {v} from u[{k}] to u[{}]", k + 1)?,
+            Some((k, v)) => writeln!(f, "max slew: {} from u[{k}] to u[{}]", sig6(v), k + 1)?,
             None => writeln!(f, "max slew: none (fewer than two samples)")?,
         }
         match self.rms_change() {
             None => writeln!(f, "rms change from previous: no previous input given")?,
-            Some(Ok(rms)) => writeln!(f, "rms change from previous: {rms}")?,
+            Some(Ok(rms)) => writeln!(f, "rms change from previous: {}", sig6(rms))?,
             Some(Err(len)) => writeln!(
                 f,
                 "rms change from previous: none (the previous input has {len} samples, this one {})",
@@ -98,6 +107,10 @@ impl fmt::Display for DryRun {
             )?,
         }
         match &self.verdict {
+            Ok(()) if !self.checked() => writeln!(
+                f,
+                "limits: no limits checked (give --u-min, --u-max and --max-slew)"
+            )?,
             Ok(()) => writeln!(f, "limits: pass ({})", describe(&self.limits))?,
             Err(violation) => writeln!(f, "limits: violated: {violation}")?,
         }
@@ -109,11 +122,22 @@ impl fmt::Display for DryRun {
             Some(c) => writeln!(
                 f,
                 "server clamp: {} samples moved, max shift {}, rms shift {}",
-                c.samples, c.max_shift, c.rms_shift
+                c.samples,
+                sig6(c.max_shift),
+                sig6(c.rms_shift)
             ),
             None => writeln!(f, "server clamp: none"),
         }
     }
+}
+
+/// `v` rounded to six significant digits, printed in its shortest form (`0.1 + 0.2` as
+/// `0.3`, `1.125` as `1.125`).
+pub fn sig6(v: f64) -> f64 {
+    if !v.is_finite() {
+        return v;
+    }
+    format!("{v:.5e}").parse().unwrap_or(v)
 }
 
 /// The limits that are set, as `u_max = 2, max_slew = 0.5`.
@@ -136,35 +160,82 @@ fn describe(limits: &Limits) -> String {
     }
 }
 
-/// Reads an input from a file of whitespace-separated numbers: one sample per line, or the
-/// bridge's own one-line form; lines starting with `#` are comments (a bridge's state file
-/// starts with one).
+/// Reads an input from a file: `ilc-client export`'s CSV (its `u` column, under a header
+/// line), or whitespace-separated numbers, one sample per line or the bridge's own one-line
+/// form. Lines starting with `#` are comments (a bridge's state file starts with one).
 pub fn read_previous(path: &Path) -> Result<Vec<f64>, Error> {
     let text = std::fs::read_to_string(path).map_err(|source| Error::PreviousRead {
         path: path.to_path_buf(),
         source,
     })?;
+    let bad = |line: usize, reason: String| Error::PreviousContent {
+        path: path.to_path_buf(),
+        line,
+        reason,
+    };
+    let first = text
+        .lines()
+        .find(|l| !l.starts_with('#') && !l.trim().is_empty());
+    if first.is_some_and(|l| l.contains(',')) {
+        return read_csv_column(&text, "u", bad);
+    }
     let mut values = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.starts_with('#') {
             continue;
         }
         for word in line.split_whitespace() {
-            let bad = |reason: String| Error::PreviousContent {
-                path: path.to_path_buf(),
-                line: i + 1,
-                reason,
-            };
-            let v: f64 = word
-                .parse()
-                .map_err(|_| bad(format!("`{word}` is not a number")))?;
-            if !v.is_finite() {
-                return Err(bad(format!("{v} is not a finite number")));
-            }
-            values.push(v);
+            values.push(number(word).map_err(|reason| bad(i + 1, reason))?);
         }
     }
     Ok(values)
+}
+
+/// The column `name` of a CSV text with a header line.
+fn read_csv_column(
+    text: &str,
+    name: &str,
+    bad: impl Fn(usize, String) -> Error,
+) -> Result<Vec<f64>, Error> {
+    let mut reader = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let line_of = |e: &csv::Error| e.position().map_or(0, |p| p.line() as usize);
+    let headers = reader
+        .headers()
+        .map_err(|e| bad(line_of(&e), e.to_string()))?
+        .clone();
+    let Some(column) = headers.iter().position(|h| h == name) else {
+        return Err(bad(
+            1,
+            format!(
+                "a CSV with no `{name}` column (its columns: {})",
+                headers.iter().collect::<Vec<_>>().join(",")
+            ),
+        ));
+    };
+    let mut values = Vec::new();
+    for record in reader.records() {
+        let record = record.map_err(|e| bad(line_of(&e), e.to_string()))?;
+        let line = record.position().map_or(0, |p| p.line() as usize);
+        let field = record
+            .get(column)
+            .ok_or_else(|| bad(line, format!("no `{name}` field")))?;
+        values.push(number(field).map_err(|reason| bad(line, reason))?);
+    }
+    Ok(values)
+}
+
+fn number(word: &str) -> Result<f64, String> {
+    let v: f64 = word
+        .parse()
+        .map_err(|_| format!("`{word}` is not a number"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a finite number"))
+    }
 }
 
 #[cfg(test)]
@@ -300,5 +371,35 @@ mod tests {
         assert!(err.contains("line 1: NaN is not a finite number"), "{err}");
         let err = read_previous(&dir.path().join("missing")).unwrap_err();
         assert!(matches!(err, Error::PreviousRead { .. }), "{err}");
+    }
+
+    #[test]
+    fn exports_csv_is_read_by_its_u_column_and_a_bad_row_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("last.csv");
+        std::fs::write(&path, "k,t_s,u\n0,0,0.5\n1,0.01,-1e-3\n2,0.02,2\n").unwrap();
+        assert_eq!(read_previous(&path).unwrap(), [0.5, -1e-3, 2.0]);
+        std::fs::write(&path, "k,t_s,u\n0,0,0.5\n1,0.01,oops\n").unwrap();
+        let err = read_previous(&path).unwrap_err().to_string();
+        assert!(err.ends_with("line 3: `oops` is not a number"), "{err}");
+        std::fs::write(&path, "k,t_s,y\n0,0,0.5\n").unwrap();
+        let err = read_previous(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("no `u` column (its columns: k,t_s,y)"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn figures_have_six_significant_digits_and_no_limits_is_no_check() {
+        assert_eq!(sig6(0.1 + 0.2).to_string(), "0.3");
+        assert_eq!(sig6(1.23456789).to_string(), "1.23457");
+        assert_eq!(sig6(-2.5e-7).to_string(), "-0.00000025");
+        let envelope = Envelope::new(&Limits::default()).unwrap();
+        let run = DryRun::new(next(vec![0.1 + 0.2]), &envelope, None);
+        assert!(run.passes() && !run.checked());
+        let text = run.to_string();
+        assert!(text.contains("max |u|: 0.3 at u[0]\n"), "{text}");
+        assert!(text.contains("limits: no limits checked"), "{text}");
     }
 }

@@ -83,7 +83,8 @@ struct BridgeArgs {
     /// nothing, report nothing, exit non-zero if it is outside the limits
     #[arg(long)]
     dry_run: bool,
-    /// With --dry-run: the input driven before, one sample per line, for --max-change-rms
+    /// With --dry-run: the input driven before, for --max-change-rms: `ilc-client export`'s
+    /// CSV, or one sample per line
     #[arg(long, value_name = "FILE", requires = "dry_run")]
     previous: Option<PathBuf>,
     // The bridge's own limits are required (issue 17): a real drive gets nothing unchecked.
@@ -372,6 +373,14 @@ async fn dry_run(args: BridgeArgs, envelope: Envelope) -> anyhow::Result<ExitCod
     let report = DryRun::new(input, &envelope, previous);
     print!("{report}");
     Ok(match &report.verdict {
+        Ok(()) if !report.checked() && !args.no_limits => {
+            eprintln!(
+                "error: axis {} trial {}: no limits checked; give the drive's --u-min, --u-max \
+                 and --max-slew, or --no-limits to accept an unchecked input",
+                report.input.axis, report.input.iteration
+            );
+            ExitCode::FAILURE
+        }
         Ok(()) => ExitCode::SUCCESS,
         Err(violation) => {
             eprintln!(

@@ -6,8 +6,8 @@ use std::time::Duration;
 
 use ilc_link::Link;
 use ilc_proto::{
-    validate_axis_id, AxisConfig, AxisDefinition, ConfigRequest, ErrorCode, InputRequest, Message,
-    NextInput, ProtoError, TrialReport,
+    validate_axis_id, AxisConfig, AxisDefinition, ConfigRequest, ErrorCode, Hold, InputRequest,
+    Message, NextInput, ProtoError, TrialReport,
 };
 use tokio::time::{interval, MissedTickBehavior};
 
@@ -60,6 +60,9 @@ pub struct Summary {
     pub last_e_rms: Option<f64>,
     /// Trials the drive reported failed; the server sent each one's input again.
     pub failed: u64,
+    /// Trials driven with a held axis's held input (learning paused), and the last hold.
+    pub held: u64,
+    pub last_hold: Option<Hold>,
 }
 
 impl fmt::Display for Summary {
@@ -75,6 +78,14 @@ impl fmt::Display for Summary {
         }
         if self.failed > 0 {
             write!(f, ", {} failed at the drive", self.failed)?;
+        }
+        if let Some(hold) = &self.last_hold {
+            write!(
+                f,
+                ", {} driven with the held input (axis held: {hold}; learning paused until \
+                 `ilc-client axis resume`)",
+                self.held
+            )?;
         }
         if let Some(e) = self.last_e_rms {
             write!(f, ", last e_rms {e:.6e}")?;
@@ -110,7 +121,7 @@ pub async fn run_axis<D: Drive>(
         .map_err(|e| Error::Liveliness {
             axis: axis.to_string(),
             key: token_key.clone(),
-            reason: e.to_string(),
+            reason: ilc_link::zenoh_reason(e),
         })?;
     let client = AxisClient {
         link,
@@ -126,6 +137,8 @@ pub async fn run_axis<D: Drive>(
         next_iteration: next.iteration,
         last_e_rms: None,
         failed: 0,
+        held: 0,
+        last_hold: None,
     };
     let mut ticker = options.pace.map(|period| {
         let mut ticker = interval(period);
@@ -141,6 +154,13 @@ pub async fn run_axis<D: Drive>(
             ticker.tick().await;
         }
         let iteration = next.iteration;
+        if let Some(hold) = &next.held {
+            if summary.last_hold.as_ref() != Some(hold) {
+                tracing::warn!(axis, trial = iteration, %hold, "the axis is held: driving its held input, learning paused until `ilc-client axis resume`");
+            }
+            summary.held += 1;
+            summary.last_hold = Some(*hold);
+        }
         let (returned, measured) = run_off_reactor(drive.take().expect("drive is back"), next)
             .await
             .map_err(|e| {
@@ -221,7 +241,12 @@ pub async fn run_axis<D: Drive>(
             }
         }
         summary.next_iteration = next.iteration;
-        tracing::info!(axis, trial = iteration, e_rms = ?next.e_rms, "trial reported");
+        tracing::info!(
+            axis,
+            trial = iteration,
+            e_rms = next.e_rms,
+            "trial reported"
+        );
     }
     Ok(summary)
 }

@@ -263,8 +263,13 @@ async fn dry_run_prints_the_statistics_and_exits_by_the_limits_without_driving()
     let dir = tempfile::tempdir().unwrap();
     let marker = dir.path().join("started");
     let exec = format!("touch '{}'; cat", marker.display());
-    let previous = dir.path().join("previous.txt");
-    std::fs::write(&previous, "0.5\n1\n-0.25\n0.25\n").unwrap();
+    // `ilc-client export`'s own CSV.
+    let previous = dir.path().join("last.csv");
+    std::fs::write(
+        &previous,
+        "k,t_s,u\n0,0,0.5\n1,0.001,1\n2,0.002,-0.25\n3,0.003,0.25\n",
+    )
+    .unwrap();
 
     let out = plant_sim(
         &server.endpoint,
@@ -325,6 +330,28 @@ async fn dry_run_prints_the_statistics_and_exits_by_the_limits_without_driving()
         "error: axis x trial 7 would be refused: u[1] = 1 is above u_max = 0.9\n"
     );
 
+    // No limits: nothing was checked, which is a failure unless asked for.
+    let bare = ["bridge", "--axis", "x", "--dry-run"];
+    let out = plant_sim(&server.endpoint, &bare, "off").await;
+    assert_eq!(out.code, Some(1), "{}", out.stderr);
+    assert!(
+        out.stdout.contains("limits: no limits checked"),
+        "{}",
+        out.stdout
+    );
+    assert!(
+        out.stderr.contains("no limits checked") && out.stderr.contains("--no-limits"),
+        "{}",
+        out.stderr
+    );
+    let out = plant_sim(
+        &server.endpoint,
+        &[&bare[..], &["--no-limits"]].concat(),
+        "off",
+    )
+    .await;
+    assert_eq!(out.code, Some(0), "{}", out.stderr);
+
     assert!(!marker.exists(), "the drive program was started");
     let received = server.received.lock().unwrap();
     assert!(
@@ -333,7 +360,7 @@ async fn dry_run_prints_the_statistics_and_exits_by_the_limits_without_driving()
             .all(|m| matches!(m, Message::InputRequest(_))),
         "a dry run sent more than InputRequests: {received:?}"
     );
-    assert_eq!(received.len(), 2);
+    assert_eq!(received.len(), 4);
 }
 
 #[tokio::test(flavor = "multi_thread")]
