@@ -597,7 +597,8 @@ async fn change_hold(
         back_to_stored(axis, shared);
         return Err(e);
     }
-    tracing::warn!(axis = axis.id(), "{event}");
+    // An operator's own hold or resume: news, not a fault (a guard's hold is a warning).
+    tracing::info!(axis = axis.id(), "{event}");
     publish(axis.id(), notice(axis, event), shared).await;
     Ok(status(axis, shared))
 }

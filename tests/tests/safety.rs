@@ -215,13 +215,20 @@ fn hold_resume_and_reset_through_the_client_keep_every_trial() {
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
+        String::from_utf8_lossy(&out.stdout).into_owned()
     };
-    plant("5");
+    let free = plant("5");
+    assert!(!free.contains("held"), "{free}");
     let held = rig.client(&["axis", "hold", "--axis", "c"]).unwrap();
     assert!(held.contains("axis c held"), "{held}");
     assert_eq!(rig.status("c").unwrap()["held"]["trial"], 5);
     // Held trials are recorded, not learned: the input stays.
-    plant("8");
+    let driven = plant("8");
+    // The plant says it drove the held input, and why the axis is held.
+    assert!(
+        driven.contains("3 driven with the held input (axis held: held by hand at trial 5"),
+        "{driven}"
+    );
     let history = rig.client(&["history", "--axis", "c", "--csv"]).unwrap();
     let held_rows = history.lines().filter(|l| l.contains(",held,")).count();
     assert_eq!(held_rows, 3, "{history}");
