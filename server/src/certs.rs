@@ -258,6 +258,8 @@ pub fn write(args: &CertsArgs) -> Result<Written, Error> {
         .canonicalize()
         .map_err(|e| file_error(&args.out, e))?;
     let files = FileSet { dir: out.clone() };
+    // First, so that a `git add .` in a work tree holding the lab never commits a key.
+    files.create(".gitignore", GITIGNORE, false)?;
 
     let ca_key = KeyPair::generate().map_err(cert_error("generate the CA key"))?;
     let mut ca =
@@ -385,6 +387,10 @@ fn tls_host(endpoint: &str) -> Result<String, Error> {
         .ok_or_else(|| Error::Certs(format!("--endpoint {endpoint} is not tls/HOST:PORT")))
 }
 
+/// The output directory's `.gitignore`: every private key, the CA's included.
+const GITIGNORE: &str =
+    "# Written by `ilc-server certs`: private keys stay out of version control.\n*-key.pem\n";
+
 fn json5_file(comment: &str, value: &Value) -> String {
     let body = serde_json::to_string_pretty(value).expect("a JSON value serialises");
     format!("// Written by `ilc-server certs`. {comment}\n{body}\n")
@@ -484,6 +490,8 @@ mod tests {
         for (_, path) in &written.subject_configs {
             zenoh::Config::from_file(path).unwrap();
         }
+        let ignored = std::fs::read_to_string(dir.path().join(".gitignore")).unwrap();
+        assert!(ignored.lines().any(|l| l == "*-key.pem"), "{ignored}");
         // Never over an old lab.
         assert!(matches!(write(&args(dir.path())), Err(Error::File { .. })));
     }

@@ -57,6 +57,18 @@ impl Lab {
         self.rig.start_server_from(cmd).unwrap()
     }
 
+    /// The server, its log into `stderr` (a file).
+    fn start_server_logged(&self, stderr: &Path) -> Proc {
+        let mut sh = Command::new("sh");
+        sh.arg("-c")
+            .arg("exec \"$0\" \"$@\" 2>\"$ILC_TEST_STDERR\"")
+            .arg(binary("ilc-server"))
+            .arg("--zenoh-config")
+            .arg(self.file("server"))
+            .env("ILC_TEST_STDERR", stderr);
+        self.rig.start_server_from(sh).unwrap()
+    }
+
     /// `binary ARGS --zenoh-config FILE-OF-SUBJECT`, with no endpoint: the file has it.
     fn command(&self, binary_name: &str, subject: &str, args: &[&str]) -> Command {
         with_file(binary_name, &self.file(subject), args)
@@ -104,7 +116,8 @@ fn iteration(lab: &Lab, axis: &str) -> u64 {
 #[test]
 fn the_trial_loop_runs_over_mutual_tls_and_a_plant_only_reports_on_its_own_axis() {
     let lab = Lab::new();
-    let server = lab.start_server();
+    let log = lab.rig.dir.path().join("server.log");
+    let server = lab.start_server_logged(&log);
     let plant = Proc::spawn(lab.command(
         "ilc-plant-sim",
         "x",
@@ -133,6 +146,15 @@ fn the_trial_loop_runs_over_mutual_tls_and_a_plant_only_reports_on_its_own_axis(
         "{:?}",
         started.elapsed()
     );
+    // The server tells who was turned away from what, at INFO, without its false alarm.
+    let told = read(&log);
+    assert!(
+        told.lines().any(|l| l.contains(" INFO ")
+            && l.contains("access control denied x to")
+            && l.contains("ilc/axis/y/trial")),
+        "{told}"
+    );
+    assert!(!told.contains("Unknown token"), "{told}");
     // Nor can it reset anything, its own axis included.
     denied(
         &lab.run_as("x", &["axis", "reset", "--axis", "x", "--yes"]),
@@ -668,4 +690,91 @@ fn a_router_open_beyond_loopback_without_authentication_refuses_to_start_unless_
         "{}",
         read(&log)
     );
+}
+
+/// The commands of README.md's `mtls-lab` block, each split into words, comments dropped.
+fn readme_lab_commands() -> Vec<Vec<String>> {
+    const README: &str = include_str!("../../README.md");
+    let marker = "<!-- pinned: mtls-lab -->";
+    let after = &README[README.find(marker).expect("README.md pins its mTLS lab") + marker.len()..];
+    let block = after
+        .split_once("```sh\n")
+        .and_then(|(_, b)| b.split_once("```"))
+        .expect("a sh block follows the marker")
+        .0;
+    block
+        .lines()
+        .filter(|l| !l.trim_start().starts_with('#') && !l.trim().is_empty())
+        .map(|l| {
+            let command = l.split_once(" #").map_or(l, |(c, _)| c);
+            command.split_whitespace().map(str::to_string).collect()
+        })
+        .collect()
+}
+
+#[test]
+fn the_readme_mtls_lab_runs_as_printed_and_keeps_its_keys_out_of_git() {
+    let dir = tempfile::tempdir().unwrap();
+    let git = run(
+        {
+            let mut git = Command::new("git");
+            git.args(["init", "-q"]).current_dir(dir.path());
+            git
+        },
+        WAIT,
+    )
+    .unwrap();
+    assert!(git.status.success(), "git init: {git:?}");
+    let commands = readme_lab_commands();
+    assert_eq!(commands.len(), 6, "{commands:?}");
+    // Port 7447 may be taken here: the README's own way to move the lab.
+    let endpoint = format!("tls/localhost:{}", ilc_tests::free_port());
+    let mut server = None;
+    let mut printed = Vec::new();
+    for words in &commands {
+        let mut cmd = Command::new(binary(&words[0]));
+        cmd.args(&words[1..]).current_dir(dir.path());
+        if words[1] == "certs" {
+            cmd.args(["--endpoint", &endpoint]);
+        }
+        if words[0] == "ilc-server" && words[1] != "certs" {
+            let started = Proc::spawn(cmd).unwrap();
+            started
+                .wait_for_line("ilc-server listening on", WAIT)
+                .unwrap();
+            server = Some(started);
+            continue;
+        }
+        let out = run(cmd, WAIT).unwrap();
+        printed.push(ok(&out));
+    }
+    let [_certs, create, plant, status, reset] = &printed[..] else {
+        panic!("{printed:?}")
+    };
+    assert!(create.contains('x'), "{create}");
+    assert!(plant.contains("axis x: trials 1..=20 done"), "{plant}");
+    let row = status
+        .lines()
+        .find(|l| l.starts_with("x "))
+        .unwrap_or_else(|| panic!("{status}"));
+    assert!(
+        row.split_whitespace().any(|w| w == "20") && row.contains("ag-mfiic"),
+        "{row}"
+    );
+    assert!(reset.contains("now in run 2"), "{reset}");
+    drop(server);
+
+    let untracked = run(
+        {
+            let mut git = Command::new("git");
+            git.args(["status", "--porcelain", "--untracked-files=all"])
+                .current_dir(dir.path());
+            git
+        },
+        WAIT,
+    )
+    .unwrap();
+    let untracked = ok(&untracked);
+    assert!(untracked.contains("lab/ca.pem"), "{untracked}");
+    assert!(!untracked.contains("-key.pem"), "{untracked}");
 }

@@ -9,7 +9,7 @@ and the client's queries.
     h = ilc.history("x", connect="tcp/127.0.0.1:7447"); h.iteration, h.e_rms
 """
 
-from .client import Client, HistoryTable, history, signals, status
+from .client import PRESETS, Client, HistoryTable, chirp, create_axis, history, preset, signals, status
 from .errors import Denied, IlcError, LinkError, NoReply, NotOwner, ServerError, UnexpectedReply, UnsafeInput
 from .keys import DEFAULT_NAMESPACE, Keys, validate_axis_id
 from .link import Link

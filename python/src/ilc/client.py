@@ -10,23 +10,33 @@ from typing import Optional, Sequence, TypeVar
 
 import numpy as np
 
-from .errors import UnexpectedReply
+from .errors import ServerError, UnexpectedReply
 from .keys import validate_axis_id
 from .link import Link
 from .messages import (
     AxisConfig,
     AxisDefinition,
     AxisStatus,
+    Chirp,
     ConfigRequest,
+    Constant,
     CreateAxis,
+    ErrorCode,
     ExportRequest,
+    FrfSpec,
+    GainSpec,
     Guard,
+    Harmonic,
     History,
     HistoryRequest,
     HoldAxis,
+    InversionSpec,
+    LawSpec,
+    LiftedSpec,
     Limits,
     Message,
     NextInput,
+    ReferenceSpec,
     RemoveAxis,
     ResetAxis,
     ResumeAxis,
@@ -186,6 +196,66 @@ class Client:
         """Takes the axis out of its server, archiving its runs; refused (axis-in-use) while
         its plant is online. Returns its runs, readable by :meth:`history` with ``run``."""
         return self._ask(self.keys.admin(), RemoveAxis(axis=validate_axis_id(axis)), Runs).runs
+
+
+#: The presets of ``ilc-client axis create --preset`` (ilc_core's ``law::grammar``), as laws.
+PRESETS = ("mfiic", "nliic", "ag-mfiic", "ag-frf", "ag-lifted")
+
+
+def preset(name: str, *, eps: Optional[float] = None) -> LawSpec:
+    """The law of preset ``name`` with nothing overridden, as the server resolves it; ``nliic``
+    needs its raised-cosine ``eps`` (in |Y(k)|), and only it takes one."""
+    if name == "nliic" and eps is None:
+        raise ValueError("nliic needs its raised-cosine eps (in |Y(k)|)")
+    if name != "nliic" and eps is not None:
+        raise ValueError(f"preset {name} takes no eps")
+    if name == "mfiic":
+        return InversionSpec(name=name, gain=GainSpec(schedule=Constant(c=1.0)))
+    if name == "nliic":
+        return InversionSpec(name=name, gain=GainSpec(schedule=Constant(c=1.0), raised_cosine_eps=float(eps)))
+    if name == "ag-mfiic":
+        return InversionSpec(name=name, gain=GainSpec(schedule=Harmonic()))
+    if name == "ag-frf":
+        return FrfSpec(name=name, gain=GainSpec(schedule=Harmonic()), forgetting=1.0)
+    if name == "ag-lifted":
+        return LiftedSpec(name=name, gain=GainSpec(schedule=Harmonic(), floor=0.01), taps=128, regularisation=1e-3)
+    raise ValueError(f"unknown preset {name!r} (presets: {', '.join(PRESETS)})")
+
+
+def chirp(*, amplitude: float = 1.0, f0: float = 0.0, f1: float = 100.0, n: int = 2000, sample_period: float = 1e-3) -> Chirp:
+    """A chirp reference with the defaults of ``ilc-client axis create``."""
+    return Chirp(amplitude=float(amplitude), f0=float(f0), f1=float(f1), n=int(n), sample_period=float(sample_period))
+
+
+def create_axis(
+    axis: str,
+    *,
+    law: str | LawSpec = "ag-mfiic",
+    reference: Optional[ReferenceSpec] = None,
+    limits: Optional[Limits] = None,
+    guard: Optional[Guard] = None,
+    exist_ok: bool = False,
+    connect=None,
+    **link_options,
+) -> AxisStatus:
+    """Creates ``axis`` on its server: ``law`` a preset name (see :func:`preset`) or a law,
+    ``reference`` the chirp of :func:`chirp` unless given. With ``exist_ok`` an axis of that
+    id already there is kept as it is (its status is returned, whatever it was created with);
+    otherwise that is a :class:`ServerError` ``axis-exists``."""
+    config = AxisConfig(
+        id=validate_axis_id(axis),
+        law=preset(law) if isinstance(law, str) else law,
+        reference=chirp() if reference is None else reference,
+        limits=Limits() if limits is None else limits,
+        guard=Guard() if guard is None else guard,
+    )
+    with Client(connect, **link_options) as c:
+        try:
+            return c.create_axis(config)
+        except ServerError as e:
+            if exist_ok and e.code == ErrorCode.AXIS_EXISTS:
+                return c.status(axis)
+            raise
 
 
 def status(axis: Optional[str] = None, *, connect=None, **link_options) -> AxisStatus | list[AxisStatus]:

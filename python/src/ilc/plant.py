@@ -155,7 +155,9 @@ class Plant:
     """Drives one axis: iterate over it for its trials.
 
     ``until``: stop once that trial number has been reported and answered (absolute, so a
-    restarted plant does not overrun); None runs until the loop is left. ``backoff``: the
+    restarted plant does not overrun); ``trials``: stop after this many trials from wherever
+    the axis is (run again, it drives as many more); neither runs until the loop is left. An
+    axis already past ``until`` runs nothing, which is logged. ``backoff``: the
     first and the longest wait between resends, in seconds. ``limits``: the drive's own
     limits (:class:`ilc.Limits` or a dict), checked on every input before it is yielded;
     ``state_file``: where the last input driven is kept for ``max_change_rms`` (see the module
@@ -169,13 +171,19 @@ class Plant:
         connect: Optional[str | Sequence[str]] = None,
         *,
         until: Optional[int] = None,
+        trials: Optional[int] = None,
         backoff: tuple[float, float] = (0.1, 5.0),
         limits: Optional[Limits | dict] = None,
         state_file=None,
         **link_options,
     ):
         self.axis = validate_axis_id(axis)
+        if until is not None and trials is not None:
+            raise ValueError("give until (a trial number) or trials (a count), not both")
+        if trials is not None and trials < 0:
+            raise ValueError(f"trials must be >= 0, got {trials}")
         self.until = until
+        self.trials = trials
         self.backoff = backoff
         self.limits = None if limits is None else drive_check.as_limits(limits)
         self.state_file = state_file
@@ -224,7 +232,22 @@ class Plant:
             self.reference = reference_mod.samples(self.definition.reference)
             self.reference.setflags(write=False)
             self.sample_period = reference_mod.sample_period(self.definition.reference)
-            while self.until is None or next_input.iteration <= self.until:
+            last = self.until
+            if self.trials is not None:
+                last = next_input.iteration + self.trials - 1
+            elif last is not None and next_input.iteration > last:
+                log.warning(
+                    "axis %s is at trial %d, past until=%d: no trials run (trials=N drives N more)",
+                    self.axis, next_input.iteration, last,
+                )
+            last_hold = None
+            while last is None or next_input.iteration <= last:
+                if next_input.held is not None and next_input.held != last_hold:
+                    log.warning(
+                        "axis %s is held (%s): driving its held input, learning paused until `ilc-client axis resume`",
+                        self.axis, next_input.held,
+                    )
+                last_hold = next_input.held
                 self._check(next_input)
                 trial = Trial(self, next_input)
                 yield trial
