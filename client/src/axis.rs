@@ -57,13 +57,20 @@ use crate::connect;
 use crate::format::{rms, table, utc};
 use crate::Error;
 
+/// `--preset`'s help, its presets from the grammar itself.
+fn preset_help() -> String {
+    format!(
+        "Law preset: {} [default: ag-mfiic]",
+        ilc_core::law::grammar::PRESETS.join(", ")
+    )
+}
+
 /// The law, in the one law grammar (`ilc_core::law::grammar`): a flag per field, the same
 /// names in the `[law]` table of an axis file.
 #[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LawFlags {
-    /// Law preset: mfiic, nliic, ag-mfiic or ag-frf [default: ag-mfiic]
-    #[arg(long, visible_alias = "law", value_name = "PRESET")]
+    #[arg(long, visible_alias = "law", value_name = "PRESET", help = preset_help())]
     pub preset: Option<String>,
     /// The law's name in status and files [default: the preset]
     #[arg(long = "law-name", value_name = "NAME")]

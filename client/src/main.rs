@@ -48,7 +48,7 @@ enum Command {
         /// The axis, by id
         #[arg(long)]
         axis: String,
-        /// First trial [default: 1]
+        /// First trial
         #[arg(long, default_value_t = 1)]
         from: u64,
         /// Last trial [default: the latest]

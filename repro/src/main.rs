@@ -11,11 +11,8 @@ use ilc_repro::{figures, output, study, tables};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Reproduce the paper's study: laws × chirps × noise levels on the simulated linear motor.
-///
-/// With no arguments: eq. 19 in periodic mode, chirps to 100/1000/10000 Hz, A ∈ {0.02, 0.1,
-/// 0.5, 1}, MFIIC, NLIIC (ε = 3·A·√N) and AG-MFIIC, 1000 trials, one seed.
 #[derive(Debug, Parser)]
-#[command(version)]
+#[command(version, long_about = long_about())]
 struct Args {
     /// Folder for mrms.csv, mrms_seeds.csv, rms.csv, gains.csv, the SVG figures and the
     /// scenario.toml that was run.
@@ -34,6 +31,16 @@ struct Args {
     /// ag-lifted.
     #[arg(long, value_delimiter = ',')]
     laws: Option<Vec<String>>,
+}
+
+/// `--help`'s description, its default laws from the paper's scenario itself.
+fn long_about() -> String {
+    format!(
+        "Reproduce the paper's study: laws × chirps × noise levels on the simulated linear \
+         motor.\n\nWith no arguments: eq. 19 in periodic mode, chirps to 100/1000/10000 Hz, \
+         A ∈ {{0.02, 0.1, 0.5, 1}}, the laws {} (nliic with ε = 3·A·√N), 1000 trials, one seed.",
+        ilc_repro::scenario::PAPER_LAWS.join(", ")
+    )
 }
 
 fn main() -> Result<()> {
