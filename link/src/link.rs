@@ -136,7 +136,7 @@ impl Link {
         loop {
             let sent = tokio::time::Instant::now();
             let closed = match self.attempt(key, msg, owner_of).await? {
-                Attempt::Answered(reply) => return Ok(reply),
+                Attempt::Answered(reply) => return Ok(*reply),
                 Attempt::Unanswered { closed } => closed,
             };
             let after = sent.elapsed();
@@ -195,10 +195,10 @@ impl Link {
                 break false;
             }
             let Some(axis) = owner_of else {
-                return decode_reply(reply).map(Attempt::Answered);
+                return decode_reply(reply).map(|m| Attempt::Answered(Box::new(m)));
             };
             match self.admit(axis, &reply).await {
-                Ok(()) => return decode_reply(reply).map(Attempt::Answered),
+                Ok(()) => return decode_reply(reply).map(|m| Attempt::Answered(Box::new(m))),
                 Err(reason) => {
                     tracing::warn!(axis, key, %reason, "dropping a reply that does not come from the axis's owner");
                     dropped = Some(reason);
@@ -359,7 +359,7 @@ impl Link {
 
 /// How one query ended.
 enum Attempt {
-    Answered(Message),
+    Answered(Box<Message>),
     /// No reply taken; `closed` when Zenoh closed the query rather than it timing out.
     Unanswered {
         closed: bool,
