@@ -238,8 +238,9 @@ pub fn render(rows: &[Row], now_ms: u64) -> String {
 }
 
 /// `-` while learning; otherwise what is wrong with whom serves it (server offline, a
-/// duplicate, refused by), then `held`, `held: <reason>`, why it stopped and `CONFLICTS: <n>`
-/// when reports of another plant were refused in this run, `; `-separated.
+/// duplicate, refused by), then `held`, `held: <reason>`, why it stopped, `CONFLICTS: <n>`
+/// when reports of another plant were refused in this run and `limited (u_max, max_slew)`
+/// when the limits have changed every input for the last trials, `; `-separated.
 fn state(row: &Row) -> String {
     let mut notes = Vec::new();
     match &row.status {
@@ -270,6 +271,7 @@ fn state(row: &Row) -> String {
         if s.conflicts > 0 {
             notes.push(format!("CONFLICTS: {}", s.conflicts));
         }
+        notes.extend(s.limited.map(|binding| format!("limited ({binding})")));
     }
     if notes.is_empty() {
         "-".to_string()
@@ -338,6 +340,7 @@ pub(crate) mod tests {
             guard: Guard::default(),
             conflicts: 0,
             server: "main".into(),
+            limited: None,
         }
     }
 
@@ -410,6 +413,15 @@ pub(crate) mod tests {
             "held: aborted: E_rms 6.000e0 > abort_rms 5.000e0; stopped: max trials; CONFLICTS: 2"
         );
         s.conflicts = 0;
+        let mut limited = s.clone();
+        limited.held = None;
+        limited.stopped = None;
+        limited.limited = Some(ilc_proto::Binding {
+            u_max: true,
+            max_slew: true,
+            ..ilc_proto::Binding::default()
+        });
+        assert_eq!(state(&row(limited, &[])), "limited (u_max, max_slew)");
         let last = render(&[row(s, &[])], 0)
             .lines()
             .nth(1)

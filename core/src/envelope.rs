@@ -71,13 +71,18 @@
 
 use std::fmt;
 
-use ilc_proto::{Boundary, ClampSummary, Limits};
+use ilc_proto::{Binding, Boundary, ClampSummary, Limits};
 
 use crate::Error;
 
 /// The trust region's root search stops once the change is within this fraction of c below
 /// it, or the bracket on t is narrower than [`T_TOLERANCE`], or after [`MAX_ROOT_STEPS`].
 const RMS_TOLERANCE: f64 = 1e-12;
+
+/// How near a bound, relative to it (at least 1 absolute unit's worth), an input counts as
+/// sitting on it in [`Envelope::binding`]: wide enough for the projection's rounding and the
+/// trust region's root search, far below any margin an operator would set.
+pub const BINDING_TOLERANCE: f64 = 1e-6;
 const T_TOLERANCE: f64 = 1e-15;
 const MAX_ROOT_STEPS: usize = 100;
 /// The periodic projection's search for u[0] stops once its bracket is within this fraction
@@ -290,6 +295,42 @@ impl Envelope {
     }
 
     /// Whether `u` meets the limits, given the input sent before it (`None` for the first).
+    /// The limits `u` (an input that meets them) sits on, within [`BINDING_TOLERANCE`] of
+    /// each bound: a sample at u_min or u_max, a step at max_slew (across the trial boundary
+    /// too), the change from `previous` at max_change_rms.
+    pub fn binding(&self, u: &[f64], previous: Option<&[f64]>) -> Binding {
+        let near = |value: f64, bound: f64| {
+            (value - bound).abs() <= BINDING_TOLERANCE * bound.abs().max(1.0)
+        };
+        let mut binding = Binding {
+            u_min: self
+                .limits
+                .u_min
+                .is_some_and(|lo| u.iter().any(|&v| near(v, lo))),
+            u_max: self
+                .limits
+                .u_max
+                .is_some_and(|hi| u.iter().any(|&v| near(v, hi))),
+            ..Binding::default()
+        };
+        if let Some(s) = self.limits.max_slew {
+            let steps = u.windows(2).map(|w| w[1] - w[0]);
+            let ends: Vec<f64> = match (self.limits.boundary, u.first(), u.last()) {
+                (Some(Boundary::Periodic), Some(&first), Some(&last)) => vec![first - last],
+                (Some(Boundary::FromRest), Some(&first), Some(&last)) => {
+                    let rest = self.limits.rest().unwrap_or(0.0);
+                    vec![first - rest, rest - last]
+                }
+                _ => Vec::new(),
+            };
+            binding.max_slew = steps.chain(ends).any(|step| near(step.abs(), s));
+        }
+        if let (Some(c), Some(prev)) = (self.limits.max_change_rms, previous) {
+            binding.max_change_rms = prev.len() == u.len() && near(rms_diff(u, prev), c);
+        }
+        binding
+    }
+
     pub fn check(&self, u: &[f64], previous: Option<&[f64]>) -> Result<(), Violation> {
         if let Some(index) = u.iter().position(|v| !v.is_finite()) {
             return Err(Violation::NonFinite { index });

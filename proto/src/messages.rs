@@ -10,7 +10,9 @@ use serde::{Deserialize, Serialize};
 use crate::drive::DriveReport;
 use crate::error::ProtoError;
 use crate::limits::{bounded, MAX_HISTORY_RECORDS, MAX_RUNS};
-use crate::safety::{AxisEvent, ClampSummary, ClampTotals, Guard, Hold, Limits, TrialOutcome};
+use crate::safety::{
+    AxisEvent, Binding, ClampSummary, ClampTotals, Guard, Hold, Limits, TrialOutcome,
+};
 use crate::spec::{DetectorConfig, LawSpec, ReferenceSpec, StageBounds};
 
 /// Measured output of one trial, sent by a plant.
@@ -219,7 +221,13 @@ pub struct AxisStatus {
     pub conflicts: u64,
     /// The name of the server that answered (its `<ns>/alive/server/<name>` token).
     pub server: String,
+    /// Set once the projection has changed every input for [`LIMITED_AFTER`] trials in a row:
+    /// the limits the current input sits on. The law then cannot reach its floor.
+    pub limited: Option<Binding>,
 }
+
+/// Trials in a row whose every input the limits changed before an axis shows as limited.
+pub const LIMITED_AFTER: u64 = 10;
 
 /// One row of per-trial history.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

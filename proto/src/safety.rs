@@ -115,6 +115,43 @@ impl Guard {
     }
 }
 
+/// The limits an input sits on (within rounding): those that bind it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Binding {
+    pub u_min: bool,
+    pub u_max: bool,
+    /// A step between neighbouring samples (or across the trial boundary) at `max_slew`.
+    pub max_slew: bool,
+    /// The change from the input before at `max_change_rms`.
+    pub max_change_rms: bool,
+}
+
+impl Binding {
+    pub fn any(&self) -> bool {
+        self.u_min || self.u_max || self.max_slew || self.max_change_rms
+    }
+}
+
+impl fmt::Display for Binding {
+    /// The binding limits by setting name, `u_max, max_slew`; `none` when none binds.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let names: Vec<&str> = [
+            (self.u_min, "u_min"),
+            (self.u_max, "u_max"),
+            (self.max_slew, "max_slew"),
+            (self.max_change_rms, "max_change_rms"),
+        ]
+        .into_iter()
+        .filter_map(|(on, name)| on.then_some(name))
+        .collect();
+        if names.is_empty() {
+            f.write_str("none")
+        } else {
+            f.write_str(&names.join(", "))
+        }
+    }
+}
+
 /// How the projection onto the limits changed the input the law proposed.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct ClampSummary {

@@ -225,6 +225,12 @@ pub fn messages() -> Vec<Message> {
             },
             conflicts: 2,
             server: "main".into(),
+            limited: Some(Binding {
+                u_min: false,
+                u_max: true,
+                max_slew: true,
+                max_change_rms: false,
+            }),
         }
         .into(),
         HistoryRequest {

@@ -29,9 +29,9 @@ use ilc_core::law::change::ChangeDetector;
 use ilc_core::law::{self, Law};
 use ilc_core::{reference, rms_error};
 use ilc_proto::{
-    y_hash, AxisConfig, AxisEvent, AxisStatus, ClampSummary, ClampTotals, DriveReport, ErrorCode,
-    Guard, Hold, HoldReason, Limits, NextInput, StageMeans, TrialOutcome, TrialRecord, TrialReport,
-    MAX_DRIVE_MESSAGE_LEN, MAX_SAMPLES,
+    y_hash, AxisConfig, AxisEvent, AxisStatus, Binding, ClampSummary, ClampTotals, DriveReport,
+    ErrorCode, Guard, Hold, HoldReason, Limits, NextInput, StageMeans, TrialOutcome, TrialRecord,
+    TrialReport, LIMITED_AFTER, MAX_DRIVE_MESSAGE_LEN, MAX_SAMPLES,
 };
 use serde::{Deserialize, Serialize};
 
@@ -134,6 +134,16 @@ pub struct Axis {
     stats: Stats,
     /// The buffer u_{i+1} is written into; u_i stays in `current` until the step is done.
     spare: Vec<f64>,
+    /// The law's proposals the projection changed in a row, and what bound the last one;
+    /// not stored: after a restart it counts again.
+    limited: Limited,
+}
+
+/// See [`Axis::note_limits`].
+#[derive(Debug, Clone, Copy, Default)]
+struct Limited {
+    trials: u64,
+    binding: Binding,
 }
 
 impl Axis {
@@ -189,6 +199,7 @@ impl Axis {
             envelope,
             reference,
             spare: Vec::new(),
+            limited: Limited::default(),
         })
     }
 
@@ -404,6 +415,7 @@ impl Axis {
             record.outcome = TrialOutcome::Restarted;
         }
         record.clamp = self.send(&mut u_next, true);
+        self.note_limits(record.clamp.is_some(), &u_next);
         if !self.config.guard.is_off() && self.stats.best_e_rms.is_none_or(|b| record.e_rms < b) {
             self.stats.best_input = Some(BestInput {
                 iteration: record.iteration,
@@ -500,6 +512,29 @@ impl Axis {
             self.stats.clamps.add(clamp);
         }
         clamp
+    }
+
+    /// Counts the law's proposals that the projection changed in a row (`sent` the last,
+    /// `current` still the input before it), and warns once when they reach
+    /// [`LIMITED_AFTER`]: from then on the limits, not the law, decide the input, and status
+    /// says which bind.
+    fn note_limits(&mut self, clamped: bool, sent: &[f64]) {
+        if !clamped {
+            self.limited = Limited::default();
+            return;
+        }
+        self.limited.trials += 1;
+        self.limited.binding = self.envelope.binding(sent, Some(&self.current.u));
+        if self.limited.trials == LIMITED_AFTER {
+            let binding = self.limited.binding;
+            tracing::warn!(
+                axis = self.id(),
+                limits = %binding,
+                "the limits changed the law's input {LIMITED_AFTER} trials in a row ({binding} \
+                 bind): the axis cannot learn to its floor while they do; widen them if the \
+                 drive allows (ilc-client axis limits)"
+            );
+        }
     }
 
     /// Holds the axis by hand: learning pauses and the current input stays.
@@ -657,6 +692,7 @@ impl Axis {
             limits: self.config.limits,
             guard: self.config.guard,
             conflicts: s.conflicts,
+            limited: (self.limited.trials >= LIMITED_AFTER).then_some(self.limited.binding),
             // The axis does not know its server; the axis task fills it in.
             server: String::new(),
         }
@@ -1376,6 +1412,36 @@ pub(crate) mod tests {
             assert_eq!(a.current(), b.current());
         }
         assert_eq!(a.status().clamps, ClampTotals::default());
+        assert_eq!(a.status().limited, None);
+    }
+
+    #[test]
+    fn an_axis_whose_every_input_the_limits_change_shows_which_bind_after_ten_trials() {
+        let tight = Limits {
+            u_min: Some(-0.5),
+            u_max: Some(0.5),
+            ..Limits::default()
+        };
+        let mut a = limited(tight, Guard::default());
+        // A plant with gain 0.1: MFIIC's inverse asks for 10·r, far beyond ±0.5, every time.
+        for trial in 1..=LIMITED_AFTER {
+            assert_eq!(a.status().limited, None, "after {} trials", trial - 1);
+            let r = strong_report(&a, 0.1);
+            assert!(learn(&mut a, &r).clamp.is_some());
+        }
+        let binding = a
+            .status()
+            .limited
+            .expect("limited after ten clamped inputs");
+        assert!(
+            binding.u_max && binding.u_min && !binding.max_slew,
+            "{binding:?}"
+        );
+        // One input the law proposes inside the limits ends it: a strong plant asks for r/8.
+        let r = strong_report(&a, 8.0);
+        let record = learn(&mut a, &r);
+        assert_eq!(record.clamp, None);
+        assert_eq!(a.status().limited, None);
     }
 
     #[test]

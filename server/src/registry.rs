@@ -152,6 +152,7 @@ impl Registry {
             guard: Guard::default(),
             conflicts: 0,
             server: self.shared.server.clone(),
+            limited: None,
         })
     }
 

@@ -230,6 +230,9 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
             now.as_object_mut().unwrap().remove(key);
             then.as_object_mut().unwrap().remove(key);
         }
+        // Not limited: that counts trials learned since the server started.
+        let limited = now.as_object_mut().unwrap().remove("limited");
+        assert_eq!(limited, Some(serde_json::Value::Null), "limited of {id}");
         // Protocol 5's settings, unset on an upgraded axis: the 6989e1b status had none.
         for (part, key) in [
             ("limits", "boundary"),

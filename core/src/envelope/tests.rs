@@ -560,3 +560,41 @@ fn boundary_limits_never_reached_change_nothing_bit_for_bit() {
         assert_eq!(u, before);
     }
 }
+
+#[test]
+fn a_projected_input_names_the_limits_it_sits_on_and_a_free_one_none() {
+    let mut env = Envelope::new(&limits(-1.0, 2.0, Some(0.5), None)).unwrap();
+    // Above u_max at the end, and a jump no slew of 0.5 allows.
+    let mut u = vec![0.0, 0.1, 3.0, 3.0];
+    env.project(&mut u, None).unwrap();
+    let b = env.binding(&u, None);
+    assert!(
+        b.u_max && b.max_slew && !b.u_min && !b.max_change_rms,
+        "{b:?} for {u:?}"
+    );
+    assert_eq!(b.to_string(), "u_max, max_slew");
+    // Well inside every limit: nothing binds.
+    let free = env.binding(&[0.0, 0.1, 0.2, 0.3], None);
+    assert!(!free.any());
+    assert_eq!(free.to_string(), "none");
+}
+
+#[test]
+fn a_binding_trust_region_and_a_boundary_step_are_named() {
+    let mut env = Envelope::new(&limits(-10.0, 10.0, None, Some(0.1))).unwrap();
+    let prev = vec![0.0; 8];
+    let mut u = vec![1.0; 8];
+    env.project(&mut u, Some(&prev)).unwrap();
+    let b = env.binding(&u, Some(&prev));
+    assert!(b.max_change_rms && !b.u_max && !b.max_slew, "{b:?}");
+
+    let env = Envelope::new(&Limits {
+        boundary: Some(Boundary::Periodic),
+        ..limits(-10.0, 10.0, Some(0.5), None)
+    })
+    .unwrap();
+    // Inside the trial every step is 0.1; from u[3] back to u[0] it is 0.5, the limit.
+    let u = [0.0, 0.1, 0.2, 0.5];
+    assert!(env.check(&u, None).is_ok());
+    assert!(env.binding(&u, None).max_slew);
+}

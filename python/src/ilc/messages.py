@@ -116,6 +116,16 @@ class ClampTotals(Struct):
     max_shift: float = wire(F64, 0.0)
 
 
+@struct
+class Binding(Struct):
+    """The limits the current input sits on (``AxisStatus.limited``)."""
+
+    u_min: bool = wire(BOOL, False)
+    u_max: bool = wire(BOOL, False)
+    max_slew: bool = wire(BOOL, False)
+    max_change_rms: bool = wire(BOOL, False)
+
+
 class HoldReason(Variant):
     """Why an axis is held."""
 
@@ -429,6 +439,7 @@ class AxisStatus(Message):
     guard: Guard = wire(Guard, factory=Guard)
     conflicts: int = wire(U64, 0)
     server: str = wire(STR, "")
+    limited: Optional[Binding] = wire(Opt(Binding), None)
 
 
 @variant(6)
