@@ -75,6 +75,10 @@ enum Command {
         /// CSV with a header row instead of the table
         #[arg(long)]
         csv: bool,
+        /// The error e = r - y as an amplitude spectrum instead: one row per DFT bin, its
+        /// frequency in Hz and the amplitude of the cosine at it
+        #[arg(long)]
+        spectrum: bool,
     },
     /// SVG plot of E_rms against trial (log y; the noise-free error too when known) of axes
     /// and runs overlaid, or of one trial's input u(t) with the axis's limits, error e(t) or
@@ -312,12 +316,14 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             trial,
             run,
             csv,
+            spectrum,
         } => {
             let s = signals::fetch_signals(&link, &axis, run, trial).await?;
-            if csv {
-                print!("{}", signals::render_csv(&s)?);
-            } else {
-                print!("{}", signals::render_table(&s));
+            match (spectrum, csv) {
+                (true, true) => print!("{}", signals::render_spectrum_csv(&s)?),
+                (true, false) => print!("{}", signals::render_spectrum_table(&s)?),
+                (false, true) => print!("{}", signals::render_csv(&s)?),
+                (false, false) => print!("{}", signals::render_table(&s)),
             }
         }
         Command::Plot {

@@ -1,6 +1,7 @@
 //! `ilc-client signals`: the signals of one recorded trial, sample by sample: the time
 //! t = k·T (seconds), the reference r, the input u the trial was driven with, the measured
-//! output y and the error e = r − y.
+//! output y and the error e = r − y; or with `--spectrum` the error's amplitude spectrum, bin
+//! by bin (`ilc_core::metrics::error_spectrum`: f in Hz, the amplitude of the cosine at f).
 
 use ilc_link::Link;
 use ilc_proto::{Signals, SignalsRequest};
@@ -59,6 +60,48 @@ pub fn render_csv(s: &Signals) -> Result<String, Error> {
     }
     let bytes = writer.into_inner().map_err(Error::output)?;
     String::from_utf8(bytes).map_err(Error::output)
+}
+
+/// The error spectrum's rows: (f in Hz, amplitude of e at f).
+fn spectrum(s: &Signals) -> Result<Vec<(f64, f64)>, Error> {
+    ilc_core::metrics::error_spectrum(&s.reference, &s.y, s.sample_period)
+        .map_err(|e| Error::Input(format!("axis {} trial {}: {e}", s.axis, s.iteration)))
+}
+
+/// The error spectrum as CSV (`f_hz,e_amplitude`), every number at full precision.
+pub fn render_spectrum_csv(s: &Signals) -> Result<String, Error> {
+    let mut writer = csv::Writer::from_writer(Vec::new());
+    writer
+        .write_record(["f_hz", "e_amplitude"])
+        .map_err(Error::output)?;
+    for (f, a) in spectrum(s)? {
+        writer
+            .write_record([f.to_string(), a.to_string()])
+            .map_err(Error::output)?;
+    }
+    let bytes = writer.into_inner().map_err(Error::output)?;
+    String::from_utf8(bytes).map_err(Error::output)
+}
+
+/// The error spectrum as a line naming the trial and its frequency step, then a table.
+pub fn render_spectrum_table(s: &Signals) -> Result<String, Error> {
+    let bins = spectrum(s)?;
+    let step = bins.get(1).map_or(0.0, |b| b.0);
+    let mut out = format!(
+        "axis {} run {} trial {}: error spectrum, {} bins {} Hz apart (the amplitude of the \
+         cosine at each frequency)\n",
+        s.axis,
+        s.run,
+        s.iteration,
+        bins.len(),
+        step
+    );
+    let rows: Vec<Vec<String>> = bins
+        .iter()
+        .map(|(f, a)| vec![format!("{f:.6}"), format!("{a:.6e}")])
+        .collect();
+    out.push_str(&table(&["F_HZ", "E_AMPLITUDE"], &rows));
+    Ok(out)
 }
 
 /// A line naming the trial and what its drive said, then an aligned table.
@@ -126,6 +169,28 @@ mod tests {
             ]
         );
         assert_eq!(0.1 - 0.3, -0.19999999999999998);
+    }
+
+    #[test]
+    fn the_spectrum_of_a_constant_error_is_that_error_at_0_hz() {
+        // r − y = 0.5 at every one of 4 samples at T = 1 ms: bins at 0, 250 and 500 Hz.
+        let s = Signals {
+            reference: vec![1.0; 4],
+            u: vec![0.0; 4],
+            y: vec![0.5; 4],
+            sample_period: 1e-3,
+            ..signals()
+        };
+        let text = render_spectrum_csv(&s).unwrap();
+        assert_eq!(
+            text.lines().collect::<Vec<_>>(),
+            ["f_hz,e_amplitude", "0,0.5", "250,0", "500,0"]
+        );
+        let table = render_spectrum_table(&s).unwrap();
+        assert!(
+            table.starts_with("axis x run 2 trial 7: error spectrum, 3 bins 250 Hz apart"),
+            "{table}"
+        );
     }
 
     #[test]

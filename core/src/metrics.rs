@@ -1,5 +1,15 @@
-//! Figures of merit: E_rms of one trial, the M-RMS stage means (eq. 20) of a run, and their
-//! mean and spread over seeds.
+//! Figures of merit: E_rms of one trial, its error spectrum, the M-RMS stage means (eq. 20) of
+//! a run, and their mean and spread over seeds.
+//!
+//! The error spectrum is single-sided and in amplitude: with E(k) = Σ_t e(t)·e^{−2πjkt/N} the
+//! DFT of e = r − y, bin k at f_k = k/(N·T) has
+//!
+//! a_k = c_k·|E(k)|/N,  c_k = 1 at DC (and at N/2 for even N), 2 elsewhere,
+//!
+//! the amplitude of the cosine at f_k that would make the bin: e(t) = A·cos(2π f_k t·T + φ)
+//! gives a_k = A and nothing elsewhere. Parseval then reads E_rms² = a_0² + Σ_{0<k<N/2} a_k²/2
+//! (+ a_{N/2}² for even N), the powers A²/2 of the cosines, and white noise of standard
+//! deviation σ puts the bins at an RMS of 2σ/√N.
 
 use ilc_proto::StageBounds;
 
@@ -9,6 +19,40 @@ use crate::trial_loop::Run;
 pub fn rms_error(r: &[f64], y: &[f64]) -> f64 {
     let sq: f64 = r.iter().zip(y).map(|(r, y)| (r - y) * (r - y)).sum();
     (sq / r.len() as f64).sqrt()
+}
+
+/// The error spectrum of one trial (module docs): `(f_k in Hz, a_k)` for k = 0…N/2.
+pub fn error_spectrum(
+    r: &[f64],
+    y: &[f64],
+    sample_period: f64,
+) -> Result<Vec<(f64, f64)>, crate::Error> {
+    let n = r.len();
+    crate::law::check_len("y", y, n)?;
+    if n == 0 || !(sample_period.is_finite() && sample_period > 0.0) {
+        return Err(crate::Error::InvalidReference(format!(
+            "an error spectrum needs samples and a sample period > 0 (got {n} samples, T = \
+             {sample_period})"
+        )));
+    }
+    let e: Vec<f64> = r.iter().zip(y).map(|(r, y)| r - y).collect();
+    crate::law::check_finite("e", &e)?;
+    let mut spectrum = crate::law::spectrum::Spectrum::new(n);
+    let mut bins = vec![rustfft::num_complex::Complex64::default(); spectrum.bins()];
+    spectrum.forward(&e, &mut bins)?;
+    let df = 1.0 / (n as f64 * sample_period);
+    Ok(bins
+        .iter()
+        .enumerate()
+        .map(|(k, x)| {
+            let c = if crate::law::spectrum::bin_weight(k, n) == 1.0 {
+                1.0
+            } else {
+                2.0
+            };
+            (k as f64 * df, c * x.norm() / n as f64)
+        })
+        .collect())
 }
 
 /// The stage means of one run, or their seed mean / spread.
@@ -83,6 +127,60 @@ pub fn across_seeds(per_seed: &[Mrms]) -> Spread {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_cosine_error_is_its_amplitude_at_its_frequency_and_nothing_elsewhere() {
+        // N = 64 at T = 1 ms: bin 5 is 5/(64·1e-3) = 78.125 Hz. e = 0.3 + 0.75·cos(2π·5t/N + 1).
+        let n = 64;
+        let r: Vec<f64> = (0..n)
+            .map(|t| {
+                let phase = 2.0 * std::f64::consts::PI * 5.0 * t as f64 / n as f64;
+                0.3 + 0.75 * (phase + 1.0).cos()
+            })
+            .collect();
+        let y = vec![0.0; n];
+        let a = error_spectrum(&r, &y, 1e-3).unwrap();
+        assert_eq!(a.len(), n / 2 + 1);
+        assert_eq!(a[5].0, 78.125);
+        assert!((a[0].1 - 0.3).abs() < 1e-12, "{:?}", a[0]);
+        assert!((a[5].1 - 0.75).abs() < 1e-12, "{:?}", a[5]);
+        for (k, &(_, ak)) in a.iter().enumerate().filter(|(k, _)| ![0, 5].contains(k)) {
+            assert!(ak < 1e-12, "bin {k}: {ak}");
+        }
+        // The last bin is Nyquist, 500 Hz.
+        assert_eq!(a[n / 2].0, 500.0);
+    }
+
+    #[test]
+    fn the_spectrum_keeps_parsevals_sum_of_the_error() {
+        let n = 50;
+        let r: Vec<f64> = (0..n).map(|t| ((t * 37 % 11) as f64 - 5.0) * 0.1).collect();
+        let y: Vec<f64> = (0..n).map(|t| ((t * 13 % 7) as f64) * 0.05).collect();
+        let a = error_spectrum(&r, &y, 1e-3).unwrap();
+        let last = a.len() - 1;
+        let power: f64 = a
+            .iter()
+            .enumerate()
+            .map(|(k, &(_, ak))| match k {
+                0 => ak * ak,
+                k if k == last && n % 2 == 0 => ak * ak,
+                _ => ak * ak / 2.0,
+            })
+            .sum();
+        let e_rms = rms_error(&r, &y);
+        assert!(
+            (power - e_rms * e_rms).abs() < 1e-12,
+            "{power} vs {}",
+            e_rms * e_rms
+        );
+    }
+
+    #[test]
+    fn a_spectrum_of_mismatched_or_empty_signals_is_refused() {
+        assert!(error_spectrum(&[1.0, 2.0], &[1.0], 1e-3).is_err());
+        assert!(error_spectrum(&[], &[], 1e-3).is_err());
+        assert!(error_spectrum(&[1.0], &[0.0], 0.0).is_err());
+    }
+
     use super::*;
 
     #[test]
