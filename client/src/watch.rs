@@ -80,7 +80,7 @@ pub async fn run(link: &Link, axis: Option<&str>, count: Option<u64>) -> Result<
 /// `axis=x trial=12 e_rms=2.010e-2 e_rms_clean=- gain=8.333e-2 bins=999`; a law that is not
 /// per-bin ends the line at `e_rms_clean`. A trial that was not learned adds `outcome=...`
 /// (`outcome=failed` when its drive said it failed), one whose next input the limits changed
-/// adds `clamped=<samples>`, and one whose report carried a drive status adds
+/// adds `clamped_samples=<samples moved> max_shift=<largest move>`, and one whose report carried a drive status adds
 /// `drive_status=0x........`.
 pub fn progress_line(p: &Progress) -> String {
     let r = &p.record;
@@ -101,7 +101,12 @@ pub fn progress_line(p: &Progress) -> String {
         line.push_str(&format!(" outcome={}", outcome(r.outcome)));
     }
     if let Some(c) = &r.clamp {
-        line.push_str(&format!(" clamped={}", c.samples));
+        // How many samples the limits moved, and by how much at most: "clamped=2000" alone
+        // read as a flag or a trial count.
+        line.push_str(&format!(
+            " clamped_samples={} max_shift={:.3e}",
+            c.samples, c.max_shift
+        ));
     }
     if r.drive_status.is_some() {
         line.push_str(&format!(" drive_status={}", drive_status(r.drive_status)));
@@ -184,7 +189,8 @@ mod tests {
         });
         assert_eq!(
             progress_line(&plain),
-            "axis=x trial=12 e_rms=2.010e-2 e_rms_clean=1.230e-2 outcome=held clamped=5"
+            "axis=x trial=12 e_rms=2.010e-2 e_rms_clean=1.230e-2 outcome=held clamped_samples=5 \
+             max_shift=1.000e-1"
         );
         let mut failed = plain.clone();
         failed.record.outcome = TrialOutcome::Failed;

@@ -162,7 +162,7 @@ impl ServerConfig {
         ServerConfig::parse(DEFAULT_CONFIG, Path::new(".")).expect("the default config parses")
     }
 
-    /// Parses TOML text; relative paths are taken from `base`.
+    /// Parses TOML text; relative paths are taken from `base` ([`under`]).
     pub fn parse(text: &str, base: &Path) -> Result<ServerConfig, String> {
         let file: FileConfig = toml::from_str(text).map_err(|e| e.to_string())?;
         let name = file.name.unwrap_or_else(|| DEFAULT_SERVER_NAME.to_string());
@@ -173,7 +173,7 @@ impl ServerConfig {
             mode: z.mode.unwrap_or(Mode::Peer),
             connect: z.connect,
             listen: z.listen,
-            zenoh_config: z.config_file.map(|p| base.join(p)),
+            zenoh_config: z.config_file.map(|p| under(base, p)),
             cfg: Vec::new(),
             timeout: z
                 .timeout_ms
@@ -212,7 +212,7 @@ impl ServerConfig {
         Ok(ServerConfig {
             name,
             link,
-            state_dir: base.join(file.state_dir),
+            state_dir: under(base, file.state_dir),
             durability: file.durability,
             axes,
             max_axes,
@@ -266,11 +266,26 @@ fn reference_spec(value: toml::Value, base: &Path) -> Result<ReferenceSpec, Stri
         let csv: CsvReference = value
             .try_into()
             .map_err(|e: toml::de::Error| e.message().to_string())?;
-        read_csv(&base.join(&csv.csv), csv.sample_period).map_err(|e| e.to_string())
+        read_csv(&under(base, &csv.csv), csv.sample_period).map_err(|e| e.to_string())
     } else {
         value
             .try_into()
             .map_err(|e: toml::de::Error| e.message().to_string())
+    }
+}
+
+/// `path` taken from `base` (an absolute `path` stands), without `.` components, so that a
+/// file's `./ilc-state` read from `.` is `ilc-state`, not `././ilc-state`.
+fn under(base: &Path, path: impl AsRef<Path>) -> PathBuf {
+    let joined: PathBuf = base
+        .join(path)
+        .components()
+        .filter(|c| *c != std::path::Component::CurDir)
+        .collect();
+    if joined.as_os_str().is_empty() {
+        PathBuf::from(".")
+    } else {
+        joined
     }
 }
 
@@ -286,7 +301,7 @@ mod tests {
         assert_eq!(c.link.namespace, "ilc");
         assert_eq!(c.link.mode, Mode::Peer);
         assert_eq!(c.link.listen, ["tcp/127.0.0.1:7447"]);
-        assert_eq!(c.state_dir, Path::new("/etc/ilc/./ilc-state"));
+        assert_eq!(c.state_dir, Path::new("/etc/ilc/ilc-state"));
         assert_eq!(c.durability, Durability::Immediate);
         assert!(c.keep_signals);
         assert_eq!(c.axes.len(), 2);
@@ -394,7 +409,7 @@ mod tests {
     fn embedded_default_has_no_axes() {
         let c = ServerConfig::embedded_default();
         assert_eq!(c.link.listen, ["tcp/127.0.0.1:7447"]);
-        assert_eq!(c.state_dir, Path::new("./ilc-state"));
+        assert_eq!(c.state_dir, Path::new("ilc-state"));
         assert!(c.axes.is_empty());
         assert!(c.keep_signals, "signals are kept unless the file says not");
         let off = ServerConfig::parse("state_dir = \"s\"\nkeep_signals = false", Path::new("."));
