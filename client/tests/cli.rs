@@ -69,7 +69,10 @@ fn bad_axis_input_fails_before_connecting() {
 
 #[test]
 fn logs_into_a_pipe_carry_no_colour_codes() {
-    let endpoint = dead_endpoint();
+    // A port that accepts connections but never speaks Zenoh: the client opens its session
+    // (and Zenoh logs) rather than failing at once on a refused connection.
+    let silent = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let endpoint = format!("tcp/{}", silent.local_addr().unwrap());
     let out = Command::new(env!("CARGO_BIN_EXE_ilc-client"))
         .args(["status", "--connect", &endpoint, "--timeout-ms", "300"])
         .env("RUST_LOG", "info")

@@ -54,7 +54,7 @@ pub fn init(default_level: Level) {
         ));
     tracing_subscriber::registry()
         .with(log)
-        .with(Denials.with_filter(Denials::filter()))
+        .with(Denials::default().with_filter(Denials::filter()))
         .init();
 }
 

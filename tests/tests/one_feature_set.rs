@@ -107,10 +107,12 @@ fn zenoh_compiled_by(args: &[&str]) -> Vec<String> {
 fn the_readmes_next_cargo_commands_compile_no_zenoh_crate_again() {
     // The test build, as `cargo test --workspace` made it.
     ilc_tests::binary("ilc-server");
+    // The other binaries' zenoh features are checked above, without building: each
+    // `build -p` recompiles the project's own crates (ilc-proto has its `samples` feature in
+    // the test build only), a minute or two apiece.
     for args in [
         &["test", "--workspace", "--no-run"][..],
         &["build", "-p", "ilc-server"],
-        &["build", "-p", "ilc-plant-sim"],
     ] {
         let compiled = zenoh_compiled_by(args);
         assert!(
