@@ -1,11 +1,12 @@
-//! `cargo run -p ilc-server` after `cargo test --workspace` compiles none of zenoh again.
+//! `cargo run -p ilc-server` after `cargo test --workspace` compiles nothing again.
 //!
 //! Cargo resolves features per command, and a dependency whose features differ is compiled
 //! again with everything above it: zenoh and its 300-odd crates, minutes on two cores. So every
 //! package in zenoh's dependency closure must have the same features in each binary's own
 //! build as in the workspace's test build; workspace-hack/Cargo.toml evens them out. This reads
 //! cargo's own resolution (`cargo tree`), which is what a build would compile; and then asks
-//! cargo itself, running the README's next commands after the test build.
+//! cargo itself, running the README's next commands after the test build: they must find
+//! every crate fresh (ilc-proto's `samples` feature is on by default for that).
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -86,8 +87,8 @@ fn each_binary_builds_zenoh_with_the_features_of_the_test_build() {
     }
 }
 
-/// The `zenoh*` crates that `cargo ARGS -v` compiled (rather than found fresh).
-fn zenoh_compiled_by(args: &[&str]) -> Vec<String> {
+/// The crates that `cargo ARGS -v` compiled (rather than found fresh).
+fn compiled_by(args: &[&str]) -> Vec<String> {
     let out = ilc_tests::outer_cargo()
         .args(args)
         .arg("-v")
@@ -98,23 +99,20 @@ fn zenoh_compiled_by(args: &[&str]) -> Vec<String> {
     assert!(out.status.success(), "cargo {args:?}: {log}");
     log.lines()
         .filter_map(|l| l.trim_start().strip_prefix("Compiling "))
-        .filter(|krate| krate.starts_with("zenoh"))
         .map(str::to_string)
         .collect()
 }
 
 #[test]
-fn the_readmes_next_cargo_commands_compile_no_zenoh_crate_again() {
+fn the_readmes_next_cargo_commands_compile_nothing_again() {
     // The test build, as `cargo test --workspace` made it.
     ilc_tests::binary("ilc-server");
-    // The other binaries' zenoh features are checked above, without building: each
-    // `build -p` recompiles the project's own crates (ilc-proto has its `samples` feature in
-    // the test build only), a minute or two apiece.
     for args in [
         &["test", "--workspace", "--no-run"][..],
         &["build", "-p", "ilc-server"],
+        &["build", "-p", "ilc-plant-sim"],
     ] {
-        let compiled = zenoh_compiled_by(args);
+        let compiled = compiled_by(args);
         assert!(
             compiled.is_empty(),
             "`cargo {}` after the test build compiled {compiled:?} again",
