@@ -247,6 +247,14 @@ impl Envelope {
             if value.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
                 return bad(format!("{name} must be a finite number above 0"));
             }
+            // A subnormal step has no reciprocal: the from-rest programme then divides into
+            // infinities and NaN (found by the create_axis fuzz target: max_slew = 2.0e-321).
+            if let Some(v) = value.filter(|v| !v.is_normal()) {
+                return bad(format!(
+                    "{name} = {v:e} is below the smallest normal number {:e}",
+                    f64::MIN_POSITIVE
+                ));
+            }
         }
         let lo = limits.u_min.unwrap_or(f64::NEG_INFINITY);
         let hi = limits.u_max.unwrap_or(f64::INFINITY);

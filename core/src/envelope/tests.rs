@@ -598,3 +598,31 @@ fn a_binding_trust_region_and_a_boundary_step_are_named() {
     assert!(env.check(&u, None).is_ok());
     assert!(env.binding(&u, None).max_slew);
 }
+
+/// The create_axis fuzz target's find: a subnormal max_slew made the from-rest programme
+/// panic on NaN; it is refused, naming the setting, and the smallest normal one projects.
+#[test]
+fn a_subnormal_slew_is_refused_and_the_smallest_normal_one_projects() {
+    for name in ["max_slew", "max_change_rms"] {
+        let tiny = 2.026e-321;
+        let (slew, change) = if name == "max_slew" {
+            (Some(tiny), None)
+        } else {
+            (None, Some(tiny))
+        };
+        let err = Envelope::new(&limits(-2.0, 2.0, slew, change)).unwrap_err();
+        assert!(
+            err.to_string().contains(&format!("{name} = 2.026e-321")),
+            "{err}"
+        );
+    }
+    let mut env = Envelope::new(&Limits {
+        boundary: Some(Boundary::FromRest),
+        ..limits(-2.0, 2.0, Some(f64::MIN_POSITIVE), None)
+    })
+    .unwrap();
+    let mut u: Vec<f64> = (0..2000).map(|k| (k as f64 * 0.01).sin()).collect();
+    env.project(&mut u, None).unwrap();
+    assert!(u.iter().all(|v| v.is_finite()));
+    assert_eq!(env.check(&u, None), Ok(()));
+}
