@@ -52,6 +52,10 @@ impl Denials {
 
     /// The denial to tell for one event's message, if any.
     fn observe(&self, thread: std::thread::ThreadId, message: &str) -> Option<Told> {
+        // Every message through the enforcer logs one of these: out before the lock.
+        if message.starts_with("Using cached result: ") && message.contains(" is authorized to ") {
+            return None;
+        }
         let mut state = self.state.lock().unwrap_or_else(|e| e.into_inner());
         let state = &mut *state;
         let decision = match Decision::parse(message) {
