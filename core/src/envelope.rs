@@ -78,16 +78,16 @@ use crate::Error;
 /// The trust region's root search stops once the change is within this fraction of c below
 /// it, or the bracket on t is narrower than [`T_TOLERANCE`], or after [`MAX_ROOT_STEPS`].
 const RMS_TOLERANCE: f64 = 1e-12;
-
-/// How near a bound, relative to it (at least 1 absolute unit's worth), an input counts as
-/// sitting on it in [`Envelope::binding`]: wide enough for the projection's rounding and the
-/// trust region's root search, far below any margin an operator would set.
-pub const BINDING_TOLERANCE: f64 = 1e-6;
 const T_TOLERANCE: f64 = 1e-15;
 const MAX_ROOT_STEPS: usize = 100;
 /// The periodic projection's search for u[0] stops once its bracket is within this fraction
 /// of |c| (plus as much of the range): exact on a quadratic piece of F, within it at a kink.
 const CYCLE_TOLERANCE: f64 = 1e-12;
+
+/// How near a bound, relative to it (at least 1 absolute unit's worth), an input counts as
+/// sitting on it in [`Envelope::binding`]: wide enough for the projection's rounding and the
+/// trust region's root search, far below any margin an operator would set.
+pub const BINDING_TOLERANCE: f64 = 1e-6;
 
 /// Why an input does not meet the limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -302,7 +302,6 @@ impl Envelope {
         &self.limits
     }
 
-    /// Whether `u` meets the limits, given the input sent before it (`None` for the first).
     /// The limits `u` (an input that meets them) sits on, within [`BINDING_TOLERANCE`] of
     /// each bound: a sample at u_min or u_max, a step at max_slew (across the trial boundary
     /// too), the change from `previous` at max_change_rms.
@@ -323,15 +322,10 @@ impl Envelope {
         };
         if let Some(s) = self.limits.max_slew {
             let steps = u.windows(2).map(|w| w[1] - w[0]);
-            let ends: Vec<f64> = match (self.limits.boundary, u.first(), u.last()) {
-                (Some(Boundary::Periodic), Some(&first), Some(&last)) => vec![first - last],
-                (Some(Boundary::FromRest), Some(&first), Some(&last)) => {
-                    let rest = self.limits.rest().unwrap_or(0.0);
-                    vec![first - rest, rest - last]
-                }
-                _ => Vec::new(),
-            };
-            binding.max_slew = steps.chain(ends).any(|step| near(step.abs(), s));
+            let ends = self.joins(u).into_iter().flatten();
+            binding.max_slew = steps
+                .chain(ends.map(|(_, from, at)| at - from))
+                .any(|step| near(step.abs(), s));
         }
         if let (Some(c), Some(prev)) = (self.limits.max_change_rms, previous) {
             binding.max_change_rms = prev.len() == u.len() && near(rms_diff(u, prev), c);
@@ -339,6 +333,27 @@ impl Envelope {
         binding
     }
 
+    /// The steps across the trial boundary that `max_slew` also holds, as (join, from, at):
+    /// from u[N−1] to u[0] (periodic), or from u_rest to u[0] and from u[N−1] back to u_rest
+    /// (from rest); none without a boundary or samples.
+    fn joins(&self, u: &[f64]) -> [Option<(Join, f64, f64)>; 2] {
+        let (Some(&first), Some(&last)) = (u.first(), u.last()) else {
+            return [None, None];
+        };
+        match self.limits.boundary {
+            None => [None, None],
+            Some(Boundary::Periodic) => [Some((Join::Wrap, first, last)), None],
+            Some(Boundary::FromRest) => {
+                let rest = self.limits.rest().unwrap_or(0.0);
+                [
+                    Some((Join::FromRest, rest, first)),
+                    Some((Join::ToRest, rest, last)),
+                ]
+            }
+        }
+    }
+
+    /// Whether `u` meets the limits, given the input sent before it (`None` for the first).
     pub fn check(&self, u: &[f64], previous: Option<&[f64]>) -> Result<(), Violation> {
         if let Some(index) = u.iter().position(|v| !v.is_finite()) {
             return Err(Violation::NonFinite { index });
@@ -369,27 +384,14 @@ impl Envelope {
                     });
                 }
             }
-            if let (Some(&first), Some(&last)) = (u.first(), u.last()) {
-                let ends = match self.limits.boundary {
-                    None => [None, None],
-                    Some(Boundary::Periodic) => [Some((Join::Wrap, first, last)), None],
-                    Some(Boundary::FromRest) => {
-                        let rest = self.limits.rest().unwrap_or(0.0);
-                        [
-                            Some((Join::FromRest, rest, first)),
-                            Some((Join::ToRest, rest, last)),
-                        ]
-                    }
-                };
-                // `at` must lie within s of `from`, written as the repair pass clamps it.
-                for (join, from, at) in ends.into_iter().flatten() {
-                    if at > from + s || at < from - s {
-                        return Err(Violation::BoundarySlew {
-                            join,
-                            step: at - from,
-                            max_slew: s,
-                        });
-                    }
+            // `at` must lie within s of `from`, written as the repair pass clamps it.
+            for (join, from, at) in self.joins(u).into_iter().flatten() {
+                if at > from + s || at < from - s {
+                    return Err(Violation::BoundarySlew {
+                        join,
+                        step: at - from,
+                        max_slew: s,
+                    });
                 }
             }
         }

@@ -44,12 +44,9 @@ pub fn error_spectrum(
     Ok(bins
         .iter()
         .enumerate()
+        // c_k of the module docs is Parseval's bin weight.
         .map(|(k, x)| {
-            let c = if crate::law::spectrum::bin_weight(k, n) == 1.0 {
-                1.0
-            } else {
-                2.0
-            };
+            let c = crate::law::spectrum::bin_weight(k, n);
             (k as f64 * df, c * x.norm() / n as f64)
         })
         .collect())
@@ -127,6 +124,8 @@ pub fn across_seeds(per_seed: &[Mrms]) -> Spread {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
     #[test]
     fn a_cosine_error_is_its_amplitude_at_its_frequency_and_nothing_elsewhere() {
         // N = 64 at T = 1 ms: bin 5 is 5/(64·1e-3) = 78.125 Hz. e = 0.3 + 0.75·cos(2π·5t/N + 1).
@@ -180,8 +179,6 @@ mod tests {
         assert!(error_spectrum(&[], &[], 1e-3).is_err());
         assert!(error_spectrum(&[1.0], &[0.0], 0.0).is_err());
     }
-
-    use super::*;
 
     #[test]
     fn stage_means_use_inclusive_one_based_ranges() {

@@ -134,8 +134,8 @@ pub struct Axis {
     stats: Stats,
     /// The buffer u_{i+1} is written into; u_i stays in `current` until the step is done.
     spare: Vec<f64>,
-    /// The law's proposals the projection changed in a row, and what bound the last one;
-    /// not stored: after a restart it counts again.
+    /// The law's proposals the projection changed in a row, and (from LIMITED_AFTER on) what
+    /// bound the last one; not stored: after a restart it counts again.
     limited: Limited,
 }
 
@@ -524,7 +524,10 @@ impl Axis {
             return;
         }
         self.limited.trials += 1;
-        self.limited.binding = self.envelope.binding(sent, Some(&self.current.u));
+        // Only status shows it, and only from LIMITED_AFTER on: no pass over u before.
+        if self.limited.trials >= LIMITED_AFTER {
+            self.limited.binding = self.envelope.binding(sent, Some(&self.current.u));
+        }
         if self.limited.trials == LIMITED_AFTER {
             let binding = self.limited.binding;
             tracing::warn!(
