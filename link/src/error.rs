@@ -114,11 +114,12 @@ pub fn zenoh_reason(err: impl std::fmt::Display) -> String {
         let after = &rest[at + 4..];
         let token = &after[..after.find(' ').unwrap_or(after.len())];
         out.push_str(&rest[..at]);
-        if is_source_location(token) {
-            // Keep the sentence's full stop, drop the location.
-            if token.ends_with('.') && !out.ends_with(['.', '!', '?']) {
-                out.push('.');
-            }
+        // Zenoh writes `at FILE:LINE.`; what follows its full stop (`]` and the like) belongs
+        // to the text around it.
+        let location = token.trim_end_matches(|c: char| !c.is_ascii_digit());
+        if is_source_location(location) {
+            let tail = &token[location.len()..];
+            out.push_str(tail.strip_prefix('.').unwrap_or(tail));
         } else {
             out.push_str(" at ");
             out.push_str(token);
@@ -129,9 +130,8 @@ pub fn zenoh_reason(err: impl std::fmt::Display) -> String {
     out
 }
 
-/// `path/file.rs:123` with an optional trailing full stop.
+/// `path/file.rs:123`.
 fn is_source_location(token: &str) -> bool {
-    let token = token.strip_suffix('.').unwrap_or(token);
     token
         .rsplit_once(".rs:")
         .is_some_and(|(_, line)| !line.is_empty() && line.bytes().all(|b| b.is_ascii_digit()))
@@ -164,5 +164,9 @@ mod tests {
         );
         assert_eq!(zenoh_reason("no route at all"), "no route at all");
         assert_eq!(zenoh_reason("bad at x.rs:12"), "bad");
+        assert_eq!(
+            zenoh_reason("[127.0.0.1:1: Address already in use (os error 98) at /z/tcp.rs:61.]."),
+            "[127.0.0.1:1: Address already in use (os error 98)]."
+        );
     }
 }
