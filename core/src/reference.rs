@@ -105,9 +105,10 @@ pub fn chirp_ending(
         .collect()
 }
 
-/// Reads a reference from CSV: one value per row, in the last column (so both `r` and
-/// `t,r` files work). A first row that does not parse as numbers is taken as a header.
-pub fn read_csv(path: &Path, sample_period: f64) -> Result<ReferenceSpec, Error> {
+/// The finite numbers in the last column of a CSV file, one per row; a first row that does not
+/// parse (a header, such as `export`'s `k,t_s,u`) is skipped. What is not a finite number
+/// is an error naming its row.
+pub fn read_last_column(path: &Path) -> Result<Vec<f64>, Error> {
     let csv_err = |source| Error::Csv {
         path: path.to_path_buf(),
         source,
@@ -140,6 +141,13 @@ pub fn read_csv(path: &Path, sample_period: f64) -> Result<ReferenceSpec, Error>
             }
         }
     }
+    Ok(values)
+}
+
+/// Reads a reference from CSV: one value per row, in the last column (so both `r` and
+/// `t,r` files work). A first row that does not parse as numbers is taken as a header.
+pub fn read_csv(path: &Path, sample_period: f64) -> Result<ReferenceSpec, Error> {
+    let values = read_last_column(path)?;
     let spec = ReferenceSpec::Samples {
         sample_period,
         values,

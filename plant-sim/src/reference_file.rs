@@ -129,6 +129,8 @@ mod tests {
             limits: Limits::default(),
             guard: Guard::default(),
             detector: None,
+            units: None,
+            input_units: None,
         }
     }
 

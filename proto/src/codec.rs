@@ -21,7 +21,7 @@ use crate::messages::{Message, NextInput};
 pub const MAGIC: [u8; 4] = *b"ILC\0";
 
 /// Bumped on any change to the layout of any message.
-pub const PROTOCOL_VERSION: u16 = 5;
+pub const PROTOCOL_VERSION: u16 = 6;
 
 /// Magic plus version.
 pub const HEADER_LEN: usize = 6;
@@ -220,6 +220,9 @@ mod tests {
             Message::SetLimits(_) => 21,
             Message::RemoveAxis(_) => 22,
             Message::HandoverAxis(_) => 23,
+            Message::CreateAxisWithInput(_) => 24,
+            Message::FrfRequest(_) => 25,
+            Message::FrequencyResponse(_) => 26,
         }
     }
 
@@ -236,7 +239,7 @@ mod tests {
         let samples = samples();
         let mut seen: Vec<u32> = samples.iter().map(variant_index).collect();
         seen.dedup();
-        assert_eq!(seen, (0..=23).collect::<Vec<_>>(), "samples miss a variant");
+        assert_eq!(seen, (0..=26).collect::<Vec<_>>(), "samples miss a variant");
         for msg in &samples {
             let bytes = encode(msg).unwrap();
             let index = variant_index(msg);
@@ -273,7 +276,7 @@ mod tests {
         #[rustfmt::skip]
         let expected: Vec<u8> = vec![
             0x49, 0x4c, 0x43, 0x00,                         // magic "ILC\0"
-            0x05, 0x00,                                     // version 5
+            0x06, 0x00,                                     // version 6
             0x00, 0x00, 0x00, 0x00,                         // variant 0 = TrialReport
             0x01, 0, 0, 0, 0, 0, 0, 0,                      // axis: length 1
             b'x',                                           //       "x"
@@ -436,11 +439,13 @@ mod tests {
                 gain_drop: Some(10.0),
             },
             detector: None,
+            units: None,
+            input_units: None,
         });
         let u64le = |v: u64| v.to_le_bytes().to_vec();
         let f64le = |v: f64| v.to_le_bytes().to_vec();
         let expected: Vec<u8> = [
-            vec![0x49, 0x4c, 0x43, 0x00, 0x05, 0x00],
+            vec![0x49, 0x4c, 0x43, 0x00, 0x06, 0x00],
             vec![9, 0, 0, 0], // CreateAxis
             u64le(1),
             b"a".to_vec(),
@@ -474,6 +479,7 @@ mod tests {
             vec![1],          // gain_drop Some(
             f64le(10.0),      //   10.0)
             vec![0],          // detector None
+            vec![0, 0],       // units None, input_units None
         ]
         .concat();
         assert_eq!(encode(&msg).unwrap(), expected);
@@ -492,11 +498,11 @@ mod tests {
         let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
         bytes[4..6].copy_from_slice(&7u16.to_le_bytes());
         let err = decode(&bytes).unwrap_err();
-        assert_eq!(err, ProtoError::Version { ours: 5, theirs: 7 });
+        assert_eq!(err, ProtoError::Version { ours: 6, theirs: 7 });
         assert_eq!(err.code(), ErrorCode::BadVersion);
         let text = err.to_string();
         assert!(
-            text.contains("ours is 5") && text.contains("theirs is 7"),
+            text.contains("ours is 6") && text.contains("theirs is 7"),
             "{text}"
         );
     }

@@ -106,6 +106,9 @@ pub enum ErrorCode {
     /// The axis's stored state is damaged (the message names the record): its server keeps
     /// it, answers nothing but this, and sends no input.
     OutOfService,
+    /// A [`FrfRequest`] of an axis whose law keeps no model of the plant, or has not learned
+    /// a trial yet.
+    NoModel,
 }
 
 impl ErrorCode {
@@ -133,6 +136,7 @@ impl ErrorCode {
             ErrorCode::TooManyRuns => "too-many-runs",
             ErrorCode::AxisInUse => "axis-in-use",
             ErrorCode::OutOfService => "out-of-service",
+            ErrorCode::NoModel => "no-model",
         }
     }
 }
@@ -177,6 +181,31 @@ pub struct AxisConfig {
     pub guard: Guard,
     /// Detect plant changes and restart the law on each; `None`: never.
     pub detector: Option<DetectorConfig>,
+    /// What r, y and e are measured in ("mm", "µm"), shown beside them; free text, checked
+    /// by [`check_units`].
+    pub units: Option<String>,
+    /// What u is measured in ("V", "A").
+    pub input_units: Option<String>,
+}
+
+/// The longest `units` or `input_units`, in bytes.
+pub const MAX_UNITS_BYTES: usize = 16;
+
+/// A unit label is 1–[`MAX_UNITS_BYTES`] bytes of printable text, without spaces at either
+/// end, so that it can sit beside a number in a status line or an axis label.
+pub fn check_units(what: &str, units: &str) -> Result<(), String> {
+    if units.is_empty() || units.len() > MAX_UNITS_BYTES {
+        return Err(format!(
+            "{what} must be 1 to {MAX_UNITS_BYTES} bytes, got {} ({units:?})",
+            units.len()
+        ));
+    }
+    if units.chars().any(char::is_control) || units.trim() != units {
+        return Err(format!(
+            "{what} must be printable text without leading or trailing spaces, got {units:?}"
+        ));
+    }
+    Ok(())
 }
 
 /// Mean RMS error over each stage's trials; `None` until the stage has a trial.
@@ -224,6 +253,9 @@ pub struct AxisStatus {
     /// Set once the projection has changed every input for [`LIMITED_AFTER`] trials in a row:
     /// the limits the current input sits on. The law then cannot reach its floor.
     pub limited: Option<Binding>,
+    /// [`AxisConfig::units`] and [`AxisConfig::input_units`].
+    pub units: Option<String>,
+    pub input_units: Option<String>,
 }
 
 /// Trials in a row whose every input the limits changed before an axis shows as limited.
@@ -419,6 +451,67 @@ pub struct HandoverAxis {
     pub to: String,
 }
 
+/// Create an axis whose first trial is driven with `initial_input` instead of u₁ = r: a
+/// feedforward, or an input exported from another axis. The server projects it onto the
+/// axis's limits like every input it sends (the clamp is reported); it must have N finite
+/// samples. The reply is an [`AxisStatus`]. A reset starts the next run from u₁ = r again.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CreateAxisWithInput {
+    pub config: AxisConfig,
+    pub initial_input: Vec<f64>,
+}
+
+/// Ask for the plant's frequency response as an axis's law estimates it; the reply is
+/// [`FrequencyResponse`], or `no-model` for a law that keeps no model (the inversion laws) or
+/// one that has not learned a trial yet.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FrfRequest {
+    pub axis: String,
+}
+
+/// Ĝ(k) on the trial's DFT grid, f_k = k/(N·T) for k = 0…N/2, with its variance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrequencyResponse {
+    pub axis: String,
+    /// The law whose estimate this is.
+    pub law: String,
+    /// Samples per trial and the sample period T in seconds.
+    pub n: u32,
+    pub sample_period: f64,
+    /// Trials the estimate rests on since the law started or last restarted, each counted by
+    /// what forgetting leaves of it (Σλ^{i−j}; the plain count when nothing is forgotten).
+    pub trials: f64,
+    /// One per bin k = 0…N/2, in order.
+    pub bins: Vec<FrfBin>,
+}
+
+/// One bin of a [`FrequencyResponse`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrfBin {
+    /// Ĝ(k) = re + j·im; `None` where no trial has excited the bin.
+    pub response: Option<(f64, f64)>,
+    /// E|Ĝ(k) − G(k)|² as the residuals measure it; 0 while they cannot (one trial).
+    pub variance: f64,
+}
+
+impl FrfBin {
+    /// c = |Ĝ|²/(|Ĝ|² + Var Ĝ) ∈ [0, 1]: how far a step by 1/Ĝ can be trusted (1 for an exact
+    /// estimate, 0 where nothing is known).
+    pub fn confidence(&self) -> f64 {
+        match self.response {
+            Some((re, im)) => {
+                let g2 = re * re + im * im;
+                if g2 + self.variance > 0.0 {
+                    g2 / (g2 + self.variance)
+                } else {
+                    0.0
+                }
+            }
+            None => 0.0,
+        }
+    }
+}
+
 /// Declares [`Message`] with one variant per payload, plus the conversions to and from it.
 macro_rules! messages {
     ($($(#[$doc:meta])* $variant:ident($ty:ty),)*) => {
@@ -508,6 +601,12 @@ messages! {
     RemoveAxis(RemoveAxis),
     /// Client → server on the admin key.
     HandoverAxis(HandoverAxis),
+    /// Client → server on the admin key; the reply is an [`AxisStatus`].
+    CreateAxisWithInput(CreateAxisWithInput),
+    /// Client → server on the status key.
+    FrfRequest(FrfRequest),
+    /// Server → client, reply to [`FrfRequest`].
+    FrequencyResponse(FrequencyResponse),
 }
 
 impl Message {
@@ -599,6 +698,8 @@ pub(crate) mod tests {
             limits: Limits::default(),
             guard: Guard::default(),
             detector: None,
+            units: None,
+            input_units: None,
         };
         let msg = Message::from(cfg.clone());
         assert_eq!(msg.name(), "CreateAxis");
@@ -630,6 +731,7 @@ pub(crate) mod tests {
             TooManyRuns,
             AxisInUse,
             OutOfService,
+            NoModel,
         ]
     }
 }

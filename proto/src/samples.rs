@@ -131,6 +131,8 @@ pub(crate) fn config(law: LawSpec, reference: ReferenceSpec) -> AxisConfig {
             gain_drop: Some(10.0),
         },
         detector: Some(DetectorConfig::default()),
+        units: Some("mm".into()),
+        input_units: None,
     }
 }
 
@@ -231,6 +233,8 @@ pub fn messages() -> Vec<Message> {
                 max_slew: true,
                 max_change_rms: false,
             }),
+            units: Some("mm".into()),
+            input_units: Some("V".into()),
         }
         .into(),
         HistoryRequest {
@@ -397,6 +401,34 @@ pub fn messages() -> Vec<Message> {
         HandoverAxis {
             axis: "x".into(),
             to: "shard-b".into(),
+        }
+        .into(),
+        CreateAxisWithInput {
+            config: config(frf("ag-frf"), ReferenceSpec::paper_chirp(100.0)),
+            initial_input: vec![0.0, 0.5, -0.25],
+        }
+        .into(),
+        FrfRequest { axis: "x".into() }.into(),
+        FrequencyResponse {
+            axis: "x".into(),
+            law: "ag-frf".into(),
+            n: 4,
+            sample_period: 1e-3,
+            trials: 12.0,
+            bins: vec![
+                FrfBin {
+                    response: Some((0.5, -0.25)),
+                    variance: 1e-4,
+                },
+                FrfBin {
+                    response: None,
+                    variance: 0.0,
+                },
+                FrfBin {
+                    response: Some((-0.125, 0.0)),
+                    variance: 0.0,
+                },
+            ],
         }
         .into(),
     ]

@@ -211,6 +211,14 @@ impl ReferenceSpec {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+
+    /// T, in seconds.
+    pub fn sample_period(&self) -> f64 {
+        match self {
+            ReferenceSpec::Chirp { sample_period, .. }
+            | ReferenceSpec::Samples { sample_period, .. } => *sample_period,
+        }
+    }
 }
 
 /// How an axis tells from its own E_rms that the plant has changed (`ilc_core::law::change`

@@ -28,7 +28,7 @@ def test_bad_magic_short_payloads_and_versions():
     data = encoded(ilc.InputRequest(axis="x"))
     data[4:6] = struct.pack("<H", 7)
     err = wire_error(data)
-    assert err.code == "bad-version" and "ours is 5, theirs is 7" in str(err)
+    assert err.code == "bad-version" and "ours is 6, theirs is 7" in str(err)
 
 
 def test_trailing_bytes_and_unknown_variants_are_malformed():

@@ -185,6 +185,36 @@ def test_signals_are_what_was_driven_and_measured(server, client):
     assert np.allclose(s.reference, ilc.reference_samples(config("x").reference), rtol=0, atol=1e-12)
 
 
+def test_an_initial_input_is_projected_units_shown_and_the_frf_read(server, client):
+    start = 4.0 * np.sin(np.linspace(0.0, 6.0, N))
+    frf_law = ilc.FrfSpec(name="ag-frf", gain=ilc.GainSpec(schedule=ilc.Harmonic()), forgetting=1.0)
+    cfg = config("warm")
+    cfg.law, cfg.units, cfg.input_units = frf_law, "mm", "V"
+    made = client.create_axis(cfg, initial_input=start)
+    assert (made.units, made.input_units) == ("mm", "V")
+    # |start| reaches 4, the limits ±3: the first input sent is projected onto them.
+    assert made.clamps.inputs == 1
+    first = client.export("warm")
+    assert np.max(np.abs(first.u)) <= 3.0 and first.clamp is not None
+    with pytest.raises(ilc.ServerError) as e:
+        client.frequency_response("warm")
+    assert e.value.code == "no-model"
+    drive = delayed_motor(3)
+    for trial in ilc.Plant("warm", server.endpoint, until=5):
+        trial.report(drive(trial.u))
+    frf = client.frequency_response("warm")
+    assert (frf.law, frf.n, len(frf.bins), frf.trials) == ("ag-frf", N, N // 2 + 1, 5.0)
+    # y[k] = 0.9·u[k − 1]: G(f_k) = 0.9·e^{−2πjk/N}, where the input excites bin k.
+    k = 3
+    re, im = frf.bins[k].response
+    want = 0.9 * np.exp(-2j * np.pi * k / N)
+    assert abs(complex(re, im) - want) < 4 * math.sqrt(frf.bins[k].variance) + 1e-6
+    with pytest.raises(ilc.ServerError) as e:
+        client.create_axis(config("short"), initial_input=np.zeros(N - 1))
+    assert e.value.code == "wrong-length"
+    assert "short" not in [s.id for s in client.status()]
+
+
 class Rogue:
     """A peer of its own that answers every trial-key query at once with |u| = 50 for the
     iteration the plant expects, holding no owner token."""

@@ -48,7 +48,7 @@ def table(heading: str) -> list[tuple[int, str]]:
 
 def test_every_message_variant_has_the_readme_index():
     rows = table("### Message variants")
-    assert len(rows) == 24
+    assert len(rows) == 27
     assert [(i, cls.__name__) for i, cls in enumerate(ilc.Message._variants)] == rows
 
 

@@ -30,8 +30,8 @@ use ilc_core::law::{self, Law};
 use ilc_core::{reference, rms_error};
 use ilc_proto::{
     y_hash, AxisConfig, AxisEvent, AxisStatus, Binding, ClampSummary, ClampTotals, DriveReport,
-    ErrorCode, Guard, Hold, HoldReason, Limits, NextInput, StageMeans, TrialOutcome, TrialRecord,
-    TrialReport, LIMITED_AFTER, MAX_DRIVE_MESSAGE_LEN, MAX_SAMPLES,
+    ErrorCode, FrequencyResponse, Guard, Hold, HoldReason, LawSpec, Limits, NextInput, StageMeans,
+    TrialOutcome, TrialRecord, TrialReport, LIMITED_AFTER, MAX_DRIVE_MESSAGE_LEN, MAX_SAMPLES,
 };
 use serde::{Deserialize, Serialize};
 
@@ -200,6 +200,55 @@ impl Axis {
             reference,
             spare: Vec::new(),
             limited: Limited::default(),
+        })
+    }
+
+    /// [`Axis::create_in_run`] with `initial_input` for trial 1 in place of u₁ = r: N finite
+    /// samples, projected onto the limits like every input sent (the clamp is reported and
+    /// counted), and handed to the law as the input it learns from.
+    pub fn create_with_input(
+        config: AxisConfig,
+        run: u64,
+        initial_input: Vec<f64>,
+    ) -> Result<Axis, Error> {
+        let mut axis = Axis::create_in_run(config, run)?;
+        check_samples("initial input", &initial_input, axis.reference.len())?;
+        let mut u = initial_input;
+        let clamp = axis.envelope.project(&mut u, None)?;
+        axis.law.set_input(&u)?;
+        axis.stats.clamps = ClampTotals::default();
+        if let Some(clamp) = &clamp {
+            axis.stats.clamps.add(clamp);
+        }
+        axis.current.u = u;
+        axis.current.clamp = clamp;
+        Ok(axis)
+    }
+
+    /// The plant's frequency response as the axis's law estimates it.
+    pub fn plant_estimate(&self) -> Result<FrequencyResponse, Error> {
+        let none = |why: &str| Error::NoModel {
+            axis: self.id().to_string(),
+            why: why.to_string(),
+        };
+        if matches!(self.config.law, LawSpec::Inversion(_)) {
+            return Err(none(&format!(
+                "law {} divides by each trial's own spectra and keeps no model; ag-frf and \
+                 ag-lifted do",
+                self.config.law.name()
+            )));
+        }
+        let estimate = self
+            .law
+            .plant_estimate()
+            .ok_or_else(|| none("the law has learned no trial since it started or restarted"))?;
+        Ok(FrequencyResponse {
+            axis: self.id().to_string(),
+            law: self.config.law.name().to_string(),
+            n: self.reference.len() as u32,
+            sample_period: self.config.reference.sample_period(),
+            trials: estimate.trials,
+            bins: estimate.bins,
         })
     }
 
@@ -698,6 +747,8 @@ impl Axis {
             limited: (self.limited.trials >= LIMITED_AFTER).then_some(self.limited.binding),
             // The axis does not know its server; the axis task fills it in.
             server: String::new(),
+            units: self.config.units.clone(),
+            input_units: self.config.input_units.clone(),
         }
     }
 
@@ -803,6 +854,15 @@ fn check_config(config: &AxisConfig) -> Result<(), Error> {
     if config.stop.max_trials == Some(0) {
         return bad("max_trials must be at least 1".into());
     }
+    for (what, units) in [
+        ("units", &config.units),
+        ("input_units", &config.input_units),
+    ] {
+        if let Some(units) = units {
+            ilc_proto::check_units(what, units)
+                .map_err(|m| Error::InvalidAxis(format!("axis {:?}: {m}", config.id)))?;
+        }
+    }
     if let Some(t) = config.stop.target_rms {
         if !(t.is_finite() && t >= 0.0) {
             return bad(format!("target_rms must be finite and >= 0, got {t}"));
@@ -885,6 +945,8 @@ pub(crate) mod tests {
             limits: ilc_proto::Limits::default(),
             guard: ilc_proto::Guard::default(),
             detector: None,
+            units: None,
+            input_units: None,
         }
     }
 
@@ -911,6 +973,79 @@ pub(crate) mod tests {
 
     fn axis() -> Axis {
         Axis::create(config("a", StopRule::default())).unwrap()
+    }
+
+    #[test]
+    fn an_initial_input_drives_trial_1_projected_onto_the_limits_and_the_law_learns_from_it() {
+        let mut c = config("a", StopRule::default());
+        c.limits = Limits {
+            u_max: Some(0.5),
+            max_slew: Some(0.2),
+            boundary: Some(Boundary::Periodic),
+            ..Limits::default()
+        };
+        let n = 64;
+        let wanted: Vec<f64> = (0..n).map(|k| 0.8 * (k as f64 * 0.3).sin()).collect();
+        let mut a = Axis::create_with_input(c.clone(), 1, wanted.clone()).unwrap();
+        let sent = a.current().u.clone();
+        assert_eq!(a.envelope.check(&sent, None), Ok(()));
+        assert_ne!(sent, wanted);
+        let clamp = a.current().clamp.expect("the projection moved it");
+        assert!(clamp.max_shift > 0.29, "{clamp:?}");
+        assert_eq!((a.status().clamps.inputs, a.current().iteration), (1, 1));
+        // Where it met the limits it is sent as given.
+        let inside: Vec<f64> = wanted.iter().map(|v| v * 0.1).collect();
+        let b = Axis::create_with_input(c.clone(), 1, inside.clone()).unwrap();
+        assert_eq!((b.current().u.clone(), b.current().clamp), (inside, None));
+        assert_eq!(b.status().clamps.inputs, 0);
+        // It learns on from what was driven, within the limits.
+        let report = report(&a);
+        assert_eq!(learn(&mut a, &report).iteration, 1);
+        assert_eq!(a.current().iteration, 2);
+        assert_eq!(a.envelope.check(&a.current().u, Some(&sent)), Ok(()));
+        // Refused, nothing made: the wrong length, a NaN.
+        for (bad, code) in [
+            (vec![0.0; n - 1], ErrorCode::WrongLength),
+            (vec![f64::NAN; n], ErrorCode::NonFinite),
+        ] {
+            let err = Axis::create_with_input(c.clone(), 1, bad).err().unwrap();
+            assert_eq!(err.code(), code, "{err}");
+            assert!(err.to_string().contains("initial input"), "{err}");
+        }
+    }
+
+    #[test]
+    fn the_plant_estimate_is_the_laws_and_none_for_an_inversion_law_or_before_a_trial() {
+        let mut c = config("a", StopRule::default());
+        let inversion = Axis::create(c.clone()).unwrap();
+        let err = inversion.plant_estimate().unwrap_err();
+        assert_eq!(err.code(), ErrorCode::NoModel);
+        assert!(err.to_string().contains("ag-frf and ag-lifted do"), "{err}");
+        c.law = ilc_core::law::grammar::preset("ag-frf").unwrap();
+        let mut a = Axis::create(c).unwrap();
+        let err = a.plant_estimate().unwrap_err();
+        assert!(err.to_string().contains("learned no trial"), "{err}");
+        let report = report(&a);
+        learn(&mut a, &report);
+        let frf = a.plant_estimate().unwrap();
+        assert_eq!((frf.n, frf.bins.len(), frf.trials), (64, 33, 1.0));
+        assert_eq!((frf.law.as_str(), frf.sample_period), ("ag-frf", 1e-3));
+    }
+
+    #[test]
+    fn units_are_shown_in_status_and_bad_ones_refused() {
+        let mut c = config("a", StopRule::default());
+        c.units = Some("mm".into());
+        c.input_units = Some("V".into());
+        let s = Axis::create(c.clone()).unwrap().status();
+        assert_eq!(
+            (s.units.as_deref(), s.input_units.as_deref()),
+            (Some("mm"), Some("V"))
+        );
+        c.input_units = Some("volts\t".into());
+        let err = Axis::create(c).err().unwrap();
+        assert_eq!(err.code(), ErrorCode::InvalidConfig);
+        assert!(err.to_string().contains("input_units"), "{err}");
     }
 
     #[test]

@@ -12,8 +12,8 @@
 use ilc_proto::codec::{self, encode_next_input, encode_value};
 use ilc_proto::TrialReport;
 use ilc_proto::{
-    AxisConfig, AxisEvent, AxisStatus, ErrorReply, EventNotice, Guard, Keys, Limits, Message,
-    NextInput, Progress, RunSummary, TrialRecord,
+    AxisConfig, AxisEvent, AxisStatus, ErrorReply, EventNotice, FrequencyResponse, Guard, Keys,
+    Limits, Message, NextInput, Progress, RunSummary, TrialRecord,
 };
 use tokio::sync::{mpsc, oneshot};
 use tokio::task::JoinHandle;
@@ -38,6 +38,7 @@ enum Command {
     Current(oneshot::Sender<NextInput>),
     Status(oneshot::Sender<AxisStatus>),
     Config(oneshot::Sender<AxisConfig>),
+    PlantEstimate(oneshot::Sender<Result<FrequencyResponse, Error>>),
     Reset(oneshot::Sender<Result<AxisStatus, Error>>),
     Hold(oneshot::Sender<Result<AxisStatus, Error>>),
     Resume(oneshot::Sender<Result<AxisStatus, Error>>),
@@ -116,6 +117,11 @@ impl AxisHandle {
     /// The configuration the axis was created with.
     pub async fn config(&self) -> Result<AxisConfig, Error> {
         self.ask(Command::Config).await
+    }
+
+    /// The plant's frequency response as the axis's law estimates it.
+    pub async fn plant_estimate(&self) -> Result<FrequencyResponse, Error> {
+        self.ask(Command::PlantEstimate).await?
     }
 
     /// Starts the axis again at iteration 1 in a new run; the old run's trials are kept.
@@ -214,6 +220,12 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
             }
             Command::Config(reply) => {
                 let _ = reply.send(axis.config().clone());
+            }
+            Command::PlantEstimate(reply) => {
+                // O(L³) for a lifted law of L taps (about 0.1 s at L = 1024): off the worker's
+                // other tasks while it runs.
+                let estimate = tokio::task::block_in_place(|| axis.plant_estimate());
+                let _ = reply.send(estimate);
             }
             Command::Reset(reply) => {
                 let result = reset(&mut axis, &shared).await;

@@ -133,6 +133,9 @@ struct AxisSection {
     guard: Guard,
     /// `detector = {}` turns plant-change detection on with the default rule.
     detector: Option<DetectorConfig>,
+    /// What r, y and e are measured in (`units = "mm"`), and u (`input_units = "V"`).
+    units: Option<String>,
+    input_units: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -232,6 +235,11 @@ impl AxisSection {
         if let Some(d) = &self.detector {
             ilc_core::law::change::validate(d).map_err(|e| format!("detector: {e}"))?;
         }
+        for (what, units) in [("units", &self.units), ("input_units", &self.input_units)] {
+            if let Some(units) = units {
+                ilc_proto::check_units(what, units)?;
+            }
+        }
         Ok(AxisConfig {
             id: self.id,
             law,
@@ -244,6 +252,8 @@ impl AxisSection {
             limits: self.limits,
             guard: self.guard,
             detector: self.detector,
+            units: self.units,
+            input_units: self.input_units,
         })
     }
 }
@@ -487,6 +497,29 @@ mod tests {
             // A value of the wrong kind is TOML's own error, which points at its line instead.
             assert!(
                 err.contains(name) && (err.contains("axis[0]") || err.contains("line ")),
+                "{extra}: {err}"
+            );
+        }
+    }
+
+    #[test]
+    fn units_are_read_and_bad_ones_refused_naming_them() {
+        let c = one_axis("law = \"mfiic\"\nunits = \"µm\"\ninput_units = \"A\"").unwrap();
+        assert_eq!(c.axes[0].units.as_deref(), Some("µm"));
+        assert_eq!(c.axes[0].input_units.as_deref(), Some("A"));
+        assert_eq!(one_axis("law = \"mfiic\"").unwrap().axes[0].units, None);
+        for (extra, name) in [
+            ("units = \"\"", "units must be 1 to 16 bytes"),
+            (
+                "units = \"millimetres per s\"",
+                "units must be 1 to 16 bytes",
+            ),
+            ("input_units = \" V\"", "input_units must be printable"),
+            ("units = \"m\\nm\"", "units must be printable"),
+        ] {
+            let err = one_axis(&format!("law = \"mfiic\"\n{extra}")).unwrap_err();
+            assert!(
+                err.contains(name) && err.contains("axis[0]"),
                 "{extra}: {err}"
             );
         }

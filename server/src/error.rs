@@ -67,6 +67,10 @@ pub enum Error {
         code: ErrorCode,
         problem: String,
     },
+    /// A frequency-response request of an axis whose law has no model to give; `why` says
+    /// why.
+    #[error("axis {axis:?}: no plant model: {why}")]
+    NoModel { axis: String, why: String },
     /// A signals request the server cannot answer; `why` says why.
     #[error("axis {axis:?}: no signals of trial {iteration} of run {run}: {why}")]
     NoSignals {
@@ -233,6 +237,7 @@ impl Error {
             Error::Conflict { .. } => ErrorCode::Conflict,
             Error::BadDriveReport { code, .. } => *code,
             Error::NoSignals { .. } => ErrorCode::NoSignals,
+            Error::NoModel { .. } => ErrorCode::NoModel,
             Error::AxisStopped { .. } => ErrorCode::AxisStopped,
             Error::HoldState(_) => ErrorCode::HoldState,
             Error::UnknownRun { .. } => ErrorCode::UnknownRun,

@@ -247,7 +247,20 @@ async fn route(
             if !creates(registry, target, &config.id).await? {
                 return Ok(Vec::new());
             }
-            one(registry.create(config).await?.into())
+            one(registry.create(config, None).await?.into())
+        }
+        (Leaf::Admin, Message::CreateAxisWithInput(c)) => {
+            if !creates(registry, target, &c.config.id).await? {
+                return Ok(Vec::new());
+            }
+            one(registry
+                .create(c.config, Some(c.initial_input))
+                .await?
+                .into())
+        }
+        (Leaf::Status, Message::FrfRequest(r)) => {
+            let axis = concrete_axis(keys, key, &r.axis)?;
+            one(registry.get(axis)?.plant_estimate().await?.into())
         }
         (Leaf::History, Message::RunsRequest(r)) => {
             let axis = concrete_axis(keys, key, &r.axis)?.to_string();

@@ -12,8 +12,8 @@ use std::collections::{BTreeMap, HashMap};
 use std::sync::{Arc, Mutex, RwLock};
 
 use ilc_proto::{
-    AxisConfig, AxisStatus, ClampTotals, Guard, HandoverAxis, HistoryRequest, Limits,
-    ReferenceSpec, RunSummary, Signals, SignalsRequest, StageMeans, TrialRecord,
+    AxisConfig, AxisStatus, ClampTotals, Guard, HandoverAxis, HistoryRequest, Limits, RunSummary,
+    Signals, SignalsRequest, StageMeans, TrialRecord,
 };
 use tokio::task::JoinHandle;
 
@@ -153,11 +153,18 @@ impl Registry {
             conflicts: 0,
             server: self.shared.server.clone(),
             limited: None,
+            units: None,
+            input_units: None,
         })
     }
 
-    /// Creates, claims (see [`crate::owners`]), stores and starts a new axis.
-    pub async fn create(&self, config: AxisConfig) -> Result<AxisStatus, Error> {
+    /// Creates, claims (see [`crate::owners`]), stores and starts a new axis; its first input
+    /// is `initial_input` when given (see [`Axis::create_with_input`]), else the reference.
+    pub async fn create(
+        &self,
+        config: AxisConfig,
+        initial_input: Option<Vec<f64>>,
+    ) -> Result<AxisStatus, Error> {
         let _admin = self.admin.lock().await;
         if self.get(&config.id).is_ok() {
             return Err(Error::AxisExists(config.id));
@@ -171,7 +178,11 @@ impl Registry {
         }
         let store = self.shared.store.clone();
         let axis = tokio::task::spawn_blocking(move || {
-            Axis::create_in_run(config.clone(), next_run(&store, &config.id)?)
+            let run = next_run(&store, &config.id)?;
+            match initial_input {
+                Some(u) => Axis::create_with_input(config, run, u),
+                None => Axis::create_in_run(config, run),
+            }
         })
         .await
         .map_err(|e| Error::Storage(format!("axis creation panicked: {e}")))??;
@@ -326,10 +337,7 @@ impl Registry {
             axis,
             run,
             iteration,
-            sample_period: match config.reference {
-                ReferenceSpec::Chirp { sample_period, .. }
-                | ReferenceSpec::Samples { sample_period, .. } => sample_period,
-            },
+            sample_period: config.reference.sample_period(),
             reference: ilc_core::reference::samples(&config.reference)?,
             u: stored.u,
             y: stored.y,

@@ -42,6 +42,8 @@ async fn prints_its_locator_serves_and_stops_on_sigterm() {
         limits: Default::default(),
         guard: Default::default(),
         detector: None,
+        units: None,
+        input_units: None,
     };
     let reply = link.request(&link.keys().admin(), &create.into()).await;
     assert!(matches!(reply, Ok(Message::AxisStatus(_))), "{reply:?}");

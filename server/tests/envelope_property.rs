@@ -77,6 +77,8 @@ fn no_reply_is_ever_outside_the_limits() {
             limits,
             guard: random_guard(&mut rng),
             detector: None,
+            units: None,
+            input_units: None,
         };
         let r = ilc_core::reference::samples(&config.reference).unwrap();
         let envelope = Envelope::new(&limits).unwrap();

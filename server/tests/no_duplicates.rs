@@ -38,6 +38,8 @@ fn axis_config(id: &str) -> AxisConfig {
         limits: Default::default(),
         guard: Default::default(),
         detector: None,
+        units: None,
+        input_units: None,
     }
 }
 

@@ -36,6 +36,8 @@ fn axis_config(id: &str, n: usize) -> AxisConfig {
         limits: Default::default(),
         guard: Default::default(),
         detector: None,
+        units: None,
+        input_units: None,
     }
 }
 

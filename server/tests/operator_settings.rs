@@ -38,6 +38,8 @@ fn axis_config(id: &str) -> AxisConfig {
         },
         guard: Guard::default(),
         detector: None,
+        units: None,
+        input_units: None,
     }
 }
 

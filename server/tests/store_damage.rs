@@ -58,6 +58,8 @@ fn axis_config(id: &str, n: usize, amplitude: f64) -> AxisConfig {
         limits: limits(),
         guard: Default::default(),
         detector: None,
+        units: None,
+        input_units: None,
     }
 }
 

@@ -12,6 +12,7 @@ use ilc_proto::codec::{decode_value, encode_value};
 use ilc_proto::{ClampSummary, GainSummary, RunSummary, TrialOutcome, TrialRecord};
 use ilc_server::axis::{Axis, AxisRecord, Outcome, Stats};
 use ilc_server::store::schema_v2::{Record2, Trial2};
+use ilc_server::store::schema_v4::AxisConfig4;
 use ilc_server::store::{Store, Write, CHECKSUM_BYTES, DB_FILE, STORE_SCHEMA};
 use redb::{ReadableTable, TableDefinition, TableHandle};
 
@@ -198,7 +199,7 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
         let record: AxisRecord = decode_value(&stored.record).unwrap();
         let s = old.stats;
         let expected = AxisRecord {
-            config: old.config.into(),
+            config: AxisConfig4::from(old.config).into(),
             current: old.current,
             stats: Stats {
                 trials_done: s.trials_done,
@@ -230,9 +231,12 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
             now.as_object_mut().unwrap().remove(key);
             then.as_object_mut().unwrap().remove(key);
         }
-        // Not limited: that counts trials learned since the server started.
-        let limited = now.as_object_mut().unwrap().remove("limited");
-        assert_eq!(limited, Some(serde_json::Value::Null), "limited of {id}");
+        // Not limited: that counts trials learned since the server started. No units: the
+        // 6989e1b server had none.
+        for key in ["limited", "units", "input_units"] {
+            let removed = now.as_object_mut().unwrap().remove(key);
+            assert_eq!(removed, Some(serde_json::Value::Null), "{key} of {id}");
+        }
         // Protocol 5's settings, unset on an upgraded axis: the 6989e1b status had none.
         for (part, key) in [
             ("limits", "boundary"),

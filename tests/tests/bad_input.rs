@@ -144,6 +144,8 @@ async fn oversized_creates_are_refused_and_the_server_keeps_running() {
         limits: Default::default(),
         guard: Default::default(),
         detector: None,
+        units: None,
+        input_units: None,
     };
     let admin = link.keys().admin();
     for n in [1usize << 37, usize::MAX] {

@@ -21,14 +21,14 @@
 //! that overshot on a bad Ĝ_1 then weighs little, and the next step undoes it at once instead
 //! of at the schedule's rate.
 
-use ilc_proto::{FrfSpec, GainSpec, LawSpec};
+use ilc_proto::{FrfBin, FrfSpec, GainSpec, LawSpec};
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
 use super::bins::{Bins, BinsState, BinsStateRef};
 use super::grammar::LawParams;
 use super::state::{self, to_complex, ComplexSeq};
-use super::{Law, StepInfo};
+use super::{Law, PlantEstimate, StepInfo};
 use crate::Error;
 
 /// λ when a law of this family does not say.
@@ -309,6 +309,25 @@ impl Law for FrfLaw {
         (count > 0).then(|| (sum / count as f64 / n).sqrt())
     }
 
+    fn plant_estimate(&self) -> Option<PlantEstimate> {
+        let est = &self.est;
+        (est.weight > 0.0).then(|| PlantEstimate {
+            trials: est.weight,
+            bins: (0..est.s_uu.len())
+                .map(|k| match est.response(k) {
+                    Some(g) => FrfBin {
+                        response: Some((g.re, g.im)),
+                        variance: est.noise(k) * est.unit_variance(k),
+                    },
+                    None => FrfBin {
+                        response: None,
+                        variance: 0.0,
+                    },
+                })
+                .collect(),
+        })
+    }
+
     fn restart(&mut self) {
         // Every bin's clock Σc_j restarts with the sums it counts.
         self.est = Estimate::new(self.bins.u.len());
@@ -413,6 +432,74 @@ mod tests {
             unreachable!("an frf spec")
         };
         FrfLaw::new(spec, r).unwrap()
+    }
+
+    fn response(bin: &FrfBin) -> Complex64 {
+        let (re, im) = bin.response.expect("the sweep excites every bin");
+        Complex64::new(re, im)
+    }
+
+    #[test]
+    fn one_noise_free_trial_gives_the_plants_response_exactly_with_no_variance_yet() {
+        let n = 256;
+        let r = sweep(n);
+        let mut law = frf(&ag_frf(), &r);
+        assert_eq!(law.plant_estimate(), None);
+        let mut next = vec![0.0; n];
+        law.step(&circular_plant(&r), 1, &mut next).unwrap();
+        let est = law.plant_estimate().unwrap();
+        assert_eq!((est.trials, est.bins.len()), (1.0, n / 2 + 1));
+        for (k, bin) in est.bins.iter().enumerate() {
+            let off = (response(bin) - plant_response(k, n)).norm();
+            assert!(
+                off < 1e-12 * plant_response(k, n).norm().max(1.0),
+                "bin {k}: {off}"
+            );
+            assert_eq!(
+                bin.variance, 0.0,
+                "bin {k}: no residual has a degree of freedom"
+            );
+        }
+    }
+
+    /// Var Ĝ(k) is what |Ĝ(k) − G(k)|² turns out to be, averaged over the bins; forgetting
+    /// shows in the trial count, Σλ^{i−j}.
+    #[test]
+    fn the_plant_estimates_variance_is_the_error_it_has() {
+        let n = 512;
+        let r = sweep(n);
+        for (lambda, trials) in [(1.0, 40.0), (0.9, (1.0 - 0.9f64.powi(40)) / 0.1)] {
+            let mut law =
+                FrfLaw::new(&spec_with(Schedule::Constant { c: 0.5 }, lambda), &r).unwrap();
+            let mut noise = Noise(11);
+            let mut u = r.clone();
+            let mut next = vec![0.0; n];
+            for i in 1..=40 {
+                let mut y = circular_plant(&u);
+                noise.add(0.05, &mut y);
+                law.step(&y, i, &mut next).unwrap();
+                std::mem::swap(&mut u, &mut next);
+            }
+            let est = law.plant_estimate().unwrap();
+            assert!(
+                (est.trials - trials).abs() < 1e-9,
+                "{} vs {trials}",
+                est.trials
+            );
+            let bins = 1..n / 2;
+            let ratio = bins
+                .clone()
+                .map(|k| {
+                    (response(&est.bins[k]) - plant_response(k, n)).norm_sqr()
+                        / est.bins[k].variance
+                })
+                .sum::<f64>()
+                / bins.len() as f64;
+            assert!(
+                (0.8..1.25).contains(&ratio),
+                "λ = {lambda}: mean |Ĝ − G|²/Var Ĝ = {ratio}"
+            );
+        }
     }
 
     fn state_of(law: &dyn Law) -> State {

@@ -57,7 +57,7 @@
 //! L×L (O(L³/6); two on comparison trials), nine FFTs for ê_i and Ĝᵀê_i, and six FFTs per
 //! conjugate-gradient iteration.
 
-use ilc_proto::{GainSpec, LawSpec, LiftedSpec};
+use ilc_proto::{FrfBin, GainSpec, LawSpec, LiftedSpec};
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
@@ -66,7 +66,7 @@ use super::gain::Gain;
 use super::grammar::LawParams;
 use super::spectrum::Spectrum;
 use super::state;
-use super::{check_finite, check_len, Law, StepInfo};
+use super::{check_finite, check_len, Law, PlantEstimate, StepInfo};
 use crate::metrics::rms_error;
 use crate::Error;
 
@@ -377,12 +377,28 @@ impl Model {
         Ok(())
     }
 
+    /// δ raised to what keeps Φ + δI positive definite in floating point.
+    fn usable_ridge(&self, delta: f64) -> f64 {
+        let l = self.b.len();
+        let tiny = 1e-12 * (0..l).map(|i| self.phi[i * l + i]).sum::<f64>();
+        delta.max(tiny.max(f64::MIN_POSITIVE))
+    }
+
+    /// The ridge of the last fit, δ = σ̂²·L/‖ĝ‖² (see [`Model::refit`]).
+    fn ridge(&self) -> f64 {
+        let size = dot(&self.g, &self.g);
+        if size > 0.0 {
+            self.noise_var * self.b.len() as f64 / size
+        } else {
+            0.0
+        }
+    }
+
     /// Fits ĝ with ridge δ and returns the residual noise variance.
     fn fit(&mut self, delta: f64, s_yy: f64, samples: f64) -> f64 {
         let l = self.b.len();
         let mut g = std::mem::take(&mut self.g);
-        let tiny = 1e-12 * (0..l).map(|i| self.phi[i * l + i]).sum::<f64>();
-        let mut d = delta.max(tiny.max(f64::MIN_POSITIVE));
+        let mut d = self.usable_ridge(delta);
         while !cholesky_solve(&self.phi, d, &self.b, &mut self.work.chol, &mut g) {
             d *= 1e3;
         }
@@ -401,13 +417,51 @@ impl Model {
         if first || self.noise_var == 0.0 {
             self.noise_var = self.fit(0.0, s_yy, samples);
         }
-        let size = dot(&self.g, &self.g);
-        let delta = if size > 0.0 {
-            self.noise_var * self.b.len() as f64 / size
-        } else {
-            0.0
-        };
-        self.noise_var = self.fit(delta, s_yy, samples);
+        self.noise_var = self.fit(self.ridge(), s_yy, samples);
+    }
+
+    /// Ĝ(k) = Σ_l ĝ_l·w^{kl}, w = e^{−2πj/N}, on an N-sample trial's grid, with
+    /// Var Ĝ(k) = σ̂²·f_kᴴ(Φ + δI)⁻¹f_k, f_k = (w^{kl})_l: the least-squares covariance of ĝ
+    /// seen through bin k. With A = (Φ + δI)⁻¹ symmetric, f_kᴴAf_k = Σ_d c_d·w^{−kd} =
+    /// c_0 + 2·Σ_{d>0} c_d·cos(2πkd/N), where c_d = Σ_a A_{a+d,a} sums A's d-th diagonal:
+    /// O(L³) once for A, then O(L) a bin.
+    fn frequency_response(&self, n: usize) -> Vec<FrfBin> {
+        let l = self.b.len();
+        let mut chol = vec![0.0; l * l];
+        let mut d = self.usable_ridge(self.ridge());
+        while !cholesky(&self.phi, l, d, &mut chol) {
+            d *= 1e3;
+        }
+        let mut diagonals = vec![0.0; l];
+        let (mut unit, mut column) = (vec![0.0; l], vec![0.0; l]);
+        for a in 0..l {
+            unit.fill(0.0);
+            unit[a] = 1.0;
+            substitute(&chol, &unit, &mut column);
+            for (sum, v) in diagonals.iter_mut().zip(&column[a..]) {
+                *sum += v;
+            }
+        }
+        let turn = |t: usize| 2.0 * std::f64::consts::PI * t as f64 / n as f64;
+        let (cos, sin): (Vec<f64>, Vec<f64>) =
+            (0..n).map(|t| (turn(t).cos(), turn(t).sin())).unzip();
+        (0..=n / 2)
+            .map(|k| {
+                let (mut re, mut im, mut var) = (0.0, 0.0, diagonals[0]);
+                for (tap, (g, c_d)) in self.g.iter().zip(&diagonals).enumerate() {
+                    let at = (k * tap) % n;
+                    re += g * cos[at];
+                    im -= g * sin[at];
+                    if tap > 0 {
+                        var += 2.0 * c_d * cos[at];
+                    }
+                }
+                FrfBin {
+                    response: Some((re, im)),
+                    variance: self.noise_var * var.max(0.0),
+                }
+            })
+            .collect()
     }
 }
 
@@ -590,7 +644,15 @@ fn axpy(a: f64, x: &[f64], y: &mut [f64]) {
 /// Solves (M + δI)·x = b for symmetric positive definite M (L×L row-major) by Cholesky,
 /// writing the factor into `chol`. Returns false when a pivot is not positive.
 fn cholesky_solve(m: &[f64], delta: f64, b: &[f64], chol: &mut [f64], x: &mut [f64]) -> bool {
-    let l = b.len();
+    let ok = cholesky(m, b.len(), delta, chol);
+    if ok {
+        substitute(chol, b, x);
+    }
+    ok
+}
+
+/// The lower factor C of M + δI = C·Cᵀ (L×L) into `chol`; false when a pivot is not positive.
+fn cholesky(m: &[f64], l: usize, delta: f64, chol: &mut [f64]) -> bool {
     for i in 0..l {
         for j in 0..=i {
             let mut s = m[i * l + j] + if i == j { delta } else { 0.0 };
@@ -605,6 +667,12 @@ fn cholesky_solve(m: &[f64], delta: f64, b: &[f64], chol: &mut [f64], x: &mut [f
             }
         }
     }
+    true
+}
+
+/// x = (C·Cᵀ)⁻¹·b from the factor of [`cholesky`].
+fn substitute(chol: &[f64], b: &[f64], x: &mut [f64]) {
+    let l = b.len();
     for i in 0..l {
         let s = b[i] - dot(&chol[i * l..i * l + i], &x[..i]);
         x[i] = s / chol[i * l + i];
@@ -616,7 +684,6 @@ fn cholesky_solve(m: &[f64], delta: f64, b: &[f64], chol: &mut [f64], x: &mut [f
         }
         x[i] = s / chol[i * l + i];
     }
-    true
 }
 
 impl LiftedLaw {
@@ -817,6 +884,13 @@ impl Law for LiftedLaw {
         (self.clock > 0).then(|| self.models[self.active].noise_var.sqrt())
     }
 
+    fn plant_estimate(&self) -> Option<PlantEstimate> {
+        (self.clock > 0).then(|| PlantEstimate {
+            trials: self.clock as f64,
+            bins: self.models[self.active].frequency_response(self.reference.len()),
+        })
+    }
+
     fn restart(&mut self) {
         self.clock = 0;
         self.s_yy = 0.0;
@@ -904,6 +978,7 @@ mod tests {
     use crate::law::grammar::preset;
     use crate::plant::TransferFunction;
     use ilc_proto::Schedule;
+    use std::f64::consts::PI;
 
     /// From rest through g = [0, 0.6, 0.25, −0.1] times `scale`: a delay and two zeros inside
     /// the unit circle (0.25, −0.667), so y[1…] can follow r exactly and only e[0] = r[0] is
@@ -996,6 +1071,65 @@ mod tests {
             (after - optimum).abs() < 1e-4 * optimum,
             "{after} vs {optimum}"
         );
+    }
+
+    /// G(e^{jω_k}) of [`crate::law::testing::circular_plant`].
+    fn circular_response(k: usize, n: usize) -> Complex64 {
+        [0.0, 0.6, 0.25, -0.1]
+            .iter()
+            .enumerate()
+            .map(|(d, g)| Complex64::from_polar(*g, -2.0 * PI * (k * d) as f64 / n as f64))
+            .sum()
+    }
+
+    fn response(bin: &FrfBin) -> Complex64 {
+        let (re, im) = bin.response.expect("every bin has a response");
+        Complex64::new(re, im)
+    }
+
+    #[test]
+    fn its_plant_estimate_is_the_fir_plants_response_and_none_before_a_trial() {
+        let n = 256;
+        let r = sweep(n);
+        let mut law = LiftedLaw::new(&spec(Schedule::Constant { c: 1.0 }, 1e-10), &r).unwrap();
+        assert_eq!(law.plant_estimate(), None);
+        let mut u = vec![0.0; n];
+        law.step(&crate::law::testing::circular_plant(&r), 1, &mut u)
+            .unwrap();
+        let est = law.plant_estimate().unwrap();
+        assert_eq!((est.trials, est.bins.len()), (1.0, n / 2 + 1));
+        for (k, bin) in est.bins.iter().enumerate() {
+            let off = (response(bin) - circular_response(k, n)).norm();
+            assert!(off < 1e-9, "bin {k}: off by {off}");
+            assert!(bin.variance < 1e-12, "bin {k}: variance {}", bin.variance);
+        }
+    }
+
+    /// Var Ĝ(k) is what |Ĝ(k) − G(k)|² turns out to be: their ratio, averaged over the bins,
+    /// is 1 for a calibrated variance.
+    #[test]
+    fn its_plant_estimates_variance_is_the_error_it_has() {
+        let n = 512;
+        let r = sweep(n);
+        let mut law = LiftedLaw::new(&spec(Schedule::Constant { c: 0.5 }, 1e-3), &r).unwrap();
+        let mut u = r.clone();
+        let mut next = vec![0.0; n];
+        for i in 1..=30 {
+            let mut y = crate::law::testing::circular_plant(&u);
+            noisy(&mut y, i, 0.05);
+            law.step(&y, i, &mut next).unwrap();
+            std::mem::swap(&mut u, &mut next);
+        }
+        let est = law.plant_estimate().unwrap();
+        let bins = 1..n / 2;
+        let ratio = bins
+            .clone()
+            .map(|k| {
+                (response(&est.bins[k]) - circular_response(k, n)).norm_sqr() / est.bins[k].variance
+            })
+            .sum::<f64>()
+            / bins.len() as f64;
+        assert!((0.5..2.0).contains(&ratio), "mean |Ĝ − G|²/Var Ĝ = {ratio}");
     }
 
     #[test]

@@ -26,7 +26,7 @@ mod state;
 pub use bins::BinsState;
 pub use bins::{check_finite, check_len};
 
-use ilc_proto::{GainSummary, LawSpec};
+use ilc_proto::{FrfBin, GainSummary, LawSpec};
 
 use crate::Error;
 pub use frf::FrfLaw;
@@ -41,6 +41,15 @@ pub struct StepInfo {
     /// The gain ρ_i(k) applied, summarised over the bins that were updated; `None` for a law
     /// that does not work per DFT bin.
     pub gain: Option<GainSummary>,
+}
+
+/// The plant's frequency response as a law's own model estimates it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantEstimate {
+    /// Trials the model rests on since the law started or restarted (Σλ^{i−j}).
+    pub trials: f64,
+    /// Ĝ(k) and its variance for k = 0…N/2: Y(k) ≈ Ĝ(k)·U(k) in the trial's DFT.
+    pub bins: Vec<FrfBin>,
 }
 
 /// One iterative learning law.
@@ -75,6 +84,13 @@ pub trait Law: Send {
     /// The output noise σ̂ the law's own estimate measures, where it has one; the change
     /// detector ([`change`]) compares E_rms with it.
     fn noise_std(&self) -> Option<f64> {
+        None
+    }
+
+    /// The plant model the law has learned, as a frequency response; `None` for a law that
+    /// keeps none (the inversion laws divide by one trial's spectra) or before its first
+    /// trial.
+    fn plant_estimate(&self) -> Option<PlantEstimate> {
         None
     }
 

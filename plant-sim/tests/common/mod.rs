@@ -184,6 +184,8 @@ pub fn definition() -> Message {
             limits: Limits::default(),
             guard: Guard::default(),
             detector: None,
+            units: None,
+            input_units: None,
         },
     })
 }

@@ -21,8 +21,11 @@ from .messages import (
     ConfigRequest,
     Constant,
     CreateAxis,
+    CreateAxisWithInput,
     ErrorCode,
     ExportRequest,
+    FrequencyResponse,
+    FrfRequest,
     FrfSpec,
     GainSpec,
     Guard,
@@ -173,9 +176,20 @@ class Client:
         """The configuration the axis was created with (reference, law, limits)."""
         return self._ask(self.keys.status(axis), ConfigRequest(axis=axis), AxisDefinition).config
 
-    def create_axis(self, config: AxisConfig) -> AxisStatus:
+    def create_axis(self, config: AxisConfig, initial_input=None) -> AxisStatus:
+        """Creates the axis; with ``initial_input`` (N samples) its first trial is driven with
+        that input, projected onto its limits, instead of u₁ = r."""
         validate_axis_id(config.id)
-        return self._ask(self.keys.admin(), CreateAxis(config=config), AxisStatus)
+        if initial_input is None:
+            request = CreateAxis(config=config)
+        else:
+            request = CreateAxisWithInput(config=config, initial_input=initial_input)
+        return self._ask(self.keys.admin(), request, AxisStatus)
+
+    def frequency_response(self, axis: str) -> FrequencyResponse:
+        """The plant's frequency response Ĝ(k) as the axis's law estimates it (``ag-frf``,
+        ``ag-lifted``), with its variance per bin; ``no-model`` for the inversion laws."""
+        return self._ask(self.keys.status(axis), FrfRequest(axis=axis), FrequencyResponse)
 
     def reset_axis(self, axis: str) -> AxisStatus:
         return self._ask(self.keys.admin(), ResetAxis(axis=validate_axis_id(axis)), AxisStatus)
@@ -234,24 +248,31 @@ def create_axis(
     reference: Optional[ReferenceSpec] = None,
     limits: Optional[Limits] = None,
     guard: Optional[Guard] = None,
+    units: Optional[str] = None,
+    input_units: Optional[str] = None,
+    initial_input=None,
     exist_ok: bool = False,
     connect=None,
     **link_options,
 ) -> AxisStatus:
     """Creates ``axis`` on its server: ``law`` a preset name (see :func:`preset`) or a law,
-    ``reference`` the chirp of :func:`chirp` unless given. With ``exist_ok`` an axis of that
-    id already there is kept as it is (its status is returned, whatever it was created with);
-    otherwise that is a :class:`ServerError` ``axis-exists``."""
+    ``reference`` the chirp of :func:`chirp` unless given; ``units`` (of r, y, e) and
+    ``input_units`` (of u) label what status and plots show; ``initial_input`` (N samples)
+    drives the first trial instead of u₁ = r. With ``exist_ok`` an axis of that id already
+    there is kept as it is (its status is returned, whatever it was created with); otherwise
+    that is a :class:`ServerError` ``axis-exists``."""
     config = AxisConfig(
         id=validate_axis_id(axis),
         law=preset(law) if isinstance(law, str) else law,
         reference=chirp() if reference is None else reference,
         limits=Limits() if limits is None else limits,
         guard=Guard() if guard is None else guard,
+        units=units,
+        input_units=input_units,
     )
     with Client(connect, **link_options) as c:
         try:
-            return c.create_axis(config)
+            return c.create_axis(config, initial_input)
         except ServerError as e:
             if exist_ok and e.code == ErrorCode.AXIS_EXISTS:
                 return c.status(axis)

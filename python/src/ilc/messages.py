@@ -55,6 +55,7 @@ class ErrorCode(Names):
     TOO_MANY_RUNS = "too-many-runs"
     AXIS_IN_USE = "axis-in-use"
     OUT_OF_SERVICE = "out-of-service"
+    NO_MODEL = "no-model"
 
 
 class TrialOutcome(Names):
@@ -312,6 +313,8 @@ class AxisConfig(Struct):
     limits: Limits = wire(Limits, factory=Limits)
     guard: Guard = wire(Guard, factory=Guard)
     detector: Optional[DetectorConfig] = wire(Opt(DetectorConfig), None)
+    units: Optional[str] = wire(Opt(STR), None)
+    input_units: Optional[str] = wire(Opt(STR), None)
 
 
 # --- records -----------------------------------------------------------------------------
@@ -440,6 +443,8 @@ class AxisStatus(Message):
     conflicts: int = wire(U64, 0)
     server: str = wire(STR, "")
     limited: Optional[Binding] = wire(Opt(Binding), None)
+    units: Optional[str] = wire(Opt(STR), None)
+    input_units: Optional[str] = wire(Opt(STR), None)
 
 
 @variant(6)
@@ -551,6 +556,37 @@ class RemoveAxis(Message):
 class HandoverAxis(Message):
     axis: str = wire(STR)
     to: str = wire(STR)
+
+
+@variant(24)
+class CreateAxisWithInput(Message):
+    """An axis whose first trial is driven with ``initial_input`` (projected onto its limits)."""
+
+    config: AxisConfig = wire(AxisConfig)
+    initial_input: np.ndarray = wire(F64S)
+
+
+@variant(25)
+class FrfRequest(Message):
+    axis: str = wire(STR)
+
+
+@struct
+class FrfBin(Struct):
+    """Ĝ(k) as (re, im), None where no trial excited the bin, and its variance."""
+
+    response: Optional[tuple] = wire(Opt(Pair(F64, F64)), None)
+    variance: float = wire(F64, 0.0)
+
+
+@variant(26)
+class FrequencyResponse(Message):
+    axis: str = wire(STR)
+    law: str = wire(STR)
+    n: int = wire(U32)
+    sample_period: float = wire(F64)
+    trials: float = wire(F64)
+    bins: list = wire(Vec(FrfBin), factory=list)
 
 
 def encode(msg: Message) -> bytes:

@@ -26,6 +26,8 @@ pub fn axis_config(id: String, n: usize) -> AxisConfig {
         limits: Default::default(),
         guard: Default::default(),
         detector: None,
+        units: None,
+        input_units: None,
     }
 }
 

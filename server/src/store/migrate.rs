@@ -17,10 +17,10 @@ use std::path::Path;
 
 use redb::{Database, ReadableTable, TableDefinition, TableHandle, WriteTransaction};
 
-use super::checksum::{seal, Key};
+use super::checksum::{seal, unseal, Key};
 use super::{
-    failed, schema_v0, schema_v1, schema_v2, schema_v3, AXES, LAW_STATE, OWNERS, RUNS, SIGNALS,
-    TRIALS,
+    failed, schema_v0, schema_v1, schema_v2, schema_v3, schema_v4, AXES, LAW_STATE, OWNERS, RUNS,
+    SIGNALS, TRIALS,
 };
 use crate::Error;
 
@@ -45,8 +45,9 @@ use crate::Error;
 /// 4. Every value sealed with a checksum over its table, key and bytes
 ///    ([`super::checksum`]); the axis record's configuration in the live layout (protocol 5's
 ///    limits and guard); `owners`: axis id → the server last seen serving it (see
-///    [`crate::owners`]).
-pub const STORE_SCHEMA: u32 = 4;
+///    [`crate::owners`]). Frozen in [`schema_v4`].
+/// 5. Protocol 6: an axis record's configuration has `units` and `input_units`.
+pub const STORE_SCHEMA: u32 = 5;
 
 /// Schemas 0 and 1 kept trials here, keyed (axis id, iteration).
 const HISTORY: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("history");
@@ -58,7 +59,7 @@ pub(super) const SCHEMA_KEY: &str = "schema";
 /// transaction. It converts values only; the version is written once, after the last step.
 type Step = fn(&WriteTransaction, &Path) -> Result<(), Error>;
 
-const STEPS: [Step; STORE_SCHEMA as usize] = [v0_to_v1, v1_to_v2, v2_to_v3, v3_to_v4];
+const STEPS: [Step; STORE_SCHEMA as usize] = [v0_to_v1, v1_to_v2, v2_to_v3, v3_to_v4, v4_to_v5];
 
 /// Every (id, value) of the axes table, copied out so the table can be written.
 fn every_axis(
@@ -240,6 +241,29 @@ fn v3_to_v4(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
     }
     seal_by_trial(txn, TRIALS, path)?;
     seal_by_trial(txn, SIGNALS, path)
+}
+
+/// Schema 4 → 5: every axis record unsealed, given no units, and sealed again. Nothing else
+/// changes. A record that fails its checksum, or does not decode, is left as it is: it stays
+/// unreadable, so its axis is out of service (as it was) while the others serve on.
+fn v4_to_v5(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
+    let mut buf = Vec::new();
+    let mut axes = txn
+        .open_table(AXES)
+        .map_err(failed(path, "open the axes table"))?;
+    for (id, stored) in every_axis(&axes, path)? {
+        let key = Key::Axis(&id);
+        let Some(record) = unseal(AXES.name(), key, &stored)
+            .ok()
+            .and_then(|old| schema_v4::axis_record(old).ok())
+        else {
+            continue;
+        };
+        seal(AXES.name(), key, &record, &mut buf);
+        axes.insert(id.as_str(), buf.as_slice())
+            .map_err(failed(path, "write an axis record"))?;
+    }
+    Ok(())
 }
 
 /// Values read and sealed at a time from a table keyed by trial: the signals of 256 trials of

@@ -36,6 +36,7 @@ mod schema_v0;
 mod schema_v1;
 pub mod schema_v2;
 pub mod schema_v3;
+pub mod schema_v4;
 mod signals;
 
 use std::panic::{catch_unwind, AssertUnwindSafe};

@@ -1,6 +1,7 @@
 //! Schema 3: the layout of protocol 4's axis record (up to the checksummed schema 4), frozen
 //! so that the 3 → 4 step can read it however the live types change. Public so that tests can
-//! read a schema-3 (or older) store.
+//! read a schema-3 (or older) store. The step writes schema 4's frozen record
+//! ([`super::schema_v4`]), which the 4 → 5 step reads.
 //!
 //! Frozen here: the configuration with its limits and guard (protocol 5 adds fields to both)
 //! and the statistics. `NextInput`, `LawSpec`, `ReferenceSpec`, `StageBounds`, `StopRule`,
@@ -12,12 +13,13 @@
 use ilc_core::law::change::ChangeDetector;
 use ilc_proto::codec::{decode_value, encode_value};
 use ilc_proto::{
-    AxisConfig, ClampTotals, DetectorConfig, Guard, Hold, LawSpec, Limits, NextInput,
-    ReferenceSpec, StageBounds, StopRule,
+    ClampTotals, DetectorConfig, Guard, Hold, LawSpec, Limits, NextInput, ReferenceSpec,
+    StageBounds, StopRule,
 };
 use serde::{Deserialize, Serialize};
 
-use crate::axis::{AxisRecord, BestInput, Stats};
+use super::schema_v4::{AxisConfig4, Record4};
+use crate::axis::{BestInput, Stats};
 use crate::Error;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -70,15 +72,15 @@ pub struct Stats3 {
     pub last_y_hash: Option<u64>,
 }
 
-/// A schema-3 configuration as the live type holds it: every setting it had, the ones added
-/// since at their defaults.
-impl From<AxisConfig3> for AxisConfig {
+/// A schema-3 configuration as schema 4 holds it: every setting it had, the ones protocol 5
+/// added at their defaults.
+impl From<AxisConfig3> for AxisConfig4 {
     // `..Default::default()` holds the fields protocol 5 adds, and none before it.
     #[allow(clippy::needless_update)]
-    fn from(c: AxisConfig3) -> AxisConfig {
+    fn from(c: AxisConfig3) -> AxisConfig4 {
         let l = c.limits;
         let g = c.guard;
-        AxisConfig {
+        AxisConfig4 {
             id: c.id,
             law: c.law,
             reference: c.reference,
@@ -123,10 +125,10 @@ impl From<Stats3> for Stats {
     }
 }
 
-/// A schema-3 axis record as the live [`AxisRecord`] encodes it (unsealed).
+/// A schema-3 axis record as schema 4 encodes it (unsealed).
 pub fn axis_record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
     let old: Record3 = decode_value(bytes)?;
-    Ok(encode_value(&AxisRecord {
+    Ok(encode_value(&Record4 {
         config: old.config.into(),
         current: old.current,
         stats: old.stats.into(),
