@@ -38,6 +38,8 @@
 //! gain_drop = 10.0 # ‖y‖/‖u‖ below a tenth of its running estimate (a dead sensor)
 //! ```
 //!
+//! and, at the top level, `units = "mm"` (of r, y and e) and `input_units = "V"` (of u).
+//!
 //! Resetting throws nothing away (the old trials become an archived run), but it restarts a
 //! plant's input from scratch, so at a terminal it wants `--yes`.
 
@@ -47,9 +49,9 @@ use clap::Args;
 use ilc_core::law::grammar::{self, Context, Family, LawParams, ScheduleKind};
 use ilc_link::Link;
 use ilc_proto::{
-    AxisConfig, AxisStatus, Boundary, DetectorConfig, Guard, HandoverAxis, HoldAxis, LawSpec,
-    Limits, Message, ReferenceSpec, ResetAxis, ResumeAxis, RunSummary, Runs, RunsRequest,
-    StageBounds, StopRule, SweepEnd,
+    AxisConfig, AxisStatus, Boundary, CreateAxisWithInput, DetectorConfig, Guard, HandoverAxis,
+    HoldAxis, LawSpec, Limits, Message, ReferenceSpec, ResetAxis, ResumeAxis, RunSummary, Runs,
+    RunsRequest, StageBounds, StopRule, SweepEnd,
 };
 use serde::Deserialize;
 
@@ -249,6 +251,12 @@ pub struct AxisParams {
     #[arg(skip)]
     #[serde(default)]
     pub detector: Option<DetectorConfig>,
+    /// What r, y and e are measured in (`mm`, `µm`), shown beside them by status and plot
+    #[arg(long, value_name = "UNIT")]
+    pub units: Option<String>,
+    /// What u is measured in (`V`, `A`)
+    #[arg(long, value_name = "UNIT")]
+    pub input_units: Option<String>,
 }
 
 fn parse_range(s: &str) -> Result<(u64, u64), String> {
@@ -314,6 +322,8 @@ pub fn merge(flags: AxisParams, file: AxisParams) -> AxisParams {
         },
         detect_changes: f.detect_changes || d.detect_changes,
         detector: f.detector.or(d.detector),
+        units: f.units.or(d.units),
+        input_units: f.input_units.or(d.input_units),
     }
 }
 
@@ -350,6 +360,14 @@ pub fn build_config(params: &AxisParams) -> Result<AxisConfig, Error> {
     if let Some(d) = &detector {
         ilc_core::law::change::validate(d)?;
     }
+    for (what, units) in [
+        ("units", &params.units),
+        ("input_units", &params.input_units),
+    ] {
+        if let Some(units) = units {
+            ilc_proto::check_units(what, units).map_err(input)?;
+        }
+    }
     Ok(AxisConfig {
         id,
         law: build_law(&params.law, reference.len())?,
@@ -362,7 +380,25 @@ pub fn build_config(params: &AxisParams) -> Result<AxisConfig, Error> {
         limits,
         guard,
         detector,
+        units: params.units.clone(),
+        input_units: params.input_units.clone(),
     })
+}
+
+/// The input of an axis's first trial from a CSV file (`export`'s `k,t_s,u`, or one value a
+/// row: the last column is read), refused here unless it has one finite sample per reference
+/// sample. The server projects it onto the limits.
+pub fn read_initial_input(path: &Path, config: &AxisConfig) -> Result<Vec<f64>, Error> {
+    let u = ilc_core::reference::read_last_column(path)?;
+    let n = config.reference.len();
+    if u.len() != n {
+        return Err(Error::Input(format!(
+            "--initial-input {}: {} samples, but the axis's reference has {n}",
+            path.display(),
+            u.len()
+        )));
+    }
+    Ok(u)
 }
 
 /// Limits and guard as sent, refused here (naming the setting) if the server would refuse them.
@@ -429,10 +465,12 @@ fn build_stages(p: &StageParams) -> StageBounds {
 }
 
 /// Creates an axis on the server named `server`, or without one on the server whose name
-/// sorts first (a server that already serves the axis refuses it either way).
+/// sorts first (a server that already serves the axis refuses it either way); its first
+/// trial is driven with `initial_input` when given, else with the reference.
 pub async fn create(
     link: &Link,
     config: AxisConfig,
+    initial_input: Option<Vec<f64>>,
     server: Option<&str>,
 ) -> Result<AxisStatus, Error> {
     let key = match server {
@@ -443,7 +481,14 @@ pub async fn create(
         }
         None => link.keys().admin(),
     };
-    connect::request(link, &key, Message::CreateAxis(config)).await
+    let request = match initial_input {
+        Some(initial_input) => Message::from(CreateAxisWithInput {
+            config,
+            initial_input,
+        }),
+        None => Message::CreateAxis(config),
+    };
+    connect::request(link, &key, request).await
 }
 
 fn check_id(axis: &str) -> Result<(), Error> {
@@ -522,12 +567,24 @@ pub async fn runs(link: &Link, axis: &str) -> Result<Vec<RunSummary>, Error> {
     Ok(runs.runs)
 }
 
-/// `axis x created: law ag-mfiic, 2000 samples, iteration 1`
+/// `axis x created: law ag-mfiic, 2000 samples, iteration 1`, and how the limits changed
+/// its first input, if they did.
 pub fn created_line(status: &AxisStatus) -> String {
-    format!(
+    let mut line = format!(
         "axis {} created: law {}, {} samples, iteration {}",
         status.id, status.law, status.n, status.iteration
-    )
+    );
+    if status.clamps.inputs > 0 {
+        line.push_str(&format!(
+            "; the limits moved {} samples of its first input, by up to {}",
+            status.clamps.samples,
+            crate::format::with_units(
+                format!("{:.3e}", status.clamps.max_shift),
+                status.input_units.as_deref()
+            )
+        ));
+    }
+    line
 }
 
 /// `axis x reset: the old trials are run 1, now in run 2`, from the status the reset replied.

@@ -5,6 +5,14 @@ pub fn rms(value: Option<f64>) -> String {
     value.map_or_else(|| "-".to_string(), |v| format!("{v:.3e}"))
 }
 
+/// A number's text with its unit when the axis has one: `2.000e-1 V`, or `2.000e-1`.
+pub fn with_units(text: impl std::fmt::Display, units: Option<&str>) -> String {
+    match units {
+        Some(u) => format!("{text} {u}"),
+        None => text.to_string(),
+    }
+}
+
 /// How long ago `then_ms` was, relative to `now_ms` (both Unix milliseconds).
 pub fn age(then_ms: Option<u64>, now_ms: u64) -> String {
     let Some(then) = then_ms else {

@@ -8,6 +8,7 @@ pub mod connect;
 mod error;
 pub mod export;
 pub mod format;
+pub mod frf;
 pub mod history;
 pub mod limits;
 pub mod plot;

@@ -6,7 +6,9 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
-use ilc_client::{axis, connect, export, format, history, limits, plot, signals, status, watch};
+use ilc_client::{
+    axis, connect, export, format, frf, history, limits, plot, signals, status, watch,
+};
 use ilc_link::LinkArgs;
 
 #[derive(Parser)]
@@ -113,6 +115,21 @@ enum Command {
         #[arg(short, long, value_name = "FILE.svg")]
         output: PathBuf,
     },
+    /// The plant's frequency response Ĝ(f) as the axis's law (ag-frf, ag-lifted) has learned
+    /// it, with its standard error and confidence per DFT bin
+    Frf {
+        /// The axis, by id
+        #[arg(long)]
+        axis: String,
+        /// CSV with a header row (k, f_hz, re, im, magnitude, phase_deg, variance,
+        /// confidence) instead of the table
+        #[arg(long)]
+        csv: bool,
+        /// Write a Bode plot (magnitude with its ±2σ band, phase, confidence) to this SVG
+        /// file instead
+        #[arg(short, long, value_name = "FILE.svg")]
+        output: Option<PathBuf>,
+    },
     /// The learned input of one axis as CSV (`k,t_s,u`)
     Export {
         /// The axis, by id
@@ -203,6 +220,10 @@ struct CreateArgs {
     /// one whose name sorts first
     #[arg(long, value_name = "NAME")]
     server: Option<String>,
+    /// Drive trial 1 with this input instead of the reference: a CSV of one value per
+    /// reference sample in its last column (what `export` writes), projected onto the limits
+    #[arg(long, value_name = "FILE.csv")]
+    initial_input: Option<PathBuf>,
     #[command(flatten)]
     params: axis::AxisParams,
 }
@@ -247,7 +268,12 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 Some(path) => axis::read_file(path)?,
                 None => axis::AxisParams::default(),
             };
-            Some(axis::build_config(&axis::merge(args.params.clone(), file))?)
+            let config = axis::build_config(&axis::merge(args.params.clone(), file))?;
+            let initial_input = match &args.initial_input {
+                Some(path) => Some(axis::read_initial_input(path, &config)?),
+                None => None,
+            };
+            Some((config, initial_input))
         }
         Command::Plot {
             axis,
@@ -337,7 +363,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             let (axis, trial) = (&axis[0], trial.expect("checked before connecting"));
             let s = signals::fetch_signals(&link, axis, run.first().copied(), trial).await?;
             let config = export::fetch_config(&link, axis).await?;
-            let svg = plot::trial_svg(&s, what, Some(config.law.name()), &config.limits)?;
+            let svg = plot::trial_svg(&s, what, &plot::Definition::from(&config))?;
             plot::write_svg(&output, &svg)?;
             println!(
                 "axis {axis}: plotted {what} of trial {trial} (run {}) to {}",
@@ -369,6 +395,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                         run,
                         law: config.law.name().to_string(),
                         reference: plot::describe_reference(&config.reference),
+                        units: config.units.clone(),
                         records,
                     });
                 }
@@ -387,6 +414,22 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                     c.records.len(),
                     output.display()
                 );
+            }
+        }
+        Command::Frf { axis, csv, output } => {
+            let response = frf::fetch(&link, &axis).await?;
+            match output {
+                Some(path) => {
+                    plot::write_svg(&path, &plot::frf::render_svg(&response)?)?;
+                    println!(
+                        "axis {axis}: plotted {}'s frequency response ({} bins) to {}",
+                        response.law,
+                        response.bins.len(),
+                        path.display()
+                    );
+                }
+                None if csv => print!("{}", frf::render_csv(&response)?),
+                None => print!("{}", frf::render_table(&response)?),
             }
         }
         Command::Export {
@@ -415,8 +458,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             }
         }
         Command::Axis(AxisCommand::Create(args)) => {
-            let config = create.expect("built above");
-            let status = axis::create(&link, config, args.server.as_deref()).await?;
+            let (config, initial_input) = create.expect("built above");
+            let status = axis::create(&link, config, initial_input, args.server.as_deref()).await?;
             if args.json {
                 print!("{}", status::render_json(std::slice::from_ref(&status)));
             } else {

@@ -15,12 +15,13 @@ use crate::connect::{self, require_server};
 use crate::format::{age, rms, table};
 use crate::Error;
 
-const HEADER: [&str; 14] = [
+const HEADER: [&str; 15] = [
     "AXIS",
     "SERVER",
     "LAW",
     "RUN",
     "ITER",
+    "UNITS",
     "LAST_E_RMS",
     "BEST_E_RMS",
     "E1",
@@ -212,7 +213,7 @@ pub fn render(rows: &[Row], now_ms: u64) -> String {
             };
             let Some(s) = &row.status else {
                 let mut cells = vec![row.id.clone(), server];
-                cells.extend(std::iter::repeat_n("-".to_string(), 8));
+                cells.extend(std::iter::repeat_n("-".to_string(), 9));
                 cells.extend(["online".into(), "-".into(), "-".into(), state(row)]);
                 return cells;
             };
@@ -222,6 +223,7 @@ pub fn render(rows: &[Row], now_ms: u64) -> String {
                 s.law.clone(),
                 s.run.to_string(),
                 s.iteration.to_string(),
+                s.units.clone().unwrap_or_else(|| "-".into()),
                 rms(s.last_e_rms),
                 rms(s.best_e_rms),
                 rms(s.stages.e1),
@@ -341,6 +343,8 @@ pub(crate) mod tests {
             conflicts: 0,
             server: "main".into(),
             limited: None,
+            units: None,
+            input_units: None,
         }
     }
 
@@ -361,6 +365,7 @@ pub(crate) mod tests {
         y.last_seen_unix_ms = None;
         y.stopped = Some("max trials".into());
         y.run = 3;
+        y.units = Some("mm".into());
         y.clamps = ClampTotals {
             inputs: 4,
             samples: 40,
@@ -371,15 +376,15 @@ pub(crate) mod tests {
         assert_eq!(lines.len(), 3);
         assert_eq!(
             lines[0],
-            "AXIS    SERVER  LAW       RUN  ITER  LAST_E_RMS  BEST_E_RMS  E1        E2        E3  PLANT    LAST_SEEN  CLAMPS  STATE"
+            "AXIS    SERVER  LAW       RUN  ITER  UNITS  LAST_E_RMS  BEST_E_RMS  E1        E2        E3  PLANT    LAST_SEEN  CLAMPS  STATE"
         );
         assert_eq!(
             lines[1],
-            "x       main    ag-mfiic  1    31    2.010e-2    1.990e-2    2.500e-1  2.070e-2  -   online   3s ago     0       -"
+            "x       main    ag-mfiic  1    31    -      2.010e-2    1.990e-2    2.500e-1  2.070e-2  -   online   3s ago     0       -"
         );
         assert_eq!(
             lines[2],
-            "y-long  -       ag-mfiic  3    31    2.010e-2    1.990e-2    2.500e-1  2.070e-2  -   offline  -          4       max trials"
+            "y-long  -       ag-mfiic  3    31    mm     2.010e-2    1.990e-2    2.500e-1  2.070e-2  -   offline  -          4       max trials"
         );
     }
 
@@ -479,7 +484,7 @@ pub(crate) mod tests {
         let lost = text.lines().nth(1).unwrap();
         assert_eq!(
             lost,
-            "lost  -       -         -    -     -           -           -         -         -   online  -          -       server offline"
+            "lost  -       -         -    -     -      -           -           -         -         -   online  -          -       server offline"
         );
     }
 

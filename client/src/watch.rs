@@ -7,15 +7,45 @@ use std::io::Write;
 
 use ilc_link::{Link, QuietFifo};
 use ilc_proto::{codec, AxisEvent, EventNotice, Message, Progress, TrialOutcome};
+use zenoh::handlers::IntoHandler;
 use zenoh::sample::SampleKind;
 
 use crate::connect::require_server;
 use crate::format::{drive_status, outcome, rms};
 use crate::Error;
 
-/// Prints progress of `axis` (every axis if `None`) until `count` trial lines were printed,
-/// or forever.
-pub async fn run(link: &Link, axis: Option<&str>, count: Option<u64>) -> Result<(), Error> {
+/// What a watch line is about.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Kind {
+    /// A trial's progress.
+    Trial,
+    /// A hold, resume, reset, plant change or conflict.
+    Event,
+    /// A plant's liveliness token came (`online`) or went.
+    Plant { axis: String, online: bool },
+}
+
+/// One line of `watch`, and what it is about.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Line {
+    pub text: String,
+    pub kind: Kind,
+}
+
+/// The progress and plant-presence subscriptions of one watch. Everything published after
+/// [`subscribe`] returns is seen, so a caller that starts plants after it misses no line.
+pub struct Watch {
+    keys: ilc_proto::Keys,
+    progress: Subscription,
+    plants: Subscription,
+}
+
+type Subscription =
+    zenoh::pubsub::Subscriber<<QuietFifo as IntoHandler<zenoh::sample::Sample>>::Handler>;
+
+/// Subscribes to the progress of `axis` (every axis if `None`) and to its plants' presence,
+/// once a server is there to publish it.
+pub async fn subscribe(link: &Link, axis: Option<&str>) -> Result<Watch, Error> {
     let keys = link.keys();
     if let Some(axis) = axis {
         ilc_proto::validate_axis_id(axis).map_err(|e| Error::Input(e.to_string()))?;
@@ -25,7 +55,7 @@ pub async fn run(link: &Link, axis: Option<&str>, count: Option<u64>) -> Result<
     let progress_key = axis.map_or_else(|| keys.progress_all(), |a| keys.progress(a));
     let plant_key = axis.map_or_else(|| keys.plant_tokens(), |a| keys.plant_token(a));
     // Both stop receiving while samples may still arrive: at --count, Ctrl-C, or when the
-    // caller drops this future (the demo does once its plants are done).
+    // caller drops the watch (the demo does once its plants are done).
     let progress = link
         .session()
         .declare_subscriber(&progress_key)
@@ -40,37 +70,64 @@ pub async fn run(link: &Link, axis: Option<&str>, count: Option<u64>) -> Result<
         .await
         .map_err(zenoh_err(format!("subscribe to liveliness {plant_key}")))?;
     require_server(link).await?;
+    Ok(Watch {
+        keys: keys.clone(),
+        progress,
+        plants,
+    })
+}
 
+impl Watch {
+    /// The next line, or `None` once the session closes.
+    pub async fn next(&mut self) -> Option<Line> {
+        loop {
+            tokio::select! {
+                sample = self.progress.recv_async() => {
+                    let sample = sample.ok()?;
+                    match codec::decode(&sample.payload().to_bytes()) {
+                        Ok(Message::Progress(p)) => {
+                            return Some(Line { text: progress_line(&p), kind: Kind::Trial });
+                        }
+                        Ok(Message::EventNotice(notice)) => {
+                            return Some(Line { text: event_line(&notice), kind: Kind::Event });
+                        }
+                        Ok(other) => {
+                            tracing::warn!(key = %sample.key_expr(), got = other.name(), "not a Progress or EventNotice; ignored");
+                        }
+                        Err(e) => {
+                            tracing::warn!(key = %sample.key_expr(), error = %e, "undecodable progress; ignored");
+                        }
+                    }
+                }
+                sample = self.plants.recv_async() => {
+                    let sample = sample.ok()?;
+                    let Some(id) = self.keys.axis_of(sample.key_expr().as_str()) else { continue };
+                    let online = sample.kind() == SampleKind::Put;
+                    return Some(Line {
+                        text: plant_line(id, online),
+                        kind: Kind::Plant { axis: id.to_string(), online },
+                    });
+                }
+            }
+        }
+    }
+}
+
+/// Prints progress of `axis` (every axis if `None`) until `count` trial lines were printed,
+/// or forever.
+pub async fn run(link: &Link, axis: Option<&str>, count: Option<u64>) -> Result<(), Error> {
+    let mut watch = subscribe(link, axis).await?;
     let mut printed = 0;
     let mut stdout = std::io::stdout();
     while count.is_none_or(|c| printed < c) {
-        let line = tokio::select! {
-            sample = progress.recv_async() => {
-                let Ok(sample) = sample else { break };
-                match codec::decode(&sample.payload().to_bytes()) {
-                    Ok(Message::Progress(p)) => {
-                        printed += 1;
-                        progress_line(&p)
-                    }
-                    // Events are printed but not counted: --count is about trials.
-                    Ok(Message::EventNotice(notice)) => event_line(&notice),
-                    Ok(other) => {
-                        tracing::warn!(key = %sample.key_expr(), got = other.name(), "not a Progress or EventNotice; ignored");
-                        continue;
-                    }
-                    Err(e) => {
-                        tracing::warn!(key = %sample.key_expr(), error = %e, "undecodable progress; ignored");
-                        continue;
-                    }
-                }
-            }
-            sample = plants.recv_async() => {
-                let Ok(sample) = sample else { break };
-                let Some(id) = keys.axis_of(sample.key_expr().as_str()) else { continue };
-                plant_line(id, sample.kind() == SampleKind::Put)
-            }
+        let Some(line) = watch.next().await else {
+            break;
         };
-        writeln!(stdout, "{line}")
+        // Events are printed but not counted: --count is about trials.
+        if line.kind == Kind::Trial {
+            printed += 1;
+        }
+        writeln!(stdout, "{}", line.text)
             .and_then(|()| stdout.flush())
             .map_err(Error::output)?;
     }

@@ -84,6 +84,8 @@ async fn main() -> anyhow::Result<()> {
         pace: (cli.period_ms > 0).then(|| Duration::from_millis(cli.period_ms)),
         ..LoopOptions::default()
     };
+    // Subscribed before any plant starts, so every trial and every plant=online line shows.
+    let mut watch = ilc_client::watch::subscribe(&link, None).await?;
     let mut plants = JoinSet::new();
     for (seed, (axis, _)) in AXES.iter().enumerate() {
         let drive = SimDrive::new(
@@ -94,16 +96,10 @@ async fn main() -> anyhow::Result<()> {
         let (link, options) = (link.clone(), options.clone());
         plants.spawn(async move { run_axis(&link, axis, drive, &options).await });
     }
-    // Progress lines until every plant is done; the watch itself never ends on its own.
-    let summaries = tokio::select! {
-        done = plants.join_all() => done,
-        watched = ilc_client::watch::run(&link, None, None) => {
-            watched?;
-            anyhow::bail!("the progress stream ended before the plants did");
-        }
-    };
+    let summaries = follow(&mut watch, plants).await?;
+    drop(watch);
     for summary in summaries {
-        println!("{}", summary?);
+        println!("{summary}");
     }
 
     let rows = ilc_client::status::survey(&link, None).await?;
@@ -122,6 +118,7 @@ async fn main() -> anyhow::Result<()> {
             run: None,
             law: status.law.clone(),
             reference: ilc_client::plot::describe_reference(&config.reference),
+            units: config.units.clone(),
             records: ilc_client::history::fetch(&link, &status.id, 1, None).await?,
         });
     }
@@ -150,6 +147,41 @@ async fn main() -> anyhow::Result<()> {
     }
     server.shutdown().await?;
     Ok(())
+}
+
+/// How long the watch waits, after the last plant is done, for every plant=offline line.
+const OFFLINE_GRACE: Duration = Duration::from_secs(2);
+
+/// Prints the watch's lines until every plant is done and has gone offline (or
+/// [`OFFLINE_GRACE`] has passed), then returns the plants' summaries in the order they ended.
+async fn follow(
+    watch: &mut ilc_client::watch::Watch,
+    mut plants: JoinSet<Result<ilc_plant_sim::Summary, ilc_plant_sim::Error>>,
+) -> anyhow::Result<Vec<ilc_plant_sim::Summary>> {
+    let mut summaries = Vec::new();
+    let mut offline = std::collections::BTreeSet::new();
+    let mut grace: Option<tokio::time::Instant> = None;
+    loop {
+        if grace.is_some() && offline.len() == AXES.len() {
+            return Ok(summaries);
+        }
+        tokio::select! {
+            done = plants.join_next(), if grace.is_none() => match done {
+                Some(summary) => summaries.push(summary.context("a plant task failed")??),
+                None => grace = Some(tokio::time::Instant::now() + OFFLINE_GRACE),
+            },
+            line = watch.next() => {
+                let line = line.context("the progress stream ended before the plants did")?;
+                if let ilc_client::watch::Kind::Plant { axis, online: false } = &line.kind {
+                    offline.insert(axis.clone());
+                }
+                println!("{}", line.text);
+            }
+            () = tokio::time::sleep_until(grace.unwrap_or_else(tokio::time::Instant::now)), if grace.is_some() => {
+                return Ok(summaries);
+            }
+        }
+    }
 }
 
 #[cfg(test)]

@@ -31,6 +31,30 @@ fn the_demo_learns_and_ends_with_a_verdict_per_axis() {
         );
         assert!(out_dir.path().join(format!("{axis}.svg")).exists());
     }
+    // The watch was there before the plants: each plant's online line comes before its first
+    // trial, its last trial before its offline line, and no trial is missing.
+    let lines: Vec<&str> = stdout.lines().collect();
+    for axis in ["frf", "ag", "mf"] {
+        let at = |needle: String| {
+            lines
+                .iter()
+                .position(|l| *l == needle || l.starts_with(&format!("{needle} ")))
+                .unwrap_or_else(|| panic!("no `{needle}` line:\n{stdout}"))
+        };
+        let online = at(format!("axis={axis} plant=online"));
+        let first = at(format!("axis={axis} trial=1"));
+        let last = at(format!("axis={axis} trial=40"));
+        let offline = at(format!("axis={axis} plant=offline"));
+        assert!(
+            online < first && last < offline,
+            "{axis}: {online} {first} {last} {offline}"
+        );
+        let trials = lines
+            .iter()
+            .filter(|l| l.starts_with(&format!("axis={axis} trial=")))
+            .count();
+        assert_eq!(trials, 40, "{axis}");
+    }
     // The last lines of the output are the verdicts.
     let tail: Vec<&str> = stdout.lines().rev().take(3).collect();
     assert!(tail.iter().all(|l| l.starts_with("axis ")), "{stdout}");

@@ -264,3 +264,175 @@ fn hold_resume_and_reset_through_the_client_keep_every_trial() {
     assert!(!err.status.success());
     assert!(String::from_utf8_lossy(&err.stderr).contains("no run 3"));
 }
+
+/// A new axis starts from what another learned: `export`'s CSV as `axis create
+/// --initial-input`, projected onto the new axis's limits; its units show in status; and `frf`
+/// exports the plant the first axis's law estimated, which is eq. 19's within its confidence.
+#[test]
+fn an_exported_input_starts_a_new_axis_within_its_limits_and_frf_exports_the_plant() {
+    let rig = Rig::new(&axis("a", "ag-frf", "")).unwrap();
+    let _server = rig.start_server().unwrap();
+    let sim = |axis: &str, trials: &str| {
+        let args = ["sim", "--axis", axis, "--noise", "0.01", "--trials", trials];
+        let out =
+            ilc_tests::run(rig.command("ilc-plant-sim", &args), Duration::from_secs(60)).unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    sim("a", "30");
+    let learned = rig.status("a").unwrap()["last_e_rms"].as_f64().unwrap();
+    let u_csv = rig.state_dir().join("a.csv");
+    let u_path = u_csv.to_str().unwrap();
+    rig.client(&["export", "--axis", "a", "-o", u_path])
+        .unwrap();
+    let exported: Vec<f64> = ilc_core::reference::read_last_column(&u_csv).unwrap();
+    let peak = exported.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(peak > 2.0, "the learned input peaks at {peak}");
+
+    // Started from a's input, b's first trial is as good as a's last, not u₁ = r's 0.99.
+    let create = ["axis", "create", "--id", "b", "--law", "ag-frf"];
+    let made = rig
+        .client(&[&create[..], &["--units", "mm", "--initial-input", u_path]].concat())
+        .unwrap();
+    assert!(
+        made.contains("axis b created") && !made.contains("limits moved"),
+        "{made}"
+    );
+    sim("b", "1");
+    let first = rig.status("b").unwrap();
+    let e1 = first["last_e_rms"].as_f64().unwrap();
+    assert!(
+        e1 < 1.5 * learned,
+        "trial 1 of b: E_rms {e1}, a's last {learned}"
+    );
+    let table = rig.client(&["status", "--axis", "b"]).unwrap();
+    assert!(table.lines().nth(1).unwrap().contains(" mm "), "{table}");
+
+    // Where the input breaks the new axis's limits it is projected before it is sent.
+    let tight = [
+        "axis",
+        "create",
+        "--id",
+        "c",
+        "--law",
+        "ag-frf",
+        "--u-max",
+        "1",
+        "--u-min",
+        "-1",
+        "--input-units",
+        "V",
+        "--initial-input",
+        u_path,
+    ];
+    let made = rig.client(&tight).unwrap();
+    assert!(
+        made.contains("the limits moved") && made.contains(" V"),
+        "{made}"
+    );
+    let sent = rig.client(&["export", "--axis", "c"]).unwrap();
+    let sent: Vec<f64> = sent
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(sent.len(), exported.len());
+    assert!(
+        sent.iter().all(|u| u.abs() <= 1.0),
+        "an input outside ±1 was stored for sending"
+    );
+    assert!(sent.iter().any(|u| (u.abs() - 1.0).abs() < 1e-12));
+
+    // Refused before connecting, and nothing made: a file of the wrong length.
+    let short = rig.state_dir().join("short.csv");
+    std::fs::write(&short, "u\n0.5\n0.25\n").unwrap();
+    let refused = ilc_tests::run(
+        rig.command(
+            "ilc-client",
+            &[
+                "axis",
+                "create",
+                "--id",
+                "d",
+                "--initial-input",
+                short.to_str().unwrap(),
+            ],
+        ),
+        Duration::from_secs(30),
+    )
+    .unwrap();
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        !refused.status.success()
+            && stderr.contains("2 samples, but the axis's reference has 2000"),
+        "{stderr}"
+    );
+    let all: serde_json::Value =
+        serde_json::from_str(&rig.client(&["status", "--json"]).unwrap()).unwrap();
+    let ids: Vec<&str> = all
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(ids, ["a", "b", "c"]);
+
+    // a's estimate of the plant, bin by bin: within 4 standard errors of eq. 19's response
+    // where the chirp excites it, with its confidence near 1 there.
+    let csv = rig.client(&["frf", "--axis", "a", "--csv"]).unwrap();
+    let rows: Vec<Vec<String>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    assert_eq!(rows.len(), 1001);
+    let motor = TransferFunction::linear_motor();
+    let mut checked = 0;
+    for row in &rows {
+        let f: f64 = row[1].parse().unwrap();
+        if !(1.0..=90.0).contains(&f) {
+            continue;
+        }
+        let (re, im): (f64, f64) = (row[2].parse().unwrap(), row[3].parse().unwrap());
+        let (variance, confidence): (f64, f64) = (row[6].parse().unwrap(), row[7].parse().unwrap());
+        let g = motor.frequency_response(2.0 * std::f64::consts::PI * f * 1e-3);
+        let off = (re - g.re).hypot(im - g.im);
+        assert!(
+            off <= 4.0 * variance.sqrt() + 1e-9 * g.norm(),
+            "{f} Hz: off by {off}, σ {}",
+            variance.sqrt()
+        );
+        assert!(confidence > 0.99, "{f} Hz: confidence {confidence}");
+        checked += 1;
+    }
+    assert!(checked > 150, "{checked} bins checked");
+    let svg = rig.state_dir().join("frf.svg");
+    let plotted = rig
+        .client(&["frf", "--axis", "a", "-o", svg.to_str().unwrap()])
+        .unwrap();
+    assert!(
+        plotted.contains("plotted ag-frf's frequency response (1001 bins)"),
+        "{plotted}"
+    );
+    assert!(std::fs::read_to_string(&svg)
+        .unwrap()
+        .contains("phase of Ĝ(f)"));
+    // An inversion law keeps no model: refused, naming the laws that do.
+    rig.client(&["axis", "create", "--id", "m", "--law", "mfiic"])
+        .unwrap();
+    let none = ilc_tests::run(
+        rig.command("ilc-client", &["frf", "--axis", "m"]),
+        Duration::from_secs(30),
+    )
+    .unwrap();
+    let stderr = String::from_utf8_lossy(&none.stderr);
+    assert!(
+        !none.status.success()
+            && stderr.contains("no-model")
+            && stderr.contains("ag-frf and ag-lifted do"),
+        "{stderr}"
+    );
+}

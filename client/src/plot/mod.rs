@@ -4,6 +4,8 @@
 //!   labels (at least two in every band), the noise floor A as a dashed line when given,
 //!   spikes of the measured error on a broken axis, the noise-free error never broken;
 //!   a range of trials (`--trials`), trials on a log scale (`--log-x`).
+//! - [`frf`]: the plant's frequency response as the axis's law estimates it, magnitude with
+//!   its ±2σ band, phase and confidence over a log frequency axis.
 //! - [`signals`]: one trial's u(t) (with the axis's limits and the samples they bind),
 //!   e(t) = r − y under its reference, or y(t) over r(t), time in seconds.
 //!
@@ -12,6 +14,7 @@
 //! (`png_probe`) and check there the lines and ticks they claim.
 
 mod chart;
+pub mod frf;
 mod log_axis;
 #[cfg(test)]
 mod png_probe;
@@ -137,25 +140,42 @@ pub fn check_what(what: What, axes: &[String], request: &Request) -> Result<(), 
     }
 }
 
-/// Trial `s.iteration`'s input (`What::U`, with `limits`), error r − y (`What::E`) or
-/// output (`What::Y`), with its reference.
-pub fn trial_svg(
-    s: &ilc_proto::Signals,
-    what: What,
-    law: Option<&str>,
-    limits: &ilc_proto::Limits,
-) -> Result<String, Error> {
-    signals::render_svg(&trial_signal(s, what, law, limits)?)
+/// What the axis's definition adds to a plot of one of its trials.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Definition<'a> {
+    /// Its law, for the title.
+    pub law: Option<&'a str>,
+    /// The limits drawn over u.
+    pub limits: ilc_proto::Limits,
+    /// What r, y and e are measured in, and u.
+    pub units: Option<&'a str>,
+    pub input_units: Option<&'a str>,
+}
+
+impl<'a> From<&'a ilc_proto::AxisConfig> for Definition<'a> {
+    fn from(c: &'a ilc_proto::AxisConfig) -> Self {
+        Definition {
+            law: Some(c.law.name()),
+            limits: c.limits,
+            units: c.units.as_deref(),
+            input_units: c.input_units.as_deref(),
+        }
+    }
+}
+
+/// Trial `s.iteration`'s input (`What::U`, with the axis's limits), error r − y (`What::E`)
+/// or output (`What::Y`), with its reference.
+pub fn trial_svg(s: &ilc_proto::Signals, what: What, axis: &Definition) -> Result<String, Error> {
+    signals::render_svg(&trial_signal(s, what, axis)?)
 }
 
 fn trial_signal<'a>(
     s: &'a ilc_proto::Signals,
     what: What,
-    law: Option<&'a str>,
-    limits: &'a ilc_proto::Limits,
+    axis: &'a Definition<'a>,
 ) -> Result<signals::TrialSignal<'a>, Error> {
     let shown = match what {
-        What::U => signals::Shown::Input(limits),
+        What::U => signals::Shown::Input(&axis.limits),
         What::E => signals::Shown::Error,
         What::Y => signals::Shown::Output,
         What::Rms => {
@@ -166,7 +186,7 @@ fn trial_signal<'a>(
     };
     Ok(signals::TrialSignal {
         axis: &s.axis,
-        law,
+        law: axis.law,
         trial: s.iteration,
         run: s.run,
         shown,
@@ -174,6 +194,8 @@ fn trial_signal<'a>(
         y: &s.y,
         reference: &s.reference,
         sample_period: s.sample_period,
+        units: axis.units,
+        input_units: axis.input_units,
     })
 }
 
@@ -274,17 +296,21 @@ mod tests {
     /// e = (0, 0.25, 0, −0.25), and the input panel's those of u.
     #[test]
     fn e_is_r_minus_y_and_u_is_the_input() {
-        let none = ilc_proto::Limits::default();
-        let e = trial_svg(&signals(), What::E, Some("mfiic"), &none).unwrap();
+        let none = Definition::default();
+        let mfiic = Definition {
+            law: Some("mfiic"),
+            ..Definition::default()
+        };
+        let e = trial_svg(&signals(), What::E, &mfiic).unwrap();
         assert!(
             e.contains("axis x, law mfiic, run 1, trial 7: error e(t) = r(t) − y(t)"),
             "{e}"
         );
         assert!(e.contains("e(t): RMS 0.1768, max |e| 0.25"), "{e}");
-        let u = trial_svg(&signals(), What::U, None, &none).unwrap();
+        let u = trial_svg(&signals(), What::U, &none).unwrap();
         assert!(u.contains("axis x, run 1, trial 7: input u(t)"), "{u}");
         assert!(u.contains("max |u| 2"), "{u}");
-        let y = trial_svg(&signals(), What::Y, None, &none).unwrap();
+        let y = trial_svg(&signals(), What::Y, &none).unwrap();
         assert!(
             y.contains("trial 7: output y(t) over reference r(t)"),
             "{y}"
@@ -294,6 +320,29 @@ mod tests {
             y.contains("y(t): RMS 0.4677; e = r − y: RMS 0.1768, max |e| 0.25"),
             "{y}"
         );
-        assert!(trial_svg(&signals(), What::Rms, None, &none).is_err());
+        assert!(trial_svg(&signals(), What::Rms, &none).is_err());
+        assert!(
+            e.contains("e [output units]") && u.contains("u [drive units]"),
+            "{e}"
+        );
+    }
+
+    /// An axis with units shows them on every signal's axis label.
+    #[test]
+    fn the_axis_labels_carry_the_axis_units() {
+        let mm = Definition {
+            units: Some("mm"),
+            input_units: Some("V"),
+            ..Definition::default()
+        };
+        let e = trial_svg(&signals(), What::E, &mm).unwrap();
+        assert!(e.contains("e [mm]") && e.contains("r [mm]"), "{e}");
+        let u = trial_svg(&signals(), What::U, &mm).unwrap();
+        assert!(u.contains("u [V]") && u.contains("r [mm]"), "{u}");
+        let y = trial_svg(&signals(), What::Y, &mm).unwrap();
+        assert!(
+            y.contains("r, y [mm]") && !y.contains("output units"),
+            "{y}"
+        );
     }
 }

@@ -31,6 +31,8 @@ pub struct AxisTrials {
     pub law: String,
     /// The reference, as [`describe_reference`] puts it.
     pub reference: String,
+    /// What the axis's r, y and e are measured in, when it says.
+    pub units: Option<String>,
     pub records: Vec<TrialRecord>,
 }
 
@@ -102,6 +104,8 @@ pub fn render_svg(axes: &[AxisTrials], options: &RmsOptions) -> Result<String, E
 /// The series, legend and title of an E_rms plot, ready to draw on any backend.
 pub struct Plot {
     title: String,
+    /// "E_rms [mm]" when every curve is in mm, else "E_rms".
+    y_desc: String,
     entries: Vec<(String, chart::Look)>,
     measured: Vec<Series>,
     clean: Vec<Series>,
@@ -128,6 +132,7 @@ impl Plot {
         let log_x = self.options.log_x;
         let measured = panel(
             "measured E_rms (noise included)",
+            &self.y_desc,
             &self.measured,
             floor,
             &self.trials,
@@ -137,6 +142,7 @@ impl Plot {
             may_break: false,
             ..panel(
                 "noise-free E_rms (r − G·u, sent by simulators)",
+                &self.y_desc,
                 &self.clean,
                 None,
                 &self.trials,
@@ -220,8 +226,14 @@ fn build(axes: &[AxisTrials], options: &RmsOptions) -> Result<Plot, Error> {
     if let Some(a) = floor {
         entries.push(chart::floor_entry(format!("noise floor A = {a}")));
     }
+    let units = axes[0].units.as_deref();
+    let y_desc = match units {
+        Some(u) if axes.iter().all(|a| a.units.as_deref() == Some(u)) => format!("E_rms [{u}]"),
+        _ => "E_rms".to_string(),
+    };
     Ok(Plot {
         title: title(axes, options),
+        y_desc,
         entries,
         measured,
         clean,
@@ -232,6 +244,7 @@ fn build(axes: &[AxisTrials], options: &RmsOptions) -> Result<Plot, Error> {
 
 fn panel<'a>(
     caption: &str,
+    y_desc: &'a str,
     series: &'a [Series],
     floor: Option<f64>,
     trials: &std::ops::Range<f64>,
@@ -240,7 +253,7 @@ fn panel<'a>(
     LogPanel {
         caption: Some(caption.to_string()),
         x_desc: "trial",
-        y_desc: "E_rms",
+        y_desc,
         x_range: trials.clone(),
         series,
         // The second half of the trials: where the laws have settled.
@@ -309,6 +322,7 @@ mod tests {
 
     fn axis(id: &str, law: &str, records: Vec<TrialRecord>) -> AxisTrials {
         AxisTrials {
+            units: None,
             axis: id.into(),
             run: None,
             law: law.into(),
@@ -372,6 +386,22 @@ mod tests {
             !none.contains(&hex(chart::FLOOR_COLOR)),
             "no floor line when A is unknown"
         );
+    }
+
+    /// The y axis says the units when every curve shares them, and nothing it cannot.
+    #[test]
+    fn the_y_axis_names_the_units_every_curve_shares() {
+        let in_mm = |id: &str, units: Option<&str>| AxisTrials {
+            units: units.map(str::to_string),
+            ..axis(id, "mfiic", settling(0.1, 30, false))
+        };
+        let has = |svg: &str, label: &str| texts(svg).iter().any(|t| t.content == label);
+        let both = render(&[in_mm("x", Some("mm")), in_mm("y", Some("mm"))], None).unwrap();
+        assert!(has(&both, "E_rms [mm]"), "{both}");
+        let mixed = render(&[in_mm("x", Some("mm")), in_mm("y", Some("µm"))], None).unwrap();
+        assert!(has(&mixed, "E_rms") && !mixed.contains("[mm]"), "{mixed}");
+        let bare = render(&[in_mm("x", None)], None).unwrap();
+        assert!(has(&bare, "E_rms"), "{bare}");
     }
 
     /// The floor line: the one group of ≥ 20 dashes of the floor colour on one pixel row

@@ -63,6 +63,10 @@ pub struct TrialSignal<'a> {
     pub reference: &'a [f64],
     /// T in seconds.
     pub sample_period: f64,
+    /// What r, y and e are measured in, and u ([`ilc_proto::AxisConfig::units`]); unset,
+    /// the labels say "output units" and "drive units".
+    pub units: Option<&'a str>,
+    pub input_units: Option<&'a str>,
 }
 
 /// The samples where a limit binds (see the module docs), each list ascending.
@@ -111,21 +115,29 @@ pub fn draw<DB: DrawingBackend>(
     s: &TrialSignal,
 ) -> chart::DrawResult<DB> {
     let error: Vec<f64> = s.reference.iter().zip(s.y).map(|(r, y)| r - y).collect();
+    let output_units = s.units.unwrap_or("output units");
+    let r_unit = format!("r [{output_units}]");
     let (symbol, name, unit, values) = match s.shown {
-        Shown::Input(_) => ("u", "input u(t)", "u [drive units]", s.u),
+        Shown::Input(_) => (
+            "u",
+            "input u(t)",
+            format!("u [{}]", s.input_units.unwrap_or("drive units")),
+            s.u,
+        ),
         Shown::Error => (
             "e",
             "error e(t) = r(t) − y(t)",
-            "e [output units]",
+            format!("e [{output_units}]"),
             &error[..],
         ),
         Shown::Output => (
             "y",
             "output y(t) over reference r(t)",
-            "r, y [output units]",
+            format!("r, y [{output_units}]"),
             s.y,
         ),
     };
+    let unit = unit.as_str();
     let law = s.law.map(|l| format!(", law {l}")).unwrap_or_default();
     let title = format!(
         "axis {}{law}, run {}, trial {}: {name}",
@@ -180,7 +192,7 @@ pub fn draw<DB: DrawingBackend>(
             let (top, bottom) = root.split_vertically((h as f64 * REFERENCE_SHARE) as u32);
             trace_chart(
                 &top,
-                &Panel::alone(&r_caption, "r [output units]", reference, None),
+                &Panel::alone(&r_caption, &r_unit, reference, None),
                 t_end,
                 &time,
             )?;
@@ -271,7 +283,7 @@ pub fn draw<DB: DrawingBackend>(
             let (top, bottom) = body.split_vertically((h as f64 * REFERENCE_SHARE) as u32);
             trace_chart(
                 &top,
-                &Panel::alone(&r_caption, "r [output units]", reference, None),
+                &Panel::alone(&r_caption, &r_unit, reference, None),
                 t_end,
                 &time,
             )?;
@@ -503,6 +515,8 @@ mod tests {
             y,
             reference,
             sample_period: t,
+            units: None,
+            input_units: None,
         }
     }
 
