@@ -316,6 +316,11 @@ impl Axis {
         &self.config.id
     }
 
+    /// The trial of the best input so far (the rollback's target), if there is one.
+    pub fn best_trial(&self) -> Option<u64> {
+        self.stats.best_input.as_ref().map(|b| b.iteration)
+    }
+
     pub fn config(&self) -> &AxisConfig {
         &self.config
     }

@@ -424,8 +424,8 @@ async fn conflict(
     None
 }
 
-/// The store's writes for an accepted trial: its record, its signals when they are kept, and
-/// the axis as it is now.
+/// The store's writes for an accepted trial: its record, its signals when they are kept (and
+/// the pruning of older ones, see [`crate::store::retention`]), and the axis as it is now.
 fn writes(
     axis: &Axis,
     record: &TrialRecord,
@@ -444,6 +444,12 @@ fn writes(
             run: axis.run(),
             iteration: record.iteration,
             signals: encode_signals(axis.driven_input(), &report.y, report.drive.as_ref())?,
+        });
+        writes.push(Write::Prune {
+            axis: axis.id().to_string(),
+            run: axis.run(),
+            latest: record.iteration,
+            best: axis.best_trial(),
         });
     }
     writes.push(Write::Axis {

@@ -7,6 +7,12 @@
 //! durability = "immediate"          # or "relaxed" (simulation studies only)
 //! keep_signals = true               # each trial's u, y and drive report (16·N bytes a trial)
 //!
+//! [retention]                       # which of them stay (crate::store::retention); defaults:
+//! signals_last = 1000               # the last 1000 trials of the run in progress,
+//! signals_every = 100               # every 100th of the last signals_every_for = 100000,
+//!                                   # trial 1, the best and every fault;
+//! archived_runs = 20                # the newest 20 archived runs (their history stays)
+//!
 //! [zenoh]
 //! mode = "peer"
 //! listen = ["tcp/127.0.0.1:7447"]
@@ -33,6 +39,7 @@ use ilc_proto::{
 use serde::Deserialize;
 
 use crate::committer::Durability;
+use crate::store::retention::Retention;
 use crate::Error;
 
 /// The configuration used when no file is given.
@@ -70,6 +77,8 @@ pub struct ServerConfig {
     /// Store every accepted trial's u, y and drive report for `SignalsRequest` (16·N bytes a
     /// trial plus the drive's report, see `store/signals.rs`); on by default.
     pub keep_signals: bool,
+    /// Which trials' signals stay (`[retention]`, see [`crate::store::retention`]).
+    pub retention: Retention,
 }
 
 /// [`ServerConfig::max_axes`] unless the file says otherwise: each learned axis holds about
@@ -88,6 +97,8 @@ struct FileConfig {
     max_axes: Option<usize>,
     #[serde(default = "keep_signals_default")]
     keep_signals: bool,
+    #[serde(default)]
+    retention: Retention,
     #[serde(default)]
     zenoh: ZenohSection,
     #[serde(default)]
@@ -204,6 +215,7 @@ impl ServerConfig {
                 return Err(format!("axis id {:?} appears twice", a.id));
             }
         }
+        file.retention.validate()?;
         let max_axes = file.max_axes.unwrap_or(DEFAULT_MAX_AXES);
         if max_axes == 0 || axes.len() > max_axes {
             return Err(format!(
@@ -220,6 +232,7 @@ impl ServerConfig {
             axes,
             max_axes,
             keep_signals: file.keep_signals,
+            retention: file.retention,
         })
     }
 }
@@ -500,6 +513,37 @@ mod tests {
                 "{extra}: {err}"
             );
         }
+    }
+
+    #[test]
+    fn retention_defaults_unless_told_and_a_rule_without_the_last_trial_is_refused() {
+        let c = ServerConfig::parse("state_dir = \"s\"", Path::new(".")).unwrap();
+        assert_eq!(c.retention, Retention::default());
+        let c = ServerConfig::parse(
+            "state_dir = \"s\"\n[retention]\nsignals_last = 5\nsignals_every = 0",
+            Path::new("."),
+        )
+        .unwrap();
+        let want = Retention {
+            signals_last: 5,
+            signals_every: 0,
+            ..Retention::default()
+        };
+        assert_eq!(c.retention, want);
+        let err = ServerConfig::parse(
+            "state_dir = \"s\"\n[retention]\nsignals_last = 0",
+            Path::new("."),
+        )
+        .unwrap_err();
+        assert!(
+            err.contains("retention.signals_last must be at least 1"),
+            "{err}"
+        );
+        let err = ServerConfig::parse("state_dir = \"s\"\n[retention]\nkeep = 1", Path::new("."))
+            .unwrap_err();
+        assert!(err.contains("keep"), "{err}");
+        let example = ServerConfig::parse(EXAMPLE, Path::new("/etc/ilc")).unwrap();
+        assert_eq!(example.retention, Retention::default());
     }
 
     #[test]

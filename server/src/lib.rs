@@ -17,6 +17,7 @@ mod registry;
 mod replies;
 mod server;
 pub mod store;
+pub mod store_report;
 
 pub use committer::Durability;
 pub use config::ServerConfig;

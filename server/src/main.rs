@@ -45,6 +45,29 @@ enum Command {
     /// Make a lab CA, a certificate per subject (CN = its name) and the server's, and Zenoh
     /// files for mutual TLS with access control by role (README: Secure deployment)
     Certs(ilc_server::certs::CertsArgs),
+    /// Look into the state store, or compact it, while no server has it open (opening it
+    /// upgrades an older schema, as a server does)
+    #[command(subcommand)]
+    Store(StoreCommand),
+}
+
+#[derive(clap::Subcommand)]
+enum StoreCommand {
+    /// The file's size, and per axis its trials, its signals and what the retention rule
+    /// would free of them
+    Info(StoreArgs),
+    /// Give the pages redb has freed (pruned signals, removed axes) back to the file system
+    Compact(StoreArgs),
+}
+
+#[derive(clap::Args)]
+struct StoreArgs {
+    /// The server's TOML file, for its state_dir and [retention]
+    #[arg(long, value_name = "FILE", conflicts_with = "state_dir")]
+    config: Option<PathBuf>,
+    /// The state directory [default: ./ilc-state, with the default retention]
+    #[arg(long, value_name = "DIR")]
+    state_dir: Option<PathBuf>,
 }
 
 /// Store reads, axis creation and the replies to status, history and admin queries run on
@@ -61,8 +84,10 @@ fn command() -> clap::Command {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::from_arg_matches(&command().get_matches()).unwrap_or_else(|e| e.exit());
-    if let Some(Command::Certs(args)) = &cli.command {
-        return certs(args);
+    match &cli.command {
+        Some(Command::Certs(args)) => return certs(args),
+        Some(Command::Store(command)) => return store(command),
+        None => {}
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     tokio::runtime::Builder::new_multi_thread()
@@ -93,6 +118,48 @@ fn certs(args: &ilc_server::certs::CertsArgs) -> anyhow::Result<()> {
     }
     for (name, path) in &written.subject_configs {
         writeln!(out, "{name}: --zenoh-config {}", path.display())?;
+    }
+    Ok(())
+}
+
+fn store(command: &StoreCommand) -> anyhow::Result<()> {
+    // Opening upgrades an older schema, as a server would: the log says so.
+    ilc_link::logging::init(tracing::Level::INFO);
+    let (StoreCommand::Info(args) | StoreCommand::Compact(args)) = command;
+    let config = match &args.config {
+        Some(path) => ServerConfig::load(path)?,
+        None => ServerConfig::embedded_default(),
+    };
+    let dir = args.state_dir.clone().unwrap_or(config.state_dir);
+    if !dir.join(ilc_server::store::DB_FILE).exists() {
+        anyhow::bail!("no state store in {}", dir.display());
+    }
+    let store = ilc_server::store::Store::open(&dir).with_context(|| {
+        format!(
+            "opening the state store in {} (is a server running on it?)",
+            dir.display()
+        )
+    })?;
+    let mut out = std::io::stdout().lock();
+    match command {
+        StoreCommand::Info(_) => {
+            let info = store.info(&config.retention)?;
+            write!(
+                out,
+                "{}",
+                ilc_server::store_report::render(&dir, &info, &config.retention)
+            )?;
+        }
+        StoreCommand::Compact(_) => {
+            let (before, after) = store.compact()?;
+            writeln!(
+                out,
+                "state store {}: {} before, {} after compacting",
+                dir.display(),
+                ilc_server::store_report::bytes(before),
+                ilc_server::store_report::bytes(after)
+            )?;
+        }
     }
     Ok(())
 }

@@ -47,7 +47,8 @@ impl Server {
         let store = tokio::task::spawn_blocking(move || Store::open(&dir))
             .await
             .map_err(|e| Error::Storage(format!("opening the store panicked: {e}")))??;
-        let store = Arc::new(store);
+        // Without signals there is nothing to prune.
+        let store = Arc::new(store.with_retention(config.keep_signals.then_some(config.retention)));
         let loaded = load_axes(&store, &config).await?;
         let remembered = {
             let store = store.clone();

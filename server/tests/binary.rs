@@ -89,3 +89,66 @@ fn refuses_to_start_on_an_empty_store_file_and_leaves_it() {
     );
     assert_eq!(std::fs::metadata(&file).unwrap().len(), 0);
 }
+
+/// `store info` says what a real store holds per axis, `store compact` shrinks it, and either
+/// refuses a directory with no store, naming it.
+#[test]
+fn store_info_and_compact_on_a_real_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let fixture = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/v4-store")
+        .join(ilc_server::store::DB_FILE);
+    std::fs::copy(&fixture, dir.path().join(ilc_server::store::DB_FILE)).unwrap();
+    let store = |verb: &str, dir: &std::path::Path| {
+        Command::new(env!("CARGO_BIN_EXE_ilc-server"))
+            .args(["store", verb, "--state-dir"])
+            .arg(dir)
+            .stdin(Stdio::null())
+            .output()
+            .unwrap()
+    };
+    let info = store("info", dir.path());
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(
+        info.status.success(),
+        "{}",
+        String::from_utf8_lossy(&info.stderr)
+    );
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .skip(3)
+        .map(|l| l.split_whitespace().collect())
+        .collect();
+    // Axis, trials, their bytes (two words), signals: 12 trials of rest, 8 + 6 of runs.
+    assert_eq!(
+        (rows[0][0], rows[0][1], rows[0][4]),
+        ("rest", "12", "12"),
+        "{text}"
+    );
+    assert_eq!(
+        (rows[1][0], rows[1][1], rows[1][4]),
+        ("runs", "14", "14"),
+        "{text}"
+    );
+    let compact = store("compact", dir.path());
+    let text = String::from_utf8_lossy(&compact.stdout);
+    assert!(
+        compact.status.success() && text.contains("after compacting"),
+        "{text}"
+    );
+    let size = std::fs::metadata(dir.path().join(ilc_server::store::DB_FILE))
+        .unwrap()
+        .len();
+    assert!(
+        size < std::fs::metadata(&fixture).unwrap().len(),
+        "{size} bytes after compacting"
+    );
+    let empty = tempfile::tempdir().unwrap();
+    let none = store("info", empty.path());
+    assert!(!none.status.success());
+    assert!(String::from_utf8_lossy(&none.stderr).contains("no state store in"));
+    assert!(
+        std::fs::read_dir(empty.path()).unwrap().next().is_none(),
+        "nothing was made"
+    );
+}

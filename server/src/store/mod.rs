@@ -31,7 +31,9 @@
 
 mod checksum;
 mod file;
+mod info;
 mod migrate;
+pub mod retention;
 mod schema_v0;
 mod schema_v1;
 pub mod schema_v2;
@@ -51,6 +53,7 @@ use redb::{
 
 pub use checksum::CHECKSUM_BYTES;
 use checksum::{seal, unseal, Key};
+pub use info::{AxisBytes, Info};
 pub use migrate::STORE_SCHEMA;
 pub use signals::{encode as encode_signals, TrialSignals};
 
@@ -119,6 +122,15 @@ pub enum Write {
         axis: String,
         server: Option<String>,
     },
+    /// Delete some of the axis's signals that its retention no longer keeps (see
+    /// [`retention`]), now that it is at trial `latest` of `run` with `best` its best trial;
+    /// nothing without a retention rule.
+    Prune {
+        axis: String,
+        run: u64,
+        latest: u64,
+        best: Option<u64>,
+    },
 }
 
 /// What redb did to the file on open, after an unclean shutdown (see the module docs).
@@ -136,6 +148,9 @@ pub struct Store {
     /// error redb refuses every later transaction ("Previous I/O error occurred").
     db: RwLock<Option<Database>>,
     recovery: Recovery,
+    /// Which signals stay; `None` keeps every trial's.
+    retention: Option<retention::Retention>,
+    pruner: retention::Pruner,
 }
 
 impl Store {
@@ -172,6 +187,8 @@ impl Store {
             path,
             db: RwLock::new(Some(db)),
             recovery,
+            retention: None,
+            pruner: retention::Pruner::default(),
         })
     }
 
@@ -212,10 +229,17 @@ impl Store {
         result
     }
 
+    /// The store with `rule` deciding which signals stay (see [`retention`]).
+    pub fn with_retention(mut self, rule: Option<retention::Retention>) -> Store {
+        self.retention = rule;
+        self
+    }
+
     fn write(&self, db: &Database, writes: &[Write], durable: bool) -> Result<(), Error> {
         let mut txn = db
             .begin_write()
             .map_err(failed(&self.path, "begin a write"))?;
+        let mut pruned = Vec::new();
         if durable {
             txn.set_two_phase_commit(true);
         } else {
@@ -243,6 +267,30 @@ impl Store {
             let mut buf = Vec::new();
             for write in writes {
                 match write {
+                    Write::Prune {
+                        axis,
+                        run,
+                        latest,
+                        best,
+                    } => {
+                        let Some(rule) = &self.retention else {
+                            continue;
+                        };
+                        let now = retention::RunNow {
+                            run: *run,
+                            latest: *latest,
+                            best: *best,
+                        };
+                        let reached = self.pruner.prune(
+                            rule,
+                            &mut signals,
+                            &trials,
+                            axis,
+                            now,
+                            &self.path,
+                        )?;
+                        pruned.push(reached);
+                    }
                     Write::Axis { id, stored } => {
                         seal(AXES.name(), Key::Axis(id), &stored.record, &mut buf);
                         axes.insert(id.as_str(), buf.as_slice())
@@ -303,7 +351,16 @@ impl Store {
                 }
             }
         }
-        txn.commit().map_err(failed(&self.path, "commit"))
+        txn.commit().map_err(failed(&self.path, "commit"))?;
+        for reached in pruned {
+            self.pruner.advance(reached);
+        }
+        for write in writes {
+            if let Write::ArchiveRun { axis, .. } = write {
+                self.pruner.restart(axis);
+            }
+        }
+        Ok(())
     }
 
     /// Every stored axis, in id order; the first damaged one fails the call, naming it.

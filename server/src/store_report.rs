@@ -1,0 +1,120 @@
+//! The text of `ilc-server store info`.
+
+use std::path::Path;
+
+use crate::store::retention::Retention;
+use crate::store::Info;
+
+/// A byte count to three significant digits: `4.31 GB`, `66.0 MB`, `512 B`.
+pub fn bytes(n: u64) -> String {
+    let units = ["B", "kB", "MB", "GB", "TB"];
+    let mut v = n as f64;
+    let mut unit = 0;
+    while v >= 1000.0 && unit + 1 < units.len() {
+        v /= 1000.0;
+        unit += 1;
+    }
+    match unit {
+        0 => format!("{n} B"),
+        _ if v >= 100.0 => format!("{v:.0} {}", units[unit]),
+        _ if v >= 10.0 => format!("{v:.1} {}", units[unit]),
+        _ => format!("{v:.2} {}", units[unit]),
+    }
+}
+
+/// A line for the file, one row per axis, and the retention rule the figures assume.
+pub fn render(dir: &Path, info: &Info, rule: &Retention) -> String {
+    let mut out = format!(
+        "state store {}: {}\nretention: signals of the last {} trials, every {}th of the last \
+         {}, trial 1, the best and every fault; the newest {} archived runs\n",
+        dir.display(),
+        bytes(info.file_bytes),
+        rule.signals_last,
+        rule.signals_every,
+        rule.signals_every_for,
+        rule.archived_runs
+    );
+    let header = [
+        "AXIS",
+        "TRIALS",
+        "TRIAL_BYTES",
+        "SIGNALS",
+        "SIGNAL_BYTES",
+        "RETENTION_FREES",
+    ];
+    let rows: Vec<[String; 6]> = info
+        .axes
+        .iter()
+        .map(|a| {
+            [
+                a.axis.clone(),
+                a.trials.to_string(),
+                bytes(a.trial_bytes),
+                a.signals.to_string(),
+                bytes(a.signal_bytes),
+                format!("{} signals, {}", a.prunable, bytes(a.prunable_bytes)),
+            ]
+        })
+        .collect();
+    let mut widths = header.map(str::len);
+    for row in &rows {
+        for (w, cell) in widths.iter_mut().zip(row) {
+            *w = (*w).max(cell.chars().count());
+        }
+    }
+    let line = |cells: &[String]| {
+        let text: Vec<String> = cells
+            .iter()
+            .zip(widths)
+            .map(|(c, w)| format!("{c:w$}"))
+            .collect();
+        format!("{}\n", text.join("  ").trim_end())
+    };
+    out.push_str(&line(&header.map(String::from)));
+    for row in &rows {
+        out.push_str(&line(row));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::AxisBytes;
+
+    #[test]
+    fn sizes_read_at_three_digits() {
+        assert_eq!(bytes(512), "512 B");
+        assert_eq!(bytes(4_310_000_000), "4.31 GB");
+        assert_eq!(bytes(66_000_000), "66.0 MB");
+        assert_eq!(bytes(150_400), "150 kB");
+    }
+
+    #[test]
+    fn the_report_names_the_file_the_rule_and_each_axis() {
+        let info = Info {
+            file_bytes: 4_300_000_000,
+            axes: vec![AxisBytes {
+                axis: "x".into(),
+                trials: 128_000,
+                trial_bytes: 12_800_000,
+                signals: 128_000,
+                signal_bytes: 4_280_000_000,
+                prunable: 126_000,
+                prunable_bytes: 4_210_000_000,
+            }],
+        };
+        let text = render(Path::new("s"), &info, &Retention::default());
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], "state store s: 4.30 GB");
+        assert!(
+            lines[1].contains("last 1000 trials, every 100th"),
+            "{}",
+            lines[1]
+        );
+        assert_eq!(
+            lines[3],
+            "x     128000  12.8 MB      128000   4.28 GB       126000 signals, 4.21 GB"
+        );
+    }
+}
