@@ -122,6 +122,7 @@ impl Bins {
         e_rms: f64,
         u_next: &mut [f64],
     ) -> Result<StepInfo, Error> {
+        self.u.iter_mut().for_each(flush_complex);
         self.scratch.copy_from_slice(&self.u);
         self.spectrum.inverse(&mut self.scratch, u_next)?;
         self.last_iteration = iteration;
@@ -198,6 +199,25 @@ fn summarise(iteration_gain: f64, gains: &[f64]) -> GainSummary {
 
 /// The checks every law makes of a trial before it changes anything: `y` and `u_next` have the
 /// law's `n` samples, `y` is finite, and `iteration` comes after `last`, the last trial learned.
+/// 0 for a subnormal `v`. A part of a spectrum that has decayed below `f64::MIN_POSITIVE`
+/// (2.2e-308) is some 300 orders of magnitude below anything a trial measures, and every
+/// operation on a subnormal costs some 100 times an ordinary one on x86: a law's damped bins
+/// (NLIIC's, a forgotten FRF sum) would make each update slower the longer the run. Flushing
+/// changes a value by less than 2.2e-308.
+pub(crate) fn flush(v: f64) -> f64 {
+    if v.is_subnormal() {
+        0.0
+    } else {
+        v
+    }
+}
+
+/// [`flush`] of both parts.
+pub(crate) fn flush_complex(c: &mut Complex64) {
+    c.re = flush(c.re);
+    c.im = flush(c.im);
+}
+
 pub(crate) fn check_trial(
     y: &[f64],
     u_next: &[f64],

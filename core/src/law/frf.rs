@@ -25,7 +25,7 @@ use ilc_proto::{FrfBin, FrfSpec, GainSpec, LawSpec};
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
-use super::bins::{Bins, BinsState, BinsStateRef};
+use super::bins::{flush, flush_complex, Bins, BinsState, BinsStateRef};
 use super::grammar::LawParams;
 use super::state::{self, to_complex, ComplexSeq};
 use super::{Law, PlantEstimate, StepInfo};
@@ -149,6 +149,12 @@ impl Estimate {
         self.s_yu[k] = self.s_yu[k] * lambda + y * u.conj();
         self.s_uu[k] = total;
         self.s_uu2[k] = lambda * lambda * s2 + uu;
+        // A bin no trial excites any more decays by λ a trial: 0, not subnormal, once it is
+        // gone (see `bins::flush`).
+        self.rss[k] = flush(self.rss[k]);
+        flush_complex(&mut self.s_yu[k]);
+        self.s_uu[k] = flush(self.s_uu[k]);
+        self.s_uu2[k] = flush(self.s_uu2[k]);
         single.map(|g| (g, s2 / (s * s)))
     }
 
@@ -432,6 +438,34 @@ mod tests {
             unreachable!("an frf spec")
         };
         FrfLaw::new(spec, r).unwrap()
+    }
+
+    /// A bin no trial excites any more is forgotten to 0, not into subnormals: with λ = 0.5
+    /// its |U(3)|² = 2^10 halves every trial, below f64::MIN_POSITIVE = 2^−1022 from trial
+    /// 1034 on and below the least subnormal after 1085.
+    #[test]
+    fn forgotten_sums_end_at_zero_not_in_subnormals() {
+        let n = 64;
+        let r = tone(n, 3, 1.0);
+        let mut law = FrfLaw::new(&spec_with(Schedule::Constant { c: 0.5 }, 0.5), &r).unwrap();
+        let zeros = vec![0.0; n];
+        let mut next = vec![0.0; n];
+        law.step(&circular_plant(&r), 1, &mut next).unwrap();
+        assert!(law.est.s_uu[3] > 0.0);
+        for i in 2..=1050 {
+            law.set_input(&zeros).unwrap();
+            law.step(&zeros, i, &mut next).unwrap();
+        }
+        let est = &law.est;
+        let parts = est
+            .s_uu
+            .iter()
+            .chain(&est.s_uu2)
+            .chain(&est.rss)
+            .copied()
+            .chain(est.s_yu.iter().flat_map(|c| [c.re, c.im]));
+        assert_eq!(parts.filter(|v| v.is_subnormal()).count(), 0);
+        assert_eq!(est.s_uu[3], 0.0, "forgotten");
     }
 
     fn response(bin: &FrfBin) -> Complex64 {

@@ -127,6 +127,36 @@ mod tests {
         (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt()
     }
 
+    /// Parts of U_i that are subnormal: NLIIC's damped bins decay geometrically towards 0 on
+    /// long runs (to 1e-254 after 12,000 trials from rest on eq. 19, and 6 parts below
+    /// f64::MIN_POSITIVE after 16,000), and arithmetic on subnormals costs some 100 times an
+    /// ordinary operation on x86.
+    fn subnormal_parts(law: &InversionLaw) -> usize {
+        let parts = law.bins.u.iter().flat_map(|c| [c.re, c.im]);
+        parts.filter(|v| v.is_subnormal()).count()
+    }
+
+    #[test]
+    fn a_long_nliic_run_leaves_no_subnormal_part_in_its_input() {
+        use crate::plant::{OutputNoise, SimulatedPlant, TransferFunction, TrialMode};
+        let r = crate::reference::samples(&ilc_proto::ReferenceSpec::paper_chirp(100.0)).unwrap();
+        let plant = SimulatedPlant::new(
+            TransferFunction::linear_motor(),
+            TrialMode::Transient,
+            OutputNoise::new(0.1, 5),
+            r.len(),
+        )
+        .unwrap();
+        let mut law = law(&nliic(268.0), &r);
+        let (mut u, mut next) = (r.clone(), vec![0.0; r.len()]);
+        for i in 1..=16_000 {
+            let y = plant.run(i, &u).unwrap().y;
+            law.step(&y, i, &mut next).unwrap();
+            std::mem::swap(&mut u, &mut next);
+        }
+        assert_eq!(subnormal_parts(&law), 0);
+    }
+
     fn law(spec: &LawSpec, r: &[f64]) -> InversionLaw {
         let LawSpec::Inversion(spec) = spec else {
             panic!("not an inversion law: {spec:?}")
