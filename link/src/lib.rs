@@ -14,6 +14,7 @@ pub mod owner;
 pub mod pipe;
 mod reach;
 pub mod security;
+pub mod shutdown;
 pub mod transport;
 
 pub use args::{parse_cfg, undescribed, LinkArgs};

@@ -74,6 +74,8 @@ async fn route(cli: Cli) -> anyhow::Result<()> {
     if link.locators().is_empty() {
         bail!("ilc-router listens nowhere: give --listen ENDPOINT (or listen/endpoints in --zenoh-config)");
     }
+    // Armed before the "listening" line (see ilc_link::shutdown).
+    let stop = ilc_link::shutdown::armed()?;
     {
         let mut out = std::io::stdout().lock();
         for locator in link.locators() {
@@ -82,19 +84,9 @@ async fn route(cli: Cli) -> anyhow::Result<()> {
         out.flush()?;
     }
     tracing::info!(locators = ?link.locators(), connect = ?link.config().connect, "ilc-router started");
-    shutdown_signal().await?;
+    stop.await;
     tracing::info!("shutting down");
     link.close().await.context("closing the router session")?;
-    Ok(())
-}
-
-async fn shutdown_signal() -> anyhow::Result<()> {
-    use tokio::signal::unix::{signal, SignalKind};
-    let mut term = signal(SignalKind::terminate())?;
-    tokio::select! {
-        r = tokio::signal::ctrl_c() => r?,
-        _ = term.recv() => {}
-    }
     Ok(())
 }
 

@@ -156,8 +156,8 @@ fn store(command: &StoreCommand) -> anyhow::Result<()> {
                 out,
                 "state store {}: {} before, {} after compacting",
                 dir.display(),
-                ilc_server::store_report::bytes(before),
-                ilc_server::store_report::bytes(after)
+                ilc_core::size::bytes(before),
+                ilc_core::size::bytes(after)
             )?;
         }
     }
@@ -191,6 +191,9 @@ async fn serve(cli: Cli) -> anyhow::Result<()> {
     }
 
     let server = Server::start(config).await.context("starting ilc-server")?;
+    // Armed before the "listening" line: a supervisor (or a test) that stops the server the
+    // moment it says it listens gets a clean shutdown, not the default SIGTERM death.
+    let stop = ilc_link::shutdown::armed()?;
     {
         let mut out = std::io::stdout().lock();
         for locator in server.locators() {
@@ -215,19 +218,9 @@ async fn serve(cli: Cli) -> anyhow::Result<()> {
         }
         out.flush()?;
     }
-    shutdown_signal().await?;
+    stop.await;
     tracing::info!("shutting down");
     server.shutdown().await.context("shutting down")?;
-    Ok(())
-}
-
-async fn shutdown_signal() -> anyhow::Result<()> {
-    use tokio::signal::unix::{signal, SignalKind};
-    let mut term = signal(SignalKind::terminate())?;
-    tokio::select! {
-        r = tokio::signal::ctrl_c() => r?,
-        _ = term.recv() => {}
-    }
     Ok(())
 }
 
