@@ -236,7 +236,36 @@ pub fn render(rows: &[Row], now_ms: u64) -> String {
             ]
         })
         .collect();
-    table(&HEADER, &cells)
+    let mut out = table(&HEADER, &cells);
+    out.push_str(&disks(rows));
+    out
+}
+
+/// After a blank line, one line per answering server: `server main: store 114 MB, 21.3 GB
+/// free on its disk` (as it last measured them); nothing when no server measured its disk.
+fn disks(rows: &[Row]) -> String {
+    let mut seen: Vec<&str> = Vec::new();
+    let mut lines = String::new();
+    for s in rows.iter().filter_map(|row| row.status.as_ref()) {
+        if seen.contains(&s.server.as_str()) {
+            continue;
+        }
+        seen.push(&s.server);
+        let (Some(store), Some(free)) = (s.store_bytes, s.disk_free_bytes) else {
+            continue;
+        };
+        lines.push_str(&format!(
+            "server {}: store {}, {} free on its disk\n",
+            s.server,
+            ilc_core::size::bytes(store),
+            ilc_core::size::bytes(free)
+        ));
+    }
+    if lines.is_empty() {
+        lines
+    } else {
+        format!("\n{lines}")
+    }
 }
 
 /// `-` while learning; otherwise what is wrong with whom serves it (server offline, a
@@ -345,6 +374,8 @@ pub(crate) mod tests {
             limited: None,
             units: None,
             input_units: None,
+            store_bytes: None,
+            disk_free_bytes: None,
         }
     }
 
@@ -371,9 +402,21 @@ pub(crate) mod tests {
             samples: 40,
             max_shift: 0.5,
         };
-        let text = render(&[row(status("x"), &["main"]), row(y, &[])], 4_000);
+        let text = render(&[row(status("x"), &["main"]), row(y.clone(), &[])], 4_000);
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 3);
+        // Once the server has measured its disk: one line for it, after a blank line.
+        let mut measured = status("x");
+        (measured.store_bytes, measured.disk_free_bytes) =
+            (Some(114_200_000), Some(21_300_000_000));
+        let mut y_measured = y;
+        y_measured.store_bytes = Some(1);
+        let with = render(&[row(measured, &["main"]), row(y_measured, &[])], 4_000);
+        let tail: Vec<&str> = with.lines().skip(3).collect();
+        assert_eq!(
+            tail,
+            ["", "server main: store 114 MB, 21.3 GB free on its disk"]
+        );
         assert_eq!(
             lines[0],
             "AXIS    SERVER  LAW       RUN  ITER  UNITS  LAST_E_RMS  BEST_E_RMS  E1        E2        E3  PLANT    LAST_SEEN  CLAMPS  STATE"

@@ -256,6 +256,10 @@ pub struct AxisStatus {
     /// [`AxisConfig::units`] and [`AxisConfig::input_units`].
     pub units: Option<String>,
     pub input_units: Option<String>,
+    /// The answering server's state store file, and the space left on its disk, in bytes, as
+    /// last measured (once a minute); `None` where it could not be measured.
+    pub store_bytes: Option<u64>,
+    pub disk_free_bytes: Option<u64>,
 }
 
 /// Trials in a row whose every input the limits changed before an axis shows as limited.

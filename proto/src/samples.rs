@@ -235,6 +235,8 @@ pub fn messages() -> Vec<Message> {
             }),
             units: Some("mm".into()),
             input_units: Some("V".into()),
+            store_bytes: Some(114_200_000),
+            disk_free_bytes: None,
         }
         .into(),
         HistoryRequest {

@@ -754,6 +754,9 @@ impl Axis {
             server: String::new(),
             units: self.config.units.clone(),
             input_units: self.config.input_units.clone(),
+            // The axis does not know its store's disk either.
+            store_bytes: None,
+            disk_free_bytes: None,
         }
     }
 

@@ -62,6 +62,8 @@ pub struct Shared {
     pub keep_signals: bool,
     /// Where heavy learning steps run, apart from the async workers.
     pub learning: LearningPool,
+    /// The store's disk as last measured ([`crate::disk`]).
+    pub disk: crate::disk::Shared,
 }
 
 /// Talks to one axis task; cheap to clone. The task ends when every handle is dropped.
@@ -623,10 +625,13 @@ async fn change_hold(
 
 fn status(axis: &Axis, shared: &Shared) -> AxisStatus {
     let seen = shared.presence.get(axis.id());
+    let disk = *shared.disk.lock().unwrap_or_else(|p| p.into_inner());
     AxisStatus {
         plant_online: seen.online,
         last_seen_unix_ms: seen.last_seen_ms,
         server: shared.server.clone(),
+        store_bytes: disk.map(|d| d.file_bytes),
+        disk_free_bytes: disk.map(|d| d.free_bytes),
         ..axis.status()
     }
 }

@@ -9,6 +9,7 @@ pub mod certs;
 mod clock;
 pub mod committer;
 pub mod config;
+pub mod disk;
 mod front;
 mod learning;
 mod owners;

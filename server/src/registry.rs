@@ -132,6 +132,7 @@ impl Registry {
             return self.get(id)?.status().await;
         };
         let seen = self.shared.presence.get(id);
+        let disk = *self.shared.disk.lock().unwrap_or_else(|p| p.into_inner());
         Ok(AxisStatus {
             id: id.to_string(),
             law: "-".into(),
@@ -155,6 +156,8 @@ impl Registry {
             limited: None,
             units: None,
             input_units: None,
+            store_bytes: disk.map(|d| d.file_bytes),
+            disk_free_bytes: disk.map(|d| d.free_bytes),
         })
     }
 

@@ -30,6 +30,7 @@ pub struct Server {
     stop: watch::Sender<bool>,
     front: Vec<JoinHandle<()>>,
     presence_task: JoinHandle<()>,
+    disk_task: JoinHandle<()>,
     committer_thread: std::thread::JoinHandle<()>,
     token: zenoh::liveliness::LivelinessToken,
 }
@@ -49,6 +50,9 @@ impl Server {
             .map_err(|e| Error::Storage(format!("opening the store panicked: {e}")))??;
         // Without signals there is nothing to prune.
         let store = Arc::new(store.with_retention(config.keep_signals.then_some(config.retention)));
+        let store_path = store.path().to_path_buf();
+        let disk: crate::disk::Shared =
+            Arc::new(std::sync::Mutex::new(crate::disk::at_start(&store_path)));
         let loaded = load_axes(&store, &config).await?;
         let remembered = {
             let store = store.clone();
@@ -82,6 +86,7 @@ impl Server {
             server: config.name.clone(),
             keep_signals: config.keep_signals,
             learning: LearningPool::for_cores(),
+            disk: disk.clone(),
         };
         let registry = Arc::new(Registry::new(
             shared,
@@ -91,6 +96,7 @@ impl Server {
         ));
         // Queries on the axes being claimed get no reply until they are served.
         let (stop, stop_rx) = watch::channel(false);
+        let disk_task = tokio::spawn(crate::disk::monitor(store_path, disk, stop_rx.clone()));
         let front = front::start(&session, registry.clone(), stop_rx).await?;
         let axes = claim_axes(&registry, loaded).await?;
         // Declared after the claims and before the owner tokens replace them: a server seen
@@ -135,6 +141,7 @@ impl Server {
             stop,
             front,
             presence_task,
+            disk_task,
             committer_thread,
             token,
         })
@@ -191,6 +198,7 @@ impl Server {
         for task in self.front {
             let _ = task.await;
         }
+        let _ = self.disk_task.await;
         self.registry.close().await;
         // The axis tasks are gone; dropping the last registry drops the last committer handle.
         drop(self.registry);

@@ -5,22 +5,7 @@ use std::path::Path;
 use crate::store::retention::Retention;
 use crate::store::Info;
 
-/// A byte count to three significant digits: `4.31 GB`, `66.0 MB`, `512 B`.
-pub fn bytes(n: u64) -> String {
-    let units = ["B", "kB", "MB", "GB", "TB"];
-    let mut v = n as f64;
-    let mut unit = 0;
-    while v >= 1000.0 && unit + 1 < units.len() {
-        v /= 1000.0;
-        unit += 1;
-    }
-    match unit {
-        0 => format!("{n} B"),
-        _ if v >= 100.0 => format!("{v:.0} {}", units[unit]),
-        _ if v >= 10.0 => format!("{v:.1} {}", units[unit]),
-        _ => format!("{v:.2} {}", units[unit]),
-    }
-}
+use ilc_core::size::bytes;
 
 /// A line for the file, one row per axis, and the retention rule the figures assume.
 pub fn render(dir: &Path, info: &Info, rule: &Retention) -> String {
@@ -81,14 +66,6 @@ pub fn render(dir: &Path, info: &Info, rule: &Retention) -> String {
 mod tests {
     use super::*;
     use crate::store::AxisBytes;
-
-    #[test]
-    fn sizes_read_at_three_digits() {
-        assert_eq!(bytes(512), "512 B");
-        assert_eq!(bytes(4_310_000_000), "4.31 GB");
-        assert_eq!(bytes(66_000_000), "66.0 MB");
-        assert_eq!(bytes(150_400), "150 kB");
-    }
 
     #[test]
     fn the_report_names_the_file_the_rule_and_each_axis() {

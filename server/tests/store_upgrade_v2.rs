@@ -232,8 +232,14 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
             then.as_object_mut().unwrap().remove(key);
         }
         // Not limited: that counts trials learned since the server started. No units: the
-        // 6989e1b server had none.
-        for key in ["limited", "units", "input_units"] {
+        // 6989e1b server had none; the disk is the server's, which Axis does not know.
+        for key in [
+            "limited",
+            "units",
+            "input_units",
+            "store_bytes",
+            "disk_free_bytes",
+        ] {
             let removed = now.as_object_mut().unwrap().remove(key);
             assert_eq!(removed, Some(serde_json::Value::Null), "{key} of {id}");
         }

@@ -160,7 +160,8 @@ fn a_schema_4_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
             now.as_object_mut().unwrap().remove(key);
             then.as_object_mut().unwrap().remove(key);
         }
-        for key in ["units", "input_units"] {
+        // No units (schema 4 had none); the disk is the server's, which Axis does not know.
+        for key in ["units", "input_units", "store_bytes", "disk_free_bytes"] {
             let removed = now.as_object_mut().unwrap().remove(key);
             assert_eq!(removed, Some(serde_json::Value::Null), "{key} of {id}");
         }

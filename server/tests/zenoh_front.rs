@@ -105,6 +105,9 @@ async fn restarted_server_continues_from_stored_state() {
     assert_eq!(again, input);
     let s = status(&link, "x").await;
     assert_eq!((s.iteration, s.trials_done), (3, 3));
+    // The store's file and its disk, as the server measured them at start-up.
+    let (store, free) = (s.store_bytes.unwrap(), s.disk_free_bytes.unwrap());
+    assert!(store > 0 && free > 0, "{store} {free}");
 
     let sample = tokio::time::timeout(Duration::from_secs(5), progress.recv_async())
         .await

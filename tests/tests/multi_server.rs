@@ -137,8 +137,19 @@ fn eight_axes_on_two_servers_learn_through_a_router_and_survive_a_killed_server(
         assert_eq!(rows[0]["server_offline"], false, "{id}");
     }
     let table = rig_a.client(&["status"]).unwrap();
-    assert_eq!(table.lines().count(), 9, "{table}");
+    let rows = table.lines().take_while(|l| !l.is_empty()).count();
+    assert_eq!(rows, 9, "{table}");
     assert!(!table.contains("duplicate"), "{table}");
+    // Then each server's store and the space left beside it.
+    for shard in ["shard-a", "shard-b"] {
+        let line = format!("server {shard}: store ");
+        assert!(
+            table
+                .lines()
+                .any(|l| l.starts_with(&line) && l.ends_with(" free on its disk")),
+            "{table}"
+        );
+    }
 
     // A crash of shard-b: its axes show offline, shard-a's learn on.
     server_b.kill();

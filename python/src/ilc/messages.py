@@ -445,6 +445,8 @@ class AxisStatus(Message):
     limited: Optional[Binding] = wire(Opt(Binding), None)
     units: Optional[str] = wire(Opt(STR), None)
     input_units: Optional[str] = wire(Opt(STR), None)
+    store_bytes: Optional[int] = wire(Opt(U64), None)
+    disk_free_bytes: Optional[int] = wire(Opt(U64), None)
 
 
 @variant(6)
