@@ -16,6 +16,8 @@ use ilc_proto::{
     Limits, Message, NextInput, Progress, RunSummary, TrialRecord,
 };
 use tokio::sync::{mpsc, oneshot};
+
+use crate::store::retention::Retention;
 use tokio::task::JoinHandle;
 use zenoh::query::Query;
 
@@ -60,6 +62,8 @@ pub struct Shared {
     pub server: String,
     /// Store each accepted trial's u, y and drive report ([`crate::store::TrialSignals`]).
     pub keep_signals: bool,
+    /// Which of each axis's signals stay ([`crate::store::retention`]).
+    pub retention: std::sync::Arc<crate::store::retention::Rules>,
     /// Where heavy learning steps run, apart from the async workers.
     pub learning: LearningPool,
     /// The store's disk as last measured ([`crate::disk`]).
@@ -193,11 +197,14 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
                 let now = unix_ms();
                 shared.presence.report(axis.id(), now);
                 let samples = axis.current().u.len();
-                let keep_signals = shared.keep_signals;
+                // Without signals there is nothing to prune.
+                let signals = shared
+                    .keep_signals
+                    .then(|| shared.retention.for_axis(axis.id()));
                 let ((back, report), stepped) = shared
                     .learning
                     .run(samples, (axis, report), move |(axis, report)| {
-                        step(axis, report, now, keep_signals)
+                        step(axis, report, now, signals)
                     })
                     .await;
                 axis = back;
@@ -278,15 +285,15 @@ struct Stepped {
 
 /// The CPU-heavy part of a trial, which may run on the learning pool: learning (with the
 /// projection) and encoding what an accepted trial stores and answers.
-fn step(axis: &mut Axis, report: &TrialReport, now: u64, keep_signals: bool) -> Stepped {
+fn step(axis: &mut Axis, report: &TrialReport, now: u64, signals: Option<Retention>) -> Stepped {
     let outcome = axis.handle_report(report, now);
     let prepared = match &outcome {
-        Ok(Outcome::Accepted { record, .. }) => Some(
-            writes(axis, record, report, keep_signals).and_then(|writes| {
+        Ok(Outcome::Accepted { record, .. }) => {
+            Some(writes(axis, record, report, signals).and_then(|writes| {
                 let bytes = encode_next_input(axis.current())?;
                 Ok((writes, bytes))
-            }),
-        ),
+            }))
+        }
         _ => None,
     };
     Stepped { outcome, prepared }
@@ -427,12 +434,13 @@ async fn conflict(
 }
 
 /// The store's writes for an accepted trial: its record, its signals when they are kept (and
-/// the pruning of older ones, see [`crate::store::retention`]), and the axis as it is now.
+/// the pruning of older ones by `signals`' rule, see [`crate::store::retention`]), and the
+/// axis as it is now.
 fn writes(
     axis: &Axis,
     record: &TrialRecord,
     report: &TrialReport,
-    keep_signals: bool,
+    signals: Option<Retention>,
 ) -> Result<Vec<Write>, Error> {
     let mut writes = vec![Write::Trial {
         axis: axis.id().to_string(),
@@ -440,7 +448,7 @@ fn writes(
         iteration: record.iteration,
         record: encode_value(record)?,
     }];
-    if keep_signals {
+    if let Some(rule) = signals {
         writes.push(Write::Signals {
             axis: axis.id().to_string(),
             run: axis.run(),
@@ -452,6 +460,7 @@ fn writes(
             run: axis.run(),
             latest: record.iteration,
             best: axis.best_trial(),
+            rule,
         });
     }
     writes.push(Write::Axis {

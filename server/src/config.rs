@@ -39,7 +39,7 @@ use ilc_proto::{
 use serde::Deserialize;
 
 use crate::committer::Durability;
-use crate::store::retention::Retention;
+use crate::store::retention::{Overrides, Retention, Rules};
 use crate::Error;
 
 /// The configuration used when no file is given.
@@ -77,8 +77,9 @@ pub struct ServerConfig {
     /// Store every accepted trial's u, y and drive report for `SignalsRequest` (16·N bytes a
     /// trial plus the drive's report, see `store/signals.rs`); on by default.
     pub keep_signals: bool,
-    /// Which trials' signals stay (`[retention]`, see [`crate::store::retention`]).
-    pub retention: Retention,
+    /// Which trials' signals stay (`[retention]`, and an axis's own `retention = { … }`; see
+    /// [`crate::store::retention`]).
+    pub retention: Rules,
 }
 
 /// [`ServerConfig::max_axes`] unless the file says otherwise: each learned axis holds about
@@ -147,6 +148,8 @@ struct AxisSection {
     /// What r, y and e are measured in (`units = "mm"`), and u (`input_units = "V"`).
     units: Option<String>,
     input_units: Option<String>,
+    /// What of the server's `[retention]` this axis changes.
+    retention: Option<Overrides>,
 }
 
 #[derive(Deserialize)]
@@ -200,14 +203,24 @@ impl ServerConfig {
                 }
             },
         };
+        file.retention.validate()?;
+        let mut retention = Rules {
+            default: file.retention,
+            ..Rules::default()
+        };
         let axes = file
             .axis
             .into_iter()
             .enumerate()
             .map(|(i, a)| {
                 let id = a.id.clone();
-                a.into_config(base)
-                    .map_err(|m| format!("axis[{i}] ({id:?}): {m}"))
+                let at = |m: String| format!("axis[{i}] ({id:?}): {m}");
+                if let Some(own) = a.retention {
+                    let rule = own.over(file.retention);
+                    rule.validate().map_err(at)?;
+                    retention.axes.insert(id.clone(), rule);
+                }
+                a.into_config(base).map_err(at)
             })
             .collect::<Result<Vec<_>, _>>()?;
         for (i, a) in axes.iter().enumerate() {
@@ -215,7 +228,6 @@ impl ServerConfig {
                 return Err(format!("axis id {:?} appears twice", a.id));
             }
         }
-        file.retention.validate()?;
         let max_axes = file.max_axes.unwrap_or(DEFAULT_MAX_AXES);
         if max_axes == 0 || axes.len() > max_axes {
             return Err(format!(
@@ -232,7 +244,7 @@ impl ServerConfig {
             axes,
             max_axes,
             keep_signals: file.keep_signals,
-            retention: file.retention,
+            retention,
         })
     }
 }
@@ -518,7 +530,7 @@ mod tests {
     #[test]
     fn retention_defaults_unless_told_and_a_rule_without_the_last_trial_is_refused() {
         let c = ServerConfig::parse("state_dir = \"s\"", Path::new(".")).unwrap();
-        assert_eq!(c.retention, Retention::default());
+        assert_eq!(c.retention, Rules::default());
         let c = ServerConfig::parse(
             "state_dir = \"s\"\n[retention]\nsignals_last = 5\nsignals_every = 0",
             Path::new("."),
@@ -529,7 +541,7 @@ mod tests {
             signals_every: 0,
             ..Retention::default()
         };
-        assert_eq!(c.retention, want);
+        assert_eq!(c.retention.default, want);
         let err = ServerConfig::parse(
             "state_dir = \"s\"\n[retention]\nsignals_last = 0",
             Path::new("."),
@@ -543,7 +555,18 @@ mod tests {
             .unwrap_err();
         assert!(err.contains("keep"), "{err}");
         let example = ServerConfig::parse(EXAMPLE, Path::new("/etc/ilc")).unwrap();
-        assert_eq!(example.retention, Retention::default());
+        assert_eq!(example.retention.default, Retention::default());
+        // An axis's own table changes what it names of the server's rule; a bad one is
+        // refused naming the axis.
+        let own = one_axis("law = \"mfiic\"\nretention = { signals_last = 50 }").unwrap();
+        let x = own.retention.for_axis("x");
+        assert_eq!((x.signals_last, x.signals_every), (50, 100));
+        assert_eq!(own.retention.for_axis("other"), Retention::default());
+        let err = one_axis("law = \"mfiic\"\nretention = { signals_last = 0 }").unwrap_err();
+        assert!(
+            err.contains("axis[0]") && err.contains("retention.signals_last"),
+            "{err}"
+        );
     }
 
     #[test]

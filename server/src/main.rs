@@ -147,7 +147,7 @@ fn store(command: &StoreCommand) -> anyhow::Result<()> {
             write!(
                 out,
                 "{}",
-                ilc_server::store_report::render(&dir, &info, &config.retention)
+                ilc_server::store_report::render(&dir, &info, &config.retention.default)
             )?;
         }
         StoreCommand::Compact(_) => {

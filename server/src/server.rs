@@ -48,8 +48,7 @@ impl Server {
         let store = tokio::task::spawn_blocking(move || Store::open(&dir))
             .await
             .map_err(|e| Error::Storage(format!("opening the store panicked: {e}")))??;
-        // Without signals there is nothing to prune.
-        let store = Arc::new(store.with_retention(config.keep_signals.then_some(config.retention)));
+        let store = Arc::new(store);
         let store_path = store.path().to_path_buf();
         let disk: crate::disk::Shared =
             Arc::new(std::sync::Mutex::new(crate::disk::at_start(&store_path)));
@@ -85,6 +84,7 @@ impl Server {
             store,
             server: config.name.clone(),
             keep_signals: config.keep_signals,
+            retention: Arc::new(config.retention.clone()),
             learning: LearningPool::for_cores(),
             disk: disk.clone(),
         };

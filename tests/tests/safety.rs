@@ -436,3 +436,46 @@ fn an_exported_input_starts_a_new_axis_within_its_limits_and_frf_exports_the_pla
         "{stderr}"
     );
 }
+
+/// Through the real server, retention prunes as trials are committed: of 30 trials with
+/// `signals_last = 5` and no every-k-th, the signals of trial 1 and of the last five stay, the
+/// others are gone (their history stays); an axis's own table overrides the server's rule.
+#[test]
+fn the_server_prunes_signals_by_its_retention_and_an_axis_by_its_own() {
+    let rig = Rig::new(&format!(
+        "{}{}[retention]\nsignals_last = 5\nsignals_every = 0\n",
+        axis("r", "mfiic", ""),
+        axis("own", "mfiic", "retention = { signals_last = 10 }"),
+    ))
+    .unwrap();
+    let _server = rig.start_server().unwrap();
+    for id in ["r", "own"] {
+        let args = ["sim", "--axis", id, "--noise", "0.01", "--trials", "30"];
+        let out =
+            ilc_tests::run(rig.command("ilc-plant-sim", &args), Duration::from_secs(60)).unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let has = |id: &str, trial: u64| {
+        let args = [
+            "signals",
+            "--axis",
+            id,
+            "--trial",
+            &trial.to_string(),
+            "--csv",
+        ];
+        ilc_tests::run(rig.command("ilc-client", &args), Duration::from_secs(30))
+            .unwrap()
+            .status
+            .success()
+    };
+    let kept = |id: &str| (1..=30).filter(|&t| has(id, t)).collect::<Vec<u64>>();
+    // Trial 1 always; the last 5 (r) or 10 (own); the best (mfiic has no guard: none).
+    assert_eq!(kept("r"), [1, 26, 27, 28, 29, 30]);
+    assert_eq!(kept("own"), [1, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30]);
+    assert_eq!(rig.history("r").unwrap().len(), 30, "the history stays");
+}

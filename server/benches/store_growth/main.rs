@@ -29,7 +29,7 @@ use ilc_proto::codec::encode_value;
 use ilc_proto::{AxisConfig, ReferenceSpec, StageBounds, StopRule, TrialReport};
 use ilc_server::axis::{Axis, Outcome};
 use ilc_server::committer::RELAXED_CHECKPOINT;
-use ilc_server::store::retention::Retention;
+use ilc_server::store::retention::{Retention, Rules};
 use ilc_server::store::{encode_signals, Store, Write, DB_FILE};
 
 use crate::report::{
@@ -104,7 +104,7 @@ struct Measured {
 fn run(args: &Args, trials: u64, rule: Option<Retention>, name: &str) -> anyhow::Result<Measured> {
     let n = args.n;
     let dir = tempfile::tempdir_in(env!("CARGO_TARGET_TMPDIR"))?;
-    let store = Store::open(dir.path())?.with_retention(rule);
+    let store = Store::open(dir.path())?;
     let file = dir.path().join(DB_FILE);
     let mut axis = Axis::create(config(n))?;
     let plant = SimulatedPlant::new(
@@ -129,7 +129,7 @@ fn run(args: &Args, trials: u64, rule: Option<Retention>, name: &str) -> anyhow:
             anyhow::bail!("trial {i} was not accepted");
         };
         let run = axis.run();
-        let writes = [
+        let mut writes = vec![
             Write::Trial {
                 axis: "x".into(),
                 run,
@@ -142,17 +142,20 @@ fn run(args: &Args, trials: u64, rule: Option<Retention>, name: &str) -> anyhow:
                 iteration: i,
                 signals: encode_signals(axis.driven_input(), &report.y, None)?,
             },
-            Write::Prune {
-                axis: "x".into(),
-                run,
-                latest: i,
-                best: axis.best_trial(),
-            },
             Write::Axis {
                 id: "x".into(),
                 stored: axis.stored()?,
             },
         ];
+        if let Some(rule) = rule {
+            writes.push(Write::Prune {
+                axis: "x".into(),
+                run,
+                latest: i,
+                best: axis.best_trial(),
+                rule,
+            });
+        }
         let commit = Instant::now();
         // As the committer commits: in relaxed mode redb reuses freed pages only once a
         // durable commit has made them free.
@@ -164,7 +167,10 @@ fn run(args: &Args, trials: u64, rule: Option<Retention>, name: &str) -> anyhow:
         commits.push(commit.elapsed());
         if i % (trials / 10).max(1) == 0 {
             let size = mb(&file);
-            let info = store.info(&rule.unwrap_or_default())?;
+            let info = store.info(&Rules {
+                default: rule.unwrap_or_default(),
+                ..Rules::default()
+            })?;
             let live = info
                 .axes
                 .iter()

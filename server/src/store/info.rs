@@ -9,7 +9,7 @@ use ilc_proto::TrialRecord;
 use redb::{ReadableTable, TableHandle};
 
 use super::checksum::{unseal, Key};
-use super::retention::{Retention, RunNow};
+use super::retention::{Rules, RunNow};
 use super::{failed, Store, AXES, SIGNALS, TRIALS};
 use crate::axis::AxisRecord;
 use crate::Error;
@@ -35,8 +35,8 @@ pub struct Info {
 }
 
 impl Store {
-    /// What the store holds per axis, and what `rule` would free.
-    pub fn info(&self, rule: &Retention) -> Result<Info, Error> {
+    /// What the store holds per axis, and what each axis's rule would free.
+    pub fn info(&self, rules: &Rules) -> Result<Info, Error> {
         let file_bytes = std::fs::metadata(&self.path)
             .map(|m| m.len())
             .map_err(|source| Error::StoreFile {
@@ -116,7 +116,7 @@ impl Store {
                         decode_value::<TrialRecord>(bytes).ok()
                     })
                     .map(|r| r.outcome);
-                if !rule.keeps(at, run, iteration, outcome) {
+                if !rules.for_axis(axis).keeps(at, run, iteration, outcome) {
                     a.prunable += 1;
                     a.prunable_bytes += bytes;
                 }
@@ -164,13 +164,14 @@ impl Store {
 mod tests {
     use super::*;
     use crate::axis::{Axis, Outcome};
+    use crate::store::retention::Retention;
     use crate::store::{encode_signals, Write};
     use ilc_core::law::testing::circular_plant;
     use ilc_proto::codec::encode_value;
     use ilc_proto::{StopRule, TrialReport};
 
     /// The store's writes for `axis`'s next trial through the FIR test plant.
-    fn next_trial(axis: &mut Axis, prune: bool) -> Vec<Write> {
+    fn next_trial(axis: &mut Axis, prune: Option<Retention>) -> Vec<Write> {
         let y = circular_plant(&axis.current().u);
         let report = TrialReport {
             axis: "x".into(),
@@ -200,12 +201,13 @@ mod tests {
                 stored: axis.stored().unwrap(),
             },
         ];
-        if prune {
+        if let Some(rule) = prune {
             writes.push(Write::Prune {
                 axis: "x".into(),
                 run: 1,
                 latest: record.iteration,
                 best: axis.best_trial(),
+                rule,
             });
         }
         writes
@@ -225,9 +227,13 @@ mod tests {
         let mut axis = Axis::create(crate::axis::tests::config("x", StopRule::default())).unwrap();
         let store = Store::open(dir.path()).unwrap();
         for _ in 1..=400 {
-            store.commit(&next_trial(&mut axis, false), false).unwrap();
+            store.commit(&next_trial(&mut axis, None), false).unwrap();
         }
-        let info = store.info(&rule).unwrap();
+        let rules = Rules {
+            default: rule,
+            ..Rules::default()
+        };
+        let info = store.info(&rules).unwrap();
         let x = &info.axes[0];
         assert_eq!((x.axis.as_str(), x.trials, x.signals), ("x", 400, 400));
         // Kept: trial 1, every 50th, the last 10 and the best (when the guard tracks one).
@@ -242,11 +248,13 @@ mod tests {
         assert_eq!(x.prunable_bytes, x.prunable * each);
         assert!(info.file_bytes > x.signal_bytes);
         drop(store);
-        let store = Store::open(dir.path()).unwrap().with_retention(Some(rule));
+        let store = Store::open(dir.path()).unwrap();
         for _ in 1..=10 {
-            store.commit(&next_trial(&mut axis, true), false).unwrap();
+            store
+                .commit(&next_trial(&mut axis, Some(rule)), false)
+                .unwrap();
         }
-        let after = store.info(&rule).unwrap();
+        let after = store.info(&rules).unwrap();
         assert_eq!(after.axes[0].prunable, 0, "pruning has caught up");
         assert_eq!(after.axes[0].signals, kept(410, axis.best_trial()));
         let (before, compacted) = store.compact().unwrap();
@@ -254,6 +262,6 @@ mod tests {
             compacted < before,
             "compacting took the file from {before} to {compacted} bytes"
         );
-        assert_eq!(store.info(&rule).unwrap().axes, after.axes);
+        assert_eq!(store.info(&rules).unwrap().axes, after.axes);
     }
 }

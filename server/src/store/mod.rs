@@ -122,14 +122,14 @@ pub enum Write {
         axis: String,
         server: Option<String>,
     },
-    /// Delete some of the axis's signals that its retention no longer keeps (see
-    /// [`retention`]), now that it is at trial `latest` of `run` with `best` its best trial;
-    /// nothing without a retention rule.
+    /// Delete some of the axis's signals that its retention `rule` no longer keeps (see
+    /// [`retention`]), now that it is at trial `latest` of `run` with `best` its best trial.
     Prune {
         axis: String,
         run: u64,
         latest: u64,
         best: Option<u64>,
+        rule: retention::Retention,
     },
 }
 
@@ -148,8 +148,6 @@ pub struct Store {
     /// error redb refuses every later transaction ("Previous I/O error occurred").
     db: RwLock<Option<Database>>,
     recovery: Recovery,
-    /// Which signals stay; `None` keeps every trial's.
-    retention: Option<retention::Retention>,
     pruner: retention::Pruner,
 }
 
@@ -187,7 +185,6 @@ impl Store {
             path,
             db: RwLock::new(Some(db)),
             recovery,
-            retention: None,
             pruner: retention::Pruner::default(),
         })
     }
@@ -229,12 +226,6 @@ impl Store {
         result
     }
 
-    /// The store with `rule` deciding which signals stay (see [`retention`]).
-    pub fn with_retention(mut self, rule: Option<retention::Retention>) -> Store {
-        self.retention = rule;
-        self
-    }
-
     fn write(&self, db: &Database, writes: &[Write], durable: bool) -> Result<(), Error> {
         let mut txn = db
             .begin_write()
@@ -272,10 +263,8 @@ impl Store {
                         run,
                         latest,
                         best,
+                        rule,
                     } => {
-                        let Some(rule) = &self.retention else {
-                            continue;
-                        };
                         let now = retention::RunNow {
                             run: *run,
                             latest: *latest,

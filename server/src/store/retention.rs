@@ -25,7 +25,7 @@
 //! freed pages, so the file stops growing once retention engages; `ilc-server store compact`
 //! gives the space back to the file system.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::sync::Mutex;
 
 use ilc_proto::codec::decode_value;
@@ -78,6 +78,41 @@ impl Default for Retention {
             signals_every_for: default_every_for(),
             archived_runs: default_archived_runs(),
         }
+    }
+}
+
+/// What an axis's own `retention = { … }` in the server's file changes of the server's rule.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Overrides {
+    pub signals_last: Option<u64>,
+    pub signals_every: Option<u64>,
+    pub signals_every_for: Option<u64>,
+    pub archived_runs: Option<u64>,
+}
+
+impl Overrides {
+    /// `base` with these settings put over it.
+    pub fn over(self, base: Retention) -> Retention {
+        Retention {
+            signals_last: self.signals_last.unwrap_or(base.signals_last),
+            signals_every: self.signals_every.unwrap_or(base.signals_every),
+            signals_every_for: self.signals_every_for.unwrap_or(base.signals_every_for),
+            archived_runs: self.archived_runs.unwrap_or(base.archived_runs),
+        }
+    }
+}
+
+/// Each axis's rule: the server's `[retention]`, or what an axis's own table makes of it.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Rules {
+    pub default: Retention,
+    pub axes: BTreeMap<String, Retention>,
+}
+
+impl Rules {
+    pub fn for_axis(&self, id: &str) -> Retention {
+        self.axes.get(id).copied().unwrap_or(self.default)
     }
 }
 
@@ -350,9 +385,9 @@ mod tests {
         (i - i % 97).max(1)
     }
 
-    fn trial_writes(run: u64, i: u64) -> Vec<Write> {
+    fn trial_writes(run: u64, i: u64, rule: Option<Retention>) -> Vec<Write> {
         let best = best_at(i);
-        vec![
+        let mut writes = vec![
             Write::Trial {
                 axis: "x".into(),
                 run,
@@ -365,13 +400,17 @@ mod tests {
                 iteration: i,
                 signals: encode_signals(&[i as f64], &[0.5], None).unwrap(),
             },
-            Write::Prune {
+        ];
+        if let Some(rule) = rule {
+            writes.push(Write::Prune {
                 axis: "x".into(),
                 run,
                 latest: i,
                 best: Some(best),
-            },
-        ]
+                rule,
+            });
+        }
+        writes
     }
 
     /// Every (run, iteration) with signals in the store, read with redb alone.
@@ -420,13 +459,15 @@ mod tests {
             signals_every_for: 700,
             archived_runs: 1,
         };
-        let mut store = Store::open(dir.path()).unwrap().with_retention(Some(rule));
+        let mut store = Store::open(dir.path()).unwrap();
         for i in 1..=1200 {
-            store.commit(&trial_writes(1, i), false).unwrap();
+            store
+                .commit(&trial_writes(1, i, Some(rule)), false)
+                .unwrap();
             if i % 150 == 0 || i < 40 {
                 // Reopening forgets where pruning had got to: it starts over and catches up.
                 let (s, keys) = kept(dir.path(), store);
-                store = s.with_retention(Some(rule));
+                store = s;
                 assert_eq!(keys, wanted(&rule, 1, i), "after trial {i}");
             }
         }
@@ -448,21 +489,22 @@ mod tests {
         };
         let store = Store::open(dir.path()).unwrap();
         for i in 1..=2000 {
-            store.commit(&trial_writes(1, i), false).unwrap();
+            store.commit(&trial_writes(1, i, None), false).unwrap();
         }
         let (store, keys) = kept(dir.path(), store);
         assert_eq!(keys.len(), 2000, "no rule keeps everything");
-        let store = store.with_retention(Some(rule));
         // Each commit examines BUDGET signals, one of them new: (2000 − 10) / (BUDGET − 1)
         // commits work off the backlog.
         let steps = 2000 / (BUDGET as u64 - 1) + 2;
         for i in 2001..=2000 + steps {
-            store.commit(&trial_writes(1, i), false).unwrap();
+            store
+                .commit(&trial_writes(1, i, Some(rule)), false)
+                .unwrap();
         }
         let (store, keys) = kept(dir.path(), store);
         assert_eq!(keys, wanted(&rule, 1, 2000 + steps));
         // Runs 2 and 3: run 1 is then two archived runs back, and its signals go.
-        let mut store = store.with_retention(Some(rule));
+        let mut store = store;
         for run in 2..=3 {
             let summary = encode_value(&run).unwrap();
             store
@@ -476,10 +518,12 @@ mod tests {
                 )
                 .unwrap();
             for i in 1..=40 {
-                store.commit(&trial_writes(run, i), false).unwrap();
+                store
+                    .commit(&trial_writes(run, i, Some(rule)), false)
+                    .unwrap();
             }
             let (s, keys) = kept(dir.path(), store);
-            store = s.with_retention(Some(rule));
+            store = s;
             let runs: Vec<u64> = keys.iter().map(|k| k.0).collect();
             assert!(
                 runs.contains(&(run - 1)),
@@ -489,6 +533,24 @@ mod tests {
                 assert!(!runs.contains(&1), "run 1 is beyond archived_runs = 1");
             }
         }
+    }
+
+    #[test]
+    fn an_axis_overrides_what_it_names_of_the_servers_rule() {
+        let base = Retention::default();
+        let own = Overrides {
+            signals_last: Some(50),
+            archived_runs: Some(2),
+            ..Overrides::default()
+        }
+        .over(base);
+        assert_eq!((own.signals_last, own.archived_runs), (50, 2));
+        assert_eq!((own.signals_every, own.signals_every_for), (100, 100_000));
+        let rules = Rules {
+            default: base,
+            axes: [("x".to_string(), own)].into(),
+        };
+        assert_eq!((rules.for_axis("x"), rules.for_axis("y")), (own, base));
     }
 
     #[test]
