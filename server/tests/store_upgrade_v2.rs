@@ -7,13 +7,12 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use common::plant;
-use ilc_proto::codec::{decode_value, encode_value};
+use ilc_proto::codec::decode_value;
 use ilc_proto::{ClampSummary, GainSummary, RunSummary, TrialOutcome, TrialRecord};
-use ilc_server::axis::{Axis, AxisRecord, Outcome, Stats};
+use ilc_server::axis::{Axis, AxisRecord, Stats};
 use ilc_server::store::schema_v2::{Record2, Trial2};
 use ilc_server::store::schema_v4::AxisConfig4;
-use ilc_server::store::{Store, Write, CHECKSUM_BYTES, DB_FILE, STORE_SCHEMA};
+use ilc_server::store::{Store, CHECKSUM_BYTES, DB_FILE, STORE_SCHEMA};
 use redb::{ReadableTable, TableDefinition, TableHandle};
 
 const AXES_TABLE: TableDefinition<&str, &[u8]> = TableDefinition::new("axes");
@@ -307,36 +306,7 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
 
     // And each axis learns on: its next trial is accepted and stored, with its signals.
     for id in AXES {
-        let stored = store.axis(id).unwrap().unwrap();
-        let mut axis = Axis::restore(&stored).unwrap();
-        let next = axis.current().iteration;
-        let report = plant(axis.current());
-        let Outcome::Accepted { record, .. } = axis.handle_report(&report, 1).unwrap() else {
-            panic!("trial {next} of {id} was not new")
-        };
-        let signals = ilc_server::store::encode_signals(axis.driven_input(), &report.y, None);
-        let writes = [
-            Write::Trial {
-                axis: id.into(),
-                run: axis.run(),
-                iteration: record.iteration,
-                record: encode_value(&record).unwrap(),
-            },
-            Write::Signals {
-                axis: id.into(),
-                run: axis.run(),
-                iteration: record.iteration,
-                signals: signals.unwrap(),
-            },
-            Write::Axis {
-                id: id.into(),
-                stored: axis.stored().unwrap(),
-            },
-        ];
-        store.commit(&writes, true).unwrap();
-        assert_eq!(axis.current().iteration, next + 1);
-        let kept = store.signals(id, axis.run(), next).unwrap().unwrap();
-        assert_eq!(kept.y, report.y);
+        common::learns_on(&store, id);
     }
     drop(store);
 
