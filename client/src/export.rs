@@ -1,9 +1,7 @@
 //! `ilc-client export`: the learned (current) input of one axis as CSV.
 
 use ilc_link::Link;
-use ilc_proto::{
-    AxisConfig, AxisDefinition, ConfigRequest, ExportRequest, NextInput, ReferenceSpec,
-};
+use ilc_proto::{AxisConfig, AxisDefinition, ConfigRequest, ExportRequest, NextInput};
 
 use crate::connect;
 use crate::Error;
@@ -29,10 +27,7 @@ pub async fn fetch_config(link: &Link, axis: &str) -> Result<AxisConfig, Error> 
 
 /// The axis's sample period, from its definition on the server.
 pub async fn fetch_sample_period(link: &Link, axis: &str) -> Result<f64, Error> {
-    let t = match fetch_config(link, axis).await?.reference {
-        ReferenceSpec::Chirp { sample_period, .. }
-        | ReferenceSpec::Samples { sample_period, .. } => sample_period,
-    };
+    let t = fetch_config(link, axis).await?.reference.sample_period();
     check_sample_period(t)?;
     Ok(t)
 }

@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use ilc_proto::{AxisConfig, ReferenceSpec};
+use ilc_proto::AxisConfig;
 
 use crate::Error;
 
@@ -23,10 +23,7 @@ impl ReferenceFile {
     /// missing) or a new directory under the system's temporary directory.
     pub fn write(config: &AxisConfig, dir: Option<&Path>) -> Result<Self, Error> {
         let values = ilc_core::reference::samples(&config.reference)?;
-        let sample_period = match &config.reference {
-            ReferenceSpec::Chirp { sample_period, .. }
-            | ReferenceSpec::Samples { sample_period, .. } => *sample_period,
-        };
+        let sample_period = config.reference.sample_period();
         Self::write_samples(&config.id, sample_period, &values, dir)
     }
 
@@ -114,7 +111,7 @@ pub fn format_csv(sample_period: f64, values: &[f64]) -> String {
 
 #[cfg(test)]
 mod tests {
-    use ilc_proto::{Guard, LawSpec, Limits, StageBounds, StopRule, SweepEnd};
+    use ilc_proto::{Guard, LawSpec, Limits, ReferenceSpec, StageBounds, StopRule, SweepEnd};
 
     use super::*;
 
