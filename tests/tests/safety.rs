@@ -44,6 +44,19 @@ fn plant(noise: f64, seed: u64) -> SimulatedPlant {
     .unwrap()
 }
 
+/// Runs `ilc-plant-sim sim` on `axis` for `trials` trials at noise 0.01 against `rig`'s
+/// server, which must succeed; returns what it printed.
+fn sim(rig: &Rig, axis: &str, trials: &str) -> String {
+    let args = ["sim", "--axis", axis, "--noise", "0.01", "--trials", trials];
+    let out = ilc_tests::run(rig.command("ilc-plant-sim", &args), Duration::from_secs(60)).unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 /// Drives `trials` trials of `axis` with `plant`, checking each input against `limits`;
 /// returns every input received (u_1 first) and every E_rms the server reported.
 async fn drive(
@@ -206,17 +219,7 @@ fn hold_resume_and_reset_through_the_client_keep_every_trial() {
     ))
     .unwrap();
     let _server = rig.start_server().unwrap();
-    let plant = |trials: &str| {
-        let args = ["sim", "--axis", "c", "--noise", "0.01", "--trials", trials];
-        let out =
-            ilc_tests::run(rig.command("ilc-plant-sim", &args), Duration::from_secs(60)).unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8_lossy(&out.stdout).into_owned()
-    };
+    let plant = |trials: &str| sim(&rig, "c", trials);
     let free = plant("5");
     assert!(!free.contains("held"), "{free}");
     let held = rig.client(&["axis", "hold", "--axis", "c"]).unwrap();
@@ -272,16 +275,7 @@ fn hold_resume_and_reset_through_the_client_keep_every_trial() {
 fn an_exported_input_starts_a_new_axis_within_its_limits_and_frf_exports_the_plant() {
     let rig = Rig::new(&axis("a", "ag-frf", "")).unwrap();
     let _server = rig.start_server().unwrap();
-    let sim = |axis: &str, trials: &str| {
-        let args = ["sim", "--axis", axis, "--noise", "0.01", "--trials", trials];
-        let out =
-            ilc_tests::run(rig.command("ilc-plant-sim", &args), Duration::from_secs(60)).unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    };
+    let sim = |axis: &str, trials: &str| sim(&rig, axis, trials);
     sim("a", "30");
     let learned = rig.status("a").unwrap()["last_e_rms"].as_f64().unwrap();
     let u_csv = rig.state_dir().join("a.csv");
@@ -450,14 +444,7 @@ fn the_server_prunes_signals_by_its_retention_and_an_axis_by_its_own() {
     .unwrap();
     let _server = rig.start_server().unwrap();
     for id in ["r", "own"] {
-        let args = ["sim", "--axis", id, "--noise", "0.01", "--trials", "30"];
-        let out =
-            ilc_tests::run(rig.command("ilc-plant-sim", &args), Duration::from_secs(60)).unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        sim(&rig, id, "30");
     }
     let has = |id: &str, trial: u64| {
         let args = [
