@@ -7,6 +7,7 @@
 //!
 //! Bins no trial excited have no estimate and leave a gap in every line.
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -41,22 +42,48 @@ pub fn render_svg(frf: &ilc_proto::FrequencyResponse) -> Result<String, Error> {
     Ok(svg)
 }
 
-/// Runs of consecutive bins that have an estimate, each as (f, value) pairs.
-fn runs(points: &[&Point], value: impl Fn(&Point) -> Option<f64>) -> Vec<Vec<(f64, f64)>> {
-    let mut out: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
-    for p in points {
-        match value(p) {
-            Some(v) if v.is_finite() => out.last_mut().expect("never empty").push((p.f_hz, v)),
-            _ if out.last().is_some_and(|r| !r.is_empty()) => out.push(Vec::new()),
-            _ => {}
-        }
-    }
-    out.retain(|r| !r.is_empty());
-    out
+/// Runs of consecutive bins where `has` holds: a bin without it leaves a gap.
+fn spans<'a>(
+    points: &'a [&'a Point],
+    has: impl Fn(&Point) -> bool + 'a,
+) -> impl Iterator<Item = &'a [&'a Point]> {
+    points.split(move |p| !has(p)).filter(|s| !s.is_empty())
 }
 
 fn db(v: f64) -> f64 {
     20.0 * v.log10()
+}
+
+/// |Ĝ| in dB where it has one above 0.
+fn magnitude_db(p: &Point) -> Option<f64> {
+    p.magnitude.filter(|m| *m > 0.0).map(db)
+}
+
+type Panel<'a, DB> = ChartContext<'a, DB, Cartesian2d<LogCoord<f64>, RangedCoordf64>>;
+
+/// One panel over the log frequency axis `f`, with its mesh and labels drawn.
+fn panel<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    f: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    y_desc: &str,
+) -> Result<Panel<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", FONT))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(f.log_scale(), y)?;
+    chart
+        .configure_mesh()
+        .x_desc("frequency f [Hz]")
+        .y_desc(y_desc)
+        .label_style(("sans-serif", FONT - 2))
+        .x_label_formatter(&|f| chart::plain(*f))
+        .y_label_formatter(&|v| chart::plain(*v))
+        .draw()?;
+    Ok(chart)
 }
 
 fn draw<DB: DrawingBackend>(
@@ -65,112 +92,60 @@ fn draw<DB: DrawingBackend>(
     points: &[&Point],
 ) -> chart::DrawResult<DB> {
     let f_lo = points[0].f_hz;
-    let f_hi = points[points.len() - 1].f_hz.max(f_lo * 1.01);
-    let magnitude = runs(points, |p| p.magnitude.filter(|m| *m > 0.0).map(db));
-    let upper = |p: &Point| p.magnitude.map(|m| db(m + 2.0 * p.std_error));
-    let lower = |p: &Point| {
-        p.magnitude
-            .map(|m| m - 2.0 * p.std_error)
-            .filter(|v| *v > 0.0)
-            .map(db)
-    };
-    let (lo, hi) = magnitude
+    let f = f_lo..points[points.len() - 1].f_hz.max(f_lo * 1.01);
+    let upper = |p: &Point| p.magnitude.map_or(f64::NAN, |m| db(m + 2.0 * p.std_error));
+    let (lo, hi) = points
         .iter()
-        .flatten()
-        .map(|p| p.1)
-        .chain(points.iter().filter_map(|p| upper(p)))
+        .filter_map(|p| magnitude_db(p))
+        .chain(points.iter().map(|p| upper(p)).filter(|v| v.is_finite()))
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
             (a.min(v), b.max(v))
         });
     // The band may fall far below the line where the estimate is poor: the panel keeps the
     // line in view and lets the band run off its bottom.
     let (lo, hi) = (lo - 3.0, hi + 3.0);
-    let bottom = lo;
+    let lower = |p: &Point| {
+        p.magnitude
+            .map(|m| m - 2.0 * p.std_error)
+            .filter(|v| *v > 0.0)
+            .map_or(lo, |v| db(v).max(lo))
+    };
+    let line = LINE_COLOR.stroke_width(2);
 
     root.fill(&WHITE)?;
     let root = root.titled(title, ("sans-serif", FONT + 4))?;
     let panels = root.split_evenly((3, 1));
-    let x_desc = "frequency f [Hz]";
 
-    let mut chart = ChartBuilder::on(&panels[0])
-        .caption(
-            "magnitude 20·log10|Ĝ(f)|, band ±2 standard errors",
-            ("sans-serif", FONT),
-        )
-        .margin(10)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d((f_lo..f_hi).log_scale(), lo..hi)?;
-    chart
-        .configure_mesh()
-        .x_desc(x_desc)
-        .y_desc("|Ĝ| [dB]")
-        .label_style(("sans-serif", FONT - 2))
-        .x_label_formatter(&|f| chart::plain(*f))
-        .y_label_formatter(&|v| chart::plain(*v))
-        .draw()?;
-    for run in runs(points, |p| p.magnitude) {
-        // The run's bins, upper edge forward then lower edge back.
-        let in_run: Vec<&&Point> = points
-            .iter()
-            .filter(|p| {
-                run.first().is_some_and(|f| p.f_hz >= f.0)
-                    && run.last().is_some_and(|l| p.f_hz <= l.0)
-            })
-            .collect();
-        let mut outline: Vec<(f64, f64)> = in_run
-            .iter()
-            .filter_map(|p| Some((p.f_hz, upper(p)?.min(hi))))
-            .collect();
-        outline.extend(
-            in_run
-                .iter()
-                .rev()
-                .map(|p| (p.f_hz, lower(p).unwrap_or(bottom).max(bottom))),
-        );
+    let caption = "magnitude 20·log10|Ĝ(f)|, band ±2 standard errors";
+    let mut chart = panel(&panels[0], caption, f.clone(), lo..hi, "|Ĝ| [dB]")?;
+    for span in spans(points, |p| p.magnitude.is_some()) {
+        // The band's outline: its upper edge forward, then its lower edge back.
+        let upper_edge = span.iter().map(|p| (p.f_hz, upper(p).min(hi)));
+        let lower_edge = span.iter().rev().map(|p| (p.f_hz, lower(p)));
+        let outline: Vec<(f64, f64)> = upper_edge.chain(lower_edge).collect();
         chart.draw_series(std::iter::once(Polygon::new(outline, BAND_COLOR.filled())))?;
     }
-    for run in &magnitude {
-        chart.draw_series(LineSeries::new(
-            run.iter().copied(),
-            LINE_COLOR.stroke_width(2),
-        ))?;
+    for span in spans(points, |p| magnitude_db(p).is_some()) {
+        let values = span.iter().filter_map(|p| Some((p.f_hz, magnitude_db(p)?)));
+        chart.draw_series(LineSeries::new(values, line))?;
     }
 
-    let mut chart = ChartBuilder::on(&panels[1])
-        .caption("phase of Ĝ(f)", ("sans-serif", FONT))
-        .margin(10)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d((f_lo..f_hi).log_scale(), -180.0..180.0)?;
-    chart
-        .configure_mesh()
-        .x_desc(x_desc)
-        .y_desc("phase [deg]")
-        .label_style(("sans-serif", FONT - 2))
-        .x_label_formatter(&|f| chart::plain(*f))
-        .y_label_formatter(&|v| chart::plain(*v))
-        .draw()?;
-    for run in runs(points, |p| p.phase_deg) {
-        chart.draw_series(LineSeries::new(run, LINE_COLOR.stroke_width(2)))?;
+    let mut chart = panel(
+        &panels[1],
+        "phase of Ĝ(f)",
+        f.clone(),
+        -180.0..180.0,
+        "phase [deg]",
+    )?;
+    for span in spans(points, |p| p.phase_deg.is_some()) {
+        let values = span.iter().filter_map(|p| Some((p.f_hz, p.phase_deg?)));
+        chart.draw_series(LineSeries::new(values, line))?;
     }
 
-    let mut chart = ChartBuilder::on(&panels[2])
-        .caption("confidence |Ĝ|²/(|Ĝ|² + P)", ("sans-serif", FONT))
-        .margin(10)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d((f_lo..f_hi).log_scale(), 0.0..1.05)?;
-    chart
-        .configure_mesh()
-        .x_desc(x_desc)
-        .y_desc("confidence")
-        .label_style(("sans-serif", FONT - 2))
-        .x_label_formatter(&|f| chart::plain(*f))
-        .y_label_formatter(&|v| chart::plain(*v))
-        .draw()?;
+    let caption = "confidence |Ĝ|²/(|Ĝ|² + P)";
+    let mut chart = panel(&panels[2], caption, f, 0.0..1.05, "confidence")?;
     let confidence = points.iter().map(|p| (p.f_hz, p.confidence));
-    chart.draw_series(LineSeries::new(confidence, LINE_COLOR.stroke_width(2)))?;
+    chart.draw_series(LineSeries::new(confidence, line))?;
     Ok(())
 }
 
