@@ -27,30 +27,7 @@ pub fn age(then_ms: Option<u64>, now_ms: u64) -> String {
     }
 }
 
-/// Columns left-aligned and two spaces apart, with the header first; no trailing spaces.
-pub fn table(header: &[&str], rows: &[Vec<String>]) -> String {
-    let mut widths: Vec<usize> = header.iter().map(|h| h.chars().count()).collect();
-    for row in rows {
-        for (w, cell) in widths.iter_mut().zip(row) {
-            *w = (*w).max(cell.chars().count());
-        }
-    }
-    let mut out = String::new();
-    let header: Vec<String> = header.iter().map(|h| h.to_string()).collect();
-    for row in std::iter::once(&header).chain(rows) {
-        let mut line = String::new();
-        for (i, (cell, w)) in row.iter().zip(&widths).enumerate() {
-            if i > 0 {
-                line.push_str("  ");
-            }
-            line.push_str(cell);
-            line.extend(std::iter::repeat_n(' ', w - cell.chars().count()));
-        }
-        out.push_str(line.trim_end());
-        out.push('\n');
-    }
-    out
-}
+pub use ilc_core::text::table;
 
 /// A Unix-milliseconds instant as UTC to the second, `2023-11-14T22:13:20Z`.
 pub fn utc(unix_ms: u64) -> String {
@@ -100,25 +77,6 @@ pub fn now_ms() -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn table_aligns_columns_under_the_widest_cell() {
-        let rows = vec![
-            vec!["x".to_string(), "1".to_string(), "last".to_string()],
-            vec![
-                "long-axis".to_string(),
-                "12345".to_string(),
-                "-".to_string(),
-            ],
-        ];
-        let text = table(&["AXIS", "ITER", "E"], &rows);
-        assert_eq!(
-            text,
-            "AXIS       ITER   E\n\
-             x          1      last\n\
-             long-axis  12345  -\n"
-        );
-    }
 
     #[test]
     fn cells_for_numbers_and_ages() {

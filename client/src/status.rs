@@ -257,8 +257,8 @@ fn disks(rows: &[Row]) -> String {
         lines.push_str(&format!(
             "server {}: store {}, {} free on its disk\n",
             s.server,
-            ilc_core::size::bytes(store),
-            ilc_core::size::bytes(free)
+            ilc_core::text::bytes(store),
+            ilc_core::text::bytes(free)
         ));
     }
     if lines.is_empty() {

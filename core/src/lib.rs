@@ -8,7 +8,7 @@
 //! - [`envelope`]: the limits every input meets, and the projection onto them;
 //! - [`guard`]: when a run has got worse and its axis should hold;
 //! - [`metrics`]: E_rms and the M-RMS stages;
-//! - [`size`]: byte counts as people read them;
+//! - [`text`]: byte counts as people read them, and aligned tables;
 //! - [`trial_loop`]: a law, a plant, a reference and K trials give a history.
 
 pub mod envelope;
@@ -18,7 +18,7 @@ pub mod law;
 pub mod metrics;
 pub mod plant;
 pub mod reference;
-pub mod size;
+pub mod text;
 pub mod trial_loop;
 
 pub use envelope::Envelope;

@@ -92,8 +92,8 @@ pub fn at_start(path: &Path) -> Option<Usage> {
                 None => tracing::info!(
                     path = %path.display(),
                     "state store {}, {} free on its disk",
-                    ilc_core::size::bytes(u.file_bytes),
-                    ilc_core::size::bytes(u.free_bytes)
+                    ilc_core::text::bytes(u.file_bytes),
+                    ilc_core::text::bytes(u.free_bytes)
                 ),
             }
             Some(u)
@@ -113,9 +113,9 @@ pub fn warning(start: Usage, now: Usage, elapsed: Duration) -> Option<String> {
     }
     let left = format!(
         "free space on the state store's disk is low: {} of {} left (the store is {})",
-        ilc_core::size::bytes(now.free_bytes),
-        ilc_core::size::bytes(now.total_bytes),
-        ilc_core::size::bytes(now.file_bytes)
+        ilc_core::text::bytes(now.free_bytes),
+        ilc_core::text::bytes(now.total_bytes),
+        ilc_core::text::bytes(now.file_bytes)
     );
     let days = elapsed.as_secs_f64() / 86_400.0;
     let grown = now.file_bytes.saturating_sub(start.file_bytes) as f64;
@@ -128,7 +128,7 @@ pub fn warning(start: Usage, now: Usage, elapsed: Duration) -> Option<String> {
     Some(match days_left(now.free_bytes, per_day) {
         Some(d) => format!(
             "{left}: {d:.1} days of trials at the rate the store has grown since start-up ({} a day)",
-            ilc_core::size::bytes(per_day as u64)
+            ilc_core::text::bytes(per_day as u64)
         ),
         None => format!("{left}; the store has not grown since start-up (retention holds it), so something else fills the disk"),
     })

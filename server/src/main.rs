@@ -156,8 +156,8 @@ fn store(command: &StoreCommand) -> anyhow::Result<()> {
                 out,
                 "state store {}: {} before, {} after compacting",
                 dir.display(),
-                ilc_core::size::bytes(before),
-                ilc_core::size::bytes(after)
+                ilc_core::text::bytes(before),
+                ilc_core::text::bytes(after)
             )?;
         }
     }

@@ -5,7 +5,7 @@ use std::path::Path;
 use crate::store::retention::Retention;
 use crate::store::Info;
 
-use ilc_core::size::bytes;
+use ilc_core::text::{bytes, table};
 
 /// A line for the file, one row per axis, and the retention rule the figures assume.
 pub fn render(dir: &Path, info: &Info, rule: &Retention) -> String {
@@ -27,11 +27,11 @@ pub fn render(dir: &Path, info: &Info, rule: &Retention) -> String {
         "SIGNAL_BYTES",
         "RETENTION_FREES",
     ];
-    let rows: Vec<[String; 6]> = info
+    let rows: Vec<Vec<String>> = info
         .axes
         .iter()
         .map(|a| {
-            [
+            vec![
                 a.axis.clone(),
                 a.trials.to_string(),
                 bytes(a.trial_bytes),
@@ -41,24 +41,7 @@ pub fn render(dir: &Path, info: &Info, rule: &Retention) -> String {
             ]
         })
         .collect();
-    let mut widths = header.map(str::len);
-    for row in &rows {
-        for (w, cell) in widths.iter_mut().zip(row) {
-            *w = (*w).max(cell.chars().count());
-        }
-    }
-    let line = |cells: &[String]| {
-        let text: Vec<String> = cells
-            .iter()
-            .zip(widths)
-            .map(|(c, w)| format!("{c:w$}"))
-            .collect();
-        format!("{}\n", text.join("  ").trim_end())
-    };
-    out.push_str(&line(&header.map(String::from)));
-    for row in &rows {
-        out.push_str(&line(row));
-    }
+    out.push_str(&table(&header, &rows));
     out
 }
 
