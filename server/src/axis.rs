@@ -156,6 +156,27 @@ impl Axis {
     /// [`Axis::create`] in run `run`: an axis created again under the id of a removed one
     /// starts in the run after the removed one's, whose trials stay in the store.
     pub fn create_in_run(config: AxisConfig, run: u64) -> Result<Axis, Error> {
+        Axis::create_starting(config, run, None)
+    }
+
+    /// [`Axis::create_in_run`] with `initial_input` for trial 1 in place of u₁ = r: N finite
+    /// samples, projected onto the limits like every input sent (the clamp is reported and
+    /// counted), and handed to the law as the input it learns from.
+    pub fn create_with_input(
+        config: AxisConfig,
+        run: u64,
+        initial_input: Vec<f64>,
+    ) -> Result<Axis, Error> {
+        Axis::create_starting(config, run, Some(initial_input))
+    }
+
+    /// A fresh axis in run `run` whose first input is `first` (the reference when `None`)
+    /// projected onto the limits.
+    fn create_starting(
+        config: AxisConfig,
+        run: u64,
+        first: Option<Vec<f64>>,
+    ) -> Result<Axis, Error> {
         ilc_proto::validate_axis_id(&config.id)?;
         let reference = reference::samples(&config.reference)?;
         if reference.len() > MAX_SAMPLES {
@@ -171,7 +192,15 @@ impl Axis {
         let mut envelope = Envelope::new(&config.limits).map_err(in_axis)?;
         warn_unchecked_boundary(&config);
         let mut law = law::build(&config.law, &reference)?;
-        let mut u = reference.clone();
+        // The law starts from u₁ = r; any other first input it is told of.
+        let told = first.is_some();
+        let mut u = match first {
+            Some(u) => {
+                check_samples("initial input", &u, reference.len())?;
+                u
+            }
+            None => reference.clone(),
+        };
         let clamp = envelope.project(&mut u, None)?;
         let detector = config.detector.map(ChangeDetector::new).transpose();
         let mut stats = Stats {
@@ -179,8 +208,10 @@ impl Axis {
             detector: detector.map_err(in_axis)?,
             ..Stats::default()
         };
-        if let Some(clamp) = &clamp {
+        if told || clamp.is_some() {
             law.set_input(&u)?;
+        }
+        if let Some(clamp) = &clamp {
             stats.clamps.add(clamp);
         }
         Ok(Axis {
@@ -201,28 +232,6 @@ impl Axis {
             spare: Vec::new(),
             limited: Limited::default(),
         })
-    }
-
-    /// [`Axis::create_in_run`] with `initial_input` for trial 1 in place of u₁ = r: N finite
-    /// samples, projected onto the limits like every input sent (the clamp is reported and
-    /// counted), and handed to the law as the input it learns from.
-    pub fn create_with_input(
-        config: AxisConfig,
-        run: u64,
-        initial_input: Vec<f64>,
-    ) -> Result<Axis, Error> {
-        let mut axis = Axis::create_in_run(config, run)?;
-        check_samples("initial input", &initial_input, axis.reference.len())?;
-        let mut u = initial_input;
-        let clamp = axis.envelope.project(&mut u, None)?;
-        axis.law.set_input(&u)?;
-        axis.stats.clamps = ClampTotals::default();
-        if let Some(clamp) = &clamp {
-            axis.stats.clamps.add(clamp);
-        }
-        axis.current.u = u;
-        axis.current.clamp = clamp;
-        Ok(axis)
     }
 
     /// The plant's frequency response as the axis's law estimates it.
