@@ -50,25 +50,31 @@ def free_port() -> int:
 class Server:
     """ilc-server listening on a free loopback port, state in a temporary directory."""
 
-    def __init__(self, binary: Path, state_dir: Path):
+    def __init__(self, binary: Path, state_dir: Path, *args: str):
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        #: http://…/metrics, as the server printed it, when started with --metrics-listen.
+        self.metrics_url = None
         self.proc = subprocess.Popen(
-            [str(binary), "--listen", self.endpoint, "--state-dir", str(state_dir)],
+            [str(binary), "--listen", self.endpoint, "--state-dir", str(state_dir), *args],
             stdout=subprocess.PIPE,
             stdin=subprocess.DEVNULL,
             text=True,
         )
         lines: queue.Queue = queue.Queue()
         threading.Thread(target=lambda: [lines.put(l) for l in self.proc.stdout], daemon=True).start()
+        # The metrics line, when asked for, comes right after the listening line.
+        waiting = {"ilc-server listening on"} | ({"ilc-server metrics on"} if "--metrics-listen" in args else set())
         deadline = time.monotonic() + 30
-        while True:
+        while waiting:
             try:
                 line = lines.get(timeout=max(0.0, deadline - time.monotonic()))
             except queue.Empty:
                 self.stop()
-                raise RuntimeError(f"ilc-server did not say it listens on {self.endpoint} within 30 s")
-            if "ilc-server listening on" in line:
-                break
+                raise RuntimeError(f"ilc-server did not say {sorted(waiting)} within 30 s")
+            for said in [w for w in waiting if w in line]:
+                waiting.discard(said)
+                if said == "ilc-server metrics on":
+                    self.metrics_url = line.split()[-1]
 
     def client(self, **options) -> ilc.Client:
         return ilc.Client(self.endpoint, **{"timeout": TIMEOUT, **options})
@@ -82,9 +88,12 @@ class Server:
             self.proc.wait()
 
 
+def server_binary() -> Path:
+    return _env_path("ILC_SERVER_BIN", "the path of a built ilc-server, e.g. target/debug/ilc-server")
+
+
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    binary = _env_path("ILC_SERVER_BIN", "the path of a built ilc-server, e.g. target/debug/ilc-server")
-    s = Server(binary, tmp_path_factory.mktemp("state"))
+    s = Server(server_binary(), tmp_path_factory.mktemp("state"))
     yield s
     s.stop()

@@ -68,6 +68,8 @@ pub struct Shared {
     pub learning: LearningPool,
     /// The store's disk as last measured ([`crate::disk`]).
     pub disk: crate::disk::Shared,
+    /// What the metrics endpoint counts ([`crate::metrics`]).
+    pub counters: crate::metrics::Counters,
 }
 
 /// Talks to one axis task; cheap to clone. The task ends when every handle is dropped.
@@ -109,6 +111,11 @@ impl AxisHandle {
                 rt.spawn(refuse_closed(command));
             }
         }
+    }
+
+    /// Requests waiting in the axis's queue now.
+    pub fn queue_depth(&self) -> usize {
+        self.tx.max_capacity() - self.tx.capacity()
     }
 
     /// The input for the next trial.
@@ -347,6 +354,7 @@ async fn trial(
             .await
         {
             Ok(()) => {
+                shared.counters.trial(axis.id(), record.outcome);
                 tracing::debug!(
                     axis = axis.id(),
                     iteration = record.iteration,
@@ -415,7 +423,10 @@ async fn conflict(
                 .commit_and_reply(vec![write], Reply { query, bytes })
                 .await
             {
-                Ok(()) => return Some(event),
+                Ok(()) => {
+                    shared.counters.conflict(axis.id());
+                    return Some(event);
+                }
                 Err((e, reply)) => (e, reply.map(|r| r.query)),
             }
         }
@@ -601,6 +612,7 @@ async fn remove(axis: &mut Axis, shared: &Shared) -> Result<(), Error> {
         },
     ];
     shared.committer.commit(writes).await?;
+    shared.counters.forget(axis.id());
     tracing::warn!(
         axis = axis.id(),
         run = axis.run(),

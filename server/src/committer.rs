@@ -7,12 +7,14 @@
 
 use std::sync::Arc;
 use std::thread::JoinHandle;
+use std::time::Instant;
 
 use serde::Deserialize;
 use tokio::runtime::Handle;
 use tokio::sync::{mpsc, oneshot};
 use zenoh::query::Query;
 
+use crate::metrics::Counters;
 use crate::store::{Store, Write};
 use crate::Error;
 
@@ -57,12 +59,17 @@ pub struct Committer {
 impl Committer {
     /// Starts the thread; replies are sent on the blocking threads of the runtime it is
     /// started in.
-    pub fn start(store: Arc<Store>, durability: Durability) -> (Committer, JoinHandle<()>) {
+    /// Each commit's duration goes to `counters`.
+    pub fn start(
+        store: Arc<Store>,
+        durability: Durability,
+        counters: Counters,
+    ) -> (Committer, JoinHandle<()>) {
         let (tx, rx) = mpsc::unbounded_channel();
         let rt = Handle::current();
         let thread = std::thread::Builder::new()
             .name("ilc-committer".into())
-            .spawn(move || run(&store, durability, rx, &rt))
+            .spawn(move || run(&store, durability, &counters, rx, &rt))
             .expect("spawn the committer thread");
         (Committer { tx }, thread)
     }
@@ -103,7 +110,13 @@ impl Committer {
     }
 }
 
-fn run(store: &Store, durability: Durability, mut rx: mpsc::UnboundedReceiver<Job>, rt: &Handle) {
+fn run(
+    store: &Store,
+    durability: Durability,
+    counters: &Counters,
+    mut rx: mpsc::UnboundedReceiver<Job>,
+    rt: &Handle,
+) {
     let mut commits: u64 = 0;
     // Replies still being sent; the thread ends only once they are.
     let mut sending: Vec<tokio::task::JoinHandle<()>> = Vec::new();
@@ -121,7 +134,9 @@ fn run(store: &Store, durability: Durability, mut rx: mpsc::UnboundedReceiver<Jo
         let durable =
             durability == Durability::Immediate || commits.is_multiple_of(RELAXED_CHECKPOINT);
         // A failed commit closes the store; the next batch opens it again (Store::commit).
+        let started = Instant::now();
         let result = store.commit(&writes, durable).map_err(Arc::new);
+        counters.commit(started.elapsed());
         if let Err(e) = &result {
             tracing::error!(jobs = batch.len(), "commit failed: {e}");
         } else {

@@ -6,6 +6,7 @@
 //! state_dir = "./ilc-state"
 //! durability = "immediate"          # or "relaxed" (simulation studies only)
 //! keep_signals = true               # each trial's u, y and drive report (16·N bytes a trial)
+//! metrics_listen = "127.0.0.1:9464" # Prometheus endpoint (crate::metrics); off by default
 //!
 //! [retention]                       # which of them stay (crate::store::retention); defaults:
 //! signals_last = 1000               # the last 1000 trials of the run in progress,
@@ -26,6 +27,7 @@
 //!
 //! `server/ilc-server.example.toml` documents every field.
 
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -80,6 +82,8 @@ pub struct ServerConfig {
     /// Which trials' signals stay (`[retention]`, and an axis's own `retention = { … }`; see
     /// [`crate::store::retention`]).
     pub retention: Rules,
+    /// Where the Prometheus endpoint listens ([`crate::metrics`]); off without it.
+    pub metrics_listen: Option<SocketAddr>,
 }
 
 /// [`ServerConfig::max_axes`] unless the file says otherwise: each learned axis holds about
@@ -100,6 +104,7 @@ struct FileConfig {
     keep_signals: bool,
     #[serde(default)]
     retention: Retention,
+    metrics_listen: Option<String>,
     #[serde(default)]
     zenoh: ZenohSection,
     #[serde(default)]
@@ -245,6 +250,12 @@ impl ServerConfig {
             max_axes,
             keep_signals: file.keep_signals,
             retention,
+            metrics_listen: file
+                .metrics_listen
+                .as_deref()
+                .map(parse_metrics_listen)
+                .transpose()
+                .map_err(|e| format!("metrics_listen: {e}"))?,
         })
     }
 }
@@ -307,6 +318,13 @@ fn reference_spec(value: toml::Value, base: &Path) -> Result<ReferenceSpec, Stri
             .try_into()
             .map_err(|e: toml::de::Error| e.message().to_string())
     }
+}
+
+/// A `metrics_listen` value: an IP address and a port, as `127.0.0.1:9464` (port 0: any free
+/// one). Host names are refused: what a name resolves to can change under a running server.
+pub fn parse_metrics_listen(text: &str) -> Result<SocketAddr, String> {
+    text.parse()
+        .map_err(|_| format!("{text:?} is not an IP address and port (for example 127.0.0.1:9464)"))
 }
 
 /// `path` taken from `base` (an absolute `path` stands), without `.` components, so that a
@@ -589,6 +607,25 @@ mod tests {
                 err.contains(name) && err.contains("axis[0]"),
                 "{extra}: {err}"
             );
+        }
+    }
+
+    #[test]
+    fn metrics_listen_is_an_ip_address_and_port_or_refused_by_name() {
+        let parse = |v: &str| {
+            ServerConfig::parse(
+                &format!("state_dir = \"s\"\nmetrics_listen = \"{v}\""),
+                Path::new("."),
+            )
+        };
+        assert_eq!(
+            parse("127.0.0.1:9464").unwrap().metrics_listen,
+            Some("127.0.0.1:9464".parse().unwrap())
+        );
+        assert_eq!(ServerConfig::embedded_default().metrics_listen, None);
+        for bad in ["localhost:9464", "127.0.0.1", ":9464", "127.0.0.1:99999"] {
+            let err = parse(bad).unwrap_err();
+            assert!(err.contains("metrics_listen") && err.contains(bad), "{err}");
         }
     }
 

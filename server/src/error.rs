@@ -192,6 +192,13 @@ pub enum Error {
     Batch(Arc<Error>),
     #[error(transparent)]
     Link(#[from] ilc_link::Error),
+    /// The metrics endpoint could not listen where `metrics_listen` says.
+    #[error("metrics_listen {addr}: cannot listen there")]
+    Metrics {
+        addr: String,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("the server is shutting down")]
     ShuttingDown,
 }
@@ -255,7 +262,10 @@ impl Error {
             | Error::Upgrade { .. } => ErrorCode::Storage,
             Error::OutOfService { .. } => ErrorCode::OutOfService,
             Error::Batch(e) => e.code(),
-            Error::Link(_) | Error::ShuttingDown | Error::NameTaken { .. } => ErrorCode::Internal,
+            Error::Link(_)
+            | Error::ShuttingDown
+            | Error::NameTaken { .. }
+            | Error::Metrics { .. } => ErrorCode::Internal,
             Error::Certs(_) | Error::CertGen { .. } => ErrorCode::InvalidConfig,
         }
     }

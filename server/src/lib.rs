@@ -12,6 +12,7 @@ pub mod config;
 pub mod disk;
 mod front;
 mod learning;
+pub mod metrics;
 mod owners;
 mod presence;
 mod registry;

@@ -36,6 +36,10 @@ struct Cli {
     /// reaches the port may then drive or answer the axes
     #[arg(long, env = "ILC_ALLOW_UNAUTHENTICATED")]
     allow_unauthenticated: bool,
+    /// Serve Prometheus metrics on http://ADDR/metrics, ADDR an IP address and port such as
+    /// 127.0.0.1:9464 (overrides the file's `metrics_listen`; off unless one of them says)
+    #[arg(long, env = "ILC_METRICS_LISTEN", value_name = "ADDR", value_parser = ilc_server::config::parse_metrics_listen)]
+    metrics_listen: Option<std::net::SocketAddr>,
     #[command(flatten)]
     link: LinkArgs,
 }
@@ -185,6 +189,9 @@ async fn serve(cli: Cli) -> anyhow::Result<()> {
     if let Some(dir) = cli.state_dir {
         config.state_dir = dir;
     }
+    if let Some(addr) = cli.metrics_listen {
+        config.metrics_listen = Some(addr);
+    }
     if let Some(name) = cli.name {
         ilc_proto::validate_server_name(&name).context("--name")?;
         config.name = name;
@@ -204,6 +211,9 @@ async fn serve(cli: Cli) -> anyhow::Result<()> {
             for endpoint in server.connect_endpoints() {
                 writeln!(out, "ilc-server connected to {endpoint}")?;
             }
+        }
+        if let Some(addr) = server.metrics_addr() {
+            writeln!(out, "ilc-server metrics on http://{addr}/metrics")?;
         }
         // Also logged as errors; here for scripts, like the locators.
         for (axis, owner, serving) in server.refusals() {

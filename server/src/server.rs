@@ -31,6 +31,7 @@ pub struct Server {
     front: Vec<JoinHandle<()>>,
     presence_task: JoinHandle<()>,
     disk_task: JoinHandle<()>,
+    metrics: Option<crate::metrics::Endpoint>,
     committer_thread: std::thread::JoinHandle<()>,
     token: zenoh::liveliness::LivelinessToken,
 }
@@ -59,7 +60,13 @@ impl Server {
                 .await
                 .map_err(|e| Error::Storage(format!("reading the owners panicked: {e}")))??
         };
-        let (committer, committer_thread) = Committer::start(store.clone(), config.durability);
+        let listener = match config.metrics_listen {
+            Some(addr) => Some(crate::metrics::bind(addr).await?),
+            None => None,
+        };
+        let counters = crate::metrics::Counters::default();
+        let (committer, committer_thread) =
+            Committer::start(store.clone(), config.durability, counters.clone());
 
         let link = Link::open(guarded(config.link.clone())).await?;
         let session = link.session().clone();
@@ -87,6 +94,7 @@ impl Server {
             retention: Arc::new(config.retention.clone()),
             learning: LearningPool::for_cores(),
             disk: disk.clone(),
+            counters: counters.clone(),
         };
         let registry = Arc::new(Registry::new(
             shared,
@@ -96,6 +104,16 @@ impl Server {
         ));
         // Queries on the axes being claimed get no reply until they are served.
         let (stop, stop_rx) = watch::channel(false);
+        let metrics = match listener {
+            Some(listener) => Some(crate::metrics::serve(
+                listener,
+                registry.clone(),
+                counters,
+                disk.clone(),
+                stop_rx.clone(),
+            )?),
+            None => None,
+        };
         let disk_task = tokio::spawn(crate::disk::monitor(store_path, disk, stop_rx.clone()));
         let front = front::start(&session, registry.clone(), stop_rx).await?;
         let axes = claim_axes(&registry, loaded).await?;
@@ -142,6 +160,7 @@ impl Server {
             front,
             presence_task,
             disk_task,
+            metrics,
             committer_thread,
             token,
         })
@@ -150,6 +169,11 @@ impl Server {
     /// Where the server listens, with real ports.
     pub fn locators(&self) -> Vec<String> {
         self.link.locators()
+    }
+
+    /// Where the metrics endpoint listens, with its real port; `None` when it is off.
+    pub fn metrics_addr(&self) -> Option<std::net::SocketAddr> {
+        self.metrics.as_ref().map(crate::metrics::Endpoint::addr)
     }
 
     /// The endpoints the server was told to connect to (its routers').
@@ -199,6 +223,9 @@ impl Server {
             let _ = task.await;
         }
         let _ = self.disk_task.await;
+        if let Some(metrics) = self.metrics {
+            metrics.stopped().await;
+        }
         self.registry.close().await;
         // The axis tasks are gone; dropping the last registry drops the last committer handle.
         drop(self.registry);

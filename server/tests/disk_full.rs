@@ -168,7 +168,11 @@ async fn a_full_disk_fails_the_trial_and_changes_nothing_and_the_store_recovers_
     };
     let dir = fs.path().join("state");
     let store = Arc::new(Store::open(&dir).unwrap());
-    let (committer, thread) = Committer::start(store.clone(), Durability::Immediate);
+    let (committer, thread) = Committer::start(
+        store.clone(),
+        Durability::Immediate,
+        ilc_server::metrics::Counters::default(),
+    );
     let mut axis = Axis::create(axis_config("a")).unwrap();
     committer.commit(vec![axis_write(&axis)]).await.unwrap();
     let mut records = Vec::new();

@@ -267,3 +267,22 @@ async fn a_removed_axis_leaves_its_runs_readable() {
     link.close().await.unwrap();
     server.shutdown().await.unwrap();
 }
+
+/// A metrics address the server cannot have stops it at start-up, naming the setting, before
+/// it opens its session: nothing is served without the endpoint the operator asked for.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_metrics_address_already_taken_stops_the_start_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap();
+    let mut config = server_config(dir.path());
+    config.metrics_listen = Some(addr);
+    let err = match Server::start(config).await {
+        Ok(_) => panic!("started with its metrics address taken"),
+        Err(e) => ilc_server::chain(&e),
+    };
+    assert!(
+        err.contains("metrics_listen") && err.contains(&addr.to_string()),
+        "{err}"
+    );
+}
