@@ -1,5 +1,7 @@
 //! `ilc_proto::decode` on any bytes. What decodes must encode back to the very same bytes
-//! (the layout has one spelling per message), and `decode_as` must agree with `decode`.
+//! (the layout has one spelling per message), and `decode_as` must agree with `decode`. The
+//! server's `decode_any` also reads the previous version: what it reads must encode back, in
+//! the version it came in, to the same bytes.
 
 #![no_main]
 
@@ -55,7 +57,21 @@ fuzz_target!(|data: &[u8]| {
         SetLimits,
         RemoveAxis,
         HandoverAxis,
+        CreateAxisWithInput,
+        FrfRequest,
+        FrequencyResponse,
     );
+    match codec::decode_any(data) {
+        Ok((msg, codec::Version::Current)) => {
+            assert_eq!(decoded.as_ref().ok(), Some(&msg), "decode_any and decode disagree")
+        }
+        Ok((msg, version)) => {
+            let name = msg.name();
+            let again = codec::encode_as(msg, version).expect("a decoded message encodes");
+            assert_eq!(again, data, "{name} does not round-trip in {version:?}");
+        }
+        Err(_) => assert!(decoded.is_err(), "decode_any refused what decode read"),
+    }
     let Ok(msg) = decoded else {
         assert_eq!(matched, 0, "decode_as accepted what decode refused");
         return;

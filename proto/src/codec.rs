@@ -23,6 +23,29 @@ pub const MAGIC: [u8; 4] = *b"ILC\0";
 /// Bumped on any change to the layout of any message.
 pub const PROTOCOL_VERSION: u16 = 6;
 
+/// The version before [`PROTOCOL_VERSION`], frozen in [`crate::v5`]: a server answers a peer
+/// of the previous release in its own version ([`decode_any`], [`encode_as`]).
+pub const PREVIOUS_VERSION: u16 = crate::v5::VERSION;
+
+/// A protocol version this crate speaks, as a peer's payload said.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Version {
+    /// [`PROTOCOL_VERSION`].
+    Current,
+    /// [`PREVIOUS_VERSION`].
+    Previous,
+}
+
+impl Version {
+    /// Its number in the header.
+    pub fn number(self) -> u16 {
+        match self {
+            Version::Current => PROTOCOL_VERSION,
+            Version::Previous => PREVIOUS_VERSION,
+        }
+    }
+}
+
 /// Magic plus version.
 pub const HEADER_LEN: usize = 6;
 
@@ -38,21 +61,46 @@ fn bincode_config() -> impl Config {
 /// Header plus body. Fails with [`ProtoError::Oversize`] past [`MAX_MESSAGE_BYTES`], since
 /// the peer would reject it anyway.
 pub fn encode(msg: &Message) -> Result<Vec<u8>, ProtoError> {
-    encode_body(64, &[], msg, msg.name())
+    encode_body(PROTOCOL_VERSION, 64, &[], msg, msg.name())
+}
+
+/// [`encode`] in `version`: for the previous one, what its peer can read of `msg`
+/// ([`crate::v5`]), or [`ProtoError::NotInVersion`] for a message it does not have.
+pub fn encode_as(msg: Message, version: Version) -> Result<Vec<u8>, ProtoError> {
+    match version {
+        Version::Current => encode(&msg),
+        Version::Previous => {
+            let name = msg.name();
+            let old = crate::v5::Message::try_from(msg)?;
+            encode_body(PREVIOUS_VERSION, 64, &[], &old, name)
+        }
+    }
 }
 
 /// The bytes [`encode`] gives for `Message::NextInput(input.clone())`, without the clone: the
 /// server answers every trial with one, and u can hold 2^20 samples.
 pub fn encode_next_input(input: &NextInput) -> Result<Vec<u8>, ProtoError> {
+    encode_next_input_as(input, Version::Current)
+}
+
+/// [`encode_next_input`] in `version`: `NextInput` has the same tag and layout in both.
+pub fn encode_next_input_as(input: &NextInput, version: Version) -> Result<Vec<u8>, ProtoError> {
     /// `Message::NextInput`'s wire index (README.md, pinned by the tests).
     const NEXT_INPUT: u32 = 2;
     let capacity = 4 + 64 + 8 * input.u.len();
-    encode_body(capacity, &NEXT_INPUT.to_le_bytes(), input, "NextInput")
+    encode_body(
+        version.number(),
+        capacity,
+        &NEXT_INPUT.to_le_bytes(),
+        input,
+        "NextInput",
+    )
 }
 
-/// The header, then `tag` (a variant index written by hand), then `value`; refused past
-/// [`MAX_MESSAGE_BYTES`]. `capacity` is the expected body size.
+/// The header of `version`, then `tag` (a variant index written by hand), then `value`;
+/// refused past [`MAX_MESSAGE_BYTES`]. `capacity` is the expected body size.
 fn encode_body<T: serde::Serialize>(
+    version: u16,
     capacity: usize,
     tag: &[u8],
     value: &T,
@@ -60,7 +108,7 @@ fn encode_body<T: serde::Serialize>(
 ) -> Result<Vec<u8>, ProtoError> {
     let mut out = Vec::with_capacity(HEADER_LEN + capacity);
     out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&PROTOCOL_VERSION.to_le_bytes());
+    out.extend_from_slice(&version.to_le_bytes());
     out.extend_from_slice(tag);
     bincode::serde::encode_into_std_write(value, &mut out, bincode_config()).map_err(|e| {
         ProtoError::Encode {
@@ -79,6 +127,35 @@ fn encode_body<T: serde::Serialize>(
 
 /// Checks size, magic and version, then decodes the body, which must use every byte.
 pub fn decode(bytes: &[u8]) -> Result<Message, ProtoError> {
+    let (theirs, body) = split(bytes)?;
+    if theirs != PROTOCOL_VERSION {
+        return Err(ProtoError::Version {
+            ours: PROTOCOL_VERSION,
+            theirs,
+        });
+    }
+    decode_body(body, Message::name)
+}
+
+/// [`decode`] of a payload in this version or the previous one, which is read as the
+/// current message it means ([`crate::v5`]); with the version it came in, to answer in.
+pub fn decode_any(bytes: &[u8]) -> Result<(Message, Version), ProtoError> {
+    match split(bytes)? {
+        (PROTOCOL_VERSION, body) => Ok((decode_body(body, Message::name)?, Version::Current)),
+        (PREVIOUS_VERSION, body) => {
+            let old: crate::v5::Message = decode_body(body, |_| "protocol-5 message")?;
+            Ok((old.try_into()?, Version::Previous))
+        }
+        (theirs, _) => Err(ProtoError::Version {
+            ours: PROTOCOL_VERSION,
+            theirs,
+        }),
+    }
+}
+
+/// The version a payload's header names, and its body: after the size and the magic are
+/// checked.
+fn split(bytes: &[u8]) -> Result<(u16, &[u8]), ProtoError> {
     if bytes.len() > MAX_MESSAGE_BYTES {
         return Err(ProtoError::Oversize {
             len: bytes.len(),
@@ -98,20 +175,21 @@ pub fn decode(bytes: &[u8]) -> Result<Message, ProtoError> {
             expected: MAGIC,
         });
     }
-    let theirs = u16::from_le_bytes([header[4], header[5]]);
-    if theirs != PROTOCOL_VERSION {
-        return Err(ProtoError::Version {
-            ours: PROTOCOL_VERSION,
-            theirs,
-        });
-    }
-    let (msg, used): (Message, usize) = bincode::serde::decode_from_slice(body, bincode_config())
+    Ok((u16::from_le_bytes([header[4], header[5]]), body))
+}
+
+/// A message body, which must use every byte; `name` says what it was, for the error.
+fn decode_body<T: serde::de::DeserializeOwned>(
+    body: &[u8],
+    name: fn(&T) -> &'static str,
+) -> Result<T, ProtoError> {
+    let (msg, used): (T, usize) = bincode::serde::decode_from_slice(body, bincode_config())
         .map_err(|e| ProtoError::Malformed(describe(&e)))?;
     if used != body.len() {
         return Err(ProtoError::Malformed(format!(
             "{} trailing bytes after a {}",
             body.len() - used,
-            msg.name()
+            name(&msg)
         )));
     }
     Ok(msg)

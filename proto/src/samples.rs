@@ -449,3 +449,23 @@ pub fn json() -> String {
         .collect();
     serde_json::to_string_pretty(&items).expect("samples serialise to JSON")
 }
+
+/// The previous release's samples as it encoded them (tests/fixtures/README.md says where they
+/// come from): each message's name and its protocol-5 payload.
+pub fn previous_release() -> Vec<(String, Vec<u8>)> {
+    let text = include_str!("../tests/fixtures/v5-samples.json");
+    let items: Vec<serde_json::Value> =
+        serde_json::from_str(text).expect("the protocol-5 samples are JSON");
+    items
+        .iter()
+        .map(|item| {
+            let hex = item["hex"].as_str().expect("each sample has its hex");
+            let bytes = (0..hex.len())
+                .step_by(2)
+                .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).expect("hex digits"))
+                .collect();
+            let name = item["name"].as_str().expect("each sample has its name");
+            (name.to_string(), bytes)
+        })
+        .collect()
+}

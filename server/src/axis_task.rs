@@ -9,7 +9,7 @@
 //! before it takes the next request, so what it answers from is always what is stored; if the
 //! commit fails it goes back to the stored state and answers with the error.
 
-use ilc_proto::codec::{self, encode_next_input, encode_value};
+use ilc_proto::codec::{self, encode_next_input_as, encode_value, Version};
 use ilc_proto::TrialReport;
 use ilc_proto::{
     AxisConfig, AxisEvent, AxisStatus, ErrorReply, EventNotice, FrequencyResponse, Guard, Keys,
@@ -33,10 +33,11 @@ use crate::Error;
 const QUEUE: usize = 64;
 
 enum Command {
-    /// A trial report on the trial key, answered with the next input.
-    Trial(TrialReport, Query),
+    /// A trial report on the trial key, answered with the next input in the version it came
+    /// in.
+    Trial(TrialReport, Query, Version),
     /// An input request on the trial key, answered with the current input.
-    Input(Query),
+    Input(Query, Version),
     Current(oneshot::Sender<NextInput>),
     Status(oneshot::Sender<AxisStatus>),
     Config(oneshot::Sender<AxisConfig>),
@@ -87,13 +88,19 @@ impl AxisHandle {
 
     /// Queues a trial-key query from a thread outside the runtime (Zenoh's). A full queue
     /// does not drop it: the send then waits on a task of its own.
-    pub fn queue_trial(&self, report: TrialReport, query: Query, rt: &tokio::runtime::Handle) {
-        self.queue(Command::Trial(report, query), rt);
+    pub fn queue_trial(
+        &self,
+        report: TrialReport,
+        query: Query,
+        version: Version,
+        rt: &tokio::runtime::Handle,
+    ) {
+        self.queue(Command::Trial(report, query, version), rt);
     }
 
     /// [`AxisHandle::queue_trial`] for an input request.
-    pub fn queue_input(&self, query: Query, rt: &tokio::runtime::Handle) {
-        self.queue(Command::Input(query), rt);
+    pub fn queue_input(&self, query: Query, version: Version, rt: &tokio::runtime::Handle) {
+        self.queue(Command::Input(query, version), rt);
     }
 
     fn queue(&self, command: Command, rt: &tokio::runtime::Handle) {
@@ -191,8 +198,8 @@ async fn refuse_closed(command: Command) {
 /// Answers a queued query with `error`; any other command's reply channel is dropped, which
 /// its asker reads as the task gone.
 async fn refuse(command: Command, error: &Error) {
-    if let Command::Trial(_, query) | Command::Input(query) = command {
-        reply(query, error_bytes(error));
+    if let Command::Trial(_, query, version) | Command::Input(query, version) = command {
+        reply(query, error_bytes(error, version));
     }
 }
 
@@ -200,7 +207,7 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
     while let Some(command) = rx.recv().await {
         // Replies go to queries that may have timed out; a closed channel is no error.
         match command {
-            Command::Trial(report, query) => {
+            Command::Trial(report, query, version) => {
                 let now = unix_ms();
                 shared.presence.report(axis.id(), now);
                 let samples = axis.current().u.len();
@@ -211,11 +218,12 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
                 let ((back, report), stepped) = shared
                     .learning
                     .run(samples, (axis, report), move |(axis, report)| {
-                        step(axis, report, now, signals)
+                        step(axis, report, now, signals, version)
                     })
                     .await;
                 axis = back;
-                let (record, event) = trial(&mut axis, &report, now, stepped, query, &shared).await;
+                let asked = (query, version);
+                let (record, event) = trial(&mut axis, &report, now, stepped, asked, &shared).await;
                 if let Some(record) = record {
                     publish(axis.id(), progress(&axis, record), &shared).await;
                 }
@@ -224,9 +232,9 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
                     publish(axis.id(), notice(&axis, event), &shared).await;
                 }
             }
-            Command::Input(query) => {
+            Command::Input(query, version) => {
                 shared.presence.report(axis.id(), unix_ms());
-                reply(query, input_bytes(axis.current()));
+                reply(query, input_bytes(axis.current(), version));
             }
             Command::Current(reply) => {
                 let _ = reply.send(axis.current().clone());
@@ -292,12 +300,18 @@ struct Stepped {
 
 /// The CPU-heavy part of a trial, which may run on the learning pool: learning (with the
 /// projection) and encoding what an accepted trial stores and answers.
-fn step(axis: &mut Axis, report: &TrialReport, now: u64, signals: Option<Retention>) -> Stepped {
+fn step(
+    axis: &mut Axis,
+    report: &TrialReport,
+    now: u64,
+    signals: Option<Retention>,
+    version: Version,
+) -> Stepped {
     let outcome = axis.handle_report(report, now);
     let prepared = match &outcome {
         Ok(Outcome::Accepted { record, .. }) => {
             Some(writes(axis, record, report, signals).and_then(|writes| {
-                let bytes = encode_next_input(axis.current())?;
+                let bytes = encode_next_input_as(axis.current(), version)?;
                 Ok((writes, bytes))
             }))
         }
@@ -314,7 +328,7 @@ async fn trial(
     report: &TrialReport,
     now: u64,
     stepped: Stepped,
-    query: Query,
+    (query, version): (Query, Version),
     shared: &Shared,
 ) -> (Option<TrialRecord>, Option<AxisEvent>) {
     let Stepped {
@@ -328,7 +342,7 @@ async fn trial(
     }
     let (record, event) = match outcome {
         Ok(Outcome::Current | Outcome::Older { .. }) => {
-            reply(query, input_bytes(axis.current()));
+            reply(query, input_bytes(axis.current(), version));
             return (None, None);
         }
         Ok(Outcome::Conflict { trial, conflicts }) => {
@@ -337,12 +351,15 @@ async fn trial(
                 conflicts,
                 unix_ms: now,
             };
-            return (None, conflict(axis, trial, event, query, shared).await);
+            return (
+                None,
+                conflict(axis, trial, event, (query, version), shared).await,
+            );
         }
         Ok(Outcome::Accepted { record, event }) => (record, event),
         Err(e) => {
             tracing::debug!(axis = axis.id(), "trial refused: {e}");
-            reply(query, error_bytes(&e));
+            reply(query, error_bytes(&e, version));
             return (None, None);
         }
     };
@@ -376,7 +393,7 @@ async fn trial(
     );
     back_to_stored(axis, shared);
     if let Some(query) = query {
-        reply(query, error_bytes(&e));
+        reply(query, error_bytes(&e, version));
     }
     (None, None)
 }
@@ -403,7 +420,7 @@ async fn conflict(
     axis: &mut Axis,
     trial: u64,
     event: AxisEvent,
-    query: Query,
+    (query, version): (Query, Version),
     shared: &Shared,
 ) -> Option<AxisEvent> {
     let refusal = Error::Conflict {
@@ -417,7 +434,7 @@ async fn conflict(
                 id: axis.id().to_string(),
                 stored,
             };
-            let bytes = error_bytes(&refusal);
+            let bytes = error_bytes(&refusal, version);
             match shared
                 .committer
                 .commit_and_reply(vec![write], Reply { query, bytes })
@@ -439,7 +456,7 @@ async fn conflict(
     );
     back_to_stored(axis, shared);
     if let Some(query) = query {
-        reply(query, error_bytes(&e));
+        reply(query, error_bytes(&e, version));
     }
     None
 }
@@ -495,13 +512,15 @@ fn back_to_stored(axis: &mut Axis, shared: &Shared) {
     }
 }
 
-fn input_bytes(input: &NextInput) -> Vec<u8> {
-    encode_next_input(input).unwrap_or_else(|e| error_bytes(&e.into()))
+/// The reply bytes to a trial-key query that came in `version`.
+fn input_bytes(input: &NextInput, version: Version) -> Vec<u8> {
+    encode_next_input_as(input, version).unwrap_or_else(|e| error_bytes(&e.into(), version))
 }
 
-fn error_bytes(e: &Error) -> Vec<u8> {
-    // An ErrorReply is small and always encodes.
-    codec::encode(&Message::from(ErrorReply::from(e))).unwrap_or_default()
+/// [`input_bytes`] for an error.
+fn error_bytes(e: &Error, version: Version) -> Vec<u8> {
+    // An ErrorReply is small and always encodes, in either version.
+    codec::encode_as(Message::from(ErrorReply::from(e)), version).unwrap_or_default()
 }
 
 /// Sent off this task's worker ([`crate::replies`]); the task goes on at once.

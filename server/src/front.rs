@@ -12,6 +12,7 @@
 
 use std::sync::Arc;
 
+use ilc_proto::codec::Version;
 use ilc_proto::{
     codec, AxisDefinition, ErrorReply, History, Keys, Message, ProtoError, Runs, StatusRequest,
     MAX_MESSAGE_BYTES,
@@ -110,32 +111,34 @@ fn queue_trial(registry: &Registry, query: Query, rt: &tokio::runtime::Handle) {
         crate::replies::end(rt, query);
         return;
     }
-    let routed = decode(&query)
-        .map_err(Error::Proto)
-        .and_then(|msg| match msg {
-            Message::TrialReport(report) => {
-                let handle = registry.get(concrete_axis(keys, &key, &report.axis)?)?;
-                Ok((handle, Some(report)))
-            }
-            Message::InputRequest(r) => {
-                Ok((registry.get(concrete_axis(keys, &key, &r.axis)?)?, None))
-            }
-            msg => Err(Error::Unexpected(format!(
-                "a {} does not belong on the trial key {key}",
-                msg.name()
-            ))),
-        });
+    let (msg, version) = match decode(&query) {
+        Ok(decoded) => decoded,
+        Err(e) => return refuse(Error::Proto(e), query, Version::Current, rt),
+    };
+    let routed = match msg {
+        Message::TrialReport(report) => concrete_axis(keys, &key, &report.axis)
+            .and_then(|axis| registry.get(axis))
+            .map(|handle| (handle, Some(report))),
+        Message::InputRequest(r) => concrete_axis(keys, &key, &r.axis)
+            .and_then(|axis| registry.get(axis))
+            .map(|handle| (handle, None)),
+        msg => Err(Error::Unexpected(format!(
+            "a {} does not belong on the trial key {key}",
+            msg.name()
+        ))),
+    };
     match routed {
-        Ok((handle, Some(report))) => handle.queue_trial(report, query, rt),
-        Ok((handle, None)) => handle.queue_input(query, rt),
-        Err(e) => refuse(e, query, rt),
+        Ok((handle, Some(report))) => handle.queue_trial(report, query, version, rt),
+        Ok((handle, None)) => handle.queue_input(query, version, rt),
+        Err(e) => refuse(e, query, version, rt),
     }
 }
 
-fn refuse(e: Error, query: Query, rt: &tokio::runtime::Handle) {
+/// Answers `query` with `e`, in the version it came in.
+fn refuse(e: Error, query: Query, version: Version, rt: &tokio::runtime::Handle) {
     tracing::debug!(key = %query.key_expr(), "refused: {e}");
     let reply = Message::from(ErrorReply::from(&e));
-    match codec::encode(&reply) {
+    match codec::encode_as(reply, version) {
         Ok(bytes) => {
             crate::replies::answer(rt, query, bytes);
         }
@@ -165,9 +168,12 @@ async fn answer(registry: Arc<Registry>, leaf: Leaf, query: Query) {
         .parameters()
         .get(ilc_proto::keys::SERVER_PARAMETER)
         .map(str::to_string);
-    let replies = match decode(&query) {
-        Ok(msg) => route(&registry, leaf, &key, target.as_deref(), msg).await,
-        Err(e) => Err(Error::Proto(e)),
+    let (replies, version) = match decode(&query) {
+        Ok((msg, version)) => (
+            route(&registry, leaf, &key, target.as_deref(), msg).await,
+            version,
+        ),
+        Err(e) => (Err(Error::Proto(e)), Version::Current),
     };
     let replies = replies.unwrap_or_else(|e| {
         tracing::debug!(key, "refused: {e}");
@@ -175,7 +181,7 @@ async fn answer(registry: Arc<Registry>, leaf: Leaf, query: Query) {
     });
     let mut encoded = Vec::with_capacity(replies.len());
     for (reply_key, msg) in replies {
-        match codec::encode(&msg) {
+        match codec::encode_as(msg, version) {
             Ok(bytes) => encoded.push((reply_key, bytes)),
             Err(e) => tracing::error!(key, "cannot encode the reply: {e}"),
         }
@@ -186,8 +192,9 @@ async fn answer(registry: Arc<Registry>, leaf: Leaf, query: Query) {
     }
 }
 
-/// The payload's size is checked before a single byte is decoded.
-fn decode(query: &Query) -> Result<Message, ProtoError> {
+/// The payload's size is checked before a single byte is decoded. A peer of the previous
+/// protocol is read as well, and answered in its version (README.md, "Upgrading").
+fn decode(query: &Query) -> Result<(Message, Version), ProtoError> {
     let Some(payload) = query.payload() else {
         return Err(ProtoError::Malformed("query carries no payload".into()));
     };
@@ -197,7 +204,7 @@ fn decode(query: &Query) -> Result<Message, ProtoError> {
             max: MAX_MESSAGE_BYTES,
         });
     }
-    codec::decode(&payload.to_bytes())
+    codec::decode_any(&payload.to_bytes())
 }
 
 /// The replies to send; none where this server leaves the axis to another.

@@ -1,0 +1,119 @@
+//! The previous protocol, held to the payloads its own release wrote (fixtures/README.md):
+//! every one of them reads as the message it meant, and writes back to the same bytes.
+
+use ilc_proto::codec::{self, Version, PREVIOUS_VERSION};
+use ilc_proto::{Message, ProtoError};
+
+struct Sample {
+    name: String,
+    bytes: Vec<u8>,
+}
+
+fn v5_samples() -> Vec<Sample> {
+    ilc_proto::samples::previous_release()
+        .into_iter()
+        .map(|(name, bytes)| Sample { name, bytes })
+        .collect()
+}
+
+#[test]
+fn every_payload_of_the_previous_release_reads_and_writes_back_byte_for_byte() {
+    let samples = v5_samples();
+    assert!(samples.len() > 30, "{} samples", samples.len());
+    for sample in &samples {
+        assert_eq!(
+            u16::from_le_bytes([sample.bytes[4], sample.bytes[5]]),
+            PREVIOUS_VERSION
+        );
+        let (msg, version) =
+            codec::decode_any(&sample.bytes).unwrap_or_else(|e| panic!("{}: {e}", sample.name));
+        assert_eq!(version, Version::Previous, "{}", sample.name);
+        assert_eq!(msg.name(), sample.name);
+        let again = codec::encode_as(msg, Version::Previous).unwrap();
+        assert_eq!(again, sample.bytes, "{} does not write back", sample.name);
+        // The strict decoder, which plants and clients use, still says which version it is.
+        assert!(matches!(
+            codec::decode(&sample.bytes),
+            Err(ProtoError::Version { theirs: 5, .. })
+        ));
+    }
+}
+
+#[test]
+fn a_previous_axis_has_no_units_and_the_new_fields_are_left_out_for_it() {
+    let create = v5_samples()
+        .into_iter()
+        .find(|s| s.name == "CreateAxis")
+        .unwrap();
+    let Ok((Message::CreateAxis(config), _)) = codec::decode_any(&create.bytes) else {
+        panic!("not a CreateAxis");
+    };
+    assert_eq!((config.units, config.input_units), (None, None));
+
+    for msg in ilc_proto::samples::messages() {
+        let name = msg.name();
+        match codec::encode_as(msg.clone(), Version::Previous) {
+            Ok(bytes) => {
+                let (back, _) = codec::decode_any(&bytes).unwrap();
+                assert_eq!(back.name(), name);
+                if let (Message::AxisStatus(now), Message::AxisStatus(old)) = (&msg, &back) {
+                    assert_eq!(old.iteration, now.iteration);
+                    assert_eq!((old.units.as_ref(), old.store_bytes), (None, None));
+                }
+            }
+            Err(e) => {
+                assert!(
+                    ["CreateAxisWithInput", "FrfRequest", "FrequencyResponse"].contains(&name),
+                    "{name}: {e}"
+                );
+                assert!(matches!(e, ProtoError::NotInVersion { version: 5, .. }));
+            }
+        }
+    }
+}
+
+#[test]
+fn an_error_code_the_previous_version_lacks_goes_as_internal_with_its_message() {
+    let reply = ilc_proto::ErrorReply {
+        code: ilc_proto::ErrorCode::NoModel,
+        message: "axis \"x\": no plant model: mfiic learns no model".into(),
+    };
+    let bytes = codec::encode_as(reply.clone().into(), Version::Previous).unwrap();
+    let Ok((Message::ErrorReply(old), Version::Previous)) = codec::decode_any(&bytes) else {
+        panic!("not an ErrorReply");
+    };
+    assert_eq!(old.code, ilc_proto::ErrorCode::Internal);
+    assert_eq!(old.message, reply.message);
+}
+
+#[test]
+fn an_error_code_the_previous_version_lacks_is_refused_from_it() {
+    let reply = |code| {
+        Message::from(ilc_proto::ErrorReply {
+            code,
+            message: "m".into(),
+        })
+    };
+    // The code's index (after the 6-byte header and the 4-byte message tag).
+    let new_code = codec::encode(&reply(ilc_proto::ErrorCode::NoModel)).unwrap()[10..14].to_vec();
+    let mut bytes =
+        codec::encode_as(reply(ilc_proto::ErrorCode::Internal), Version::Previous).unwrap();
+    bytes[10..14].copy_from_slice(&new_code);
+    match codec::decode_any(&bytes) {
+        Err(ProtoError::Malformed(m)) => assert!(m.contains("no-model"), "{m}"),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn versions_other_than_these_two_are_refused_naming_both() {
+    for theirs in [4u16, 7, 0xffff] {
+        let mut bytes =
+            codec::encode(&Message::from(ilc_proto::StatusRequest { axis: None })).unwrap();
+        bytes[4..6].copy_from_slice(&theirs.to_le_bytes());
+        match codec::decode_any(&bytes) {
+            Err(ProtoError::Version { ours: 6, theirs: t }) => assert_eq!(t, theirs),
+            other => panic!("version {theirs}: {other:?}"),
+        }
+    }
+}
