@@ -197,8 +197,6 @@ fn summarise(iteration_gain: f64, gains: &[f64]) -> GainSummary {
     summary
 }
 
-/// The checks every law makes of a trial before it changes anything: `y` and `u_next` have the
-/// law's `n` samples, `y` is finite, and `iteration` comes after `last`, the last trial learned.
 /// 0 for a subnormal `v`. A part of a spectrum that has decayed below `f64::MIN_POSITIVE`
 /// (2.2e-308) is some 300 orders of magnitude below anything a trial measures, and every
 /// operation on a subnormal costs some 100 times an ordinary one on x86: a law's damped bins
@@ -218,6 +216,8 @@ pub(crate) fn flush_complex(c: &mut Complex64) {
     c.im = flush(c.im);
 }
 
+/// The checks every law makes of a trial before it changes anything: `y` and `u_next` have the
+/// law's `n` samples, `y` is finite, and `iteration` comes after `last`, the last trial learned.
 pub(crate) fn check_trial(
     y: &[f64],
     u_next: &[f64],

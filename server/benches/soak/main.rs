@@ -1,15 +1,17 @@
-//! Soak: a real `ilc-server` process driven for a long run (64 axes × 2000 trials by default),
-//! watched for what only a long run shows: memory that keeps growing, and round trips that
-//! get slower as the store fills.
+//! Soak: a real `ilc-server` process driven for a long run (64 axes × 3200 trials by default,
+//! 204,800 in all, with the default retention), watched for what only a long run shows:
+//! memory that keeps growing, a store that keeps growing once retention prunes, and round
+//! trips that get slower as the store fills.
 //!
 //! ```text
 //! cargo bench -p ilc-server --bench soak
 //! cargo bench -p ilc-server --bench soak --profile dev -- --trials 500 --sample-ms 1000
 //! ```
 //!
-//! Prints the server's VmRSS (from `/proc/<pid>/status`) and CPU over time, the least-squares
-//! slope of VmRSS against trials after the warm-up, and the round trip's p50/p99 per window of
-//! trials; each target beside its figure, met or MISSED. The plants are simulated linear
+//! Prints the server's VmRSS (from `/proc/<pid>/status`), CPU and store size over time, the
+//! least-squares slopes of VmRSS against trials after the warm-up and of the store once
+//! retention prunes, and the round trip's p50/p99 per window of trials; each target beside its
+//! figure, met or MISSED. The plants are simulated linear
 //! motors with output noise, one task per axis on one client session, reporting as fast as
 //! the server answers. State directories are made under `CARGO_TARGET_TMPDIR`.
 
@@ -31,6 +33,7 @@ use anyhow::bail;
 use clap::Parser;
 use ilc_link::{Link, LinkConfig};
 use ilc_tests::measure::{file_mb, proc_status_kb, Line};
+use ilc_server::store::retention::Retention;
 use ilc_tests::{axis_toml, Rig};
 
 use crate::report::{
@@ -48,7 +51,7 @@ struct Args {
     #[arg(long, default_value_t = 64)]
     axes: usize,
     /// Trials on every axis.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 3200)]
     trials: u64,
     /// Trials of each axis per window of round trips.
     #[arg(long, default_value_t = 200)]
@@ -64,14 +67,17 @@ struct Args {
     bench: bool,
 }
 
-/// VmRSS slope after the warm-up, KB per 1000 trials: 50 bytes a trial. Anything a trial
-/// could leave behind is larger (its history record in memory is ~100 B, its query or reply
-/// 16 KB and more), and over 64 × 1800 trials it would add 5.8 MB, far above the few
-/// hundred KB the allocator's arenas move by between samples.
-const RSS_SLOPE_KB_PER_1000: f64 = 50.0;
+/// VmRSS slope after the warm-up, KB per 1000 trials: 10 bytes a trial, a line's months (a
+/// trial a second for a year grows it by 300 MB at most). Anything a trial could leave behind
+/// is larger (its history record in memory is ~100 B, its query or reply 16 KB and more).
+const RSS_SLOPE_KB_PER_1000: f64 = 10.0;
 /// The last window's round-trip p99 over the first's: the store (and its history table)
 /// grows all run long, and a trial's cost must not grow with it.
-const P99_LAST_OVER_FIRST: f64 = 1.5;
+const P99_LAST_OVER_FIRST: f64 = 1.2;
+/// The store's growth once every axis is past the retention's `signals_last`, KB a trial:
+/// what stays is each trial's history record (~120 B) and every 100th trial's signals (16·N
+/// bytes / 100 = 320 B at N = 2000), against 16·N bytes and more a trial with nothing pruned.
+const STORE_KB_PER_TRIAL: f64 = 1.0;
 /// The axes take the paper's three laws in turn.
 const LAWS: [&str; 3] = ["ag-mfiic", "ag-frf", "mfiic"];
 
@@ -119,14 +125,20 @@ async fn main() -> anyhow::Result<()> {
     let link = Arc::new(Link::open(config).await?);
 
     let done = Arc::new(AtomicU64::new(0));
-    let sampler = Sampler::start(pid, Duration::from_millis(args.sample_ms), done.clone());
+    let store_file = rig.state_dir().join(ilc_server::store::DB_FILE);
+    let sampler = Sampler::start(
+        pid,
+        store_file.clone(),
+        Duration::from_millis(args.sample_ms),
+        done.clone(),
+    );
     let start = Instant::now();
     let round_trips = plants::drive(&link, &ids, args.n, args.trials, &done).await;
     let elapsed = start.elapsed();
     let samples = sampler.finish()?;
     let round_trips = round_trips?;
     let hwm_kb = proc_status_kb(pid, "VmHWM")?;
-    let store_mb = file_mb(&rig.state_dir().join(ilc_server::store::DB_FILE));
+    let store_mb = file_mb(&store_file);
     Arc::try_unwrap(link)
         .map_err(|_| anyhow::anyhow!("link still shared"))?
         .close()
@@ -158,6 +170,28 @@ async fn main() -> anyhow::Result<()> {
         None => target_row(
             "VmRSS slope after warm-up, KB / 1000 trials",
             &format!("{} samples", warm.len()),
+            "≥ 2 samples",
+            false,
+        ),
+    }
+    // Once every axis has more trials than the rule keeps in full (plus a window, for the
+    // pruning to catch up), the store should grow by history records and sparse signals only.
+    let pruning = (Retention::default().signals_last + args.window) * args.axes as u64;
+    let pruned: Vec<(f64, f64)> = samples
+        .iter()
+        .filter(|s| s.trials >= pruning)
+        .map(|s| (s.trials as f64, s.store_bytes as f64 / 1024.0))
+        .collect();
+    match Line::fit(&pruned) {
+        Some(line) => target_row(
+            "store growth once retention prunes, KB / trial",
+            &format!("{:.3} ± {:.3}", line.slope, line.slope_se),
+            &format!("≤ {STORE_KB_PER_TRIAL:.1}"),
+            line.slope <= STORE_KB_PER_TRIAL,
+        ),
+        None => target_row(
+            "store growth once retention prunes, KB / trial",
+            &format!("{} samples past trial {pruning}", pruned.len()),
             "≥ 2 samples",
             false,
         ),
@@ -205,8 +239,8 @@ async fn main() -> anyhow::Result<()> {
 
 fn print_samples(samples: &[Sample]) {
     println!(
-        "{:>7} {:>8} {:>10} {:>14} {:>16}",
-        "t (s)", "trials", "VmRSS MB", "CPU ms/trial", "waiting ms/trial"
+        "{:>7} {:>8} {:>10} {:>9} {:>14} {:>16}",
+        "t (s)", "trials", "VmRSS MB", "store MB", "CPU ms/trial", "waiting ms/trial"
     );
     let mut previous = 0;
     for s in samples {
@@ -220,10 +254,11 @@ fn print_samples(samples: &[Sample]) {
             }
         };
         println!(
-            "{:>7.1} {:>8} {:>10.1} {:>14} {:>16}",
+            "{:>7.1} {:>8} {:>10.1} {:>9.1} {:>14} {:>16}",
             s.at.as_secs_f64(),
             s.trials,
             s.rss_kb as f64 / 1024.0,
+            s.store_bytes as f64 / 1e6,
             per_trial(s.cpu_ns),
             per_trial(s.waiting_ns)
         );

@@ -1,7 +1,8 @@
 //! The server process read every few seconds on a thread of its own: its resident memory,
-//! the trials answered so far, and the CPU its threads took.
+//! the trials answered so far, the CPU its threads took, and the size of its store's file.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -14,6 +15,7 @@ pub struct Sample {
     pub at: Duration,
     pub trials: u64,
     pub rss_kb: u64,
+    pub store_bytes: u64,
     /// The server's CPU time and its threads' wait for a CPU since the previous sample.
     pub cpu_ns: u64,
     pub waiting_ns: u64,
@@ -26,7 +28,7 @@ pub struct Sampler {
 
 impl Sampler {
     /// Samples `pid` now and then every `period` until [`Sampler::finish`].
-    pub fn start(pid: u32, period: Duration, trials: Arc<AtomicU64>) -> Sampler {
+    pub fn start(pid: u32, store: PathBuf, period: Duration, trials: Arc<AtomicU64>) -> Sampler {
         let stop = Arc::new(AtomicBool::new(false));
         let stopped = stop.clone();
         let thread = std::thread::spawn(move || {
@@ -42,6 +44,7 @@ impl Sampler {
                     at: start.elapsed(),
                     trials: trials.load(Ordering::Relaxed),
                     rss_kb: proc_status_kb(pid, "VmRSS")?,
+                    store_bytes: std::fs::metadata(&store).map_or(0, |m| m.len()),
                     cpu_ns: spent.cpu_ns,
                     waiting_ns: spent.waiting_ns,
                 });
