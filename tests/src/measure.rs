@@ -25,6 +25,17 @@ pub fn proc_status_kb(pid: u32, field: &str) -> Result<u64> {
         .with_context(|| format!("no {field} in /proc/{pid}/status"))
 }
 
+/// A field of `/proc/<pid>/io` in bytes, e.g. `write_bytes`: what the process had the kernel
+/// write to storage for it (its pages, fsynced or flushed).
+pub fn proc_io_bytes(pid: u32, field: &str) -> Result<u64> {
+    let io = std::fs::read_to_string(format!("/proc/{pid}/io"))
+        .with_context(|| format!("reading /proc/{pid}/io"))?;
+    io.lines()
+        .find_map(|l| l.strip_prefix(field)?.strip_prefix(':'))
+        .and_then(|v| v.trim().parse().ok())
+        .with_context(|| format!("no {field} in /proc/{pid}/io"))
+}
+
 /// The size of a file in MB (10^6 bytes); 0 if it is not there.
 pub fn file_mb(path: &std::path::Path) -> f64 {
     std::fs::metadata(path).map_or(0.0, |m| m.len() as f64 / 1e6)

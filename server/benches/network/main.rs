@@ -78,6 +78,9 @@ const IMMEDIATE_OVER_BASELINE: f64 = 1.3;
 const RELAXED_OVER_ECHO: f64 = 1.5;
 /// Relaxed round trip p50 over mutual TLS with access control, over plain TCP's.
 const TLS_OVER_TCP: f64 = 1.15;
+/// Bytes written to disk per trial over the bytes the trial itself stores (its record, its
+/// signals and the axis's new state): what redb's pages add.
+const WRITTEN_OVER_STORED: f64 = 1.5;
 /// Trials per second with 64 axes, immediate durability.
 const TRIALS_PER_S_64_AXES: f64 = 5000.0;
 /// VmRSS after the trials and VmHWM of a server with 1000 axes.
@@ -214,6 +217,17 @@ async fn main() -> anyhow::Result<()> {
         println!(
             "history of axis m0 served back: {} records; store file {:.0} MB",
             mem.history_records, mem.store_mb
+        );
+        let ratio = mem.written_per_trial / stored_bytes as f64;
+        target_row(
+            &format!(
+                "written to disk a trial (/proc io: {:.1} KB) / its own {:.1} KB",
+                mem.written_per_trial / 1024.0,
+                stored_bytes as f64 / 1024.0
+            ),
+            &format!("{ratio:.2}"),
+            &format!("≤ {WRITTEN_OVER_STORED:.1}"),
+            ratio <= WRITTEN_OVER_STORED,
         );
     }
     println!("load average at end {}", load_average());

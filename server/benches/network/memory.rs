@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::bail;
 use ilc_proto::{HistoryRequest, Message};
-use ilc_tests::measure::{file_mb, proc_status_kb};
+use ilc_tests::measure::{file_mb, proc_io_bytes, proc_status_kb};
 use ilc_tests::{axis_toml, Rig};
 
 use crate::in_process::client_of;
@@ -25,6 +25,8 @@ pub struct Memory {
     pub server_waiting_ms: f64,
     pub history_records: usize,
     pub store_mb: f64,
+    /// Bytes the kernel wrote to storage for the server during the trials, per trial.
+    pub written_per_trial: f64,
 }
 
 /// The `ilc-server` binary cargo built for this bench: its profile (bench, i.e. release) and
@@ -48,6 +50,7 @@ pub async fn memory(args: &Args, scratch: &Path) -> anyhow::Result<Memory> {
     let wave = args.mem_plants.unwrap_or(args.mem_axes).max(1);
     let pid_text = pid.to_string();
     let before = Schedstat::of(&pid_text)?;
+    let written_before = proc_io_bytes(pid, "write_bytes")?;
     let start = Instant::now();
     for first in (0..args.mem_axes).step_by(wave) {
         let axes = (first..(first + wave).min(args.mem_axes)).map(|i| format!("m{i}"));
@@ -56,6 +59,7 @@ pub async fn memory(args: &Args, scratch: &Path) -> anyhow::Result<Memory> {
     let trials = (args.mem_axes as u64 * args.mem_trials) as f64;
     let rate = trials / start.elapsed().as_secs_f64();
     let spent = Schedstat::of(&pid_text)?.since(&before);
+    let written = proc_io_bytes(pid, "write_bytes")? - written_before;
     let history = link
         .request(
             &link.keys().history("m0"),
@@ -95,5 +99,6 @@ pub async fn memory(args: &Args, scratch: &Path) -> anyhow::Result<Memory> {
         server_waiting_ms: spent.waiting_ns as f64 / 1e6 / trials,
         history_records,
         store_mb,
+        written_per_trial: written as f64 / trials,
     })
 }
