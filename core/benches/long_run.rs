@@ -87,7 +87,11 @@ fn main() {
     let [mut early, mut late] = spent;
     let (first, last) = (median(&mut early), median(&mut late));
     let ratio = last / first;
-    let verdict = if ratio <= LAST_OVER_FIRST { "met" } else { "MISSED" };
+    let verdict = if ratio <= LAST_OVER_FIRST {
+        "met"
+    } else {
+        "MISSED"
+    };
     println!("nliic long run, N = {n}, {TRIALS} trials from rest at A = {NOISE} ({run_s:.0} s)");
     println!("  median update of trial {EARLY}: {first:.1} µs");
     println!("  median update of trial {TRIALS}: {last:.1} µs");

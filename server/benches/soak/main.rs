@@ -1,5 +1,5 @@
-//! Soak: a real `ilc-server` process driven for a long run (64 axes × 3200 trials by default,
-//! 204,800 in all, with the default retention), watched for what only a long run shows:
+//! Soak: a real `ilc-server` process driven for a long run (64 axes × 4000 trials by default,
+//! 256,000 in all, with the default retention), watched for what only a long run shows:
 //! memory that keeps growing, a store that keeps growing once retention prunes, and round
 //! trips that get slower as the store fills.
 //!
@@ -9,9 +9,9 @@
 //! ```
 //!
 //! Prints the server's VmRSS (from `/proc/<pid>/status`), CPU and store size over time, the
-//! least-squares slopes of VmRSS against trials after the warm-up and of the store once
-//! retention prunes, and the round trip's p50/p99 per window of trials; each target beside its
-//! figure, met or MISSED. The plants are simulated linear
+//! least-squares slope of VmRSS against trials after the warm-up, the store's growth over the
+//! run's second half (and what it holds, as `ilc-server store info` shows it), and the round
+//! trip's p50/p99 per window of trials; each target beside its figure, met or MISSED. The plants are simulated linear
 //! motors with output noise, one task per axis on one client session, reporting as fast as
 //! the server answers. State directories are made under `CARGO_TARGET_TMPDIR`.
 
@@ -32,8 +32,8 @@ use std::time::{Duration, Instant};
 use anyhow::bail;
 use clap::Parser;
 use ilc_link::{Link, LinkConfig};
-use ilc_tests::measure::{file_mb, proc_status_kb, Line};
 use ilc_server::store::retention::Retention;
+use ilc_tests::measure::{file_mb, proc_status_kb, Line};
 use ilc_tests::{axis_toml, Rig};
 
 use crate::report::{
@@ -51,7 +51,7 @@ struct Args {
     #[arg(long, default_value_t = 64)]
     axes: usize,
     /// Trials on every axis.
-    #[arg(long, default_value_t = 3200)]
+    #[arg(long, default_value_t = 4000)]
     trials: u64,
     /// Trials of each axis per window of round trips.
     #[arg(long, default_value_t = 200)]
@@ -74,7 +74,7 @@ const RSS_SLOPE_KB_PER_1000: f64 = 10.0;
 /// The last window's round-trip p99 over the first's: the store (and its history table)
 /// grows all run long, and a trial's cost must not grow with it.
 const P99_LAST_OVER_FIRST: f64 = 1.2;
-/// The store's growth once every axis is past the retention's `signals_last`, KB a trial:
+/// The store's growth over the run's second half, KB a trial:
 /// what stays is each trial's history record (~120 B) and every 100th trial's signals (16·N
 /// bytes / 100 = 320 B at N = 2000), against 16·N bytes and more a trial with nothing pruned.
 const STORE_KB_PER_TRIAL: f64 = 1.0;
@@ -147,8 +147,21 @@ async fn main() -> anyhow::Result<()> {
     if !status.success() {
         bail!("ilc-server stopped with {status}");
     }
+    // What the store holds, per axis, as the operator's own command shows it.
+    let info = Command::new(SERVER)
+        .args(["store", "info", "--state-dir"])
+        .arg(rig.state_dir())
+        .env("RUST_LOG", "warn")
+        .output()?;
+    let info = String::from_utf8_lossy(&info.stdout);
 
     let total = args.axes as u64 * args.trials;
+    let lines: Vec<&str> = info.lines().collect();
+    // The file's line, the table's head and its first and last axes: enough to see what stays.
+    for line in lines.iter().take(6).chain(lines.iter().rev().take(3).rev()) {
+        println!("{line}");
+    }
+    println!();
     print_samples(&samples);
     println!();
     let windows = print_windows(&args, &round_trips);
@@ -174,25 +187,35 @@ async fn main() -> anyhow::Result<()> {
             false,
         ),
     }
-    // Once every axis has more trials than the rule keeps in full (plus a window, for the
-    // pruning to catch up), the store should grow by history records and sparse signals only.
-    let pruning = (Retention::default().signals_last + args.window) * args.axes as u64;
-    let pruned: Vec<(f64, f64)> = samples
-        .iter()
-        .filter(|s| s.trials >= pruning)
-        .map(|s| (s.trials as f64, s.store_bytes as f64 / 1024.0))
-        .collect();
-    match Line::fit(&pruned) {
-        Some(line) => target_row(
-            "store growth once retention prunes, KB / trial",
-            &format!("{:.3} ± {:.3}", line.slope, line.slope_se),
-            &format!("≤ {STORE_KB_PER_TRIAL:.1}"),
-            line.slope <= STORE_KB_PER_TRIAL,
-        ),
-        None => target_row(
-            "store growth once retention prunes, KB / trial",
-            &format!("{} samples past trial {pruning}", pruned.len()),
-            "≥ 2 samples",
+    // redb grows its file by doubling, so a slope fitted across a doubling says nothing of
+    // the data: the store's growth is read over the run's second half, by when every axis is
+    // past the trials the rule keeps in full (the window is full, and pruning keeps pace).
+    let half = total / 2;
+    let engaged = Retention::default().signals_last * args.axes as u64;
+    let second_half: Vec<&Sample> = samples.iter().filter(|s| s.trials >= half).collect();
+    let label = "store growth over the run's second half, KB / trial";
+    match (second_half.first(), second_half.last()) {
+        (Some(from), Some(to)) if half >= engaged && to.trials > from.trials => {
+            let kb = (to.store_bytes as f64 - from.store_bytes as f64) / 1024.0;
+            let per_trial = kb / (to.trials - from.trials) as f64;
+            target_row(
+                label,
+                &format!(
+                    "{per_trial:.3} ({:.0} → {:.0} MB)",
+                    from.store_bytes as f64 / 1e6,
+                    to.store_bytes as f64 / 1e6
+                ),
+                &format!("≤ {STORE_KB_PER_TRIAL:.1}"),
+                per_trial <= STORE_KB_PER_TRIAL,
+            )
+        }
+        _ => target_row(
+            label,
+            &format!("{} trials per axis", args.trials),
+            &format!(
+                "≥ {} (twice signals_last)",
+                2 * Retention::default().signals_last
+            ),
             false,
         ),
     }

@@ -1,8 +1,8 @@
 //! The server process read every few seconds on a thread of its own: its resident memory,
 //! the trials answered so far, the CPU its threads took, and the size of its store's file.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
