@@ -2,7 +2,8 @@
 //! server of this release answers it in its own version (README.md, "Upgrading"). Only the
 //! types whose layout changed in protocol 6 are copied here, as they were; every other message
 //! is shared with the current protocol, byte for byte. Nothing here may change: a change is a
-//! new protocol, and then protocol 6 is frozen beside this one and this module goes.
+//! new protocol, and then protocol 6 is frozen beside this one. The server's store schema 4
+//! holds this [`AxisConfig`] too, and reads it from here.
 //!
 //! What protocol 6 changed: [`AxisConfig`] and [`AxisStatus`] gained `units` and
 //! `input_units`, [`AxisStatus`] also `store_bytes` and `disk_free_bytes`; the messages
