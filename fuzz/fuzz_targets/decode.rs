@@ -62,8 +62,11 @@ fuzz_target!(|data: &[u8]| {
         FrequencyResponse,
     );
     match codec::decode_any(data) {
+        // Compared as bytes: a message holding NaN is not equal to itself.
         Ok((msg, codec::Version::Current)) => {
-            assert_eq!(decoded.as_ref().ok(), Some(&msg), "decode_any and decode disagree")
+            assert!(decoded.is_ok(), "decode refused what decode_any read");
+            let again = encode(&msg).expect("a decoded message encodes");
+            assert_eq!(again, data, "decode_any's {} does not round-trip", msg.name());
         }
         Ok((msg, version)) => {
             let name = msg.name();
