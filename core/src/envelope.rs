@@ -62,6 +62,20 @@
 //! RMS(P_{B∩S}(q_t) − u⁻) grows with t. So P_C(p) = P_{B∩S}(q_t) for the largest t ∈ [0, 1]
 //! that keeps the change within c, found by regula falsi (Illinois) on that monotone curve.
 //!
+//! **Large numbers.** The programme's sums of squares overflow f64 once numbers pass about
+//! 10^154 (Brent's parabolic step multiplies four of them), and a range's width once its ends
+//! pass 10^308 / 2: found by fuzzing CreateAxis, where a periodic reference near f64::MAX left
+//! a NaN that panicked a clamp. Scaling by a power of two rounds nothing and the projection
+//! commutes with it, P_{σC}(σp) = σ·P_C(p), so a problem whose proposal, previous input or
+//! u_rest passes 2^200 is solved scaled by 2^−k to below it and scaled back: bit for bit the
+//! projection at the smaller scale. A step or radius that the scaling would take below the
+//! normal numbers is widened to the smallest one, and the check against the real limits
+//! decides. A problem whose numbers span both ends of f64 at once (10^300 beside 1) loses its
+//! small ones when scaled and fails that check; it is then solved unscaled, as before, where
+//! an overflow can cost optimality but never the limits: the programme's clamps take no NaN,
+//! and the last pass and the check have the last word. A slew step wider than the range binds
+//! nothing there, so it is capped at the range's width, which keeps a·s finite.
+//!
 //! A last pass makes the result meet the limits exactly in f64 arithmetic, the way
 //! [`Envelope::check`] tests them, where rounding left it a few ulps out: it clamps u[0] into
 //! the box (and R from rest) and each u[k+1] into [max(u_min, u[k] − s), min(u_max, u[k] + s)]
@@ -433,6 +447,25 @@ impl Envelope {
         }
         self.proposal.clear();
         self.proposal.extend_from_slice(u);
+        if let Some(k) = overflow_scale(u, previous, self.limits.rest()) {
+            self.solve_scaled(u, previous, k);
+            if self.check(u, previous).is_ok() {
+                return Ok(Some(summarise(&self.proposal, u)));
+            }
+            // Numbers from both ends of f64's range at once: scaled down, the small ones
+            // underflowed. Unscaled, only the large ones can overflow.
+            u.copy_from_slice(&self.proposal);
+        }
+        self.solve(u, previous);
+        if let Err(v) = self.check(u, previous) {
+            u.copy_from_slice(&self.proposal);
+            return Err(Error::Unprojectable(v));
+        }
+        Ok(Some(summarise(&self.proposal, u)))
+    }
+
+    /// The projection proper, with the last pass that makes `u` meet the limits exactly.
+    fn solve(&mut self, u: &mut [f64], previous: Option<&[f64]>) {
         // A proposal that is not a number is read as "no change" from the previous input.
         for (k, v) in u.iter_mut().enumerate() {
             if !v.is_finite() {
@@ -447,11 +480,30 @@ impl Envelope {
             Some((c, prev)) => self.with_trust_region(u, c, prev),
         }
         self.repair(u, trust);
-        if let Err(v) = self.check(u, previous) {
-            u.copy_from_slice(&self.proposal);
-            return Err(Error::Unprojectable(v));
-        }
-        Ok(Some(summarise(&self.proposal, u)))
+    }
+
+    /// [`Envelope::solve`] on the problem scaled by 2^−k (module docs, "Large numbers"): the
+    /// limits are scaled for the call and restored after it.
+    fn solve_scaled(&mut self, u: &mut [f64], previous: Option<&[f64]>, k: i32) {
+        let (down, up) = (power_of_two(-k), power_of_two(k));
+        // A step or radius that the scaling would take below the normal numbers is widened to
+        // the smallest one; the check on the original limits then has the last word.
+        let widen = |v: Option<f64>| v.map(|v| (v * down).max(f64::MIN_POSITIVE));
+        let original = (self.limits, self.lo, self.hi);
+        self.limits = Limits {
+            u_min: self.limits.u_min.map(|v| v * down),
+            u_max: self.limits.u_max.map(|v| v * down),
+            u_rest: self.limits.u_rest.map(|v| v * down),
+            max_slew: widen(self.limits.max_slew),
+            max_change_rms: widen(self.limits.max_change_rms),
+            boundary: self.limits.boundary,
+        };
+        (self.lo, self.hi) = (self.lo * down, self.hi * down);
+        u.iter_mut().for_each(|x| *x *= down);
+        let previous: Option<Vec<f64>> = previous.map(|p| p.iter().map(|x| x * down).collect());
+        self.solve(u, previous.as_deref());
+        (self.limits, self.lo, self.hi) = original;
+        u.iter_mut().for_each(|x| *x *= up);
     }
 
     /// u = P_C(target) for the trust region of radius `c` around `prev`.
@@ -506,7 +558,7 @@ impl Envelope {
 
     /// u = P_{B∩S}(u), exactly (up to rounding), by the dynamic programmes in the module docs.
     fn box_and_slew(&mut self, u: &mut [f64]) {
-        let Some(s) = self.limits.max_slew else {
+        let Some(max_slew) = self.limits.max_slew else {
             u.iter_mut().for_each(|x| *x = x.clamp(self.lo, self.hi));
             return;
         };
@@ -522,6 +574,9 @@ impl Envelope {
             u.fill(range.0);
             return;
         }
+        // No two points of the range are further apart than its width, so a wider step binds
+        // nothing there; capping it keeps the pieces' offsets (a·s) finite.
+        let s = max_slew.min(range.1 - range.0);
         match (self.limits.boundary, rest) {
             (Some(Boundary::FromRest), Some(rest)) => {
                 let ends = (range.0.max(rest - s), range.1.min(rest + s));
@@ -712,10 +767,10 @@ impl Envelope {
             (piece.x0, piece.x1) = (piece.x0.max(last.0), piece.x1.min(last.1));
             piece.x0 <= piece.x1
         });
-        u[n - 1] = zero_of(&self.pieces).clamp(last.0, last.1);
+        u[n - 1] = within(zero_of(&self.pieces), last);
         for k in (0..n - 1).rev() {
             let after = u[k + 1];
-            u[k] = self.minimisers[k].clamp(after - s, after + s);
+            u[k] = within(self.minimisers[k], (after - s, after + s));
         }
     }
 
@@ -889,15 +944,65 @@ fn zero_of(pieces: &[Piece]) -> f64 {
             return piece.x0;
         }
         if piece.a * piece.x1 + piece.b >= 0.0 {
-            return (-piece.b / piece.a).clamp(piece.x0, piece.x1);
+            return within(-piece.b / piece.a, (piece.x0, piece.x1));
         }
     }
     pieces.last().map_or(0.0, |piece| piece.x1)
 }
 
+/// `x` clamped into [lo, hi], without `f64::clamp`'s panic on a NaN bound: where overflow
+/// left the programme a NaN, the last pass and the check still decide, and nothing panics.
+fn within(x: f64, (lo, hi): (f64, f64)) -> f64 {
+    x.max(lo).min(hi)
+}
+
+/// Above this magnitude the programme's arithmetic could overflow: F(c) sums N ≤ 2^21
+/// squares, and Brent's parabolic step multiplies differences of F by differences of c (the
+/// fourth power of the numbers' scale).
+const SAFE_MAGNITUDE: f64 = power_of_two(200);
+
+/// The k of the scaling 2^−k that brings the largest finite number of the problem below
+/// [`SAFE_MAGNITUDE`], or `None` where it already is.
+fn overflow_scale(u: &[f64], previous: Option<&[f64]>, rest: Option<f64>) -> Option<i32> {
+    let largest = u
+        .iter()
+        .chain(previous.unwrap_or(&[]))
+        .chain(&rest)
+        .filter(|v| v.is_finite())
+        .fold(0.0_f64, |m, v| m.max(v.abs()));
+    // The exponent of `largest`, which is normal here.
+    let exponent = ((largest.to_bits() >> 52) & 0x7ff) as i32 - 1023;
+    (largest >= SAFE_MAGNITUDE).then_some(exponent - 199)
+}
+
+/// 2^k for −1022 ≤ k ≤ 1023, exactly.
+const fn power_of_two(k: i32) -> f64 {
+    f64::from_bits(((1023 + k) as u64) << 52)
+}
+
 fn rms_diff(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().max(1) as f64;
     let sum: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
-    (sum / a.len().max(1) as f64).sqrt()
+    if sum.is_finite() {
+        return (sum / n).sqrt();
+    }
+    // The squares overflowed (numbers past 10^154): the same sum over the halved differences
+    // scaled by 2^−k, which rounds nothing, so the RMS is the one the numbers have.
+    let half = |(x, y): (&f64, &f64)| 0.5 * x - 0.5 * y;
+    let largest = a
+        .iter()
+        .zip(b)
+        .map(half)
+        .fold(0.0_f64, |m, d| m.max(d.abs()));
+    let k = ((largest.to_bits() >> 52) & 0x7ff) as i32 - 1023;
+    let down = power_of_two(-k);
+    let sum: f64 = a
+        .iter()
+        .zip(b)
+        .map(half)
+        .map(|d| (d * down) * (d * down))
+        .sum();
+    power_of_two(k + 1) * (sum / n).sqrt()
 }
 
 fn summarise(proposal: &[f64], sent: &[f64]) -> ClampSummary {

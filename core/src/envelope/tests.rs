@@ -626,3 +626,136 @@ fn a_subnormal_slew_is_refused_and_the_smallest_normal_one_projects() {
     assert!(u.iter().all(|v| v.is_finite()));
     assert_eq!(env.check(&u, None), Ok(()));
 }
+
+/// Random limits of every kind, at scale 1, with a previous input that meets them when the
+/// trust region is on.
+fn random_problem(rng: &mut ChaCha8Rng) -> (Limits, Vec<f64>, Option<Vec<f64>>) {
+    let boundary = [None, Some(Boundary::Periodic), Some(Boundary::FromRest)][rng.gen_range(0..3)];
+    let bounded = rng.gen_bool(0.5);
+    let limits = Limits {
+        u_min: bounded.then(|| -rng.gen_range(0.5..2.0)),
+        u_max: bounded.then(|| rng.gen_range(0.5..2.0)),
+        max_slew: Some(rng.gen_range(0.01..0.5)),
+        max_change_rms: rng.gen_bool(0.5).then(|| rng.gen_range(0.05..0.5)),
+        boundary,
+        u_rest: (boundary == Some(Boundary::FromRest)).then(|| rng.gen_range(-0.3..0.3)),
+    };
+    let n = rng.gen_range(2..40);
+    let p: Vec<f64> = (0..n).map(|_| rng.gen_range(-3.0..3.0)).collect();
+    let previous = limits.max_change_rms.map(|_| {
+        let mut prev: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let free = Limits {
+            max_change_rms: None,
+            ..limits
+        };
+        Envelope::new(&free)
+            .unwrap()
+            .project(&mut prev, None)
+            .unwrap();
+        prev
+    });
+    (limits, p, previous)
+}
+
+fn scaled(limits: &Limits, by: f64) -> Limits {
+    Limits {
+        u_min: limits.u_min.map(|v| v * by),
+        u_max: limits.u_max.map(|v| v * by),
+        u_rest: limits.u_rest.map(|v| v * by),
+        max_slew: limits.max_slew.map(|v| v * by),
+        max_change_rms: limits.max_change_rms.map(|v| v * by),
+        boundary: limits.boundary,
+    }
+}
+
+#[test]
+fn a_problem_scaled_past_the_safe_magnitude_projects_to_the_scaled_projection_bit_for_bit() {
+    // 2^600 · p lies beyond 2^200, so it is solved scaled back by 2^−(≈400): every operation
+    // of the programme commutes with powers of two, so the result is exactly 2^600 · P_C(p).
+    let by = power_of_two(600);
+    let mut rng = ChaCha8Rng::seed_from_u64(600);
+    for case in 0..500 {
+        let (limits, p, previous) = random_problem(&mut rng);
+        let mut small = p.clone();
+        let small_clamp = Envelope::new(&limits)
+            .unwrap()
+            .project(&mut small, previous.as_deref())
+            .unwrap();
+        let mut big: Vec<f64> = p.iter().map(|x| x * by).collect();
+        let big_previous: Option<Vec<f64>> = previous
+            .as_ref()
+            .map(|v| v.iter().map(|x| x * by).collect());
+        let big_clamp = Envelope::new(&scaled(&limits, by))
+            .unwrap()
+            .project(&mut big, big_previous.as_deref())
+            .unwrap();
+        assert_eq!(small_clamp.is_some(), big_clamp.is_some(), "case {case}");
+        let expected: Vec<f64> = small.iter().map(|x| x * by).collect();
+        assert_eq!(big, expected, "case {case}: {limits:?}");
+    }
+}
+
+#[test]
+fn numbers_near_f64_max_are_projected_or_refused_never_overflowed() {
+    // Found by fuzzing CreateAxis: a periodic reference near f64::MAX overflowed the range's
+    // width, and the programme's clamps then panicked on NaN.
+    let mut rng = ChaCha8Rng::seed_from_u64(308);
+    let magnitudes = [1.0, 1e100, 1e200, 1e300, 1e307, 1e308, 1.7e308, f64::MAX];
+    let slews = [f64::MIN_POSITIVE, 1e-300, 1e-10, 1.0, 1e300, f64::MAX];
+    let (mut projected, mut refused) = (0, 0);
+    for case in 0..20_000 {
+        let pick = |rng: &mut ChaCha8Rng, from: &[f64]| from[rng.gen_range(0..from.len())];
+        let m = pick(&mut rng, &magnitudes);
+        let bound = pick(&mut rng, &magnitudes);
+        let boundary =
+            [None, Some(Boundary::Periodic), Some(Boundary::FromRest)][rng.gen_range(0..3)];
+        let (u_min, u_max) = match rng.gen_range(0..4) {
+            0 => (None, None),
+            1 => (Some(-bound), Some(bound)),
+            2 => (Some(-bound), None),
+            _ => (None, Some(bound)),
+        };
+        let limits = Limits {
+            u_min,
+            u_max,
+            max_slew: Some(pick(&mut rng, &slews)),
+            max_change_rms: rng.gen_bool(0.3).then(|| pick(&mut rng, &slews)),
+            boundary,
+            u_rest: (boundary == Some(Boundary::FromRest))
+                .then(|| rng.gen_range(-1.0..1.0) * bound.min(m)),
+        };
+        let Ok(mut env) = Envelope::new(&limits) else {
+            continue;
+        };
+        let n = rng.gen_range(1..12);
+        let random = |rng: &mut ChaCha8Rng| match rng.gen_range(0..4) {
+            0 => m,
+            1 => -m,
+            2 => 0.0,
+            _ => rng.gen_range(-1.0..1.0) * m,
+        };
+        let mut previous: Vec<f64> = (0..n).map(|_| random(&mut rng)).collect();
+        let first = env.project(&mut previous, None);
+        let mut u: Vec<f64> = (0..n).map(|_| random(&mut rng)).collect();
+        let sent = if first.is_ok() {
+            env.project(&mut u, Some(&previous))
+        } else {
+            env.project(&mut u, None)
+        };
+        match sent {
+            Ok(_) => {
+                projected += 1;
+                let previous = first.is_ok().then_some(previous.as_slice());
+                assert_eq!(env.check(&u, previous), Ok(()), "case {case}: {limits:?}");
+            }
+            Err(Error::Unprojectable(_)) => refused += 1,
+            Err(e) => panic!("case {case}: {e}"),
+        }
+    }
+    // Refusal is for the absurd corners (a step below 10^−300 of a range near 10^308); the
+    // bulk must be projected.
+    assert!(
+        projected > 10 * refused,
+        "{projected} projected, {refused} refused"
+    );
+}
