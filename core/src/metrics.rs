@@ -37,7 +37,7 @@ pub fn error_spectrum(
     }
     let e: Vec<f64> = r.iter().zip(y).map(|(r, y)| r - y).collect();
     crate::law::check_finite("e", &e)?;
-    let mut spectrum = crate::law::spectrum::Spectrum::new(n);
+    let spectrum = crate::law::spectrum::Spectrum::new(n);
     let mut bins = vec![rustfft::num_complex::Complex64::default(); spectrum.bins()];
     spectrum.forward(&e, &mut bins)?;
     let df = 1.0 / (n as f64 * sample_period);

@@ -127,7 +127,6 @@ pub enum Outcome {
 
 pub struct Axis {
     config: AxisConfig,
-    reference: Vec<f64>,
     law: Box<dyn Law>,
     envelope: Envelope,
     current: NextInput,
@@ -199,7 +198,7 @@ impl Axis {
                 check_samples("initial input", &u, reference.len())?;
                 u
             }
-            None => reference.clone(),
+            None => reference,
         };
         let clamp = envelope.project(&mut u, None)?;
         let detector = config.detector.map(ChangeDetector::new).transpose();
@@ -228,7 +227,6 @@ impl Axis {
             config,
             law,
             envelope,
-            reference,
             spare: Vec::new(),
             limited: Limited::default(),
         })
@@ -254,7 +252,7 @@ impl Axis {
         Ok(FrequencyResponse {
             axis: self.id().to_string(),
             law: self.config.law.name().to_string(),
-            n: self.reference.len() as u32,
+            n: self.law.reference().len() as u32,
             sample_period: self.config.reference.sample_period(),
             trials: estimate.trials,
             bins: estimate.bins,
@@ -270,7 +268,12 @@ impl Axis {
             source,
         };
         let mut axis = Axis::create_in_run(record.config, record.stats.run)?;
-        law::check_len("stored input", &record.current.u, axis.reference.len()).map_err(fits)?;
+        law::check_len(
+            "stored input",
+            &record.current.u,
+            axis.law.reference().len(),
+        )
+        .map_err(fits)?;
         axis.law.restore_state(&stored.law).map_err(fits)?;
         axis.current = record.current;
         axis.stats = record.stats;
@@ -293,7 +296,7 @@ impl Axis {
             iteration,
             violation: format!("{what}: {violation}"),
         };
-        let n = self.reference.len();
+        let n = self.law.reference().len();
         let current = &self.current;
         self.envelope
             .check(&current.u, None)
@@ -363,14 +366,14 @@ impl Axis {
                 reason: reason.clone(),
             });
         }
-        let e_rms = rms_error(&self.reference, &report.y);
+        let e_rms = rms_error(self.law.reference(), &report.y);
         let mut record = TrialRecord {
             iteration: current,
             e_rms,
             e_rms_noise_free: report
                 .y_clean
                 .as_deref()
-                .map(|y| rms_error(&self.reference, y)),
+                .map(|y| rms_error(self.law.reference(), y)),
             gain: None,
             unix_ms,
             clamp: None,
@@ -455,7 +458,7 @@ impl Axis {
         record: &mut TrialRecord,
     ) -> Result<Option<AxisEvent>, Error> {
         let mut u_next = std::mem::take(&mut self.spare);
-        u_next.resize(self.reference.len(), 0.0);
+        u_next.resize(self.law.reference().len(), 0.0);
         let info = match self.law.step(&report.y, record.iteration, &mut u_next) {
             Ok(info) => info,
             Err(e) => {
@@ -465,7 +468,7 @@ impl Axis {
         };
         record.gain = info.gain;
         record.outcome = TrialOutcome::Learned;
-        let n = self.reference.len();
+        let n = self.law.reference().len();
         let noise = self.law.noise_std();
         let changed = self
             .stats
@@ -738,7 +741,7 @@ impl Axis {
         AxisStatus {
             id: self.id().to_string(),
             law: self.config.law.name().to_string(),
-            n: self.reference.len() as u32,
+            n: self.law.reference().len() as u32,
             iteration: self.current.iteration - 1,
             trials_done: s.trials_done,
             last_e_rms: s.last_e_rms,
@@ -777,7 +780,7 @@ impl Axis {
                 self.id()
             )));
         }
-        let n = self.reference.len();
+        let n = self.law.reference().len();
         check_samples("y", &report.y, n)?;
         if let Some(y_clean) = &report.y_clean {
             check_samples("y_clean", y_clean, n)?;
@@ -1209,7 +1212,7 @@ pub(crate) mod tests {
         );
         assert_eq!(record.outcome, TrialOutcome::Failed);
         assert_eq!((record.iteration, record.drive_status), (4, Some(0x8001)));
-        assert_eq!(record.e_rms, rms_error(&a.reference, &bad.y));
+        assert_eq!(record.e_rms, rms_error(a.law.reference(), &bad.y));
         assert_eq!((record.gain, record.clamp), (None, None));
         assert_eq!(a.law.save_state().unwrap(), law);
         assert_eq!(a.current().iteration, 5);
@@ -1271,7 +1274,7 @@ pub(crate) mod tests {
         let r1 = report(&a);
         learn(&mut a, &r1);
         let before = a.stored().unwrap();
-        let n = a.reference.len();
+        let n = a.law.reference().len();
         let good = DriveReport {
             timestamps: Some((0..n).map(|k| k as f64 * 1e-3).collect()),
             message: "m".repeat(MAX_DRIVE_MESSAGE_LEN),
@@ -1615,7 +1618,7 @@ pub(crate) mod tests {
         let law_before = a.law.save_state().unwrap();
         // A sensor that failed: y = 1e-7·r.
         let mut forged = report(&a);
-        forged.y = a.reference.iter().map(|v| 1e-7 * v).collect();
+        forged.y = a.law.reference().iter().map(|v| 1e-7 * v).collect();
         let Outcome::Accepted { record, event } = a.handle_report(&forged, 7).unwrap() else {
             panic!("the forged report was not accepted");
         };
@@ -1785,7 +1788,7 @@ pub(crate) mod tests {
             let r = strong_report(&a, 0.3);
             learn(&mut a, &r);
         }
-        let start = a.reference.clone();
+        let start = a.law.reference().to_vec();
         let gap = rms_error(&a.current().u, &start);
         assert!(gap > 0.5, "the input stayed near r: {gap}");
         let mut previous = a.current().u.clone();
@@ -1842,7 +1845,7 @@ pub(crate) mod tests {
         let dead = |a: &Axis| TrialReport {
             axis: a.id().into(),
             iteration: a.current().iteration,
-            y: a.reference.iter().map(|v| 1e-7 * v).collect(),
+            y: a.law.reference().iter().map(|v| 1e-7 * v).collect(),
             y_clean: None,
             drive: None,
         };

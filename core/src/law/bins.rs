@@ -2,6 +2,8 @@
 //! from trial to trial, input checks, the transform of y_i, the τ test, and turning the updated
 //! spectrum into u_{i+1}.
 
+use std::cell::RefCell;
+
 use ilc_proto::{GainSpec, GainSummary};
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
@@ -29,12 +31,15 @@ pub(crate) struct Bins {
     pub u: Vec<Complex64>,
     /// Y_i(k).
     pub y: Vec<Complex64>,
-    /// The inverse FFT consumes its input; U stays.
-    scratch: Vec<Complex64>,
     /// ρ_i(k) of the last step.
     pub gains: Vec<f64>,
     /// The last trial learned; 0 before the first.
     pub last_iteration: u64,
+}
+
+thread_local! {
+    /// See [`Bins::finish`].
+    static SPECTRUM_COPY: RefCell<Vec<Complex64>> = const { RefCell::new(Vec::new()) };
 }
 
 /// What a per-bin law carries besides its own sums: the last trial learned and U_i.
@@ -68,7 +73,7 @@ impl Bins {
             )));
         }
         let gain = Gain::from_spec(spec)?;
-        let mut spectrum = Spectrum::new(reference.len());
+        let spectrum = Spectrum::new(reference.len());
         let bins = spectrum.bins();
         let mut r = vec![Complex64::default(); bins];
         spectrum.forward(reference, &mut r)?;
@@ -86,7 +91,6 @@ impl Bins {
             tau_sq,
             r_active,
             y: vec![Complex64::default(); bins],
-            scratch: vec![Complex64::default(); bins],
             gains: vec![0.0; bins],
             last_iteration: 0,
         })
@@ -94,6 +98,10 @@ impl Bins {
 
     pub fn len(&self) -> usize {
         self.reference.len()
+    }
+
+    pub fn reference(&self) -> &[f64] {
+        &self.reference
     }
 
     /// Checks the trial and loads Y_i; returns the measured E_rms. Nothing is changed when the
@@ -123,8 +131,13 @@ impl Bins {
         u_next: &mut [f64],
     ) -> Result<StepInfo, Error> {
         self.u.iter_mut().for_each(flush_complex);
-        self.scratch.copy_from_slice(&self.u);
-        self.spectrum.inverse(&mut self.scratch, u_next)?;
+        // The inverse FFT consumes its input, and U stays: it works on a copy in a buffer of
+        // the thread's, not the axis's.
+        SPECTRUM_COPY.with_borrow_mut(|copy| {
+            copy.clear();
+            copy.extend_from_slice(&self.u);
+            self.spectrum.inverse(copy, u_next)
+        })?;
         self.last_iteration = iteration;
         Ok(StepInfo {
             e_rms,

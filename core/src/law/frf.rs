@@ -255,8 +255,8 @@ impl Law for FrfLaw {
         &self.bins.name
     }
 
-    fn len(&self) -> usize {
-        self.bins.len()
+    fn reference(&self) -> &[f64] {
+        self.bins.reference()
     }
 
     fn step(&mut self, y: &[f64], iteration: u64, u_next: &mut [f64]) -> Result<StepInfo, Error> {
@@ -712,7 +712,7 @@ mod tests {
         let mut u3 = vec![0.0; n];
         law.step(&circular_plant(&u2), 2, &mut u3).unwrap();
 
-        let mut spectrum = Spectrum::new(n);
+        let spectrum = Spectrum::new(n);
         let mut x = vec![Complex64::default(); spectrum.bins()];
         spectrum.forward(&u2, &mut x).unwrap();
         let (g, r5, v2) = (plant_response(5, n), n as f64 / 2.0, x[5]);

@@ -53,8 +53,8 @@ impl Law for InversionLaw {
         &self.bins.name
     }
 
-    fn len(&self) -> usize {
-        self.bins.len()
+    fn reference(&self) -> &[f64] {
+        self.bins.reference()
     }
 
     fn step(&mut self, y: &[f64], iteration: u64, u_next: &mut [f64]) -> Result<StepInfo, Error> {
@@ -222,7 +222,7 @@ mod tests {
         assert_eq!(gain.iteration_gain, 1.0);
         assert!(gain.min < 0.5 && gain.max == 1.0, "{gain:?}");
         let g = nl.bin_gains().unwrap();
-        let mut spectrum = super::super::spectrum::Spectrum::new(n);
+        let spectrum = super::super::spectrum::Spectrum::new(n);
         let mut yk = vec![Default::default(); spectrum.bins()];
         spectrum.forward(&y, &mut yk).unwrap();
         for (k, gk) in g.iter().enumerate() {

@@ -733,8 +733,8 @@ impl Law for LiftedLaw {
         &self.name
     }
 
-    fn len(&self) -> usize {
-        self.reference.len()
+    fn reference(&self) -> &[f64] {
+        &self.reference
     }
 
     fn step(&mut self, y: &[f64], iteration: u64, u_next: &mut [f64]) -> Result<StepInfo, Error> {

@@ -57,8 +57,13 @@ pub trait Law: Send {
     /// Name shown in status, tables and files.
     fn name(&self) -> &str;
 
+    /// The reference r the law tracks; the axis keeps no copy of its own.
+    fn reference(&self) -> &[f64];
+
     /// Samples per trial.
-    fn len(&self) -> usize;
+    fn len(&self) -> usize {
+        self.reference().len()
+    }
 
     /// Always false: a law tracks a reference of at least two samples.
     fn is_empty(&self) -> bool {

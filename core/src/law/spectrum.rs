@@ -1,5 +1,6 @@
 //! Real DFTs of one trial length, planned once and run on reused buffers.
 
+use std::cell::RefCell;
 use std::sync::{Arc, Mutex, OnceLock};
 
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
@@ -7,16 +8,32 @@ use rustfft::num_complex::Complex64;
 
 use crate::Error;
 
-/// Forward and inverse real FFTs of length `n`, with their scratch space.
+/// Forward and inverse real FFTs of length `n`.
 ///
 /// The forward transform is unnormalised, X(k) = Σ x(t)·e^{−2πjkt/n}; the inverse divides
 /// by `n`, so `inverse(forward(x)) == x`.
+///
+/// The plans are shared by the process and the working buffers by the thread (see
+/// [`BUFFERS`]), so an axis's transforms cost it nothing between its trials.
 pub struct Spectrum {
     n: usize,
     forward: Arc<dyn RealToComplex<f64>>,
     inverse: Arc<dyn ComplexToReal<f64>>,
+    scratch_len: usize,
+}
+
+/// The transforms' working buffers: the forward transform consumes a copy of its input, and
+/// both need FFT scratch. A thread runs one transform at a time, so one set per thread serves
+/// every axis it steps (a server with 1000 axes of 2000 samples held 32 MB of them, one set
+/// per axis). They grow to the longest trial the thread has seen.
+#[derive(Default)]
+struct Buffers {
     time: Vec<f64>,
     scratch: Vec<Complex64>,
+}
+
+thread_local! {
+    static BUFFERS: RefCell<Buffers> = RefCell::new(Buffers::default());
 }
 
 impl Spectrum {
@@ -36,10 +53,9 @@ impl Spectrum {
         let scratch_len = forward.get_scratch_len().max(inverse.get_scratch_len());
         Spectrum {
             n,
-            time: forward.make_input_vec(),
-            scratch: vec![Complex64::default(); scratch_len],
             forward,
             inverse,
+            scratch_len,
         }
     }
 
@@ -59,11 +75,15 @@ impl Spectrum {
     }
 
     /// X(k) for k = 0…n/2 of the real signal `x` into `out`.
-    pub fn forward(&mut self, x: &[f64], out: &mut [Complex64]) -> Result<(), Error> {
-        self.time.copy_from_slice(x);
-        self.forward
-            .process_with_scratch(&mut self.time, out, &mut self.scratch)
-            .map_err(Error::Fft)
+    pub fn forward(&self, x: &[f64], out: &mut [Complex64]) -> Result<(), Error> {
+        BUFFERS.with_borrow_mut(|b| {
+            b.time.clear();
+            b.time.extend_from_slice(x);
+            let scratch = at_least(&mut b.scratch, self.scratch_len);
+            self.forward
+                .process_with_scratch(&mut b.time, out, scratch)
+                .map_err(Error::Fft)
+        })
     }
 
     /// The real signal whose half spectrum is `spec`, into `out`. `spec` is used as scratch
@@ -71,19 +91,30 @@ impl Spectrum {
     ///
     /// The imaginary parts of the DC bin and (for even n) the Nyquist bin are dropped: a real
     /// signal has none, and rounding in an update must not break Hermitian symmetry.
-    pub fn inverse(&mut self, spec: &mut [Complex64], out: &mut [f64]) -> Result<(), Error> {
+    pub fn inverse(&self, spec: &mut [Complex64], out: &mut [f64]) -> Result<(), Error> {
         spec[0].im = 0.0;
         if self.n.is_multiple_of(2) {
             let last = spec.len() - 1;
             spec[last].im = 0.0;
         }
-        self.inverse
-            .process_with_scratch(spec, out, &mut self.scratch)
-            .map_err(Error::Fft)?;
+        BUFFERS.with_borrow_mut(|b| {
+            let scratch = at_least(&mut b.scratch, self.scratch_len);
+            self.inverse
+                .process_with_scratch(spec, out, scratch)
+                .map_err(Error::Fft)
+        })?;
         let scale = 1.0 / self.n as f64;
         out.iter_mut().for_each(|v| *v *= scale);
         Ok(())
     }
+}
+
+/// The first `len` values of `buffer`, grown to hold them.
+fn at_least(buffer: &mut Vec<Complex64>, len: usize) -> &mut [Complex64] {
+    if buffer.len() < len {
+        buffer.resize(len, Complex64::default());
+    }
+    &mut buffer[..len]
 }
 
 /// Weight of bin k in Parseval's sum over the half spectrum: 1 for DC and Nyquist, else 2.
@@ -108,7 +139,7 @@ mod tests {
     #[test]
     fn inverse_undoes_forward() {
         for n in [1, 2, 7, 2000, 2001] {
-            let mut s = Spectrum::new(n);
+            let s = Spectrum::new(n);
             let x = signal(n);
             let mut spec = vec![Complex64::default(); s.bins()];
             let mut back = vec![0.0; n];
@@ -123,7 +154,7 @@ mod tests {
     #[test]
     fn dc_bin_is_the_sum_and_parseval_holds() {
         let n = 2000;
-        let mut s = Spectrum::new(n);
+        let s = Spectrum::new(n);
         let x = signal(n);
         let mut spec = vec![Complex64::default(); s.bins()];
         s.forward(&x, &mut spec).unwrap();
@@ -142,7 +173,7 @@ mod tests {
     #[test]
     fn a_pure_tone_lands_in_its_bin() {
         let n = 64;
-        let mut s = Spectrum::new(n);
+        let s = Spectrum::new(n);
         let x: Vec<f64> = (0..n)
             .map(|t| (2.0 * std::f64::consts::PI * 5.0 * t as f64 / n as f64).cos())
             .collect();

@@ -166,7 +166,7 @@ pub fn axis(bytes: &[u8]) -> Result<StoredAxis, Error> {
     };
     let current = old.current;
     // Schema 0 recomputed U_i from u_i every trial; schema 1 keeps it, so it starts as DFT(u_i).
-    let mut spectrum = Spectrum::new(current.u.len());
+    let spectrum = Spectrum::new(current.u.len());
     let mut u_spectrum = vec![Default::default(); spectrum.bins()];
     spectrum.forward(&current.u, &mut u_spectrum)?;
     let u_pairs: Vec<(f64, f64)> = u_spectrum.iter().map(|c| (c.re, c.im)).collect();
