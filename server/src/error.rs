@@ -39,6 +39,9 @@ pub enum Error {
          server of a namespace its own `name`"
     )]
     NameTaken { name: String, namespace: String },
+    /// A liveliness query that did not complete: what it returned is not the whole picture.
+    #[error("the liveliness tokens under {key:?} could not all be read: {reason}")]
+    TokensUnread { key: String, reason: String },
     #[error("cannot create axis {axis:?}: the server holds its maximum of {max} axes (max_axes)")]
     TooManyAxes { axis: String, max: usize },
     #[error("cannot reset axis {axis:?}: it has its maximum of {max} runs")]
@@ -265,6 +268,7 @@ impl Error {
             Error::Link(_)
             | Error::ShuttingDown
             | Error::NameTaken { .. }
+            | Error::TokensUnread { .. }
             | Error::Metrics { .. } => ErrorCode::Internal,
             Error::Certs(_) | Error::CertGen { .. } => ErrorCode::InvalidConfig,
         }

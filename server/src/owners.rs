@@ -21,7 +21,9 @@
 //! 3. the winner starts serving, declares its owner token, then withdraws its claim.
 //!
 //! Two winners are impossible. From its claim on, a server holds a claim or an owner token
-//! without a gap, and it reads only while its claim is declared. Say A's winning read missed
+//! without a gap, and it reads only while its claim is declared. A read counts only when it
+//! completes: a liveliness query that timed out (Zenoh then sends a "Timeout" error reply
+//! after the replies that came) is read again, and past the deadline the claim fails. Say A's winning read missed
 //! B's tokens: it reached the holder of B's tokens before B's claim, so B's own winning
 //! read, sent after that claim, reached the holder of A's tokens after A's read left it,
 //! where A's claim or owner token already was: B cannot have won. Servers that start within
@@ -320,17 +322,27 @@ impl Owners {
         if remembered.is_empty() {
             return Ok((Vec::new(), axes.to_vec()));
         }
-        let alive: BTreeSet<String> = self
-            .tokens(&self.keys.server_tokens())
-            .await?
-            .iter()
-            .filter_map(|k| self.keys.server_of(k).map(str::to_string))
-            .collect();
-        let view = self.read().await?;
+        // A release needs evidence: where a read did not complete, nothing is released.
+        let alive: BTreeSet<String> = match self.tokens(&self.keys.server_tokens()).await {
+            Ok(keys) => Some(keys),
+            Err(e) => nothing_released(e)?,
+        }
+        .unwrap_or_default()
+        .iter()
+        .filter_map(|k| self.keys.server_of(k).map(str::to_string))
+        .collect();
+        let view = match self.read().await {
+            Ok(view) => Some(view),
+            Err(e) => nothing_released(e)?,
+        };
         let mut left = Vec::new();
         for (axis, owner) in remembered {
-            let others = view.get(&axis).cloned().unwrap_or_default();
-            let holds = others.owners.contains(&owner) || others.claims.contains(&owner);
+            let others = view
+                .as_ref()
+                .and_then(|v| v.get(&axis).cloned())
+                .unwrap_or_default();
+            let holds =
+                view.is_none() || others.owners.contains(&owner) || others.claims.contains(&owner);
             if !owner.is_empty() && alive.contains(&owner) && !holds {
                 tracing::info!(
                     axis,
@@ -369,7 +381,17 @@ impl Owners {
         let deadline = Instant::now() + self.timeout;
         let mut out = Vec::with_capacity(axes.len());
         while !pending.is_empty() {
-            let view = self.read().await?;
+            let view = match self.read().await {
+                Ok(view) => view,
+                // No evidence that nobody else claims: read again, and past the deadline
+                // give up (the claims are withdrawn as they drop).
+                Err(e @ Error::TokensUnread { .. }) if Instant::now() < deadline => {
+                    tracing::warn!("claiming {} axes: {e}; reading again", pending.len());
+                    tokio::time::sleep(POLL).await;
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
             let late = Instant::now() >= deadline;
             let mut done = Vec::new();
             for (axis, claim) in pending.iter_mut() {
@@ -620,6 +642,11 @@ impl Owners {
     }
 
     /// The keys of the liveliness tokens matching `key_expr`, once the query completes.
+    ///
+    /// A read that did not complete is an error, never a shorter list: Zenoh answers a query
+    /// that timed out (at this session, or at a router whose peer gave no final reply) with a
+    /// "Timeout" error reply after the replies that did come, and a claim that took such a
+    /// partial view for the whole could win an axis another server serves.
     async fn tokens(&self, key_expr: &str) -> Result<Vec<String>, Error> {
         let replies = self
             .session
@@ -629,14 +656,31 @@ impl Owners {
             .with(ilc_link::QuietUnbounded)
             .await
             .map_err(|e| zenoh_err(&format!("query liveliness {key_expr}"), e))?;
+        let unread = |reason: String| Error::TokensUnread {
+            key: key_expr.to_string(),
+            reason,
+        };
         let deadline = Instant::now() + self.timeout + Duration::from_millis(200);
         let mut keys = Vec::new();
-        while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
-            if let Ok(sample) = reply.result() {
-                keys.push(sample.key_expr().as_str().to_string());
+        loop {
+            match tokio::time::timeout_at(deadline, replies.recv_async()).await {
+                Ok(Ok(reply)) => match reply.result() {
+                    Ok(sample) => keys.push(sample.key_expr().as_str().to_string()),
+                    Err(e) => {
+                        let reason = e.payload().try_to_string().unwrap_or_default();
+                        return Err(unread(format!("an error reply: {reason:?}")));
+                    }
+                },
+                // Zenoh closes the channel once every replier has sent its final reply.
+                Ok(Err(_)) => return Ok(keys),
+                Err(_) => {
+                    return Err(unread(format!(
+                        "the query did not end within {:?}",
+                        self.timeout + Duration::from_millis(200)
+                    )))
+                }
             }
         }
-        Ok(keys)
     }
 
     /// Waits up to [`NAME_WAIT`] for another server of this name to go.
@@ -644,7 +688,16 @@ impl Owners {
         let key = self.keys.server_token(&self.name);
         let deadline = Instant::now() + NAME_WAIT;
         let mut warned = false;
-        while !self.tokens(&key).await?.is_empty() {
+        loop {
+            match self.tokens(&key).await {
+                Ok(keys) if keys.is_empty() => return Ok(()),
+                Ok(_) => {}
+                // Not known to be gone: read again until the deadline.
+                Err(e @ Error::TokensUnread { .. }) if Instant::now() < deadline => {
+                    tracing::warn!("checking this server's name: {e}; reading again");
+                }
+                Err(e) => return Err(e),
+            }
             if Instant::now() >= deadline {
                 return Err(Error::NameTaken {
                     name: self.name.clone(),
@@ -661,11 +714,21 @@ impl Owners {
             }
             tokio::time::sleep(Duration::from_millis(500)).await;
         }
-        Ok(())
     }
 
     fn lock(&self) -> MutexGuard<'_, State> {
         lock(&self.state)
+    }
+}
+
+/// `None` for a read of the tokens that did not complete, with a warning; other errors stay.
+fn nothing_released<T>(e: Error) -> Result<Option<T>, Error> {
+    match e {
+        Error::TokensUnread { .. } => {
+            tracing::warn!("{e}: the axes remembered as other servers' stay theirs");
+            Ok(None)
+        }
+        e => Err(e),
     }
 }
 
@@ -892,6 +955,29 @@ mod tests {
             })
             .collect();
         assert_eq!(ends, ["won fresh", "x refused for shard-b"]);
+    }
+
+    #[tokio::test(flavor = "multi_thread")]
+    async fn a_read_of_the_tokens_that_times_out_wins_nothing() {
+        // With no time to wait, Zenoh ends the liveliness query with a "Timeout" error reply,
+        // usually before the router's answer: a claim that took the replies before it for the
+        // whole view would see nobody and win an axis another server serves.
+        let r = router().await;
+        let (_lb, b) = server(&r, "shard-b").await;
+        assert_eq!(claim_after(&b, "x", Duration::ZERO).await, "shard-b");
+        let (_la, mut a) = server(&r, "shard-a").await;
+        Arc::get_mut(&mut a).expect("one handle").timeout = Duration::ZERO;
+        for _ in 0..5 {
+            match a.claim(&["x".to_string()]).await {
+                Err(Error::TokensUnread { reason, .. }) => assert!(!reason.is_empty()),
+                Ok(claimed) => match claimed.as_slice() {
+                    [Claimed::Refused { owner, .. }] => assert_eq!(owner, "shard-b"),
+                    _ => panic!("won an axis another server serves"),
+                },
+                Err(e) => panic!("{e}"),
+            }
+            assert!(a.defers("x"));
+        }
     }
 
     #[tokio::test(flavor = "multi_thread")]
