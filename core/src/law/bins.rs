@@ -29,7 +29,8 @@ pub(crate) struct Bins {
     /// U_i(k), the spectrum of the input the law proposed last (R before the first trial);
     /// updated in place into U_{i+1}(k) by the law.
     pub u: Vec<Complex64>,
-    /// Y_i(k).
+    /// Y_i(k) of the trial being learned, in a buffer the thread lends from
+    /// [`Bins::load`] to [`Bins::finish`]; empty between steps.
     pub y: Vec<Complex64>,
     /// ρ_i(k) of the last step.
     pub gains: Vec<f64>,
@@ -40,6 +41,9 @@ pub(crate) struct Bins {
 thread_local! {
     /// See [`Bins::finish`].
     static SPECTRUM_COPY: RefCell<Vec<Complex64>> = const { RefCell::new(Vec::new()) };
+    /// Y_i for the step in progress on this thread (see [`Bins::y`]): a thread steps one
+    /// axis at a time, so the axes need not each keep one between their trials.
+    static Y_BUFFER: RefCell<Vec<Complex64>> = const { RefCell::new(Vec::new()) };
 }
 
 /// What a per-bin law carries besides its own sums: the last trial learned and U_i.
@@ -90,7 +94,7 @@ impl Bins {
             r,
             tau_sq,
             r_active,
-            y: vec![Complex64::default(); bins],
+            y: Vec::new(),
             gains: vec![0.0; bins],
             last_iteration: 0,
         })
@@ -108,6 +112,10 @@ impl Bins {
     /// trial is refused, and nothing after this can fail, so a step either happens whole or not.
     pub fn load(&mut self, y: &[f64], iteration: u64, u_next: &[f64]) -> Result<f64, Error> {
         check_trial(y, u_next, self.len(), iteration, self.last_iteration)?;
+        if self.y.is_empty() {
+            self.y = Y_BUFFER.with_borrow_mut(std::mem::take);
+            self.y.resize(self.r.len(), Complex64::default());
+        }
         self.spectrum.forward(y, &mut self.y)?;
         Ok(rms_error(&self.reference, y))
     }
@@ -138,6 +146,7 @@ impl Bins {
             copy.extend_from_slice(&self.u);
             self.spectrum.inverse(copy, u_next)
         })?;
+        Y_BUFFER.with_borrow_mut(|buffer| *buffer = std::mem::take(&mut self.y));
         self.last_iteration = iteration;
         Ok(StepInfo {
             e_rms,
