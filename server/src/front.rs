@@ -19,6 +19,7 @@ use ilc_proto::{
 };
 use tokio::sync::watch;
 use tokio::task::{JoinHandle, JoinSet};
+use zenoh::bytes::ZBytes;
 use zenoh::query::Query;
 
 use crate::registry::Registry;
@@ -103,7 +104,7 @@ async fn trial_route(
 }
 
 /// Routes one trial-key query into its axis's queue, or refuses it from a task of its own.
-fn queue_trial(registry: &Registry, query: Query, rt: &tokio::runtime::Handle) {
+fn queue_trial(registry: &Registry, mut query: Query, rt: &tokio::runtime::Handle) {
     let keys = &registry.shared.keys;
     let key = query.key_expr().as_str().to_string();
     if keys.axis_of(&key).is_some_and(|axis| registry.defers(axis)) {
@@ -115,6 +116,12 @@ fn queue_trial(registry: &Registry, query: Query, rt: &tokio::runtime::Handle) {
         Ok(decoded) => decoded,
         Err(e) => return refuse(Error::Proto(e), query, Version::Current, rt),
     };
+    // The decoded message owns its samples. The payload is a slice of the 64 KiB buffer Zenoh
+    // received it in, which a queued query would otherwise keep until its trial is answered:
+    // with 1000 plants in flight that was the larger part of the server's memory.
+    if let Some(payload) = query.payload_mut() {
+        *payload = ZBytes::default();
+    }
     let routed = match msg {
         Message::TrialReport(report) => concrete_axis(keys, &key, &report.axis)
             .and_then(|axis| registry.get(axis))
