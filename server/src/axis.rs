@@ -450,6 +450,13 @@ impl Axis {
         &self.spare
     }
 
+    /// Frees the buffer of [`Axis::driven_input`] once what is stored of the trial is encoded:
+    /// a server of many axes would otherwise keep one per axis between trials (16 KB at
+    /// N = 2000), and the next step allocates its own.
+    pub fn release_driven_input(&mut self) {
+        self.spare = Vec::new();
+    }
+
     /// Learns from trial i (driven with `current.u`) and makes u_{i+1} the current input;
     /// returns the plant change the trial showed, if it did.
     fn learn(
@@ -533,7 +540,7 @@ impl Axis {
     }
 
     /// Accounts for trial `record` and makes `u_next` the input of the next trial; u_i's
-    /// buffer is kept to write u_{i+2} into.
+    /// buffer is kept as the driven input, and written u_{i+2} into unless it is released.
     fn advance(
         &mut self,
         record: &TrialRecord,

@@ -223,7 +223,7 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
                     .await;
                 axis = back;
                 let asked = (query, version);
-                let (record, event) = trial(&mut axis, &report, now, stepped, asked, &shared).await;
+                let (record, event) = trial(&mut axis, report, now, stepped, asked, &shared).await;
                 if let Some(record) = record {
                     publish(axis.id(), progress(&axis, record), &shared).await;
                 }
@@ -310,10 +310,12 @@ fn step(
     let outcome = axis.handle_report(report, now);
     let prepared = match &outcome {
         Ok(Outcome::Accepted { record, .. }) => {
-            Some(writes(axis, record, report, signals).and_then(|writes| {
+            let prepared = writes(axis, record, report, signals).and_then(|writes| {
                 let bytes = encode_next_input_as(axis.current(), version)?;
                 Ok((writes, bytes))
-            }))
+            });
+            axis.release_driven_input();
+            Some(prepared)
         }
         _ => None,
     };
@@ -325,7 +327,7 @@ fn step(
 /// conflict that was refused and counted), if it did.
 async fn trial(
     axis: &mut Axis,
-    report: &TrialReport,
+    report: TrialReport,
     now: u64,
     stepped: Stepped,
     (query, version): (Query, Version),
@@ -338,8 +340,10 @@ async fn trial(
     if let Ok(Outcome::Older { iteration }) = outcome {
         outcome = recorded_hash(shared, axis.id().to_string(), axis.run(), iteration)
             .await
-            .map(|recorded| axis.judge_resend(report, recorded));
+            .map(|recorded| axis.judge_resend(&report, recorded));
     }
+    // Learned from and encoded: the samples need not wait for the commit with the trial.
+    drop(report);
     let (record, event) = match outcome {
         Ok(Outcome::Current | Outcome::Older { .. }) => {
             reply(query, input_bytes(axis.current(), version));
