@@ -4,6 +4,7 @@
 //! ```text
 //! cargo bench -p ilc-server --bench network
 //! cargo bench -p ilc-server --bench network -- --samples 2000 --trials 100 --skip-memory
+//! cargo bench -p ilc-server --bench network -- --memory-only --mem-plants 100
 //! ```
 //!
 //! Prints: the trial round trip (plant report → next input) p50/p99 with immediate and
@@ -67,6 +68,9 @@ struct Args {
     mem_plants: Option<usize>,
     #[arg(long)]
     skip_memory: bool,
+    /// The memory run alone.
+    #[arg(long, conflicts_with = "skip_memory")]
+    memory_only: bool,
     /// Passed by `cargo bench`; ignored.
     #[arg(long, hide = true)]
     bench: bool,
@@ -100,10 +104,77 @@ async fn main() -> anyhow::Result<()> {
     );
     println!();
 
+    let stored_bytes = stored_bytes_per_trial(args.n)?;
+    if !args.memory_only {
+        latency_and_throughput(&args, scratch, stored_bytes).await?;
+    }
+    if !args.skip_memory {
+        let mem = memory::memory(&args, scratch).await?;
+        let plants = args.mem_plants.unwrap_or(args.mem_axes).min(args.mem_axes);
+        target_header("server resident memory (MB)");
+        figure_row(
+            &format!("{} axes loaded, before any trial (VmRSS)", args.mem_axes),
+            &format!("{:.0}", mem.loaded_rss_mb),
+        );
+        let measured = [
+            (
+                format!("after {} trials on every axis (VmRSS)", args.mem_trials),
+                mem.rss_mb,
+            ),
+            ("peak during the run (VmHWM)".to_string(), mem.hwm_mb),
+        ];
+        for (label, mb) in measured {
+            if args.mem_axes == 1000 && plants == 1000 {
+                let target = format!("< {RSS_MB_1000_AXES:.0}");
+                target_row(&label, &format!("{mb:.0}"), &target, mb < RSS_MB_1000_AXES);
+            } else {
+                figure_row(&label, &format!("{mb:.0}"));
+            }
+        }
+        figure_row(
+            &format!("trials/s of that run, {plants} plants at once"),
+            &format!("{:.0}", mem.rate),
+        );
+        println!(
+            "  server CPU {:.3} ms a trial, waiting for a CPU {:.3} ms",
+            mem.server_cpu_ms, mem.server_waiting_ms
+        );
+        println!(
+            "history of axis m0 served back: {} records; store file {:.0} MB",
+            mem.history_records, mem.store_mb
+        );
+        let ratio = mem.written_per_trial / stored_bytes as f64;
+        target_row(
+            &format!(
+                "written to disk a trial (/proc io: {:.1} KB) / its own {:.1} KB",
+                mem.written_per_trial / 1024.0,
+                stored_bytes as f64 / 1024.0
+            ),
+            &format!("{ratio:.2}"),
+            &format!("≤ {WRITTEN_OVER_STORED:.1}"),
+            ratio <= WRITTEN_OVER_STORED,
+        );
+    }
+    println!("load average at end {}", load_average());
+    Ok(())
+}
+
+fn name(d: Durability) -> &'static str {
+    match d {
+        Durability::Immediate => "immediate",
+        Durability::Relaxed => "relaxed",
+    }
+}
+
+/// Every part of the bench but the memory run.
+async fn latency_and_throughput(
+    args: &Args,
+    scratch: &Path,
+    stored_bytes: usize,
+) -> anyhow::Result<()> {
     let report_bytes = codec::encode(&report_of(&input_of(args.n), 0.9))?.len();
     let reply_bytes = codec::encode(&input_of(args.n).into())?.len();
-    let stored_bytes = stored_bytes_per_trial(args.n)?;
-    let l = round_trip::latencies(&args, scratch, report_bytes, reply_bytes, stored_bytes).await?;
+    let l = round_trip::latencies(args, scratch, report_bytes, reply_bytes, stored_bytes).await?;
 
     latency_header("latency (ms)");
     latency_row(
@@ -161,7 +232,7 @@ async fn main() -> anyhow::Result<()> {
             } else {
                 args.trials
             };
-            let t = throughput::throughput(&args, scratch, durability, axes, trials).await?;
+            let t = throughput::throughput(args, scratch, durability, axes, trials).await?;
             let label = format!(
                 "{axes} {} × {trials} trials, {}",
                 if axes == 1 { "axis" } else { "axes" },
@@ -183,60 +254,5 @@ async fn main() -> anyhow::Result<()> {
     }
     println!();
 
-    if !args.skip_memory {
-        let mem = memory::memory(&args, scratch).await?;
-        let plants = args.mem_plants.unwrap_or(args.mem_axes).min(args.mem_axes);
-        target_header("server resident memory (MB)");
-        figure_row(
-            &format!("{} axes loaded, before any trial (VmRSS)", args.mem_axes),
-            &format!("{:.0}", mem.loaded_rss_mb),
-        );
-        let measured = [
-            (
-                format!("after {} trials on every axis (VmRSS)", args.mem_trials),
-                mem.rss_mb,
-            ),
-            ("peak during the run (VmHWM)".to_string(), mem.hwm_mb),
-        ];
-        for (label, mb) in measured {
-            if args.mem_axes == 1000 && plants == 1000 {
-                let target = format!("< {RSS_MB_1000_AXES:.0}");
-                target_row(&label, &format!("{mb:.0}"), &target, mb < RSS_MB_1000_AXES);
-            } else {
-                figure_row(&label, &format!("{mb:.0}"));
-            }
-        }
-        figure_row(
-            &format!("trials/s of that run, {plants} plants at once"),
-            &format!("{:.0}", mem.rate),
-        );
-        println!(
-            "  server CPU {:.3} ms a trial, waiting for a CPU {:.3} ms",
-            mem.server_cpu_ms, mem.server_waiting_ms
-        );
-        println!(
-            "history of axis m0 served back: {} records; store file {:.0} MB",
-            mem.history_records, mem.store_mb
-        );
-        let ratio = mem.written_per_trial / stored_bytes as f64;
-        target_row(
-            &format!(
-                "written to disk a trial (/proc io: {:.1} KB) / its own {:.1} KB",
-                mem.written_per_trial / 1024.0,
-                stored_bytes as f64 / 1024.0
-            ),
-            &format!("{ratio:.2}"),
-            &format!("≤ {WRITTEN_OVER_STORED:.1}"),
-            ratio <= WRITTEN_OVER_STORED,
-        );
-    }
-    println!("load average at end {}", load_average());
     Ok(())
-}
-
-fn name(d: Durability) -> &'static str {
-    match d {
-        Durability::Immediate => "immediate",
-        Durability::Relaxed => "relaxed",
-    }
 }
