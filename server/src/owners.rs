@@ -23,13 +23,14 @@
 //! Two winners are impossible. From its claim on, a server holds a claim or an owner token
 //! without a gap, and it reads only while its claim is declared. A read counts only when it
 //! completes: a liveliness query that timed out (Zenoh then sends a "Timeout" error reply
-//! after the replies that came) is read again, and past the deadline the claim fails. Say A's winning read missed
-//! B's tokens: it reached the holder of B's tokens before B's claim, so B's own winning
-//! read, sent after that claim, reached the holder of A's tokens after A's read left it,
-//! where A's claim or owner token already was: B cannot have won. Servers that start within
-//! [`SETTLE`] of each other all see each other's claims, so the one whose name sorts first
-//! serves the axis, whoever was a millisecond earlier. A server that is still contested one
-//! link timeout after its claim refuses the axis, naming the other claimant.
+//! after the replies that came) is read again, and past the deadline the claim fails, as the
+//! server's start does. Say A's winning read missed B's tokens: it reached the holder of B's
+//! tokens before B's claim, so B's own winning read, sent after that claim, reached the holder
+//! of A's tokens after A's read left it, where A's claim or owner token already was: B cannot
+//! have won. Servers that start within [`SETTLE`] of each other all see each other's claims
+//! (less the time a token takes to reach the router), so the one whose name sorts first serves
+//! the axis, whoever was a millisecond earlier. A server that is still contested one link
+//! timeout after its claim refuses the axis, naming the other claimant.
 //!
 //! Through several routers a read may be answered from a router's copy of tokens declared at
 //! another. Two winners then need A's read to miss B's claim and B's read to miss A's claim
@@ -643,10 +644,10 @@ impl Owners {
 
     /// The keys of the liveliness tokens matching `key_expr`, once the query completes.
     ///
-    /// A read that did not complete is an error, never a shorter list: Zenoh answers a query
-    /// that timed out (at this session, or at a router whose peer gave no final reply) with a
-    /// "Timeout" error reply after the replies that did come, and a claim that took such a
-    /// partial view for the whole could win an axis another server serves.
+    /// A read that did not complete is an error, never a shorter list: Zenoh ends a query
+    /// that timed out with a "Timeout" error reply after the replies that did come, and a
+    /// claim that took such a partial view for the whole could win an axis another server
+    /// serves.
     async fn tokens(&self, key_expr: &str) -> Result<Vec<String>, Error> {
         let replies = self
             .session
