@@ -302,6 +302,19 @@ async fn replies_from_a_peer_without_the_owner_token_are_never_driven() {
     )
     .await;
     let link = plant_link_to(&[&stranger.endpoint, &server.endpoint]).await;
+    // The link's second connection and the stranger's queryable arrive in their own time
+    // (the first trial could miss them on a loaded machine): ask until the stranger answers.
+    let asked = || stranger.received.lock().unwrap().len();
+    let probe = Message::from(ilc_proto::InputRequest { axis: "x".into() });
+    for _ in 0..100 {
+        if asked() > 0 {
+            break;
+        }
+        let _ = link.request_all(&link.keys().trial("x"), &probe).await;
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let asked_before = asked();
+    assert!(asked_before > 0, "the stranger is never reached");
     let drive = Recorder::default();
     let summary = run_axis(&link, "x", drive.clone(), &options(4))
         .await
@@ -317,7 +330,7 @@ async fn replies_from_a_peer_without_the_owner_token_are_never_driven() {
         assert_eq!(*u, owners.u, "trial {i} was not the owner's input");
     }
     assert!(
-        stranger.received.lock().unwrap().len() >= 5,
+        asked() - asked_before >= 5,
         "the stranger was asked every time"
     );
 }
