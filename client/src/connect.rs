@@ -1,9 +1,7 @@
 //! Opening the link and checking that a server is there, so that every command fails fast
 //! and names the endpoint when nobody answers.
 
-use std::time::Duration;
-
-use ilc_link::{Link, LinkArgs, LinkConfig, QuietFifo};
+use ilc_link::{Link, LinkArgs, LinkConfig};
 use ilc_proto::Message;
 
 use crate::Error;
@@ -56,24 +54,7 @@ pub async fn require_named_server(link: &Link, name: &str) -> Result<(), Error> 
 
 /// Whether a liveliness token matching `key` is visible.
 async fn visible(link: &Link, key: &str) -> Result<bool, Error> {
-    let timeout = link.config().timeout;
-    let replies = link
-        .session()
-        .liveliness()
-        .get(key)
-        .timeout(timeout)
-        // The first server found is enough; replies from any other go nowhere.
-        .with(QuietFifo)
-        .await
-        .map_err(|e| ilc_link::Error::zenoh(format!("query liveliness {key}"), e))?;
-    // The channel closes when the query completes; a grace bounds the wait regardless.
-    let deadline = tokio::time::Instant::now() + timeout + Duration::from_millis(200);
-    while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
-        if reply.result().is_ok() {
-            return Ok(true);
-        }
-    }
-    Ok(false)
+    Ok(ilc_link::tokens::any(link.session(), key, link.config().timeout).await?)
 }
 
 /// One request whose reply must be `T` (an `ErrorReply` is already [`ilc_link::Error::Refused`]).
@@ -94,6 +75,8 @@ where
 
 #[cfg(test)]
 mod tests {
+    use std::time::Duration;
+
     use super::*;
 
     /// A port nobody listens on: bound, read back, released.

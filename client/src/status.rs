@@ -8,7 +8,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use ilc_link::{Link, QuietFifo};
+use ilc_link::Link;
 use ilc_proto::{AxisStatus, HoldReason, Keys, Message, Ownership, StatusRequest};
 
 use crate::connect::{self, require_server};
@@ -179,23 +179,12 @@ fn statuses(replies: Vec<Message>) -> Result<Vec<AxisStatus>, Error> {
 
 /// The keys of the liveliness tokens matching `key_expr`.
 async fn liveliness(link: &Link, key_expr: &str) -> Result<Vec<String>, Error> {
-    let timeout = link.config().timeout;
-    let replies = link
-        .session()
-        .liveliness()
-        .get(key_expr)
-        .timeout(timeout)
-        .with(QuietFifo)
-        .await
-        .map_err(|e| ilc_link::Error::zenoh(format!("query liveliness {key_expr}"), e))?;
-    let deadline = tokio::time::Instant::now() + timeout + std::time::Duration::from_millis(200);
-    let mut keys = Vec::new();
-    while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
-        if let Ok(sample) = reply.result() {
-            keys.push(sample.key_expr().as_str().to_string());
-        }
+    let read = ilc_link::tokens::read(link.session(), key_expr, link.config().timeout).await?;
+    // The table shows what was seen; a query that did not finish is told in the log.
+    if let Some(why) = read.unfinished {
+        tracing::warn!("the tokens under {key_expr} may be incomplete: {why}");
     }
-    Ok(keys)
+    Ok(read.keys)
 }
 
 /// The status table; `now_ms` makes the "last seen" column relative.

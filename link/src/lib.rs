@@ -15,6 +15,7 @@ pub mod pipe;
 mod reach;
 pub mod security;
 pub mod shutdown;
+pub mod tokens;
 pub mod transport;
 
 pub use args::{parse_cfg, undescribed, LinkArgs};

@@ -14,6 +14,7 @@ use crate::config::{Exposure, LinkConfig, Mode};
 use crate::error::{Error, Unanswered};
 use crate::handler::QuietFifo;
 use crate::owner::Owners;
+use crate::tokens;
 
 /// Grace on top of Zenoh's own query timeout before we give up on the reply channel.
 const CHANNEL_GRACE: Duration = Duration::from_millis(200);
@@ -236,24 +237,13 @@ impl Link {
 
     /// The owner tokens of `axis` visible now; none if the liveliness query fails.
     async fn owners_now(&self, axis: &str) -> Owners {
-        let Ok(replies) = self
-            .session
-            .liveliness()
-            .get(self.keys.owners_of(axis))
-            .timeout(self.config.timeout.min(SERVER_CHECK))
-            .with(QuietFifo)
-            .await
+        let timeout = self.config.timeout.min(SERVER_CHECK);
+        // What a query that did not finish saw is still the best view there is.
+        let Ok(read) = tokens::read(&self.session, &self.keys.owners_of(axis), timeout).await
         else {
             return Owners::default();
         };
-        let deadline = tokio::time::Instant::now() + SERVER_CHECK + CHANNEL_GRACE;
-        let mut token_keys = Vec::new();
-        while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
-            if let Ok(sample) = reply.result() {
-                token_keys.push(sample.key_expr().as_str().to_string());
-            }
-        }
-        Owners::from_keys(&self.keys, axis, token_keys.iter().map(String::as_str))
+        Owners::from_keys(&self.keys, axis, read.keys.iter().map(String::as_str))
     }
 
     /// Sends `msg` to every queryable matching `key` (a wildcard status key, say) and decodes
@@ -306,27 +296,14 @@ impl Link {
     /// others say nothing about an axis one of them serves, so only its owner's token tells
     /// a denial from a server that is down.
     async fn server_visible(&self, key: &str) -> bool {
-        let tokens = match self.keys.axis_of(key) {
+        let wanted = match self.keys.axis_of(key) {
             Some(axis) => self.keys.owners_of(axis),
             None => self.keys.server_tokens(),
         };
-        let Ok(replies) = self
-            .session
-            .liveliness()
-            .get(tokens)
-            .timeout(self.config.timeout.min(SERVER_CHECK))
-            .with(QuietFifo)
+        let timeout = self.config.timeout.min(SERVER_CHECK);
+        tokens::any(&self.session, &wanted, timeout)
             .await
-        else {
-            return false;
-        };
-        let deadline = tokio::time::Instant::now() + SERVER_CHECK + CHANNEL_GRACE;
-        while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
-            if reply.result().is_ok() {
-                return true;
-            }
-        }
-        false
+            .unwrap_or(false)
     }
 
     fn timed_out(&self) -> Unanswered {

@@ -241,3 +241,71 @@ async fn a_cfg_setting_reaches_the_session() {
     let reply = client.request(&client.keys().trial("b"), &msg).await;
     assert!(matches!(reply, Ok(Message::NextInput(n)) if n.iteration == 7));
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_token_read_is_whole_when_its_query_ends_and_says_so_when_it_times_out() {
+    use ilc_link::tokens;
+    let server = Link::open(short(LinkConfig::listener("tcp/127.0.0.1:0")))
+        .await
+        .unwrap();
+    let _a = server
+        .session()
+        .liveliness()
+        .declare_token(server.keys().server_token("a"))
+        .await
+        .unwrap();
+    let _b = server
+        .session()
+        .liveliness()
+        .declare_token(server.keys().server_token("b"))
+        .await
+        .unwrap();
+    let client = Link::open(short(LinkConfig::client(server.locators()[0].clone())))
+        .await
+        .unwrap();
+    let session = client.session();
+    let all = client.keys().server_tokens();
+
+    // The tokens reach the client with its session; read until both are there.
+    let mut read = tokens::read(session, &all, Duration::from_secs(2))
+        .await
+        .unwrap();
+    for _ in 0..20 {
+        if read.keys.len() == 2 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        read = tokens::read(session, &all, Duration::from_secs(2))
+            .await
+            .unwrap();
+    }
+    read.keys.sort();
+    assert_eq!(
+        read,
+        tokens::Tokens {
+            keys: vec![
+                client.keys().server_token("a"),
+                client.keys().server_token("b")
+            ],
+            unfinished: None,
+        }
+    );
+    assert!(tokens::any(
+        session,
+        &client.keys().server_token("a"),
+        Duration::from_secs(2)
+    )
+    .await
+    .unwrap());
+    assert!(!tokens::any(
+        session,
+        &client.keys().server_token("c"),
+        Duration::from_secs(1)
+    )
+    .await
+    .unwrap());
+
+    // A query given no time at all ends on Zenoh's timeout: unfinished, never a whole list.
+    let cut = tokens::read(session, &all, Duration::ZERO).await.unwrap();
+    assert!(cut.unfinished.is_some(), "{cut:?}");
+}

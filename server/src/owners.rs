@@ -649,38 +649,13 @@ impl Owners {
     /// claim that took such a partial view for the whole could win an axis another server
     /// serves.
     async fn tokens(&self, key_expr: &str) -> Result<Vec<String>, Error> {
-        let replies = self
-            .session
-            .liveliness()
-            .get(key_expr)
-            .timeout(self.timeout)
-            .with(ilc_link::QuietUnbounded)
-            .await
-            .map_err(|e| zenoh_err(&format!("query liveliness {key_expr}"), e))?;
-        let unread = |reason: String| Error::TokensUnread {
-            key: key_expr.to_string(),
-            reason,
-        };
-        let deadline = Instant::now() + self.timeout + Duration::from_millis(200);
-        let mut keys = Vec::new();
-        loop {
-            match tokio::time::timeout_at(deadline, replies.recv_async()).await {
-                Ok(Ok(reply)) => match reply.result() {
-                    Ok(sample) => keys.push(sample.key_expr().as_str().to_string()),
-                    Err(e) => {
-                        let reason = e.payload().try_to_string().unwrap_or_default();
-                        return Err(unread(format!("an error reply: {reason:?}")));
-                    }
-                },
-                // Zenoh closes the channel once every replier has sent its final reply.
-                Ok(Err(_)) => return Ok(keys),
-                Err(_) => {
-                    return Err(unread(format!(
-                        "the query did not end within {:?}",
-                        self.timeout + Duration::from_millis(200)
-                    )))
-                }
-            }
+        let read = ilc_link::tokens::read(&self.session, key_expr, self.timeout).await?;
+        match read.unfinished {
+            None => Ok(read.keys),
+            Some(reason) => Err(Error::TokensUnread {
+                key: key_expr.to_string(),
+                reason,
+            }),
         }
     }
 
