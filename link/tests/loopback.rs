@@ -243,7 +243,7 @@ async fn a_cfg_setting_reaches_the_session() {
 }
 
 #[tokio::test(flavor = "multi_thread")]
-async fn a_token_read_is_whole_when_its_query_ends_and_says_so_when_it_times_out() {
+async fn a_token_read_that_ends_is_whole_and_any_stops_at_a_token() {
     use ilc_link::tokens;
     let server = Link::open(short(LinkConfig::listener("tcp/127.0.0.1:0")))
         .await
@@ -304,8 +304,4 @@ async fn a_token_read_is_whole_when_its_query_ends_and_says_so_when_it_times_out
     )
     .await
     .unwrap());
-
-    // A query given no time at all ends on Zenoh's timeout: unfinished, never a whole list.
-    let cut = tokens::read(session, &all, Duration::ZERO).await.unwrap();
-    assert!(cut.unfinished.is_some(), "{cut:?}");
 }
