@@ -1,5 +1,6 @@
 //! One tokio task per axis owns its [`Axis`]: requests for one axis are handled in order,
-//! requests for different axes never wait on each other.
+//! requests for different axes never wait on each other, except that a trial waits for its
+//! share of the bytes that may wait for commits at once ([`crate::in_flight`]).
 //!
 //! The trial path has two hand-offs. The query arrives on Zenoh's thread and goes straight into
 //! this axis's queue (one); the task learns, inline when the step is cheap (tens of µs) and on
@@ -22,6 +23,7 @@ use tokio::task::JoinHandle;
 use zenoh::query::Query;
 
 use crate::axis::{Axis, Outcome};
+use crate::blocking::off_worker;
 use crate::clock::unix_ms;
 use crate::committer::{Committer, Reply};
 use crate::learning::LearningPool;
@@ -71,6 +73,8 @@ pub struct Shared {
     pub disk: crate::disk::Shared,
     /// What the metrics endpoint counts ([`crate::metrics`]).
     pub counters: crate::metrics::Counters,
+    /// The bound on trials waiting for their commit ([`crate::in_flight`]).
+    pub in_flight: crate::in_flight::InFlight,
 }
 
 /// Talks to one axis task; cheap to clone. The task ends when every handle is dropped.
@@ -208,9 +212,11 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
         // Replies go to queries that may have timed out; a closed channel is no error.
         match command {
             Command::Trial(report, query, version) => {
+                let samples = axis.current().u.len();
+                // Held until the trial is answered: what it encodes waits for the commit.
+                let _share = shared.in_flight.enter(samples).await;
                 let now = unix_ms();
                 shared.presence.report(axis.id(), now);
-                let samples = axis.current().u.len();
                 // Without signals there is nothing to prune.
                 let signals = shared
                     .keep_signals
@@ -395,7 +401,7 @@ async fn trial(
         iteration = record.iteration,
         "trial not stored: {e}"
     );
-    back_to_stored(axis, shared);
+    back_to_stored(axis, shared).await;
     if let Some(query) = query {
         reply(query, error_bytes(&e, version));
     }
@@ -411,10 +417,11 @@ async fn recorded_hash(
     iteration: u64,
 ) -> Result<Option<u64>, Error> {
     let store = shared.store.clone();
-    tokio::task::spawn_blocking(move || store.history(&id, run, iteration, Some(iteration)))
-        .await
-        .map_err(|e| Error::Storage(format!("history read panicked: {e}")))?
-        .map(|records| records.first().and_then(|r| r.y_hash))
+    off_worker("the history read", move || {
+        store.history(&id, run, iteration, Some(iteration))
+    })
+    .await
+    .map(|records| records.first().and_then(|r| r.y_hash))
 }
 
 /// A conflicting report: the count is stored, then the plant is told `conflict`. If storing
@@ -458,7 +465,7 @@ async fn conflict(
         axis = axis.id(),
         "conflict at trial {trial} not stored: {e}"
     );
-    back_to_stored(axis, shared);
+    back_to_stored(axis, shared).await;
     if let Some(query) = query {
         reply(query, error_bytes(&e, version));
     }
@@ -504,12 +511,14 @@ fn writes(
 
 /// After a failed commit the axis is ahead of the store: take the stored state again. If the
 /// store cannot even be read, the axis stays as it is and the next commit tells.
-fn back_to_stored(axis: &mut Axis, shared: &Shared) {
-    let restored = shared
-        .store
-        .axis(axis.id())
-        .and_then(|stored| stored.ok_or_else(|| Error::UnknownAxis(axis.id().to_string())))
-        .and_then(|stored| Axis::restore(&stored));
+async fn back_to_stored(axis: &mut Axis, shared: &Shared) {
+    let store = shared.store.clone();
+    let id = axis.id().to_string();
+    let restored = off_worker("going back to the stored state", move || {
+        let stored = store.axis(&id)?.ok_or(Error::UnknownAxis(id))?;
+        Axis::restore(&stored)
+    })
+    .await;
     match restored {
         Ok(stored) => *axis = stored,
         Err(e) => tracing::error!(axis = axis.id(), "cannot go back to the stored state: {e}"),
@@ -610,7 +619,7 @@ async fn set_limits(
         stored: axis.stored()?,
     };
     if let Err(e) = shared.committer.commit(vec![write]).await {
-        back_to_stored(axis, shared);
+        back_to_stored(axis, shared).await;
         return Err(e);
     }
     tracing::warn!(
@@ -658,7 +667,7 @@ async fn change_hold(
         stored: axis.stored()?,
     };
     if let Err(e) = shared.committer.commit(vec![write]).await {
-        back_to_stored(axis, shared);
+        back_to_stored(axis, shared).await;
         return Err(e);
     }
     // An operator's own hold or resume: news, not a fault (a guard's hold is a warning).

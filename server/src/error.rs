@@ -204,6 +204,13 @@ pub enum Error {
     },
     #[error("the server is shutting down")]
     ShuttingDown,
+    /// Blocking work ([`crate::blocking::off_worker`]) that panicked; `what` names it.
+    #[error("{what} panicked")]
+    Panicked {
+        what: &'static str,
+        #[source]
+        source: tokio::task::JoinError,
+    },
 }
 
 impl Error {
@@ -266,6 +273,7 @@ impl Error {
             Error::OutOfService { .. } => ErrorCode::OutOfService,
             Error::Batch(e) => e.code(),
             Error::Link(_)
+            | Error::Panicked { .. }
             | Error::ShuttingDown
             | Error::NameTaken { .. }
             | Error::TokensUnread { .. }

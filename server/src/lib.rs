@@ -5,12 +5,14 @@ mod error;
 
 pub mod axis;
 mod axis_task;
+mod blocking;
 pub mod certs;
 mod clock;
 pub mod committer;
 pub mod config;
 pub mod disk;
 mod front;
+mod in_flight;
 mod learning;
 pub mod metrics;
 mod owners;

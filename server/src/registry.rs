@@ -19,6 +19,7 @@ use tokio::task::JoinHandle;
 
 use crate::axis::Axis;
 use crate::axis_task::{AxisHandle, Shared};
+use crate::blocking::off_worker;
 use crate::owners::{Claimed, Owners};
 use crate::store::Write;
 use crate::Error;
@@ -180,15 +181,14 @@ impl Registry {
             });
         }
         let store = self.shared.store.clone();
-        let axis = tokio::task::spawn_blocking(move || {
+        let axis = off_worker("axis creation", move || {
             let run = next_run(&store, &config.id)?;
             match initial_input {
                 Some(u) => Axis::create_with_input(config, run, u),
                 None => Axis::create_in_run(config, run),
             }
         })
-        .await
-        .map_err(|e| Error::Storage(format!("axis creation panicked: {e}")))??;
+        .await?;
         let claim = self.owners.claim(&[axis.id().to_string()]).await?;
         let won = match claim.into_iter().next() {
             Some(Claimed::Won(won)) => won,
@@ -241,20 +241,17 @@ impl Registry {
     /// The archived runs of an axis as stored.
     async fn archived_runs(&self, axis: String) -> Result<Vec<RunSummary>, Error> {
         let store = self.shared.store.clone();
-        tokio::task::spawn_blocking(move || store.runs(&axis))
-            .await
-            .map_err(|e| Error::Storage(format!("runs read panicked: {e}")))?
+        off_worker("the runs read", move || store.runs(&axis)).await
     }
 
     /// Trials of the run in progress, or of the archived run the request names.
     pub async fn history(&self, request: HistoryRequest) -> Result<Vec<TrialRecord>, Error> {
         let run = self.run_of(&request.axis, request.run).await?;
         let store = self.shared.store.clone();
-        tokio::task::spawn_blocking(move || {
+        off_worker("the history read", move || {
             store.history(&request.axis, run, request.from, request.to)
         })
         .await
-        .map_err(|e| Error::Storage(format!("history read panicked: {e}")))?
     }
 
     /// Run `run` of `axis` (`None`: the run in progress), if the axis has it. A removed axis
@@ -316,7 +313,7 @@ impl Registry {
         let config = self.get(&axis)?.config().await?;
         let store = self.shared.store.clone();
         let id = axis.clone();
-        let (stored, recorded) = tokio::task::spawn_blocking(move || {
+        let (stored, recorded) = off_worker("the signals read", move || {
             let stored = store.signals(&id, run, iteration)?;
             let recorded = match stored {
                 Some(_) => true,
@@ -324,10 +321,9 @@ impl Registry {
                     .history(&id, run, iteration, Some(iteration))?
                     .is_empty(),
             };
-            Ok::<_, Error>((stored, recorded))
+            Ok((stored, recorded))
         })
-        .await
-        .map_err(|e| Error::Storage(format!("signals read panicked: {e}")))??;
+        .await?;
         let Some(stored) = stored else {
             return Err(no_signals(if recorded {
                 "the trial was recorded without them (before this server kept signals, or \
@@ -398,19 +394,20 @@ impl Registry {
         let store = self.shared.store.clone();
         let configured = self.configured.iter().find(|c| c.id == axis).cloned();
         let id = axis.clone();
-        let loaded = tokio::task::spawn_blocking(move || match store.axis(&id) {
-            Ok(Some(stored)) => Ok(Loaded::Stored(Axis::restore(&stored))),
-            Err(e) => Ok(Loaded::Stored(Err(e))),
-            Ok(None) => match configured {
-                Some(config) => Axis::create(config).map(Loaded::Created),
-                None => Err(Error::InvalidAxis(format!(
-                    "cannot take axis {id:?}: this server has it neither in its store nor in \
+        let loaded = off_worker("loading a handed-over axis", move || {
+            match store.axis(&id) {
+                Ok(Some(stored)) => Ok(Loaded::Stored(Axis::restore(&stored))),
+                Err(e) => Ok(Loaded::Stored(Err(e))),
+                Ok(None) => match configured {
+                    Some(config) => Axis::create(config).map(Loaded::Created),
+                    None => Err(Error::InvalidAxis(format!(
+                        "cannot take axis {id:?}: this server has it neither in its store nor in \
                      its file"
-                ))),
-            },
+                    ))),
+                },
+            }
         })
-        .await
-        .map_err(|e| Error::Storage(format!("loading a handed-over axis panicked: {e}")))??;
+        .await?;
         let won = match self.owners.claim(std::slice::from_ref(&axis)).await?.pop() {
             Some(Claimed::Won(won)) => won,
             Some(Claimed::Refused {

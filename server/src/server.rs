@@ -13,6 +13,7 @@ use tokio::task::JoinHandle;
 
 use crate::axis::Axis;
 use crate::axis_task::Shared;
+use crate::blocking::off_worker;
 use crate::committer::Committer;
 use crate::config::ServerConfig;
 use crate::error::zenoh_err;
@@ -46,9 +47,7 @@ impl Server {
     /// other server takes it for one that released its axes.
     pub async fn start(config: ServerConfig) -> Result<Server, Error> {
         let dir = config.state_dir.clone();
-        let store = tokio::task::spawn_blocking(move || Store::open(&dir))
-            .await
-            .map_err(|e| Error::Storage(format!("opening the store panicked: {e}")))??;
+        let store = off_worker("opening the store", move || Store::open(&dir)).await?;
         let store = Arc::new(store);
         let store_path = store.path().to_path_buf();
         let disk: crate::disk::Shared =
@@ -56,9 +55,7 @@ impl Server {
         let loaded = load_axes(&store, &config).await?;
         let remembered = {
             let store = store.clone();
-            tokio::task::spawn_blocking(move || store.owners())
-                .await
-                .map_err(|e| Error::Storage(format!("reading the owners panicked: {e}")))??
+            off_worker("reading the owners", move || store.owners()).await?
         };
         let listener = match config.metrics_listen {
             Some(addr) => Some(crate::metrics::bind(addr).await?),
@@ -95,6 +92,7 @@ impl Server {
             learning: LearningPool::for_cores(),
             disk: disk.clone(),
             counters: counters.clone(),
+            in_flight: Default::default(),
         };
         let registry = Arc::new(Registry::new(
             shared,
@@ -230,10 +228,12 @@ impl Server {
         // The axis tasks are gone; dropping the last registry drops the last committer handle.
         drop(self.registry);
         let thread = self.committer_thread;
-        tokio::task::spawn_blocking(move || thread.join())
-            .await
-            .map_err(|e| Error::Storage(e.to_string()))?
-            .map_err(|_| Error::Storage("the committer thread panicked".into()))?;
+        off_worker("joining the committer thread", move || {
+            thread
+                .join()
+                .map_err(|_| Error::Storage("the committer thread panicked".into()))
+        })
+        .await?;
         self.presence_task.abort();
         self.token
             .undeclare()
@@ -266,7 +266,7 @@ struct Loaded {
 async fn load_axes(store: &Arc<Store>, config: &ServerConfig) -> Result<Loaded, Error> {
     let store = store.clone();
     let configured = config.axes.clone();
-    tokio::task::spawn_blocking(move || {
+    off_worker("loading axes", move || {
         if store.recovery().repaired {
             check_repaired(&store)?;
         }
@@ -306,7 +306,6 @@ async fn load_axes(store: &Arc<Store>, config: &ServerConfig) -> Result<Loaded, 
         })
     })
     .await
-    .map_err(|e| Error::Storage(format!("loading axes panicked: {e}")))?
 }
 
 /// Gives a stored axis the limits and guard its `[[axis]]` table has, if they differ, and says
