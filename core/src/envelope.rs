@@ -443,7 +443,7 @@ impl Envelope {
             if let Err(v) = self.check(prev, None) {
                 return Err(Error::InfeasiblePrevious(v));
             }
-            crate::law::check_len("input", u, prev.len())?;
+            crate::samples::check_len("input", u, prev.len())?;
         }
         self.proposal.clear();
         self.proposal.extend_from_slice(u);

@@ -18,10 +18,11 @@ pub mod law;
 pub mod metrics;
 pub mod plant;
 pub mod reference;
+pub mod samples;
 pub mod text;
 pub mod trial_loop;
 
 pub use envelope::Envelope;
 pub use error::Error;
-pub use metrics::rms_error;
+pub use samples::rms_error;
 pub use trial_loop::{run, run_changing, run_with, Run, RunOptions};

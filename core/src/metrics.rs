@@ -13,13 +13,8 @@
 
 use ilc_proto::StageBounds;
 
-use crate::trial_loop::Run;
-
-/// RMS over a trial of r − y: the E_rms every layer reports (law, server, offline runs).
-pub fn rms_error(r: &[f64], y: &[f64]) -> f64 {
-    let sq: f64 = r.iter().zip(y).map(|(r, y)| (r - y) * (r - y)).sum();
-    (sq / r.len() as f64).sqrt()
-}
+pub use crate::samples::rms_error;
+use crate::samples::{check_finite, check_len};
 
 /// The error spectrum of one trial (module docs): `(f_k in Hz, a_k)` for k = 0…N/2.
 pub fn error_spectrum(
@@ -28,7 +23,7 @@ pub fn error_spectrum(
     sample_period: f64,
 ) -> Result<Vec<(f64, f64)>, crate::Error> {
     let n = r.len();
-    crate::law::check_len("y", y, n)?;
+    check_len("y", y, n)?;
     if n == 0 || !(sample_period.is_finite() && sample_period > 0.0) {
         return Err(crate::Error::InvalidReference(format!(
             "an error spectrum needs samples and a sample period > 0 (got {n} samples, T = \
@@ -36,7 +31,7 @@ pub fn error_spectrum(
         )));
     }
     let e: Vec<f64> = r.iter().zip(y).map(|(r, y)| r - y).collect();
-    crate::law::check_finite("e", &e)?;
+    check_finite("e", &e)?;
     let spectrum = crate::law::spectrum::Spectrum::new(n);
     let mut bins = vec![rustfft::num_complex::Complex64::default(); spectrum.bins()];
     spectrum.forward(&e, &mut bins)?;
@@ -69,12 +64,13 @@ pub fn stage_mean(e_rms: &[f64], (from, to): (u64, u64)) -> f64 {
 }
 
 impl Mrms {
-    pub fn of(run: &Run, stages: &StageBounds) -> Self {
+    /// The stage means of a run's measured and noise-free E_rms, trial by trial.
+    pub fn of(e_rms: &[f64], e_rms_noise_free: &[f64], stages: &StageBounds) -> Self {
         Mrms {
-            e1: stage_mean(&run.e_rms, stages.e1),
-            e2: stage_mean(&run.e_rms, stages.e2),
-            e3: stage_mean(&run.e_rms, stages.e3),
-            e3_noise_free: stage_mean(&run.e_rms_noise_free, stages.e3),
+            e1: stage_mean(e_rms, stages.e1),
+            e2: stage_mean(e_rms, stages.e2),
+            e3: stage_mean(e_rms, stages.e3),
+            e3_noise_free: stage_mean(e_rms_noise_free, stages.e3),
         }
     }
 
@@ -186,19 +182,13 @@ mod tests {
         assert_eq!(stage_mean(&e, (1, 2)), 1.5);
         assert_eq!(stage_mean(&e, (3, 10)), 6.5);
         assert_eq!(stage_mean(&e, (10, 10)), 10.0);
-        let run = Run {
-            e_rms: e.clone(),
-            e_rms_noise_free: e.iter().map(|v| v / 10.0).collect(),
-            gains: None,
-            clamps: Default::default(),
-            restarts: Vec::new(),
-        };
+        let noise_free: Vec<f64> = e.iter().map(|v| v / 10.0).collect();
         let stages = StageBounds {
             e1: (1, 2),
             e2: (3, 4),
             e3: (5, 10),
         };
-        let m = Mrms::of(&run, &stages);
+        let m = Mrms::of(&e, &noise_free, &stages);
         assert_eq!((m.e1, m.e2, m.e3), (1.5, 3.5, 7.5));
         assert!((m.e3_noise_free - 0.75).abs() < 1e-15);
     }

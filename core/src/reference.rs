@@ -5,7 +5,7 @@ use std::path::Path;
 
 use ilc_proto::{ReferenceSpec, SweepEnd, MAX_SAMPLES};
 
-use crate::law::check_finite;
+use crate::samples::check_finite;
 use crate::Error;
 
 /// Highest chirp frequency accepted (the paper's highest is 10 kHz at 1 kHz sampling).

@@ -12,13 +12,14 @@
 //! a change the law is restarted ([`Law::restart`]) and the trial is recorded in
 //! [`Run::restarts`]. [`run_changing`] switches to other plants at given trials, to study that.
 
-use ilc_proto::{ClampTotals, Limits};
+use ilc_proto::{ClampTotals, Limits, StageBounds};
 
 use crate::envelope::Envelope;
 use crate::law::change::{ChangeDetector, DetectorConfig};
 use crate::law::Law;
-use crate::metrics::rms_error;
+use crate::metrics::Mrms;
 use crate::plant::SimulatedPlant;
+use crate::samples::rms_error;
 
 use crate::Error;
 
@@ -35,6 +36,13 @@ pub struct Run {
     pub clamps: ClampTotals,
     /// Trials after whose step the detector called a change and the law was restarted.
     pub restarts: Vec<u64>,
+}
+
+impl Run {
+    /// The run's M-RMS stage means (eq. 20).
+    pub fn mrms(&self, stages: &StageBounds) -> Mrms {
+        Mrms::of(&self.e_rms, &self.e_rms_noise_free, stages)
+    }
 }
 
 /// Optional recording in [`run_with`].

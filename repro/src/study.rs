@@ -231,7 +231,7 @@ impl Study {
                 let per_seed: Vec<Mrms> = self
                     .seed_runs(s, l)
                     .iter()
-                    .map(|r| Mrms::of(&r.run, stages))
+                    .map(|r| r.run.mrms(stages))
                     .collect();
                 rows.push(Row {
                     setting: s,

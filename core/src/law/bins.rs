@@ -12,7 +12,7 @@ use super::gain::Gain;
 use super::spectrum::Spectrum;
 use super::state::{to_complex, ComplexSeq};
 use super::StepInfo;
-use crate::metrics::rms_error;
+use crate::samples::{check_finite, check_len, check_trial, rms_error};
 use crate::Error;
 
 pub(crate) struct Bins {
@@ -236,48 +236,4 @@ pub(crate) fn flush(v: f64) -> f64 {
 pub(crate) fn flush_complex(c: &mut Complex64) {
     c.re = flush(c.re);
     c.im = flush(c.im);
-}
-
-/// The checks every law makes of a trial before it changes anything: `y` and `u_next` have the
-/// law's `n` samples, `y` is finite, and `iteration` comes after `last`, the last trial learned.
-pub(crate) fn check_trial(
-    y: &[f64],
-    u_next: &[f64],
-    n: usize,
-    iteration: u64,
-    last: u64,
-) -> Result<(), Error> {
-    check_len("y", y, n)?;
-    check_len("u_next", u_next, n)?;
-    check_finite("y", y)?;
-    if iteration == 0 {
-        return Err(Error::BadIteration(iteration));
-    }
-    if iteration <= last {
-        return Err(Error::AlreadyLearned { iteration, last });
-    }
-    Ok(())
-}
-
-pub fn check_len(what: &'static str, x: &[f64], expected: usize) -> Result<(), Error> {
-    if x.len() == expected {
-        Ok(())
-    } else {
-        Err(Error::WrongLength {
-            what,
-            expected,
-            got: x.len(),
-        })
-    }
-}
-
-pub fn check_finite(what: &'static str, x: &[f64]) -> Result<(), Error> {
-    match x.iter().position(|v| !v.is_finite()) {
-        None => Ok(()),
-        Some(index) => Err(Error::NonFinite {
-            what,
-            index,
-            value: x[index],
-        }),
-    }
 }

@@ -26,7 +26,7 @@ use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
 use super::bins::{flush, flush_complex, Bins, BinsState, BinsStateRef};
-use super::grammar::LawParams;
+use super::params::LawParams;
 use super::state::{self, to_complex, ComplexSeq};
 use super::{Law, PlantEstimate, StepInfo};
 use crate::Error;

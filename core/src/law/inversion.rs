@@ -8,7 +8,7 @@
 use ilc_proto::{GainSpec, InversionSpec, LawSpec};
 
 use super::bins::{Bins, BinsState};
-use super::grammar::LawParams;
+use super::params::LawParams;
 use serde::{Deserialize, Serialize};
 
 use super::state;

@@ -61,13 +61,13 @@ use ilc_proto::{FrfBin, GainSpec, LawSpec, LiftedSpec};
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
-use super::bins::check_trial;
+use crate::samples::check_trial;
 use super::gain::Gain;
-use super::grammar::LawParams;
+use super::params::LawParams;
 use super::spectrum::Spectrum;
 use super::state;
 use super::{check_finite, check_len, Law, PlantEstimate, StepInfo};
-use crate::metrics::rms_error;
+use crate::samples::rms_error;
 use crate::Error;
 
 /// L when a law of this family does not say: eq. 19's slowest pole (|p| = 0.914) decays to

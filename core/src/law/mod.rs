@@ -21,10 +21,11 @@ pub mod change;
 pub mod frf;
 pub mod inversion;
 pub mod lifted;
+mod params;
 mod state;
 
+pub use crate::samples::{check_finite, check_len};
 pub use bins::BinsState;
-pub use bins::{check_finite, check_len};
 
 use ilc_proto::{FrfBin, GainSummary, LawSpec};
 
