@@ -61,12 +61,12 @@ use ilc_proto::{FrfBin, GainSpec, LawSpec, LiftedSpec};
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
-use crate::samples::check_trial;
 use super::gain::Gain;
 use super::params::LawParams;
 use super::spectrum::Spectrum;
 use super::state;
 use super::{check_finite, check_len, Law, PlantEstimate, StepInfo};
+use crate::samples::check_trial;
 use crate::samples::rms_error;
 use crate::Error;
 
@@ -262,6 +262,7 @@ pub struct LiftedLaw {
     /// Index into `models` of the model in use: 0 from rest, 1 periodic.
     active: usize,
     models: [Model; 2],
+    step: StepBuffers,
 }
 
 /// A model's sums, fit and FFT grid: from rest on P ≥ N + L − 1 samples (linear
@@ -341,23 +342,22 @@ impl Model {
         let mut y_spec = std::mem::take(&mut w.spec2);
         w.forward(u, &mut u_spec)?;
         w.forward(y, &mut y_spec)?;
+        // The products go into the third buffer, which each inverse then consumes.
+        w.spec = std::mem::take(&mut w.spec3);
         // b[a] = Σ_t y[t]·u[t − a]: the cross-correlation at lags 0…L−1 (circular on N).
-        let mut lags = vec![0.0; l];
-        w.spec = u_spec
-            .iter()
-            .zip(&y_spec)
-            .map(|(u, y)| y * u.conj())
-            .collect();
+        let mut lags = std::mem::take(&mut w.lags);
+        for (s, (u, y)) in w.spec.iter_mut().zip(u_spec.iter().zip(&y_spec)) {
+            *s = y * u.conj();
+        }
         w.inverse_into(false, &mut lags)?;
         for (b, v) in self.b.iter_mut().zip(&lags) {
             *b += v;
         }
         // c_d = Σ_s u[s]·u[s − d]. Periodic: Φ[a][a + d] = c_d (circular). From rest: c_d
         // without the last a products, which a trial from rest never multiplies.
-        w.spec = u_spec
-            .iter()
-            .map(|u| Complex64::new(u.norm_sqr(), 0.0))
-            .collect();
+        for (s, u) in w.spec.iter_mut().zip(&u_spec) {
+            *s = Complex64::new(u.norm_sqr(), 0.0);
+        }
         w.inverse_into(false, &mut lags)?;
         for (d, c) in lags.iter().enumerate() {
             let mut tail = 0.0;
@@ -372,9 +372,34 @@ impl Model {
                 }
             }
         }
-        self.work.spec = u_spec;
-        self.work.spec2 = y_spec;
+        let w = &mut self.work;
+        w.lags = lags;
+        w.spec3 = std::mem::replace(&mut w.spec, u_spec);
+        w.spec2 = y_spec;
         Ok(())
+    }
+
+    /// Fills the work's Ĝ(k) from ĝ and returns the step's regularisation μ and the peak
+    /// of |Ĝ(k)|². The circulant model has no zero to steer clear of (G(e^{jω}) ≠ 0 on the
+    /// circle), so its μ is only the estimate's own uncertainty, Var Ĝ(k) ≈ L·σ̂²·L/tr Φ,
+    /// which falls as 1/i; as in ag-frf, conj(Ĝ)/(|Ĝ|² + Var Ĝ) then becomes the plain
+    /// inverse. From rest, μ is `mu_rel` times the peak.
+    fn regularisation(&mut self, mu_rel: f64) -> Result<(f64, f64), Error> {
+        let taps = self.b.len();
+        let trace: f64 = (0..taps).map(|i| self.phi[i * taps + i]).sum();
+        let circular_mu = (taps * taps) as f64 * self.noise_var / trace.max(f64::MIN_POSITIVE);
+        let w = &mut self.work;
+        let mut g_spec = std::mem::take(&mut w.g_spec);
+        w.forward(&self.g, &mut g_spec)?;
+        let peak = g_spec.iter().map(|g| g.norm_sqr()).fold(0.0, f64::max);
+        w.g_spec = g_spec;
+        let mu = if self.circular {
+            circular_mu.max(1e-12 * peak)
+        } else {
+            mu_rel * peak
+        }
+        .max(f64::MIN_POSITIVE);
+        Ok((mu, peak))
     }
 
     /// δ raised to what keeps Φ + δI positive definite in floating point.
@@ -467,19 +492,22 @@ impl Model {
 
 /// FFT plans and buffers of one grid of P samples, reused every trial.
 struct Work {
-    p: usize,
     spectrum: Spectrum,
     time: Vec<f64>,
     /// Ĝ(k) on P's grid.
     g_spec: Vec<Complex64>,
     spec: Vec<Complex64>,
     spec2: Vec<Complex64>,
+    spec3: Vec<Complex64>,
     /// Cholesky factor of Φ + δI.
     chol: Vec<f64>,
+    /// One trial's correlations at lags 0…L−1.
+    lags: Vec<f64>,
     /// Conjugate-gradient vectors, N each.
     cg: [Vec<f64>; 5],
-    /// 1 where the step may move u, 0 where a limit holds it; `None`: nowhere held.
-    free: Option<Vec<f64>>,
+    /// 1 where the step may move u, 0 where a limit holds it (N); used only while `held`.
+    free: Vec<f64>,
+    held: bool,
 }
 
 /// Smallest 2^a·3^b·5^c ≥ n: a size the FFT handles fast.
@@ -506,15 +534,17 @@ impl Work {
         let spectrum = Spectrum::new(p);
         let bins = spectrum.bins();
         Work {
-            p,
             spectrum,
             time: vec![0.0; p],
             g_spec: vec![Complex64::default(); bins],
             spec: vec![Complex64::default(); bins],
             spec2: vec![Complex64::default(); bins],
+            spec3: vec![Complex64::default(); bins],
             chol: vec![0.0; taps * taps],
+            lags: vec![0.0; taps],
             cg: std::array::from_fn(|_| vec![0.0; n]),
-            free: None,
+            free: vec![1.0; n],
+            held: false,
         }
     }
 
@@ -565,8 +595,8 @@ impl Work {
 
     /// Zeroes the held samples: the solve then runs on the free ones only.
     fn mask(&self, x: &mut [f64]) {
-        if let Some(free) = &self.free {
-            x.iter_mut().zip(free).for_each(|(v, f)| *v *= f);
+        if self.held {
+            x.iter_mut().zip(&self.free).for_each(|(v, f)| *v *= f);
         }
     }
 
@@ -619,6 +649,45 @@ impl Work {
         let tmp = std::mem::take(&mut self.cg[4]);
         self.cg = [r, z, p, q, tmp];
         Ok(())
+    }
+}
+
+/// A held sample stays where the limit put it while the descent direction Ĝᵀe (`rhs`)
+/// pushes it further out; it is freed once that direction points back inside. So the fixed
+/// point is the constrained optimum's, not that of a step the limits keep cutting.
+fn release_held(held: &mut [i8], rhs: &[f64], work: &mut Work) {
+    let mut any_held = false;
+    for ((held, f), g) in held.iter_mut().zip(work.free.iter_mut()).zip(rhs) {
+        *f = 1.0;
+        if *held != 0 {
+            if g.signum() == f64::from(*held) {
+                *f = 0.0;
+                any_held = true;
+            } else {
+                *held = 0;
+            }
+        }
+    }
+    work.held = any_held;
+}
+
+/// One step's vectors of N samples, kept between steps so that a step allocates nothing.
+struct StepBuffers {
+    /// Ĝ·u_i, then the model's error ê_i.
+    predicted: Vec<f64>,
+    /// The residual ε_i, then the descent direction Ĝᵀê_i: the solve's right-hand side.
+    rhs: Vec<f64>,
+    /// The solve's step x.
+    x: Vec<f64>,
+}
+
+impl StepBuffers {
+    fn new(n: usize) -> Self {
+        StepBuffers {
+            predicted: vec![0.0; n],
+            rhs: vec![0.0; n],
+            x: vec![0.0; n],
+        }
     }
 }
 
@@ -714,7 +783,95 @@ impl LiftedLaw {
             held: vec![0; n],
             active: 0,
             models: [Model::new(n, taps, false), Model::new(n, taps, true)],
+            step: StepBuffers::new(n),
         })
+    }
+
+    /// Takes trial (u_i, y_i) into both models' sums and refits: the model in use every
+    /// trial, both on the trials of a comparison, after which the trials follow the better.
+    fn fit_models(&mut self, y: &[f64]) -> Result<(), Error> {
+        let n = self.len();
+        self.s_yy += dot(y, y);
+        self.clock += 1;
+        let samples = self.clock as f64 * n as f64;
+        let taps = self.taps;
+        // Both models take every trial into their sums; only the fit of the one not in use
+        // (a Cholesky solve) waits for the next comparison.
+        for model in &mut self.models {
+            model.absorb(&self.u, y)?;
+        }
+        if compare_at(self.clock) {
+            for model in &mut self.models {
+                model.refit(self.s_yy, samples, self.clock == 1);
+            }
+            // The trials follow the other model once its residual sum is smaller by more than
+            // 8 standard deviations of the difference two equally good fits would show
+            // (σ̂²·√(2L)): a model that fits only by chance must not take a step.
+            let margin = 8.0 * (2.0 * taps as f64).sqrt() / (samples - taps as f64).max(1.0);
+            let other = 1 - self.active;
+            if self.models[other].noise_var * (1.0 + margin) < self.models[self.active].noise_var {
+                self.active = other;
+            }
+        } else {
+            let first = self.clock == 1;
+            self.models[self.active].refit(self.s_yy, samples, first);
+        }
+        Ok(())
+    }
+
+    /// Into `self.step.rhs`: Ĝᵀê_i, the descent direction of the model's error
+    /// ê_i = r − Ĝ·u_i − S(ε_i), where ε_i = y_i − Ĝ·u_i is the residual, what the model
+    /// does not explain, and S shrinks it by max(0, 1 − 2v/|ε_i(k)|²) per bin, v = N·σ̂² the
+    /// noise a bin of one trial carries.
+    fn descent_direction(&mut self, y: &[f64]) -> Result<(), Error> {
+        let n = self.len();
+        let model = &mut self.models[self.active];
+        let v = n as f64 * model.noise_var;
+        let w = &mut model.work;
+        let StepBuffers {
+            predicted, rhs: d, ..
+        } = &mut self.step;
+        w.apply(&self.u, predicted, false)?;
+        for ((d, y), m) in d.iter_mut().zip(y).zip(predicted.iter()) {
+            *d = y - m;
+        }
+        // ε̄, an exponentially weighted mean of the residuals over the last ~MISMATCH_MEMORY
+        // trials (all of them while fewer), shows a mismatch that persists from trial to
+        // trial even where one trial's noise hides it.
+        let a = (1.0 / self.clock as f64).max(1.0 / MISMATCH_MEMORY);
+        let all = 1.0 / self.clock as f64;
+        for ((m, l), d) in self
+            .mean_residual
+            .iter_mut()
+            .zip(&mut self.all_residual)
+            .zip(d.iter())
+        {
+            *m += a * (d - *m);
+            *l += all * (d - *l);
+        }
+        self.w2 = (1.0 - a) * (1.0 - a) * self.w2 + a * a;
+        if v > 0.0 {
+            let mut mean = std::mem::take(&mut w.spec2);
+            w.forward(&self.mean_residual, &mut mean)?;
+            let mut long = std::mem::take(&mut w.spec3);
+            w.forward(&self.all_residual, &mut long)?;
+            let mut spec = std::mem::take(&mut w.spec);
+            w.forward(d, &mut spec)?;
+            for ((s, m), l) in spec.iter_mut().zip(&mean).zip(&long) {
+                let one = shrink_factor(s.norm_sqr(), RESIDUAL_SHRINK * v);
+                let recent = shrink_factor(m.norm_sqr(), PERSISTENT_SHRINK * v * self.w2);
+                let ever = shrink_factor(l.norm_sqr(), PERSISTENT_SHRINK * v * all);
+                *s *= one.max(recent).max(ever);
+            }
+            w.spec = spec;
+            w.spec2 = mean;
+            w.spec3 = long;
+            w.inverse_into(false, d)?;
+        }
+        for ((e, r), d) in predicted.iter_mut().zip(&self.reference).zip(d.iter()) {
+            *e = r - *e - d;
+        }
+        w.apply(predicted, d, true)
     }
 
     /// The impulse-response estimate ĝ of the last step.
@@ -738,125 +895,20 @@ impl Law for LiftedLaw {
     }
 
     fn step(&mut self, y: &[f64], iteration: u64, u_next: &mut [f64]) -> Result<StepInfo, Error> {
-        let n = self.len();
-        check_trial(y, u_next, n, iteration, self.last_iteration)?;
+        check_trial(y, u_next, self.len(), iteration, self.last_iteration)?;
         // Nothing below can fail but the FFTs, which cannot for these lengths.
         let e_rms = rms_error(&self.reference, y);
-        self.s_yy += dot(y, y);
-        self.clock += 1;
-        let samples = self.clock as f64 * n as f64;
-        let compare = compare_at(self.clock);
-        let taps = self.taps;
-        // Both models take every trial into their sums; only the fit of the one not in use
-        // (a Cholesky solve) waits for the next comparison.
-        for model in &mut self.models {
-            model.absorb(&self.u, y)?;
-        }
-        if compare {
-            for model in &mut self.models {
-                model.refit(self.s_yy, samples, self.clock == 1);
-            }
-            // The trials follow the other model once its residual sum is smaller by more than
-            // 8 standard deviations of the difference two equally good fits would show
-            // (σ̂²·√(2L)): a model that fits only by chance must not take a step.
-            let margin = 8.0 * (2.0 * taps as f64).sqrt() / (samples - taps as f64).max(1.0);
-            let other = 1 - self.active;
-            if self.models[other].noise_var * (1.0 + margin) < self.models[self.active].noise_var {
-                self.active = other;
-            }
-        } else {
-            let first = self.clock == 1;
-            self.models[self.active].refit(self.s_yy, samples, first);
-        }
-        let model = &mut self.models[self.active];
-        // The circulant model has no zero to steer clear of (G(e^{jω}) ≠ 0 on the circle), so
-        // its μ is only the estimate's own uncertainty, Var Ĝ(k) ≈ L·σ̂²·L/tr Φ, which falls
-        // as 1/i; as in ag-frf, conj(Ĝ)/(|Ĝ|² + Var Ĝ) then becomes the plain inverse.
-        let trace: f64 = (0..taps).map(|i| model.phi[i * taps + i]).sum();
-        let circular_mu = (taps * taps) as f64 * model.noise_var / trace.max(f64::MIN_POSITIVE);
-        let circular = model.circular;
-        let noise_var = model.noise_var;
-        let g = &model.g;
-        let w = &mut model.work;
-        let mut g_pad = vec![0.0; w.p];
-        g_pad[..taps].copy_from_slice(g);
-        let mut g_spec = std::mem::take(&mut w.g_spec);
-        w.spectrum.forward(&g_pad, &mut g_spec)?;
-        let peak = g_spec.iter().map(|g| g.norm_sqr()).fold(0.0, f64::max);
-        w.g_spec = g_spec;
-        let mu = if circular {
-            circular_mu.max(1e-12 * peak)
-        } else {
-            self.mu_rel * peak
-        }
-        .max(f64::MIN_POSITIVE);
-        // ê_i = r − Ĝ·u_i − S(ε_i), ε_i = y_i − Ĝ·u_i the residual (`d`), what the model
-        // does not explain, S the shrinkage by max(0, 1 − 2v/|ε_i(k)|²) per bin, v = N·σ̂²
-        // the noise a bin of one trial carries.
-        let mut model_y = vec![0.0; n];
-        w.apply(&self.u, &mut model_y, false)?;
-        let mut d: Vec<f64> = y.iter().zip(&model_y).map(|(y, m)| y - m).collect();
-        // ε̄, an exponentially weighted mean of the residuals over the last ~MISMATCH_MEMORY
-        // trials (all of them while fewer), shows a mismatch that persists from trial to
-        // trial even where one trial's noise hides it.
-        let a = (1.0 / self.clock as f64).max(1.0 / MISMATCH_MEMORY);
-        let all = 1.0 / self.clock as f64;
-        for ((m, l), d) in self
-            .mean_residual
-            .iter_mut()
-            .zip(&mut self.all_residual)
-            .zip(&d)
-        {
-            *m += a * (d - *m);
-            *l += all * (d - *l);
-        }
-        self.w2 = (1.0 - a) * (1.0 - a) * self.w2 + a * a;
-        let v = n as f64 * noise_var;
-        if v > 0.0 {
-            let mut mean = std::mem::take(&mut w.spec2);
-            w.forward(&self.mean_residual, &mut mean)?;
-            let mut long = vec![Complex64::default(); mean.len()];
-            w.forward(&self.all_residual, &mut long)?;
-            let mut spec = std::mem::take(&mut w.spec);
-            w.forward(&d, &mut spec)?;
-            for ((s, m), l) in spec.iter_mut().zip(&mean).zip(&long) {
-                let one = shrink_factor(s.norm_sqr(), RESIDUAL_SHRINK * v);
-                let recent = shrink_factor(m.norm_sqr(), PERSISTENT_SHRINK * v * self.w2);
-                let ever = shrink_factor(l.norm_sqr(), PERSISTENT_SHRINK * v * all);
-                *s *= one.max(recent).max(ever);
-            }
-            w.spec = spec;
-            w.spec2 = mean;
-            w.inverse_into(false, &mut d)?;
-        }
-        for ((e, r), d) in model_y.iter_mut().zip(&self.reference).zip(&d) {
-            *e = r - *e - d;
-        }
-        w.apply(&model_y, &mut d, true)?;
-        let rhs = d;
-        // A held sample stays where the limit put it while the descent direction Ĝᵀe pushes it
-        // further out; it is freed once that direction points back inside. So the fixed
-        // point is the constrained optimum's, not that of a step the limits keep cutting.
-        let mut any_held = false;
-        let mut free = w.free.take().unwrap_or_else(|| vec![1.0; n]);
-        for ((held, f), g) in self.held.iter_mut().zip(free.iter_mut()).zip(&rhs) {
-            *f = 1.0;
-            if *held != 0 {
-                if g.signum() == f64::from(*held) {
-                    *f = 0.0;
-                    any_held = true;
-                } else {
-                    *held = 0;
-                }
-            }
-        }
-        w.free = any_held.then_some(free);
-        let mut x = vec![0.0; n];
+        self.fit_models(y)?;
+        let (mu, peak) = self.models[self.active].regularisation(self.mu_rel)?;
+        self.descent_direction(y)?;
+        let (work, step) = (&mut self.models[self.active].work, &mut self.step);
+        release_held(&mut self.held, &step.rhs, work);
+        step.x.fill(0.0);
         if peak > 0.0 {
-            w.solve(&rhs, &mut x, mu)?;
+            work.solve(&step.rhs, &mut step.x, mu)?;
         }
         let rho = self.gain.at_count(self.clock as f64);
-        for ((u, x), out) in self.u.iter_mut().zip(&x).zip(u_next.iter_mut()) {
+        for ((u, x), out) in self.u.iter_mut().zip(&step.x).zip(u_next.iter_mut()) {
             *u += rho * x;
             *out = *u;
         }
