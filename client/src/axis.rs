@@ -67,6 +67,14 @@ fn preset_help() -> String {
     )
 }
 
+/// `--family`'s help, its families from the grammar itself.
+fn family_help() -> String {
+    format!(
+        "Law family for a law that is no preset: {}",
+        ilc_core::law::grammar::Family::names()
+    )
+}
+
 /// The law, in the one law grammar (`ilc_core::law::grammar`): a flag per field, the same
 /// names in the `[law]` table of an axis file.
 #[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
@@ -77,8 +85,7 @@ pub struct LawFlags {
     /// The law's name in status and files [default: the preset]
     #[arg(long = "law-name", value_name = "NAME")]
     pub name: Option<String>,
-    /// Law family for a law that is no preset: inversion or frf
-    #[arg(long)]
+    #[arg(long, help = family_help())]
     pub family: Option<Family>,
     /// Iteration schedule: constant, harmonic (1/i) or power (1/i^alpha)
     #[arg(long)]

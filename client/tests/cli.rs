@@ -84,3 +84,34 @@ fn logs_into_a_pipe_carry_no_colour_codes() {
     assert!(stderr.contains(" INFO "), "{stderr}");
     assert!(!stderr.contains("\x1b["), "{stderr:?}");
 }
+
+/// `axis create --help` names every preset and family the grammar has, from the code itself.
+#[test]
+fn axis_create_help_lists_every_law_preset_and_family() {
+    let (code, help, _) = client(&["axis", "create", "--help"]);
+    assert_eq!(code, 0);
+    // A flag's line and its help, up to the next flag's line.
+    let flag = |name: &str| {
+        let mut lines = help
+            .lines()
+            .skip_while(|l| !l.trim_start().starts_with(name));
+        let first = lines.next().unwrap_or_default().to_string();
+        let rest: Vec<&str> = lines
+            .take_while(|l| !l.trim_start().starts_with('-'))
+            .collect();
+        first + " " + &rest.join(" ")
+    };
+    let (preset, family) = (flag("--preset"), flag("--family"));
+    for name in ilc_core::law::grammar::PRESETS {
+        assert!(
+            preset.contains(name),
+            "--preset's help omits {name}: {preset}"
+        );
+    }
+    for (name, _) in ilc_core::law::grammar::Family::ALL {
+        assert!(
+            family.contains(name),
+            "--family's help omits {name}: {family}"
+        );
+    }
+}

@@ -16,17 +16,34 @@ pub enum Family {
     Lifted,
 }
 
+impl Family {
+    /// Every family, by the name each front end writes.
+    pub const ALL: [(&'static str, Family); 3] = [
+        ("inversion", Family::Inversion),
+        ("frf", Family::Frf),
+        ("lifted", Family::Lifted),
+    ];
+
+    /// The families' names, for help and error texts: `inversion, frf, lifted`.
+    pub fn names() -> String {
+        let names: Vec<&str> = Family::ALL.iter().map(|(name, _)| *name).collect();
+        names.join(", ")
+    }
+}
+
 impl std::str::FromStr for Family {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "inversion" => Ok(Family::Inversion),
-            "frf" => Ok(Family::Frf),
-            "lifted" => Ok(Family::Lifted),
-            other => Err(format!(
-                "unknown law family `{other}` (expected inversion, frf or lifted)"
-            )),
-        }
+        Family::ALL
+            .iter()
+            .find(|(name, _)| *name == s)
+            .map(|(_, family)| *family)
+            .ok_or_else(|| {
+                format!(
+                    "unknown law family `{s}` (expected one of {})",
+                    Family::names()
+                )
+            })
     }
 }
 
