@@ -344,7 +344,10 @@ fn bridge_protocol_2_and_the_python_plant_complete_trials_in_the_mtls_lab() {
          print('trials', done, 'reference', len(plant.reference))\n",
     )
     .unwrap();
-    let mut python = Command::new("python3");
+    // The tests' own environment (numpy, eclipse-zenoh): a fresh machine's python3 has
+    // neither, and this test ran only where an earlier install had left them.
+    let interpreter = ilc_tests::python_env::ready().unwrap_or_else(|e| panic!("{e:#}"));
+    let mut python = Command::new(interpreter);
     python
         .arg(&script)
         .arg(lab.file("y"))
