@@ -18,7 +18,7 @@ use crate::Error;
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Kind {
     /// A trial's progress.
-    Trial,
+    Trial { axis: String, iteration: u64 },
     /// A hold, resume, reset, plant change or conflict.
     Event,
     /// A plant's liveliness token came (`online`) or went.
@@ -86,7 +86,8 @@ impl Watch {
                     let sample = sample.ok()?;
                     match codec::decode(&sample.payload().to_bytes()) {
                         Ok(Message::Progress(p)) => {
-                            return Some(Line { text: progress_line(&p), kind: Kind::Trial });
+                            let kind = Kind::Trial { axis: p.axis.clone(), iteration: p.record.iteration };
+                            return Some(Line { text: progress_line(&p), kind });
                         }
                         Ok(Message::EventNotice(notice)) => {
                             return Some(Line { text: event_line(&notice), kind: Kind::Event });
@@ -124,7 +125,7 @@ pub async fn run(link: &Link, axis: Option<&str>, count: Option<u64>) -> Result<
             break;
         };
         // Events are printed but not counted: --count is about trials.
-        if line.kind == Kind::Trial {
+        if matches!(line.kind, Kind::Trial { .. }) {
             printed += 1;
         }
         writeln!(stdout, "{}", line.text)

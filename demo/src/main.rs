@@ -2,6 +2,7 @@
 //! simulated eq. 19 linear motor per axis, live progress as the client's `watch` prints it,
 //! then the status table and one SVG plot per axis.
 
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
@@ -154,15 +155,40 @@ const OFFLINE_GRACE: Duration = Duration::from_secs(2);
 
 /// Prints the watch's lines until every plant is done and has gone offline (or
 /// [`OFFLINE_GRACE`] has passed), then returns the plants' summaries in the order they ended.
+///
+/// A plant's offline line is held until its last trial's line is printed: the server
+/// publishes a trial's progress after it has answered the plant, so the plant can finish and
+/// drop its token before that line arrives.
 async fn follow(
     watch: &mut ilc_client::watch::Watch,
     mut plants: JoinSet<Result<ilc_plant_sim::Summary, ilc_plant_sim::Error>>,
 ) -> anyhow::Result<Vec<ilc_plant_sim::Summary>> {
-    let mut summaries = Vec::new();
-    let mut offline = std::collections::BTreeSet::new();
+    use ilc_client::watch::Kind;
+    let mut summaries: Vec<ilc_plant_sim::Summary> = Vec::new();
+    // Each axis's last trial line printed, and its offline line while it waits for that.
+    let mut shown: HashMap<String, u64> = HashMap::new();
+    let mut waiting: BTreeMap<String, String> = BTreeMap::new();
+    let mut offline = BTreeSet::new();
     let mut grace: Option<tokio::time::Instant> = None;
     loop {
-        if grace.is_some() && offline.len() == AXES.len() {
+        // Offline lines whose plant's last trial has been printed.
+        let ready: Vec<String> = waiting
+            .keys()
+            .filter(|axis| {
+                let last = summaries
+                    .iter()
+                    .find(|s| &s.axis == *axis)
+                    .and_then(|s| s.trials.map(|(_, last)| last));
+                last.is_some_and(|last| shown.get(*axis).is_some_and(|&k| k >= last))
+            })
+            .cloned()
+            .collect();
+        for axis in ready {
+            if let Some(text) = waiting.remove(&axis) {
+                println!("{text}");
+            }
+        }
+        if grace.is_some() && offline.len() == AXES.len() && waiting.is_empty() {
             return Ok(summaries);
         }
         tokio::select! {
@@ -172,12 +198,24 @@ async fn follow(
             },
             line = watch.next() => {
                 let line = line.context("the progress stream ended before the plants did")?;
-                if let ilc_client::watch::Kind::Plant { axis, online: false } = &line.kind {
-                    offline.insert(axis.clone());
+                match &line.kind {
+                    Kind::Plant { axis, online: false } => {
+                        offline.insert(axis.clone());
+                        waiting.insert(axis.clone(), line.text);
+                        continue;
+                    }
+                    Kind::Trial { axis, iteration } => {
+                        shown.insert(axis.clone(), *iteration);
+                    }
+                    _ => {}
                 }
                 println!("{}", line.text);
             }
             () = tokio::time::sleep_until(grace.unwrap_or_else(tokio::time::Instant::now)), if grace.is_some() => {
+                // What did not come in time is printed as it is.
+                for text in waiting.values() {
+                    println!("{text}");
+                }
                 return Ok(summaries);
             }
         }
