@@ -16,9 +16,6 @@ use crate::handler::QuietFifo;
 use crate::owner::Owners;
 use crate::tokens;
 
-/// Grace on top of Zenoh's own query timeout before we give up on the reply channel.
-const CHANNEL_GRACE: Duration = Duration::from_millis(200);
-
 /// A query that Zenoh closes, unanswered, within this fraction of the timeout was finished
 /// by a router rather than timed out: see [`Error::Denied`]. Denials come back in
 /// milliseconds; Zenoh's own timeout closes the channel at the full timeout.
@@ -181,7 +178,7 @@ impl Link {
     ) -> Result<Attempt, Error> {
         let sent = tokio::time::Instant::now();
         let replies = self.query(key, msg, QueryTarget::BestMatching).await?;
-        let deadline = sent + self.config.timeout + CHANNEL_GRACE;
+        let deadline = sent + self.config.timeout + tokens::GRACE;
         // Why the last reply not taken was not.
         let mut dropped: Option<String> = None;
         let closed = loop {
@@ -250,7 +247,7 @@ impl Link {
     /// every reply that arrives within the timeout. Any `ErrorReply` fails the whole call.
     pub async fn request_all(&self, key: &str, msg: &Message) -> Result<Vec<Message>, Error> {
         let replies = self.query(key, msg, QueryTarget::All).await?;
-        let deadline = tokio::time::Instant::now() + self.config.timeout + CHANNEL_GRACE;
+        let deadline = tokio::time::Instant::now() + self.config.timeout + tokens::GRACE;
         let mut out = Vec::new();
         while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
             out.push(decode_reply(reply)?);

@@ -13,7 +13,8 @@ use zenoh::Session;
 
 use crate::{Error, QuietFifo, QuietUnbounded};
 
-/// How long past its timeout a query's channel may stay open before it counts as unfinished.
+/// How long past its timeout a query's channel may stay open before it counts as unfinished
+/// (for every query of the link, requests as well as token reads).
 pub const GRACE: Duration = Duration::from_millis(200);
 
 /// The keys of the tokens a query saw.
