@@ -39,8 +39,6 @@ pub(crate) struct Bins {
 }
 
 thread_local! {
-    /// See [`Bins::finish`].
-    static SPECTRUM_COPY: RefCell<Vec<Complex64>> = const { RefCell::new(Vec::new()) };
     /// Y_i for the step in progress on this thread (see [`Bins::y`]): a thread steps one
     /// axis at a time, so the axes need not each keep one between their trials.
     static Y_BUFFER: RefCell<Vec<Complex64>> = const { RefCell::new(Vec::new()) };
@@ -139,13 +137,8 @@ impl Bins {
         u_next: &mut [f64],
     ) -> Result<StepInfo, Error> {
         self.u.iter_mut().for_each(flush_complex);
-        // The inverse FFT consumes its input, and U stays: it works on a copy in a buffer of
-        // the thread's, not the axis's.
-        SPECTRUM_COPY.with_borrow_mut(|copy| {
-            copy.clear();
-            copy.extend_from_slice(&self.u);
-            self.spectrum.inverse(copy, u_next)
-        })?;
+        // U stays: the inverse works on a copy in the thread's buffers, not the axis's.
+        self.spectrum.inverse_of(&self.u, u_next)?;
         Y_BUFFER.with_borrow_mut(|buffer| *buffer = std::mem::take(&mut self.y));
         self.last_iteration = iteration;
         Ok(StepInfo {

@@ -22,13 +22,14 @@ pub struct Spectrum {
     scratch_len: usize,
 }
 
-/// The transforms' working buffers: the forward transform consumes a copy of its input, and
-/// both need FFT scratch. A thread runs one transform at a time, so one set per thread serves
+/// The transforms' working buffers: the forward transform consumes a copy of its input, so
+/// does [`Spectrum::inverse_of`], and both need FFT scratch. A thread runs one transform at a time, so one set per thread serves
 /// every axis it steps (a server with 1000 axes of 2000 samples held 32 MB of them, one set
 /// per axis). They grow to the longest trial the thread has seen.
 #[derive(Default)]
 struct Buffers {
     time: Vec<f64>,
+    spec: Vec<Complex64>,
     scratch: Vec<Complex64>,
 }
 
@@ -106,6 +107,17 @@ impl Spectrum {
         let scale = 1.0 / self.n as f64;
         out.iter_mut().for_each(|v| *v *= scale);
         Ok(())
+    }
+
+    /// [`Spectrum::inverse`] of `spec` left as it is: the transform consumes a copy in the
+    /// thread's buffers.
+    pub fn inverse_of(&self, spec: &[Complex64], out: &mut [f64]) -> Result<(), Error> {
+        let mut copy = BUFFERS.with_borrow_mut(|b| std::mem::take(&mut b.spec));
+        copy.clear();
+        copy.extend_from_slice(spec);
+        let result = self.inverse(&mut copy, out);
+        BUFFERS.with_borrow_mut(|b| b.spec = copy);
+        result
     }
 }
 
