@@ -261,7 +261,7 @@ fn disks(rows: &[Row]) -> String {
 /// duplicate, refused by), then `held`, `held: <reason>`, why it stopped, `CONFLICTS: <n>`
 /// when reports of another plant were refused in this run and `limited (u_max, max_slew)`
 /// when the limits have changed every input for the last trials, `; `-separated.
-fn state(row: &Row) -> String {
+pub fn state(row: &Row) -> String {
     let mut notes = Vec::new();
     match &row.status {
         None => notes.push("server offline".to_string()),

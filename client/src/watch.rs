@@ -77,21 +77,59 @@ pub async fn subscribe(link: &Link, axis: Option<&str>) -> Result<Watch, Error> 
     })
 }
 
+/// What a watch saw, decoded: the dashboard keeps it, `watch` prints it as a [`Line`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Seen {
+    Progress(Progress),
+    Event(EventNotice),
+    /// A plant's liveliness token came (`online`) or went.
+    Plant {
+        axis: String,
+        online: bool,
+    },
+}
+
+impl Seen {
+    /// The `watch` line of it.
+    pub fn line(&self) -> Line {
+        match self {
+            Seen::Progress(p) => Line {
+                text: progress_line(p),
+                kind: Kind::Trial {
+                    axis: p.axis.clone(),
+                    iteration: p.record.iteration,
+                },
+            },
+            Seen::Event(notice) => Line {
+                text: event_line(notice),
+                kind: Kind::Event,
+            },
+            Seen::Plant { axis, online } => Line {
+                text: plant_line(axis, *online),
+                kind: Kind::Plant {
+                    axis: axis.clone(),
+                    online: *online,
+                },
+            },
+        }
+    }
+}
+
 impl Watch {
     /// The next line, or `None` once the session closes.
     pub async fn next(&mut self) -> Option<Line> {
+        Some(self.next_seen().await?.line())
+    }
+
+    /// The next thing seen, or `None` once the session closes.
+    pub async fn next_seen(&mut self) -> Option<Seen> {
         loop {
             tokio::select! {
                 sample = self.progress.recv_async() => {
                     let sample = sample.ok()?;
                     match codec::decode(&sample.payload().to_bytes()) {
-                        Ok(Message::Progress(p)) => {
-                            let kind = Kind::Trial { axis: p.axis.clone(), iteration: p.record.iteration };
-                            return Some(Line { text: progress_line(&p), kind });
-                        }
-                        Ok(Message::EventNotice(notice)) => {
-                            return Some(Line { text: event_line(&notice), kind: Kind::Event });
-                        }
+                        Ok(Message::Progress(p)) => return Some(Seen::Progress(p)),
+                        Ok(Message::EventNotice(notice)) => return Some(Seen::Event(notice)),
                         Ok(other) => {
                             tracing::warn!(key = %sample.key_expr(), got = other.name(), "not a Progress or EventNotice; ignored");
                         }
@@ -104,10 +142,7 @@ impl Watch {
                     let sample = sample.ok()?;
                     let Some(id) = self.keys.axis_of(sample.key_expr().as_str()) else { continue };
                     let online = sample.kind() == SampleKind::Put;
-                    return Some(Line {
-                        text: plant_line(id, online),
-                        kind: Kind::Plant { axis: id.to_string(), online },
-                    });
+                    return Some(Seen::Plant { axis: id.to_string(), online });
                 }
             }
         }
