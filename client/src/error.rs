@@ -40,6 +40,22 @@ pub enum Error {
     Plot(String),
     #[error("cannot write output: {0}")]
     Output(String),
+    /// The dashboard shows no axis of this id.
+    #[error("no axis {0:?} on this namespace")]
+    NoSuchAxis(String),
+    /// The dashboard has no signals to show for an axis: no trial yet, or none kept.
+    #[error("{0}")]
+    NoSignals(String),
+    /// A hold or resume asked of a dashboard started without `--allow-admin`.
+    #[error("admin is off: start the dashboard with --allow-admin to hold and resume axes")]
+    AdminOff,
+    /// The dashboard could not listen or serve.
+    #[error("dashboard on {addr}: {source}")]
+    Serve {
+        addr: String,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 impl Error {

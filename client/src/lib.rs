@@ -5,6 +5,7 @@
 
 pub mod axis;
 pub mod connect;
+pub mod dashboard;
 mod error;
 pub mod export;
 pub mod format;

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 use ilc_client::{
-    axis, connect, export, format, frf, history, limits, plot, signals, status, watch,
+    axis, connect, dashboard, export, format, frf, history, limits, plot, signals, status, watch,
 };
 use ilc_link::LinkArgs;
 
@@ -44,6 +44,19 @@ enum Command {
         /// Exit after this many trial lines
         #[arg(long, value_name = "N")]
         count: Option<u64>,
+    },
+    /// Serve a live web page of every axis: an overview, and per axis its E_rms per trial,
+    /// last trial's signals with the limits, gains, events and runs, pushed as trials come
+    /// (Ctrl-C stops)
+    Dashboard {
+        /// The HTTP address to serve on (--listen is Zenoh's); beyond loopback anyone who
+        /// reaches it can watch
+        #[arg(long, value_name = "ADDR:PORT", default_value = dashboard::DEFAULT_LISTEN)]
+        http: std::net::SocketAddr,
+        /// Show hold and resume buttons (each asks first), where access control lets this
+        /// identity use <ns>/admin
+        #[arg(long)]
+        allow_admin: bool,
     },
     /// Per-trial records of one axis
     History {
@@ -322,6 +335,15 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 done = watch::run(&link, axis.as_deref(), count) => done?,
                 _ = tokio::signal::ctrl_c() => {}
             }
+        }
+        Command::Dashboard { http, allow_admin } => {
+            let dashboard = dashboard::Dashboard::start(link, http, allow_admin).await?;
+            println!("dashboard on {}", dashboard.url());
+            tokio::select! {
+                done = dashboard.serve() => done?,
+                _ = tokio::signal::ctrl_c() => {}
+            }
+            return Ok(());
         }
         Command::History {
             axis,

@@ -46,6 +46,12 @@ struct Cli {
     /// Where the plots go
     #[arg(long, default_value = "ilc-demo-out")]
     out: PathBuf,
+    /// Serve the live dashboard while the demo runs, and keep it up after it (Ctrl-C stops)
+    #[arg(long)]
+    dashboard: bool,
+    /// The dashboard's HTTP address, with --dashboard
+    #[arg(long, value_name = "ADDR:PORT", default_value = ilc_client::dashboard::DEFAULT_LISTEN)]
+    dashboard_http: std::net::SocketAddr,
 }
 
 #[tokio::main(flavor = "multi_thread")]
@@ -80,6 +86,19 @@ async fn main() -> anyhow::Result<()> {
         })
         .await?,
     );
+    let dashboard = if cli.dashboard {
+        let link = Link::open(LinkConfig {
+            namespace: "ilc-demo".into(),
+            ..LinkConfig::client(&endpoint)
+        })
+        .await?;
+        let dashboard =
+            ilc_client::dashboard::Dashboard::start(link, cli.dashboard_http, false).await?;
+        println!("dashboard on {}", dashboard.url());
+        Some(dashboard)
+    } else {
+        None
+    };
     let options = LoopOptions {
         until_trial: Some(cli.trials),
         pace: (cli.period_ms > 0).then(|| Duration::from_millis(cli.period_ms)),
@@ -141,6 +160,13 @@ async fn main() -> anyhow::Result<()> {
     for axis in &all {
         if let Some(line) = verdict::line(&axis.axis, &axis.law, &axis.records, floor) {
             println!("{line}");
+        }
+    }
+    if let Some(dashboard) = dashboard {
+        println!("\ndashboard still on {} (Ctrl-C stops)", dashboard.url());
+        tokio::select! {
+            done = dashboard.serve() => done?,
+            _ = tokio::signal::ctrl_c() => {}
         }
     }
     if let Ok(link) = Arc::try_unwrap(link) {
