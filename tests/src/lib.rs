@@ -10,6 +10,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 
+pub mod browser;
 pub mod measure;
 pub mod python_env;
 
