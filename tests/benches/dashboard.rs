@@ -1,0 +1,177 @@
+//! The dashboard under a line's load: 64 axes at 100 trials/s in total, the overview open in
+//! headless Chromium, then one axis's page.
+//!
+//! ```text
+//! cargo bench -p ilc-tests --bench dashboard --profile dev
+//! cargo bench -p ilc-tests --bench dashboard --profile dev -- --seconds 60 --axes 64 --rate 100
+//! ```
+//!
+//! Prints the `ilc-client dashboard` process's CPU (user + system time from
+//! `/proc/<pid>/stat` over the measured window, as a share of one core), the trial rate it
+//! saw (from the server's status before and after), and the longest task that blocked each
+//! page's main thread (the browser's Long Tasks API, which reports tasks over 50 ms), each
+//! beside its target, met or MISSED. The binaries are the workspace's dev build, which the
+//! tests use; a release build would do better.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use ilc_tests::browser::Browser;
+use ilc_tests::{axis_toml, Proc, Rig};
+
+#[derive(Parser)]
+struct Args {
+    /// Axes, each with a simulated plant.
+    #[arg(long, default_value_t = 64)]
+    axes: usize,
+    /// Trials per second over all axes.
+    #[arg(long, default_value_t = 100.0)]
+    rate: f64,
+    /// Samples per trial.
+    #[arg(long, default_value_t = 500)]
+    n: usize,
+    /// Seconds measured on each page, after a warm-up of 5 s.
+    #[arg(long, default_value_t = 30)]
+    seconds: u64,
+    /// Passed by `cargo bench`; ignored.
+    #[arg(long, hide = true)]
+    bench: bool,
+}
+
+/// The dashboard process's share of one core.
+const CPU_TARGET: f64 = 0.05;
+/// The longest a page's main thread may be blocked, ms.
+const LONG_TASK_TARGET_MS: f64 = 50.0;
+const WARMUP: Duration = Duration::from_secs(5);
+
+#[tokio::main(flavor = "multi_thread")]
+async fn main() -> Result<()> {
+    let args = Args::parse();
+    let ids: Vec<String> = (0..args.axes).map(|i| format!("ax{i:02}")).collect();
+    let toml: String = ids
+        .iter()
+        .map(|id| axis_toml(id, "ag-mfiic", args.n))
+        .collect();
+    let rig = Rig::new(&toml)?;
+    let _server = rig.start_server()?;
+    let dashboard =
+        Proc::spawn(rig.command("ilc-client", &["dashboard", "--http", "127.0.0.1:0"]))?;
+    let line = dashboard.wait_for_line("dashboard on http://", Duration::from_secs(60))?;
+    let url = line
+        .split_whitespace()
+        .last()
+        .context("no URL in the dashboard's line")?
+        .to_string();
+    // One plant process for every axis, each axis a trial every axes/rate seconds.
+    let period_ms = (1000.0 * args.axes as f64 / args.rate).round() as u64;
+    let mut plant_args = vec!["sim".to_string(), "--noise".into(), "0.01".into()];
+    for id in &ids {
+        plant_args.extend(["--axis".into(), id.clone()]);
+    }
+    plant_args.extend(["--trials".into(), "1000000".into()]);
+    plant_args.extend(["--period-ms".into(), period_ms.to_string()]);
+    let plant_args: Vec<&str> = plant_args.iter().map(String::as_str).collect();
+    let _plants = Proc::spawn(rig.command("ilc-plant-sim", &plant_args))?;
+
+    let browser = Browser::start().await?;
+    let c = browser.client();
+    let measured = Duration::from_secs(args.seconds);
+    println!(
+        "{} axes, N = {}, asked for {:.0} trials/s in total (a trial every {period_ms} ms per axis); \
+         {} s measured per page after {} s",
+        args.axes,
+        args.n,
+        args.rate,
+        args.seconds,
+        WARMUP.as_secs()
+    );
+    println!(
+        "{:<52} {:>10} {:>10}  verdict",
+        "figure", "measured", "target"
+    );
+    for (page, path) in [
+        ("overview", String::new()),
+        ("axis page", format!("axis/{}", ids[0])),
+    ] {
+        c.goto(&format!("{url}{path}")).await?;
+        tokio::time::sleep(WARMUP).await;
+        c.execute("window.dashboard.longTasks = []", Vec::new())
+            .await?;
+        let trials_before = trials(&rig)?;
+        let cpu_before = cpu_seconds(dashboard.child.id())?;
+        let start = Instant::now();
+        tokio::time::sleep(measured).await;
+        let cpu = (cpu_seconds(dashboard.child.id())? - cpu_before) / start.elapsed().as_secs_f64();
+        let rate = (trials(&rig)? - trials_before) as f64 / start.elapsed().as_secs_f64();
+        let long = c
+            .execute("return window.dashboard.longTasks || []", Vec::new())
+            .await?;
+        let longest = long
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|v| v.as_f64())
+            .fold(0.0, f64::max);
+        row(
+            &format!("trials/s, {page} open"),
+            rate,
+            args.rate * 0.9,
+            true,
+        );
+        row(
+            &format!("dashboard CPU, % of a core, {page} open"),
+            100.0 * cpu,
+            100.0 * CPU_TARGET,
+            false,
+        );
+        row(
+            &format!("longest main-thread task on the {page}, ms"),
+            longest,
+            LONG_TASK_TARGET_MS,
+            false,
+        );
+    }
+    let errors = browser.console_errors().await?;
+    if !errors.is_empty() {
+        bail!("console errors: {errors:?}");
+    }
+    browser.close().await
+}
+
+/// A figure, its target, and whether it meets it (`at_least`: the target is a floor).
+fn row(what: &str, value: f64, target: f64, at_least: bool) {
+    let met = if at_least {
+        value >= target
+    } else {
+        value < target
+    };
+    let bound = if at_least { "≥" } else { "<" };
+    println!(
+        "{what:<52} {value:>10.2} {bound}{target:>9.2}  {}",
+        if met { "met" } else { "MISSED" }
+    );
+}
+
+/// Trials done over every axis, from the server.
+fn trials(rig: &Rig) -> Result<u64> {
+    let out = rig.client(&["status", "--json"])?;
+    let all: serde_json::Value = serde_json::from_str(&out)?;
+    Ok(all
+        .as_array()
+        .context("status is not a list")?
+        .iter()
+        .filter_map(|s| s["iteration"].as_u64())
+        .sum())
+}
+
+/// User + system CPU seconds of a process so far (`/proc/<pid>/stat` fields 14 and 15).
+fn cpu_seconds(pid: u32) -> Result<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))?;
+    // The command name (field 2) may hold spaces; the fields after it are plain.
+    let after = stat.rsplit_once(')').context("no ) in /proc/<pid>/stat")?.1;
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    let ticks: f64 = fields[11].parse::<f64>()? + fields[12].parse::<f64>()?;
+    // USER_HZ is 100 on every Linux this runs on (sysconf(_SC_CLK_TCK)).
+    Ok(ticks / 100.0)
+}
