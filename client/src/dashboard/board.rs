@@ -7,7 +7,7 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use ilc_proto::{AxisEvent, AxisStatus, GainSummary, HoldReason, TrialOutcome};
+use ilc_proto::{AxisEvent, AxisStatus, GainSummary, TrialOutcome};
 use serde::Serialize;
 
 use crate::format::outcome;
@@ -337,10 +337,7 @@ fn tile(entry: &Entry) -> Tile {
         best_e_rms: s.and_then(|s| s.best_e_rms),
         spark: entry.spark.iter().copied().collect(),
         plant_online: s.is_none_or(|s| s.plant_online),
-        held: s.and_then(|s| s.held).map(|h| match h.reason {
-            HoldReason::Manual => "held by hand".to_string(),
-            reason => reason.to_string(),
-        }),
+        held: s.and_then(|s| s.held).map(|h| h.reason.to_string()),
         stopped: s.and_then(|s| s.stopped.clone()),
         conflicts: s.map_or(0, |s| s.conflicts),
         servers: row.servers.clone(),
@@ -358,7 +355,7 @@ mod tests {
     use super::*;
     use crate::history::tests::record;
     use crate::status::tests::status;
-    use ilc_proto::{EventNotice, Hold, Progress};
+    use ilc_proto::{EventNotice, Hold, HoldReason, Progress};
 
     fn row(id: &str) -> Row {
         Row {
