@@ -11,8 +11,6 @@
 //! profile directory, so tests run side by side; dropping it kills the group, chromedriver
 //! and the Chromium it started, before the profile is removed.
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpStream;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -36,6 +34,8 @@ pub const PACKAGES: [&str; 2] = ["chromium", "chromium-driver"];
 const INSTALL_TIMEOUT: Duration = Duration::from_secs(900);
 /// Most chromedriver may take to answer its /status.
 const DRIVER_TIMEOUT: Duration = Duration::from_secs(20);
+/// Most one /status request may take.
+const STATUS_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// Chromium's flags. Headless without a sandbox (tests run as root, and in containers that
 /// have no user namespaces), no GPU, and nothing that reaches off the machine by itself
@@ -283,10 +283,11 @@ fn wait_for_status(driver: &mut Child, port: u16) -> Result<()> {
         if let Some(status) = driver.try_wait()? {
             bail!("chromedriver on port {port} exited ({status})");
         }
-        if let Ok((status, body)) = get(port, "/status") {
+        let addr = format!("127.0.0.1:{port}");
+        if let Ok((status, body)) = crate::http::request(&addr, "GET", "/status", STATUS_TIMEOUT) {
             let ready = serde_json::from_str::<Value>(&body)
                 .is_ok_and(|reply| reply["value"]["ready"] == true);
-            if status.starts_with("HTTP/1.1 200") && ready {
+            if status == 200 && ready {
                 return Ok(());
             }
         }
@@ -295,36 +296,6 @@ fn wait_for_status(driver: &mut Child, port: u16) -> Result<()> {
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-}
-
-/// A plain HTTP/1.1 GET on loopback: the status line and the body. Chromedriver keeps the
-/// connection open whatever `Connection: close` says, so this reads `Content-Length` bytes
-/// rather than up to the end.
-fn get(port: u16, path: &str) -> std::io::Result<(String, String)> {
-    let stream = TcpStream::connect(("127.0.0.1", port))?;
-    stream.set_read_timeout(Some(Duration::from_secs(2)))?;
-    write!(
-        &stream,
-        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n"
-    )?;
-    let mut reader = BufReader::new(&stream);
-    let mut status = String::new();
-    reader.read_line(&mut status)?;
-    let mut length = 0;
-    loop {
-        let mut header = String::new();
-        if reader.read_line(&mut header)? == 0 || header.trim().is_empty() {
-            break;
-        }
-        if let Some((name, value)) = header.split_once(':') {
-            if name.eq_ignore_ascii_case("content-length") {
-                length = value.trim().parse().unwrap_or(0);
-            }
-        }
-    }
-    let mut body = vec![0; length];
-    reader.read_exact(&mut body)?;
-    Ok((status, String::from_utf8_lossy(&body).into_owned()))
 }
 
 /// The last lines of chromedriver's log, for an error message.

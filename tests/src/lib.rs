@@ -11,6 +11,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 
 pub mod browser;
+pub mod http;
 pub mod measure;
 pub mod python_env;
 

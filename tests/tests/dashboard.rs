@@ -2,7 +2,7 @@
 //! asked over plain HTTP (what it refuses, and a thousand streams that never read), and
 //! driven in headless Chromium (what an operator sees).
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{BufRead, BufReader, Write};
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
@@ -70,23 +70,10 @@ impl Lab {
     }
 }
 
-/// One HTTP/1.1 request on its own connection: (status, body).
+/// One request to the dashboard: (status, body).
 fn request(addr: &str, method: &str, path: &str) -> Result<(u16, String)> {
-    let mut stream = TcpStream::connect(addr)?;
-    stream.set_read_timeout(Some(Duration::from_secs(30)))?;
-    write!(
-        stream,
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
-    )?;
-    let mut response = String::new();
-    stream.read_to_string(&mut response)?;
-    let status = response
-        .split(' ')
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .with_context(|| format!("no status line in {response:?}"))?;
-    let body = response.split_once("\r\n\r\n").map_or("", |(_, body)| body);
-    Ok((status, body.to_string()))
+    ilc_tests::http::request(addr, method, path, Duration::from_secs(30))
+        .with_context(|| format!("{method} {path}"))
 }
 
 fn get(addr: &str, path: &str) -> Result<(u16, String)> {
