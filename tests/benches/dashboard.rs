@@ -12,6 +12,13 @@
 //! page's main thread (the browser's Long Tasks API, which reports tasks over 50 ms), each
 //! beside its target, met or MISSED. The binaries are the workspace's dev build, which the
 //! tests use; a release build would do better.
+//!
+//! Beside them, to tell the page's own work from the machine's: Chromium's main-thread time
+//! over the window (DevTools `Performance.getMetrics`: script, style, layout, and their mean
+//! per frame), and every animation frame over 50 ms with its split (the Long Animation Frames
+//! API). `--drop-caches` (root) empties the kernel's page cache every 5 s while measuring, as a
+//! build beside the dashboard does by filling it: the frames that then take over 50 ms spend
+//! it in style and layout that otherwise take 3 ms, with almost no script.
 
 use std::time::{Duration, Instant};
 
@@ -19,6 +26,7 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use ilc_tests::browser::Browser;
 use ilc_tests::{axis_toml, Proc, Rig};
+use serde_json::json;
 
 #[derive(Parser)]
 struct Args {
@@ -34,6 +42,9 @@ struct Args {
     /// Seconds measured on each page, after a warm-up of 5 s.
     #[arg(long, default_value_t = 30)]
     seconds: u64,
+    /// Empty the kernel's page cache every 5 s while measuring (needs root).
+    #[arg(long)]
+    drop_caches: bool,
     /// Passed by `cargo bench`; ignored.
     #[arg(long, hide = true)]
     bench: bool,
@@ -44,6 +55,28 @@ const CPU_TARGET: f64 = 0.05;
 /// The longest a page's main thread may be blocked, ms.
 const LONG_TASK_TARGET_MS: f64 = 50.0;
 const WARMUP: Duration = Duration::from_secs(5);
+
+/// Records every animation frame over 50 ms (Chromium's Long Animation Frames API) with the
+/// split of its time: scripts (each with its entry point), style and layout, and the rest.
+const LOAF_OBSERVER: &str = r#"
+window.benchFrames = [];
+new PerformanceObserver(list => {
+  for (const e of list.getEntries()) {
+    if (e.duration <= 50) continue;
+    const scripts = e.scripts.map(s => ({
+      invoker: s.invoker, ms: Math.round(s.duration), layout_ms: Math.round(s.forcedStyleAndLayoutDuration),
+      src: (s.sourceURL || '').split('/').pop() + ':' + (s.sourceFunctionName || ''),
+    }));
+    const script_ms = scripts.reduce((a, s) => a + s.ms, 0);
+    window.benchFrames.push({
+      ms: Math.round(e.duration), blocking_ms: Math.round(e.blockingDuration),
+      script_ms, render_ms: e.renderStart ? Math.round(e.startTime + e.duration - e.renderStart) : 0,
+      style_layout_ms: e.styleAndLayoutStart ? Math.round(e.startTime + e.duration - e.styleAndLayoutStart) : 0,
+      scripts,
+    });
+  }
+}).observe({ type: 'long-animation-frame' });
+"#;
 
 #[tokio::main(flavor = "multi_thread")]
 async fn main() -> Result<()> {
@@ -98,10 +131,17 @@ async fn main() -> Result<()> {
         tokio::time::sleep(WARMUP).await;
         c.execute("window.dashboard.longTasks = []", Vec::new())
             .await?;
+        c.execute(LOAF_OBSERVER, Vec::new()).await?;
+        browser.devtools("Performance.enable", json!({})).await?;
+        let metrics_before = page_metrics(&browser).await?;
         let trials_before = trials(&rig)?;
         let cpu_before = cpu_seconds(dashboard.child.id())?;
         let start = Instant::now();
-        tokio::time::sleep(measured).await;
+        if args.drop_caches {
+            drop_caches_for(measured).await?;
+        } else {
+            tokio::time::sleep(measured).await;
+        }
         let cpu = (cpu_seconds(dashboard.child.id())? - cpu_before) / start.elapsed().as_secs_f64();
         let rate = (trials(&rig)? - trials_before) as f64 / start.elapsed().as_secs_f64();
         let long = c
@@ -113,6 +153,25 @@ async fn main() -> Result<()> {
             .flatten()
             .filter_map(|v| v.as_f64())
             .fold(0.0, f64::max);
+        let work = page_metrics(&browser).await?.since(&metrics_before);
+        println!(
+            "  the {page}'s main thread: busy {:.2} % of the time (script {:.2} %, style {:.2} %, \
+             layout {:.2} %); {:.0} style recalcs of {:.2} ms and {:.0} layouts of {:.2} ms on average",
+            100.0 * work.task / work.wall,
+            100.0 * work.script / work.wall,
+            100.0 * work.style / work.wall,
+            100.0 * work.layout / work.wall,
+            work.styles,
+            1e3 * work.style / work.styles.max(1.0),
+            work.layouts,
+            1e3 * work.layout / work.layouts.max(1.0),
+        );
+        let frames = c
+            .execute("return window.benchFrames || []", Vec::new())
+            .await?;
+        for f in frames.as_array().into_iter().flatten() {
+            println!("  long frame on the {page}: {f}");
+        }
         row(
             &format!("trials/s, {page} open"),
             rate,
@@ -137,6 +196,71 @@ async fn main() -> Result<()> {
         bail!("console errors: {errors:?}");
     }
     browser.close().await
+}
+
+/// Empties the page cache every 5 s for `how_long` (`sync`, then `echo 3 >
+/// /proc/sys/vm/drop_caches`).
+async fn drop_caches_for(how_long: Duration) -> Result<()> {
+    let end = Instant::now() + how_long;
+    while Instant::now() < end {
+        tokio::time::sleep(Duration::from_secs(5).min(end - Instant::now())).await;
+        std::process::Command::new("sync")
+            .status()
+            .context("running sync")?;
+        std::fs::write("/proc/sys/vm/drop_caches", "3")
+            .context("writing /proc/sys/vm/drop_caches (--drop-caches needs root)")?;
+    }
+    Ok(())
+}
+
+/// Chromium's cumulative main-thread figures for the page (DevTools `Performance.getMetrics`),
+/// seconds and counts.
+struct PageMetrics {
+    wall: f64,
+    task: f64,
+    script: f64,
+    style: f64,
+    layout: f64,
+    styles: f64,
+    layouts: f64,
+}
+
+impl PageMetrics {
+    fn since(&self, before: &PageMetrics) -> PageMetrics {
+        PageMetrics {
+            wall: self.wall - before.wall,
+            task: self.task - before.task,
+            script: self.script - before.script,
+            style: self.style - before.style,
+            layout: self.layout - before.layout,
+            styles: self.styles - before.styles,
+            layouts: self.layouts - before.layouts,
+        }
+    }
+}
+
+async fn page_metrics(browser: &Browser) -> Result<PageMetrics> {
+    let reply = browser
+        .devtools("Performance.getMetrics", json!({}))
+        .await?;
+    let metric = |name: &str| -> Result<f64> {
+        reply["metrics"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .find(|m| m["name"] == name)
+            .and_then(|m| m["value"].as_f64())
+            .with_context(|| format!("no {name} in Performance.getMetrics: {reply}"))
+    };
+    Ok(PageMetrics {
+        wall: metric("Timestamp")?,
+        task: metric("TaskDuration")?,
+        script: metric("ScriptDuration")?,
+        style: metric("RecalcStyleDuration")?,
+        layout: metric("LayoutDuration")?,
+        styles: metric("RecalcStyleCount")?,
+        layouts: metric("LayoutCount")?,
+    })
 }
 
 /// A figure, its target, and whether it meets it (`at_least`: the target is a floor).

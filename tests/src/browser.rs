@@ -196,6 +196,17 @@ impl Browser {
             .collect())
     }
 
+    /// Runs the DevTools protocol command `method` with `params` on the page (chromedriver's
+    /// `goog/cdp/execute`) and returns its result, e.g. `Performance.getMetrics`.
+    pub async fn devtools(&self, method: &str, params: Value) -> Result<Value> {
+        let reply = self
+            .client
+            .issue_cmd(DevTools(json!({ "cmd": method, "params": params })))
+            .await
+            .with_context(|| format!("DevTools command {method}"))?;
+        Ok(reply)
+    }
+
     /// Saves a PNG of the page's viewport at `path`: 1400×857, the 1400×1000 window less
     /// the browser's frame, which headless Chromium still counts.
     pub async fn screenshot(&self, path: impl AsRef<Path>) -> Result<()> {
@@ -310,6 +321,25 @@ fn log_tail(log: &Path) -> String {
 /// since the last read (W3C has no log command; chromedriver keeps Selenium's under `se/`).
 #[derive(Debug)]
 struct BrowserLog;
+
+/// chromedriver's DevTools pass-through; the body is `{"cmd": …, "params": …}`.
+#[derive(Debug)]
+struct DevTools(Value);
+
+impl WebDriverCompatibleCommand for DevTools {
+    fn endpoint(
+        &self,
+        base_url: &url::Url,
+        session_id: Option<&str>,
+    ) -> Result<url::Url, url::ParseError> {
+        let session = session_id.unwrap_or_default();
+        base_url.join(&format!("session/{session}/goog/cdp/execute"))
+    }
+
+    fn method_and_body(&self, _request_url: &url::Url) -> (http::Method, Option<String>) {
+        (http::Method::POST, Some(self.0.to_string()))
+    }
+}
 
 impl WebDriverCompatibleCommand for BrowserLog {
     fn endpoint(
