@@ -25,4 +25,6 @@ pub mod trial_loop;
 pub use envelope::Envelope;
 pub use error::Error;
 pub use samples::rms_error;
-pub use trial_loop::{run, run_changing, run_with, Run, RunOptions};
+pub use trial_loop::{
+    run, run_changing, run_tasks, run_with, Run, RunOptions, TaskRun, TaskSwitch, Tasks,
+};

@@ -11,12 +11,18 @@
 //! With [`RunOptions::detector`] every trial's E_rms goes to a [`ChangeDetector`]; when it calls
 //! a change the law is restarted ([`Law::restart`]) and the trial is recorded in
 //! [`Run::restarts`]. [`run_changing`] switches to other plants at given trials, to study that.
+//!
+//! [`run_tasks`] switches between tasks, references of the same length, at given trials, as a
+//! machine does between part programs: the law is switched ([`Law::switch_task`]) with the
+//! task's own input when it has run before, and otherwise starts it from its model. A task's
+//! first input is projected onto the limits like u_1 (no previous input: it is another
+//! trajectory), and the input each task had reached is kept for when it comes back.
 
 use ilc_proto::{ClampTotals, Limits, StageBounds};
 
 use crate::envelope::Envelope;
 use crate::law::change::{ChangeDetector, DetectorConfig};
-use crate::law::Law;
+use crate::law::{Law, TaskStart};
 use crate::metrics::Mrms;
 use crate::plant::SimulatedPlant;
 use crate::samples::rms_error;
@@ -88,15 +94,79 @@ pub fn run_changing(
     trials: u64,
     options: RunOptions,
 ) -> Result<Run, Error> {
+    let tasks = Tasks {
+        references: std::slice::from_ref(&reference),
+        switches: &[],
+    };
+    run_tasks(law, plant, changes, tasks, trials, options).map(|t| t.run)
+}
+
+/// From trial `at` (> 1) the run tracks task `task`, an index into [`Tasks::references`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TaskSwitch {
+    pub at: u64,
+    pub task: usize,
+}
+
+/// The tasks of a run: task 0 runs from trial 1, then each switch (ascending `at`) in turn.
+#[derive(Debug, Clone, Copy)]
+pub struct Tasks<'a> {
+    pub references: &'a [&'a [f64]],
+    pub switches: &'a [TaskSwitch],
+}
+
+/// What [`run_tasks`] records: the [`Run`] (each trial's E_rms against its own task's
+/// reference), the task of every trial, and how the law began each switch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskRun {
+    pub run: Run,
+    /// The task of trial i at index i − 1.
+    pub task: Vec<usize>,
+    /// Per switch, in order: its first trial and how the law started it.
+    pub starts: Vec<(u64, TaskStart)>,
+}
+
+/// [`run_changing`] over several tasks (see the module docs). `law` was built for task 0.
+pub fn run_tasks(
+    law: &mut dyn Law,
+    plant: &SimulatedPlant,
+    changes: &[(u64, SimulatedPlant)],
+    tasks: Tasks<'_>,
+    trials: u64,
+    options: RunOptions,
+) -> Result<TaskRun, Error> {
     if trials == 0 {
         return Err(Error::NoTrials);
     }
-    if law.len() != reference.len() {
+    let Some(first) = tasks.references.first() else {
+        return Err(Error::InvalidReference(
+            "a run needs at least one task".into(),
+        ));
+    };
+    if let Some(r) = tasks.references.iter().find(|r| r.len() != law.len()) {
         return Err(Error::LengthMismatch {
-            reference: reference.len(),
+            reference: r.len(),
             law: law.len(),
         });
     }
+    let mut previous_at = 1;
+    for s in tasks.switches {
+        if s.at <= previous_at || s.task >= tasks.references.len() {
+            return Err(Error::InvalidReference(format!(
+                "task switch at trial {} to task {}: switches must come after trial 1 in \
+                 ascending order and name one of the {} tasks",
+                s.at,
+                s.task,
+                tasks.references.len()
+            )));
+        }
+        previous_at = s.at;
+    }
+    let mut reference: &[f64] = first;
+    let mut current = 0;
+    let mut saved: Vec<Option<Vec<f64>>> = vec![None; tasks.references.len()];
+    let mut task_of = Vec::with_capacity(usize::try_from(trials).unwrap_or(usize::MAX));
+    let mut starts = Vec::new();
     let capacity = usize::try_from(trials).unwrap_or(usize::MAX);
     let mut out = Run {
         e_rms: Vec::with_capacity(capacity),
@@ -114,12 +184,27 @@ pub fn run_changing(
     }
     let mut u_next = vec![0.0; u.len()];
     for trial in 1..=trials {
-        let current = changes
+        if let Some(switch) = tasks.switches.iter().find(|s| s.at == trial) {
+            if switch.task != current {
+                saved[current] = Some(u.clone());
+                reference = tasks.references[switch.task];
+                let start = law.switch_task(reference, saved[switch.task].as_deref(), &mut u)?;
+                // A task's first input has no previous one on its own trajectory.
+                if let Some(clamp) = envelope.project(&mut u, None)? {
+                    out.clamps.add(&clamp);
+                    law.set_input(&u)?;
+                }
+                starts.push((trial, start));
+                current = switch.task;
+            }
+        }
+        task_of.push(current);
+        let plant_now = changes
             .iter()
             .rev()
             .find(|(at, _)| *at <= trial)
             .map_or(plant, |(_, p)| p);
-        let measured = current.run(trial, &u)?;
+        let measured = plant_now.run(trial, &u)?;
         // The law computes E_rms from r − y itself (the figure the server reports); the
         // last trial's step is kept too so that the law ends in the same state as a server's.
         let info = law
@@ -147,5 +232,9 @@ pub fn run_changing(
         }
         std::mem::swap(&mut u, &mut u_next);
     }
-    Ok(out)
+    Ok(TaskRun {
+        run: out,
+        task: task_of,
+        starts,
+    })
 }

@@ -22,6 +22,8 @@ pub(crate) struct Bins {
     reference: Vec<f64>,
     /// R(k), fixed for the life of the law.
     pub r: Vec<Complex64>,
+    /// τ/max|R(k)|, kept to place τ again when the reference changes ([`Bins::retarget`]).
+    threshold_rel: f64,
     /// τ² in absolute units (compared with |·|², which needs no square root).
     tau_sq: f64,
     /// |R(k)| > τ, fixed with R.
@@ -77,25 +79,68 @@ impl Bins {
         let gain = Gain::from_spec(spec)?;
         let spectrum = Spectrum::new(reference.len());
         let bins = spectrum.bins();
-        let mut r = vec![Complex64::default(); bins];
-        spectrum.forward(reference, &mut r)?;
-        let r_max_sq = r.iter().map(|c| c.norm_sqr()).fold(0.0, f64::max);
-        let tau_sq = spec.threshold_rel * spec.threshold_rel * r_max_sq;
-        let r_active = r.iter().map(|c| c.norm_sqr() > tau_sq).collect();
+        let target = Target::of(&spectrum, reference, spec.threshold_rel)?;
         Ok(Bins {
             name: name.to_string(),
             gain,
             spectrum,
             reference: reference.to_vec(),
             // u_1 = r.
-            u: r.clone(),
-            r,
-            tau_sq,
-            r_active,
+            u: target.r.clone(),
+            r: target.r,
+            threshold_rel: spec.threshold_rel,
+            tau_sq: target.tau_sq,
+            r_active: target.r_active,
             y: Vec::new(),
             gains: vec![0.0; bins],
             last_iteration: 0,
         })
+    }
+
+    /// Tracks `reference` (another task's, of the same length) from now on, with U = R until
+    /// the law sets it: R, τ and the bins that take part follow the new reference; the gain,
+    /// the trials learned and the law's own sums stay. Refused, changing nothing, for a
+    /// reference of another length or with a NaN/Inf.
+    pub fn retarget(&mut self, reference: &[f64]) -> Result<(), Error> {
+        check_len("the task's reference", reference, self.len())?;
+        check_finite("the task's reference", reference)?;
+        let target = Target::of(&self.spectrum, reference, self.threshold_rel)?;
+        self.reference.copy_from_slice(reference);
+        self.u.copy_from_slice(&target.r);
+        self.r = target.r;
+        self.tau_sq = target.tau_sq;
+        self.r_active = target.r_active;
+        Ok(())
+    }
+
+    /// [`Bins::retarget`] to `reference`, then U = DFT(`input`) when there is one; true if
+    /// there was. Both are checked before anything changes.
+    pub fn switch(&mut self, reference: &[f64], input: Option<&[f64]>) -> Result<bool, Error> {
+        if let Some(u) = input {
+            check_len("the task's input", u, self.len())?;
+            check_finite("the task's input", u)?;
+        }
+        self.retarget(reference)?;
+        match input {
+            Some(u) => self.set_input(u).map(|()| true),
+            None => Ok(false),
+        }
+    }
+
+    /// τ/max|R(k)|, the law's `threshold_rel`.
+    pub fn threshold_rel(&self) -> f64 {
+        self.threshold_rel
+    }
+
+    /// Whether bin k of the reference takes part in learning: |R(k)| > τ.
+    pub fn reference_active(&self, k: usize) -> bool {
+        self.r_active[k]
+    }
+
+    /// Writes u = IDFT(U) of the law's current input into `u`.
+    pub fn input(&self, u: &mut [f64]) -> Result<(), Error> {
+        check_len("the input buffer", u, self.len())?;
+        self.spectrum.inverse_of(&self.u, u)
     }
 
     pub fn len(&self) -> usize {
@@ -186,6 +231,28 @@ impl Bins {
     pub fn restore(&mut self, state: &BinsState) {
         self.u = to_complex(&state.u);
         self.last_iteration = state.last_iteration;
+    }
+}
+
+/// What a reference fixes in a per-bin law: R(k), τ² and the bins |R(k)| > τ.
+struct Target {
+    r: Vec<Complex64>,
+    tau_sq: f64,
+    r_active: Vec<bool>,
+}
+
+impl Target {
+    fn of(spectrum: &Spectrum, reference: &[f64], threshold_rel: f64) -> Result<Self, Error> {
+        let mut r = vec![Complex64::default(); spectrum.bins()];
+        spectrum.forward(reference, &mut r)?;
+        let r_max_sq = r.iter().map(|c| c.norm_sqr()).fold(0.0, f64::max);
+        let tau_sq = threshold_rel * threshold_rel * r_max_sq;
+        let r_active = r.iter().map(|c| c.norm_sqr() > tau_sq).collect();
+        Ok(Target {
+            r,
+            tau_sq,
+            r_active,
+        })
     }
 }
 

@@ -20,6 +20,19 @@
 //! trial it is recounted by the confidence its estimate turns out to have deserved. A first step
 //! that overshot on a bad Ĝ_1 then weighs little, and the next step undoes it at once instead
 //! of at the schedule's rate.
+//!
+//! Warm start. A task the axis has not run yet starts from the model, not from u = r: in each
+//! bin its reference excites,
+//!
+//!   U(k) = (1 − c(k))·R(k) + c(k)·R(k)/Ĝ(k),   c = |Ĝ|²/(|Ĝ|² + P),
+//!
+//! which is the law's own step (ρ = 1) from a virtual trial at u = r whose output the model
+//! predicts as Ĝ·R. Where the earlier tasks excited the bin, c → 1 and the first trial tracks
+//! as well as Ĝ knows G; where they never did (no estimate, or P ≫ |Ĝ|²), c → 0 and the bin
+//! starts as a new axis would. A bin whose estimate rests on one trial has no residuals to
+//! give P, and counts as unknown, as does one the inputs excited only at rounding level
+//! (Σλ|U_j|² at most τ_rel² times the best-excited bin's). The sums and every bin's clock Σc_j carry over, so a bin
+//! the model knows goes on at the small gain it had reached, and one it does not at ρ_1.
 
 use ilc_proto::{FrfBin, FrfSpec, GainSpec, LawSpec};
 use rustfft::num_complex::Complex64;
@@ -28,7 +41,8 @@ use serde::{Deserialize, Serialize};
 use super::bins::{flush, flush_complex, Bins, BinsState, BinsStateRef};
 use super::params::LawParams;
 use super::state::{self, to_complex, ComplexSeq};
-use super::{Law, PlantEstimate, StepInfo};
+use super::{Law, PlantEstimate, StepInfo, TaskStart};
+use crate::samples::check_len;
 use crate::Error;
 
 /// λ when a law of this family does not say.
@@ -250,6 +264,42 @@ impl FrfLaw {
     }
 }
 
+impl FrfLaw {
+    /// U = (1 − c)·R + c·R/Ĝ in every bin the reference excites (see the module docs), on the
+    /// U = R that [`Bins::retarget`] left.
+    fn warm_start(&mut self) -> TaskStart {
+        let (b, est) = (&mut self.bins, &self.est);
+        // A bin the trials excited only at rounding level is unknown, however well its
+        // rounding fits: the inputs' own τ, relative to the best-excited bin.
+        let s_max = est.s_uu.iter().copied().fold(0.0, f64::max);
+        let excited_floor = b.threshold_rel() * b.threshold_rel() * s_max;
+        let (mut modelled, mut excited) = (0, 0);
+        for k in 0..b.u.len() {
+            if !b.reference_active(k) {
+                continue;
+            }
+            excited += 1;
+            let dof = est.weight - est.s_uu2[k] / est.s_uu[k];
+            let g = match est.response(k) {
+                Some(g) if dof > 0.0 && est.s_uu[k] > excited_floor => g,
+                _ => continue,
+            };
+            let g2 = g.norm_sqr();
+            let inv = 1.0 / (g2 + est.noise(k) * est.unit_variance(k));
+            let c = g2 * inv;
+            let r = b.r[k];
+            b.u[k] = r * (1.0 - c) + r * g.conj() * inv;
+            if c >= 0.5 {
+                modelled += 1;
+            }
+        }
+        b.u.iter_mut().for_each(flush_complex);
+        TaskStart::Warm {
+            modelled_bins: Some((modelled, excited)),
+        }
+    }
+}
+
 impl Law for FrfLaw {
     fn name(&self) -> &str {
         &self.bins.name
@@ -302,6 +352,28 @@ impl Law for FrfLaw {
 
     fn set_input(&mut self, u: &[f64]) -> Result<(), Error> {
         self.bins.set_input(u)
+    }
+
+    fn switch_task(
+        &mut self,
+        reference: &[f64],
+        input: Option<&[f64]>,
+        u_next: &mut [f64],
+    ) -> Result<TaskStart, Error> {
+        check_len("the input buffer", u_next, self.bins.len())?;
+        if self.bins.switch(reference, input)? {
+            self.bins.input(u_next)?;
+            return Ok(TaskStart::Resumed);
+        }
+        let start = if self.est.weight > 0.0 {
+            self.warm_start()
+        } else {
+            TaskStart::Fresh {
+                reason: "the model has no trials yet".into(),
+            }
+        };
+        self.bins.input(u_next)?;
+        Ok(start)
     }
 
     fn noise_std(&self) -> Option<f64> {

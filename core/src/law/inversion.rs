@@ -12,7 +12,8 @@ use super::params::LawParams;
 use serde::{Deserialize, Serialize};
 
 use super::state;
-use super::{Law, StepInfo};
+use super::{Law, StepInfo, TaskStart};
+use crate::samples::check_len;
 use crate::Error;
 
 pub struct InversionLaw {
@@ -77,6 +78,28 @@ impl Law for InversionLaw {
 
     fn set_input(&mut self, u: &[f64]) -> Result<(), Error> {
         self.bins.set_input(u)
+    }
+
+    fn switch_task(
+        &mut self,
+        reference: &[f64],
+        input: Option<&[f64]>,
+        u_next: &mut [f64],
+    ) -> Result<TaskStart, Error> {
+        check_len("the input buffer", u_next, self.bins.len())?;
+        let resumed = self.bins.switch(reference, input)?;
+        self.bins.input(u_next)?;
+        // The gain's clock runs on: a task is not a new plant.
+        Ok(if resumed {
+            TaskStart::Resumed
+        } else {
+            TaskStart::Fresh {
+                reason: format!(
+                    "`{}` keeps no model of the plant beyond one trial's spectra",
+                    self.bins.name
+                ),
+            }
+        })
     }
 
     fn bin_gains(&self) -> Option<&[f64]> {

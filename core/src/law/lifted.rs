@@ -65,7 +65,7 @@ use super::gain::Gain;
 use super::params::LawParams;
 use super::spectrum::Spectrum;
 use super::state;
-use super::{check_finite, check_len, Law, PlantEstimate, StepInfo};
+use super::{check_finite, check_len, Law, PlantEstimate, StepInfo, TaskStart};
 use crate::samples::check_trial;
 use crate::samples::rms_error;
 use crate::Error;
@@ -874,6 +874,33 @@ impl LiftedLaw {
         w.apply(predicted, d, true)
     }
 
+    /// u = r + (ĜᵀĜ + μI)⁻¹·Ĝᵀ·(r − Ĝ·r): the law's step with ρ = 1 from a virtual trial at
+    /// u = r whose output the model predicts, on the u = r [`Law::switch_task`] left. μ keeps
+    /// the directions the model does not know at u ≈ r.
+    fn warm_start(&mut self) -> Result<TaskStart, Error> {
+        let (mu, peak) = self.models[self.active].regularisation(self.mu_rel)?;
+        if peak <= 0.0 {
+            return Ok(TaskStart::Fresh {
+                reason: "the model's impulse response is still 0".into(),
+            });
+        }
+        let work = &mut self.models[self.active].work;
+        let StepBuffers { predicted, rhs, x } = &mut self.step;
+        release_held(&mut self.held, rhs, work);
+        work.apply(&self.u, predicted, false)?;
+        for (e, r) in predicted.iter_mut().zip(&self.reference) {
+            *e = r - *e;
+        }
+        work.apply(predicted, rhs, true)?;
+        work.solve(rhs, x, mu)?;
+        for (u, x) in self.u.iter_mut().zip(x.iter()) {
+            *u += x;
+        }
+        Ok(TaskStart::Warm {
+            modelled_bins: None,
+        })
+    }
+
     /// The impulse-response estimate ĝ of the last step.
     pub fn impulse_response(&self) -> &[f64] {
         &self.models[self.active].g
@@ -926,6 +953,35 @@ impl Law for LiftedLaw {
         }
         self.u.copy_from_slice(u);
         Ok(())
+    }
+
+    fn switch_task(
+        &mut self,
+        reference: &[f64],
+        input: Option<&[f64]>,
+        u_next: &mut [f64],
+    ) -> Result<TaskStart, Error> {
+        let n = self.len();
+        check_len("the task's reference", reference, n)?;
+        check_finite("the task's reference", reference)?;
+        check_len("the input buffer", u_next, n)?;
+        if let Some(u) = input {
+            check_len("the task's input", u, n)?;
+            check_finite("the task's input", u)?;
+        }
+        self.reference.copy_from_slice(reference);
+        self.u.copy_from_slice(input.unwrap_or(reference));
+        // No sample of the new task is held at a limit until the limits say so.
+        self.held.fill(0);
+        let start = match input {
+            Some(_) => TaskStart::Resumed,
+            None if self.clock == 0 => TaskStart::Fresh {
+                reason: "the model has no trials yet".into(),
+            },
+            None => self.warm_start()?,
+        };
+        u_next.copy_from_slice(&self.u);
+        Ok(start)
     }
 
     fn bin_gains(&self) -> Option<&[f64]> {

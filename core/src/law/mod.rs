@@ -53,6 +53,21 @@ pub struct PlantEstimate {
     pub bins: Vec<FrfBin>,
 }
 
+/// How a law began a task it was switched to ([`Law::switch_task`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum TaskStart {
+    /// From the task's own input, learned on its earlier trials.
+    Resumed,
+    /// From the law's model of the plant (its warm start). A per-bin law says how many of the
+    /// bins the reference excites it inverted with a confidence of at least ½, and out of
+    /// how many: the rest lean towards u = r, where nothing is known.
+    Warm {
+        modelled_bins: Option<(usize, usize)>,
+    },
+    /// From u = r, as a new axis would start, for `reason`.
+    Fresh { reason: String },
+}
+
 /// One iterative learning law.
 pub trait Law: Send {
     /// Name shown in status, tables and files.
@@ -82,6 +97,21 @@ pub trait Law: Send {
     /// as if the law had proposed `u`, so its state stays consistent with what the plant was
     /// really driven with. Bad input (wrong length, NaN/Inf) is an error and changes nothing.
     fn set_input(&mut self, u: &[f64]) -> Result<(), Error>;
+
+    /// Switches the law to another task of its axis: from the next trial on it tracks
+    /// `reference` (the same length), driven with `input` when the task has learned one, and
+    /// otherwise with the law's warm start from what it knows of the plant. That knowledge, its
+    /// model and the clocks its gains run on, carries over, so the trials of every task feed
+    /// one model, and `iteration` goes on counting the axis's trials. Writes the task's next
+    /// input into `u_next`; like any input, the caller projects it onto the limits and hands
+    /// back what was sent ([`Law::set_input`]). Bad input (another length, NaN/Inf) is an error
+    /// and changes nothing.
+    fn switch_task(
+        &mut self,
+        reference: &[f64],
+        input: Option<&[f64]>,
+        u_next: &mut [f64],
+    ) -> Result<TaskStart, Error>;
 
     /// ρ_i(k) per non-negative-frequency bin as used in the last step (0 where not updated);
     /// `None` for a law that does not work per bin.

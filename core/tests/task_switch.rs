@@ -1,0 +1,263 @@
+//! Tasks on one axis: a law switched to another reference starts it from what it learned of
+//! the plant (its warm start), resumes a task it ran before from that task's own input, and
+//! refuses what does not fit, changing nothing.
+
+use ilc_core::law::grammar::preset;
+use ilc_core::law::testing::circular_plant;
+use ilc_core::law::{build, Law, TaskStart};
+use ilc_core::plant::{OutputNoise, SimulatedPlant, TransferFunction, TrialMode};
+use ilc_core::reference::chirp;
+use ilc_core::{run_tasks, RunOptions, TaskSwitch, Tasks};
+
+const N: usize = 256;
+
+fn rms(x: impl Iterator<Item = f64>) -> f64 {
+    let (sum, n) = x.fold((0.0, 0usize), |(s, n), v| (s + v * v, n + 1));
+    (sum / n as f64).sqrt()
+}
+
+fn error_rms(r: &[f64], y: &[f64]) -> f64 {
+    rms(r.iter().zip(y).map(|(a, b)| a - b))
+}
+
+/// A sum of cosines in DFT bins `bins` of an N-sample trial.
+fn tones(bins: &[usize]) -> Vec<f64> {
+    (0..N)
+        .map(|t| {
+            bins.iter()
+                .map(|&k| (2.0 * std::f64::consts::PI * (k * t) as f64 / N as f64 + k as f64).cos())
+                .sum()
+        })
+        .collect()
+}
+
+/// A broadband task a: every bin up to `top` excited.
+fn task_a(top: usize) -> Vec<f64> {
+    tones(&(1..=top).collect::<Vec<_>>())
+}
+
+/// Runs `trials` noise-free periodic trials of `law` on the circular FIR plant.
+fn learn(law: &mut dyn Law, trials: u64) -> Vec<f64> {
+    let mut u = law.reference().to_vec();
+    let mut next = vec![0.0; N];
+    for i in 1..=trials {
+        law.step(&circular_plant(&u), i, &mut next).unwrap();
+        std::mem::swap(&mut u, &mut next);
+    }
+    u
+}
+
+#[test]
+fn a_noise_free_model_makes_a_new_tasks_first_trial_track_exactly() {
+    // Two trials of a broadband task leave ag-frf's Ĝ = G in every bin with residuals of 0,
+    // so c = 1 and the warm start is R/G: the first trial of task b has y = r_b.
+    let a = task_a(N / 2 - 1);
+    let mut law = build(&preset("ag-frf").unwrap(), &a).unwrap();
+    learn(law.as_mut(), 2);
+    let b = tones(&[3, 17, 40]);
+    let mut u = vec![0.0; N];
+    let start = law.switch_task(&b, None, &mut u).unwrap();
+    let Some((modelled, bins)) = (match start {
+        TaskStart::Warm { modelled_bins } => modelled_bins,
+        other => panic!("expected a warm start, got {other:?}"),
+    }) else {
+        panic!("a per-bin law counts its bins");
+    };
+    assert_eq!(modelled, bins, "every excited bin is known");
+    assert!(bins >= 3, "task b excites its three tones: {bins}");
+    let fresh = error_rms(&b, &circular_plant(&b));
+    let warm = error_rms(&b, &circular_plant(&u));
+    assert!(fresh > 0.3, "u = r does not track: {fresh}");
+    assert!(warm < 1e-12 * fresh.max(1.0), "warm start: {warm}");
+    assert_eq!(law.reference(), &b[..]);
+}
+
+#[test]
+fn bins_no_task_excited_start_as_a_new_axis_would() {
+    // Task a excites bins 1–40 only. Task b has a tone at bin 20 (known) and one at bin 90
+    // (never excited): the first is inverted, the second starts at u = r.
+    let a = task_a(40);
+    let mut law = build(&preset("ag-frf").unwrap(), &a).unwrap();
+    learn(law.as_mut(), 3);
+    let b = tones(&[20, 90]);
+    let mut u = vec![0.0; N];
+    let start = law.switch_task(&b, None, &mut u).unwrap();
+    assert_eq!(
+        start,
+        TaskStart::Warm {
+            modelled_bins: Some((1, 2))
+        }
+    );
+    let only = |k: usize, x: &[f64]| -> f64 {
+        // The amplitude of bin k of x.
+        let (re, im) = x.iter().enumerate().fold((0.0, 0.0), |(re, im), (t, v)| {
+            let w = 2.0 * std::f64::consts::PI * (k * t) as f64 / N as f64;
+            (re + v * w.cos(), im - v * w.sin())
+        });
+        (re * re + im * im).sqrt()
+    };
+    let e_warm: Vec<f64> = b
+        .iter()
+        .zip(circular_plant(&u))
+        .map(|(r, y)| r - y)
+        .collect();
+    let e_fresh: Vec<f64> = b
+        .iter()
+        .zip(circular_plant(&b))
+        .map(|(r, y)| r - y)
+        .collect();
+    assert!(
+        only(20, &e_warm) < 1e-9 * only(20, &e_fresh),
+        "bin 20 is known"
+    );
+    let (w90, f90) = (only(90, &e_warm), only(90, &e_fresh));
+    assert!(
+        (w90 - f90).abs() <= 1e-9 * f90,
+        "bin 90 as fresh: {w90} vs {f90}"
+    );
+}
+
+#[test]
+fn the_gain_clock_carries_over_to_the_new_task() {
+    // ag-frf's ρ = 1/Σc: after 10 noise-free trials a known bin's next step on task b has
+    // ρ·c = 1/11, not ρ_1 = 1.
+    let a = task_a(N / 2 - 1);
+    let mut law = build(&preset("ag-frf").unwrap(), &a).unwrap();
+    learn(law.as_mut(), 10);
+    let b = tones(&[5, 30]);
+    let mut u = vec![0.0; N];
+    law.switch_task(&b, None, &mut u).unwrap();
+    // Disturb the first trial so the step has something to learn.
+    let mut y = circular_plant(&u);
+    y.iter_mut().for_each(|v| *v *= 0.9);
+    let mut next = vec![0.0; N];
+    law.step(&y, 11, &mut next).unwrap();
+    let gains = law.bin_gains().unwrap();
+    // The disturbed trial enters the sums first, so c is a little below 1.
+    for k in [5, 30] {
+        assert!(
+            (gains[k] * 11.0 - 1.0).abs() < 1e-3,
+            "bin {k}: ρ·c = {}",
+            gains[k]
+        );
+    }
+}
+
+#[test]
+fn a_task_switched_back_to_resumes_its_own_input() {
+    let a = task_a(60);
+    let mut law = build(&preset("ag-mfiic").unwrap(), &a).unwrap();
+    let u_a = learn(law.as_mut(), 5);
+    let b = tones(&[7]);
+    let mut u = vec![0.0; N];
+    let start = law.switch_task(&b, None, &mut u).unwrap();
+    assert!(matches!(start, TaskStart::Fresh { .. }), "{start:?}");
+    for (got, want) in u.iter().zip(&b) {
+        assert!((got - want).abs() < 1e-12, "u = r: {got} vs {want}");
+    }
+    law.step(&circular_plant(&u), 6, &mut vec![0.0; N]).unwrap();
+    assert_eq!(
+        law.switch_task(&a, Some(&u_a), &mut u).unwrap(),
+        TaskStart::Resumed
+    );
+    for (got, want) in u.iter().zip(&u_a) {
+        assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+    }
+}
+
+#[test]
+fn a_switch_that_does_not_fit_is_refused_and_changes_nothing() {
+    let a = task_a(60);
+    for name in ["ag-frf", "ag-mfiic", "ag-lifted"] {
+        let mut law = build(&preset(name).unwrap(), &a).unwrap();
+        learn(law.as_mut(), 3);
+        let before = law.save_state().unwrap();
+        let mut u = vec![0.0; N];
+        let short = vec![0.0; N - 1];
+        let mut bad = tones(&[4]);
+        bad[9] = f64::NAN;
+        let good = tones(&[4]);
+        let refusals = [
+            law.switch_task(&short, None, &mut u).unwrap_err(),
+            law.switch_task(&bad, None, &mut u).unwrap_err(),
+            law.switch_task(&good, Some(&short), &mut u).unwrap_err(),
+            law.switch_task(&good, Some(&bad), &mut u).unwrap_err(),
+            law.switch_task(&good, None, &mut vec![0.0; N + 1])
+                .unwrap_err(),
+        ];
+        for e in &refusals {
+            let text = e.to_string();
+            assert!(
+                text.contains("task's") || text.contains("input buffer"),
+                "{name}: {text}"
+            );
+        }
+        assert_eq!(law.save_state().unwrap(), before, "{name}: state changed");
+        assert_eq!(law.reference(), &a[..], "{name}: reference changed");
+    }
+}
+
+#[test]
+fn a_law_with_no_trials_starts_a_new_task_fresh() {
+    let a = task_a(60);
+    let b = tones(&[9]);
+    for name in ["ag-frf", "ag-lifted"] {
+        let mut law = build(&preset(name).unwrap(), &a).unwrap();
+        let mut u = vec![0.0; N];
+        match law.switch_task(&b, None, &mut u).unwrap() {
+            TaskStart::Fresh { reason } => assert!(reason.contains("no trials"), "{reason}"),
+            other => panic!("{name}: {other:?}"),
+        }
+        for (got, want) in u.iter().zip(&b) {
+            assert!((got - want).abs() < 1e-12, "{name}: {got} vs {want}");
+        }
+    }
+}
+
+const A: f64 = 0.02;
+
+/// Eq. 19 at A = 0.02, N = 2000: 150 trials of the 0–100 Hz chirp, then 30 of `b`; the first
+/// trial of `b`, and a fresh start's on it (u = r).
+fn switched(mode: TrialMode, law: &str, b: &[f64]) -> (f64, f64) {
+    let a = chirp(1.0, 0.0, 100.0, 2000, 1e-3);
+    let plant = SimulatedPlant::new(
+        TransferFunction::linear_motor(),
+        mode,
+        OutputNoise::new(A, 7),
+        a.len(),
+    )
+    .unwrap();
+    let mut law = build(&preset(law).unwrap(), &a).unwrap();
+    let references: [&[f64]; 2] = [&a, b];
+    let tasks = Tasks {
+        references: &references,
+        switches: &[TaskSwitch { at: 151, task: 1 }],
+    };
+    let out = run_tasks(law.as_mut(), &plant, &[], tasks, 180, RunOptions::default()).unwrap();
+    assert_eq!(out.task[149..152], [0, 1, 1]);
+    assert_eq!(out.starts.len(), 1);
+    let fresh = error_rms(b, &plant.run(151, b).unwrap().y);
+    (out.run.e_rms[150], fresh)
+}
+
+/// A slower chirp inside the band the first task excited.
+fn in_band() -> Vec<f64> {
+    chirp(0.8, 0.0, 60.0, 2000, 1e-3)
+}
+
+#[test]
+fn periodic_a_new_task_in_the_learned_band_starts_at_the_noise_floor() {
+    // Periodic trials have e* = 0: the first trial of the new task is within 1.5·A.
+    let (warm, fresh) = switched(TrialMode::Periodic, "ag-frf", &in_band());
+    assert!(warm <= 1.5 * A, "ag-frf: first trial {warm}, fresh {fresh}");
+    assert!(fresh > 10.0 * A, "u = r: {fresh}");
+}
+
+#[test]
+fn from_rest_a_new_task_in_the_learned_band_starts_near_the_floor() {
+    let (warm, fresh) = switched(TrialMode::Transient, "ag-lifted", &in_band());
+    assert!(
+        warm < 0.1 * fresh,
+        "ag-lifted: first trial {warm}, fresh {fresh}"
+    );
+}
