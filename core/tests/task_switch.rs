@@ -117,29 +117,38 @@ fn bins_no_task_excited_start_as_a_new_axis_would() {
     );
 }
 
-#[test]
-fn the_gain_clock_carries_over_to_the_new_task() {
-    // ag-frf's ρ = 1/Σc: after 10 noise-free trials a known bin's next step on task b has
-    // ρ·c = 1/11, not ρ_1 = 1.
+/// ρ·c of bins 5 and 30 in the first step of task b after 10 noise-free trials of a broadband
+/// task, when b's first trial measures `gain` times what the model predicts.
+fn first_gains_of_task_b(gain: f64) -> [f64; 2] {
     let a = task_a(N / 2 - 1);
     let mut law = build(&preset("ag-frf").unwrap(), &a).unwrap();
     learn(law.as_mut(), 10);
     let b = tones(&[5, 30]);
     let mut u = vec![0.0; N];
     law.switch_task(&b, None, &mut u).unwrap();
-    // Disturb the first trial so the step has something to learn.
     let mut y = circular_plant(&u);
-    y.iter_mut().for_each(|v| *v *= 0.9);
-    let mut next = vec![0.0; N];
-    law.step(&y, 11, &mut next).unwrap();
+    y.iter_mut().for_each(|v| *v *= gain);
+    law.step(&y, 11, &mut vec![0.0; N]).unwrap();
     let gains = law.bin_gains().unwrap();
-    // The disturbed trial enters the sums first, so c is a little below 1.
-    for k in [5, 30] {
-        assert!(
-            (gains[k] * 11.0 - 1.0).abs() < 1e-3,
-            "bin {k}: ρ·c = {}",
-            gains[k]
-        );
+    [gains[5], gains[30]]
+}
+
+#[test]
+fn the_gain_clock_carries_over_to_a_new_task_the_model_predicts() {
+    // ag-frf's ρ = 1/Σc: a known bin's next step on task b has ρ·c ≈ 1/11, not ρ_1 = 1: the
+    // clock is task a's 10 trials counted in trials of b's input (Σ|U_j|²/|U_b|², a little
+    // under 10 here, since u_1 = r had less than R/G).
+    for g in first_gains_of_task_b(1.0) {
+        assert!((1.0 / 12.0..1.0 / 9.0).contains(&g), "ρ·c = {g}");
+    }
+}
+
+#[test]
+fn a_new_task_the_model_misses_learns_from_rho_1_again() {
+    // The first trial of b measures 0.9 times the prediction: far outside a noise-free
+    // model's error, so those bins restart their clocks and step at ρ_1·c with c ≈ 1.
+    for g in first_gains_of_task_b(0.9) {
+        assert!(g > 0.9, "ρ·c = {g}");
     }
 }
 
@@ -155,7 +164,9 @@ fn a_task_switched_back_to_resumes_its_own_input() {
     for (got, want) in u.iter().zip(&b) {
         assert!((got - want).abs() < 1e-12, "u = r: {got} vs {want}");
     }
-    law.step(&circular_plant(&u), 6, &mut vec![0.0; N]).unwrap();
+    // A new task from u = r learns from ρ_1 again, not at ρ_6 = 1/6.
+    let info = law.step(&circular_plant(&u), 6, &mut vec![0.0; N]).unwrap();
+    assert_eq!(info.gain.unwrap().iteration_gain, 1.0);
     assert_eq!(
         law.switch_task(&a, Some(&u_a), &mut u).unwrap(),
         TaskStart::Resumed
@@ -195,6 +206,63 @@ fn a_switch_that_does_not_fit_is_refused_and_changes_nothing() {
         assert_eq!(law.save_state().unwrap(), before, "{name}: state changed");
         assert_eq!(law.reference(), &a[..], "{name}: reference changed");
     }
+}
+
+#[test]
+fn a_switched_law_restored_from_its_state_continues_bit_for_bit() {
+    // The server keeps a law's state and the task it runs; a law built for that task's
+    // reference and restored goes on exactly as the one that never stopped.
+    let a = task_a(60);
+    let b = tones(&[4, 33]);
+    for name in ["ag-frf", "ag-mfiic", "ag-lifted"] {
+        let spec = preset(name).unwrap();
+        let mut law = build(&spec, &a).unwrap();
+        learn(law.as_mut(), 4);
+        let mut u = vec![0.0; N];
+        law.switch_task(&b, None, &mut u).unwrap();
+        let mut next = vec![0.0; N];
+        for i in 5..8 {
+            let mut y = circular_plant(&u);
+            y[i] += 0.01; // something left to learn
+            law.step(&y, i as u64, &mut next).unwrap();
+            std::mem::swap(&mut u, &mut next);
+        }
+        let mut restored = build(&spec, &b).unwrap();
+        restored.restore_state(&law.save_state().unwrap()).unwrap();
+        let (mut ua, mut ub) = (vec![0.0; N], vec![0.0; N]);
+        let y = circular_plant(&u);
+        law.step(&y, 8, &mut ua).unwrap();
+        restored.step(&y, 8, &mut ub).unwrap();
+        assert_eq!(ua, ub, "{name}");
+        assert_eq!(
+            law.save_state().unwrap(),
+            restored.save_state().unwrap(),
+            "{name}"
+        );
+    }
+}
+
+#[test]
+fn a_law_saved_between_a_switch_and_its_first_trial_restores_the_model_test() {
+    // ag-frf tests its model on the first trial of a new task; a restart in between keeps
+    // that, so the restored law restarts the same clocks.
+    let a = task_a(N / 2 - 1);
+    let b = tones(&[5, 30]);
+    let spec = preset("ag-frf").unwrap();
+    let mut law = build(&spec, &a).unwrap();
+    learn(law.as_mut(), 10);
+    let mut u = vec![0.0; N];
+    law.switch_task(&b, None, &mut u).unwrap();
+    let mut restored = build(&spec, &b).unwrap();
+    restored.restore_state(&law.save_state().unwrap()).unwrap();
+    let y: Vec<f64> = circular_plant(&u).iter().map(|v| v * 0.9).collect();
+    let (mut ua, mut ub) = (vec![0.0; N], vec![0.0; N]);
+    law.step(&y, 11, &mut ua).unwrap();
+    restored.step(&y, 11, &mut ub).unwrap();
+    assert_eq!(ua, ub);
+    assert_eq!(law.bin_gains(), restored.bin_gains());
+    assert!(law.bin_gains().unwrap()[5] > 0.9, "the clock restarted");
+    assert_eq!(law.save_state().unwrap(), restored.save_state().unwrap());
 }
 
 #[test]

@@ -174,10 +174,11 @@ impl Bins {
     }
 
     /// Writes u_{i+1} from the updated `self.u`, records the trial as learned and summarises
-    /// the gains.
+    /// the gains, with ρ_i = `iteration_gain` as the schedule gave it.
     pub fn finish(
         &mut self,
         iteration: u64,
+        iteration_gain: f64,
         e_rms: f64,
         u_next: &mut [f64],
     ) -> Result<StepInfo, Error> {
@@ -188,7 +189,7 @@ impl Bins {
         self.last_iteration = iteration;
         Ok(StepInfo {
             e_rms,
-            gain: Some(summarise(self.gain.at_iteration(iteration), &self.gains)),
+            gain: Some(summarise(iteration_gain, &self.gains)),
         })
     }
 

@@ -31,8 +31,15 @@
 //! as well as Ĝ knows G; where they never did (no estimate, or P ≫ |Ĝ|²), c → 0 and the bin
 //! starts as a new axis would. A bin whose estimate rests on one trial has no residuals to
 //! give P, and counts as unknown, as does one the inputs excited only at rounding level
-//! (Σλ|U_j|² at most τ_rel² times the best-excited bin's). The sums and every bin's clock Σc_j carry over, so a bin
-//! the model knows goes on at the small gain it had reached, and one it does not at ρ_1.
+//! (Σλ|U_j|² at most τ_rel² times the best-excited bin's).
+//!
+//! The sums carry over, and so does each bin's clock, but counted in trials of the new task:
+//! what the sums know of bin k is worth (Σλ|U_j|²)²/(Σλ²|U_j|²·|U(k)|²) trials driven with the
+//! task's input U(k) (for λ = 1, Σ|U_j|²/|U(k)|²), and the clock is cut to that where it was
+//! more. A bin the earlier tasks excited as strongly goes on at the small gain it had reached;
+//! one they excited only faintly, however many trials ago, learns again at ρ_1. Without the
+//! cut a task that reaches outside the earlier band learns there at ρ ≈ 1/500 after 500
+//! trials: its E3 was 13 times a fresh axis's.
 
 use ilc_proto::{FrfBin, FrfSpec, GainSpec, LawSpec};
 use rustfft::num_complex::Complex64;
@@ -53,7 +60,19 @@ pub struct FrfLaw {
     /// λ ∈ (0, 1].
     forgetting: f64,
     est: Estimate,
+    /// The law has switched tasks and not yet learned a trial of the new one: the next step
+    /// tests the model against that trial first ([`MISFIT`]).
+    new_task: bool,
 }
+
+/// |Y − Ĝ·U|² beyond this many times its expected value σ²(k)·(1 + |U|²·Var Ĝ/σ²) on the
+/// first trial of a new task (5 standard deviations: e⁻²⁵ ≈ 10⁻¹¹ for a bin of Gaussian
+/// noise) says the model does not hold for the new trajectory in bin k, and the bin's clock
+/// starts again at ρ_1 there. Trials from rest need it: a per-bin model of a transient
+/// trial fits the trajectory it was learned on, and without the test a task after 500
+/// trials of another learned at ρ ≈ 1/500 from that misfit (from rest, E3 2.4–4 times a
+/// fresh axis's).
+const MISFIT: f64 = 25.0;
 
 /// The resolver arm of the frf family: the gain plus the forgetting factor.
 pub(crate) fn resolve(name: String, gain: GainSpec, params: &LawParams) -> Result<LawSpec, Error> {
@@ -172,6 +191,24 @@ impl Estimate {
         single.map(|g| (g, s2 / (s * s)))
     }
 
+    /// Sets the clock of every bin whose trial (`b.y`, driven with `b.u`) the model misses by
+    /// more than [`MISFIT`] times the expected a-priori error back to 0. The relative floor
+    /// 10⁻¹⁸·|Ĝ·U|² keeps a noise-free model's rounding from counting as a misfit.
+    fn restart_clocks_where_the_model_misfits(&mut self, b: &Bins) {
+        for k in 0..b.u.len() {
+            let dof = self.weight - self.s_uu2[k] / self.s_uu[k];
+            let Some(g) = self.response(k).filter(|_| dof > 0.0) else {
+                continue;
+            };
+            let predicted = g * b.u[k];
+            let expected = self.noise(k) * (1.0 + b.u[k].norm_sqr() * self.unit_variance(k));
+            let misfit = (b.y[k] - predicted).norm_sqr();
+            if misfit > MISFIT * expected + 1e-18 * predicted.norm_sqr() {
+                self.learned[k] = 0.0;
+            }
+        }
+    }
+
     /// Ĝ(k), or `None` where no trial has excited the bin.
     fn response(&self, k: usize) -> Option<Complex64> {
         let g = self.s_yu[k] / self.s_uu[k];
@@ -260,6 +297,7 @@ impl FrfLaw {
             bins,
             forgetting: spec.forgetting,
             est,
+            new_task: false,
         })
     }
 }
@@ -300,6 +338,21 @@ impl FrfLaw {
     }
 }
 
+impl FrfLaw {
+    /// Cuts each bin's clock to what the sums know of it in trials of the current input (see
+    /// the module docs).
+    fn count_clocks_in_task_trials(&mut self) {
+        let (b, est) = (&self.bins, &mut self.est);
+        for k in 0..b.u.len() {
+            let uu = b.u[k].norm_sqr();
+            if uu > 0.0 && est.s_uu2[k] > 0.0 {
+                let worth = est.s_uu[k] * est.s_uu[k] / (est.s_uu2[k] * uu);
+                est.learned[k] = flush(est.learned[k].min(worth));
+            }
+        }
+    }
+}
+
 impl Law for FrfLaw {
     fn name(&self) -> &str {
         &self.bins.name
@@ -315,6 +368,9 @@ impl Law for FrfLaw {
         let b = &mut self.bins;
         let est = &mut self.est;
         let lambda = self.forgetting;
+        if std::mem::take(&mut self.new_task) {
+            est.restart_clocks_where_the_model_misfits(b);
+        }
         let past_weight = est.weight;
         est.weight = lambda * past_weight + 1.0;
         for k in 0..b.u.len() {
@@ -347,7 +403,9 @@ impl Law for FrfLaw {
             b.u[k] += e * g.conj() * (rho_k * inv);
             b.gains[k] = rho_k * c;
         }
-        self.bins.finish(iteration, e_rms, u_next)
+        // Each bin runs on its own clock; ρ_i is the schedule's at the trial's number.
+        let rho_i = self.bins.gain.at_iteration(iteration);
+        self.bins.finish(iteration, rho_i, e_rms, u_next)
     }
 
     fn set_input(&mut self, u: &[f64]) -> Result<(), Error> {
@@ -361,17 +419,17 @@ impl Law for FrfLaw {
         u_next: &mut [f64],
     ) -> Result<TaskStart, Error> {
         check_len("the input buffer", u_next, self.bins.len())?;
-        if self.bins.switch(reference, input)? {
-            self.bins.input(u_next)?;
-            return Ok(TaskStart::Resumed);
-        }
-        let start = if self.est.weight > 0.0 {
+        let start = if self.bins.switch(reference, input)? {
+            TaskStart::Resumed
+        } else if self.est.weight > 0.0 {
             self.warm_start()
         } else {
             TaskStart::Fresh {
                 reason: "the model has no trials yet".into(),
             }
         };
+        self.count_clocks_in_task_trials();
+        self.new_task = true;
         self.bins.input(u_next)?;
         Ok(start)
     }
@@ -417,7 +475,7 @@ impl Law for FrfLaw {
 
     fn save_state(&self) -> Result<Vec<u8>, Error> {
         let est = &self.est;
-        state::encode(&StateRef {
+        let sums = StateRef {
             bins: self.bins.state_ref(),
             weight: est.weight,
             s_uu: &est.s_uu,
@@ -425,15 +483,26 @@ impl Law for FrfLaw {
             s_yu: ComplexSeq(&est.s_yu),
             rss: &est.rss,
             learned: &est.learned,
-        })
+        };
+        // A law between a task switch and its next trial stores the flag after the sums;
+        // any other stores the layout from before tasks, so old bytes still restore.
+        if self.new_task {
+            state::encode(&(sums, true))
+        } else {
+            state::encode(&sums)
+        }
     }
 
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
-        let stored: State = state::decode(bytes)?;
+        let (stored, new_task) = match state::decode::<(State, bool)>(bytes) {
+            Ok(s) => s,
+            Err(_) => (state::decode::<State>(bytes)?, false),
+        };
         self.bins.check_state(&stored.bins)?;
         let est = Estimate::from_state(&stored, self.bins.u.len())?;
         self.bins.restore(&stored.bins);
         self.est = est;
+        self.new_task = new_task;
         Ok(())
     }
 }

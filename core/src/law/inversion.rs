@@ -73,7 +73,7 @@ impl Law for InversionLaw {
             b.u[k] += step;
             b.gains[k] = rho;
         }
-        self.bins.finish(iteration, e_rms, u_next)
+        self.bins.finish(iteration, rho_i, e_rms, u_next)
     }
 
     fn set_input(&mut self, u: &[f64]) -> Result<(), Error> {
@@ -89,16 +89,18 @@ impl Law for InversionLaw {
         check_len("the input buffer", u_next, self.bins.len())?;
         let resumed = self.bins.switch(reference, input)?;
         self.bins.input(u_next)?;
-        // The gain's clock runs on: a task is not a new plant.
-        Ok(if resumed {
-            TaskStart::Resumed
-        } else {
-            TaskStart::Fresh {
-                reason: format!(
-                    "`{}` keeps no model of the plant beyond one trial's spectra",
-                    self.bins.name
-                ),
-            }
+        if resumed {
+            // The task's own input goes on at the gain the clock has reached.
+            return Ok(TaskStart::Resumed);
+        }
+        // A new task starts at u = r, as a new axis: its gain starts at ρ_1 again, or a
+        // decaying schedule would learn it at ρ ≈ 1/i of the trials before it.
+        self.restarted_at = self.bins.last_iteration;
+        Ok(TaskStart::Fresh {
+            reason: format!(
+                "`{}` keeps no model of the plant beyond one trial's spectra",
+                self.bins.name
+            ),
         })
     }
 

@@ -40,8 +40,11 @@
 //! product Ĝ·x and Ĝᵀ·x an FFT convolution of P ≥ N + L − 1 samples (no wrap-around),
 //! preconditioned by the circulant (|Ĝ(k)|² + μ)⁻¹. Any fixed point has Ĝᵀê = 0: with Ĝ = G
 //! and S(ε) = ε that is the least-squares optimum min_u ‖r − G·u‖, whatever μ. ρ_i follows
-//! the law's schedule on a clock that counts trials since the law started or was last
-//! restarted ([`super::Law::restart`]).
+//! the law's schedule on a clock that counts trials since the law started, was last
+//! restarted ([`super::Law::restart`]) or began a new task ([`super::Law::switch_task`]):
+//! the model's correction of the new task's warm start is taken whole, which the noise kept
+//! out of ê allows, and a direction the earlier tasks never excited is not learned at the
+//! schedule's floor.
 //!
 //! Periodic trials. In periodic steady state U_j is circulant (y is the circular convolution
 //! of u with the period's impulse response), and a from-rest model misses the previous
@@ -182,6 +185,45 @@ pub struct State {
     pub w2: f64,
     /// The plain mean of all residuals since the start or restart (N).
     pub all_residual: Vec<f64>,
+    /// The clock when the law last began a new task ([`Law::switch_task`]); the schedule
+    /// runs on clock − this. Last, so state saved before tasks existed fails to decode as
+    /// this and is read as [`StateV2`].
+    pub task_from: u64,
+}
+
+/// The state as saved before tasks: read with the schedule on the whole clock.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StateV2 {
+    pub last_iteration: u64,
+    pub u: Vec<f64>,
+    pub clock: u64,
+    pub s_yy: f64,
+    pub held: Vec<i8>,
+    pub periodic: bool,
+    pub from_rest: ModelState,
+    pub steady: ModelState,
+    pub mean_residual: Vec<f64>,
+    pub w2: f64,
+    pub all_residual: Vec<f64>,
+}
+
+impl From<StateV2> for State {
+    fn from(s: StateV2) -> Self {
+        State {
+            last_iteration: s.last_iteration,
+            u: s.u,
+            clock: s.clock,
+            s_yy: s.s_yy,
+            held: s.held,
+            periodic: s.periodic,
+            from_rest: s.from_rest,
+            steady: s.steady,
+            mean_residual: s.mean_residual,
+            w2: s.w2,
+            all_residual: s.all_residual,
+            task_from: 0,
+        }
+    }
 }
 
 /// The state as saved before the residual means: read with both means at 0 and no weight,
@@ -213,6 +255,7 @@ impl From<StateV1> for State {
             mean_residual: vec![0.0; n],
             w2: 0.0,
             all_residual: vec![0.0; n],
+            task_from: 0,
         }
     }
 }
@@ -238,6 +281,7 @@ struct StateRef<'a> {
     mean_residual: &'a [f64],
     w2: f64,
     all_residual: &'a [f64],
+    task_from: u64,
 }
 
 /// Trials on which both models are fitted and compared: the first few, then every 16th.
@@ -254,6 +298,9 @@ pub struct LiftedLaw {
     u: Vec<f64>,
     last_iteration: u64,
     clock: u64,
+    /// The clock's value when the law last began a new task: the schedule runs on
+    /// clock − this (a task is learned from ρ_1), the fits on the clock.
+    task_from: u64,
     s_yy: f64,
     mean_residual: Vec<f64>,
     w2: f64,
@@ -776,6 +823,7 @@ impl LiftedLaw {
             u: reference.to_vec(),
             last_iteration: 0,
             clock: 0,
+            task_from: 0,
             s_yy: 0.0,
             mean_residual: vec![0.0; n],
             w2: 0.0,
@@ -934,7 +982,7 @@ impl Law for LiftedLaw {
         if peak > 0.0 {
             work.solve(&step.rhs, &mut step.x, mu)?;
         }
-        let rho = self.gain.at_count(self.clock as f64);
+        let rho = self.gain.at_count((self.clock - self.task_from) as f64);
         for ((u, x), out) in self.u.iter_mut().zip(&step.x).zip(u_next.iter_mut()) {
             *u += rho * x;
             *out = *u;
@@ -978,7 +1026,10 @@ impl Law for LiftedLaw {
             None if self.clock == 0 => TaskStart::Fresh {
                 reason: "the model has no trials yet".into(),
             },
-            None => self.warm_start()?,
+            None => {
+                self.task_from = self.clock;
+                self.warm_start()?
+            }
         };
         u_next.copy_from_slice(&self.u);
         Ok(start)
@@ -1001,6 +1052,7 @@ impl Law for LiftedLaw {
 
     fn restart(&mut self) {
         self.clock = 0;
+        self.task_from = 0;
         self.s_yy = 0.0;
         self.w2 = 0.0;
         self.mean_residual.fill(0.0);
@@ -1017,6 +1069,7 @@ impl Law for LiftedLaw {
             mean_residual: &self.mean_residual,
             w2: self.w2,
             all_residual: &self.all_residual,
+            task_from: self.task_from,
             held: &self.held,
             periodic: self.active == 1,
             from_rest: self.models[0].state_ref(),
@@ -1027,7 +1080,10 @@ impl Law for LiftedLaw {
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
         let s: State = match state::decode(bytes) {
             Ok(s) => s,
-            Err(e) => state::decode::<StateV1>(bytes).map_err(|_| e)?.into(),
+            Err(e) => match state::decode::<StateV2>(bytes) {
+                Ok(v2) => v2.into(),
+                Err(_) => state::decode::<StateV1>(bytes).map_err(|_| e)?.into(),
+            },
         };
         let bad = |m: String| Err(Error::LawState(m));
         let n = self.len();
@@ -1062,11 +1118,18 @@ impl Law for LiftedLaw {
                 s.clock, s.last_iteration
             ));
         }
+        if s.task_from > s.clock {
+            return bad(format!(
+                "the task began at clock {} but the clock is at {}",
+                s.task_from, s.clock
+            ));
+        }
         self.models[0].check(&s.from_rest)?;
         self.models[1].check(&s.steady)?;
         self.last_iteration = s.last_iteration;
         self.u = s.u;
         self.clock = s.clock;
+        self.task_from = s.task_from;
         self.s_yy = s.s_yy;
         self.mean_residual = s.mean_residual;
         self.w2 = s.w2;
@@ -1337,6 +1400,38 @@ mod tests {
         assert_eq!((back.u, back.from_rest), (s.u, s.from_rest));
         assert!(back.mean_residual.iter().all(|v| *v == 0.0) && back.w2 == 0.0);
         run(&mut resumed, &r, 6, 8, 0.1);
+    }
+
+    #[test]
+    fn state_saved_before_tasks_still_restores_bit_for_bit() {
+        let n = 128;
+        let r = sweep(n);
+        let spec = spec(Schedule::Harmonic, 1e-3);
+        let mut law = LiftedLaw::new(&spec, &r).unwrap();
+        run(&mut law, &r, 1, 5, 0.1);
+        let s: State = state::decode(&law.save_state().unwrap()).unwrap();
+        let old = StateV2 {
+            last_iteration: s.last_iteration,
+            u: s.u.clone(),
+            clock: s.clock,
+            s_yy: s.s_yy,
+            held: s.held.clone(),
+            periodic: s.periodic,
+            from_rest: s.from_rest.clone(),
+            steady: s.steady.clone(),
+            mean_residual: s.mean_residual.clone(),
+            w2: s.w2,
+            all_residual: s.all_residual.clone(),
+        };
+        let mut resumed = LiftedLaw::new(&spec, &r).unwrap();
+        resumed
+            .restore_state(&state::encode(&old).unwrap())
+            .unwrap();
+        assert_eq!(resumed.save_state().unwrap(), law.save_state().unwrap());
+        assert_eq!(
+            run(&mut resumed, &r, 6, 9, 0.1),
+            run(&mut law, &r, 6, 9, 0.1)
+        );
     }
 
     #[test]
