@@ -68,6 +68,33 @@ pub struct Scenario {
     /// Plants that take over at given trials (`[[plant_change]]` with `at` and `plant`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub plant_change: Vec<PlantChange>,
+    /// The axis's other tasks (`[[task]]` with `name` and `reference`, of the scenario's N);
+    /// the scenario's own reference is task [`DEFAULT_TASK`], run from trial 1.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub task: Vec<TaskEntry>,
+    /// From trial `at` the axis runs task `task` (`[[task_switch]]`), its law switched to it
+    /// ([`ilc_core::law::Law::switch_task`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub task_switch: Vec<TaskSwitchEntry>,
+}
+
+/// The name of the task the scenario's own reference is.
+pub const DEFAULT_TASK: &str = "default";
+
+/// Another task of the axis: a named reference.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskEntry {
+    pub name: String,
+    pub reference: ReferenceSpec,
+}
+
+/// From trial `at` on, the axis runs task `task`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSwitchEntry {
+    pub at: u64,
+    pub task: String,
 }
 
 /// From trial `at` on, `plant` runs the trials.
@@ -174,6 +201,8 @@ impl Scenario {
                 .collect(),
             detector: None,
             plant_change: Vec::new(),
+            task: Vec::new(),
+            task_switch: Vec::new(),
         }
     }
 
@@ -336,7 +365,67 @@ impl Scenario {
             after = change.at;
             change.plant.build()?;
         }
+        self.validate_tasks()
+    }
+
+    /// Task names are unique and not [`DEFAULT_TASK`]; switches come after trial 1 in
+    /// ascending order, within the run, to a task that exists.
+    fn validate_tasks(&self) -> Result<(), Error> {
+        let bad = |m: String| Err(Error::Scenario(m));
+        for (i, t) in self.task.iter().enumerate() {
+            if t.name.is_empty() || t.name == DEFAULT_TASK {
+                return bad(format!(
+                    "task {}: a task needs a name other than `{DEFAULT_TASK}` (the scenario's \
+                     own reference)",
+                    i + 1
+                ));
+            }
+            if self.task[..i].iter().any(|o| o.name == t.name) {
+                return bad(format!("task `{}` is listed twice", t.name));
+            }
+            reference::samples(&t.reference)
+                .map_err(|e| Error::Scenario(format!("task `{}`: {e}", t.name)))?;
+        }
+        let mut after = 1;
+        for s in &self.task_switch {
+            if s.at <= after || s.at > self.trials {
+                return bad(format!(
+                    "task_switch at = {} must be after trial {after} and at most trials ({})",
+                    s.at, self.trials
+                ));
+            }
+            after = s.at;
+            self.task_index(&s.task)?;
+        }
         Ok(())
+    }
+
+    /// The index of task `name` in the run's tasks: 0 for [`DEFAULT_TASK`], then `[[task]]`
+    /// in order.
+    pub fn task_index(&self, name: &str) -> Result<usize, Error> {
+        if name == DEFAULT_TASK {
+            return Ok(0);
+        }
+        self.task
+            .iter()
+            .position(|t| t.name == name)
+            .map(|i| i + 1)
+            .ok_or_else(|| {
+                let names: Vec<&str> = std::iter::once(DEFAULT_TASK)
+                    .chain(self.task.iter().map(|t| t.name.as_str()))
+                    .collect();
+                Error::Scenario(format!(
+                    "task_switch names unknown task `{name}` (tasks: {})",
+                    names.join(", ")
+                ))
+            })
+    }
+
+    /// The names of the run's tasks, by index (see [`Scenario::task_index`]).
+    pub fn task_names(&self) -> Vec<&str> {
+        std::iter::once(DEFAULT_TASK)
+            .chain(self.task.iter().map(|t| t.name.as_str()))
+            .collect()
     }
 
     /// The limits of a setting with reference `r`: [`Scenario::limits`], with the amplitude

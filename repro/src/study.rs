@@ -6,9 +6,10 @@
 //! so a scenario with fewer settings reproduces the same runs as the full study.
 
 use ilc_core::law;
+use ilc_core::law::TaskStart;
 use ilc_core::metrics::{across_seeds, Mrms, Spread};
 use ilc_core::plant::{OutputNoise, SimulatedPlant, TrialMode};
-use ilc_core::{run_changing, Run, RunOptions};
+use ilc_core::{run_changing, run_tasks, Run, RunOptions, TaskSwitch, Tasks};
 use ilc_proto::LawSpec;
 use rayon::prelude::*;
 
@@ -25,6 +26,21 @@ pub struct SeedRun {
     /// The noise seed the plant used: `OutputNoise::new(A, noise_seed)` replays the run.
     pub noise_seed: u64,
     pub run: Run,
+    /// With task switches: which task each trial ran, and the fresh runs to compare with.
+    pub tasks: Option<TaskRecord>,
+}
+
+/// What a run with task switches records besides its [`Run`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskRecord {
+    /// The task of trial i at index i − 1 (see [`Scenario::task_index`]).
+    pub task: Vec<usize>,
+    /// Per switch: its first trial and how the law started it.
+    pub starts: Vec<(u64, TaskStart)>,
+    /// Per task index: a fresh axis (a new law, u_1 = r) running that task alone for as
+    /// many trials as it had in the run, on the same noise seed; `None` for the default task,
+    /// and for a task the run never reached.
+    pub fresh: Vec<Option<Run>>,
 }
 
 /// A finished study.
@@ -38,6 +54,41 @@ pub struct Study {
     pub runs: Vec<SeedRun>,
     /// e* per setting (transient mode with limits only): see [`crate::optimum`].
     pub e_star: Vec<Option<f64>>,
+    /// e* per setting and task index, within the setting's limits (transient mode with
+    /// limits only; index 0 is the setting's own).
+    pub task_e_star: Vec<Vec<Option<f64>>>,
+}
+
+/// One task of one run, on its own trials (its k-th trial is its trial k).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskFigures {
+    /// E_rms of the task's first trial.
+    pub first: f64,
+    /// Mean E_rms over the task's trials of stage E1, cut at the trials it had.
+    pub e1: f64,
+    /// Mean E_rms over the task's trials of stage E3, cut at the trials it had; NaN when it
+    /// had fewer than the stage's first trial.
+    pub e3: f64,
+}
+
+impl TaskFigures {
+    /// The figures of an E_rms sequence (one task's trials, in order); `None` if empty.
+    pub fn of(e_rms: &[f64], stages: &ilc_proto::StageBounds) -> Option<Self> {
+        let first = *e_rms.first()?;
+        let mean = |(from, to): (u64, u64)| {
+            let to = (to as usize).min(e_rms.len());
+            let from = from as usize;
+            if from > to {
+                return f64::NAN;
+            }
+            e_rms[from - 1..to].iter().sum::<f64>() / (to - from + 1) as f64
+        };
+        Some(TaskFigures {
+            first,
+            e1: mean(stages.e1),
+            e3: mean(stages.e3),
+        })
+    }
 }
 
 /// The M-RMS of one setting × law: per seed and over seeds.
@@ -98,6 +149,17 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
                 .collect::<Result<_, Error>>()
         })
         .collect::<Result<_, Error>>()?;
+    let task_refs = task_references(scenario, &settings)?;
+    let switches = scenario
+        .task_switch
+        .iter()
+        .map(|s| {
+            Ok(TaskSwitch {
+                at: s.at,
+                task: scenario.task_index(&s.task)?,
+            })
+        })
+        .collect::<Result<Vec<_>, Error>>()?;
     let jobs: Vec<(usize, usize, u32)> = (0..settings.len())
         .flat_map(|s| {
             (0..scenario.laws.len()).flat_map(move |l| (0..scenario.seeds).map(move |k| (s, l, k)))
@@ -136,15 +198,60 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
                     ))
                 })
                 .collect::<Result<Vec<_>, Error>>()?;
-            let run = run_changing(
-                law.as_mut(),
-                &sim,
-                &changed,
-                &setting.reference,
-                scenario.trials,
-                options,
-            )
-            .map_err(|e| in_setting(e.into(), setting))?;
+            let (run, tasks) = if switches.is_empty() {
+                let run = run_changing(
+                    law.as_mut(),
+                    &sim,
+                    &changed,
+                    &setting.reference,
+                    scenario.trials,
+                    options,
+                )
+                .map_err(|e| in_setting(e.into(), setting))?;
+                (run, None)
+            } else {
+                let references: Vec<&[f64]> = std::iter::once(&*setting.reference)
+                    .chain(task_refs.iter().map(|r| &**r))
+                    .collect();
+                let tasks = Tasks {
+                    references: &references,
+                    switches: &switches,
+                };
+                let out = run_tasks(
+                    law.as_mut(),
+                    &sim,
+                    &changed,
+                    tasks,
+                    scenario.trials,
+                    options,
+                )
+                .map_err(|e| in_setting(e.into(), setting))?;
+                let fresh = (0..references.len())
+                    .map(|task| {
+                        let trials = out.task.iter().filter(|t| **t == task).count() as u64;
+                        if task == 0 || trials == 0 {
+                            return Ok(None);
+                        }
+                        let mut law = build(&specs[s][l], references[task])?;
+                        let run = run_changing(
+                            law.as_mut(),
+                            &sim,
+                            &changed,
+                            references[task],
+                            trials,
+                            options,
+                        )
+                        .map_err(|e| in_setting(e.into(), setting))?;
+                        Ok(Some(run))
+                    })
+                    .collect::<Result<Vec<_>, Error>>()?;
+                let record = TaskRecord {
+                    task: out.task,
+                    starts: out.starts,
+                    fresh,
+                };
+                (out.run, Some(record))
+            };
             progress(scenario.trials);
             Ok(SeedRun {
                 setting: s,
@@ -152,17 +259,41 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
                 seed_index,
                 noise_seed: seed,
                 run,
+                tasks,
             })
         })
         .collect::<Result<Vec<_>, Error>>()?;
     let e_star = floors(scenario, &plant, &settings);
+    let task_e_star = task_floors(scenario, &plant, &settings, &task_refs, &e_star);
     Ok(Study {
         scenario: scenario.clone(),
         settings,
         laws: scenario.law_names().map(str::to_string).collect(),
         runs,
         e_star,
+        task_e_star,
     })
+}
+
+/// The samples of every `[[task]]`, each of the settings' length.
+fn task_references(scenario: &Scenario, settings: &[Setting]) -> Result<Vec<Vec<f64>>, Error> {
+    let n = settings.first().map_or(0, |s| s.reference.len());
+    scenario
+        .task
+        .iter()
+        .map(|t| {
+            let r = ilc_core::reference::samples(&t.reference).map_err(Error::reference)?;
+            if r.len() != n {
+                return Err(Error::Scenario(format!(
+                    "task `{}` has {} samples, the scenario's reference {n}: all tasks of an \
+                     axis share N",
+                    t.name,
+                    r.len()
+                )));
+            }
+            Ok(r)
+        })
+        .collect()
 }
 
 /// e* of each setting in transient mode with limits; one computation per reference.
@@ -194,6 +325,33 @@ fn floors(
             refs.iter()
                 .position(|r| r.reference == s.reference)
                 .map(|i| values[i])
+        })
+        .collect()
+}
+
+/// e* of every task under each setting's limits (transient mode with limits only): the
+/// limits are the axis's, set by its own reference, whatever task it runs.
+fn task_floors(
+    scenario: &Scenario,
+    plant: &ilc_core::plant::TransferFunction,
+    settings: &[Setting],
+    task_refs: &[Vec<f64>],
+    e_star: &[Option<f64>],
+) -> Vec<Vec<Option<f64>>> {
+    if scenario.mode != TrialMode::Transient || scenario.u_max_rel.is_none() {
+        return vec![vec![None; task_refs.len() + 1]; settings.len()];
+    }
+    settings
+        .par_iter()
+        .zip(e_star)
+        .map(|(s, &own)| {
+            let limits = scenario.limits(&s.reference);
+            let (lo, hi) = (limits.u_min.unwrap_or(-1e9), limits.u_max.unwrap_or(1e9));
+            std::iter::once(own)
+                .chain(task_refs.iter().map(|r| {
+                    Some(optimum::floor_from_rest(plant, r, lo, hi, optimum::ITERATIONS).0)
+                }))
+                .collect()
         })
         .collect()
 }

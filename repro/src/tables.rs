@@ -7,7 +7,7 @@ use crate::scenario::PAPER_F1_HZ;
 
 /// The laws of the paper's Tables 1–3.
 const PAPER_TABLE_LAWS: [&str; 3] = ["mfiic", "nliic", "ag-mfiic"];
-use crate::study::{lowest_e3_counts, trials_to_recover, Row, Study};
+use crate::study::{lowest_e3_counts, trials_to_recover, Row, Study, TaskFigures};
 
 /// The tables of `study` (one per reference), the E3 win counts, as text.
 pub fn render(study: &Study) -> String {
@@ -87,6 +87,7 @@ pub fn render(study: &Study) -> String {
         }
     }
     render_changes(study, &mut out);
+    render_tasks(study, &mut out);
     let settings = study.settings.len();
     let _ = writeln!(
         out,
@@ -176,6 +177,105 @@ fn render_changes(study: &Study, out: &mut String) {
                 );
             }
             let _ = writeln!(out);
+        }
+    }
+}
+
+/// Per setting, law and task other than the default: the task's first trial, E1 and E3 on its
+/// own trials, each beside a fresh axis's on the same task, and the task's floor
+/// √(A² + e*²) (A alone in periodic mode, where e* = 0; unknown from rest without limits).
+fn render_tasks(study: &Study, out: &mut String) {
+    let scenario = &study.scenario;
+    if scenario.task_switch.is_empty() {
+        return;
+    }
+    let names = scenario.task_names();
+    let switches: Vec<String> = scenario
+        .task_switch
+        .iter()
+        .map(|s| format!("{} at {}", s.task, s.at))
+        .collect();
+    let _ = writeln!(
+        out,
+        "\nTask switches: {}. Per task, on its own trials (seed means): its first trial, E1 \
+         and E3 (stages {:?} and {:?} of its trials), each beside a fresh axis's on that task; \
+         floor = √(A² + e*²):",
+        switches.join(", "),
+        scenario.stages.e1,
+        scenario.stages.e3
+    );
+    let _ = writeln!(
+        out,
+        "  {:>6} {:>5}  {:<10} {:<10} {:>7} {:>9} {:>9} {:>7} {:>9} {:>9} {:>9} {:>9} {:>8}",
+        "f1",
+        "A",
+        "law",
+        "task",
+        "floor",
+        "first",
+        "fresh",
+        "÷floor",
+        "E1",
+        "fresh E1",
+        "E3",
+        "fresh E3",
+        "E3÷fresh"
+    );
+    for (s, setting) in study.settings.iter().enumerate() {
+        for (l, law) in study.laws.iter().enumerate() {
+            let runs = study.seed_runs(s, l);
+            for (task, name) in names.iter().enumerate().skip(1) {
+                let (mut warm, mut fresh) = (Vec::new(), Vec::new());
+                for r in runs {
+                    let Some(rec) = &r.tasks else { continue };
+                    let own: Vec<f64> = r
+                        .run
+                        .e_rms
+                        .iter()
+                        .zip(&rec.task)
+                        .filter(|(_, t)| **t == task)
+                        .map(|(e, _)| *e)
+                        .collect();
+                    let stages = &scenario.stages;
+                    if let Some(w) = TaskFigures::of(&own, stages) {
+                        warm.push(w);
+                    }
+                    if let Some(f) = rec.fresh[task]
+                        .as_ref()
+                        .and_then(|f| TaskFigures::of(&f.e_rms, stages))
+                    {
+                        fresh.push(f);
+                    }
+                }
+                if warm.is_empty() || fresh.is_empty() {
+                    continue;
+                }
+                let mean = |v: &[TaskFigures], f: fn(&TaskFigures) -> f64| {
+                    v.iter().map(f).sum::<f64>() / v.len() as f64
+                };
+                let floor = match (scenario.mode, study.task_e_star[s][task]) {
+                    (ilc_core::plant::TrialMode::Periodic, _) => Some(setting.noise_std),
+                    (_, Some(e)) => Some(setting.noise_std.hypot(e)),
+                    _ => None,
+                };
+                let first = mean(&warm, |t| t.first);
+                let (e3, fresh_e3) = (mean(&warm, |t| t.e3), mean(&fresh, |t| t.e3));
+                let _ = writeln!(
+                    out,
+                    "  {:>6} {:>5}  {law:<10} {name:<10} {:>7} {:>9} {:>9} {:>7} {:>9} {:>9} {:>9} {:>9} {:>8}",
+                    setting.freq_hz,
+                    setting.noise_std,
+                    floor.map_or("—".into(), fmt_value),
+                    fmt_value(first),
+                    fmt_value(mean(&fresh, |t| t.first)),
+                    floor.map_or("—".into(), |f| format!("{:.2}", first / f)),
+                    fmt_value(mean(&warm, |t| t.e1)),
+                    fmt_value(mean(&fresh, |t| t.e1)),
+                    fmt_value(e3),
+                    fmt_value(fresh_e3),
+                    if e3.is_nan() { "—".into() } else { format!("{:.3}", e3 / fresh_e3) },
+                );
+            }
         }
     }
 }
