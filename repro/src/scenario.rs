@@ -76,6 +76,19 @@ pub struct Scenario {
     /// ([`ilc_core::law::Law::switch_task`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub task_switch: Vec<TaskSwitchEntry>,
+    /// Tasks in turn (`[task_cycle]`), instead of `[[task_switch]]`: from trial 1, each of
+    /// `tasks` for `every` trials, then the next, round and round. The first is
+    /// [`DEFAULT_TASK`], which the law starts on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task_cycle: Option<TaskCycle>,
+}
+
+/// Tasks in turn, `every` trials each, from trial 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskCycle {
+    pub tasks: Vec<String>,
+    pub every: u64,
 }
 
 /// The name of the task the scenario's own reference is.
@@ -203,6 +216,7 @@ impl Scenario {
             plant_change: Vec::new(),
             task: Vec::new(),
             task_switch: Vec::new(),
+            task_cycle: None,
         }
     }
 
@@ -386,6 +400,20 @@ impl Scenario {
             reference::samples(&t.reference)
                 .map_err(|e| Error::Scenario(format!("task `{}`: {e}", t.name)))?;
         }
+        if let Some(cycle) = &self.task_cycle {
+            if !self.task_switch.is_empty() {
+                return bad("give `[[task_switch]]` or `[task_cycle]`, not both".into());
+            }
+            if cycle.every == 0 || cycle.tasks.first().map(String::as_str) != Some(DEFAULT_TASK) {
+                return bad(format!(
+                    "task_cycle needs `every` >= 1 and its tasks to start with `{DEFAULT_TASK}` \
+                     (the scenario's own reference, which trial 1 runs)"
+                ));
+            }
+            for name in &cycle.tasks {
+                self.task_index(name)?;
+            }
+        }
         let mut after = 1;
         for s in &self.task_switch {
             if s.at <= after || s.at > self.trials {
@@ -419,6 +447,23 @@ impl Scenario {
                     names.join(", ")
                 ))
             })
+    }
+
+    /// The run's task switches, `[[task_switch]]` or `[task_cycle]` spelt out: (first trial,
+    /// task name), ascending.
+    pub fn switches(&self) -> Vec<(u64, &str)> {
+        match &self.task_cycle {
+            None => self
+                .task_switch
+                .iter()
+                .map(|s| (s.at, s.task.as_str()))
+                .collect(),
+            Some(cycle) => (1..)
+                .map(|k| (k * cycle.every + 1, k as usize))
+                .take_while(|(at, _)| *at <= self.trials)
+                .map(|(at, k)| (at, cycle.tasks[k % cycle.tasks.len()].as_str()))
+                .collect(),
+        }
     }
 
     /// The names of the run's tasks, by index (see [`Scenario::task_index`]).

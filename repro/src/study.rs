@@ -38,8 +38,8 @@ pub struct TaskRecord {
     /// Per switch: its first trial and how the law started it.
     pub starts: Vec<(u64, TaskStart)>,
     /// Per task index: a fresh axis (a new law, u_1 = r) running that task alone for as
-    /// many trials as it had in the run, on the same noise seed; `None` for the default task,
-    /// and for a task the run never reached.
+    /// many trials as it had in the run, on the same noise seed; `None` for a task the run
+    /// never reached, and for the default task unless the run comes back to it.
     pub fresh: Vec<Option<Run>>,
 }
 
@@ -151,12 +151,12 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
         .collect::<Result<_, Error>>()?;
     let task_refs = task_references(scenario, &settings)?;
     let switches = scenario
-        .task_switch
-        .iter()
-        .map(|s| {
+        .switches()
+        .into_iter()
+        .map(|(at, task)| {
             Ok(TaskSwitch {
-                at: s.at,
-                task: scenario.task_index(&s.task)?,
+                at,
+                task: scenario.task_index(task)?,
             })
         })
         .collect::<Result<Vec<_>, Error>>()?;
@@ -229,7 +229,9 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
                 let fresh = (0..references.len())
                     .map(|task| {
                         let trials = out.task.iter().filter(|t| **t == task).count() as u64;
-                        if task == 0 || trials == 0 {
+                        // The default task's trials before any switch are a fresh axis's.
+                        let returns = switches.iter().any(|s| s.task == task);
+                        if (task == 0 && !returns) || trials == 0 {
                             return Ok(None);
                         }
                         let mut law = build(&specs[s][l], references[task])?;

@@ -181,20 +181,27 @@ fn render_changes(study: &Study, out: &mut String) {
     }
 }
 
-/// Per setting, law and task other than the default: the task's first trial, E1 and E3 on its
+/// Per setting, law and task a switch went to: the task's first trial, E1 and E3 on its
 /// own trials, each beside a fresh axis's on the same task, and the task's floor
 /// √(A² + e*²) (A alone in periodic mode, where e* = 0; unknown from rest without limits).
 fn render_tasks(study: &Study, out: &mut String) {
     let scenario = &study.scenario;
-    if scenario.task_switch.is_empty() {
+    let switches: Vec<String> = match &scenario.task_cycle {
+        Some(cycle) => vec![format!(
+            "{} in turn, {} trials each",
+            cycle.tasks.join(", "),
+            cycle.every
+        )],
+        None => scenario
+            .task_switch
+            .iter()
+            .map(|s| format!("{} at {}", s.task, s.at))
+            .collect(),
+    };
+    if switches.is_empty() {
         return;
     }
     let names = scenario.task_names();
-    let switches: Vec<String> = scenario
-        .task_switch
-        .iter()
-        .map(|s| format!("{} at {}", s.task, s.at))
-        .collect();
     let _ = writeln!(
         out,
         "\nTask switches: {}. Per task, on its own trials (seed means): its first trial, E1 \
@@ -224,7 +231,7 @@ fn render_tasks(study: &Study, out: &mut String) {
     for (s, setting) in study.settings.iter().enumerate() {
         for (l, law) in study.laws.iter().enumerate() {
             let runs = study.seed_runs(s, l);
-            for (task, name) in names.iter().enumerate().skip(1) {
+            for (task, name) in names.iter().enumerate() {
                 let (mut warm, mut fresh) = (Vec::new(), Vec::new());
                 for r in runs {
                     let Some(rec) = &r.tasks else { continue };

@@ -167,3 +167,16 @@ fn fewer_trials_cut_the_stages_that_reach_past_them_and_say_so() {
     assert_eq!(s.gains_at, None);
     assert!(notes.iter().any(|n| n.contains("gains_at")), "{notes:?}");
 }
+
+#[test]
+fn every_scenario_file_parses() {
+    let mut seen = 0;
+    for entry in std::fs::read_dir(scenarios_dir()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            seen += 1;
+        }
+    }
+    assert!(seen >= 12, "{seen} scenario files");
+}

@@ -39,6 +39,42 @@ fn bad_tasks_and_switches_are_refused_with_a_reason() {
 }
 
 #[test]
+fn a_task_cycle_spells_out_its_switches_and_bad_cycles_are_refused() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let s = Scenario::load(&dir.join("task-alternate.toml")).unwrap();
+    let switches = s.switches();
+    assert_eq!(switches.len(), 99);
+    assert_eq!(switches[..3], [(11, "b"), (21, "default"), (31, "b")]);
+    assert_eq!(switches[98], (991, "b"));
+    let base = std::fs::read_to_string(dir.join("task-alternate.toml")).unwrap();
+    for (from, to, expect) in [
+        ("every = 10", "every = 0", "`every` >= 1"),
+        (
+            "tasks = [\"default\", \"b\"]",
+            "tasks = [\"b\", \"default\"]",
+            "start with `default`",
+        ),
+        (
+            "tasks = [\"default\", \"b\"]",
+            "tasks = [\"default\", \"c\"]",
+            "unknown task `c`",
+        ),
+        (
+            "every = 10",
+            "every = 10\n\n[[task_switch]]\nat = 5\ntask = \"b\"",
+            "not both",
+        ),
+    ] {
+        assert!(base.contains(from), "{from}");
+        let err = Scenario::from_toml(&base.replacen(from, to, 1), Path::new("."))
+            .map(drop)
+            .unwrap_err();
+        let err = format!("{:#}", anyhow::Error::new(err));
+        assert!(err.contains(expect), "{to}: {err}");
+    }
+}
+
+#[test]
 fn a_task_of_another_length_is_refused_naming_both() {
     let text = task_switch_toml().replacen("f1 = 300.0, n = 2000", "f1 = 300.0, n = 1000", 1);
     let mut s = Scenario::from_toml(&text, Path::new(".")).unwrap();
