@@ -337,7 +337,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             }
         }
         Command::Dashboard { http, allow_admin } => {
-            let dashboard = dashboard::Dashboard::start(link, http, allow_admin).await?;
+            let dashboard =
+                dashboard::Dashboard::start(std::sync::Arc::new(link), http, allow_admin).await?;
             println!("dashboard on {}", dashboard.url());
             tokio::select! {
                 done = dashboard.serve() => done?,

@@ -87,13 +87,9 @@ async fn main() -> anyhow::Result<()> {
         .await?,
     );
     let dashboard = if cli.dashboard {
-        let link = Link::open(LinkConfig {
-            namespace: "ilc-demo".into(),
-            ..LinkConfig::client(&endpoint)
-        })
-        .await?;
         let dashboard =
-            ilc_client::dashboard::Dashboard::start(link, cli.dashboard_http, false).await?;
+            ilc_client::dashboard::Dashboard::start(link.clone(), cli.dashboard_http, false)
+                .await?;
         println!("dashboard on {}", dashboard.url());
         Some(dashboard)
     } else {

@@ -180,7 +180,10 @@ impl Browser {
     pub async fn console_errors(&self) -> Result<Vec<String>> {
         let entries = self
             .client
-            .issue_cmd(BrowserLog)
+            .issue_cmd(SessionPost {
+                path: "se/log",
+                body: json!({ "type": "browser" }),
+            })
             .await
             .context("reading the browser's console log")?;
         let entries = entries
@@ -201,7 +204,10 @@ impl Browser {
     pub async fn devtools(&self, method: &str, params: Value) -> Result<Value> {
         let reply = self
             .client
-            .issue_cmd(DevTools(json!({ "cmd": method, "params": params })))
+            .issue_cmd(SessionPost {
+                path: "goog/cdp/execute",
+                body: json!({ "cmd": method, "params": params }),
+            })
             .await
             .with_context(|| format!("DevTools command {method}"))?;
         Ok(reply)
@@ -317,44 +323,26 @@ fn log_tail(log: &Path) -> String {
     format!("chromedriver's log ({}):\n{tail}", log.display())
 }
 
-/// Chromedriver's own `POST /session/{id}/se/log {"type": "browser"}`: the console entries
-/// since the last read (W3C has no log command; chromedriver keeps Selenium's under `se/`).
+/// A chromedriver command of its own (not in WebDriver): a POST of `body` to
+/// `session/{id}/{path}`. `se/log` reads the console log, `goog/cdp/execute` runs a DevTools
+/// protocol command.
 #[derive(Debug)]
-struct BrowserLog;
-
-/// chromedriver's DevTools pass-through; the body is `{"cmd": …, "params": …}`.
-#[derive(Debug)]
-struct DevTools(Value);
-
-impl WebDriverCompatibleCommand for DevTools {
-    fn endpoint(
-        &self,
-        base_url: &url::Url,
-        session_id: Option<&str>,
-    ) -> Result<url::Url, url::ParseError> {
-        let session = session_id.unwrap_or_default();
-        base_url.join(&format!("session/{session}/goog/cdp/execute"))
-    }
-
-    fn method_and_body(&self, _request_url: &url::Url) -> (http::Method, Option<String>) {
-        (http::Method::POST, Some(self.0.to_string()))
-    }
+struct SessionPost {
+    path: &'static str,
+    body: Value,
 }
 
-impl WebDriverCompatibleCommand for BrowserLog {
+impl WebDriverCompatibleCommand for SessionPost {
     fn endpoint(
         &self,
         base_url: &url::Url,
         session_id: Option<&str>,
     ) -> Result<url::Url, url::ParseError> {
         let session = session_id.unwrap_or_default();
-        base_url.join(&format!("session/{session}/se/log"))
+        base_url.join(&format!("session/{session}/{}", self.path))
     }
 
     fn method_and_body(&self, _request_url: &url::Url) -> (http::Method, Option<String>) {
-        (
-            http::Method::POST,
-            Some(json!({ "type": "browser" }).to_string()),
-        )
+        (http::Method::POST, Some(self.body.to_string()))
     }
 }

@@ -124,11 +124,7 @@ async fn axis_view(State(live): State<Arc<Live>>, Path(id): Path<String>) -> Res
 
 async fn axis_signals(State(live): State<Arc<Live>>, Path(id): Path<String>) -> Response {
     match live.last_signals(&id).await {
-        Ok(json) => (
-            [(header::CONTENT_TYPE, "application/json")],
-            json.as_ref().clone(),
-        )
-            .into_response(),
+        Ok(json) => ([(header::CONTENT_TYPE, "application/json")], json).into_response(),
         Err(e) => api_error(&e),
     }
 }

@@ -11,6 +11,7 @@ use std::collections::{BTreeSet, HashMap};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
+use axum::body::Bytes;
 use ilc_link::Link;
 use ilc_proto::{Message, ResumeAxis};
 use tokio::sync::{broadcast, Notify};
@@ -38,7 +39,7 @@ pub struct Pushed {
 
 /// What every page reads.
 pub struct Live {
-    link: Link,
+    link: Arc<Link>,
     board: Mutex<Board>,
     updates: broadcast::Sender<Arc<Pushed>>,
     dirty: Mutex<BTreeSet<String>>,
@@ -49,13 +50,14 @@ pub struct Live {
 }
 
 /// One trial's signals as served: (run, iteration, JSON).
-type Served = (u64, u64, Arc<String>);
+/// The run, trial and JSON of an axis's last signals; `Bytes` so each response shares them.
+type Served = (u64, u64, Bytes);
 
 impl Live {
     /// Subscribes, surveys every axis, and keeps the board from then on. `admin`: the hold
     /// and resume buttons were asked for; they are on only if access control lets this
     /// identity use `<ns>/admin`.
-    pub async fn start(link: Link, admin: bool) -> Result<Arc<Live>, Error> {
+    pub async fn start(link: Arc<Link>, admin: bool) -> Result<Arc<Live>, Error> {
         let watch = crate::watch::subscribe(&link, None).await?;
         let admin = admin && may_administer(&link).await;
         let (updates, _) = broadcast::channel(BACKLOG);
@@ -189,7 +191,7 @@ impl Live {
     }
 
     /// The signals of the axis's last recorded trial, as JSON.
-    pub async fn last_signals(&self, id: &str) -> Result<Arc<String>, Error> {
+    pub async fn last_signals(&self, id: &str) -> Result<Bytes, Error> {
         let (run, iteration, limits) = {
             let board = self.board();
             if !board.contains(id) {
@@ -218,8 +220,8 @@ impl Live {
                 Error::Link(ilc_link::Error::Refused { message, .. }) => Error::NoSignals(message),
                 other => other,
             })?;
-        let json = Arc::new(
-            serde_json::to_string(&view::signals(s, limits)).expect("signals serialise to JSON"),
+        let json = Bytes::from(
+            serde_json::to_vec(&view::signals(s, limits)).expect("signals serialise to JSON"),
         );
         cache.insert(id.to_string(), (run, iteration, json.clone()));
         Ok(json)

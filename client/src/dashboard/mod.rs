@@ -32,6 +32,7 @@ pub mod live;
 pub mod view;
 
 use std::net::SocketAddr;
+use std::sync::Arc;
 
 use ilc_link::Link;
 use tokio::task::JoinHandle;
@@ -48,10 +49,11 @@ pub struct Dashboard {
 }
 
 impl Dashboard {
-    /// Binds `listen`, surveys every axis and serves. `allow_admin` turns the hold and
-    /// resume buttons on where access control lets this identity use `<ns>/admin`.
+    /// Binds `listen`, surveys every axis and serves, on `link` (shared, so a program that
+    /// drives axes itself, like the demo, needs no second session). `allow_admin` turns the
+    /// hold and resume buttons on where access control lets this identity use `<ns>/admin`.
     pub async fn start(
-        link: Link,
+        link: Arc<Link>,
         listen: SocketAddr,
         allow_admin: bool,
     ) -> Result<Dashboard, Error> {
