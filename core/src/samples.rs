@@ -31,6 +31,24 @@ pub(crate) fn check_trial(
     Ok(())
 }
 
+/// The checks every law makes of a task switch before it changes anything: the task's
+/// `reference`, its `input` where it has one, and `u_next` have the law's `n` samples, and
+/// the first two are finite.
+pub(crate) fn check_task(
+    reference: &[f64],
+    input: Option<&[f64]>,
+    u_next: &[f64],
+    n: usize,
+) -> Result<(), Error> {
+    check_len("the task's reference", reference, n)?;
+    check_finite("the task's reference", reference)?;
+    if let Some(u) = input {
+        check_len("the task's input", u, n)?;
+        check_finite("the task's input", u)?;
+    }
+    check_len("the input buffer", u_next, n)
+}
+
 /// `x` has `expected` samples.
 pub fn check_len(what: &'static str, x: &[f64], expected: usize) -> Result<(), Error> {
     if x.len() == expected {

@@ -12,7 +12,7 @@ use super::gain::Gain;
 use super::spectrum::Spectrum;
 use super::state::{to_complex, ComplexSeq};
 use super::StepInfo;
-use crate::samples::{check_finite, check_len, check_trial, rms_error};
+use crate::samples::{check_finite, check_len, check_task, check_trial, rms_error};
 use crate::Error;
 
 pub(crate) struct Bins {
@@ -97,30 +97,23 @@ impl Bins {
         })
     }
 
-    /// Tracks `reference` (another task's, of the same length) from now on, with U = R until
-    /// the law sets it: R, τ and the bins that take part follow the new reference; the gain,
-    /// the trials learned and the law's own sums stay. Refused, changing nothing, for a
-    /// reference of another length or with a NaN/Inf.
-    pub fn retarget(&mut self, reference: &[f64]) -> Result<(), Error> {
-        check_len("the task's reference", reference, self.len())?;
-        check_finite("the task's reference", reference)?;
+    /// Tracks `reference` (another task's) from now on, with U = DFT(`input`) when the task
+    /// has one and U = R otherwise (for the law to set); true if it had one. R, τ and the bins
+    /// that take part follow the new reference; the gain, the trials learned and the law's
+    /// own sums stay. Refused, changing nothing, unless [`check_task`] passes.
+    pub fn switch(
+        &mut self,
+        reference: &[f64],
+        input: Option<&[f64]>,
+        u_next: &[f64],
+    ) -> Result<bool, Error> {
+        check_task(reference, input, u_next, self.len())?;
         let target = Target::of(&self.spectrum, reference, self.threshold_rel)?;
         self.reference.copy_from_slice(reference);
         self.u.copy_from_slice(&target.r);
         self.r = target.r;
         self.tau_sq = target.tau_sq;
         self.r_active = target.r_active;
-        Ok(())
-    }
-
-    /// [`Bins::retarget`] to `reference`, then U = DFT(`input`) when there is one; true if
-    /// there was. Both are checked before anything changes.
-    pub fn switch(&mut self, reference: &[f64], input: Option<&[f64]>) -> Result<bool, Error> {
-        if let Some(u) = input {
-            check_len("the task's input", u, self.len())?;
-            check_finite("the task's input", u)?;
-        }
-        self.retarget(reference)?;
         match input {
             Some(u) => self.set_input(u).map(|()| true),
             None => Ok(false),

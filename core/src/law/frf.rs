@@ -49,7 +49,6 @@ use super::bins::{flush, flush_complex, Bins, BinsState, BinsStateRef};
 use super::params::LawParams;
 use super::state::{self, to_complex, ComplexSeq};
 use super::{Law, PlantEstimate, StepInfo, TaskStart};
-use crate::samples::check_len;
 use crate::Error;
 
 /// λ when a law of this family does not say.
@@ -418,8 +417,7 @@ impl Law for FrfLaw {
         input: Option<&[f64]>,
         u_next: &mut [f64],
     ) -> Result<TaskStart, Error> {
-        check_len("the input buffer", u_next, self.bins.len())?;
-        let start = if self.bins.switch(reference, input)? {
+        let start = if self.bins.switch(reference, input, u_next)? {
             TaskStart::Resumed
         } else if self.est.weight > 0.0 {
             self.warm_start()

@@ -13,7 +13,6 @@ use serde::{Deserialize, Serialize};
 
 use super::state;
 use super::{Law, StepInfo, TaskStart};
-use crate::samples::check_len;
 use crate::Error;
 
 pub struct InversionLaw {
@@ -86,8 +85,7 @@ impl Law for InversionLaw {
         input: Option<&[f64]>,
         u_next: &mut [f64],
     ) -> Result<TaskStart, Error> {
-        check_len("the input buffer", u_next, self.bins.len())?;
-        let resumed = self.bins.switch(reference, input)?;
+        let resumed = self.bins.switch(reference, input, u_next)?;
         self.bins.input(u_next)?;
         if resumed {
             // The task's own input goes on at the gain the clock has reached.

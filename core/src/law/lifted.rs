@@ -69,8 +69,8 @@ use super::params::LawParams;
 use super::spectrum::Spectrum;
 use super::state;
 use super::{check_finite, check_len, Law, PlantEstimate, StepInfo, TaskStart};
-use crate::samples::check_trial;
 use crate::samples::rms_error;
+use crate::samples::{check_task, check_trial};
 use crate::Error;
 
 /// L when a law of this family does not say: eq. 19's slowest pole (|p| = 0.914) decays to
@@ -1009,14 +1009,7 @@ impl Law for LiftedLaw {
         input: Option<&[f64]>,
         u_next: &mut [f64],
     ) -> Result<TaskStart, Error> {
-        let n = self.len();
-        check_len("the task's reference", reference, n)?;
-        check_finite("the task's reference", reference)?;
-        check_len("the input buffer", u_next, n)?;
-        if let Some(u) = input {
-            check_len("the task's input", u, n)?;
-            check_finite("the task's input", u)?;
-        }
+        check_task(reference, input, u_next, self.len())?;
         self.reference.copy_from_slice(reference);
         self.u.copy_from_slice(input.unwrap_or(reference));
         // No sample of the new task is held at a limit until the limits say so.
