@@ -18,7 +18,9 @@
 //! per frame), and every animation frame over 50 ms with its split (the Long Animation Frames
 //! API). `--drop-caches` (root) empties the kernel's page cache every 5 s while measuring, as a
 //! build beside the dashboard does by filling it: the frames that then take over 50 ms spend
-//! it in style and layout that otherwise take 3 ms, with almost no script.
+//! it in style and layout that otherwise take 3 ms, with almost no script. `--renice -10`
+//! runs Chromium ahead of other work on the machine (a build beside it, say): a long task
+//! that goes away then was a wait for a core, not the page's own work.
 
 use std::time::{Duration, Instant};
 
@@ -45,6 +47,10 @@ struct Args {
     /// Empty the kernel's page cache every 5 s while measuring (needs root).
     #[arg(long)]
     drop_caches: bool,
+    /// Run Chromium's processes at this nice value (−20…19; below 0 needs root), to tell a
+    /// page that works long from one that waits for a core.
+    #[arg(long, allow_hyphen_values = true, value_parser = clap::value_parser!(i32).range(-20..=19))]
+    renice: Option<i32>,
     /// Passed by `cargo bench`; ignored.
     #[arg(long, hide = true)]
     bench: bool,
@@ -108,6 +114,9 @@ async fn main() -> Result<()> {
     let _plants = Proc::spawn(rig.command("ilc-plant-sim", &plant_args))?;
 
     let browser = Browser::start().await?;
+    if let Some(nice) = args.renice {
+        renice(&browser, nice)?;
+    }
     let c = browser.client();
     let measured = Duration::from_secs(args.seconds);
     println!(
@@ -196,6 +205,38 @@ async fn main() -> Result<()> {
         bail!("console errors: {errors:?}");
     }
     browser.close().await
+}
+
+/// Sets the nice value of every process of `browser` (those whose command line names its
+/// profile directory: Chromium and its helpers, started by then).
+fn renice(browser: &Browser, nice: i32) -> Result<()> {
+    let profile = browser.profile_dir();
+    let profile = profile.to_string_lossy();
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc")? {
+        let pid = entry?.file_name().to_string_lossy().to_string();
+        if !pid.bytes().all(|b| b.is_ascii_digit()) {
+            continue;
+        }
+        let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        if String::from_utf8_lossy(&cmdline).contains(profile.as_ref()) {
+            pids.push(pid);
+        }
+    }
+    if pids.is_empty() {
+        bail!("no process names the browser's profile {profile}");
+    }
+    let status = std::process::Command::new("renice")
+        .args(["-n", &nice.to_string(), "-p"])
+        .args(&pids)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .context("running renice")?;
+    if !status.success() {
+        bail!("renice -n {nice} of the browser's processes failed ({status})");
+    }
+    println!("Chromium's {} processes run at nice {nice}", pids.len());
+    Ok(())
 }
 
 /// Empties the page cache every 5 s for `how_long` (`sync`, then `echo 3 >
