@@ -22,7 +22,7 @@ pub(crate) struct Bins {
     reference: Vec<f64>,
     /// R(k), fixed for the life of the law.
     pub r: Vec<Complex64>,
-    /// τ/max|R(k)|, kept to place τ again when the reference changes ([`Bins::retarget`]).
+    /// τ/max|R(k)|, kept to place τ again when the reference changes ([`Bins::switch`]).
     threshold_rel: f64,
     /// τ² in absolute units (compared with |·|², which needs no square root).
     tau_sq: f64,

@@ -69,8 +69,9 @@ pub struct FrfLaw {
 /// noise) says the model does not hold for the new trajectory in bin k, and the bin's clock
 /// starts again at ρ_1 there. Trials from rest need it: a per-bin model of a transient
 /// trial fits the trajectory it was learned on, and without the test a task after 500
-/// trials of another learned at ρ ≈ 1/500 from that misfit (from rest, E3 2.4–4 times a
-/// fresh axis's).
+/// trials of another learned at ρ ≈ 1/500 from that misfit (from rest, E3 2.4–4.0 times a
+/// fresh axis's; 1.8–2.7 times with it, since the sums still hold the old trajectory's fit:
+/// ag-lifted is the law for trials from rest).
 const MISFIT: f64 = 25.0;
 
 /// The resolver arm of the frf family: the gain plus the forgetting factor.
@@ -299,11 +300,9 @@ impl FrfLaw {
             new_task: false,
         })
     }
-}
 
-impl FrfLaw {
     /// U = (1 − c)·R + c·R/Ĝ in every bin the reference excites (see the module docs), on the
-    /// U = R that [`Bins::retarget`] left.
+    /// U = R that [`Bins::switch`] left.
     fn warm_start(&mut self) -> TaskStart {
         let (b, est) = (&mut self.bins, &self.est);
         // A bin the trials excited only at rounding level is unknown, however well its
@@ -335,9 +334,7 @@ impl FrfLaw {
             modelled_bins: Some((modelled, excited)),
         }
     }
-}
 
-impl FrfLaw {
     /// Cuts each bin's clock to what the sums know of it in trials of the current input (see
     /// the module docs).
     fn count_clocks_in_task_trials(&mut self) {
