@@ -115,6 +115,38 @@ pub struct Tasks<'a> {
     pub switches: &'a [TaskSwitch],
 }
 
+impl<'a> Tasks<'a> {
+    /// The first task's reference, once every reference has the law's `n` samples and the
+    /// switches come after trial 1 in ascending order, each to a task there is.
+    fn check(&self, n: usize) -> Result<&'a [f64], Error> {
+        let Some(first) = self.references.first() else {
+            return Err(Error::InvalidReference(
+                "a run needs at least one task".into(),
+            ));
+        };
+        if let Some(r) = self.references.iter().find(|r| r.len() != n) {
+            return Err(Error::LengthMismatch {
+                reference: r.len(),
+                law: n,
+            });
+        }
+        let mut previous_at = 1;
+        for s in self.switches {
+            if s.at <= previous_at || s.task >= self.references.len() {
+                return Err(Error::InvalidReference(format!(
+                    "task switch at trial {} to task {}: switches must come after trial 1 in \
+                     ascending order and name one of the {} tasks",
+                    s.at,
+                    s.task,
+                    self.references.len()
+                )));
+            }
+            previous_at = s.at;
+        }
+        Ok(first)
+    }
+}
+
 /// What [`run_tasks`] records: the [`Run`] (each trial's E_rms against its own task's
 /// reference), the task of every trial, and how the law began each switch.
 #[derive(Debug, Clone, PartialEq)]
@@ -138,30 +170,7 @@ pub fn run_tasks(
     if trials == 0 {
         return Err(Error::NoTrials);
     }
-    let Some(first) = tasks.references.first() else {
-        return Err(Error::InvalidReference(
-            "a run needs at least one task".into(),
-        ));
-    };
-    if let Some(r) = tasks.references.iter().find(|r| r.len() != law.len()) {
-        return Err(Error::LengthMismatch {
-            reference: r.len(),
-            law: law.len(),
-        });
-    }
-    let mut previous_at = 1;
-    for s in tasks.switches {
-        if s.at <= previous_at || s.task >= tasks.references.len() {
-            return Err(Error::InvalidReference(format!(
-                "task switch at trial {} to task {}: switches must come after trial 1 in \
-                 ascending order and name one of the {} tasks",
-                s.at,
-                s.task,
-                tasks.references.len()
-            )));
-        }
-        previous_at = s.at;
-    }
+    let first = tasks.check(law.len())?;
     let mut reference: &[f64] = first;
     let mut current = 0;
     let mut saved: Vec<Option<Vec<f64>>> = vec![None; tasks.references.len()];

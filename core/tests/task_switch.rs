@@ -329,3 +329,40 @@ fn from_rest_a_new_task_in_the_learned_band_starts_near_the_floor() {
         "ag-lifted: first trial {warm}, fresh {fresh}"
     );
 }
+
+#[test]
+fn a_run_with_switches_that_do_not_fit_is_refused_before_any_trial() {
+    let a = task_a(60);
+    let b = tones(&[9]);
+    let short = vec![0.0; N - 1];
+    let plant = SimulatedPlant::new(
+        TransferFunction::linear_motor(),
+        TrialMode::Periodic,
+        OutputNoise::new(0.0, 0),
+        N,
+    )
+    .unwrap();
+    let switch = |at, task| TaskSwitch { at, task };
+    /// The references, the switches, and what the refusal says.
+    type Case<'a> = (&'a [&'a [f64]], &'a [TaskSwitch], &'a str);
+    let cases: [Case; 5] = [
+        (&[], &[], "at least one task"),
+        (&[&a, &short], &[], "255 samples"),
+        (&[&a, &b], &[switch(1, 1)], "after trial 1"),
+        (&[&a, &b], &[switch(5, 1), switch(5, 0)], "ascending"),
+        (&[&a, &b], &[switch(5, 2)], "one of the 2 tasks"),
+    ];
+    for (references, switches, expect) in cases {
+        let mut law = build(&preset("ag-frf").unwrap(), &a).unwrap();
+        let before = law.save_state().unwrap();
+        let tasks = Tasks {
+            references,
+            switches,
+        };
+        let err = run_tasks(law.as_mut(), &plant, &[], tasks, 10, RunOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(expect), "{expect}: {err}");
+        assert_eq!(law.save_state().unwrap(), before, "{expect}");
+    }
+}
