@@ -185,45 +185,6 @@ pub struct State {
     pub w2: f64,
     /// The plain mean of all residuals since the start or restart (N).
     pub all_residual: Vec<f64>,
-    /// The clock when the law last began a new task ([`Law::switch_task`]); the schedule
-    /// runs on clock − this. Last, so state saved before tasks existed fails to decode as
-    /// this and is read as [`StateV2`].
-    pub task_from: u64,
-}
-
-/// The state as saved before tasks: read with the schedule on the whole clock.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StateV2 {
-    pub last_iteration: u64,
-    pub u: Vec<f64>,
-    pub clock: u64,
-    pub s_yy: f64,
-    pub held: Vec<i8>,
-    pub periodic: bool,
-    pub from_rest: ModelState,
-    pub steady: ModelState,
-    pub mean_residual: Vec<f64>,
-    pub w2: f64,
-    pub all_residual: Vec<f64>,
-}
-
-impl From<StateV2> for State {
-    fn from(s: StateV2) -> Self {
-        State {
-            last_iteration: s.last_iteration,
-            u: s.u,
-            clock: s.clock,
-            s_yy: s.s_yy,
-            held: s.held,
-            periodic: s.periodic,
-            from_rest: s.from_rest,
-            steady: s.steady,
-            mean_residual: s.mean_residual,
-            w2: s.w2,
-            all_residual: s.all_residual,
-            task_from: 0,
-        }
-    }
 }
 
 /// The state as saved before the residual means: read with both means at 0 and no weight,
@@ -255,7 +216,6 @@ impl From<StateV1> for State {
             mean_residual: vec![0.0; n],
             w2: 0.0,
             all_residual: vec![0.0; n],
-            task_from: 0,
         }
     }
 }
@@ -281,7 +241,6 @@ struct StateRef<'a> {
     mean_residual: &'a [f64],
     w2: f64,
     all_residual: &'a [f64],
-    task_from: u64,
 }
 
 /// Trials on which both models are fitted and compared: the first few, then every 16th.
@@ -1054,7 +1013,7 @@ impl Law for LiftedLaw {
     }
 
     fn save_state(&self) -> Result<Vec<u8>, Error> {
-        state::encode(&StateRef {
+        let s = StateRef {
             last_iteration: self.last_iteration,
             u: &self.u,
             clock: self.clock,
@@ -1062,20 +1021,27 @@ impl Law for LiftedLaw {
             mean_residual: &self.mean_residual,
             w2: self.w2,
             all_residual: &self.all_residual,
-            task_from: self.task_from,
             held: &self.held,
             periodic: self.active == 1,
             from_rest: self.models[0].state_ref(),
             steady: self.models[1].state_ref(),
-        })
+        };
+        // A law that has begun a new task stores the clock it began at after the state; any
+        // other stores the layout from before tasks, so old bytes still restore (as ag-frf
+        // stores its task flag).
+        if self.task_from > 0 {
+            state::encode(&(s, self.task_from))
+        } else {
+            state::encode(&s)
+        }
     }
 
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
-        let s: State = match state::decode(bytes) {
+        let (s, task_from): (State, u64) = match state::decode(bytes) {
             Ok(s) => s,
-            Err(e) => match state::decode::<StateV2>(bytes) {
-                Ok(v2) => v2.into(),
-                Err(_) => state::decode::<StateV1>(bytes).map_err(|_| e)?.into(),
+            Err(e) => match state::decode::<State>(bytes) {
+                Ok(s) => (s, 0),
+                Err(_) => (state::decode::<StateV1>(bytes).map_err(|_| e)?.into(), 0),
             },
         };
         let bad = |m: String| Err(Error::LawState(m));
@@ -1111,10 +1077,10 @@ impl Law for LiftedLaw {
                 s.clock, s.last_iteration
             ));
         }
-        if s.task_from > s.clock {
+        if task_from > s.clock {
             return bad(format!(
-                "the task began at clock {} but the clock is at {}",
-                s.task_from, s.clock
+                "the task began at clock {task_from} but the clock is at {}",
+                s.clock
             ));
         }
         self.models[0].check(&s.from_rest)?;
@@ -1122,7 +1088,7 @@ impl Law for LiftedLaw {
         self.last_iteration = s.last_iteration;
         self.u = s.u;
         self.clock = s.clock;
-        self.task_from = s.task_from;
+        self.task_from = task_from;
         self.s_yy = s.s_yy;
         self.mean_residual = s.mean_residual;
         self.w2 = s.w2;
@@ -1396,30 +1362,16 @@ mod tests {
     }
 
     #[test]
-    fn state_saved_before_tasks_still_restores_bit_for_bit() {
+    fn a_law_that_never_switched_tasks_saves_the_layout_from_before_tasks() {
         let n = 128;
         let r = sweep(n);
         let spec = spec(Schedule::Harmonic, 1e-3);
         let mut law = LiftedLaw::new(&spec, &r).unwrap();
         run(&mut law, &r, 1, 5, 0.1);
         let s: State = state::decode(&law.save_state().unwrap()).unwrap();
-        let old = StateV2 {
-            last_iteration: s.last_iteration,
-            u: s.u.clone(),
-            clock: s.clock,
-            s_yy: s.s_yy,
-            held: s.held.clone(),
-            periodic: s.periodic,
-            from_rest: s.from_rest.clone(),
-            steady: s.steady.clone(),
-            mean_residual: s.mean_residual.clone(),
-            w2: s.w2,
-            all_residual: s.all_residual.clone(),
-        };
+        assert_eq!(law.save_state().unwrap(), state::encode(&s).unwrap());
         let mut resumed = LiftedLaw::new(&spec, &r).unwrap();
-        resumed
-            .restore_state(&state::encode(&old).unwrap())
-            .unwrap();
+        resumed.restore_state(&state::encode(&s).unwrap()).unwrap();
         assert_eq!(resumed.save_state().unwrap(), law.save_state().unwrap());
         assert_eq!(
             run(&mut resumed, &r, 6, 9, 0.1),
