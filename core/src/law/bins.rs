@@ -20,13 +20,13 @@ pub(crate) struct Bins {
     pub gain: Gain,
     spectrum: Spectrum,
     reference: Vec<f64>,
-    /// R(k), fixed for the life of the law.
+    /// R(k) of the reference the law tracks (the task it was switched to last).
     pub r: Vec<Complex64>,
     /// τ/max|R(k)|, kept to place τ again when the reference changes ([`Bins::switch`]).
     threshold_rel: f64,
     /// τ² in absolute units (compared with |·|², which needs no square root).
     tau_sq: f64,
-    /// |R(k)| > τ, fixed with R.
+    /// |R(k)| > τ, placed with R.
     r_active: Vec<bool>,
     /// U_i(k), the spectrum of the input the law proposed last (R before the first trial);
     /// updated in place into U_{i+1}(k) by the law.

@@ -196,8 +196,7 @@ impl Estimate {
     /// 10⁻¹⁸·|Ĝ·U|² keeps a noise-free model's rounding from counting as a misfit.
     fn restart_clocks_where_the_model_misfits(&mut self, b: &Bins) {
         for k in 0..b.u.len() {
-            let dof = self.weight - self.s_uu2[k] / self.s_uu[k];
-            let Some(g) = self.response(k).filter(|_| dof > 0.0) else {
+            let Some(g) = self.response(k).filter(|_| self.dof(k) > 0.0) else {
                 continue;
             };
             let predicted = g * b.u[k];
@@ -215,10 +214,15 @@ impl Estimate {
         (self.s_uu[k] > 0.0 && g.norm_sqr() > 0.0).then_some(g)
     }
 
+    /// The residuals' degrees of freedom in bin k, Σw − Σw²|U|²/Σw|U|² (E[rss] = σ²·that);
+    /// NaN where no trial excited the bin.
+    fn dof(&self, k: usize) -> f64 {
+        self.weight - self.s_uu2[k] / self.s_uu[k]
+    }
+
     /// The noise variance σ²(k) the residuals measure; 0 while they have no degree of freedom.
     fn noise(&self, k: usize) -> f64 {
-        // E[rss] = σ²·(Σw − Σw²|U|²/Σw|U|²).
-        let dof = self.weight - self.s_uu2[k] / self.s_uu[k];
+        let dof = self.dof(k);
         if dof > 0.0 {
             self.rss[k] / dof
         } else {
@@ -315,9 +319,8 @@ impl FrfLaw {
                 continue;
             }
             excited += 1;
-            let dof = est.weight - est.s_uu2[k] / est.s_uu[k];
             let g = match est.response(k) {
-                Some(g) if dof > 0.0 && est.s_uu[k] > excited_floor => g,
+                Some(g) if est.dof(k) > 0.0 && est.s_uu[k] > excited_floor => g,
                 _ => continue,
             };
             let g2 = g.norm_sqr();
