@@ -7,7 +7,7 @@
 
 use ilc_core::law;
 use ilc_core::law::TaskStart;
-use ilc_core::metrics::{across_seeds, Mrms, Spread};
+use ilc_core::metrics::{across_seeds, stage_mean, Mrms, Spread};
 use ilc_core::plant::{OutputNoise, SimulatedPlant, TrialMode};
 use ilc_core::{run_changing, run_tasks, Run, RunOptions, TaskSwitch, Tasks};
 use ilc_proto::LawSpec;
@@ -28,6 +28,22 @@ pub struct SeedRun {
     pub run: Run,
     /// With task switches: which task each trial ran, and the fresh runs to compare with.
     pub tasks: Option<TaskRecord>,
+}
+
+impl SeedRun {
+    /// E_rms of the trials that ran task `task`, in order; `None` without task switches.
+    pub fn task_e_rms(&self, task: usize) -> Option<Vec<f64>> {
+        let rec = self.tasks.as_ref()?;
+        Some(
+            self.run
+                .e_rms
+                .iter()
+                .zip(&rec.task)
+                .filter(|(_, t)| **t == task)
+                .map(|(e, _)| *e)
+                .collect(),
+        )
+    }
 }
 
 /// What a run with task switches records besides its [`Run`].
@@ -75,13 +91,13 @@ impl TaskFigures {
     /// The figures of an E_rms sequence (one task's trials, in order); `None` if empty.
     pub fn of(e_rms: &[f64], stages: &ilc_proto::StageBounds) -> Option<Self> {
         let first = *e_rms.first()?;
+        let had = e_rms.len() as u64;
         let mean = |(from, to): (u64, u64)| {
-            let to = (to as usize).min(e_rms.len());
-            let from = from as usize;
-            if from > to {
-                return f64::NAN;
+            if from > had {
+                f64::NAN
+            } else {
+                stage_mean(e_rms, (from, to.min(had)))
             }
-            e_rms[from - 1..to].iter().sum::<f64>() / (to - from + 1) as f64
         };
         Some(TaskFigures {
             first,
@@ -265,8 +281,8 @@ pub fn run_study(scenario: &Scenario, progress: &(dyn Fn(u64) + Sync)) -> Result
             })
         })
         .collect::<Result<Vec<_>, Error>>()?;
-    let e_star = floors(scenario, &plant, &settings);
-    let task_e_star = task_floors(scenario, &plant, &settings, &task_refs, &e_star);
+    let task_e_star = floors(scenario, &plant, &settings, &task_refs);
+    let e_star = task_e_star.iter().map(|floors| floors[0]).collect();
     Ok(Study {
         scenario: scenario.clone(),
         settings,
@@ -298,14 +314,17 @@ fn task_references(scenario: &Scenario, settings: &[Setting]) -> Result<Vec<Vec<
         .collect()
 }
 
-/// e* of each setting in transient mode with limits; one computation per reference.
+/// e* of each setting and task index (transient mode with limits only): index 0 is the
+/// setting's own reference, then each `[[task]]` under the same limits, which are the
+/// axis's, set by its own reference, whatever task it runs. One computation per reference.
 fn floors(
     scenario: &Scenario,
     plant: &ilc_core::plant::TransferFunction,
     settings: &[Setting],
-) -> Vec<Option<f64>> {
+    task_refs: &[Vec<f64>],
+) -> Vec<Vec<Option<f64>>> {
     if scenario.mode != TrialMode::Transient || scenario.u_max_rel.is_none() {
-        return vec![None; settings.len()];
+        return vec![vec![None; task_refs.len() + 1]; settings.len()];
     }
     let mut refs: Vec<&Setting> = Vec::new();
     for s in settings {
@@ -313,47 +332,25 @@ fn floors(
             refs.push(s);
         }
     }
-    let values: Vec<f64> = refs
+    let values: Vec<Vec<Option<f64>>> = refs
         .par_iter()
         .map(|s| {
             let limits = scenario.limits(&s.reference);
             let (lo, hi) = (limits.u_min.unwrap_or(-1e9), limits.u_max.unwrap_or(1e9));
-            optimum::floor_from_rest(plant, &s.reference, lo, hi, optimum::ITERATIONS).0
+            std::iter::once(&*s.reference)
+                .chain(task_refs.iter().map(Vec::as_slice))
+                .map(|r| Some(optimum::floor_from_rest(plant, r, lo, hi, optimum::ITERATIONS).0))
+                .collect()
         })
         .collect();
     settings
         .iter()
         .map(|s| {
-            refs.iter()
+            let i = refs
+                .iter()
                 .position(|r| r.reference == s.reference)
-                .map(|i| values[i])
-        })
-        .collect()
-}
-
-/// e* of every task under each setting's limits (transient mode with limits only): the
-/// limits are the axis's, set by its own reference, whatever task it runs.
-fn task_floors(
-    scenario: &Scenario,
-    plant: &ilc_core::plant::TransferFunction,
-    settings: &[Setting],
-    task_refs: &[Vec<f64>],
-    e_star: &[Option<f64>],
-) -> Vec<Vec<Option<f64>>> {
-    if scenario.mode != TrialMode::Transient || scenario.u_max_rel.is_none() {
-        return vec![vec![None; task_refs.len() + 1]; settings.len()];
-    }
-    settings
-        .par_iter()
-        .zip(e_star)
-        .map(|(s, &own)| {
-            let limits = scenario.limits(&s.reference);
-            let (lo, hi) = (limits.u_min.unwrap_or(-1e9), limits.u_max.unwrap_or(1e9));
-            std::iter::once(own)
-                .chain(task_refs.iter().map(|r| {
-                    Some(optimum::floor_from_rest(plant, r, lo, hi, optimum::ITERATIONS).0)
-                }))
-                .collect()
+                .expect("every setting's reference is among refs");
+            values[i].clone()
         })
         .collect()
 }

@@ -234,15 +234,9 @@ fn render_tasks(study: &Study, out: &mut String) {
             for (task, name) in names.iter().enumerate() {
                 let (mut warm, mut fresh) = (Vec::new(), Vec::new());
                 for r in runs {
-                    let Some(rec) = &r.tasks else { continue };
-                    let own: Vec<f64> = r
-                        .run
-                        .e_rms
-                        .iter()
-                        .zip(&rec.task)
-                        .filter(|(_, t)| **t == task)
-                        .map(|(e, _)| *e)
-                        .collect();
+                    let (Some(rec), Some(own)) = (&r.tasks, r.task_e_rms(task)) else {
+                        continue;
+                    };
                     let stages = &scenario.stages;
                     if let Some(w) = TaskFigures::of(&own, stages) {
                         warm.push(w);

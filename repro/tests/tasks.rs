@@ -118,15 +118,7 @@ fn ag_frf_starts_a_task_in_the_learned_band_at_the_floor_and_one_outside_as_fres
     let rec = run.tasks.as_ref().unwrap();
     assert_eq!(rec.task[299..302], [0, 1, 1]);
     assert_eq!(rec.starts.len(), 2);
-    let own = |task: usize| -> Vec<f64> {
-        run.run
-            .e_rms
-            .iter()
-            .zip(&rec.task)
-            .filter(|(_, t)| **t == task)
-            .map(|(e, _)| *e)
-            .collect()
-    };
+    let own = |task: usize| run.task_e_rms(task).unwrap();
     let figures = |e: &[f64]| TaskFigures::of(e, &s.stages).unwrap();
     let a = 0.02;
     let in_band = figures(&own(1));
