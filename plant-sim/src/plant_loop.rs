@@ -374,8 +374,9 @@ impl AxisClient<'_> {
 
     /// Sends `msg` until the axis's owner replies, waiting longer after each silence; the
     /// message is never changed, so the server can recognise a resend. A `storage` refusal
-    /// (the server could not commit, a full disk say) is resent the same way: the server
-    /// changed nothing and takes the resend once it can store again. The reply must be a `T`.
+    /// (the server could not commit, a full disk say) and a `busy` one (the axis's queue was
+    /// full) are resent the same way: the server changed nothing and takes the resend once it
+    /// can. The reply must be a `T`.
     async fn until_answered<T>(&self, msg: &Message) -> Result<T, Error>
     where
         T: TryFrom<Message, Error = ProtoError>,
@@ -402,10 +403,15 @@ impl AxisClient<'_> {
                     });
                 }
                 Err(ilc_link::Error::Refused {
-                    code: ErrorCode::Storage,
+                    code: code @ (ErrorCode::Storage | ErrorCode::Busy),
                     message,
                 }) => {
-                    tracing::warn!(axis = self.axis, request = msg.name(), %message, retry_in_ms = wait.as_millis() as u64, "the server could not store; resending");
+                    let why = if code == ErrorCode::Busy {
+                        "the axis is busy"
+                    } else {
+                        "the server could not store"
+                    };
+                    tracing::warn!(axis = self.axis, request = msg.name(), %message, retry_in_ms = wait.as_millis() as u64, "{why}; resending");
                 }
                 Err(ilc_link::Error::Refused { code, message }) => {
                     return Err(Error::Refused {

@@ -388,14 +388,24 @@ async fn a_reply_for_another_iteration_or_axis_is_refused_and_the_current_input_
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_storage_refusal_is_resent_unchanged_until_the_server_stores() {
+    refused_twice_then_taken(ErrorCode::Storage, "cannot commit: No space left on device").await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_busy_refusal_is_resent_unchanged_until_the_axis_takes_it() {
+    refused_twice_then_taken(ErrorCode::Busy, "axis \"x\": busy: 64 requests are queued").await;
+}
+
+/// The report of trial 2 is refused with `code` twice, then taken: the plant resends it
+/// unchanged and goes on.
+async fn refused_twice_then_taken(code: ErrorCode, message: &'static str) {
     let server = fake_server(
         "x",
-        Box::new(|msg, k| match msg {
-            // The report of trial 2 finds the server's disk full twice.
+        Box::new(move |msg, k| match msg {
             Message::TrialReport(r) if r.iteration == 2 && k < 4 => {
                 Some(Message::ErrorReply(ErrorReply {
-                    code: ErrorCode::Storage,
-                    message: "cannot commit: No space left on device".into(),
+                    code,
+                    message: message.into(),
                 }))
             }
             _ => learning(msg, k),

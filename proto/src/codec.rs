@@ -21,11 +21,11 @@ use crate::messages::{Message, NextInput};
 pub const MAGIC: [u8; 4] = *b"ILC\0";
 
 /// Bumped on any change to the layout of any message.
-pub const PROTOCOL_VERSION: u16 = 6;
+pub const PROTOCOL_VERSION: u16 = 7;
 
-/// The version before [`PROTOCOL_VERSION`], frozen in [`crate::v5`]: a server answers a peer
+/// The version before [`PROTOCOL_VERSION`], frozen in [`crate::v6`]: a server answers a peer
 /// of the previous release in its own version ([`decode_any`], [`encode_as`]).
-pub const PREVIOUS_VERSION: u16 = crate::v5::VERSION;
+pub const PREVIOUS_VERSION: u16 = crate::v6::VERSION;
 
 /// A protocol version this crate speaks, as a peer's payload said.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -65,14 +65,13 @@ pub fn encode(msg: &Message) -> Result<Vec<u8>, ProtoError> {
 }
 
 /// [`encode`] in `version`: for the previous one, what its peer can read of `msg`
-/// ([`crate::v5`]), or [`ProtoError::NotInVersion`] for a message it does not have.
+/// ([`crate::v6::write`]).
 pub fn encode_as(msg: Message, version: Version) -> Result<Vec<u8>, ProtoError> {
     match version {
         Version::Current => encode(&msg),
         Version::Previous => {
-            let name = msg.name();
-            let old = crate::v5::Message::try_from(msg)?;
-            encode_body(PREVIOUS_VERSION, 64, &[], &old, name)
+            let old = crate::v6::write(msg);
+            encode_body(PREVIOUS_VERSION, 64, &[], &old, old.name())
         }
     }
 }
@@ -138,14 +137,14 @@ pub fn decode(bytes: &[u8]) -> Result<Message, ProtoError> {
 }
 
 /// [`decode`] of a payload in this version or the previous one, which is read as the
-/// current message it means ([`crate::v5`]); with the version it came in, to answer in.
+/// current message it means ([`crate::v6::read`]); with the version it came in, to answer in.
 pub fn decode_any(bytes: &[u8]) -> Result<(Message, Version), ProtoError> {
     match split(bytes)? {
         (PROTOCOL_VERSION, body) => Ok((decode_body(body, Message::name)?, Version::Current)),
-        (PREVIOUS_VERSION, body) => {
-            let old: crate::v5::Message = decode_body(body, |_| "protocol-5 message")?;
-            Ok((old.try_into()?, Version::Previous))
-        }
+        (PREVIOUS_VERSION, body) => Ok((
+            crate::v6::read(decode_body(body, Message::name)?)?,
+            Version::Previous,
+        )),
         (theirs, _) => Err(ProtoError::Version {
             ours: PROTOCOL_VERSION,
             theirs,
@@ -354,7 +353,7 @@ mod tests {
         #[rustfmt::skip]
         let expected: Vec<u8> = vec![
             0x49, 0x4c, 0x43, 0x00,                         // magic "ILC\0"
-            0x06, 0x00,                                     // version 6
+            0x07, 0x00,                                     // version 7
             0x00, 0x00, 0x00, 0x00,                         // variant 0 = TrialReport
             0x01, 0, 0, 0, 0, 0, 0, 0,                      // axis: length 1
             b'x',                                           //       "x"
@@ -523,7 +522,7 @@ mod tests {
         let u64le = |v: u64| v.to_le_bytes().to_vec();
         let f64le = |v: f64| v.to_le_bytes().to_vec();
         let expected: Vec<u8> = [
-            vec![0x49, 0x4c, 0x43, 0x00, 0x06, 0x00],
+            vec![0x49, 0x4c, 0x43, 0x00, 0x07, 0x00],
             vec![9, 0, 0, 0], // CreateAxis
             u64le(1),
             b"a".to_vec(),
@@ -574,13 +573,13 @@ mod tests {
     #[test]
     fn version_mismatch_names_both_versions() {
         let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
-        bytes[4..6].copy_from_slice(&7u16.to_le_bytes());
+        bytes[4..6].copy_from_slice(&8u16.to_le_bytes());
         let err = decode(&bytes).unwrap_err();
-        assert_eq!(err, ProtoError::Version { ours: 6, theirs: 7 });
+        assert_eq!(err, ProtoError::Version { ours: 7, theirs: 8 });
         assert_eq!(err.code(), ErrorCode::BadVersion);
         let text = err.to_string();
         assert!(
-            text.contains("ours is 6") && text.contains("theirs is 7"),
+            text.contains("ours is 7") && text.contains("theirs is 8"),
             "{text}"
         );
     }

@@ -13,9 +13,6 @@ pub enum ProtoError {
     /// The peer speaks another protocol version.
     #[error("protocol version mismatch: ours is {ours}, theirs is {theirs}")]
     Version { ours: u16, theirs: u16 },
-    /// A message the peer's (older) protocol version does not have.
-    #[error("{message} does not exist in protocol version {version}")]
-    NotInVersion { message: &'static str, version: u16 },
     /// The payload is larger than [`MAX_MESSAGE_BYTES`](crate::limits::MAX_MESSAGE_BYTES).
     #[error("payload of {len} bytes exceeds the limit of {max} bytes")]
     Oversize { len: usize, max: usize },
@@ -59,9 +56,7 @@ impl ProtoError {
             ProtoError::Version { .. } => ErrorCode::BadVersion,
             ProtoError::Oversize { .. } => ErrorCode::Oversize,
             ProtoError::Encode { .. } => ErrorCode::Internal,
-            ProtoError::Unexpected { .. } | ProtoError::NotInVersion { .. } => {
-                ErrorCode::UnexpectedMessage
-            }
+            ProtoError::Unexpected { .. } => ErrorCode::UnexpectedMessage,
             ProtoError::Remote(reply) => reply.code,
             ProtoError::InvalidAxisId { .. }
             | ProtoError::InvalidServerName { .. }

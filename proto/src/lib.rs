@@ -12,7 +12,7 @@ pub mod safety;
 #[doc(hidden)]
 pub mod samples;
 pub mod spec;
-pub mod v5;
+pub mod v6;
 
 pub use codec::{decode, decode_as, encode, HEADER_LEN, MAGIC, PROTOCOL_VERSION};
 pub use drive::{DriveReport, MAX_DRIVE_MESSAGE_LEN};

@@ -109,6 +109,9 @@ pub enum ErrorCode {
     /// A [`FrfRequest`] of an axis whose law keeps no model of the plant, or has not learned
     /// a trial yet.
     NoModel,
+    /// The axis's queue is full: the request was not taken, and nothing changed. Send it
+    /// again after a pause (a plant backs off as after `storage`).
+    Busy,
 }
 
 impl ErrorCode {
@@ -137,6 +140,7 @@ impl ErrorCode {
             ErrorCode::AxisInUse => "axis-in-use",
             ErrorCode::OutOfService => "out-of-service",
             ErrorCode::NoModel => "no-model",
+            ErrorCode::Busy => "busy",
         }
     }
 }
@@ -736,6 +740,7 @@ pub(crate) mod tests {
             AxisInUse,
             OutOfService,
             NoModel,
+            Busy,
         ]
     }
 }

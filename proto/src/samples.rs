@@ -451,11 +451,11 @@ pub fn json() -> String {
 }
 
 /// The previous release's samples as it encoded them (tests/fixtures/README.md says where they
-/// come from): each message's name and its protocol-5 payload.
+/// come from): each message's name and its protocol-6 payload.
 pub fn previous_release() -> Vec<(String, Vec<u8>)> {
-    let text = include_str!("../tests/fixtures/v5-samples.json");
+    let text = include_str!("../tests/fixtures/v6-samples.json");
     let items: Vec<serde_json::Value> =
-        serde_json::from_str(text).expect("the protocol-5 samples are JSON");
+        serde_json::from_str(text).expect("the protocol-6 samples are JSON");
     items
         .iter()
         .map(|item| {

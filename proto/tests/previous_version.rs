@@ -9,7 +9,7 @@ struct Sample {
     bytes: Vec<u8>,
 }
 
-fn v5_samples() -> Vec<Sample> {
+fn previous_samples() -> Vec<Sample> {
     ilc_proto::samples::previous_release()
         .into_iter()
         .map(|(name, bytes)| Sample { name, bytes })
@@ -18,7 +18,7 @@ fn v5_samples() -> Vec<Sample> {
 
 #[test]
 fn every_payload_of_the_previous_release_reads_and_writes_back_byte_for_byte() {
-    let samples = v5_samples();
+    let samples = previous_samples();
     assert!(samples.len() > 30, "{} samples", samples.len());
     for sample in &samples {
         assert_eq!(
@@ -34,55 +34,40 @@ fn every_payload_of_the_previous_release_reads_and_writes_back_byte_for_byte() {
         // The strict decoder, which plants and clients use, still says which version it is.
         assert!(matches!(
             codec::decode(&sample.bytes),
-            Err(ProtoError::Version { theirs: 5, .. })
+            Err(ProtoError::Version { theirs: 6, .. })
         ));
     }
 }
 
 #[test]
-fn a_previous_axis_has_no_units_and_the_new_fields_are_left_out_for_it() {
-    let create = v5_samples()
-        .into_iter()
-        .find(|s| s.name == "CreateAxis")
-        .unwrap();
-    let Ok((Message::CreateAxis(config), _)) = codec::decode_any(&create.bytes) else {
-        panic!("not a CreateAxis");
-    };
-    assert_eq!((config.units, config.input_units), (None, None));
-
+fn every_message_of_this_version_goes_to_the_previous_one_as_it_is_but_busy() {
     for msg in ilc_proto::samples::messages() {
-        let name = msg.name();
-        match codec::encode_as(msg.clone(), Version::Previous) {
-            Ok(bytes) => {
-                let (back, _) = codec::decode_any(&bytes).unwrap();
-                assert_eq!(back.name(), name);
-                if let (Message::AxisStatus(now), Message::AxisStatus(old)) = (&msg, &back) {
-                    assert_eq!(old.iteration, now.iteration);
-                    assert_eq!((old.units.as_ref(), old.store_bytes), (None, None));
-                }
-            }
-            Err(e) => {
-                assert!(
-                    ["CreateAxisWithInput", "FrfRequest", "FrequencyResponse"].contains(&name),
-                    "{name}: {e}"
-                );
-                assert!(matches!(e, ProtoError::NotInVersion { version: 5, .. }));
-            }
-        }
+        let bytes = codec::encode_as(msg.clone(), Version::Previous).unwrap();
+        let (back, version) = codec::decode_any(&bytes).unwrap();
+        assert_eq!(version, Version::Previous);
+        // Protocol 7 changed no layout: the body is this version's, byte for byte.
+        assert_eq!(
+            bytes[6..],
+            codec::encode(&msg).unwrap()[6..],
+            "{}",
+            msg.name()
+        );
+        assert_eq!(back, msg);
     }
 }
 
 #[test]
-fn an_error_code_the_previous_version_lacks_goes_as_internal_with_its_message() {
+fn a_busy_refusal_reaches_the_previous_version_as_storage_with_its_message() {
     let reply = ilc_proto::ErrorReply {
-        code: ilc_proto::ErrorCode::NoModel,
-        message: "axis \"x\": no plant model: mfiic learns no model".into(),
+        code: ilc_proto::ErrorCode::Busy,
+        message: "axis \"x\": busy: 64 requests queued; send again later".into(),
     };
     let bytes = codec::encode_as(reply.clone().into(), Version::Previous).unwrap();
     let Ok((Message::ErrorReply(old), Version::Previous)) = codec::decode_any(&bytes) else {
         panic!("not an ErrorReply");
     };
-    assert_eq!(old.code, ilc_proto::ErrorCode::Internal);
+    // Its plants resend after a pause on `storage`, as this version's do on `busy`.
+    assert_eq!(old.code, ilc_proto::ErrorCode::Storage);
     assert_eq!(old.message, reply.message);
 }
 
@@ -95,24 +80,24 @@ fn an_error_code_the_previous_version_lacks_is_refused_from_it() {
         })
     };
     // The code's index (after the 6-byte header and the 4-byte message tag).
-    let new_code = codec::encode(&reply(ilc_proto::ErrorCode::NoModel)).unwrap()[10..14].to_vec();
+    let new_code = codec::encode(&reply(ilc_proto::ErrorCode::Busy)).unwrap()[10..14].to_vec();
     let mut bytes =
         codec::encode_as(reply(ilc_proto::ErrorCode::Internal), Version::Previous).unwrap();
     bytes[10..14].copy_from_slice(&new_code);
     match codec::decode_any(&bytes) {
-        Err(ProtoError::Malformed(m)) => assert!(m.contains("no-model"), "{m}"),
+        Err(ProtoError::Malformed(m)) => assert!(m.contains("busy"), "{m}"),
         other => panic!("{other:?}"),
     }
 }
 
 #[test]
 fn versions_other_than_these_two_are_refused_naming_both() {
-    for theirs in [4u16, 7, 0xffff] {
+    for theirs in [5u16, 8, 0xffff] {
         let mut bytes =
             codec::encode(&Message::from(ilc_proto::StatusRequest { axis: None })).unwrap();
         bytes[4..6].copy_from_slice(&theirs.to_le_bytes());
         match codec::decode_any(&bytes) {
-            Err(ProtoError::Version { ours: 6, theirs: t }) => assert_eq!(t, theirs),
+            Err(ProtoError::Version { ours: 7, theirs: t }) => assert_eq!(t, theirs),
             other => panic!("version {theirs}: {other:?}"),
         }
     }

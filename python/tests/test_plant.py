@@ -281,16 +281,17 @@ def test_a_reply_for_another_iteration_or_axis_is_refused_and_the_current_input_
                      "InputRequest", "TrialReport", "TrialReport"]
 
 
-def test_a_storage_refusal_is_resent_byte_for_byte_until_the_server_stores(fake):
+@pytest.mark.parametrize("code", [ilc.ErrorCode.STORAGE, ilc.ErrorCode.BUSY])
+def test_a_storage_or_busy_refusal_is_resent_byte_for_byte_until_the_server_takes_it(fake, code):
     refused = []
 
-    def disk_full_twice(msg):
+    def refused_twice(msg):
         if isinstance(msg, ilc.TrialReport) and msg.iteration == 2 and len(refused) < 2:
             refused.append(msg)
-            return ilc.ErrorReply(code=ilc.ErrorCode.STORAGE, message="no space left on device")
+            return ilc.ErrorReply(code=code, message="no space left on device, or queue full")
         return learning(msg)
 
-    server = fake(disk_full_twice)
+    server = fake(refused_twice)
     iterations = [t.iteration for t in plant(server, until=3) if t.report(t.u) or True]
     assert iterations == [1, 2, 3]
     raws = [raw for raw, m in server.received if isinstance(m, ilc.TrialReport) and m.iteration == 2]

@@ -31,7 +31,7 @@ use crate::presence::Presence;
 use crate::store::{encode_signals, Store, Write};
 use crate::Error;
 
-/// Requests queued per axis before senders wait.
+/// Requests queued per axis; a trial-key request past them is refused as `busy`.
 const QUEUE: usize = 64;
 
 enum Command {
@@ -81,17 +81,26 @@ pub struct Shared {
 #[derive(Clone)]
 pub struct AxisHandle {
     tx: mpsc::Sender<Command>,
+    axis: std::sync::Arc<str>,
+    counters: crate::metrics::Counters,
 }
 
 impl AxisHandle {
     pub fn spawn(axis: Axis, shared: Shared) -> (AxisHandle, JoinHandle<()>) {
         let (tx, rx) = mpsc::channel(QUEUE);
+        let handle = AxisHandle {
+            tx,
+            axis: axis.id().into(),
+            counters: shared.counters.clone(),
+        };
         let task = tokio::spawn(run(axis, shared, rx));
-        (AxisHandle { tx }, task)
+        (handle, task)
     }
 
     /// Queues a trial-key query from a thread outside the runtime (Zenoh's). A full queue
-    /// does not drop it: the send then waits on a task of its own.
+    /// answers `busy` at once, changing nothing: a waiter per request would keep each query
+    /// (up to 32 MiB) in memory for as long as the axis is behind, and the plant sends the
+    /// same request again after a pause.
     pub fn queue_trial(
         &self,
         report: TrialReport,
@@ -111,15 +120,15 @@ impl AxisHandle {
         match self.tx.try_send(command) {
             Ok(()) => {}
             Err(mpsc::error::TrySendError::Full(command)) => {
-                let tx = self.tx.clone();
-                rt.spawn(async move {
-                    if let Err(mpsc::error::SendError(command)) = tx.send(command).await {
-                        refuse_closed(command).await;
-                    }
-                });
+                self.counters.busy(&self.axis);
+                let busy = Error::Busy {
+                    axis: self.axis.to_string(),
+                    queued: QUEUE,
+                };
+                refuse(command, &busy, rt);
             }
             Err(mpsc::error::TrySendError::Closed(command)) => {
-                rt.spawn(refuse_closed(command));
+                refuse(command, &Error::ShuttingDown, rt);
             }
         }
     }
@@ -194,16 +203,11 @@ impl AxisHandle {
     }
 }
 
-/// A queued query whose axis task has gone (shutdown) still gets an answer.
-async fn refuse_closed(command: Command) {
-    refuse(command, &Error::ShuttingDown).await;
-}
-
-/// Answers a queued query with `error`; any other command's reply channel is dropped, which
-/// its asker reads as the task gone.
-async fn refuse(command: Command, error: &Error) {
+/// Answers a trial-key query with `error`, from `rt`'s blocking threads; any other command's
+/// reply channel is dropped, which its asker reads as the task gone.
+fn refuse(command: Command, error: &Error, rt: &tokio::runtime::Handle) {
     if let Command::Trial(_, query, version) | Command::Input(query, version) = command {
-        reply(query, error_bytes(error, version));
+        crate::replies::answer(rt, query, error_bytes(error, version));
     }
 }
 
@@ -284,7 +288,7 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
                     rx.close();
                     let gone = Error::UnknownAxis(axis.id().to_string());
                     while let Some(command) = rx.recv().await {
-                        refuse(command, &gone).await;
+                        refuse(command, &gone, &tokio::runtime::Handle::current());
                     }
                     break;
                 }

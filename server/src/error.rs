@@ -204,6 +204,9 @@ pub enum Error {
     },
     #[error("the server is shutting down")]
     ShuttingDown,
+    /// A trial-key request past the axis's queue: not taken, nothing changed.
+    #[error("axis {axis:?}: busy: {queued} requests are queued already; send again after a pause")]
+    Busy { axis: String, queued: usize },
     /// Blocking work ([`crate::blocking::off_worker`]) that panicked; `what` names it.
     #[error("{what} panicked")]
     Panicked {
@@ -271,6 +274,7 @@ impl Error {
             | Error::StoreTooNew { .. }
             | Error::Upgrade { .. } => ErrorCode::Storage,
             Error::OutOfService { .. } => ErrorCode::OutOfService,
+            Error::Busy { .. } => ErrorCode::Busy,
             Error::Batch(e) => e.code(),
             Error::Link(_)
             | Error::Panicked { .. }

@@ -1,8 +1,8 @@
 //! The Prometheus endpoint (`metrics_listen`): what a plant's monitoring scrapes.
 //!
 //! Counted as it happens, for the life of the process (a restart starts them at 0, which
-//! Prometheus' `rate` and `increase` expect): trials by outcome and refused conflicts per
-//! axis, and the duration of every group commit. Read at each scrape: each served axis's
+//! Prometheus' `rate` and `increase` expect): trials by outcome, refused conflicts and
+//! requests refused as `busy` per axis, and the duration of every group commit. Read at each scrape: each served axis's
 //! status (the same answer `ilc-client status` gets, so the two never disagree), the depth of
 //! its request queue, the store's size and free disk as last measured ([`crate::disk`]), and
 //! the process's resident memory.
@@ -51,6 +51,7 @@ struct TrialLabels {
 pub struct Counters {
     trials: Family<TrialLabels, Counter>,
     conflicts: Family<AxisLabel, Counter>,
+    busy: Family<AxisLabel, Counter>,
     commit_seconds: Histogram,
 }
 
@@ -59,6 +60,7 @@ impl Default for Counters {
         Counters {
             trials: Family::default(),
             conflicts: Family::default(),
+            busy: Family::default(),
             // 100 µs to 3.3 s: an fsync on a quiet SSD to a disk that has stalled.
             commit_seconds: Histogram::new(exponential_buckets(1e-4, 2.0, 16)),
         }
@@ -80,13 +82,19 @@ impl Counters {
         self.conflicts.get_or_create(&axis_label(axis)).inc();
     }
 
-    /// Every outcome and the conflicts of a served axis as series, at 0 until they happen: an
+    /// A trial-key request refused because the axis's queue was full.
+    pub fn busy(&self, axis: &str) {
+        self.busy.get_or_create(&axis_label(axis)).inc();
+    }
+
+    /// Every outcome, the conflicts and the busy refusals of a served axis as series, at 0 until they happen: an
     /// alert's `increase()` sees a first trip only if the series was there before it.
     fn zeros(&self, axis: &str) {
         for labels in trial_labels(axis) {
             self.trials.get_or_create(&labels).inc_by(0);
         }
         self.conflicts.get_or_create(&axis_label(axis)).inc_by(0);
+        self.busy.get_or_create(&axis_label(axis)).inc_by(0);
     }
 
     /// A removed axis's series go with it.
@@ -95,6 +103,7 @@ impl Counters {
             self.trials.remove(&labels);
         }
         self.conflicts.remove(&axis_label(axis));
+        self.busy.remove(&axis_label(axis));
     }
 
     /// One group commit, successful or not, took `elapsed`.
@@ -157,6 +166,11 @@ fn render(counters: &Counters, snapshot: &Snapshot) -> Result<String, std::fmt::
         "ilc_conflicts",
         "Reports refused as conflicts (another y for a recorded trial)",
         counters.conflicts.clone(),
+    );
+    reg.register(
+        "ilc_busy",
+        "Trial-key requests refused as busy (the axis queue was full)",
+        counters.busy.clone(),
     );
     reg.register_with_unit(
         "ilc_commit_duration",
@@ -403,10 +417,12 @@ mod tests {
         counters.trial("a", TrialOutcome::Learned);
         counters.trial("b", TrialOutcome::Tripped);
         counters.conflict("a");
+        counters.busy("a");
         let before = body(&counters);
         assert!(before.contains("ilc_trials_total{axis=\"a\",outcome=\"learned\"} 2\n"));
         assert!(before.contains("ilc_trials_total{axis=\"b\",outcome=\"tripped\"} 1\n"));
         assert!(before.contains("ilc_conflicts_total{axis=\"a\"} 1\n"));
+        assert!(before.contains("ilc_busy_total{axis=\"a\"} 1\n"));
 
         counters.forget("a");
         let after = body(&counters);
@@ -427,6 +443,7 @@ mod tests {
             assert!(text.contains(&line), "{line} missing from {text}");
         }
         assert!(text.contains("ilc_conflicts_total{axis=\"a\"} 0\n"));
+        assert!(text.contains("ilc_busy_total{axis=\"a\"} 0\n"));
     }
 
     #[test]

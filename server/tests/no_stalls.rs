@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use common::plant;
 use ilc_link::{Link, LinkConfig};
 use ilc_proto::{
-    AxisConfig, ExportRequest, InputRequest, Limits, Message, NextInput, ReferenceSpec,
+    AxisConfig, ErrorCode, ExportRequest, InputRequest, Limits, Message, NextInput, ReferenceSpec,
     StageBounds, StopRule, SweepEnd,
 };
 use ilc_server::{Durability, Server, ServerConfig};
@@ -340,6 +340,86 @@ async fn heavy_learning_does_not_slow_a_small_axis() {
          the bound is 250 ms"
     );
     small.close().await.unwrap();
+    server.shutdown().await.unwrap();
+}
+
+/// While an axis learns a slow trial, a burst of input requests finds its queue full: those
+/// past the queue are answered `busy` at once (not kept waiting, each with its query), the
+/// rest get the next input once the trial is learned, none is lost, and a busy request sent
+/// again is taken.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_full_axis_queue_answers_busy_and_loses_nothing() {
+    let _alone = ONE_AT_A_TIME.lock().await;
+    const BURST: usize = 150;
+    // A slew-bound projection of 2^16 samples: a trial of a second or more here.
+    let slow = AxisConfig {
+        limits: Limits {
+            max_slew: Some(1e-4),
+            ..Limits::default()
+        },
+        ..axis_config("slow", 1 << 16)
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(server_config(dir.path(), vec![slow]))
+        .await
+        .unwrap();
+    let endpoint = server.locators()[0].clone();
+    let link = Arc::new(
+        Link::open(LinkConfig {
+            timeout: Duration::from_secs(120),
+            ..LinkConfig::client(&endpoint)
+        })
+        .await
+        .unwrap(),
+    );
+    let request = Message::from(InputRequest {
+        axis: "slow".into(),
+    });
+    let first = next_input(&link, request.clone()).await;
+    let learning = {
+        let (link, report) = (link.clone(), Message::from(plant(&first)));
+        tokio::spawn(async move { next_input(&link, report).await })
+    };
+    // The report is in the queue, and its step under way, before the burst.
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let key = link.keys().trial("slow");
+    let mut burst = tokio::task::JoinSet::new();
+    for _ in 0..BURST {
+        let (link, key, request) = (link.clone(), key.clone(), request.clone());
+        burst.spawn(async move { link.request(&key, &request).await });
+    }
+    let (mut inputs, mut busy) = (0, 0);
+    while let Some(answer) = burst.join_next().await {
+        match answer.unwrap() {
+            Ok(Message::NextInput(next)) => {
+                assert_eq!(next.iteration, 2, "queued behind the trial");
+                inputs += 1;
+            }
+            Err(ilc_link::Error::Refused {
+                code: ErrorCode::Busy,
+                message,
+            }) => {
+                assert!(
+                    message.contains("busy") && message.contains("slow"),
+                    "{message}"
+                );
+                busy += 1;
+            }
+            other => panic!("expected NextInput or busy, got {other:?}"),
+        }
+    }
+    let learned = learning.await.unwrap();
+    println!(
+        "{BURST} requests behind a slow trial: {inputs} queued and answered, {busy} busy; \
+         load {}",
+        load()
+    );
+    assert_eq!(learned.iteration, 2);
+    assert_eq!(inputs + busy, BURST, "every request answered");
+    assert!(busy > 0, "the queue never filled: {inputs} answered");
+    assert!(inputs <= 64, "{inputs} answered, more than the queue holds");
+    // Nothing changed for the refused ones: sent again, a request is taken.
+    assert_eq!(next_input(&link, request).await, learned);
     server.shutdown().await.unwrap();
 }
 

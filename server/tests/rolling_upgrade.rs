@@ -1,6 +1,6 @@
-//! A plant and a client of the previous release (protocol 5) keep working against this
-//! server: it reads their payloads and answers each in protocol 5, while peers of this release
-//! are answered in protocol 6 beside them. The axis is created from the previous release's own
+//! A plant and a client of the previous release (protocol 6) keep working against this
+//! server: it reads their payloads and answers each in protocol 6, while peers of this release
+//! are answered in protocol 7 beside them. The axis is created from the previous release's own
 //! CreateAxis payload (proto/tests/fixtures), and every input it is sent meets its limits.
 
 mod common;
@@ -45,8 +45,8 @@ async fn as_previous(link: &Link, key: &str, msg: Message) -> Message {
 fn previous(reply: &[u8]) -> Message {
     assert_eq!(
         &reply[4..6],
-        &5u16.to_le_bytes(),
-        "not answered in protocol 5"
+        &codec::PREVIOUS_VERSION.to_le_bytes(),
+        "not answered in protocol 6"
     );
     let (msg, version) = codec::decode_any(reply).unwrap();
     assert_eq!(version, Version::Previous);
@@ -107,7 +107,7 @@ async fn a_previous_release_plant_and_client_are_answered_in_their_own_version()
     let resent = as_previous(&link, &trial_key, sent.unwrap().into()).await;
     assert_eq!(next(resent), u);
 
-    // Its client reads status, history and a refusal, each in protocol 5.
+    // Its client reads status, history and a refusal, each in protocol 6.
     let status = as_previous(
         &link,
         &keys.status(axis),
@@ -152,7 +152,7 @@ async fn a_previous_release_plant_and_client_are_answered_in_their_own_version()
         "{refused:?}"
     );
 
-    // A peer of this release, beside it, is answered in protocol 6 with what 6 adds.
+    // A peer of this release, beside it, is answered in protocol 7.
     let now = link
         .request(
             &keys.status(axis),

@@ -56,6 +56,7 @@ class ErrorCode(Names):
     AXIS_IN_USE = "axis-in-use"
     OUT_OF_SERVICE = "out-of-service"
     NO_MODEL = "no-model"
+    BUSY = "busy"
 
 
 class TrialOutcome(Names):

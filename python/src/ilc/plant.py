@@ -11,8 +11,9 @@ limits) with a ConfigRequest, and yields one :class:`Trial` per input. As the Ru
 - only a reply from the session holding the axis's owner token is taken, and only an input
   for this axis; the reply to the report of trial k must be the input for k + 1, else it is
   not yielded and the current input is fetched instead;
-- a request nobody (or only a stranger) answers, and a ``storage`` refusal (the server could
-  not commit, a full disk say), is resent byte for byte after a backoff doubling from 0.1 s
+- a request nobody (or only a stranger) answers, a ``storage`` refusal (the server could
+  not commit, a full disk say) and a ``busy`` one (the axis's queue was full), is resent byte
+  for byte after a backoff doubling from 0.1 s
   to 5 s (the server answers a resent report with the same input);
 - any other ErrorReply raises :class:`ServerError`, except that a report the server calls a
   future iteration (the axis was reset meanwhile) makes the plant fetch the current input
@@ -281,17 +282,18 @@ class Plant:
 
     def _until_answered(self, key: str, msg: Message, want: type):
         """Sends ``msg`` until the axis's owner replies with a ``want`` for this axis, waiting
-        longer after each silence, stranger's reply, ``storage`` refusal or reply for another
-        axis; the bytes never change, so the server can recognise a resend."""
+        longer after each silence, stranger's reply, ``storage`` or ``busy`` refusal or reply
+        for another axis; the bytes never change, so the server can recognise a resend."""
         payload = encode(msg)
         wait, longest = self.backoff
         while True:
             try:
                 reply = self.link.request_from_owner(self.axis, key, msg, payload)
             except ServerError as e:
-                if e.code != ErrorCode.STORAGE:
+                if e.code not in (ErrorCode.STORAGE, ErrorCode.BUSY):
                     raise
-                log.warning("axis %s: the server could not store: %s; resending %s in %.1f s", self.axis, e.message, type(msg).__name__, wait)
+                why = "the axis is busy" if e.code == ErrorCode.BUSY else "the server could not store"
+                log.warning("axis %s: %s: %s; resending %s in %.1f s", self.axis, why, e.message, type(msg).__name__, wait)
                 reply = None
             except (NoReply, NotOwner, LinkError) as e:
                 log.warning("axis %s: %s; resending %s in %.1f s", self.axis, e, type(msg).__name__, wait)
