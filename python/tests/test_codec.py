@@ -26,9 +26,9 @@ def test_bad_magic_short_payloads_and_versions():
     for short in (b"", b"I", b"ILC\0\x05"):
         assert "header" in str(wire_error(short))
     data = encoded(ilc.InputRequest(axis="x"))
-    data[4:6] = struct.pack("<H", 7)
+    data[4:6] = struct.pack("<H", 8)
     err = wire_error(data)
-    assert err.code == "bad-version" and "ours is 6, theirs is 7" in str(err)
+    assert err.code == "bad-version" and "ours is 7, theirs is 8" in str(err)
 
 
 def test_trailing_bytes_and_unknown_variants_are_malformed():
