@@ -1,0 +1,266 @@
+//! `ilc-client axis …`: create, reset, hold, resume, change the limits of, remove or hand over
+//! an axis, or list its runs.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use clap::{Args, Subcommand};
+use futures_util::future::BoxFuture;
+use ilc_client::{axis, limits, status};
+use ilc_link::Link;
+use ilc_proto::AxisConfig;
+
+use super::{ready, Run};
+
+#[derive(Subcommand)]
+pub enum AxisCommand {
+    /// Create an axis from flags, a TOML file, or both (flags win)
+    Create(Box<Create>),
+    /// Start an axis again from iteration 1, keeping its trials so far as an archived run
+    Reset(Reset),
+    /// Stop learning and keep answering with the current input
+    Hold(Hold),
+    /// Learn again from the next trial of a held axis
+    Resume(Resume),
+    /// Change an axis's limits and guard, live and stored: only the settings given (and those
+    /// --unset names) change; the current input is projected onto the new limits at once
+    Limits(Box<limits::LimitsArgs>),
+    /// Take an axis out of its server and store, archiving its runs (readable by history
+    /// --run); refused while its plant is online
+    Remove(Remove),
+    /// Give an axis to server NAME: every other server leaves it to NAME from now on (the one
+    /// serving it stops), and NAME takes it from its store or its file. NAME must be running
+    Handover(Handover),
+    /// One row per run of an axis: the archived ones, then the run in progress
+    Runs(Runs),
+}
+
+impl AxisCommand {
+    pub fn check(self) -> anyhow::Result<Box<dyn Run>> {
+        match self {
+            AxisCommand::Create(c) => c.check(),
+            AxisCommand::Reset(c) => ready(c),
+            AxisCommand::Hold(c) => ready(c),
+            AxisCommand::Resume(c) => ready(c),
+            AxisCommand::Limits(c) => check_limits(*c),
+            AxisCommand::Remove(c) => c.check(),
+            AxisCommand::Handover(c) => ready(c),
+            AxisCommand::Runs(c) => ready(c),
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct Create {
+    /// TOML file describing the axis (fields in client/README.md)
+    #[arg(long, value_name = "FILE")]
+    pub file: Option<PathBuf>,
+    /// Print the server's status of the new axis as JSON instead of one line
+    #[arg(long)]
+    pub json: bool,
+    /// The server to create it on, by name, where several serve the namespace; default: the
+    /// one whose name sorts first
+    #[arg(long, value_name = "NAME")]
+    pub server: Option<String>,
+    /// Drive trial 1 with this input instead of the reference: a CSV of one value per
+    /// reference sample in its last column (what `export` writes), projected onto the limits
+    #[arg(long, value_name = "FILE.csv")]
+    pub initial_input: Option<PathBuf>,
+    #[command(flatten)]
+    pub params: axis::AxisParams,
+}
+
+impl Create {
+    /// The file and the flags make the axis, and the initial input is read, here.
+    fn check(self) -> anyhow::Result<Box<dyn Run>> {
+        let file = match &self.file {
+            Some(path) => axis::read_file(path)?,
+            None => axis::AxisParams::default(),
+        };
+        let config = axis::build_config(&axis::merge(self.params, file))?;
+        let initial_input = match &self.initial_input {
+            Some(path) => Some(axis::read_initial_input(path, &config)?),
+            None => None,
+        };
+        Ok(Box::new(Built {
+            config,
+            initial_input,
+            server: self.server,
+            json: self.json,
+        }))
+    }
+}
+
+/// An axis to create, built and checked.
+struct Built {
+    config: AxisConfig,
+    initial_input: Option<Vec<f64>>,
+    server: Option<String>,
+    json: bool,
+}
+
+impl Run for Built {
+    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+        Box::pin(async move {
+            let server = self.server.as_deref();
+            let status = axis::create(&link, self.config, self.initial_input, server).await?;
+            if self.json {
+                print!("{}", status::render_json(std::slice::from_ref(&status)));
+            } else {
+                println!("{}", axis::created_line(&status));
+            }
+            Ok(())
+        })
+    }
+}
+
+#[derive(Args)]
+pub struct Reset {
+    /// The axis, by id
+    #[arg(long)]
+    pub axis: String,
+    /// Reset without asking (needed at a terminal)
+    #[arg(long)]
+    pub yes: bool,
+}
+
+impl Run for Reset {
+    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+        Box::pin(async move {
+            let terminal = std::io::stdin().is_terminal();
+            if terminal && !self.yes {
+                // Only a refusal needs the run number, so only then is it asked for.
+                let run = status::fetch(&link, Some(&self.axis)).await?[0].run;
+                axis::confirm_reset(&self.axis, run, self.yes, terminal)?;
+            }
+            let reset = axis::reset(&link, &self.axis).await?;
+            println!("{}", axis::reset_line(&reset));
+            Ok(())
+        })
+    }
+}
+
+#[derive(Args)]
+pub struct Hold {
+    /// The axis, by id
+    #[arg(long)]
+    pub axis: String,
+}
+
+impl Run for Hold {
+    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+        Box::pin(async move {
+            println!("{}", axis::held_line(&axis::hold(&link, &self.axis).await?));
+            Ok(())
+        })
+    }
+}
+
+#[derive(Args)]
+pub struct Resume {
+    /// The axis, by id
+    #[arg(long)]
+    pub axis: String,
+}
+
+impl Run for Resume {
+    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+        Box::pin(async move {
+            let resumed = axis::resume(&link, &self.axis).await?;
+            println!("{}", axis::resumed_line(&resumed));
+            Ok(())
+        })
+    }
+}
+
+fn check_limits(args: limits::LimitsArgs) -> anyhow::Result<Box<dyn Run>> {
+    if args.is_empty() {
+        anyhow::bail!("axis limits: give a setting to change (--u-max, …) or --unset");
+    }
+    ready(args)
+}
+
+/// The settings given, applied to what the server has now.
+impl Run for limits::LimitsArgs {
+    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+        Box::pin(async move {
+            let before = status::fetch(&link, Some(&self.axis)).await?.remove(0);
+            let (new_limits, new_guard) = limits::apply((before.limits, before.guard), &self)?;
+            let after = limits::set(&link, &self.axis, new_limits, new_guard).await?;
+            print!("{}", limits::changed_lines(&before, &after));
+            Ok(())
+        })
+    }
+}
+
+#[derive(Args)]
+pub struct Remove {
+    /// The axis, by id
+    #[arg(long)]
+    pub axis: String,
+    /// Remove without asking (needed at a terminal)
+    #[arg(long)]
+    pub yes: bool,
+}
+
+impl Remove {
+    /// At a terminal, --yes is needed before anything is asked of the server.
+    fn check(self) -> anyhow::Result<Box<dyn Run>> {
+        limits::confirm_remove(&self.axis, self.yes, std::io::stdin().is_terminal())?;
+        ready(self)
+    }
+}
+
+impl Run for Remove {
+    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+        Box::pin(async move {
+            let removed = limits::remove(&link, &self.axis).await?;
+            println!("{}", limits::removed_line(&removed));
+            Ok(())
+        })
+    }
+}
+
+#[derive(Args)]
+pub struct Handover {
+    /// The axis, by id
+    #[arg(long)]
+    pub axis: String,
+    /// The server to serve the axis, by name
+    #[arg(long, value_name = "NAME")]
+    pub to: String,
+}
+
+impl Run for Handover {
+    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+        Box::pin(async move {
+            let handed = axis::handover(&link, &self.axis, &self.to).await?;
+            println!("{}", axis::handed_over_line(&handed));
+            Ok(())
+        })
+    }
+}
+
+#[derive(Args)]
+pub struct Runs {
+    /// The axis, by id
+    #[arg(long)]
+    pub axis: String,
+    /// JSON (an array of run summaries) instead of the table
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Run for Runs {
+    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+        Box::pin(async move {
+            let runs = axis::runs(&link, &self.axis).await?;
+            if self.json {
+                print!("{}", axis::render_runs_json(&runs));
+            } else {
+                print!("{}", axis::render_runs(&runs));
+            }
+            Ok(())
+        })
+    }
+}
