@@ -5,12 +5,11 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
-use futures_util::future::BoxFuture;
 use ilc_client::{axis, limits, status};
 use ilc_link::Link;
 use ilc_proto::AxisConfig;
 
-use super::{ready, Run};
+use super::{ready, Run, Running};
 
 #[derive(Subcommand)]
 pub enum AxisCommand {
@@ -100,7 +99,7 @@ struct Built {
 }
 
 impl Run for Built {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let server = self.server.as_deref();
             let status = axis::create(&link, self.config, self.initial_input, server).await?;
@@ -125,7 +124,7 @@ pub struct Reset {
 }
 
 impl Run for Reset {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let terminal = std::io::stdin().is_terminal();
             if terminal && !self.yes {
@@ -148,7 +147,7 @@ pub struct Hold {
 }
 
 impl Run for Hold {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             println!("{}", axis::held_line(&axis::hold(&link, &self.axis).await?));
             Ok(())
@@ -164,7 +163,7 @@ pub struct Resume {
 }
 
 impl Run for Resume {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let resumed = axis::resume(&link, &self.axis).await?;
             println!("{}", axis::resumed_line(&resumed));
@@ -182,7 +181,7 @@ fn check_limits(args: limits::LimitsArgs) -> anyhow::Result<Box<dyn Run>> {
 
 /// The settings given, applied to what the server has now.
 impl Run for limits::LimitsArgs {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let before = status::fetch(&link, Some(&self.axis)).await?.remove(0);
             let (new_limits, new_guard) = limits::apply((before.limits, before.guard), &self)?;
@@ -212,7 +211,7 @@ impl Remove {
 }
 
 impl Run for Remove {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let removed = limits::remove(&link, &self.axis).await?;
             println!("{}", limits::removed_line(&removed));
@@ -232,7 +231,7 @@ pub struct Handover {
 }
 
 impl Run for Handover {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let handed = axis::handover(&link, &self.axis, &self.to).await?;
             println!("{}", axis::handed_over_line(&handed));
@@ -252,7 +251,7 @@ pub struct Runs {
 }
 
 impl Run for Runs {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let runs = axis::runs(&link, &self.axis).await?;
             if self.json {

@@ -3,11 +3,10 @@
 use std::sync::Arc;
 
 use clap::Args;
-use futures_util::future::BoxFuture;
 use ilc_client::dashboard;
 use ilc_link::Link;
 
-use super::Run;
+use super::{Run, Running};
 
 #[derive(Args)]
 pub struct Dashboard {
@@ -22,7 +21,7 @@ pub struct Dashboard {
 }
 
 impl Run for Dashboard {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let dashboard =
                 dashboard::Dashboard::start(Arc::new(link), self.http, self.allow_admin).await?;

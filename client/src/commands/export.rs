@@ -4,11 +4,10 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use futures_util::future::BoxFuture;
 use ilc_client::export;
 use ilc_link::Link;
 
-use super::Run;
+use super::{Run, Running};
 
 #[derive(Args)]
 pub struct Export {
@@ -34,7 +33,7 @@ impl Export {
 }
 
 impl Run for Export {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let axis = &self.axis;
             let input = export::fetch(&link, axis).await?;

@@ -3,11 +3,10 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use futures_util::future::BoxFuture;
 use ilc_client::{frf, plot};
 use ilc_link::Link;
 
-use super::Run;
+use super::{Run, Running};
 
 #[derive(Args)]
 pub struct Frf {
@@ -25,7 +24,7 @@ pub struct Frf {
 }
 
 impl Run for Frf {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let response = frf::fetch(&link, &self.axis).await?;
             match self.output {

@@ -1,11 +1,10 @@
 //! `ilc-client history`: the per-trial records of one axis.
 
 use clap::Args;
-use futures_util::future::BoxFuture;
 use ilc_client::history;
 use ilc_link::Link;
 
-use super::Run;
+use super::{Run, Running};
 
 #[derive(Args)]
 pub struct History {
@@ -27,7 +26,7 @@ pub struct History {
 }
 
 impl Run for History {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let records =
                 history::fetch_run(&link, &self.axis, self.run, self.from, self.to).await?;

@@ -18,8 +18,11 @@ use ilc_link::Link;
 
 /// A command whose local input is checked: what is left needs the servers.
 pub trait Run: Send {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>>;
+    fn run(self: Box<Self>, link: Link) -> Running;
 }
+
+/// What [`Run::run`] gives: the rest of the command, on the servers.
+pub type Running = BoxFuture<'static, anyhow::Result<()>>;
 
 /// A command with nothing local to check runs as it was parsed.
 fn ready(command: impl Run + 'static) -> anyhow::Result<Box<dyn Run>> {

@@ -3,11 +3,10 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use futures_util::future::BoxFuture;
 use ilc_client::{export, history, plot, signals};
 use ilc_link::Link;
 
-use super::Run;
+use super::{Run, Running};
 
 #[derive(Args)]
 pub struct Plot {
@@ -71,7 +70,7 @@ impl Plot {
 
 /// E_rms per trial: every axis, each of its runs a curve.
 impl Run for Plot {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let runs: Vec<Option<u64>> = match self.run[..] {
                 [] => vec![None],
@@ -123,7 +122,7 @@ struct TrialPlot {
 }
 
 impl Run for TrialPlot {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let (axis, trial) = (&self.axis, self.trial);
             let s = signals::fetch_signals(&link, axis, self.run, trial).await?;

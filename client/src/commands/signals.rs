@@ -1,11 +1,10 @@
 //! `ilc-client signals`: one recorded trial's samples, or its error's spectrum.
 
 use clap::Args;
-use futures_util::future::BoxFuture;
 use ilc_client::signals;
 use ilc_link::Link;
 
-use super::Run;
+use super::{Run, Running};
 
 #[derive(Args)]
 pub struct Signals {
@@ -28,7 +27,7 @@ pub struct Signals {
 }
 
 impl Run for Signals {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let s = signals::fetch_signals(&link, &self.axis, self.run, self.trial).await?;
             match (self.spectrum, self.csv) {

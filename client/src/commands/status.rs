@@ -1,11 +1,10 @@
 //! `ilc-client status`: one row per axis.
 
 use clap::Args;
-use futures_util::future::BoxFuture;
 use ilc_client::{format, status};
 use ilc_link::Link;
 
-use super::Run;
+use super::{Run, Running};
 
 #[derive(Args)]
 pub struct Status {
@@ -19,7 +18,7 @@ pub struct Status {
 }
 
 impl Run for Status {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let rows = status::survey(&link, self.axis.as_deref()).await?;
             if self.json {

@@ -1,11 +1,10 @@
 //! `ilc-client watch`: a line per trial and per event, until Ctrl-C.
 
 use clap::Args;
-use futures_util::future::BoxFuture;
 use ilc_client::watch;
 use ilc_link::Link;
 
-use super::Run;
+use super::{Run, Running};
 
 #[derive(Args)]
 pub struct Watch {
@@ -18,7 +17,7 @@ pub struct Watch {
 }
 
 impl Run for Watch {
-    fn run(self: Box<Self>, link: Link) -> BoxFuture<'static, anyhow::Result<()>> {
+    fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             tokio::select! {
                 done = watch::run(&link, self.axis.as_deref(), self.count) => done?,
