@@ -29,6 +29,13 @@ pub enum Error {
     InvalidReference(String),
     #[error("law state does not fit this law: {0}")]
     LawState(String),
+    /// Saved state whose layout byte this build does not know: written by a newer build, or
+    /// damaged.
+    #[error(
+        "the saved state of law `{law}` is in layout {found}, which this build cannot read \
+         (it reads layouts up to {newest})"
+    )]
+    UnknownStateLayout { law: String, found: u8, newest: u8 },
     #[error("law state cannot be encoded or decoded")]
     StateEncoding(#[source] ilc_proto::ProtoError),
     #[error("FFT failed")]

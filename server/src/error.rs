@@ -232,7 +232,9 @@ impl Error {
                 | Core::EmptyTrial
                 | Core::InvalidLimits(_)
                 | Core::InvalidGuard(_) => ErrorCode::InvalidConfig,
-                Core::LawState(_) | Core::StateEncoding(_) => ErrorCode::Storage,
+                Core::LawState(_) | Core::UnknownStateLayout { .. } | Core::StateEncoding(_) => {
+                    ErrorCode::Storage
+                }
                 // The axis answers resends itself; a law refusing a trial as learned means the
                 // two disagree, which is the server's fault, not the store's.
                 Core::AlreadyLearned { .. }

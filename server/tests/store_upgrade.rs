@@ -147,7 +147,9 @@ fn a_schema_0_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
 
         // ag-frf's least-squares sums, bit for bit as ef185b1 held them.
         if id == "frf" {
-            let law: FrfState = decode_value(&stored.law).unwrap();
+            // Behind its layout byte (schema 6), with no task switch pending.
+            let (layout, law, new_task): (u8, FrfState, bool) = decode_value(&stored.law).unwrap();
+            assert_eq!((layout, new_task), (ilc_core::law::frf::LAYOUT, false));
             assert_eq!(law.bins.last_iteration, TRIALS);
             let block = "law: Frf {";
             assert!(dump.contains("weight: 30.0,"));

@@ -7,6 +7,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use ilc_core::law::upgrade_unversioned_state;
 use ilc_proto::codec::decode_value;
 use ilc_proto::{ClampSummary, GainSummary, RunSummary, TrialOutcome, TrialRecord};
 use ilc_server::axis::{Axis, AxisRecord, Stats};
@@ -191,11 +192,18 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
         serde_json::from_str(&std::fs::read_to_string(fixture("status.json")).unwrap()).unwrap();
     for (k, (id, stored)) in store.axes().unwrap().into_iter().enumerate() {
         assert_eq!(id, AXES[k]);
-        // The law's state is not touched.
-        assert_eq!(stored.law, before.laws[&id], "law state of {id}");
         // The record means what it meant: everything as stored, no conflicts, no hash.
         let old: Record2 = decode_value(&before.axes[&id]).unwrap();
         let record: AxisRecord = decode_value(&stored.record).unwrap();
+        // The law's state, value for value: its layout byte (schema 6), then the old bytes
+        // as they were, and what they left out while it had its default.
+        let law = &before.laws[&id];
+        assert!(stored.law[1..].starts_with(law), "law state of {id}");
+        assert_eq!(
+            stored.law,
+            upgrade_unversioned_state(&record.config.law, law).unwrap(),
+            "law state of {id}"
+        );
         let s = old.stats;
         let expected = AxisRecord {
             config: AxisConfig4::from(old.config).into(),

@@ -7,6 +7,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use ilc_core::law::upgrade_unversioned_state;
 use ilc_proto::codec::decode_value;
 use ilc_proto::{AxisConfig, RunSummary};
 use ilc_server::axis::{Axis, AxisRecord};
@@ -116,15 +117,18 @@ fn a_schema_4_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
         serde_json::from_str(&std::fs::read_to_string(fixture("status.json")).unwrap()).unwrap();
     for (k, (id, stored)) in store.axes().unwrap().into_iter().enumerate() {
         assert_eq!(id, AXES[k]);
-        // The law's state is not touched.
-        assert_eq!(
-            stored.law,
-            before["law_state"][&id][CHECKSUM_BYTES..],
-            "law of {id}"
-        );
         // The record means what it meant, with no units.
         let old: Record4 = decode_value(&before["axes"][&id][CHECKSUM_BYTES..]).unwrap();
         let record: AxisRecord = decode_value(&stored.record).unwrap();
+        // The law's state, value for value: its layout byte (schema 6), then the old bytes
+        // as they were, and what they left out while it had its default.
+        let law = &before["law_state"][&id][CHECKSUM_BYTES..];
+        assert!(stored.law[1..].starts_with(law), "law of {id}");
+        assert_eq!(
+            stored.law,
+            upgrade_unversioned_state(&record.config.law, law).unwrap(),
+            "law of {id}"
+        );
         let config = AxisConfig::from(old.config.clone());
         assert_eq!(
             (config.units.as_ref(), config.input_units.as_ref()),

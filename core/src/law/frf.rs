@@ -114,7 +114,8 @@ struct Estimate {
 }
 
 /// What [`FrfLaw`] carries across a restart: U_i and the last trial, and the sums of
-/// [`Estimate`]; per-bin vectors have one entry per bin k = 0…N/2.
+/// [`Estimate`]; per-bin vectors have one entry per bin k = 0…N/2. [`LAYOUT`] stores it with
+/// the law's task flag after it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct State {
     pub bins: BinsState,
@@ -130,6 +131,21 @@ pub struct State {
     pub rss: Vec<f64>,
     /// Σ_j c_j(k), the confidence-weighted count of trials learned: the gain's clock.
     pub learned: Vec<f64>,
+}
+
+/// The layout [`Law::save_state`] writes: [`State`], then whether the law has switched tasks
+/// and not yet learned a trial of the new one (see `law/state.rs`).
+pub const LAYOUT: u8 = 1;
+
+/// An unversioned state (`law/state.rs`) in [`LAYOUT`]. A law between a task switch and its
+/// next trial stored the flag after the sums; any other stored [`State`] alone (the layout
+/// from before tasks).
+pub(super) fn upgrade_unversioned(bytes: &[u8]) -> Result<Vec<u8>, Error> {
+    let stored = match state::decode::<(State, bool)>(bytes) {
+        Ok(s) => s,
+        Err(_) => (state::decode::<State>(bytes)?, false),
+    };
+    state::encode(LAYOUT, &stored)
 }
 
 /// [`State`] borrowed from the live law.
@@ -482,19 +498,13 @@ impl Law for FrfLaw {
             rss: &est.rss,
             learned: &est.learned,
         };
-        // A law between a task switch and its next trial stores the flag after the sums;
-        // any other stores the layout from before tasks, so old bytes still restore.
-        if self.new_task {
-            state::encode(&(sums, true))
-        } else {
-            state::encode(&sums)
-        }
+        state::encode(LAYOUT, &(sums, self.new_task))
     }
 
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
-        let (stored, new_task) = match state::decode::<(State, bool)>(bytes) {
-            Ok(s) => s,
-            Err(_) => (state::decode::<State>(bytes)?, false),
+        let (stored, new_task): (State, bool) = match state::split(bytes)? {
+            (LAYOUT, body) => state::decode(body)?,
+            (found, _) => return Err(state::unknown_layout(self.name(), found, LAYOUT)),
         };
         self.bins.check_state(&stored.bins)?;
         let est = Estimate::from_state(&stored, self.bins.u.len())?;
@@ -675,12 +685,16 @@ mod tests {
         }
     }
 
+    /// The saved state of a law that is not between a task switch and its next trial.
     fn state_of(law: &dyn Law) -> State {
-        state::decode(&law.save_state().unwrap()).unwrap()
+        let saved = law.save_state().unwrap();
+        let (state, new_task): (State, bool) = state::decode(&saved[1..]).unwrap();
+        assert!(!new_task);
+        state
     }
 
     fn restore(law: &mut dyn Law, state: &State) -> Result<(), Error> {
-        law.restore_state(&state::encode(state).unwrap())
+        law.restore_state(&state::encode(LAYOUT, &(state, false)).unwrap())
     }
 
     /// Makes `u` the input the law takes its next trial to have been driven with.
@@ -896,9 +910,52 @@ mod tests {
         // The borrowed encoding and the stored type agree field for field.
         let decoded = state_of(resumed.as_ref());
         assert_eq!(
-            state::encode(&decoded).unwrap(),
+            state::encode(LAYOUT, &(decoded, false)).unwrap(),
             resumed.save_state().unwrap()
         );
+    }
+
+    #[test]
+    fn a_state_saved_before_layout_bytes_restores_to_the_same_law() {
+        let (n, std) = (128, 0.1);
+        let r = sweep(n);
+        let other = tone(n, 9, 0.5);
+        let spec = ag_frf();
+        for new_task in [false, true] {
+            let mut a = frf(&spec, &r);
+            let mut u = run(&mut a, r.clone(), 1, 4, std);
+            if new_task {
+                u = vec![0.0; n];
+                a.switch_task(&other, None, &mut u).unwrap();
+                a.set_input(&u).unwrap();
+            }
+            let saved = a.save_state().unwrap();
+            let (stored, flag): (State, bool) = state::decode(&saved[1..]).unwrap();
+            assert_eq!(flag, new_task);
+            // What the code before layout bytes saved: the flag only while it was set.
+            let old = if new_task {
+                ilc_proto::codec::encode_value(&(&stored, true)).unwrap()
+            } else {
+                ilc_proto::codec::encode_value(&stored).unwrap()
+            };
+            let mut b = frf(&spec, &r);
+            if new_task {
+                b.switch_task(&other, None, &mut vec![0.0; n]).unwrap();
+            }
+            b.restore_state(&super::super::upgrade_unversioned_state(&spec, &old).unwrap())
+                .unwrap();
+            assert_eq!(b.save_state().unwrap(), saved);
+            assert_eq!(run(&mut b, u.clone(), 5, 7, std), run(&mut a, u, 5, 7, std));
+            assert_eq!(b.save_state().unwrap(), a.save_state().unwrap());
+        }
+    }
+
+    #[test]
+    fn an_unknown_layout_byte_is_refused_naming_it_and_changes_nothing() {
+        let r = sweep(64);
+        let mut law = frf(&ag_frf(), &r);
+        run(&mut law, r.clone(), 1, 3, 0.1);
+        state::tests::refuses_unknown_layouts(&mut law, LAYOUT);
     }
 
     #[test]

@@ -2,8 +2,8 @@
 //!
 //! MFIIC (ρ = 1), NLIIC (raised cosine in |Y|) and AG-MFIIC (ρ_i = 1/i) are this law with
 //! three different gains. It carries U_i and the last trial learned from trial to trial
-//! ([`BinsState`]), and, once it has been restarted ([`Law::restart`]), the trial its
-//! schedule's clock restarted after: ρ = schedule(i − that trial).
+//! ([`BinsState`]), and the trial its schedule's clock restarted after ([`Law::restart`], 0
+//! if it never was): ρ = schedule(i − that trial).
 
 use ilc_proto::{GainSpec, InversionSpec, LawSpec};
 
@@ -21,12 +21,28 @@ pub struct InversionLaw {
     restarted_at: u64,
 }
 
-/// The stored state of a law that has been restarted. One that never was stores a plain
-/// [`BinsState`], the layout from before restarts existed, so old bytes still restore.
+/// What [`InversionLaw`] carries across a restart, after its layout byte ([`LAYOUT`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RestartedState {
+pub struct State {
     pub bins: BinsState,
+    /// The last trial learned when the law was restarted; 0 if it never was.
     pub restarted_at: u64,
+}
+
+/// The layout [`Law::save_state`] writes: [`State`] (see `law/state.rs`).
+pub const LAYOUT: u8 = 1;
+
+/// An unversioned state (`law/state.rs`) in [`LAYOUT`]. It was a [`State`] if the law had been
+/// restarted and a plain [`BinsState`] (the layout from before restarts) if not.
+pub(super) fn upgrade_unversioned(bytes: &[u8]) -> Result<Vec<u8>, Error> {
+    let stored = match state::decode::<State>(bytes) {
+        Ok(s) => s,
+        Err(_) => State {
+            bins: state::decode(bytes)?,
+            restarted_at: 0,
+        },
+    };
+    state::encode(LAYOUT, &stored)
 }
 
 /// The resolver arm of the inversion family: everything but the gain is fixed.
@@ -112,20 +128,13 @@ impl Law for InversionLaw {
     }
 
     fn save_state(&self) -> Result<Vec<u8>, Error> {
-        if self.restarted_at == 0 {
-            state::encode(&self.bins.state_ref())
-        } else {
-            state::encode(&(self.bins.state_ref(), self.restarted_at))
-        }
+        state::encode(LAYOUT, &(self.bins.state_ref(), self.restarted_at))
     }
 
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
-        let stored = match state::decode::<RestartedState>(bytes) {
-            Ok(s) => s,
-            Err(_) => RestartedState {
-                bins: state::decode(bytes)?,
-                restarted_at: 0,
-            },
+        let stored: State = match state::split(bytes)? {
+            (LAYOUT, body) => state::decode(body)?,
+            (found, _) => return Err(state::unknown_layout(self.name(), found, LAYOUT)),
         };
         self.bins.check_state(&stored.bins)?;
         if stored.restarted_at > stored.bins.last_iteration {
@@ -321,5 +330,58 @@ mod tests {
         let fresh = short.save_state().unwrap();
         assert!(short.restore_state(&a.save_state().unwrap()).is_err());
         assert_eq!(short.save_state().unwrap(), fresh);
+    }
+
+    /// Learns trials `from..=to` on the circular plant at 0.9 of its gain, from input `u`.
+    fn run(law: &mut InversionLaw, mut u: Vec<f64>, from: u64, to: u64) -> Vec<f64> {
+        let mut next = vec![0.0; u.len()];
+        for i in from..=to {
+            let y: Vec<f64> = circular_plant(&u).iter().map(|v| v * 0.9).collect();
+            law.step(&y, i, &mut next).unwrap();
+            std::mem::swap(&mut u, &mut next);
+        }
+        u
+    }
+
+    #[test]
+    fn a_state_saved_before_layout_bytes_restores_to_the_same_law() {
+        let n = 128;
+        let r = crate::reference::chirp(1.0, 0.0, 30.0, n, 1e-3);
+        let spec = preset("ag-mfiic").unwrap();
+        for restarted in [false, true] {
+            let mut a = law(&spec, &r);
+            let mut u = run(&mut a, r.clone(), 1, 3);
+            if restarted {
+                a.restart();
+                u = run(&mut a, u, 4, 5);
+            }
+            let saved = a.save_state().unwrap();
+            let stored: State = state::decode(&saved[1..]).unwrap();
+            assert_eq!(stored.restarted_at, if restarted { 3 } else { 0 });
+            // What the code before layout bytes saved: the plain BinsState until a restart.
+            let old = if restarted {
+                ilc_proto::codec::encode_value(&stored).unwrap()
+            } else {
+                ilc_proto::codec::encode_value(&stored.bins).unwrap()
+            };
+            let mut b = law(&spec, &r);
+            b.restore_state(&super::super::upgrade_unversioned_state(&spec, &old).unwrap())
+                .unwrap();
+            assert_eq!(b.save_state().unwrap(), saved);
+            let next = stored.bins.last_iteration + 1;
+            assert_eq!(
+                run(&mut b, u.clone(), next, next + 2),
+                run(&mut a, u, next, next + 2)
+            );
+            assert_eq!(b.save_state().unwrap(), a.save_state().unwrap());
+        }
+    }
+
+    #[test]
+    fn an_unknown_layout_byte_is_refused_naming_it_and_changes_nothing() {
+        let r = crate::reference::chirp(1.0, 0.0, 30.0, 64, 1e-3);
+        let mut a = law(&preset("mfiic").unwrap(), &r);
+        run(&mut a, r.clone(), 1, 2);
+        state::tests::refuses_unknown_layouts(&mut a, LAYOUT);
     }
 }

@@ -156,7 +156,8 @@ pub struct ModelState {
     pub noise_var: f64,
 }
 
-/// What [`LiftedLaw`] carries across a restart.
+/// What [`LiftedLaw`] carries across a restart. [`LAYOUT`] stores it with the clock the law
+/// began its task at after it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct State {
     /// The last trial learned; 0 before the first.
@@ -178,8 +179,7 @@ pub struct State {
     /// The periodic model (U_j circulant).
     pub steady: ModelState,
     /// ε̄, the weighted mean of the recent residuals ε_j = y_j − Ĝ_j·u_j (N). This and the
-    /// next two come last, so state saved before they existed fails to decode as this and
-    /// is read as [`StateV1`].
+    /// next two come last: unversioned state saved before they existed is [`StateV1`].
     pub mean_residual: Vec<f64>,
     /// Σ w_j² of ε̄'s weights: its noise is σ²·Σ w_j² per sample.
     pub w2: f64,
@@ -187,8 +187,8 @@ pub struct State {
     pub all_residual: Vec<f64>,
 }
 
-/// The state as saved before the residual means: read with both means at 0 and no weight,
-/// so the next trial starts them afresh.
+/// The unversioned state saved before the residual means (see `upgrade_unversioned`): read
+/// with both means at 0 and no weight, so the next trial starts them afresh.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StateV1 {
     pub last_iteration: u64,
@@ -218,6 +218,25 @@ impl From<StateV1> for State {
             all_residual: vec![0.0; n],
         }
     }
+}
+
+/// The layout [`Law::save_state`] writes: [`State`], then the clock's value when the law last
+/// began a new task, 0 if it never did (see `law/state.rs`).
+pub const LAYOUT: u8 = 1;
+
+/// An unversioned state (`law/state.rs`) in [`LAYOUT`], tried as the code that wrote it
+/// tried it: a law that had begun a new task stored its clock after the state, any other
+/// [`State`] alone (the layout from before tasks), and one older than the residual means
+/// [`StateV1`]. Bytes none of them fit are refused with the first layout's error.
+pub(super) fn upgrade_unversioned(bytes: &[u8]) -> Result<Vec<u8>, Error> {
+    let stored: (State, u64) = match state::decode(bytes) {
+        Ok(s) => s,
+        Err(e) => match state::decode::<State>(bytes) {
+            Ok(s) => (s, 0),
+            Err(_) => (state::decode::<StateV1>(bytes).map_err(|_| e)?.into(), 0),
+        },
+    };
+    state::encode(LAYOUT, &stored)
 }
 
 #[derive(Serialize)]
@@ -1026,23 +1045,13 @@ impl Law for LiftedLaw {
             from_rest: self.models[0].state_ref(),
             steady: self.models[1].state_ref(),
         };
-        // A law that has begun a new task stores the clock it began at after the state; any
-        // other stores the layout from before tasks, so old bytes still restore (as ag-frf
-        // stores its task flag).
-        if self.task_from > 0 {
-            state::encode(&(s, self.task_from))
-        } else {
-            state::encode(&s)
-        }
+        state::encode(LAYOUT, &(s, self.task_from))
     }
 
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error> {
-        let (s, task_from): (State, u64) = match state::decode(bytes) {
-            Ok(s) => s,
-            Err(e) => match state::decode::<State>(bytes) {
-                Ok(s) => (s, 0),
-                Err(_) => (state::decode::<StateV1>(bytes).map_err(|_| e)?.into(), 0),
-            },
+        let (s, task_from): (State, u64) = match state::split(bytes)? {
+            (LAYOUT, body) => state::decode(body)?,
+            (found, _) => return Err(state::unknown_layout(&self.name, found, LAYOUT)),
         };
         let bad = |m: String| Err(Error::LawState(m));
         let n = self.len();
@@ -1145,10 +1154,22 @@ mod tests {
         crate::plant::OutputNoise::new(std, 3).add(trial, y);
     }
 
+    /// The saved state and the clock the law began its task at.
+    fn saved(law: &dyn Law) -> (State, u64) {
+        state::decode(&law.save_state().unwrap()[1..]).unwrap()
+    }
+
+    /// The saved state of a law that has not begun a new task.
+    fn state_of(law: &dyn Law) -> State {
+        let (state, task_from) = saved(law);
+        assert_eq!(task_from, 0);
+        state
+    }
+
     fn run(law: &mut dyn Law, r: &[f64], from: u64, to: u64, std: f64) -> Vec<f64> {
         let mut u = r.to_vec();
         let mut next = vec![0.0; r.len()];
-        let state: State = state::decode(&law.save_state().unwrap()).unwrap();
+        let (state, _) = saved(law);
         if state.last_iteration > 0 {
             u = state.u;
         }
@@ -1311,7 +1332,7 @@ mod tests {
             (after - optimum).abs() < 1e-4 * optimum,
             "{after} vs {optimum}"
         );
-        let s: State = state::decode(&law.save_state().unwrap()).unwrap();
+        let s = state_of(&law);
         assert_eq!((s.clock, s.last_iteration), (1, 7));
     }
 
@@ -1338,7 +1359,7 @@ mod tests {
         let r = sweep(n);
         let mut law = LiftedLaw::new(&spec(Schedule::Harmonic, 1e-3), &r).unwrap();
         run(&mut law, &r, 1, 5, 0.1);
-        let s: State = state::decode(&law.save_state().unwrap()).unwrap();
+        let s = state_of(&law);
         assert!(s.mean_residual.iter().any(|v| *v != 0.0) && s.w2 > 0.0);
         let old = StateV1 {
             last_iteration: s.last_iteration,
@@ -1351,10 +1372,11 @@ mod tests {
             steady: s.steady.clone(),
         };
         let mut resumed = LiftedLaw::new(&spec(Schedule::Harmonic, 1e-3), &r).unwrap();
+        let unversioned = ilc_proto::codec::encode_value(&old).unwrap();
         resumed
-            .restore_state(&state::encode(&old).unwrap())
+            .restore_state(&upgrade_unversioned(&unversioned).unwrap())
             .unwrap();
-        let back: State = state::decode(&resumed.save_state().unwrap()).unwrap();
+        let back = state_of(&resumed);
         assert_eq!(back, State::from(old));
         assert_eq!((back.u, back.from_rest), (s.u, s.from_rest));
         assert!(back.mean_residual.iter().all(|v| *v == 0.0) && back.w2 == 0.0);
@@ -1362,21 +1384,50 @@ mod tests {
     }
 
     #[test]
-    fn a_law_that_never_switched_tasks_saves_the_layout_from_before_tasks() {
+    fn a_state_saved_before_layout_bytes_restores_to_the_same_law() {
         let n = 128;
         let r = sweep(n);
+        let other = crate::reference::chirp(0.5, 0.0, 200.0, n, 1e-3);
         let spec = spec(Schedule::Harmonic, 1e-3);
-        let mut law = LiftedLaw::new(&spec, &r).unwrap();
-        run(&mut law, &r, 1, 5, 0.1);
-        let s: State = state::decode(&law.save_state().unwrap()).unwrap();
-        assert_eq!(law.save_state().unwrap(), state::encode(&s).unwrap());
-        let mut resumed = LiftedLaw::new(&spec, &r).unwrap();
-        resumed.restore_state(&state::encode(&s).unwrap()).unwrap();
-        assert_eq!(resumed.save_state().unwrap(), law.save_state().unwrap());
-        assert_eq!(
-            run(&mut resumed, &r, 6, 9, 0.1),
-            run(&mut law, &r, 6, 9, 0.1)
-        );
+        for new_task in [false, true] {
+            let mut a = LiftedLaw::new(&spec, &r).unwrap();
+            run(&mut a, &r, 1, 5, 0.1);
+            if new_task {
+                let mut u = vec![0.0; n];
+                a.switch_task(&other, None, &mut u).unwrap();
+                a.set_input(&u).unwrap();
+            }
+            let bytes = a.save_state().unwrap();
+            let (s, task_from) = saved(&a);
+            assert_eq!(task_from, if new_task { 5 } else { 0 });
+            // What the code before layout bytes saved: the clock only once a task had begun.
+            let old = if new_task {
+                ilc_proto::codec::encode_value(&(&s, task_from)).unwrap()
+            } else {
+                ilc_proto::codec::encode_value(&s).unwrap()
+            };
+            let mut b = LiftedLaw::new(&spec, &r).unwrap();
+            if new_task {
+                b.switch_task(&other, None, &mut vec![0.0; n]).unwrap();
+            }
+            b.restore_state(&upgrade_unversioned(&old).unwrap())
+                .unwrap();
+            assert_eq!(b.save_state().unwrap(), bytes);
+            let reference = if new_task { &other } else { &r };
+            assert_eq!(
+                run(&mut b, reference, 6, 9, 0.1),
+                run(&mut a, reference, 6, 9, 0.1)
+            );
+            assert_eq!(b.save_state().unwrap(), a.save_state().unwrap());
+        }
+    }
+
+    #[test]
+    fn an_unknown_layout_byte_is_refused_naming_it_and_changes_nothing() {
+        let r = sweep(64);
+        let mut law = LiftedLaw::new(&spec(Schedule::Harmonic, 1e-3), &r).unwrap();
+        run(&mut law, &r, 1, 3, 0.1);
+        state::tests::refuses_unknown_layouts(&mut law, LAYOUT);
     }
 
     #[test]
@@ -1396,11 +1447,11 @@ mod tests {
             assert_eq!(law.save_state().unwrap(), before);
             assert!(next.iter().all(|v| *v == 7.0));
         }
-        let good: State = state::decode(&before).unwrap();
+        let good = state_of(&law);
         let with = |edit: &dyn Fn(&mut State)| {
             let mut s = good.clone();
             edit(&mut s);
-            state::encode(&s).unwrap()
+            state::encode(LAYOUT, &(s, 0u64)).unwrap()
         };
         for bytes in [
             with(&|s| s.from_rest.phi.truncate(3)),

@@ -6,8 +6,8 @@
 //! trial, not a transform of u_i again. The server and the offline [`crate::trial_loop`] call the
 //! same [`Law::step`], so their histories are equal bit for bit.
 //!
-//! One module per law family, each owning its resolver arm, its serde state and its
-//! `impl Law`: [`inversion`] (MFIIC, NLIIC, AG-MFIIC), [`frf`] (`ag-frf`) and [`lifted`]
+//! One module per law family, each owning its resolver arm, its serde state (saved behind a
+//! layout byte, `law/state.rs`) and its `impl Law`: [`inversion`] (MFIIC, NLIIC, AG-MFIIC), [`frf`] (`ag-frf`) and [`lifted`]
 //! (`ag-lifted`, for trials from rest). [`change`] tells from a run's E_rms when the plant has
 //! changed, so that a law can [`Law::restart`]. [`grammar`] turns
 //! the configuration every front end speaks into a [`LawSpec`]; [`build`] turns that into a law.
@@ -135,12 +135,14 @@ pub trait Law: Send {
     /// is driven on from there). Called when the plant is known, or detected, to have changed.
     fn restart(&mut self);
 
-    /// What the law must carry across a restart, encoded. [`Law::restore_state`] of these bytes
-    /// gives a law that continues bit for bit like this one.
+    /// What the law must carry across a restart, encoded: a layout byte, then the state in
+    /// that layout (`law/state.rs`). [`Law::restore_state`] of these bytes gives a law that
+    /// continues bit for bit like this one.
     fn save_state(&self) -> Result<Vec<u8>, Error>;
 
-    /// Resumes from bytes of [`Law::save_state`]. Bytes that do not fit this law are refused
-    /// and change nothing.
+    /// Resumes from bytes of [`Law::save_state`], read by their layout byte. Bytes that do not
+    /// fit this law, or whose layout byte it does not know, are refused and change nothing.
+    /// State saved before the layout byte goes through [`upgrade_unversioned_state`] first.
     fn restore_state(&mut self, bytes: &[u8]) -> Result<(), Error>;
 }
 
@@ -165,6 +167,20 @@ pub fn build(spec: &LawSpec, reference: &[f64]) -> Result<Box<dyn Law>, Error> {
         LawSpec::Inversion(s) => Ok(Box::new(InversionLaw::new(s, reference)?)),
         LawSpec::Frf(s) => Ok(Box::new(FrfLaw::new(s, reference)?)),
         LawSpec::Lifted(s) => Ok(Box::new(LiftedLaw::new(s, reference)?)),
+    }
+}
+
+/// A law state saved before states began with their layout byte (a store of schema 5 or older
+/// holds only those), rewritten in the current layout of `spec`'s family, value for value, so
+/// that [`Law::restore_state`] resumes from it exactly as the old code did; only the family of
+/// `spec` is used. Bytes that are not an unversioned state of that family are refused. Used once per stored state, by
+/// the server's store upgrade; see `law/state.rs` for why the two forms cannot be told apart
+/// by looking.
+pub fn upgrade_unversioned_state(spec: &LawSpec, bytes: &[u8]) -> Result<Vec<u8>, Error> {
+    match spec {
+        LawSpec::Inversion(_) => inversion::upgrade_unversioned(bytes),
+        LawSpec::Frf(_) => frf::upgrade_unversioned(bytes),
+        LawSpec::Lifted(_) => lifted::upgrade_unversioned(bytes),
     }
 }
 

@@ -17,11 +17,14 @@ use std::path::Path;
 
 use redb::{Database, ReadableTable, TableDefinition, TableHandle, WriteTransaction};
 
+use ilc_proto::codec::decode_value;
+
 use super::checksum::{seal, unseal, Key};
 use super::{
     failed, schema_v0, schema_v1, schema_v2, schema_v3, schema_v4, AXES, LAW_STATE, OWNERS, RUNS,
     SIGNALS, TRIALS,
 };
+use crate::axis::AxisRecord;
 use crate::Error;
 
 /// The schema this server writes.
@@ -47,7 +50,10 @@ use crate::Error;
 ///    limits and guard); `owners`: axis id → the server last seen serving it (see
 ///    [`crate::owners`]). Frozen in [`schema_v4`].
 /// 5. Protocol 6: an axis record's configuration has `units` and `input_units`.
-pub const STORE_SCHEMA: u32 = 5;
+/// 6. Every law state starts with its layout byte (`ilc_core::law::Law::save_state`): the
+///    states of schema 5 and before had none, and cannot be told from versioned ones by
+///    looking, so they are rewritten here, once, and the laws read only versioned states.
+pub const STORE_SCHEMA: u32 = 6;
 
 /// Schemas 0 and 1 kept trials here, keyed (axis id, iteration).
 const HISTORY: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("history");
@@ -59,7 +65,8 @@ pub(super) const SCHEMA_KEY: &str = "schema";
 /// transaction. It converts values only; the version is written once, after the last step.
 type Step = fn(&WriteTransaction, &Path) -> Result<(), Error>;
 
-const STEPS: [Step; STORE_SCHEMA as usize] = [v0_to_v1, v1_to_v2, v2_to_v3, v3_to_v4, v4_to_v5];
+const STEPS: [Step; STORE_SCHEMA as usize] =
+    [v0_to_v1, v1_to_v2, v2_to_v3, v3_to_v4, v4_to_v5, v5_to_v6];
 
 /// Every (id, value) of the axes table, copied out so the table can be written.
 fn every_axis(
@@ -264,6 +271,53 @@ fn v4_to_v5(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
             .map_err(failed(path, "write an axis record"))?;
     }
     Ok(())
+}
+
+/// Schema 5 → 6: every law state rewritten in its family's current layout, behind its layout
+/// byte (`ilc_core::law::upgrade_unversioned_state`, value for value), and sealed again; the
+/// axis record says which family the state is of. Nothing else changes. A state that fails
+/// its checksum or is no state of its law, or whose record is missing, fails its checksum or
+/// does not decode, is left as it is and logged: its axis could not be restored before and
+/// cannot now, so it stays out of service while the others serve on.
+fn v5_to_v6(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
+    let mut buf = Vec::new();
+    let axes = txn
+        .open_table(AXES)
+        .map_err(failed(path, "open the axes table"))?;
+    let mut laws = txn
+        .open_table(LAW_STATE)
+        .map_err(failed(path, "open the law state table"))?;
+    for (id, stored) in every_axis(&laws, path)? {
+        let key = Key::Axis(&id);
+        let record = axes
+            .get(id.as_str())
+            .map_err(failed(path, "read the axes table"))?
+            .map(|r| r.value().to_vec());
+        match versioned(record.as_deref(), &stored, key) {
+            Ok(law) => {
+                seal(LAW_STATE.name(), key, &law, &mut buf);
+                laws.insert(id.as_str(), buf.as_slice())
+                    .map_err(failed(path, "write a law state"))?;
+            }
+            Err(why) => tracing::warn!(
+                path = %path.display(),
+                axis = %id,
+                "law state left as it was by the upgrade to schema 6: {why}"
+            ),
+        }
+    }
+    Ok(())
+}
+
+/// The law state `stored` (sealed, of schema 5) of the axis whose sealed record is `record`,
+/// in its current layout.
+fn versioned(record: Option<&[u8]>, stored: &[u8], key: Key<'_>) -> Result<Vec<u8>, String> {
+    let record = record.ok_or("its axis record is missing")?;
+    let record = unseal(AXES.name(), key, record).map_err(|e| format!("its axis record {e}"))?;
+    // Schema 5's record is the live one: a later change to it reads a frozen copy here.
+    let record: AxisRecord = decode_value(record).map_err(|e| format!("its axis record: {e}"))?;
+    let old = unseal(LAW_STATE.name(), key, stored)?;
+    ilc_core::law::upgrade_unversioned_state(&record.config.law, old).map_err(|e| crate::chain(&e))
 }
 
 /// Values read and sealed at a time from a table keyed by trial: the signals of 256 trials of
@@ -489,6 +543,56 @@ mod tests {
             store.axes().unwrap(),
             vec![("a".to_string(), axis.stored().unwrap())]
         );
+    }
+
+    /// Schema 5 held law states without their layout byte: each gets its byte, in its law's
+    /// current layout, and one that fails its checksum is left as it was.
+    #[test]
+    fn the_upgrade_to_schema_6_gives_every_law_state_its_layout_byte() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(DB_FILE);
+        let axes = ["a", "b"].map(|id| Axis::create(config(id, StopRule::default())).unwrap());
+        let writes = axes.each_ref().map(|axis| Write::Axis {
+            id: axis.id().into(),
+            stored: axis.stored().unwrap(),
+        });
+        Store::open(dir.path())
+            .unwrap()
+            .commit(&writes, true)
+            .unwrap();
+        // What schema 5 held for a never-restarted ag-mfiic: its plain BinsState.
+        let saved = axes[0].stored().unwrap().law;
+        let state: ilc_core::law::inversion::State = decode_value(&saved[1..]).unwrap();
+        let unversioned = ilc_proto::codec::encode_value(&state.bins).unwrap();
+        let mut damaged = Vec::new();
+        seal(LAW_STATE.name(), Key::Axis("b"), &unversioned, &mut damaged);
+        *damaged.last_mut().unwrap() ^= 1;
+        {
+            let db = Database::open(&path).unwrap();
+            let txn = db.begin_write().unwrap();
+            let mut laws = txn.open_table(LAW_STATE).unwrap();
+            let mut sealed = Vec::new();
+            seal(LAW_STATE.name(), Key::Axis("a"), &unversioned, &mut sealed);
+            laws.insert("a", sealed.as_slice()).unwrap();
+            laws.insert("b", damaged.as_slice()).unwrap();
+            drop(laws);
+            txn.commit().unwrap();
+        }
+        stamp(&path, 5);
+
+        let store = Store::open(dir.path()).unwrap();
+        assert_eq!(store.schema().unwrap(), STORE_SCHEMA);
+        let entries = store.each_axis().unwrap();
+        let stored = entries[0].1.as_ref().unwrap();
+        assert_eq!(stored.law, saved);
+        Axis::restore(stored).unwrap();
+        let err = entries[1].1.as_ref().expect_err("b stays damaged");
+        assert!(err.to_string().contains("checksum"), "{err}");
+        drop(store);
+        let db = Database::open(&path).unwrap();
+        let txn = db.begin_read().unwrap();
+        let laws = txn.open_table(LAW_STATE).unwrap();
+        assert_eq!(laws.get("b").unwrap().unwrap().value(), damaged.as_slice());
     }
 
     #[test]
