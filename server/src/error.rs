@@ -103,15 +103,6 @@ pub enum Error {
     AxisInUse(String),
     #[error("{0}")]
     Unexpected(String),
-    /// `ilc-server certs` was asked for something it cannot make.
-    #[error("certs: {0}")]
-    Certs(String),
-    #[error("certs: cannot {what}")]
-    CertGen {
-        what: String,
-        #[source]
-        source: rcgen::Error,
-    },
     #[error(transparent)]
     Proto(#[from] ProtoError),
     #[error("state store: {0}")]
@@ -280,7 +271,6 @@ impl Error {
             | Error::NameTaken { .. }
             | Error::TokensUnread { .. }
             | Error::Metrics { .. } => ErrorCode::Internal,
-            Error::Certs(_) | Error::CertGen { .. } => ErrorCode::InvalidConfig,
         }
     }
 }

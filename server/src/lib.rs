@@ -6,7 +6,6 @@ mod error;
 pub mod axis;
 mod axis_task;
 mod blocking;
-pub mod certs;
 mod clock;
 pub mod committer;
 pub mod config;

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{CommandFactory, FromArgMatches, Parser};
+use ilc_certs::Enforcer;
 use ilc_link::LinkArgs;
-use ilc_server::certs::Enforcer;
 use ilc_server::{Server, ServerConfig};
 
 /// ILC trial server: learns a better input for every axis after every trial.
@@ -48,7 +48,7 @@ struct Cli {
 enum Command {
     /// Make a lab CA, a certificate per subject (CN = its name) and the server's, and Zenoh
     /// files for mutual TLS with access control by role (README: Secure deployment)
-    Certs(ilc_server::certs::CertsArgs),
+    Certs(ilc_certs::CertsArgs),
     /// Look into the state store, or compact it, while no server has it open (opening it
     /// upgrades an older schema, as a server does)
     #[command(subcommand)]
@@ -102,8 +102,8 @@ fn main() -> anyhow::Result<()> {
         .block_on(serve(cli))
 }
 
-fn certs(args: &ilc_server::certs::CertsArgs) -> anyhow::Result<()> {
-    let written = ilc_server::certs::write(args).context("making the lab certificates")?;
+fn certs(args: &ilc_certs::CertsArgs) -> anyhow::Result<()> {
+    let written = ilc_certs::write(args).context("making the lab certificates")?;
     let mut out = std::io::stdout().lock();
     match &written.enforcer {
         Enforcer::Server(path) => {

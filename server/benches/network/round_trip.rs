@@ -5,9 +5,9 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
+use ilc_certs::{self as certs, CertsArgs, Written};
 use ilc_link::{Link, LinkConfig};
 use ilc_proto::{InputRequest, NextInput};
-use ilc_server::certs::{self, CertsArgs, Written};
 use ilc_server::{Durability, Server};
 
 use crate::echo::{Echo, HandoffEcho, Hops, LinkEcho};

@@ -16,6 +16,10 @@
 //! can then neither answer a query (its queryable never reaches the router's tables, so no
 //! query is routed to it, and a router takes replies only from the faces it sent the query
 //! to) nor claim an axis (its tokens are dropped on the way in).
+//!
+//! A crate of its own, with its own error type: it is offline tooling, and its failures
+//! (a bad subject name, a file that exists already) mean nothing on the wire, so neither they
+//! nor rcgen belong to the server's runtime error and its wire codes.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -26,7 +30,9 @@ use rcgen::{
 };
 use serde_json::{json, Value};
 
-use crate::Error;
+mod error;
+
+pub use error::Error;
 
 /// Common name of the server's own certificate (without `--server`).
 pub const SERVER_NAME: &str = "ilc-server";
@@ -84,15 +90,15 @@ impl Roles {
     fn validate(&self) -> Result<(), Error> {
         let names: Vec<&String> = self.all().collect();
         if names.len() == self.servers.len() {
-            return Err(Error::Certs(
-                "no subjects: give --plant, --viewer or --admin".into(),
-            ));
+            return Err(Error::NoSubjects);
         }
         for (i, name) in names.iter().enumerate() {
-            ilc_proto::validate_axis_id(name)
-                .map_err(|e| Error::Certs(format!("subject name {name:?}: {e}")))?;
+            ilc_proto::validate_axis_id(name).map_err(|source| Error::SubjectName {
+                name: name.to_string(),
+                source,
+            })?;
             if names[..i].contains(name) || [SERVER_NAME, ROUTER_NAME].contains(&name.as_str()) {
-                return Err(Error::Certs(format!("subject name {name:?} is used twice")));
+                return Err(Error::UsedTwice(name.to_string()));
             }
         }
         Ok(())
@@ -250,7 +256,7 @@ pub fn write(args: &CertsArgs) -> Result<Written, Error> {
         servers: args.server.clone(),
     };
     roles.validate()?;
-    ilc_proto::Keys::new(&args.namespace)?;
+    ilc_proto::Keys::new(&args.namespace).map_err(Error::Namespace)?;
     let host = tls_host(&args.endpoint)?;
     std::fs::create_dir_all(&args.out).map_err(|e| file_error(&args.out, e))?;
     let out = args
@@ -384,7 +390,7 @@ fn tls_host(endpoint: &str) -> Result<String, Error> {
         .strip_prefix("tls/")
         .and_then(|a| a.rsplit_once(':'))
         .map(|(host, _)| host.trim_matches(['[', ']']).to_string())
-        .ok_or_else(|| Error::Certs(format!("--endpoint {endpoint} is not tls/HOST:PORT")))
+        .ok_or_else(|| Error::Endpoint(endpoint.to_string()))
 }
 
 /// The output directory's `.gitignore`: every private key, the CA's included.
@@ -421,16 +427,16 @@ impl FileSet {
     }
 }
 
-fn file_error(path: &Path, e: std::io::Error) -> Error {
+fn file_error(path: &Path, source: std::io::Error) -> Error {
     Error::File {
-        path: path.display().to_string(),
-        message: e.to_string(),
+        path: path.into(),
+        source,
     }
 }
 
 fn cert_error(what: impl Into<String>) -> impl FnOnce(rcgen::Error) -> Error {
     let what = what.into();
-    move |source| Error::CertGen { what, source }
+    move |source| Error::Generate { what, source }
 }
 
 #[cfg(test)]
