@@ -103,15 +103,6 @@ pub enum Error {
     AxisInUse(String),
     #[error("{0}")]
     Unexpected(String),
-    /// `ilc-server certs` was asked for something it cannot make.
-    #[error("certs: {0}")]
-    Certs(String),
-    #[error("certs: cannot {what}")]
-    CertGen {
-        what: String,
-        #[source]
-        source: rcgen::Error,
-    },
     #[error(transparent)]
     Proto(#[from] ProtoError),
     #[error("state store: {0}")]
@@ -235,7 +226,9 @@ impl Error {
                 | Core::EmptyTrial
                 | Core::InvalidLimits(_)
                 | Core::InvalidGuard(_) => ErrorCode::InvalidConfig,
-                Core::LawState(_) | Core::StateEncoding(_) => ErrorCode::Storage,
+                Core::LawState(_) | Core::UnknownStateLayout { .. } | Core::StateEncoding(_) => {
+                    ErrorCode::Storage
+                }
                 // The axis answers resends itself; a law refusing a trial as learned means the
                 // two disagree, which is the server's fault, not the store's.
                 Core::AlreadyLearned { .. }
@@ -282,7 +275,6 @@ impl Error {
             | Error::NameTaken { .. }
             | Error::TokensUnread { .. }
             | Error::Metrics { .. } => ErrorCode::Internal,
-            Error::Certs(_) | Error::CertGen { .. } => ErrorCode::InvalidConfig,
         }
     }
 }
