@@ -25,6 +25,9 @@ pub enum Error {
     AlreadyLearned { iteration: u64, last: u64 },
     #[error("invalid law: {0}")]
     InvalidLaw(String),
+    /// An axis's id, units or spelling, naming the field.
+    #[error("invalid axis: {0}")]
+    InvalidAxis(String),
     #[error("invalid reference: {0}")]
     InvalidReference(String),
     #[error("law state does not fit this law: {0}")]

@@ -1,6 +1,8 @@
 //! The pure code of the ILC trial server, shared by the server, the plants, the study and the
 //! demo: no network, no runtime, no store, no clock.
 //!
+//! - [`axis`]: the one grammar every front end describes an axis in, its merge and its
+//!   resolver to the wire's `AxisConfig`;
 //! - [`law`]: the learning laws, their spectra and gain schedules, and the one grammar
 //!   ([`law::grammar`]) every front end resolves a law through;
 //! - [`reference`]: the trajectories an axis tracks (chirp, samples, CSV);
@@ -11,6 +13,7 @@
 //! - [`text`]: byte counts as people read them, and aligned tables;
 //! - [`trial_loop`]: a law, a plant, a reference and K trials give a history.
 
+pub mod axis;
 pub mod envelope;
 mod error;
 pub mod guard;

@@ -223,6 +223,7 @@ impl Error {
                 Core::NonFinite { .. } => ErrorCode::NonFinite,
                 Core::BadIteration(_) => ErrorCode::Malformed,
                 Core::InvalidLaw(_)
+                | Core::InvalidAxis(_)
                 | Core::InvalidReference(_)
                 | Core::Csv { .. }
                 | Core::CsvContent { .. }
