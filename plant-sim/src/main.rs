@@ -9,13 +9,13 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use ilc_core::plant::{OutputNoise, PlantSpec, TrialMode};
 use ilc_core::Envelope;
-use ilc_link::{Link, LinkArgs, LinkConfig};
+use ilc_link::{LimitFlags, Link, LinkArgs, LinkConfig};
 use ilc_plant_sim::dry_run::read_previous;
 use ilc_plant_sim::{
     fetch_definition, fetch_input, run_axis, Backoff, Drive, DryRun, ExecDrive, GuardedDrive,
     LoopOptions, Protocol, ReferenceFile, SimDrive, StateFile,
 };
-use ilc_proto::{Boundary, Limits};
+use ilc_proto::Limits;
 use tokio::task::JoinSet;
 
 /// Where plants connect when no endpoint is given: a server on this machine.
@@ -54,8 +54,10 @@ struct SimArgs {
     /// TOML plant description, e.g. `kind = "polynomials"`, `num = [...]`, `den = [...]`
     #[arg(long, value_name = "FILE")]
     plant_file: Option<PathBuf>,
+    // The drive's own limits, named as in the axis grammar's `limits`: an input outside them
+    // is not driven, the axis stops and the process exits non-zero.
     #[command(flatten)]
-    limits: LimitArgs,
+    limits: LimitFlags,
     #[command(flatten)]
     run: RunArgs,
 }
@@ -97,8 +99,10 @@ struct BridgeArgs {
     /// --previous is given
     #[arg(long, value_name = "DIR")]
     state_dir: Option<PathBuf>,
+    // The drive's own limits, named as in the axis grammar's `limits`: an input outside them
+    // is not driven, the axis stops and the process exits non-zero.
     #[command(flatten)]
-    limits: LimitArgs,
+    limits: LimitFlags,
     #[command(flatten)]
     run: RunArgs,
 }
@@ -144,100 +148,66 @@ enum LineProtocol {
     V2,
 }
 
-/// The drive's own limits, named as in the server's axis TOML. An input outside them is not
-/// driven: the axis stops and the process exits non-zero.
-#[derive(Args)]
-struct LimitArgs {
-    /// Refuse an input with a sample below U
-    #[arg(long, value_name = "U", allow_negative_numbers = true)]
-    u_min: Option<f64>,
-    /// Refuse an input with a sample above U
-    #[arg(long, value_name = "U", allow_negative_numbers = true)]
-    u_max: Option<f64>,
-    /// Refuse an input with |u[k+1] − u[k]| above S
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
-    max_slew: Option<f64>,
-    /// Refuse an input whose RMS change from the last input driven is above C
-    #[arg(long, value_name = "C", allow_negative_numbers = true)]
-    max_change_rms: Option<f64>,
-    /// How the drive joins trials, for --max-slew across the boundary: periodic (u[N−1] to
-    /// u[0]) or from-rest (from --u-rest to u[0], and from u[N−1] back)
-    #[arg(long, value_name = "JOIN")]
-    boundary: Option<Boundary>,
-    /// The value the drive rests at between from-rest trials [default: 0]
-    #[arg(long, value_name = "U", allow_negative_numbers = true)]
-    u_rest: Option<f64>,
-}
-
-impl LimitArgs {
-    /// The limits, refusing nonsense at start-up with the flag that gave it.
-    fn envelope(&self) -> anyhow::Result<Envelope> {
-        let none = Limits::default();
-        let each = [
-            (
-                "--u-min",
-                self.u_min,
-                Limits {
-                    u_min: self.u_min,
-                    ..none
-                },
-            ),
-            (
-                "--u-max",
-                self.u_max,
-                Limits {
-                    u_max: self.u_max,
-                    ..none
-                },
-            ),
-            (
-                "--max-slew",
-                self.max_slew,
-                Limits {
-                    max_slew: self.max_slew,
-                    ..none
-                },
-            ),
-            (
-                "--max-change-rms",
-                self.max_change_rms,
-                Limits {
-                    max_change_rms: self.max_change_rms,
-                    ..none
-                },
-            ),
-        ];
-        for (flag, value, alone) in each {
-            if let Some(v) = value {
-                Envelope::new(&alone).with_context(|| format!("{flag} {v}"))?;
-            }
+/// The drive's own limits, refusing nonsense at start-up with the flag that gave it.
+fn envelope(flags: &LimitFlags) -> anyhow::Result<Envelope> {
+    let none = Limits::default();
+    let each = [
+        (
+            "--u-min",
+            flags.u_min,
+            Limits {
+                u_min: flags.u_min,
+                ..none
+            },
+        ),
+        (
+            "--u-max",
+            flags.u_max,
+            Limits {
+                u_max: flags.u_max,
+                ..none
+            },
+        ),
+        (
+            "--max-slew",
+            flags.max_slew,
+            Limits {
+                max_slew: flags.max_slew,
+                ..none
+            },
+        ),
+        (
+            "--max-change-rms",
+            flags.max_change_rms,
+            Limits {
+                max_change_rms: flags.max_change_rms,
+                ..none
+            },
+        ),
+    ];
+    for (flag, value, alone) in each {
+        if let Some(v) = value {
+            Envelope::new(&alone).with_context(|| format!("{flag} {v}"))?;
         }
-        let limits = Limits {
-            u_min: self.u_min,
-            u_max: self.u_max,
-            max_slew: self.max_slew,
-            max_change_rms: self.max_change_rms,
-            boundary: self.boundary,
-            u_rest: self.u_rest,
-        };
-        if self.boundary.is_some() || self.u_rest.is_some() {
-            Envelope::new(&limits).with_context(|| {
-                format!(
-                    "--boundary {} --u-rest {}",
-                    self.boundary.map_or("(none)".into(), |b| b.to_string()),
-                    self.u_rest.map_or("(none)".into(), |v| v.to_string())
-                )
-            })?;
-        }
-        // Each alone is fine, so only the pair can clash.
+    }
+    let limits = Limits::from(*flags);
+    if flags.boundary.is_some() || flags.u_rest.is_some() {
         Envelope::new(&limits).with_context(|| {
             format!(
-                "--u-min {} with --u-max {}",
-                self.u_min.unwrap_or_default(),
-                self.u_max.unwrap_or_default()
+                "--boundary {} --u-rest {}",
+                flags.boundary.map_or("(none)".into(), |b| b.to_string()),
+                flags.u_rest.map_or("(none)".into(), |v| v.to_string())
             )
-        })
+        })?;
     }
+    // Each alone is fine, so only the pair can clash.
+    Envelope::new(&limits).with_context(|| {
+        format!(
+            "--u-min {} with --u-max {}",
+            flags.u_min.unwrap_or_default(),
+            flags.u_max.unwrap_or_default()
+        )
+    })
 }
 
 #[derive(Args)]
@@ -295,7 +265,7 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 None => PlantSpec::LinearMotor,
             };
             let plant = spec.build()?;
-            let envelope = args.limits.envelope()?;
+            let envelope = envelope(&args.limits)?;
             let drives = args
                 .axis
                 .iter()
@@ -313,7 +283,7 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             drive_axes(link, &args.run, drives).await
         }
         Command::Bridge(args) => {
-            let envelope = args.limits.envelope()?;
+            let envelope = envelope(&args.limits)?;
             if args.dry_run {
                 return dry_run(args, envelope).await;
             }
@@ -531,7 +501,7 @@ mod tests {
             panic!("not bridge")
         };
         assert!(bridge.dry_run && bridge.exec.is_none());
-        let envelope = bridge.limits.envelope().unwrap();
+        let envelope = envelope(&bridge.limits).unwrap();
         assert_eq!(
             *envelope.limits(),
             Limits {
