@@ -1,28 +1,30 @@
 //! `ilc-client axis create`, `reset`, `hold`, `resume` and `runs`: axis administration.
 //!
-//! An axis is described by flags, by a TOML file, or both (flags win field by field):
+//! An axis is described by flags, by a TOML file, or both (flags win field by field): the
+//! one axis grammar (`ilc_core::axis`), the same table as an `[[axis]]` of the server's file:
 //!
 //! ```toml
 //! id = "x"
-//! [law]            # the one law grammar (ilc_core::law::grammar), as in the server's TOML
-//! preset = "nliic" # mfiic | nliic | ag-mfiic | ag-frf
+//! [law]            # the one law grammar (ilc_core::law::grammar); or law = "nliic"
+//! preset = "nliic" # mfiic | nliic | ag-mfiic | ag-frf | ag-lifted
 //! eps = 0.2        # NLIIC raised-cosine ε (required by nliic, optional elsewhere)
 //! # gain = 0.5     # constant schedule ρ = c      | alpha = 0.7: ρ_i = 1/i^alpha
 //! # floor = 0.01   # lower bound of ρ_i           | forgetting = 0.98 (frf family only)
 //! # threshold_rel = 1e-9                          | name, family, schedule
 //! [reference]      # a chirp (these are the defaults) ...
-//! chirp_f1 = 100.0
-//! chirp_f0 = 0.0
+//! f1 = 100.0       # also chirp_f1, as the flag
+//! f0 = 0.0         # also chirp_f0
 //! amplitude = 1.0
-//! samples = 2000
+//! n = 2000         # also samples
 //! sample_period = 0.001
 //! sweep_end = "trial-end"   # t_end = N·T; "last-sample": (N−1)·T
 //! # csv = "r.csv"  # ... or samples from the last column of a CSV file
+//! # values = [...] # ... or the samples themselves
 //! [stages]         # M-RMS stage bounds, inclusive trial ranges
 //! e1 = [1, 20]
 //! e2 = [21, 100]
 //! e3 = [101, 1000]
-//! [stop]
+//! [stop]           # or max_trials and target_rms at the top level
 //! max_trials = 1000
 //! # target_rms = 0.02
 //! [limits]         # every input the server sends meets these (ilc_core::Envelope)
@@ -38,7 +40,8 @@
 //! gain_drop = 10.0 # ‖y‖/‖u‖ below a tenth of its running estimate (a dead sensor)
 //! ```
 //!
-//! and, at the top level, `units = "mm"` (of r, y and e) and `input_units = "V"` (of u).
+//! and, at the top level, `units = "mm"` (of r, y and e) and `input_units = "V"` (of u). A
+//! server file's `retention` is the server's own; this file refuses it.
 //!
 //! Resetting throws nothing away (the old trials become an archived run), but it restarts a
 //! plant's input from scratch, so at a terminal it wants `--yes`.
@@ -46,14 +49,13 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use ilc_core::law::grammar::{self, Context, Family, LawParams, ScheduleKind};
-use ilc_link::Link;
+use ilc_core::axis::{AxisParams, Overlay, ReferenceParams, StageParams, StopParams};
+use ilc_core::law::grammar::{Family, LawParams, ScheduleKind};
+use ilc_link::{LimitFlags, Link};
 use ilc_proto::{
-    AxisConfig, AxisStatus, Boundary, CreateAxisWithInput, DetectorConfig, Guard, HandoverAxis,
-    HoldAxis, LawSpec, Limits, Message, ReferenceSpec, ResetAxis, ResumeAxis, RunSummary, Runs,
-    RunsRequest, StageBounds, StopRule, SweepEnd,
+    AxisConfig, AxisStatus, CreateAxisWithInput, DetectorConfig, Guard, HandoverAxis, HoldAxis,
+    Message, ResetAxis, ResumeAxis, RunSummary, Runs, RunsRequest, SweepEnd,
 };
-use serde::Deserialize;
 
 use crate::connect;
 use crate::format::{rms, table, utc};
@@ -62,8 +64,9 @@ use crate::Error;
 /// `--preset`'s help, its presets from the grammar itself.
 fn preset_help() -> String {
     format!(
-        "Law preset: {} [default: ag-mfiic]",
-        ilc_core::law::grammar::PRESETS.join(", ")
+        "Law preset: {} [default: {}]",
+        ilc_core::law::grammar::PRESETS.join(", "),
+        ilc_core::axis::DEFAULT_PRESET
     )
 }
 
@@ -77,8 +80,7 @@ fn family_help() -> String {
 
 /// The law, in the one law grammar (`ilc_core::law::grammar`): a flag per field, the same
 /// names in the `[law]` table of an axis file.
-#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Default, PartialEq, Args)]
 pub struct LawFlags {
     #[arg(long, visible_alias = "law", value_name = "PRESET", help = preset_help())]
     pub preset: Option<String>,
@@ -131,9 +133,9 @@ impl From<LawFlags> for LawParams {
     }
 }
 
-#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ReferenceParams {
+/// The reference's flags; a file's `[reference]` may also give explicit `values`.
+#[derive(Debug, Clone, Default, PartialEq, Args)]
+pub struct ReferenceFlags {
     /// Chirp end frequency in Hz [default: 100]
     #[arg(long, value_name = "HZ")]
     pub chirp_f1: Option<f64>,
@@ -158,9 +160,24 @@ pub struct ReferenceParams {
     pub csv: Option<PathBuf>,
 }
 
-#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StageParams {
+impl From<ReferenceFlags> for ReferenceParams {
+    fn from(f: ReferenceFlags) -> Self {
+        ReferenceParams {
+            kind: None,
+            amplitude: f.amplitude,
+            f0: f.chirp_f0,
+            f1: f.chirp_f1,
+            n: f.samples,
+            sample_period: f.sample_period,
+            sweep_end: f.sweep_end,
+            values: None,
+            csv: f.csv,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Args)]
+pub struct StageFlags {
     /// Trials averaged into E1, FIRST:LAST [default: 1:20]
     #[arg(long, value_name = "FIRST:LAST", value_parser = parse_range)]
     pub e1: Option<(u64, u64)>,
@@ -172,9 +189,8 @@ pub struct StageParams {
     pub e3: Option<(u64, u64)>,
 }
 
-#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StopParams {
+#[derive(Debug, Clone, Default, PartialEq, Args)]
+pub struct StopFlags {
     /// Stop learning after this many trials
     #[arg(long, value_name = "K")]
     pub max_trials: Option<u64>,
@@ -183,35 +199,9 @@ pub struct StopParams {
     pub target_rms: Option<f64>,
 }
 
-/// The limits every input must meet, the `limits` table of an axis file (as in the server's).
-#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LimitParams {
-    /// Smallest input sample
-    #[arg(long, value_name = "U", allow_negative_numbers = true)]
-    pub u_min: Option<f64>,
-    /// Largest input sample
-    #[arg(long, value_name = "U", allow_negative_numbers = true)]
-    pub u_max: Option<f64>,
-    /// Largest |u[k+1] − u[k]| within a trial
-    #[arg(long, value_name = "DU")]
-    pub max_slew: Option<f64>,
-    /// Largest RMS of the change from one trial's input to the next
-    #[arg(long, value_name = "DU")]
-    pub max_change_rms: Option<f64>,
-    /// How trials join, for --max-slew across the boundary: periodic (u[N−1] to u[0]) or
-    /// from-rest (from --u-rest to u[0] and back from u[N−1])
-    #[arg(long, value_name = "JOIN")]
-    pub boundary: Option<Boundary>,
-    /// The value the drive rests at between from-rest trials [default: 0]
-    #[arg(long, value_name = "U", allow_negative_numbers = true)]
-    pub u_rest: Option<f64>,
-}
-
 /// When the axis holds instead of learning, the `guard` table of an axis file.
-#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GuardParams {
+#[derive(Debug, Clone, Copy, Default, PartialEq, Args)]
+pub struct GuardFlags {
     /// Hold when a trial's E_rms is above this factor times the best so far (above 1)
     #[arg(long, value_name = "F")]
     pub diverge_factor: Option<f64>,
@@ -224,46 +214,82 @@ pub struct GuardParams {
     pub gain_drop: Option<f64>,
 }
 
-/// Everything `axis create` can be told, from flags or a file.
-#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AxisParams {
+impl From<GuardFlags> for Guard {
+    fn from(f: GuardFlags) -> Guard {
+        Guard {
+            diverge_factor: f.diverge_factor,
+            abort_rms: f.abort_rms,
+            gain_drop: f.gain_drop,
+        }
+    }
+}
+
+/// Everything `axis create` can be told on the command line: a flag per field of the axis
+/// grammar.
+#[derive(Debug, Clone, Default, PartialEq, Args)]
+pub struct AxisFlags {
     /// Axis id: 1–64 ASCII letters, digits, '-' or '_'
     #[arg(long)]
     pub id: Option<String>,
     #[command(flatten)]
-    #[serde(default)]
     pub law: LawFlags,
     #[command(flatten)]
-    #[serde(default)]
-    pub reference: ReferenceParams,
+    pub reference: ReferenceFlags,
     #[command(flatten)]
-    #[serde(default)]
-    pub stages: StageParams,
+    pub stages: StageFlags,
     #[command(flatten)]
-    #[serde(default)]
-    pub stop: StopParams,
+    pub stop: StopFlags,
     #[command(flatten)]
-    #[serde(default)]
-    pub limits: LimitParams,
+    pub limits: LimitFlags,
     #[command(flatten)]
-    #[serde(default)]
-    pub guard: GuardParams,
+    pub guard: GuardFlags,
     /// Detect plant changes from E_rms and restart the law on each, by the default rule (an
     /// axis file's `detector` table tunes it)
     #[arg(long)]
-    #[serde(skip)]
     pub detect_changes: bool,
-    /// The file's `detector` table (ratio, persist, warmup, smoothing, z).
-    #[arg(skip)]
-    #[serde(default)]
-    pub detector: Option<DetectorConfig>,
     /// What r, y and e are measured in (`mm`, `µm`), shown beside them by status and plot
     #[arg(long, value_name = "UNIT")]
     pub units: Option<String>,
     /// What u is measured in (`V`, `A`)
     #[arg(long, value_name = "UNIT")]
     pub input_units: Option<String>,
+}
+
+impl AxisFlags {
+    /// The axis the flags alone describe.
+    pub fn params(&self) -> AxisParams {
+        self.over(AxisParams::default())
+    }
+
+    /// `file` with every flag given put over it. `--detect-changes` only turns detection on:
+    /// a file's tuned `detector` table stands.
+    pub fn over(&self, file: AxisParams) -> AxisParams {
+        let f = self.clone();
+        let flags = AxisParams {
+            id: f.id,
+            law: f.law.into(),
+            reference: f.reference.into(),
+            stages: StageParams {
+                e1: f.stages.e1,
+                e2: f.stages.e2,
+                e3: f.stages.e3,
+            },
+            stop: StopParams {
+                max_trials: f.stop.max_trials,
+                target_rms: f.stop.target_rms,
+            },
+            limits: f.limits.into(),
+            guard: f.guard.into(),
+            detector: None,
+            units: f.units,
+            input_units: f.input_units,
+        };
+        let mut params = file.overridden_by(flags);
+        if f.detect_changes {
+            params.detector.get_or_insert_with(DetectorConfig::default);
+        }
+        params
+    }
 }
 
 fn parse_range(s: &str) -> Result<(u64, u64), String> {
@@ -278,62 +304,6 @@ fn parse_range(s: &str) -> Result<(u64, u64), String> {
     Ok((n(a)?, n(b)?))
 }
 
-/// `file`'s parameters with every flag given on the command line put over them.
-pub fn merge(flags: AxisParams, file: AxisParams) -> AxisParams {
-    let (f, d) = (flags, file);
-    AxisParams {
-        id: f.id.or(d.id),
-        law: LawFlags {
-            preset: f.law.preset.or(d.law.preset),
-            name: f.law.name.or(d.law.name),
-            family: f.law.family.or(d.law.family),
-            schedule: f.law.schedule.or(d.law.schedule),
-            gain: f.law.gain.or(d.law.gain),
-            alpha: f.law.alpha.or(d.law.alpha),
-            floor: f.law.floor.or(d.law.floor),
-            eps: f.law.eps.or(d.law.eps),
-            eps_noise_bins: f.law.eps_noise_bins.or(d.law.eps_noise_bins),
-            forgetting: f.law.forgetting.or(d.law.forgetting),
-            threshold_rel: f.law.threshold_rel.or(d.law.threshold_rel),
-        },
-        reference: ReferenceParams {
-            chirp_f1: f.reference.chirp_f1.or(d.reference.chirp_f1),
-            chirp_f0: f.reference.chirp_f0.or(d.reference.chirp_f0),
-            amplitude: f.reference.amplitude.or(d.reference.amplitude),
-            samples: f.reference.samples.or(d.reference.samples),
-            sweep_end: f.reference.sweep_end.or(d.reference.sweep_end),
-            sample_period: f.reference.sample_period.or(d.reference.sample_period),
-            csv: f.reference.csv.or(d.reference.csv),
-        },
-        stages: StageParams {
-            e1: f.stages.e1.or(d.stages.e1),
-            e2: f.stages.e2.or(d.stages.e2),
-            e3: f.stages.e3.or(d.stages.e3),
-        },
-        stop: StopParams {
-            max_trials: f.stop.max_trials.or(d.stop.max_trials),
-            target_rms: f.stop.target_rms.or(d.stop.target_rms),
-        },
-        limits: LimitParams {
-            u_min: f.limits.u_min.or(d.limits.u_min),
-            u_max: f.limits.u_max.or(d.limits.u_max),
-            max_slew: f.limits.max_slew.or(d.limits.max_slew),
-            max_change_rms: f.limits.max_change_rms.or(d.limits.max_change_rms),
-            boundary: f.limits.boundary.or(d.limits.boundary),
-            u_rest: f.limits.u_rest.or(d.limits.u_rest),
-        },
-        guard: GuardParams {
-            diverge_factor: f.guard.diverge_factor.or(d.guard.diverge_factor),
-            abort_rms: f.guard.abort_rms.or(d.guard.abort_rms),
-            gain_drop: f.guard.gain_drop.or(d.guard.gain_drop),
-        },
-        detect_changes: f.detect_changes || d.detect_changes,
-        detector: f.detector.or(d.detector),
-        units: f.units.or(d.units),
-        input_units: f.input_units.or(d.input_units),
-    }
-}
-
 /// Reads an axis TOML file; a relative `csv` path in it is taken relative to the file.
 pub fn read_file(path: &Path) -> Result<AxisParams, Error> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, e))?;
@@ -341,55 +311,31 @@ pub fn read_file(path: &Path) -> Result<AxisParams, Error> {
 }
 
 /// The text of an axis file; a relative `csv` path in it is taken relative to `dir`.
-pub fn parse_file(text: &str, dir: &Path) -> Result<AxisParams, toml::de::Error> {
-    let mut params: AxisParams = toml::from_str(text)?;
-    if let Some(csv) = params.reference.csv.as_mut() {
-        if csv.is_relative() {
-            *csv = dir.join(&*csv);
-        }
-    }
-    Ok(params)
+pub fn parse_file(text: &str, dir: &Path) -> Result<AxisParams, Error> {
+    let params: AxisParams = toml::from_str(text).map_err(|e| {
+        // The one field of a server's [[axis]] table that no CreateAxis carries.
+        let retention = text
+            .parse::<toml::Table>()
+            .is_ok_and(|t| t.contains_key("retention"));
+        Error::Input(if retention {
+            "retention: an axis's signal retention is set in the server's file (its [[axis]] \
+             table), not by axis create"
+                .into()
+        } else {
+            e.to_string()
+        })
+    })?;
+    Ok(params.in_dir(dir))
 }
 
-/// The configuration to send. Checks what can be checked here; the server checks the rest.
+/// The configuration to send, checked as the server checks it (`ilc_core::axis::resolve`).
 pub fn build_config(params: &AxisParams) -> Result<AxisConfig, Error> {
-    let input = |msg: String| Error::Input(msg);
-    let id = params
-        .id
-        .clone()
-        .ok_or_else(|| input("an axis id is required (--id or `id` in the file)".into()))?;
-    ilc_proto::validate_axis_id(&id).map_err(|e| input(e.to_string()))?;
-    let reference = build_reference(&params.reference)?;
-    let (limits, guard) = build_envelope(&params.limits, &params.guard)?;
-    let detector = params
-        .detector
-        .or(params.detect_changes.then(DetectorConfig::default));
-    if let Some(d) = &detector {
-        ilc_core::law::change::validate(d)?;
+    if params.id.is_none() {
+        return Err(Error::Input(
+            "an axis id is required (--id or `id` in the file)".into(),
+        ));
     }
-    for (what, units) in [
-        ("units", &params.units),
-        ("input_units", &params.input_units),
-    ] {
-        if let Some(units) = units {
-            ilc_proto::check_units(what, units).map_err(input)?;
-        }
-    }
-    Ok(AxisConfig {
-        id,
-        law: build_law(&params.law, reference.len())?,
-        reference,
-        stages: build_stages(&params.stages),
-        stop: StopRule {
-            max_trials: params.stop.max_trials,
-            target_rms: params.stop.target_rms,
-        },
-        limits,
-        guard,
-        detector,
-        units: params.units.clone(),
-        input_units: params.input_units.clone(),
-    })
+    Ok(ilc_core::axis::resolve(params)?)
 }
 
 /// The input of an axis's first trial from a CSV file (`export`'s `k,t_s,u`, or one value a
@@ -406,69 +352,6 @@ pub fn read_initial_input(path: &Path, config: &AxisConfig) -> Result<Vec<f64>, 
         )));
     }
     Ok(u)
-}
-
-/// Limits and guard as sent, refused here (naming the setting) if the server would refuse them.
-pub fn build_envelope(l: &LimitParams, g: &GuardParams) -> Result<(Limits, Guard), Error> {
-    let limits = Limits {
-        u_min: l.u_min,
-        u_max: l.u_max,
-        max_slew: l.max_slew,
-        max_change_rms: l.max_change_rms,
-        boundary: l.boundary,
-        u_rest: l.u_rest,
-    };
-    let guard = Guard {
-        diverge_factor: g.diverge_factor,
-        abort_rms: g.abort_rms,
-        gain_drop: g.gain_drop,
-    };
-    ilc_core::Envelope::new(&limits)?;
-    ilc_core::guard::validate(&guard)?;
-    Ok((limits, guard))
-}
-
-fn build_law(flags: &LawFlags, n: usize) -> Result<LawSpec, Error> {
-    let mut params = LawParams::from(flags.clone());
-    if params.preset.is_none() && params.name.is_none() && params.family.is_none() {
-        params.preset = Some("ag-mfiic".into());
-    }
-    // The noise level is the plant's business, not known here.
-    Ok(grammar::resolve(&params, &Context { n, noise_std: None })?)
-}
-
-fn build_reference(p: &ReferenceParams) -> Result<ReferenceSpec, Error> {
-    let sample_period = p.sample_period.unwrap_or(1e-3);
-    if let Some(path) = &p.csv {
-        if p.chirp_f1.is_some()
-            || p.chirp_f0.is_some()
-            || p.amplitude.is_some()
-            || p.samples.is_some()
-            || p.sweep_end.is_some()
-        {
-            return Err(Error::Input(
-                "a CSV reference takes only --sample-period, not the chirp's parameters".into(),
-            ));
-        }
-        return Ok(ilc_core::reference::read_csv(path, sample_period)?);
-    }
-    Ok(ReferenceSpec::Chirp {
-        amplitude: p.amplitude.unwrap_or(1.0),
-        f0: p.chirp_f0.unwrap_or(0.0),
-        f1: p.chirp_f1.unwrap_or(100.0),
-        n: p.samples.unwrap_or(2000),
-        sample_period,
-        sweep_end: p.sweep_end.unwrap_or_default(),
-    })
-}
-
-fn build_stages(p: &StageParams) -> StageBounds {
-    let d = StageBounds::default();
-    StageBounds {
-        e1: p.e1.unwrap_or(d.e1),
-        e2: p.e2.unwrap_or(d.e2),
-        e3: p.e3.unwrap_or(d.e3),
-    }
 }
 
 /// Creates an axis on the server named `server`, or without one on the server whose name
@@ -664,29 +547,35 @@ pub fn render_runs_json(runs: &[RunSummary]) -> String {
 mod tests {
     use super::*;
     use clap::Parser;
+    use ilc_core::law::grammar;
+    use ilc_proto::{LawSpec, Limits, ReferenceSpec, StageBounds, StopRule};
 
     #[derive(Parser)]
     struct Cli {
         #[command(flatten)]
-        params: AxisParams,
+        flags: AxisFlags,
     }
 
-    fn flags(args: &[&str]) -> AxisParams {
+    fn flags(args: &[&str]) -> AxisFlags {
         let mut all = vec!["axis-create"];
         all.extend_from_slice(args);
-        Cli::try_parse_from(all).unwrap().params
+        Cli::try_parse_from(all).unwrap().flags
+    }
+
+    fn params(args: &[&str]) -> AxisParams {
+        flags(args).params()
     }
 
     #[test]
     fn flags_alone_give_the_paper_defaults_around_the_preset() {
-        let config = build_config(&flags(&["--id", "x"])).unwrap();
+        let config = build_config(&params(&["--id", "x"])).unwrap();
         assert_eq!(config.id, "x");
         assert_eq!(config.law, grammar::preset("ag-mfiic").unwrap());
         assert_eq!(config.reference, ReferenceSpec::paper_chirp(100.0));
         assert_eq!(config.stages, StageBounds::default());
         assert_eq!(config.stop, StopRule::default());
 
-        let config = build_config(&flags(&[
+        let config = build_config(&params(&[
             "--id",
             "y",
             "--law",
@@ -724,7 +613,7 @@ mod tests {
         )
         .unwrap();
         let file = read_file(&path).unwrap();
-        let config = build_config(&merge(flags(&["--max-trials", "7"]), file)).unwrap();
+        let config = build_config(&flags(&["--max-trials", "7"]).over(file)).unwrap();
         assert_eq!(config.id, "file-axis");
         let LawSpec::Frf(law) = &config.law else {
             panic!("an frf law")
@@ -743,7 +632,7 @@ mod tests {
 
     #[test]
     fn bad_input_is_refused_before_sending() {
-        let err = |args: &[&str]| build_config(&flags(args)).unwrap_err().to_string();
+        let err = |args: &[&str]| build_config(&params(args)).unwrap_err().to_string();
         assert!(err(&[]).contains("axis id is required"));
         assert!(err(&["--id", "a/b"]).contains("invalid axis id"));
         assert!(err(&["--id", "x", "--law", "pid"]).contains("unknown preset `pid`"));
@@ -766,10 +655,10 @@ mod tests {
 
     #[test]
     fn limits_and_guard_from_flags_and_file_flags_winning() {
-        let config = build_config(&flags(&["--id", "x"])).unwrap();
+        let config = build_config(&params(&["--id", "x"])).unwrap();
         assert!(config.limits.is_unlimited() && config.guard.is_off());
 
-        let config = build_config(&flags(&[
+        let config = build_config(&params(&[
             "--id",
             "x",
             "--u-min",
@@ -816,7 +705,7 @@ mod tests {
         )
         .unwrap();
         let file = read_file(&path).unwrap();
-        let config = build_config(&merge(flags(&["--u-max", "1.5"]), file)).unwrap();
+        let config = build_config(&flags(&["--u-max", "1.5"]).over(file)).unwrap();
         assert_eq!(
             config.limits,
             Limits {
@@ -837,7 +726,7 @@ mod tests {
         let err = |args: &[&str]| {
             let mut all = vec!["--id", "x"];
             all.extend_from_slice(args);
-            build_config(&flags(&all)).unwrap_err().to_string()
+            build_config(&params(&all)).unwrap_err().to_string()
         };
         let msg = err(&["--u-min", "3", "--u-max", "2"]);
         assert!(msg.contains("u_min") && msg.contains("u_max"), "{msg}");

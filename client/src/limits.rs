@@ -6,10 +6,11 @@
 //! the current input onto the new limits at once and stores them.
 
 use clap::{Args, ValueEnum};
-use ilc_link::Link;
+use ilc_core::axis::Overlay;
+use ilc_link::{LimitFlags, Link};
 use ilc_proto::{AxisStatus, Guard, Limits, RemoveAxis, Runs, SetLimits};
 
-use crate::axis::{GuardParams, LimitParams};
+use crate::axis::GuardFlags;
 use crate::{connect, Error};
 
 /// `axis limits`: the flags of `axis create`'s limits and guard, and settings to drop.
@@ -19,9 +20,9 @@ pub struct LimitsArgs {
     #[arg(long)]
     pub axis: String,
     #[command(flatten)]
-    pub limits: LimitParams,
+    pub limits: LimitFlags,
     #[command(flatten)]
-    pub guard: GuardParams,
+    pub guard: GuardFlags,
     /// Settings to remove, comma-separated (e.g. --unset max-slew,abort-rms)
     #[arg(long, value_delimiter = ',', value_name = "SETTING")]
     pub unset: Vec<Setting>,
@@ -44,8 +45,8 @@ pub enum Setting {
 impl LimitsArgs {
     /// Whether the command changes anything at all.
     pub fn is_empty(&self) -> bool {
-        self.limits == LimitParams::default()
-            && self.guard == GuardParams::default()
+        self.limits == LimitFlags::default()
+            && self.guard == GuardFlags::default()
             && self.unset.is_empty()
     }
 }
@@ -53,7 +54,6 @@ impl LimitsArgs {
 /// The axis's limits and guard with the flags put over them and the `--unset` ones removed,
 /// refused here (naming the setting) if the server would refuse them.
 pub fn apply(current: (Limits, Guard), args: &LimitsArgs) -> Result<(Limits, Guard), Error> {
-    let (mut l, mut g) = current;
     let (f, fg) = (&args.limits, &args.guard);
     let given = [
         (Setting::UMin, f.u_min.is_some()),
@@ -77,15 +77,8 @@ pub fn apply(current: (Limits, Guard), args: &LimitsArgs) -> Result<(Limits, Gua
             )));
         }
     }
-    l.u_min = f.u_min.or(l.u_min);
-    l.u_max = f.u_max.or(l.u_max);
-    l.max_slew = f.max_slew.or(l.max_slew);
-    l.max_change_rms = f.max_change_rms.or(l.max_change_rms);
-    l.boundary = f.boundary.or(l.boundary);
-    l.u_rest = f.u_rest.or(l.u_rest);
-    g.diverge_factor = fg.diverge_factor.or(g.diverge_factor);
-    g.abort_rms = fg.abort_rms.or(g.abort_rms);
-    g.gain_drop = fg.gain_drop.or(g.gain_drop);
+    let mut l = current.0.overridden_by(Limits::from(*f));
+    let mut g = current.1.overridden_by(Guard::from(*fg));
     for setting in &args.unset {
         match setting {
             Setting::UMin => l.u_min = None,

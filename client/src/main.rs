@@ -238,7 +238,7 @@ struct CreateArgs {
     #[arg(long, value_name = "FILE.csv")]
     initial_input: Option<PathBuf>,
     #[command(flatten)]
-    params: axis::AxisParams,
+    params: axis::AxisFlags,
 }
 
 fn main() -> ExitCode {
@@ -279,9 +279,9 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Axis(AxisCommand::Create(args)) => {
             let file = match &args.file {
                 Some(path) => axis::read_file(path)?,
-                None => axis::AxisParams::default(),
+                None => ilc_core::axis::AxisParams::default(),
             };
-            let config = axis::build_config(&axis::merge(args.params.clone(), file))?;
+            let config = axis::build_config(&args.params.over(file))?;
             let initial_input = match &args.initial_input {
                 Some(path) => Some(axis::read_initial_input(path, &config)?),
                 None => None,

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use clap::Parser;
-use ilc_client::axis::{build_config, AxisParams};
+use ilc_client::axis::{build_config, AxisFlags};
 use ilc_proto::LawSpec;
 use ilc_repro::scenario::{law_spec, Scenario};
 use ilc_server::ServerConfig;
@@ -12,7 +12,7 @@ use ilc_server::ServerConfig;
 #[derive(Parser)]
 struct AxisCreate {
     #[command(flatten)]
-    params: AxisParams,
+    flags: AxisFlags,
 }
 
 const CHIRP: &str =
@@ -30,10 +30,12 @@ fn from_server(law: &str) -> Result<LawSpec, String> {
 fn from_client(flags: &[&str]) -> Result<LawSpec, String> {
     let mut args = vec!["axis-create", "--id", "x"];
     args.extend_from_slice(flags);
-    let params = AxisCreate::try_parse_from(args)
+    let flags = AxisCreate::try_parse_from(args)
         .map_err(|e| e.to_string())?
-        .params;
-    Ok(build_config(&params).map_err(|e| e.to_string())?.law)
+        .flags;
+    Ok(build_config(&flags.params())
+        .map_err(|e| e.to_string())?
+        .law)
 }
 
 fn from_scenario(law: &str) -> Result<LawSpec, String> {
