@@ -18,11 +18,12 @@
 //! mode = "peer"
 //! listen = ["tcp/127.0.0.1:7447"]
 //!
-//! [[axis]]
+//! [[axis]]                          # the one axis grammar (ilc_core::axis), as axis create --file
 //! id = "x"
 //! law = { preset = "nliic", eps = 268.0 }    # or law = "ag-mfiic"; fields of ilc_core::law::grammar
 //! reference = { kind = "chirp", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000, sample_period = 0.001 }
 //! max_trials = 1000
+//! retention = { signals_last = 5000 }       # the server's own: what of [retention] it changes
 //! ```
 //!
 //! `server/ilc-server.example.toml` documents every field.
@@ -31,16 +32,13 @@ use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use ilc_core::law::grammar::{self, Context, LawParams};
-use ilc_core::reference::read_csv;
+use ilc_core::axis::AxisParams;
 use ilc_link::{Exposure, LinkConfig, Mode};
-use ilc_proto::{
-    AxisConfig, DetectorConfig, Guard, LawSpec, Limits, ReferenceSpec, StageBounds, StopRule,
-    DEFAULT_NAMESPACE,
-};
+use ilc_proto::{AxisConfig, DEFAULT_NAMESPACE};
 use serde::Deserialize;
 
 use crate::committer::Durability;
+use crate::error::chain;
 use crate::store::retention::{Overrides, Retention, Rules};
 use crate::Error;
 
@@ -107,8 +105,9 @@ struct FileConfig {
     metrics_listen: Option<String>,
     #[serde(default)]
     zenoh: ZenohSection,
+    /// Split by [`AxisSection::read`]: the axis grammar denies every field it lacks.
     #[serde(default)]
-    axis: Vec<AxisSection>,
+    axis: Vec<toml::Table>,
 }
 
 fn keep_signals_default() -> bool {
@@ -135,33 +134,29 @@ struct ZenohSection {
     allow_unauthenticated: bool,
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
+/// An `[[axis]]` table: an axis in the one axis grammar (`ilc_core::axis`, the table `axis
+/// create --file` reads), and what of the server's `[retention]` it changes, which the store
+/// keeps and no `CreateAxis` carries.
 struct AxisSection {
-    id: String,
-    law: toml::Value,
-    reference: toml::Value,
-    stages: Option<StageBounds>,
-    max_trials: Option<u64>,
-    target_rms: Option<f64>,
-    #[serde(default)]
-    limits: Limits,
-    #[serde(default)]
-    guard: Guard,
-    /// `detector = {}` turns plant-change detection on with the default rule.
-    detector: Option<DetectorConfig>,
-    /// What r, y and e are measured in (`units = "mm"`), and u (`input_units = "V"`).
-    units: Option<String>,
-    input_units: Option<String>,
-    /// What of the server's `[retention]` this axis changes.
+    params: AxisParams,
     retention: Option<Overrides>,
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CsvReference {
-    csv: PathBuf,
-    sample_period: f64,
+impl AxisSection {
+    /// The table's two parts; a relative CSV reference is taken from `base`.
+    fn read(mut table: toml::Table, base: &Path) -> Result<AxisSection, String> {
+        let message = |e: toml::de::Error| e.message().to_string();
+        let retention = table
+            .remove("retention")
+            .map(toml::Value::try_into)
+            .transpose()
+            .map_err(|e| format!("retention: {}", message(e)))?;
+        let params: AxisParams = toml::Value::Table(table).try_into().map_err(message)?;
+        Ok(AxisSection {
+            params: params.in_dir(base),
+            retention,
+        })
+    }
 }
 
 impl ServerConfig {
@@ -217,17 +212,22 @@ impl ServerConfig {
             .axis
             .into_iter()
             .enumerate()
-            .map(|(i, a)| {
-                let id = a.id.clone();
-                let at = |m: String| format!("axis[{i}] ({id:?}): {m}");
-                if let Some(own) = a.retention {
+            .map(|(i, table)| {
+                let which = match table.get("id").and_then(toml::Value::as_str) {
+                    Some(id) => format!("axis[{i}] ({id:?})"),
+                    None => format!("axis[{i}]"),
+                };
+                let at = |m: String| format!("{which}: {m}");
+                let section = AxisSection::read(table, base).map_err(at)?;
+                let config = ilc_core::axis::resolve(&section.params).map_err(|e| at(chain(&e)))?;
+                if let Some(own) = section.retention {
                     let rule = own.over(file.retention);
                     rule.validate().map_err(at)?;
-                    retention.axes.insert(id.clone(), rule);
+                    retention.axes.insert(config.id.clone(), rule);
                 }
-                a.into_config(base).map_err(at)
+                Ok(config)
             })
-            .collect::<Result<Vec<_>, _>>()?;
+            .collect::<Result<Vec<AxisConfig>, String>>()?;
         for (i, a) in axes.iter().enumerate() {
             if axes[..i].iter().any(|b| b.id == a.id) {
                 return Err(format!("axis id {:?} appears twice", a.id));
@@ -260,66 +260,6 @@ impl ServerConfig {
     }
 }
 
-impl AxisSection {
-    fn into_config(self, base: &Path) -> Result<AxisConfig, String> {
-        ilc_proto::validate_axis_id(&self.id).map_err(|e| format!("id: {e}"))?;
-        let law = law_spec(self.law).map_err(|m| format!("law: {m}"))?;
-        let reference =
-            reference_spec(self.reference, base).map_err(|m| format!("reference: {m}"))?;
-        ilc_core::Envelope::new(&self.limits).map_err(|e| format!("limits: {e}"))?;
-        ilc_core::guard::validate(&self.guard).map_err(|e| format!("guard: {e}"))?;
-        if let Some(d) = &self.detector {
-            ilc_core::law::change::validate(d).map_err(|e| format!("detector: {e}"))?;
-        }
-        for (what, units) in [("units", &self.units), ("input_units", &self.input_units)] {
-            if let Some(units) = units {
-                ilc_proto::check_units(what, units)?;
-            }
-        }
-        Ok(AxisConfig {
-            id: self.id,
-            law,
-            reference,
-            stages: self.stages.unwrap_or_default(),
-            stop: StopRule {
-                max_trials: self.max_trials,
-                target_rms: self.target_rms,
-            },
-            limits: self.limits,
-            guard: self.guard,
-            detector: self.detector,
-            units: self.units,
-            input_units: self.input_units,
-        })
-    }
-}
-
-/// `law = "ag-mfiic"` (a preset) or a table in the one law grammar (`ilc_core::law::grammar`).
-fn law_spec(value: toml::Value) -> Result<LawSpec, String> {
-    let params = match value {
-        toml::Value::String(preset) => LawParams::preset(&preset),
-        other => other
-            .try_into()
-            .map_err(|e: toml::de::Error| e.message().to_string())?,
-    };
-    // The noise level is not known here: a server learns from whatever the plant reports.
-    grammar::resolve(&params, &Context::default()).map_err(|e| e.to_string())
-}
-
-fn reference_spec(value: toml::Value, base: &Path) -> Result<ReferenceSpec, String> {
-    let is_csv = value.as_table().is_some_and(|t| t.contains_key("csv"));
-    if is_csv {
-        let csv: CsvReference = value
-            .try_into()
-            .map_err(|e: toml::de::Error| e.message().to_string())?;
-        read_csv(&under(base, &csv.csv), csv.sample_period).map_err(|e| e.to_string())
-    } else {
-        value
-            .try_into()
-            .map_err(|e: toml::de::Error| e.message().to_string())
-    }
-}
-
 /// A `metrics_listen` value: an IP address and a port, as `127.0.0.1:9464` (port 0: any free
 /// one). Host names are refused: what a name resolves to can change under a running server.
 pub fn parse_metrics_listen(text: &str) -> Result<SocketAddr, String> {
@@ -345,6 +285,8 @@ fn under(base: &Path, path: impl AsRef<Path>) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ilc_core::law::grammar;
+    use ilc_proto::{LawSpec, ReferenceSpec, StageBounds};
 
     const EXAMPLE: &str = include_str!("../ilc-server.example.toml");
 
