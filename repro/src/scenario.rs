@@ -5,12 +5,13 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use ilc_core::axis::StageParams;
 use ilc_core::law::change::DetectorConfig;
 use ilc_core::law::grammar::{self, Context, LawParams};
 use ilc_core::plant::{PlantSpec, TrialMode};
 use ilc_core::reference;
 use ilc_proto::{LawSpec, Limits, ReferenceSpec, StageBounds, SweepEnd};
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::Error;
 
@@ -53,11 +54,12 @@ pub struct Scenario {
     pub gains_at: Option<u64>,
     pub plant: PlantSpec,
     pub reference: ReferenceSource,
-    /// M-RMS stages (eq. 20), 1-based inclusive trial ranges.
-    #[serde(default)]
+    /// M-RMS stages (eq. 20), 1-based inclusive trial ranges, written as an axis's (each
+    /// optional, the paper's elsewhere).
+    #[serde(default, deserialize_with = "axis_stages")]
     pub stages: StageBounds,
-    /// Limits every input meets, as an axis's (`limits = { u_max = 10.0, ... }`); none by
-    /// default.
+    /// Limits every input meets, as an axis's (`limits = { u_max = 10.0, ... }`, the axis
+    /// grammar's type); none by default.
     #[serde(default)]
     pub limits: Limits,
     pub laws: Vec<LawEntry>,
@@ -81,6 +83,12 @@ pub struct Scenario {
     /// [`DEFAULT_TASK`], which the law starts on.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub task_cycle: Option<TaskCycle>,
+}
+
+/// `stages` in the axis grammar (`ilc_core::axis`), so that a scenario's stages read as a
+/// server's or `axis create`'s do.
+fn axis_stages<'de, D: Deserializer<'de>>(d: D) -> Result<StageBounds, D::Error> {
+    StageParams::deserialize(d).map(|stages| stages.bounds())
 }
 
 /// Tasks in turn, `every` trials each, from trial 1.
