@@ -1,10 +1,13 @@
 //! The server's TOML configuration (`ilc-server --config FILE`). Every axis it accepts must
-//! survive the wire as a `CreateAxis`; creating axes is the `create_axis` target's.
+//! survive the wire as a `CreateAxis`, and be the same axis as its table read as an
+//! `axis create --file` (one grammar, `ilc_core::axis`); creating axes is the `create_axis`
+//! target's.
 
 #![no_main]
 
 use std::path::Path;
 
+use ilc_client::axis::{build_config, parse_file};
 use ilc_fuzz::LimitedAlloc;
 use ilc_proto::{decode, encode, Message, MAX_MESSAGE_BYTES};
 use ilc_server::config::ServerConfig;
@@ -13,16 +16,24 @@ use libfuzzer_sys::fuzz_target;
 #[global_allocator]
 static ALLOC: LimitedAlloc<MAX_MESSAGE_BYTES> = LimitedAlloc;
 
-/// Whether an `[[axis]]` reference is a CSV file, which the parser reads from disk: the file
-/// system's business, and an input naming `/dev/zero` would only measure that.
-fn reads_a_file(text: &str) -> bool {
+/// The `[[axis]]` tables of a file that parses as TOML.
+fn axis_tables(text: &str) -> Vec<toml::Table> {
     let Ok(table) = text.parse::<toml::Table>() else {
-        return false;
+        return Vec::new();
     };
     let Some(axes) = table.get("axis").and_then(toml::Value::as_array) else {
-        return false;
+        return Vec::new();
     };
     axes.iter()
+        .filter_map(|a| a.as_table().cloned())
+        .collect()
+}
+
+/// Whether an `[[axis]]` reference is a CSV file, which the parser reads from disk: the file
+/// system's business, and an input naming `/dev/zero` would only measure that.
+fn reads_a_file(tables: &[toml::Table]) -> bool {
+    tables
+        .iter()
         .filter_map(|a| a.get("reference")?.as_table())
         .any(|r| r.contains_key("csv"))
 }
@@ -31,15 +42,23 @@ fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
-    if reads_a_file(text) {
+    let tables = axis_tables(text);
+    if reads_a_file(&tables) {
         return;
     }
     let Ok(config) = ServerConfig::parse(text, Path::new("/nonexistent")) else {
         return;
     };
-    for axis in config.axes {
-        let bytes = encode(&Message::CreateAxis(axis)).expect("an accepted axis encodes");
+    for (axis, mut table) in config.axes.into_iter().zip(tables) {
+        let bytes = encode(&Message::CreateAxis(axis.clone())).expect("an accepted axis encodes");
         let back = decode(&bytes).expect("an encoded axis decodes");
         assert_eq!(encode(&back).unwrap(), bytes, "CreateAxis round trip");
+        // Retention is the server's own; the rest is the axis file's grammar.
+        table.remove("retention");
+        let file = toml::to_string(&table).expect("a parsed table prints");
+        let params = parse_file(&file, Path::new("/nonexistent"))
+            .expect("a server's [[axis]] table is an axis file");
+        let client = build_config(&params).expect("the axis file resolves as the server's did");
+        assert_eq!(client, axis, "axis create --file's reading of the table");
     }
 });
