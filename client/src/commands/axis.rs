@@ -66,7 +66,7 @@ pub struct Create {
     #[arg(long, value_name = "FILE.csv")]
     pub initial_input: Option<PathBuf>,
     #[command(flatten)]
-    pub params: axis::AxisParams,
+    pub params: axis::AxisFlags,
 }
 
 impl Create {
@@ -74,9 +74,9 @@ impl Create {
     fn check(self) -> anyhow::Result<Box<dyn Run>> {
         let file = match &self.file {
             Some(path) => axis::read_file(path)?,
-            None => axis::AxisParams::default(),
+            None => ilc_core::axis::AxisParams::default(),
         };
-        let config = axis::build_config(&axis::merge(self.params, file))?;
+        let config = axis::build_config(&self.params.over(file))?;
         let initial_input = match &self.initial_input {
             Some(path) => Some(axis::read_initial_input(path, &config)?),
             None => None,
