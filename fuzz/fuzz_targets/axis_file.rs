@@ -40,7 +40,9 @@ fuzz_target!(|data: &[u8]| {
     let bytes = encode(&Message::CreateAxis(config.clone())).expect("an accepted axis encodes");
     let back = decode(&bytes).expect("an encoded axis decodes");
     assert_eq!(encode(&back).unwrap(), bytes, "CreateAxis round trip");
-    let table = text.parse::<toml::Table>().expect("an accepted file is a table");
+    let table = text
+        .parse::<toml::Table>()
+        .expect("an accepted file is a table");
     let server = ServerConfig::parse(&server_file(table), Path::new("/nonexistent"))
         .expect("an accepted axis file is a server's [[axis]] table");
     assert_eq!(server.axes, [config], "the server's reading of the table");

@@ -24,9 +24,7 @@ fn axis_tables(text: &str) -> Vec<toml::Table> {
     let Some(axes) = table.get("axis").and_then(toml::Value::as_array) else {
         return Vec::new();
     };
-    axes.iter()
-        .filter_map(|a| a.as_table().cloned())
-        .collect()
+    axes.iter().filter_map(|a| a.as_table().cloned()).collect()
 }
 
 /// Whether an `[[axis]]` reference is a CSV file, which the parser reads from disk: the file
