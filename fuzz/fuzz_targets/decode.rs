@@ -66,7 +66,12 @@ fuzz_target!(|data: &[u8]| {
         Ok((msg, codec::Version::Current)) => {
             assert!(decoded.is_ok(), "decode refused what decode_any read");
             let again = encode(&msg).expect("a decoded message encodes");
-            assert_eq!(again, data, "decode_any's {} does not round-trip", msg.name());
+            assert_eq!(
+                again,
+                data,
+                "decode_any's {} does not round-trip",
+                msg.name()
+            );
         }
         Ok((msg, version)) => {
             let name = msg.name();
