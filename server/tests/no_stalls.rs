@@ -351,13 +351,14 @@ async fn heavy_learning_does_not_slow_a_small_axis() {
 async fn a_full_axis_queue_answers_busy_and_loses_nothing() {
     let _alone = ONE_AT_A_TIME.lock().await;
     const BURST: usize = 150;
-    // A slew-bound projection of 2^16 samples: a trial of a second or more here.
+    // A slew-bound projection of 2^17 samples: a trial of about a second on an idle machine
+    // here, far longer than the burst takes to arrive.
     let slow = AxisConfig {
         limits: Limits {
             max_slew: Some(1e-4),
             ..Limits::default()
         },
-        ..axis_config("slow", 1 << 16)
+        ..axis_config("slow", 1 << 17)
     };
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(server_config(dir.path(), vec![slow]))
@@ -381,7 +382,7 @@ async fn a_full_axis_queue_answers_busy_and_loses_nothing() {
         tokio::spawn(async move { next_input(&link, report).await })
     };
     // The report is in the queue, and its step under way, before the burst.
-    tokio::time::sleep(Duration::from_millis(200)).await;
+    tokio::time::sleep(Duration::from_millis(100)).await;
     let key = link.keys().trial("slow");
     let mut burst = tokio::task::JoinSet::new();
     for _ in 0..BURST {
@@ -416,8 +417,9 @@ async fn a_full_axis_queue_answers_busy_and_loses_nothing() {
     );
     assert_eq!(learned.iteration, 2);
     assert_eq!(inputs + busy, BURST, "every request answered");
+    // How many are queued depends on how soon the trial is learned (the queue drains then);
+    // that some are refused while it is not does not.
     assert!(busy > 0, "the queue never filled: {inputs} answered");
-    assert!(inputs <= 64, "{inputs} answered, more than the queue holds");
     // Nothing changed for the refused ones: sent again, a request is taken.
     assert_eq!(next_input(&link, request).await, learned);
     server.shutdown().await.unwrap();
