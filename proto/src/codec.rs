@@ -21,11 +21,11 @@ use crate::messages::{Message, NextInput};
 pub const MAGIC: [u8; 4] = *b"ILC\0";
 
 /// Bumped on any change to the layout of any message.
-pub const PROTOCOL_VERSION: u16 = 7;
+pub const PROTOCOL_VERSION: u16 = 8;
 
-/// The version before [`PROTOCOL_VERSION`], frozen in [`crate::v6`]: a server answers a peer
+/// The version before [`PROTOCOL_VERSION`], frozen in [`crate::v7`]: a server answers a peer
 /// of the previous release in its own version ([`decode_any`], [`encode_as`]).
-pub const PREVIOUS_VERSION: u16 = crate::v6::VERSION;
+pub const PREVIOUS_VERSION: u16 = crate::v7::VERSION;
 
 /// A protocol version this crate speaks, as a peer's payload said.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -65,13 +65,14 @@ pub fn encode(msg: &Message) -> Result<Vec<u8>, ProtoError> {
 }
 
 /// [`encode`] in `version`: for the previous one, what its peer can read of `msg`
-/// ([`crate::v6::write`]).
+/// ([`crate::v7`]), or [`ProtoError::NotInVersion`] for a message it does not have.
 pub fn encode_as(msg: Message, version: Version) -> Result<Vec<u8>, ProtoError> {
     match version {
         Version::Current => encode(&msg),
         Version::Previous => {
-            let old = crate::v6::write(msg);
-            encode_body(PREVIOUS_VERSION, 64, &[], &old, old.name())
+            let name = msg.name();
+            let old = crate::v7::Message::try_from(msg)?;
+            encode_body(PREVIOUS_VERSION, 64, &[], &old, name)
         }
     }
 }
@@ -137,14 +138,14 @@ pub fn decode(bytes: &[u8]) -> Result<Message, ProtoError> {
 }
 
 /// [`decode`] of a payload in this version or the previous one, which is read as the
-/// current message it means ([`crate::v6::read`]); with the version it came in, to answer in.
+/// current message it means ([`crate::v7`]); with the version it came in, to answer in.
 pub fn decode_any(bytes: &[u8]) -> Result<(Message, Version), ProtoError> {
     match split(bytes)? {
         (PROTOCOL_VERSION, body) => Ok((decode_body(body, Message::name)?, Version::Current)),
-        (PREVIOUS_VERSION, body) => Ok((
-            crate::v6::read(decode_body(body, Message::name)?)?,
-            Version::Previous,
-        )),
+        (PREVIOUS_VERSION, body) => {
+            let old: crate::v7::Message = decode_body(body, |_| "protocol-7 message")?;
+            Ok((old.try_into()?, Version::Previous))
+        }
         (theirs, _) => Err(ProtoError::Version {
             ours: PROTOCOL_VERSION,
             theirs,
@@ -300,6 +301,8 @@ mod tests {
             Message::CreateAxisWithInput(_) => 24,
             Message::FrfRequest(_) => 25,
             Message::FrequencyResponse(_) => 26,
+            Message::AddTask(_) => 27,
+            Message::RemoveTask(_) => 28,
         }
     }
 
@@ -316,7 +319,7 @@ mod tests {
         let samples = samples();
         let mut seen: Vec<u32> = samples.iter().map(variant_index).collect();
         seen.dedup();
-        assert_eq!(seen, (0..=26).collect::<Vec<_>>(), "samples miss a variant");
+        assert_eq!(seen, (0..=28).collect::<Vec<_>>(), "samples miss a variant");
         for msg in &samples {
             let bytes = encode(msg).unwrap();
             let index = variant_index(msg);
@@ -349,11 +352,12 @@ mod tests {
             y: vec![0.5, -1.0],
             y_clean: None,
             drive: None,
+            task: None,
         });
         #[rustfmt::skip]
         let expected: Vec<u8> = vec![
             0x49, 0x4c, 0x43, 0x00,                         // magic "ILC\0"
-            0x07, 0x00,                                     // version 7
+            0x08, 0x00,                                     // version 8
             0x00, 0x00, 0x00, 0x00,                         // variant 0 = TrialReport
             0x01, 0, 0, 0, 0, 0, 0, 0,                      // axis: length 1
             b'x',                                           //       "x"
@@ -363,6 +367,7 @@ mod tests {
             0, 0, 0, 0, 0, 0, 0xf0, 0xbf,                   //    -1.0
             0x00,                                           // y_clean: None
             0x00,                                           // drive: None
+            0x00,                                           // task: None
         ];
         let bytes = encode(&msg).unwrap();
         assert_eq!(bytes, expected);
@@ -522,7 +527,7 @@ mod tests {
         let u64le = |v: u64| v.to_le_bytes().to_vec();
         let f64le = |v: f64| v.to_le_bytes().to_vec();
         let expected: Vec<u8> = [
-            vec![0x49, 0x4c, 0x43, 0x00, 0x07, 0x00],
+            vec![0x49, 0x4c, 0x43, 0x00, 0x08, 0x00],
             vec![9, 0, 0, 0], // CreateAxis
             u64le(1),
             b"a".to_vec(),
@@ -572,14 +577,21 @@ mod tests {
 
     #[test]
     fn version_mismatch_names_both_versions() {
-        let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
-        bytes[4..6].copy_from_slice(&8u16.to_le_bytes());
+        let mut bytes = encode(
+            &InputRequest {
+                axis: "x".into(),
+                task: None,
+            }
+            .into(),
+        )
+        .unwrap();
+        bytes[4..6].copy_from_slice(&9u16.to_le_bytes());
         let err = decode(&bytes).unwrap_err();
-        assert_eq!(err, ProtoError::Version { ours: 7, theirs: 8 });
+        assert_eq!(err, ProtoError::Version { ours: 8, theirs: 9 });
         assert_eq!(err.code(), ErrorCode::BadVersion);
         let text = err.to_string();
         assert!(
-            text.contains("ours is 7") && text.contains("theirs is 8"),
+            text.contains("ours is 8") && text.contains("theirs is 9"),
             "{text}"
         );
     }
@@ -623,7 +635,14 @@ mod tests {
 
     #[test]
     fn truncated_body_says_so() {
-        let bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
+        let bytes = encode(
+            &InputRequest {
+                axis: "x".into(),
+                task: None,
+            }
+            .into(),
+        )
+        .unwrap();
         let err = decode(&bytes[..bytes.len() - 1]).unwrap_err();
         assert!(
             matches!(&err, ProtoError::Malformed(m) if m.contains("ends early")),
@@ -633,7 +652,14 @@ mod tests {
 
     #[test]
     fn trailing_bytes_are_rejected() {
-        let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
+        let mut bytes = encode(
+            &InputRequest {
+                axis: "x".into(),
+                task: None,
+            }
+            .into(),
+        )
+        .unwrap();
         bytes.extend_from_slice(&[0, 0]);
         let err = decode(&bytes).unwrap_err();
         assert_eq!(
@@ -644,7 +670,14 @@ mod tests {
 
     #[test]
     fn unknown_variant_is_malformed() {
-        let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
+        let mut bytes = encode(
+            &InputRequest {
+                axis: "x".into(),
+                task: None,
+            }
+            .into(),
+        )
+        .unwrap();
         bytes[6..10].copy_from_slice(&99u32.to_le_bytes());
         let err = decode(&bytes).unwrap_err();
         assert!(
@@ -667,8 +700,16 @@ mod tests {
         bytes[at] = 2;
         assert!(matches!(decode(&bytes), Err(ProtoError::Malformed(m)) if m.contains("bool")));
 
-        let mut bytes = encode(&InputRequest { axis: "x".into() }.into()).unwrap();
-        *bytes.last_mut().unwrap() = 0xff;
+        let mut bytes = encode(
+            &InputRequest {
+                axis: "x".into(),
+                task: None,
+            }
+            .into(),
+        )
+        .unwrap();
+        let at = bytes.len() - 2; // the axis's last byte, before the task's None
+        bytes[at] = 0xff;
         assert!(matches!(decode(&bytes), Err(ProtoError::Malformed(m)) if m.contains("UTF-8")));
     }
 
@@ -690,7 +731,14 @@ mod tests {
     fn huge_length_prefixes_fail_without_allocating() {
         // InputRequest whose axis string claims u64::MAX and then 2^40 bytes.
         for len in [u64::MAX, 1 << 40, MAX_MESSAGE_BYTES as u64 + 1] {
-            let mut bytes = encode(&InputRequest { axis: "".into() }.into()).unwrap();
+            let mut bytes = encode(
+                &InputRequest {
+                    axis: "".into(),
+                    task: None,
+                }
+                .into(),
+            )
+            .unwrap();
             bytes[10..18].copy_from_slice(&len.to_le_bytes());
             assert!(
                 matches!(decode(&bytes), Err(ProtoError::Malformed(_))),
@@ -705,6 +753,7 @@ mod tests {
                 y: vec![1.0],
                 y_clean: None,
                 drive: None,
+                task: None,
             }
             .into(),
         )
@@ -721,6 +770,7 @@ mod tests {
             y: vec![0.0; MAX_MESSAGE_BYTES / 8],
             y_clean: None,
             drive: None,
+            task: None,
         });
         assert!(matches!(encode(&msg), Err(ProtoError::Oversize { .. })));
     }
@@ -739,6 +789,7 @@ mod tests {
                 message: "m".repeat(crate::MAX_DRIVE_MESSAGE_LEN),
                 ..drive()
             }),
+            task: Some("t".repeat(MAX_AXIS_ID_LEN)),
         };
         let signals = Signals {
             axis: id.clone(),

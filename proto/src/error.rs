@@ -25,6 +25,9 @@ pub enum ProtoError {
         message: &'static str,
         reason: String,
     },
+    /// A message the peer's protocol version does not have.
+    #[error("{message} does not exist in protocol {version}")]
+    NotInVersion { message: &'static str, version: u16 },
     /// The payload decoded, but to a different message than the caller needs.
     #[error("expected a {expected}, got a {got}")]
     Unexpected {
@@ -37,6 +40,9 @@ pub enum ProtoError {
     /// See [`validate_axis_id`](crate::limits::validate_axis_id).
     #[error("invalid axis id {id:?}: {reason}")]
     InvalidAxisId { id: String, reason: &'static str },
+    /// See [`validate_task_name`](crate::limits::validate_task_name).
+    #[error("invalid task name {name:?}: {reason}")]
+    InvalidTaskName { name: String, reason: &'static str },
     /// See [`validate_server_name`](crate::keys::validate_server_name).
     #[error("invalid server name {name:?}: {reason}")]
     InvalidServerName { name: String, reason: &'static str },
@@ -56,9 +62,12 @@ impl ProtoError {
             ProtoError::Version { .. } => ErrorCode::BadVersion,
             ProtoError::Oversize { .. } => ErrorCode::Oversize,
             ProtoError::Encode { .. } => ErrorCode::Internal,
-            ProtoError::Unexpected { .. } => ErrorCode::UnexpectedMessage,
+            ProtoError::Unexpected { .. } | ProtoError::NotInVersion { .. } => {
+                ErrorCode::UnexpectedMessage
+            }
             ProtoError::Remote(reply) => reply.code,
             ProtoError::InvalidAxisId { .. }
+            | ProtoError::InvalidTaskName { .. }
             | ProtoError::InvalidServerName { .. }
             | ProtoError::InvalidNamespace { .. } => ErrorCode::InvalidConfig,
         }

@@ -12,16 +12,18 @@ pub mod safety;
 #[doc(hidden)]
 pub mod samples;
 pub mod spec;
-pub mod v6;
+pub mod tasks;
+pub mod v7;
 
 pub use codec::{decode, decode_as, encode, HEADER_LEN, MAGIC, PROTOCOL_VERSION};
 pub use drive::{DriveReport, MAX_DRIVE_MESSAGE_LEN};
 pub use error::ProtoError;
 pub use keys::{validate_server_name, Keys, Ownership, OwnershipToken, DEFAULT_NAMESPACE};
 pub use limits::{
-    validate_axis_id, MAX_AXIS_ID_LEN, MAX_HISTORY_RECORDS, MAX_MESSAGE_BYTES, MAX_RUNS,
-    MAX_SAMPLES,
+    validate_axis_id, validate_task_name, MAX_AXIS_ID_LEN, MAX_HISTORY_RECORDS, MAX_MESSAGE_BYTES,
+    MAX_RUNS, MAX_SAMPLES, MAX_TASKS,
 };
 pub use messages::*;
 pub use safety::*;
 pub use spec::*;
+pub use tasks::*;

@@ -20,6 +20,9 @@ pub const MAX_HISTORY_RECORDS: usize = 10_000;
 /// refused, so a `Runs` reply always fits.
 pub const MAX_RUNS: usize = 10_000;
 
+/// The most tasks an axis holds (each keeps a learned input of N samples).
+pub const MAX_TASKS: usize = 64;
+
 /// Serde for a list of at most `MAX` items: the length prefix is checked before anything is
 /// allocated. A legal-size payload of small items could otherwise decode to many times its
 /// own size in memory (543,313 History records, found by fuzzing the decoder).
@@ -67,23 +70,43 @@ pub(crate) mod bounded {
 /// Checks that `id` can name an axis: 1..=[`MAX_AXIS_ID_LEN`] ASCII letters, digits, `-`
 /// or `_`. Anything else could break the key expressions the id is embedded in.
 pub fn validate_axis_id(id: &str) -> Result<(), ProtoError> {
-    let reason = if id.is_empty() {
-        "is empty"
+    name_problem(id).map_or(Ok(()), |reason| {
+        Err(ProtoError::InvalidAxisId {
+            id: shortened(id),
+            reason,
+        })
+    })
+}
+
+/// Checks that `name` can name a task of an axis: the rule of [`validate_axis_id`], so that a
+/// task name fits wherever an axis id does (keys, file names, CSV columns).
+pub fn validate_task_name(name: &str) -> Result<(), ProtoError> {
+    name_problem(name).map_or(Ok(()), |reason| {
+        Err(ProtoError::InvalidTaskName {
+            name: shortened(name),
+            reason,
+        })
+    })
+}
+
+fn name_problem(id: &str) -> Option<&'static str> {
+    if id.is_empty() {
+        Some("is empty")
     } else if id.len() > MAX_AXIS_ID_LEN {
-        "is longer than 64 bytes"
+        Some("is longer than 64 bytes")
     } else if !id
         .bytes()
         .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
     {
-        "may only contain ASCII letters, digits, '-' and '_'"
+        Some("may only contain ASCII letters, digits, '-' and '_'")
     } else {
-        return Ok(());
-    };
-    Err(ProtoError::InvalidAxisId {
-        // Enough to recognise the id without echoing a huge one into logs and replies.
-        id: id.chars().take(MAX_AXIS_ID_LEN + 8).collect(),
-        reason,
-    })
+        None
+    }
+}
+
+/// Enough to recognise a name without echoing a huge one into logs and replies.
+fn shortened(id: &str) -> String {
+    id.chars().take(MAX_AXIS_ID_LEN + 8).collect()
 }
 
 #[cfg(test)]

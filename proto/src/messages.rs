@@ -14,6 +14,9 @@ use crate::safety::{
     AxisEvent, Binding, ClampSummary, ClampTotals, Guard, Hold, Limits, TrialOutcome,
 };
 use crate::spec::{DetectorConfig, LawSpec, ReferenceSpec, StageBounds};
+#[cfg(doc)]
+use crate::tasks::TaskSummary;
+use crate::tasks::{AddTask, RemoveTask, TaskList, TaskStart};
 
 /// Measured output of one trial, sent by a plant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -27,12 +30,19 @@ pub struct TrialReport {
     pub y_clean: Option<Vec<f64>>,
     /// What the drive said about the trial, if it said anything.
     pub drive: Option<DriveReport>,
+    /// The task the trial ran ([`crate::tasks`]); `None`: the one the axis is on, as a plant
+    /// of protocol 7 or earlier says. A report for another task than the axis's current one
+    /// is refused: its input was not the one sent.
+    pub task: Option<String>,
 }
 
 /// Sent by a plant that (re)starts and needs the current input.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct InputRequest {
     pub axis: String,
+    /// The task the plant runs next; `None`: the one the axis is on. Another one switches
+    /// the axis to it (stored before the reply): the reply is that task's input.
+    pub task: Option<String>,
 }
 
 /// How a per-bin update changed the input.
@@ -112,6 +122,8 @@ pub enum ErrorCode {
     /// The axis's queue is full: the request was not taken, and nothing changed. Send it
     /// again after a pause (a plant backs off as after `storage`).
     Busy,
+    /// A task the axis does not have ([`crate::tasks`]).
+    UnknownTask,
 }
 
 impl ErrorCode {
@@ -141,6 +153,7 @@ impl ErrorCode {
             ErrorCode::OutOfService => "out-of-service",
             ErrorCode::NoModel => "no-model",
             ErrorCode::Busy => "busy",
+            ErrorCode::UnknownTask => "unknown-task",
         }
     }
 }
@@ -264,6 +277,9 @@ pub struct AxisStatus {
     /// last measured (once a minute); `None` where it could not be measured.
     pub store_bytes: Option<u64>,
     pub disk_free_bytes: Option<u64>,
+    /// The task the axis is on (the current input is its), and every task of the axis.
+    pub task: String,
+    pub tasks: TaskList,
 }
 
 /// Trials in a row whose every input the limits changed before an axis shows as limited.
@@ -286,6 +302,11 @@ pub struct TrialRecord {
     /// [`y_hash`] of the trial's y, so that a resend can be told from a different report of
     /// the same iteration; `None` for trials recorded before protocol 4.
     pub y_hash: Option<u64>,
+    /// The id of the trial's task ([`TaskSummary::id`]; 0 for trials recorded before
+    /// protocol 8, when every axis had one task).
+    pub task: u32,
+    /// Set on the first trial after a switch to the task: how its input was made.
+    pub task_start: Option<TaskStart>,
 }
 
 /// [`TrialRecord::y_hash`] of a measured output: FNV-1a (64-bit) over the little-endian
@@ -336,6 +357,8 @@ pub struct History {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ExportRequest {
     pub axis: String,
+    /// The task whose learned input to send; `None`: the one the axis is on.
+    pub task: Option<String>,
 }
 
 /// Start an axis again from iteration 1, keeping its trials so far as an archived run; the
@@ -615,6 +638,10 @@ messages! {
     FrfRequest(FrfRequest),
     /// Server → client, reply to [`FrfRequest`].
     FrequencyResponse(FrequencyResponse),
+    /// Client → server on the admin key; the reply is an [`AxisStatus`].
+    AddTask(AddTask),
+    /// Client → server on the admin key; the reply is an [`AxisStatus`].
+    RemoveTask(RemoveTask),
 }
 
 impl Message {
@@ -741,6 +768,7 @@ pub(crate) mod tests {
             OutOfService,
             NoModel,
             Busy,
+            UnknownTask,
         ]
     }
 }

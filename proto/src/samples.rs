@@ -10,6 +10,7 @@ use crate::spec::{
     DetectorConfig, FrfSpec, GainSpec, InversionSpec, LawSpec, LiftedSpec, ReferenceSpec, Schedule,
     StageBounds, SweepEnd,
 };
+use crate::tasks::{AddTask, RemoveTask, TaskList, TaskStart, TaskSummary};
 
 pub(crate) fn gain() -> GainSummary {
     GainSummary {
@@ -38,6 +39,16 @@ pub(crate) fn record(iteration: u64) -> TrialRecord {
         },
         drive_status: iteration.is_multiple_of(3).then_some(0x8001),
         y_hash: (iteration != 1).then_some(0x0123_4567_89ab_cdef ^ iteration),
+        task: (iteration % 3) as u32,
+        task_start: match iteration % 4 {
+            0 => None,
+            1 => Some(TaskStart::Resumed),
+            2 => Some(TaskStart::Warm {
+                modelled_bins: 90,
+                excited_bins: 101,
+            }),
+            _ => Some(TaskStart::Fresh),
+        },
     }
 }
 
@@ -145,6 +156,7 @@ pub fn messages() -> Vec<Message> {
             y: vec![0.5, -1.0, 2.25],
             y_clean: Some(vec![0.5, -1.0, 2.0]),
             drive: None,
+            task: None,
         }
         .into(),
         TrialReport {
@@ -153,9 +165,19 @@ pub fn messages() -> Vec<Message> {
             y: vec![0.5, -1.0],
             y_clean: None,
             drive: Some(drive()),
+            task: Some("pick".into()),
         }
         .into(),
-        InputRequest { axis: "x".into() }.into(),
+        InputRequest {
+            axis: "x".into(),
+            task: None,
+        }
+        .into(),
+        InputRequest {
+            axis: "x".into(),
+            task: Some("place".into()),
+        }
+        .into(),
         NextInput {
             axis: "x".into(),
             iteration: 4,
@@ -237,6 +259,23 @@ pub fn messages() -> Vec<Message> {
             input_units: Some("V".into()),
             store_bytes: Some(114_200_000),
             disk_free_bytes: None,
+            task: "pick".into(),
+            tasks: TaskList(vec![
+                TaskSummary {
+                    id: 0,
+                    name: "default".into(),
+                    trials: 3,
+                    last_e_rms: Some(0.3),
+                    best_e_rms: Some(0.2),
+                },
+                TaskSummary {
+                    id: 2,
+                    name: "pick".into(),
+                    trials: 0,
+                    last_e_rms: None,
+                    best_e_rms: None,
+                },
+            ]),
         }
         .into(),
         HistoryRequest {
@@ -251,7 +290,11 @@ pub fn messages() -> Vec<Message> {
             records: vec![record(1), record(2)],
         }
         .into(),
-        ExportRequest { axis: "x".into() }.into(),
+        ExportRequest {
+            axis: "x".into(),
+            task: Some("pick".into()),
+        }
+        .into(),
         config(
             inversion("ag-mfiic", Schedule::Harmonic),
             ReferenceSpec::paper_chirp(100.0),
@@ -433,6 +476,17 @@ pub fn messages() -> Vec<Message> {
             ],
         }
         .into(),
+        AddTask {
+            axis: "x".into(),
+            name: "place".into(),
+            reference: ReferenceSpec::paper_chirp(100.0),
+        }
+        .into(),
+        RemoveTask {
+            axis: "x".into(),
+            name: "place".into(),
+        }
+        .into(),
     ]
 }
 
@@ -451,11 +505,11 @@ pub fn json() -> String {
 }
 
 /// The previous release's samples as it encoded them (tests/fixtures/README.md says where they
-/// come from): each message's name and its protocol-6 payload.
+/// come from): each message's name and its protocol-7 payload.
 pub fn previous_release() -> Vec<(String, Vec<u8>)> {
-    let text = include_str!("../tests/fixtures/v6-samples.json");
+    let text = include_str!("../tests/fixtures/v7-samples.json");
     let items: Vec<serde_json::Value> =
-        serde_json::from_str(text).expect("the protocol-6 samples are JSON");
+        serde_json::from_str(text).expect("the protocol-7 samples are JSON");
     items
         .iter()
         .map(|item| {

@@ -34,40 +34,85 @@ fn every_payload_of_the_previous_release_reads_and_writes_back_byte_for_byte() {
         // The strict decoder, which plants and clients use, still says which version it is.
         assert!(matches!(
             codec::decode(&sample.bytes),
-            Err(ProtoError::Version { theirs: 6, .. })
+            Err(ProtoError::Version { theirs: 7, .. })
         ));
     }
 }
 
+/// What protocol 8 added to the messages protocol 7 has.
+const CHANGED: [&str; 6] = [
+    "TrialReport",
+    "InputRequest",
+    "ExportRequest",
+    "AxisStatus",
+    "History",
+    "Progress",
+];
+
 #[test]
-fn every_message_of_this_version_goes_to_the_previous_one_as_it_is_but_busy() {
+fn every_message_of_this_version_goes_to_the_previous_one_without_its_tasks() {
     for msg in ilc_proto::samples::messages() {
+        let name = msg.name();
+        if matches!(msg, Message::AddTask(_) | Message::RemoveTask(_)) {
+            assert!(
+                matches!(
+                    codec::encode_as(msg, Version::Previous),
+                    Err(ProtoError::NotInVersion { version: 7, .. })
+                ),
+                "{name}"
+            );
+            continue;
+        }
         let bytes = codec::encode_as(msg.clone(), Version::Previous).unwrap();
         let (back, version) = codec::decode_any(&bytes).unwrap();
         assert_eq!(version, Version::Previous);
-        // Protocol 7 changed no layout: the body is this version's, byte for byte.
-        assert_eq!(
-            bytes[6..],
-            codec::encode(&msg).unwrap()[6..],
-            "{}",
-            msg.name()
-        );
-        assert_eq!(back, msg);
+        if CHANGED.contains(&name) {
+            // What is left of it reads back as the same protocol-7 message.
+            assert_eq!(
+                codec::encode_as(back, Version::Previous).unwrap(),
+                bytes,
+                "{name}"
+            );
+        } else {
+            assert_eq!(bytes[6..], codec::encode(&msg).unwrap()[6..], "{name}");
+            assert_eq!(back, msg);
+        }
     }
 }
 
 #[test]
-fn a_busy_refusal_reaches_the_previous_version_as_storage_with_its_message() {
+fn a_protocol_7_report_and_request_are_for_the_axis_s_current_task() {
+    for msg in ilc_proto::samples::messages() {
+        let bytes = codec::encode_as(msg.clone(), Version::Previous);
+        match codec::decode_any(&bytes.unwrap_or_default()) {
+            Ok((Message::TrialReport(r), _)) => assert_eq!(r.task, None),
+            Ok((Message::InputRequest(r), _)) => assert_eq!(r.task, None),
+            Ok((Message::History(h), _)) => {
+                assert!(h
+                    .records
+                    .iter()
+                    .all(|r| r.task == 0 && r.task_start.is_none()))
+            }
+            Ok((Message::AxisStatus(s), _)) => {
+                assert_eq!(s.task, ilc_proto::DEFAULT_TASK);
+                assert!(s.tasks.0.is_empty());
+            }
+            _ => {}
+        }
+    }
+}
+
+#[test]
+fn an_unknown_task_reaches_the_previous_version_as_invalid_config_with_its_message() {
     let reply = ilc_proto::ErrorReply {
-        code: ilc_proto::ErrorCode::Busy,
-        message: "axis \"x\": busy: 64 requests queued; send again later".into(),
+        code: ilc_proto::ErrorCode::UnknownTask,
+        message: "axis \"x\" has no task \"b\"".into(),
     };
     let bytes = codec::encode_as(reply.clone().into(), Version::Previous).unwrap();
     let Ok((Message::ErrorReply(old), Version::Previous)) = codec::decode_any(&bytes) else {
         panic!("not an ErrorReply");
     };
-    // Its plants resend after a pause on `storage`, as this version's do on `busy`.
-    assert_eq!(old.code, ilc_proto::ErrorCode::Storage);
+    assert_eq!(old.code, ilc_proto::ErrorCode::InvalidConfig);
     assert_eq!(old.message, reply.message);
 }
 
@@ -80,24 +125,25 @@ fn an_error_code_the_previous_version_lacks_is_refused_from_it() {
         })
     };
     // The code's index (after the 6-byte header and the 4-byte message tag).
-    let new_code = codec::encode(&reply(ilc_proto::ErrorCode::Busy)).unwrap()[10..14].to_vec();
+    let new_code =
+        codec::encode(&reply(ilc_proto::ErrorCode::UnknownTask)).unwrap()[10..14].to_vec();
     let mut bytes =
         codec::encode_as(reply(ilc_proto::ErrorCode::Internal), Version::Previous).unwrap();
     bytes[10..14].copy_from_slice(&new_code);
     match codec::decode_any(&bytes) {
-        Err(ProtoError::Malformed(m)) => assert!(m.contains("busy"), "{m}"),
+        Err(ProtoError::Malformed(m)) => assert!(m.contains("unknown-task"), "{m}"),
         other => panic!("{other:?}"),
     }
 }
 
 #[test]
 fn versions_other_than_these_two_are_refused_naming_both() {
-    for theirs in [5u16, 8, 0xffff] {
+    for theirs in [6u16, 9, 0xffff] {
         let mut bytes =
             codec::encode(&Message::from(ilc_proto::StatusRequest { axis: None })).unwrap();
         bytes[4..6].copy_from_slice(&theirs.to_le_bytes());
         match codec::decode_any(&bytes) {
-            Err(ProtoError::Version { ours: 7, theirs: t }) => assert_eq!(t, theirs),
+            Err(ProtoError::Version { ours: 8, theirs: t }) => assert_eq!(t, theirs),
             other => panic!("version {theirs}: {other:?}"),
         }
     }
