@@ -60,6 +60,8 @@ fuzz_target!(|data: &[u8]| {
         CreateAxisWithInput,
         FrfRequest,
         FrequencyResponse,
+        AddTask,
+        RemoveTask,
     );
     match codec::decode_any(data) {
         // Compared as bytes: a message holding NaN is not equal to itself.

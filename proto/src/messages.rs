@@ -444,11 +444,14 @@ pub struct Signals {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ConfigRequest {
     pub axis: String,
+    /// The task whose reference the definition is to hold; `None`: the axis's first task's
+    /// (the one it was created with).
+    pub task: Option<String>,
 }
 
-/// Reply to [`ConfigRequest`]: what the axis tracks (its reference, sample period) and its law,
-/// as created, with its limits and guard as they are now (a [`SetLimits`] or the server's file
-/// may have changed them since).
+/// Reply to [`ConfigRequest`]: what the axis tracks (its reference, sample period, or the asked
+/// task's reference) and its law, as created, with its limits and guard as they are now (a
+/// [`SetLimits`] or the server's file may have changed them since).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AxisDefinition {
     pub config: AxisConfig,

@@ -420,7 +420,11 @@ pub fn messages() -> Vec<Message> {
             drive: Some(drive()),
         }
         .into(),
-        ConfigRequest { axis: "x".into() }.into(),
+        ConfigRequest {
+            axis: "x".into(),
+            task: Some("place".into()),
+        }
+        .into(),
         AxisDefinition {
             config: config(lifted("ag-lifted"), ReferenceSpec::paper_chirp(100.0)),
         }

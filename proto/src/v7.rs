@@ -5,7 +5,7 @@
 //! protocol, and then protocol 8 is frozen beside this one and this module goes.
 //!
 //! What protocol 8 changed: tasks ([`crate::tasks`]). [`TrialReport`] and [`InputRequest`]
-//! gained `task`, as did [`ExportRequest`], [`TrialRecord`] `task` and `task_start` (so [`Progress`] and [`History`]
+//! gained `task`, as did [`ExportRequest`] and [`ConfigRequest`], [`TrialRecord`] `task` and `task_start` (so [`Progress`] and [`History`]
 //! changed with it), [`AxisStatus`] `task` and `tasks`; the messages `AddTask` and
 //! `RemoveTask` and the error code `unknown-task` are new.
 
@@ -40,6 +40,12 @@ pub struct InputRequest {
 /// [`current::ExportRequest`] without a task.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ExportRequest {
+    pub axis: String,
+}
+
+/// [`current::ConfigRequest`] without a task.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ConfigRequest {
     pub axis: String,
 }
 
@@ -292,7 +298,10 @@ impl TryFrom<Message> for current::Message {
             Message::EventNotice(m) => M::EventNotice(m),
             Message::SignalsRequest(m) => M::SignalsRequest(m),
             Message::Signals(m) => M::Signals(m),
-            Message::ConfigRequest(m) => M::ConfigRequest(m),
+            Message::ConfigRequest(m) => M::ConfigRequest(current::ConfigRequest {
+                axis: m.axis,
+                task: None,
+            }),
             Message::AxisDefinition(m) => M::AxisDefinition(m),
             Message::SetLimits(m) => M::SetLimits(m),
             Message::RemoveAxis(m) => M::RemoveAxis(m),
@@ -352,7 +361,7 @@ impl TryFrom<current::Message> for Message {
             M::EventNotice(m) => Message::EventNotice(m),
             M::SignalsRequest(m) => Message::SignalsRequest(m),
             M::Signals(m) => Message::Signals(m),
-            M::ConfigRequest(m) => Message::ConfigRequest(m),
+            M::ConfigRequest(m) => Message::ConfigRequest(ConfigRequest { axis: m.axis }),
             M::AxisDefinition(m) => Message::AxisDefinition(m),
             M::SetLimits(m) => Message::SetLimits(m),
             M::RemoveAxis(m) => Message::RemoveAxis(m),

@@ -40,10 +40,11 @@ fn every_payload_of_the_previous_release_reads_and_writes_back_byte_for_byte() {
 }
 
 /// What protocol 8 added to the messages protocol 7 has.
-const CHANGED: [&str; 6] = [
+const CHANGED: [&str; 7] = [
     "TrialReport",
     "InputRequest",
     "ExportRequest",
+    "ConfigRequest",
     "AxisStatus",
     "History",
     "Progress",
