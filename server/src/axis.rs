@@ -31,11 +31,15 @@ use ilc_core::{reference, rms_error};
 use ilc_proto::{
     y_hash, AxisConfig, AxisEvent, AxisStatus, Binding, ClampSummary, ClampTotals, DriveReport,
     ErrorCode, FrequencyResponse, Guard, Hold, HoldReason, LawSpec, Limits, NextInput, StageMeans,
-    TrialOutcome, TrialRecord, TrialReport, LIMITED_AFTER, MAX_DRIVE_MESSAGE_LEN, MAX_SAMPLES,
+    TrialOutcome, TrialRecord, TrialReport, DEFAULT_TASK, LIMITED_AFTER, MAX_DRIVE_MESSAGE_LEN,
+    MAX_SAMPLES,
 };
 use serde::{Deserialize, Serialize};
 
+use crate::tasks::TaskBook;
 use crate::Error;
+
+mod task_switch;
 
 /// Running figures of merit, kept so status needs no history scan.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -86,6 +90,7 @@ pub struct AxisRecord {
     /// The input for trial `current.iteration`.
     pub current: NextInput,
     pub stats: Stats,
+    pub tasks: TaskBook,
 }
 
 /// [`AxisRecord`] borrowed from a live axis, for encoding without a copy.
@@ -94,6 +99,7 @@ struct AxisRecordRef<'a> {
     config: &'a AxisConfig,
     current: &'a NextInput,
     stats: &'a Stats,
+    tasks: &'a TaskBook,
 }
 
 /// An axis as the store keeps it: its encoded [`AxisRecord`] and its law's encoded state.
@@ -104,6 +110,8 @@ pub struct StoredAxis {
 }
 
 /// What a trial report did.
+// Returned once per trial and never kept: boxing the record would allocate on every trial.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outcome {
     /// A resend of a trial already recorded (the same y): answer with the current input;
@@ -131,6 +139,7 @@ pub struct Axis {
     envelope: Envelope,
     current: NextInput,
     stats: Stats,
+    tasks: TaskBook,
     /// The buffer u_{i+1} is written into; u_i stays in `current` until the step is done.
     spare: Vec<f64>,
     /// The law's proposals the projection changed in a row, and (from LIMITED_AFTER on) what
@@ -155,7 +164,7 @@ impl Axis {
     /// [`Axis::create`] in run `run`: an axis created again under the id of a removed one
     /// starts in the run after the removed one's, whose trials stay in the store.
     pub fn create_in_run(config: AxisConfig, run: u64) -> Result<Axis, Error> {
-        Axis::create_starting(config, run, None)
+        Axis::create_starting(config, run, None, TaskBook::single(DEFAULT_TASK))
     }
 
     /// [`Axis::create_in_run`] with `initial_input` for trial 1 in place of u₁ = r: N finite
@@ -166,18 +175,29 @@ impl Axis {
         run: u64,
         initial_input: Vec<f64>,
     ) -> Result<Axis, Error> {
-        Axis::create_starting(config, run, Some(initial_input))
+        Axis::create_starting(
+            config,
+            run,
+            Some(initial_input),
+            TaskBook::single(DEFAULT_TASK),
+        )
     }
 
-    /// A fresh axis in run `run` whose first input is `first` (the reference when `None`)
-    /// projected onto the limits.
+    /// A fresh axis in run `run` on the current task of `tasks`, whose first input is `first`
+    /// (that task's reference when `None`) projected onto the limits.
     fn create_starting(
         config: AxisConfig,
         run: u64,
         first: Option<Vec<f64>>,
+        tasks: TaskBook,
     ) -> Result<Axis, Error> {
         ilc_proto::validate_axis_id(&config.id)?;
-        let reference = reference::samples(&config.reference)?;
+        let spec = tasks
+            .current()
+            .reference
+            .as_ref()
+            .unwrap_or(&config.reference);
+        let reference = reference::samples(spec)?;
         if reference.len() > MAX_SAMPLES {
             return Err(Error::InvalidAxis(format!(
                 "axis {:?}: {} samples per trial is more than the limit of {MAX_SAMPLES}",
@@ -224,6 +244,7 @@ impl Axis {
                 held: None,
             },
             stats,
+            tasks,
             config,
             law,
             envelope,
@@ -267,7 +288,7 @@ impl Axis {
             axis: id.clone(),
             source,
         };
-        let mut axis = Axis::create_in_run(record.config, record.stats.run)?;
+        let mut axis = Axis::create_starting(record.config, record.stats.run, None, record.tasks)?;
         law::check_len(
             "stored input",
             &record.current.u,
@@ -317,6 +338,7 @@ impl Axis {
             config: &self.config,
             current: &self.current,
             stats: &self.stats,
+            tasks: &self.tasks,
         })?;
         Ok(StoredAxis {
             record,
@@ -380,6 +402,8 @@ impl Axis {
             outcome: TrialOutcome::Held,
             drive_status: report.drive.as_ref().map(|d| d.status),
             y_hash: Some(y_hash(&report.y)),
+            task: self.tasks.current,
+            task_start: self.tasks.start,
         };
         if report.drive.as_ref().is_some_and(|d| d.failed) {
             self.failed_step(&mut record);
@@ -656,7 +680,12 @@ impl Axis {
                 max: ilc_proto::MAX_RUNS,
             });
         }
-        let mut fresh = Axis::create_in_run(self.config.clone(), self.stats.run + 1)?;
+        let mut fresh = Axis::create_starting(
+            self.config.clone(),
+            self.stats.run + 1,
+            None,
+            self.tasks.for_new_run(),
+        )?;
         fresh.start_from(&self.current.u);
         Ok(fresh)
     }
@@ -776,6 +805,8 @@ impl Axis {
             // The axis does not know its store's disk either.
             store_bytes: None,
             disk_free_bytes: None,
+            task: self.tasks.current().name.clone(),
+            tasks: self.tasks.summary(),
         }
     }
 
@@ -794,6 +825,16 @@ impl Axis {
         }
         if report.iteration == 0 {
             return Err(ilc_core::Error::BadIteration(0).into());
+        }
+        if let Some(name) = &report.task {
+            let task = self.task_named(name)?;
+            if task.id != self.tasks.current {
+                return Err(Error::NotCurrentTask {
+                    axis: self.id().to_string(),
+                    task: name.clone(),
+                    current: self.tasks.current().name.clone(),
+                });
+            }
         }
         let current = self.current.iteration;
         if report.iteration > current {
@@ -815,6 +856,8 @@ impl Axis {
     }
 
     fn account(&mut self, record: &TrialRecord) {
+        self.tasks.account(record.e_rms, record.outcome);
+        self.tasks.start = None;
         let stats = &mut self.stats;
         let i = record.iteration;
         stats.trials_done = i;
@@ -987,6 +1030,7 @@ pub(crate) mod tests {
             y_clean: Some(y.clone()),
             drive: None,
             y,
+            task: None,
         }
     }
 
@@ -1522,6 +1566,7 @@ pub(crate) mod tests {
             y_clean: None,
             drive: None,
             y,
+            task: None,
         }
     }
 
@@ -1855,6 +1900,7 @@ pub(crate) mod tests {
             y: a.law.reference().iter().map(|v| 1e-7 * v).collect(),
             y_clean: None,
             drive: None,
+            task: None,
         };
         let mut unguarded = limited(
             limits,

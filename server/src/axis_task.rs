@@ -14,7 +14,7 @@ use ilc_proto::codec::{self, encode_next_input_as, encode_value, Version};
 use ilc_proto::TrialReport;
 use ilc_proto::{
     AxisConfig, AxisEvent, AxisStatus, ErrorReply, EventNotice, FrequencyResponse, Guard, Keys,
-    Limits, Message, NextInput, Progress, RunSummary, TrialRecord,
+    Limits, Message, NextInput, Progress, ReferenceSpec, RunSummary, TrialRecord,
 };
 use tokio::sync::{mpsc, oneshot};
 
@@ -38,17 +38,28 @@ enum Command {
     /// A trial report on the trial key, answered with the next input in the version it came
     /// in.
     Trial(TrialReport, Query, Version),
-    /// An input request on the trial key, answered with the current input.
-    Input(Query, Version),
-    Current(oneshot::Sender<NextInput>),
+    /// An input request on the trial key, for the current task or the one it names (a switch,
+    /// stored before it is answered), answered with that task's input.
+    Input(Option<String>, Query, Version),
     Status(oneshot::Sender<AxisStatus>),
-    Config(oneshot::Sender<AxisConfig>),
+    /// The configuration, with the reference of the task named, if one is.
+    Config(Option<String>, oneshot::Sender<Result<AxisConfig, Error>>),
     PlantEstimate(oneshot::Sender<Result<FrequencyResponse, Error>>),
     Reset(oneshot::Sender<Result<AxisStatus, Error>>),
     Hold(oneshot::Sender<Result<AxisStatus, Error>>),
     Resume(oneshot::Sender<Result<AxisStatus, Error>>),
     Run(oneshot::Sender<RunSummary>),
     SetLimits(Limits, Guard, oneshot::Sender<Result<AxisStatus, Error>>),
+    AddTask(
+        String,
+        ReferenceSpec,
+        oneshot::Sender<Result<AxisStatus, Error>>,
+    ),
+    RemoveTask(String, oneshot::Sender<Result<AxisStatus, Error>>),
+    /// The learned input of a task (the current one when `None`).
+    TaskInput(Option<String>, oneshot::Sender<Result<NextInput, Error>>),
+    /// The reference of the task whose id is given; `None` once it was removed.
+    TaskReference(u32, oneshot::Sender<Option<ReferenceSpec>>),
     /// Archive the run in progress and delete the axis from the store; the task then ends.
     Remove(oneshot::Sender<Result<(), Error>>),
 }
@@ -111,9 +122,15 @@ impl AxisHandle {
         self.queue(Command::Trial(report, query, version), rt);
     }
 
-    /// [`AxisHandle::queue_trial`] for an input request.
-    pub fn queue_input(&self, query: Query, version: Version, rt: &tokio::runtime::Handle) {
-        self.queue(Command::Input(query, version), rt);
+    /// [`AxisHandle::queue_trial`] for an input request, of `task` when it names one.
+    pub fn queue_input(
+        &self,
+        task: Option<String>,
+        query: Query,
+        version: Version,
+        rt: &tokio::runtime::Handle,
+    ) {
+        self.queue(Command::Input(task, query, version), rt);
     }
 
     fn queue(&self, command: Command, rt: &tokio::runtime::Handle) {
@@ -138,18 +155,18 @@ impl AxisHandle {
         self.tx.max_capacity() - self.tx.capacity()
     }
 
-    /// The input for the next trial.
-    pub async fn current(&self) -> Result<NextInput, Error> {
-        self.ask(Command::Current).await
-    }
-
     pub async fn status(&self) -> Result<AxisStatus, Error> {
         self.ask(Command::Status).await
     }
 
     /// The configuration the axis was created with.
     pub async fn config(&self) -> Result<AxisConfig, Error> {
-        self.ask(Command::Config).await
+        self.definition(None).await
+    }
+
+    /// [`AxisHandle::config`] with the reference of `task` when it names one.
+    pub async fn definition(&self, task: Option<String>) -> Result<AxisConfig, Error> {
+        self.ask(|reply| Command::Config(task, reply)).await?
     }
 
     /// The plant's frequency response as the axis's law estimates it.
@@ -184,6 +201,31 @@ impl AxisHandle {
             .await?
     }
 
+    /// Adds a task, stored before it answers.
+    pub async fn add_task(
+        &self,
+        name: String,
+        reference: ReferenceSpec,
+    ) -> Result<AxisStatus, Error> {
+        self.ask(|reply| Command::AddTask(name, reference, reply))
+            .await?
+    }
+
+    /// Removes a task other than the current one, stored before it answers.
+    pub async fn remove_task(&self, name: String) -> Result<AxisStatus, Error> {
+        self.ask(|reply| Command::RemoveTask(name, reply)).await?
+    }
+
+    /// The input a task learned last (the current input for the task the axis is on).
+    pub async fn task_input(&self, task: Option<String>) -> Result<NextInput, Error> {
+        self.ask(|reply| Command::TaskInput(task, reply)).await?
+    }
+
+    /// The reference of task `id`, `None` for a task removed since.
+    pub async fn task_reference(&self, id: u32) -> Result<Option<ReferenceSpec>, Error> {
+        self.ask(|reply| Command::TaskReference(id, reply)).await
+    }
+
     /// Archives the run in progress and deletes the axis from the store; the task ends once
     /// that is stored, refusing whatever was queued behind it as `unknown-axis`.
     pub async fn remove(&self) -> Result<(), Error> {
@@ -206,7 +248,7 @@ impl AxisHandle {
 /// Answers a trial-key query with `error`, from `rt`'s blocking threads; any other command's
 /// reply channel is dropped, which its asker reads as the task gone.
 fn refuse(command: Command, error: &Error, rt: &tokio::runtime::Handle) {
-    if let Command::Trial(_, query, version) | Command::Input(query, version) = command {
+    if let Command::Trial(_, query, version) | Command::Input(_, query, version) = command {
         crate::replies::answer(rt, query, error_bytes(error, version));
     }
 }
@@ -242,18 +284,22 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
                     publish(axis.id(), notice(&axis, event), &shared).await;
                 }
             }
-            Command::Input(query, version) => {
+            Command::Input(task, query, version) => {
                 shared.presence.report(axis.id(), unix_ms());
-                reply(query, input_bytes(axis.current(), version));
-            }
-            Command::Current(reply) => {
-                let _ = reply.send(axis.current().clone());
+                let switched = match task {
+                    Some(name) => switch_task(&mut axis, &name, &shared).await,
+                    None => Ok(()),
+                };
+                match switched {
+                    Ok(()) => reply(query, input_bytes(axis.current(), version)),
+                    Err(e) => reply(query, error_bytes(&e, version)),
+                }
             }
             Command::Status(reply) => {
                 let _ = reply.send(status(&axis, &shared));
             }
-            Command::Config(reply) => {
-                let _ = reply.send(axis.config().clone());
+            Command::Config(task, reply) => {
+                let _ = reply.send(axis.definition(task.as_deref()));
             }
             Command::PlantEstimate(reply) => {
                 // O(L³) for a lifted law of L taps (about 0.1 s at L = 1024): off the worker's
@@ -279,6 +325,32 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
             Command::SetLimits(limits, guard, reply) => {
                 let result = set_limits(&mut axis, limits, guard, &shared).await;
                 let _ = reply.send(result);
+            }
+            Command::AddTask(name, reference, reply) => {
+                let change = |axis: &mut Axis| axis.add_task(&name, reference);
+                let result = commit_change(&mut axis, &shared, change).await;
+                if result.is_ok() {
+                    tracing::info!(axis = axis.id(), task = name, "task added");
+                }
+                let _ = reply.send(result.map(|()| status(&axis, &shared)));
+            }
+            Command::RemoveTask(name, reply) => {
+                let change = |axis: &mut Axis| axis.remove_task(&name);
+                let result = commit_change(&mut axis, &shared, change).await;
+                if result.is_ok() {
+                    tracing::info!(axis = axis.id(), task = name, "task removed");
+                }
+                let _ = reply.send(result.map(|()| status(&axis, &shared)));
+            }
+            Command::TaskInput(task, reply) => {
+                let input = match task {
+                    Some(name) => axis.task_input(&name),
+                    None => Ok(axis.current().clone()),
+                };
+                let _ = reply.send(input);
+            }
+            Command::TaskReference(id, reply) => {
+                let _ = reply.send(axis.task_reference(id));
             }
             Command::Remove(reply) => {
                 let result = remove(&mut axis, &shared).await;
@@ -656,6 +728,42 @@ async fn remove(axis: &mut Axis, shared: &Shared) -> Result<(), Error> {
         axis.run()
     );
     Ok(())
+}
+
+/// Switches the axis to task `name` unless it is on it, stored before the plant is answered;
+/// undone if the switch or storing fails.
+async fn switch_task(axis: &mut Axis, name: &str, shared: &Shared) -> Result<(), Error> {
+    if axis.task_to_switch_to(name)?.is_none() {
+        return Ok(());
+    }
+    let from = axis.task().to_string();
+    commit_change(axis, shared, |axis| axis.switch_task(name).map(drop)).await?;
+    tracing::info!(axis = axis.id(), from, to = name, "task switched");
+    Ok(())
+}
+
+/// Makes `change` to the axis and stores it; the axis goes back to the stored state if either
+/// fails (a refused change has changed nothing, and reads the store back all the same).
+async fn commit_change<T>(
+    axis: &mut Axis,
+    shared: &Shared,
+    change: impl FnOnce(&mut Axis) -> Result<T, Error>,
+) -> Result<T, Error> {
+    let done = change(axis).and_then(|value| {
+        let write = Write::Axis {
+            id: axis.id().to_string(),
+            stored: axis.stored()?,
+        };
+        Ok((value, write))
+    });
+    let result = match done {
+        Ok((value, write)) => shared.committer.commit(vec![write]).await.map(|()| value),
+        Err(e) => Err(e),
+    };
+    if result.is_err() {
+        back_to_stored(axis, shared).await;
+    }
+    result
 }
 
 /// Holds or resumes the axis; the change is stored before it is answered or published, and

@@ -24,19 +24,30 @@
 //! reference = { kind = "chirp", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000, sample_period = 0.001 }
 //! max_trials = 1000
 //! retention = { signals_last = 5000 }       # the server's own: what of [retention] it changes
+//!
+//! [[axis]]                          # an axis of several tasks (crate::tasks): each names its
+//! id = "y"                          # reference; the first is the axis's, the rest share its
+//! [[axis.task]]                     # N and T. Without any, the axis has one task, "default".
+//! name = "pick"
+//! reference = { kind = "chirp", amplitude = 1.0, f0 = 0.0, f1 = 100.0, n = 2000 }
+//! [[axis.task]]
+//! name = "place"
+//! reference = { csv = "place.csv", sample_period = 0.001 }
 //! ```
 //!
 //! `server/ilc-server.example.toml` documents every field.
 
+use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use ilc_core::axis::AxisParams;
+use ilc_core::axis::{AxisParams, ReferenceParams};
 use ilc_link::{Exposure, LinkConfig, Mode};
-use ilc_proto::{AxisConfig, DEFAULT_NAMESPACE};
+use ilc_proto::{AxisConfig, ReferenceSpec, DEFAULT_NAMESPACE};
 use serde::Deserialize;
 
+use crate::axis::Axis;
 use crate::committer::Durability;
 use crate::error::chain;
 use crate::store::retention::{Overrides, Retention, Rules};
@@ -82,6 +93,59 @@ pub struct ServerConfig {
     pub retention: Rules,
     /// Where the Prometheus endpoint listens ([`crate::metrics`]); off without it.
     pub metrics_listen: Option<SocketAddr>,
+    /// The tasks of each axis whose table lists `[[axis.task]]`, by axis id.
+    pub tasks: BTreeMap<String, FileTasks>,
+}
+
+/// An axis's `[[axis.task]]` tables: the first task's name (its reference is the axis's), and
+/// the others.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FileTasks {
+    pub first: String,
+    pub more: Vec<(String, ReferenceSpec)>,
+}
+
+/// A configured axis, new in run `run`, with the tasks its file lists.
+pub fn new_axis(config: AxisConfig, tasks: Option<&FileTasks>, run: u64) -> Result<Axis, Error> {
+    let mut axis = Axis::create_in_run(config, run)?;
+    if let Some(tasks) = tasks {
+        axis.name_first_task(&tasks.first)?;
+        tasks.add_missing(&mut axis)?;
+    }
+    Ok(axis)
+}
+
+impl ServerConfig {
+    /// The configured axes, each with its tasks.
+    pub fn configured(&self) -> Vec<(AxisConfig, Option<FileTasks>)> {
+        self.axes
+            .iter()
+            .map(|c| (c.clone(), self.tasks.get(&c.id).cloned()))
+            .collect()
+    }
+}
+
+impl FileTasks {
+    /// Adds to a stored axis the tasks of the file it lacks, by name; returns how many.
+    pub fn add_missing(&self, axis: &mut Axis) -> Result<usize, Error> {
+        let mut added = 0;
+        for (name, reference) in &self.more {
+            if axis.has_task(name) {
+                continue;
+            }
+            axis.add_task(name, reference.clone())?;
+            added += 1;
+        }
+        Ok(added)
+    }
+}
+
+/// One `[[axis.task]]` table as written.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TaskTable {
+    name: String,
+    reference: ReferenceParams,
 }
 
 /// [`ServerConfig::max_axes`] unless the file says otherwise: each learned axis holds about
@@ -140,6 +204,7 @@ struct ZenohSection {
 struct AxisSection {
     params: AxisParams,
     retention: Option<Overrides>,
+    tasks: Vec<(String, ReferenceParams)>,
 }
 
 impl AxisSection {
@@ -151,10 +216,37 @@ impl AxisSection {
             .map(toml::Value::try_into)
             .transpose()
             .map_err(|e| format!("retention: {}", message(e)))?;
-        let params: AxisParams = toml::Value::Table(table).try_into().map_err(message)?;
+        let tasks: Vec<TaskTable> = table
+            .remove("task")
+            .map(toml::Value::try_into)
+            .transpose()
+            .map_err(|e| format!("task: {}", message(e)))?
+            .unwrap_or_default();
+        let mut params: AxisParams = toml::Value::Table(table).try_into().map_err(message)?;
+        let mut tasks: Vec<(String, ReferenceParams)> =
+            tasks.into_iter().map(|t| (t.name, t.reference)).collect();
+        if let Some((name, first)) = tasks.first_mut() {
+            if params.reference != ReferenceParams::default() {
+                return Err(format!(
+                    "the axis has a reference and [[axis.task]] tables: give its first task's \
+                     reference ({name:?}) in the task's table alone"
+                ));
+            }
+            params.reference = std::mem::take(first);
+        }
+        let params = params.in_dir(base);
+        for (_, reference) in &mut tasks {
+            *reference = AxisParams {
+                reference: std::mem::take(reference),
+                ..AxisParams::default()
+            }
+            .in_dir(base)
+            .reference;
+        }
         Ok(AxisSection {
-            params: params.in_dir(base),
+            params,
             retention,
+            tasks,
         })
     }
 }
@@ -208,6 +300,7 @@ impl ServerConfig {
             default: file.retention,
             ..Rules::default()
         };
+        let mut tasks = BTreeMap::new();
         let axes = file
             .axis
             .into_iter()
@@ -224,6 +317,18 @@ impl ServerConfig {
                     let rule = own.over(file.retention);
                     rule.validate().map_err(at)?;
                     retention.axes.insert(config.id.clone(), rule);
+                }
+                if let Some(((first, _), more)) = section.tasks.split_first() {
+                    let more = more
+                        .iter()
+                        .map(|(name, reference)| {
+                            let spec = ilc_core::axis::reference_spec(reference)
+                                .map_err(|e| at(format!("task {name:?}: {}", chain(&e))))?;
+                            Ok((name.clone(), spec))
+                        })
+                        .collect::<Result<_, String>>()?;
+                    let first = first.clone();
+                    tasks.insert(config.id.clone(), FileTasks { first, more });
                 }
                 Ok(config)
             })
@@ -256,6 +361,7 @@ impl ServerConfig {
                 .map(parse_metrics_listen)
                 .transpose()
                 .map_err(|e| format!("metrics_listen: {e}"))?,
+            tasks,
         })
     }
 }
@@ -299,7 +405,7 @@ mod tests {
         assert_eq!(c.state_dir, Path::new("/etc/ilc/ilc-state"));
         assert_eq!(c.durability, Durability::Immediate);
         assert!(c.keep_signals);
-        assert_eq!(c.axes.len(), 2);
+        assert_eq!(c.axes.len(), 3);
         assert_eq!(c.axes[0].law, grammar::preset("ag-mfiic").unwrap());
         assert_eq!(c.axes[0].stop.max_trials, Some(1000));
         assert_eq!(c.axes[0].reference, ReferenceSpec::paper_chirp(100.0));
@@ -311,9 +417,55 @@ mod tests {
         );
         assert_eq!(c.axes[0].limits.rest(), Some(0.0));
         assert_eq!(c.axes[0].guard.gain_drop, Some(10.0));
-        for axis in &c.axes {
-            crate::axis::Axis::create(axis.clone()).unwrap();
+        for (config, tasks) in c.configured() {
+            new_axis(config, tasks.as_ref(), 1).unwrap();
         }
+        // Axis pp: two tasks, the first one's reference the axis's.
+        let pp = new_axis(c.axes[2].clone(), c.tasks.get("pp"), 1).unwrap();
+        let names: Vec<String> = pp.status().tasks.0.into_iter().map(|t| t.name).collect();
+        assert_eq!(names, ["pick", "place"]);
+        assert_eq!(pp.task(), "pick");
+        assert_eq!(c.axes[2].reference, ReferenceSpec::paper_chirp(100.0));
+    }
+
+    #[test]
+    fn tasks_are_read_and_bad_ones_refused_naming_them() {
+        let tasks = |extra: &str| {
+            ServerConfig::parse(
+                &format!(
+                    "state_dir = \"s\"\n[[axis]]\nid = \"a\"\n[[axis.task]]\nname = \"p\"\n\
+                     reference = {{ f1 = 50.0, n = 16 }}\n{extra}"
+                ),
+                Path::new("/srv"),
+            )
+        };
+        let c = tasks("[[axis.task]]\nname = \"q\"\nreference = { f1 = 20.0, n = 16 }").unwrap();
+        let axis = new_axis(c.axes[0].clone(), c.tasks.get("a"), 1).unwrap();
+        assert_eq!(axis.status().tasks.0.len(), 2);
+        assert_eq!(axis.config().reference.len(), 16);
+        // Another N, a bad name, a field the grammar lacks, and a reference given twice.
+        let other_n = tasks("[[axis.task]]\nname = \"q\"\nreference = { n = 32 }").unwrap();
+        let err = new_axis(other_n.axes[0].clone(), other_n.tasks.get("a"), 1)
+            .err()
+            .expect("another N is refused");
+        assert!(
+            err.to_string().contains("32") && err.to_string().contains("16"),
+            "{err}"
+        );
+        let bad_name = tasks("[[axis.task]]\nname = \"q/r\"\nreference = {}").unwrap();
+        let err = new_axis(bad_name.axes[0].clone(), bad_name.tasks.get("a"), 1)
+            .err()
+            .expect("a bad name is refused");
+        assert!(err.to_string().contains("q/r"), "{err}");
+        let err = tasks("[[axis.task]]\nname = \"q\"\nspeed = 2").unwrap_err();
+        assert!(err.contains("speed"), "{err}");
+        let err = ServerConfig::parse(
+            "state_dir = \"s\"\n[[axis]]\nid = \"a\"\nreference = { n = 16 }\n\
+             [[axis.task]]\nname = \"p\"\nreference = { n = 16 }",
+            Path::new("/srv"),
+        )
+        .unwrap_err();
+        assert!(err.contains("first task") && err.contains("\"p\""), "{err}");
     }
 
     /// README.md's factory layout starts its servers from these files.

@@ -46,6 +46,22 @@ pub enum Error {
     TooManyAxes { axis: String, max: usize },
     #[error("cannot reset axis {axis:?}: it has its maximum of {max} runs")]
     TooManyRuns { axis: String, max: usize },
+    #[error("axis {axis:?} has no task {task:?}; its tasks: {tasks}")]
+    UnknownTask {
+        axis: String,
+        task: String,
+        tasks: String,
+    },
+    /// A report of a task whose input was not sent: the axis is on another one.
+    #[error(
+        "axis {axis:?}: a report of task {task:?}, but the axis is on task {current:?}: ask for \
+         task {task:?}'s input first (an input request naming it)"
+    )]
+    NotCurrentTask {
+        axis: String,
+        task: String,
+        current: String,
+    },
     #[error("axis {axis:?}: report for iteration {got}, but the current input is for iteration {current}")]
     FutureIteration {
         axis: String,
@@ -247,7 +263,10 @@ impl Error {
             Error::AxisExists(_) | Error::OwnedElsewhere { .. } => ErrorCode::AxisExists,
             Error::TooManyAxes { .. } => ErrorCode::TooManyAxes,
             Error::TooManyRuns { .. } => ErrorCode::TooManyRuns,
-            Error::FutureIteration { .. } => ErrorCode::FutureIteration,
+            Error::FutureIteration { .. } | Error::NotCurrentTask { .. } => {
+                ErrorCode::FutureIteration
+            }
+            Error::UnknownTask { .. } => ErrorCode::UnknownTask,
             Error::Conflict { .. } => ErrorCode::Conflict,
             Error::BadDriveReport { code, .. } => *code,
             Error::NoSignals { .. } => ErrorCode::NoSignals,

@@ -125,18 +125,18 @@ fn queue_trial(registry: &Registry, mut query: Query, rt: &tokio::runtime::Handl
     let routed = match msg {
         Message::TrialReport(report) => concrete_axis(keys, &key, &report.axis)
             .and_then(|axis| registry.get(axis))
-            .map(|handle| (handle, Some(report))),
+            .map(|handle| (handle, Ok(report))),
         Message::InputRequest(r) => concrete_axis(keys, &key, &r.axis)
             .and_then(|axis| registry.get(axis))
-            .map(|handle| (handle, None)),
+            .map(|handle| (handle, Err(r.task))),
         msg => Err(Error::Unexpected(format!(
             "a {} does not belong on the trial key {key}",
             msg.name()
         ))),
     };
     match routed {
-        Ok((handle, Some(report))) => handle.queue_trial(report, query, version, rt),
-        Ok((handle, None)) => handle.queue_input(query, version, rt),
+        Ok((handle, Ok(report))) => handle.queue_trial(report, query, version, rt),
+        Ok((handle, Err(task))) => handle.queue_input(task, query, version, rt),
         Err(e) => refuse(e, query, version, rt),
     }
 }
@@ -232,6 +232,8 @@ async fn route(
         Message::ResumeAxis(r) => Some(r.axis.as_str()),
         Message::SetLimits(r) => Some(r.axis.as_str()),
         Message::RemoveAxis(r) => Some(r.axis.as_str()),
+        Message::AddTask(r) => Some(r.axis.as_str()),
+        Message::RemoveTask(r) => Some(r.axis.as_str()),
         _ => None,
     };
     if admin_axis.is_some_and(|axis| registry.defers(axis)) {
@@ -240,7 +242,7 @@ async fn route(
     match (leaf, msg) {
         (Leaf::Export, Message::ExportRequest(r)) => {
             let axis = concrete_axis(keys, key, &r.axis)?;
-            one(registry.get(axis)?.current().await?.into())
+            one(registry.get(axis)?.task_input(r.task).await?.into())
         }
         (Leaf::History, Message::HistoryRequest(r)) => {
             let axis = concrete_axis(keys, key, &r.axis)?.to_string();
@@ -250,7 +252,7 @@ async fn route(
         (Leaf::Status, Message::StatusRequest(r)) => status(registry, key, r).await,
         (Leaf::Status, Message::ConfigRequest(r)) => {
             let axis = concrete_axis(keys, key, &r.axis)?;
-            let config = registry.get(axis)?.config().await?;
+            let config = registry.get(axis)?.definition(r.task).await?;
             one(AxisDefinition { config }.into())
         }
         (Leaf::History, Message::SignalsRequest(r)) => {
@@ -287,6 +289,13 @@ async fn route(
         (Leaf::Admin, Message::SetLimits(r)) => {
             let handle = registry.get(&r.axis)?;
             one(handle.set_limits(r.limits, r.guard).await?.into())
+        }
+        (Leaf::Admin, Message::AddTask(r)) => {
+            let handle = registry.get(&r.axis)?;
+            one(handle.add_task(r.name, r.reference).await?.into())
+        }
+        (Leaf::Admin, Message::RemoveTask(r)) => {
+            one(registry.get(&r.axis)?.remove_task(r.name).await?.into())
         }
         (Leaf::Admin, Message::RemoveAxis(r)) => {
             let runs = registry.remove(&r.axis).await?;

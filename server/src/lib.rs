@@ -21,6 +21,7 @@ mod replies;
 mod server;
 pub mod store;
 pub mod store_report;
+pub mod tasks;
 
 pub use committer::Durability;
 pub use config::ServerConfig;

@@ -20,6 +20,7 @@ use tokio::task::JoinHandle;
 use crate::axis::Axis;
 use crate::axis_task::{AxisHandle, Shared};
 use crate::blocking::off_worker;
+use crate::config::FileTasks;
 use crate::owners::{Claimed, Owners};
 use crate::store::Write;
 use crate::Error;
@@ -29,7 +30,7 @@ pub struct Registry {
     /// Axes owned but out of service (module docs), with why.
     out_of_service: RwLock<BTreeMap<String, String>>,
     /// The axes of the server's file, for a handover of one the store lacks.
-    configured: Vec<AxisConfig>,
+    configured: Vec<(AxisConfig, Option<FileTasks>)>,
     tasks: Mutex<Vec<JoinHandle<()>>>,
     /// Serialises axis creation so two creates of one id cannot both succeed.
     admin: tokio::sync::Mutex<()>,
@@ -43,7 +44,7 @@ impl Registry {
         shared: Shared,
         max_axes: usize,
         owners: Arc<Owners>,
-        configured: Vec<AxisConfig>,
+        configured: Vec<(AxisConfig, Option<FileTasks>)>,
     ) -> Registry {
         Registry {
             axes: RwLock::default(),
@@ -159,6 +160,8 @@ impl Registry {
             input_units: None,
             store_bytes: disk.map(|d| d.file_bytes),
             disk_free_bytes: disk.map(|d| d.free_bytes),
+            task: "-".into(),
+            tasks: Default::default(),
         })
     }
 
@@ -290,8 +293,8 @@ impl Registry {
         Ok(run)
     }
 
-    /// The stored signals of one trial, with the axis's reference (the same in every run: a
-    /// reset keeps the configuration) and sample period.
+    /// The stored signals of one trial, with the reference of the trial's task (the same in
+    /// every run: a reset keeps the tasks) and the sample period.
     pub async fn signals(&self, request: SignalsRequest) -> Result<Signals, Error> {
         let SignalsRequest {
             axis,
@@ -310,20 +313,17 @@ impl Registry {
                 "this server does not keep signals (keep_signals = false in its configuration)",
             ));
         }
-        let config = self.get(&axis)?.config().await?;
+        let handle = self.get(&axis)?;
+        let config = handle.config().await?;
         let store = self.shared.store.clone();
         let id = axis.clone();
-        let (stored, recorded) = off_worker("the signals read", move || {
+        let (stored, record) = off_worker("the signals read", move || {
             let stored = store.signals(&id, run, iteration)?;
-            let recorded = match stored {
-                Some(_) => true,
-                None => !store
-                    .history(&id, run, iteration, Some(iteration))?
-                    .is_empty(),
-            };
-            Ok((stored, recorded))
+            let record = store.history(&id, run, iteration, Some(iteration))?;
+            Ok((stored, record.first().copied()))
         })
         .await?;
+        let recorded = record.is_some();
         let Some(stored) = stored else {
             return Err(no_signals(if recorded {
                 "the trial was recorded without them (before this server kept signals, or \
@@ -332,12 +332,18 @@ impl Registry {
                 "no such trial was recorded"
             }));
         };
+        let task = record.map_or(0, |r| r.task);
+        let reference = handle.task_reference(task).await?.ok_or_else(|| {
+            no_signals(&format!(
+                "the trial's task (#{task}) was removed since, and its reference with it"
+            ))
+        })?;
         Ok(Signals {
             axis,
             run,
             iteration,
             sample_period: config.reference.sample_period(),
-            reference: ilc_core::reference::samples(&config.reference)?,
+            reference: ilc_core::reference::samples(&reference)?,
             u: stored.u,
             y: stored.y,
             drive: stored.drive,
@@ -392,14 +398,16 @@ impl Registry {
             return Err(Error::OwnedElsewhere { axis, owner });
         }
         let store = self.shared.store.clone();
-        let configured = self.configured.iter().find(|c| c.id == axis).cloned();
+        let configured = self.configured.iter().find(|(c, _)| c.id == axis).cloned();
         let id = axis.clone();
         let loaded = off_worker("loading a handed-over axis", move || {
             match store.axis(&id) {
                 Ok(Some(stored)) => Ok(Loaded::Stored(Axis::restore(&stored))),
                 Err(e) => Ok(Loaded::Stored(Err(e))),
                 Ok(None) => match configured {
-                    Some(config) => Axis::create(config).map(Loaded::Created),
+                    Some((config, tasks)) => {
+                        crate::config::new_axis(config, tasks.as_ref(), 1).map(Loaded::Created)
+                    }
                     None => Err(Error::InvalidAxis(format!(
                         "cannot take axis {id:?}: this server has it neither in its store nor in \
                      its file"

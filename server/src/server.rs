@@ -98,7 +98,7 @@ impl Server {
             shared,
             config.max_axes,
             owners.clone(),
-            config.axes.clone(),
+            config.configured(),
         ));
         // Queries on the axes being claimed get no reply until they are served.
         let (stop, stop_rx) = watch::channel(false);
@@ -265,7 +265,7 @@ struct Loaded {
 /// logged.
 async fn load_axes(store: &Arc<Store>, config: &ServerConfig) -> Result<Loaded, Error> {
     let store = store.clone();
-    let configured = config.axes.clone();
+    let configured = config.configured();
     off_worker("loading axes", move || {
         if store.recovery().repaired {
             check_repaired(&store)?;
@@ -286,17 +286,24 @@ async fn load_axes(store: &Arc<Store>, config: &ServerConfig) -> Result<Loaded, 
                     continue;
                 }
             };
-            if let Some(c) = configured.iter().find(|c| c.id == id) {
+            if let Some((c, tasks)) = configured.iter().find(|(c, _)| c.id == id) {
                 if apply_file_limits(&mut axis, c).map_err(resume)? {
                     changed.insert(id.clone());
+                }
+                if let Some(tasks) = tasks {
+                    let added = tasks.add_missing(&mut axis).map_err(resume)?;
+                    if added > 0 {
+                        tracing::info!(axis = id, added, "the file's new tasks added");
+                        changed.insert(id.clone());
+                    }
                 }
             }
             axes.push(Ok(axis));
         }
-        for c in configured {
+        for (c, tasks) in configured {
             if !stored.contains(&c.id) {
                 let run = crate::registry::next_run(&store, &c.id)?;
-                axes.push(Ok(Axis::create_in_run(c, run)?));
+                axes.push(Ok(crate::config::new_axis(c, tasks.as_ref(), run)?));
             }
         }
         Ok(Loaded {

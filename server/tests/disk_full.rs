@@ -266,9 +266,16 @@ async fn a_running_server_takes_the_resent_trial_once_space_returns() {
     config.timeout = Duration::from_secs(5);
     let link = Link::open(config).await.unwrap();
 
-    let mut input = request(&link, InputRequest { axis: "x".into() }.into())
-        .await
-        .unwrap();
+    let mut input = request(
+        &link,
+        InputRequest {
+            axis: "x".into(),
+            task: None,
+        }
+        .into(),
+    )
+    .await
+    .unwrap();
     for _ in 0..3 {
         input = request(&link, plant(&input).into()).await.unwrap();
     }

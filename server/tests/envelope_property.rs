@@ -104,6 +104,7 @@ fn no_reply_is_ever_outside_the_limits() {
                 y: random_y(&mut rng, &axis.current().u, &r),
                 y_clean: None,
                 drive: None,
+                task: None,
             };
             match axis.handle_report(&report, trial) {
                 Ok(Outcome::Accepted { .. }) => {}

@@ -137,7 +137,15 @@ fn another_plants(report: &TrialReport) -> TrialReport {
 async fn a_conflicting_report_is_refused_changes_nothing_and_its_count_survives_a_restart() {
     let dir = tempfile::tempdir().unwrap();
     let (server, link) = start(server_config(dir.path())).await;
-    let mut input = send(&link, InputRequest { axis: "c".into() }.into()).await;
+    let mut input = send(
+        &link,
+        InputRequest {
+            axis: "c".into(),
+            task: None,
+        }
+        .into(),
+    )
+    .await;
     let mut reports = Vec::new();
     for _ in 0..3 {
         let report = plant(&input);
@@ -174,7 +182,10 @@ async fn a_conflicting_report_is_refused_changes_nothing_and_its_count_survives_
         assert_eq!(send(&link, report.clone().into()).await, input);
     }
     assert_eq!(history_bytes(&link).await, history_before);
-    let export = ExportRequest { axis: "c".into() };
+    let export = ExportRequest {
+        axis: "c".into(),
+        task: None,
+    };
     match link.request(&link.keys().export("c"), &export.into()).await {
         Ok(Message::NextInput(current)) => assert_eq!(current, input),
         other => panic!("expected NextInput, got {other:?}"),
@@ -224,7 +235,15 @@ async fn a_conflicting_report_is_refused_changes_nothing_and_its_count_survives_
 async fn a_failed_trial_is_recorded_with_its_status_and_its_input_comes_back_for_the_next() {
     let dir = tempfile::tempdir().unwrap();
     let (server, link) = start(server_config(dir.path())).await;
-    let first = send(&link, InputRequest { axis: "c".into() }.into()).await;
+    let first = send(
+        &link,
+        InputRequest {
+            axis: "c".into(),
+            task: None,
+        }
+        .into(),
+    )
+    .await;
     let drive = DriveReport {
         status: 0x8001,
         failed: true,
@@ -345,7 +364,15 @@ async fn without_keep_signals_none_are_stored_and_a_request_names_the_setting() 
     let mut config = server_config(dir.path());
     config.keep_signals = false;
     let (server, link) = start(config).await;
-    let first = send(&link, InputRequest { axis: "c".into() }.into()).await;
+    let first = send(
+        &link,
+        InputRequest {
+            axis: "c".into(),
+            task: None,
+        }
+        .into(),
+    )
+    .await;
     assert_eq!(send(&link, plant(&first).into()).await.iteration, 2);
     let request = SignalsRequest {
         axis: "c".into(),

@@ -190,6 +190,7 @@ async fn a_peer_that_stops_reading_does_not_slow_another_axis() {
         &healthy,
         InputRequest {
             axis: "healthy".into(),
+            task: None,
         }
         .into(),
     )
@@ -202,6 +203,7 @@ async fn a_peer_that_stops_reading_does_not_slow_another_axis() {
         &slow,
         InputRequest {
             axis: "wide".into(),
+            task: None,
         }
         .into(),
     )
@@ -211,6 +213,7 @@ async fn a_peer_that_stops_reading_does_not_slow_another_axis() {
     let mut in_flight = tokio::task::JoinSet::new();
     let export = Message::from(ExportRequest {
         axis: "wide".into(),
+        task: None,
     });
     for msg in std::iter::repeat_n(export, 24) {
         in_flight.spawn(ask(slow.clone(), slow.keys().export("wide"), msg));
@@ -221,6 +224,7 @@ async fn a_peer_that_stops_reading_does_not_slow_another_axis() {
     tokio::time::sleep(Duration::from_millis(200)).await;
     let wide_input = Message::from(InputRequest {
         axis: "wide".into(),
+        task: None,
     });
     for msg in std::iter::repeat_n(wide_input, 4) {
         in_flight.spawn(ask(slow.clone(), slow.keys().trial("wide"), msg));
@@ -284,6 +288,7 @@ async fn heavy_learning_does_not_slow_a_small_axis() {
         &small,
         InputRequest {
             axis: "small".into(),
+            task: None,
         }
         .into(),
     )
@@ -300,7 +305,15 @@ async fn heavy_learning_does_not_slow_a_small_axis() {
         .await
         .unwrap();
         learning.spawn(async move {
-            let mut input = next_input(&link, InputRequest { axis: id.into() }.into()).await;
+            let mut input = next_input(
+                &link,
+                InputRequest {
+                    axis: id.into(),
+                    task: None,
+                }
+                .into(),
+            )
+            .await;
             let mut steps = Vec::new();
             for _ in 0..2 {
                 let sent = Instant::now();
@@ -375,6 +388,7 @@ async fn a_full_axis_queue_answers_busy_and_loses_nothing() {
     );
     let request = Message::from(InputRequest {
         axis: "slow".into(),
+        task: None,
     });
     let first = next_input(&link, request.clone()).await;
     let learning = {
@@ -446,7 +460,15 @@ async fn half_open_connections_do_not_lock_out_a_real_client() {
 
     let started = Instant::now();
     let link = client(&endpoint).await;
-    let first = next_input(&link, InputRequest { axis: "x".into() }.into()).await;
+    let first = next_input(
+        &link,
+        InputRequest {
+            axis: "x".into(),
+            task: None,
+        }
+        .into(),
+    )
+    .await;
     let served = started.elapsed();
     assert_eq!(first.iteration, 1);
 

@@ -61,7 +61,11 @@ async fn ask(link: &Link, key: &str, msg: Message) -> Result<Message, LinkError>
 }
 
 async fn input(link: &Link, axis: &str) -> NextInput {
-    let msg = InputRequest { axis: axis.into() }.into();
+    let msg = InputRequest {
+        axis: axis.into(),
+        task: None,
+    }
+    .into();
     match ask(link, &link.keys().trial(axis), msg).await.unwrap() {
         Message::NextInput(n) => n,
         other => panic!("expected NextInput, got {other:?}"),

@@ -91,7 +91,10 @@ async fn a_server_leaves_an_owned_axis_to_its_owner_and_says_nothing_about_it() 
         let next = client
             .request(
                 &client.keys().trial("x"),
-                &Message::InputRequest(ilc_proto::InputRequest { axis: "x".into() }),
+                &Message::InputRequest(ilc_proto::InputRequest {
+                    axis: "x".into(),
+                    task: None,
+                }),
             )
             .await
             .unwrap();
@@ -201,7 +204,10 @@ async fn two_servers_started_at_once_with_one_axis_serve_it_once() {
 }
 
 async fn input(client: &Link, axis: &str) -> Result<Message, LinkError> {
-    let request = ilc_proto::InputRequest { axis: axis.into() };
+    let request = ilc_proto::InputRequest {
+        axis: axis.into(),
+        task: None,
+    };
     client
         .request(&client.keys().trial(axis), &request.into())
         .await
@@ -222,6 +228,7 @@ async fn drive(client: &Link, axis: &str, count: u64) -> ilc_proto::NextInput {
             y: next.u.iter().map(|u| 0.5 * u).collect(),
             y_clean: None,
             drive: None,
+            task: None,
         };
         client
             .request(&client.keys().trial(axis), &report.into())

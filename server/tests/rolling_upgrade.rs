@@ -77,7 +77,11 @@ async fn a_previous_release_plant_and_client_are_answered_in_their_own_version()
     let definition = as_previous(
         &link,
         &keys.status(axis),
-        ConfigRequest { axis: axis.into() }.into(),
+        ConfigRequest {
+            axis: axis.into(),
+            task: None,
+        }
+        .into(),
     )
     .await;
     let Message::AxisDefinition(definition) = definition else {
@@ -90,8 +94,18 @@ async fn a_previous_release_plant_and_client_are_answered_in_their_own_version()
         Message::NextInput(n) => n,
         other => panic!("expected NextInput, got {other:?}"),
     };
-    let mut u: NextInput =
-        next(as_previous(&link, &trial_key, InputRequest { axis: axis.into() }.into()).await);
+    let mut u: NextInput = next(
+        as_previous(
+            &link,
+            &trial_key,
+            InputRequest {
+                axis: axis.into(),
+                task: None,
+            }
+            .into(),
+        )
+        .await,
+    );
     let mut previous_u = None;
     let mut sent = None;
     for trial in 1..=5 {

@@ -388,7 +388,10 @@ async fn start(dir: &Path) -> (Server, Link) {
 }
 
 async fn input(link: &Link, axis: &str) -> Result<NextInput, LinkError> {
-    let request = InputRequest { axis: axis.into() };
+    let request = InputRequest {
+        axis: axis.into(),
+        task: None,
+    };
     link.request(&link.keys().trial(axis), &request.into())
         .await
         .map(|m| NextInput::try_from(m).unwrap())

@@ -67,6 +67,8 @@ fn saved_history(axis: &str) -> Vec<TrialRecord> {
                 outcome: ilc_proto::TrialOutcome::Learned,
                 drive_status: None,
                 y_hash: None,
+                task: 0,
+                task_start: None,
             }
         })
         .collect()
@@ -233,7 +235,14 @@ async fn a_server_on_a_schema_0_store_serves_its_history_and_input_and_learns_on
         }
         let key = link.keys().trial(id);
         let input = match link
-            .request(&key, &InputRequest { axis: id.into() }.into())
+            .request(
+                &key,
+                &InputRequest {
+                    axis: id.into(),
+                    task: None,
+                }
+                .into(),
+            )
             .await
         {
             Ok(Message::NextInput(n)) => n,

@@ -9,10 +9,11 @@ use std::path::{Path, PathBuf};
 
 use ilc_core::law::upgrade_unversioned_state;
 use ilc_proto::codec::decode_value;
-use ilc_proto::{ClampSummary, GainSummary, RunSummary, TrialOutcome, TrialRecord};
+use ilc_proto::{ClampSummary, GainSummary, RunSummary, TrialOutcome, TrialRecord, DEFAULT_TASK};
 use ilc_server::axis::{Axis, AxisRecord, Stats};
 use ilc_server::store::schema_v2::{Record2, Trial2};
 use ilc_server::store::schema_v4::AxisConfig4;
+use ilc_server::store::schema_v6::one_task;
 use ilc_server::store::{Store, CHECKSUM_BYTES, DB_FILE, STORE_SCHEMA};
 use redb::{ReadableTable, TableDefinition, TableHandle};
 
@@ -136,6 +137,8 @@ fn saved_history(name: &str) -> Vec<TrialRecord> {
                 outcome,
                 drive_status: None,
                 y_hash: None,
+                task: 0,
+                task_start: None,
             }
         })
         .collect()
@@ -225,6 +228,7 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
                 // What protocol 5 added: as a fresh axis has them.
                 ..Stats::default()
             },
+            tasks: one_task(&record.stats),
         };
         assert_eq!(record, expected, "record of {id}");
         assert_eq!(record.current.u, saved_input(&id), "input of {id}");
@@ -250,6 +254,12 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
             let removed = now.as_object_mut().unwrap().remove(key);
             assert_eq!(removed, Some(serde_json::Value::Null), "{key} of {id}");
         }
+        // Protocol 8's tasks: the one task the upgrade gave it.
+        let task = now.as_object_mut().unwrap().remove("task");
+        assert_eq!(task, Some(serde_json::json!(DEFAULT_TASK)), "task of {id}");
+        let tasks = now.as_object_mut().unwrap().remove("tasks").unwrap();
+        assert_eq!(tasks[0]["name"], DEFAULT_TASK, "tasks of {id}");
+        assert_eq!(tasks[0]["trials"], now["trials_done"], "tasks of {id}");
         // Protocol 5's settings, unset on an upgraded axis: the 6989e1b status had none.
         for (part, key) in [
             ("limits", "boundary"),
@@ -283,6 +293,8 @@ fn a_schema_2_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
             outcome: old.outcome,
             drive_status: None,
             y_hash: None,
+            task: 0,
+            task_start: None,
         };
         assert_eq!(stored, [expected], "trial {iteration} of run {run} of {id}");
     }

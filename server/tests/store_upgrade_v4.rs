@@ -9,9 +9,10 @@ use std::path::{Path, PathBuf};
 
 use ilc_core::law::upgrade_unversioned_state;
 use ilc_proto::codec::decode_value;
-use ilc_proto::{AxisConfig, RunSummary};
+use ilc_proto::{AxisConfig, RunSummary, DEFAULT_TASK};
 use ilc_server::axis::{Axis, AxisRecord};
 use ilc_server::store::schema_v4::Record4;
+use ilc_server::store::schema_v6::one_task;
 use ilc_server::store::{Store, CHECKSUM_BYTES, DB_FILE, STORE_SCHEMA};
 use redb::{ReadableTable, TableDefinition, TableHandle};
 
@@ -137,6 +138,7 @@ fn a_schema_4_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
         let expected = AxisRecord {
             config,
             current: old.current,
+            tasks: one_task(&old.stats),
             stats: old.stats,
         };
         assert_eq!(record, expected, "record of {id}");
@@ -168,6 +170,12 @@ fn a_schema_4_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
             let removed = now.as_object_mut().unwrap().remove(key);
             assert_eq!(removed, Some(serde_json::Value::Null), "{key} of {id}");
         }
+        // Protocol 8's tasks: the one the upgrade gave it, whose trials every trial was.
+        let task = now.as_object_mut().unwrap().remove("task");
+        assert_eq!(task, Some(serde_json::json!(DEFAULT_TASK)), "task of {id}");
+        let tasks = now.as_object_mut().unwrap().remove("tasks").unwrap();
+        assert_eq!(tasks.as_array().map(Vec::len), Some(1), "tasks of {id}");
+        assert_eq!(tasks[0]["trials"], now["trials_done"], "tasks of {id}");
         assert_eq!(now, then, "status of {id}");
     }
     for (id, run, file) in [
@@ -189,8 +197,9 @@ fn a_schema_4_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
     }
     drop(store);
 
-    // Everything but the axis records is byte for byte as it was, checksums included; each
-    // axis has one trial and its signals more.
+    // Everything but the axis and trial records is byte for byte as it was, checksums
+    // included; each trial record is the one it was, of task 0 (schema 7); each axis has one
+    // trial and its signals more.
     let mut after = raw(&path);
     for (table, grew) in [("trials", 2), ("signals", 2)] {
         let old = &before[table];
@@ -198,8 +207,15 @@ fn a_schema_4_store_opens_upgraded_with_every_value_as_it_was_and_takes_the_next
         assert_eq!(new.len(), old.len() + grew, "{table}");
         new.retain(|k, _| old.contains_key(k));
     }
-    for table in ["runs", "trials", "signals", "owners"] {
+    for table in ["runs", "signals", "owners"] {
         assert_eq!(after[table], before[table], "{table}");
+    }
+    assert_eq!(after["trials"].len(), before["trials"].len());
+    for (key, old) in &before["trials"] {
+        let old: ilc_proto::v7::TrialRecord = decode_value(&old[CHECKSUM_BYTES..]).unwrap();
+        let new: ilc_proto::TrialRecord =
+            decode_value(&after["trials"][key][CHECKSUM_BYTES..]).unwrap();
+        assert_eq!(new, ilc_proto::TrialRecord::from(old), "trial {key}");
     }
 }
 

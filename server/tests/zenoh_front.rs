@@ -91,7 +91,16 @@ async fn restarted_server_continues_from_stored_state() {
         .await
         .unwrap();
 
-    let mut input = next_input(&link, &key, InputRequest { axis: "x".into() }.into()).await;
+    let mut input = next_input(
+        &link,
+        &key,
+        InputRequest {
+            axis: "x".into(),
+            task: None,
+        }
+        .into(),
+    )
+    .await;
     assert_eq!(input.iteration, 1);
     let mut last_report = None;
     for i in 1..=3 {
@@ -125,7 +134,16 @@ async fn restarted_server_continues_from_stored_state() {
         .await
         .unwrap();
     let link = client(&server).await;
-    let resumed = next_input(&link, &key, InputRequest { axis: "x".into() }.into()).await;
+    let resumed = next_input(
+        &link,
+        &key,
+        InputRequest {
+            axis: "x".into(),
+            task: None,
+        }
+        .into(),
+    )
+    .await;
     assert_eq!(resumed, input);
     assert_eq!(status(&link, "x").await.iteration, 3);
     assert_eq!(history_iterations(&link, "x").await, [1, 2, 3]);
@@ -164,7 +182,14 @@ async fn bad_payloads_get_error_replies_and_the_server_keeps_serving() {
         code(raw(&link, &key, b"garbage".to_vec()).await),
         ErrorCode::Malformed
     );
-    let mut truncated = codec::encode(&InputRequest { axis: "x".into() }.into()).unwrap();
+    let mut truncated = codec::encode(
+        &InputRequest {
+            axis: "x".into(),
+            task: None,
+        }
+        .into(),
+    )
+    .unwrap();
     truncated.pop();
     assert_eq!(
         code(raw(&link, &key, truncated).await),
@@ -173,7 +198,16 @@ async fn bad_payloads_get_error_replies_and_the_server_keeps_serving() {
     let oversize = vec![0u8; MAX_MESSAGE_BYTES + 1];
     assert_eq!(code(raw(&link, &key, oversize).await), ErrorCode::Oversize);
 
-    let input = next_input(&link, &key, InputRequest { axis: "x".into() }.into()).await;
+    let input = next_input(
+        &link,
+        &key,
+        InputRequest {
+            axis: "x".into(),
+            task: None,
+        }
+        .into(),
+    )
+    .await;
     let mut future = plant(&input);
     future.iteration = 9;
     assert_eq!(
@@ -188,6 +222,7 @@ async fn bad_payloads_get_error_replies_and_the_server_keeps_serving() {
     );
     let unknown = InputRequest {
         axis: "nope".into(),
+        task: None,
     };
     assert_eq!(
         refused(
@@ -196,7 +231,10 @@ async fn bad_payloads_get_error_replies_and_the_server_keeps_serving() {
         ),
         ErrorCode::UnknownAxis
     );
-    let misrouted = InputRequest { axis: "x".into() };
+    let misrouted = InputRequest {
+        axis: "x".into(),
+        task: None,
+    };
     assert_eq!(
         refused(
             link.request(&link.keys().export("x"), &misrouted.into())
@@ -232,7 +270,16 @@ async fn axes_are_created_listed_and_reset_at_run_time() {
         ErrorCode::AxisExists
     );
     let key = link.keys().trial("a");
-    let input = next_input(&link, &key, InputRequest { axis: "a".into() }.into()).await;
+    let input = next_input(
+        &link,
+        &key,
+        InputRequest {
+            axis: "a".into(),
+            task: None,
+        }
+        .into(),
+    )
+    .await;
     next_input(&link, &key, plant(&input).into()).await;
 
     let all = link
@@ -260,7 +307,16 @@ async fn axes_are_created_listed_and_reset_at_run_time() {
         Message::AxisStatus(s) => assert_eq!(s.iteration, 0),
         other => panic!("expected AxisStatus, got {other:?}"),
     }
-    let fresh = next_input(&link, &key, InputRequest { axis: "a".into() }.into()).await;
+    let fresh = next_input(
+        &link,
+        &key,
+        InputRequest {
+            axis: "a".into(),
+            task: None,
+        }
+        .into(),
+    )
+    .await;
     assert_eq!(fresh, input);
     link.close().await.unwrap();
     server.shutdown().await.unwrap();

@@ -67,7 +67,7 @@ async fn drive(
     trials: u64,
 ) -> (Vec<Vec<f64>>, Vec<f64>) {
     let envelope = Envelope::new(limits).unwrap();
-    let mut input = next_input(link, axis, InputRequest { axis: axis.into() }.into()).await;
+    let mut input = next_input(link, axis, InputRequest { axis: axis.into(), task: None }.into()).await;
     let mut inputs: Vec<Vec<f64>> = Vec::new();
     let mut e_rms = Vec::new();
     for trial in 1..=trials {
@@ -83,6 +83,7 @@ async fn drive(
             y: measured.y,
             y_clean: None,
             drive: None,
+            task: None,
         };
         input = next_input(link, axis, report.into()).await;
         let e = input.e_rms.expect("a reply to a trial carries its E_rms");
@@ -185,6 +186,7 @@ async fn a_forged_report_holds_the_axis_and_the_reply_is_the_best_input() {
         y: r.iter().map(|v| 1e-7 * v).collect(),
         y_clean: None,
         drive: None,
+        task: None,
     };
     let reply = next_input(&link, "f", forged.into()).await;
     let hold = reply.held.expect("the forged report did not hold the axis");
@@ -202,7 +204,7 @@ async fn a_forged_report_holds_the_axis_and_the_reply_is_the_best_input() {
         "the reply is not the best input so far"
     );
     // Held: an input request gets the held input again.
-    let again = next_input(&link, "f", InputRequest { axis: "f".into() }.into()).await;
+    let again = next_input(&link, "f", InputRequest { axis: "f".into(), task: None }.into()).await;
     assert_eq!((again.iteration, &again.u), (22, &inputs[best]));
     assert_eq!(again.held, Some(hold));
     link.close().await.unwrap();

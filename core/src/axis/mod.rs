@@ -41,4 +41,4 @@ mod resolve;
 
 pub use overlay::Overlay;
 pub use params::{AxisParams, ReferenceKind, ReferenceParams, StageParams, StopParams};
-pub use resolve::{resolve, DEFAULT_PRESET};
+pub use resolve::{reference_spec, resolve, DEFAULT_PRESET};

@@ -60,8 +60,8 @@ fn law_spec(params: &LawParams, n: usize) -> Result<ilc_proto::LawSpec, Error> {
     grammar::resolve(&params, &Context { n, noise_std: None })
 }
 
-/// The reference the fields describe, checked as the server checks it.
-fn reference_spec(p: &ReferenceParams) -> Result<ReferenceSpec, Error> {
+/// The reference the fields describe (a task's, or an axis's), checked as the server checks it.
+pub fn reference_spec(p: &ReferenceParams) -> Result<ReferenceSpec, Error> {
     let sample_period = p.sample_period.unwrap_or(1e-3);
     let chirp_fields: Vec<&str> = [
         ("amplitude", p.amplitude.is_some()),

@@ -81,7 +81,16 @@ impl Plant {
             }
         };
         let key = link.keys().trial("ax0");
-        let input = next(&link, &key, InputRequest { axis: "ax0".into() }.into()).await?;
+        let input = next(
+            &link,
+            &key,
+            InputRequest {
+                axis: "ax0".into(),
+                task: None,
+            }
+            .into(),
+        )
+        .await?;
         Ok(Plant {
             server,
             link,

@@ -67,7 +67,7 @@ pub async fn drive(
 
 async fn plant(link: Arc<Link>, axis: String, trials: u64) -> anyhow::Result<()> {
     let key = link.keys().trial(&axis);
-    let mut input = next(&link, &key, InputRequest { axis }.into()).await?;
+    let mut input = next(&link, &key, InputRequest { axis, task: None }.into()).await?;
     for _ in 0..trials {
         input = next(&link, &key, report_of(&input, 0.9)).await?;
     }

@@ -45,6 +45,7 @@ pub fn report_of(input: &NextInput, gain: f64) -> Message {
         y: input.u.iter().map(|u| gain * u).collect(),
         y_clean: None,
         drive: None,
+        task: None,
     }
     .into()
 }

@@ -63,6 +63,7 @@ impl Plant {
     async fn run(self, trials: u64, done: Arc<AtomicU64>) -> anyhow::Result<Vec<Duration>> {
         let request = InputRequest {
             axis: self.axis.clone(),
+            task: None,
         };
         let mut input = self.next(request.into()).await?;
         let mut round_trips = Vec::with_capacity(trials as usize);
@@ -74,6 +75,7 @@ impl Plant {
                 y: trial.y,
                 y_clean: Some(trial.y_clean),
                 drive: None,
+                task: None,
             };
             let sent = Instant::now();
             let reply = self.next(report.into()).await?;

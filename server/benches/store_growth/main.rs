@@ -124,6 +124,7 @@ fn run(args: &Args, trials: u64, rule: Option<Retention>, name: &str) -> anyhow:
             y: trial.y,
             y_clean: None,
             drive: None,
+            task: None,
         };
         let Outcome::Accepted { record, .. } = axis.handle_report(&report, i)? else {
             anyhow::bail!("trial {i} was not accepted");

@@ -179,6 +179,7 @@ mod tests {
             y,
             y_clean: None,
             drive: None,
+            task: None,
         };
         let Ok(Outcome::Accepted { record, .. }) = axis.handle_report(&report, 1) else {
             panic!("trial {} not accepted", report.iteration)

@@ -21,10 +21,9 @@ use ilc_proto::codec::decode_value;
 
 use super::checksum::{seal, unseal, Key};
 use super::{
-    failed, schema_v0, schema_v1, schema_v2, schema_v3, schema_v4, AXES, LAW_STATE, OWNERS, RUNS,
-    SIGNALS, TRIALS,
+    failed, schema_v0, schema_v1, schema_v2, schema_v3, schema_v4, schema_v6, AXES, LAW_STATE,
+    OWNERS, RUNS, SIGNALS, TRIALS,
 };
-use crate::axis::AxisRecord;
 use crate::Error;
 
 /// The schema this server writes.
@@ -53,7 +52,10 @@ use crate::Error;
 /// 6. Every law state starts with its layout byte (`ilc_core::law::Law::save_state`): the
 ///    states of schema 5 and before had none, and cannot be told from versioned ones by
 ///    looking, so they are rewritten here, once, and the laws read only versioned states.
-pub const STORE_SCHEMA: u32 = 6;
+///    Frozen in [`schema_v6`].
+/// 7. Protocol 8's tasks: an axis record keeps its tasks (one, `default`, for an axis of
+///    schema 6), a trial record the id of its task (0) and how the task started.
+pub const STORE_SCHEMA: u32 = 7;
 
 /// Schemas 0 and 1 kept trials here, keyed (axis id, iteration).
 const HISTORY: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("history");
@@ -65,8 +67,9 @@ pub(super) const SCHEMA_KEY: &str = "schema";
 /// transaction. It converts values only; the version is written once, after the last step.
 type Step = fn(&WriteTransaction, &Path) -> Result<(), Error>;
 
-const STEPS: [Step; STORE_SCHEMA as usize] =
-    [v0_to_v1, v1_to_v2, v2_to_v3, v3_to_v4, v4_to_v5, v5_to_v6];
+const STEPS: [Step; STORE_SCHEMA as usize] = [
+    v0_to_v1, v1_to_v2, v2_to_v3, v3_to_v4, v4_to_v5, v5_to_v6, v6_to_v7,
+];
 
 /// Every (id, value) of the axes table, copied out so the table can be written.
 fn every_axis(
@@ -246,8 +249,12 @@ fn v3_to_v4(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
         runs.insert((id.as_str(), run), buf.as_slice())
             .map_err(failed(path, "write a run summary"))?;
     }
-    seal_by_trial(txn, TRIALS, path)?;
-    seal_by_trial(txn, SIGNALS, path)
+    let seal_as_it_is = |table: &str, key: Key<'_>, bytes: &[u8], buf: &mut Vec<u8>| {
+        seal(table, key, bytes, buf);
+        true
+    };
+    rewrite_by_trial(txn, TRIALS, path, seal_as_it_is)?;
+    rewrite_by_trial(txn, SIGNALS, path, seal_as_it_is)
 }
 
 /// Schema 4 → 5: every axis record unsealed, given no units, and sealed again. Nothing else
@@ -314,22 +321,57 @@ fn v5_to_v6(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
 fn versioned(record: Option<&[u8]>, stored: &[u8], key: Key<'_>) -> Result<Vec<u8>, String> {
     let record = record.ok_or("its axis record is missing")?;
     let record = unseal(AXES.name(), key, record).map_err(|e| format!("its axis record {e}"))?;
-    // Schema 5's record is the live one: a later change to it reads a frozen copy here.
-    let record: AxisRecord = decode_value(record).map_err(|e| format!("its axis record: {e}"))?;
+    let record: schema_v6::Record6 =
+        decode_value(record).map_err(|e| format!("its axis record: {e}"))?;
     let old = unseal(LAW_STATE.name(), key, stored)?;
     ilc_core::law::upgrade_unversioned_state(&record.config.law, old).map_err(|e| crate::chain(&e))
 }
 
-/// Values read and sealed at a time from a table keyed by trial: the signals of 256 trials of
-/// N = 2000 are some 8 MB.
+/// Schema 6 → 7: every axis record given its one task, every trial record the id of that task;
+/// each unsealed, converted and sealed again. Nothing else changes. A value that fails its
+/// checksum, or does not decode, is left as it is: it stays unreadable, as it was, and says so
+/// when it is read.
+fn v6_to_v7(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
+    let mut buf = Vec::new();
+    let mut axes = txn
+        .open_table(AXES)
+        .map_err(failed(path, "open the axes table"))?;
+    for (id, stored) in every_axis(&axes, path)? {
+        let key = Key::Axis(&id);
+        let Some(record) = unseal(AXES.name(), key, &stored)
+            .ok()
+            .and_then(|old| schema_v6::axis_record(old).ok())
+        else {
+            continue;
+        };
+        seal(AXES.name(), key, &record, &mut buf);
+        axes.insert(id.as_str(), buf.as_slice())
+            .map_err(failed(path, "write an axis record"))?;
+    }
+    rewrite_by_trial(txn, TRIALS, path, |table, key, sealed, buf| {
+        let Some(record) = unseal(table, key, sealed)
+            .ok()
+            .and_then(|old| schema_v6::trial_record(old).ok())
+        else {
+            return false;
+        };
+        seal(table, key, &record, buf);
+        true
+    })
+}
+
+/// Values read and rewritten at a time from a table keyed by trial: the signals of 256 trials
+/// of N = 2000 are some 8 MB.
 const SEAL_CHUNK: usize = 256;
 
-/// Seals every value of a table keyed (axis id, run, iteration), a chunk at a time so that a
-/// large signals table is never all in memory.
-fn seal_by_trial(
+/// Rewrites every value of a table keyed (axis id, run, iteration), a chunk at a time so that a
+/// large signals table is never all in memory: `rewrite(table, key, value, buf)` puts the new
+/// value in `buf`, or says `false` to leave the value as it is.
+fn rewrite_by_trial(
     txn: &WriteTransaction,
     def: TableDefinition<(&str, u64, u64), &[u8]>,
     path: &Path,
+    rewrite: impl Fn(&str, Key<'_>, &[u8], &mut Vec<u8>) -> bool,
 ) -> Result<(), Error> {
     let what = format!("the {} table", def.name());
     let mut table = txn
@@ -359,12 +401,10 @@ fn seal_by_trial(
         };
         after = Some(last.clone());
         for ((id, run, iteration), bytes) in &chunk {
-            seal(
-                def.name(),
-                Key::Trial(id, *run, *iteration),
-                bytes,
-                &mut buf,
-            );
+            let key = Key::Trial(id, *run, *iteration);
+            if !rewrite(def.name(), key, bytes, &mut buf) {
+                continue;
+            }
             table
                 .insert((id.as_str(), *run, *iteration), buf.as_slice())
                 .map_err(failed(path, format!("write {what}")))?;
@@ -570,6 +610,22 @@ mod tests {
         {
             let db = Database::open(&path).unwrap();
             let txn = db.begin_write().unwrap();
+            // The axis records as schema 5 held them: without tasks.
+            let mut records = txn.open_table(AXES).unwrap();
+            for axis in &axes {
+                let live: crate::axis::AxisRecord =
+                    decode_value(&axis.stored().unwrap().record).unwrap();
+                let old = ilc_proto::codec::encode_value(&schema_v6::Record6 {
+                    config: live.config,
+                    current: live.current,
+                    stats: live.stats,
+                })
+                .unwrap();
+                let mut sealed = Vec::new();
+                seal(AXES.name(), Key::Axis(axis.id()), &old, &mut sealed);
+                records.insert(axis.id(), sealed.as_slice()).unwrap();
+            }
+            drop(records);
             let mut laws = txn.open_table(LAW_STATE).unwrap();
             let mut sealed = Vec::new();
             seal(LAW_STATE.name(), Key::Axis("a"), &unversioned, &mut sealed);

@@ -39,6 +39,7 @@ mod schema_v1;
 pub mod schema_v2;
 pub mod schema_v3;
 pub mod schema_v4;
+pub mod schema_v6;
 mod signals;
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -768,6 +769,7 @@ mod tests {
             y,
             y_clean: None,
             drive: None,
+            task: None,
         };
         learn(axis, &report)
     }

@@ -377,6 +377,8 @@ mod tests {
             outcome,
             drive_status: None,
             y_hash: None,
+            task: 0,
+            task_start: None,
         }
     }
 

@@ -11,9 +11,8 @@
 
 use ilc_core::law::change::ChangeDetector;
 use ilc_proto::codec::{decode_value, encode_value};
-use ilc_proto::{
-    ClampSummary, ClampTotals, GainSummary, Hold, NextInput, TrialOutcome, TrialRecord,
-};
+use ilc_proto::v7::TrialRecord;
+use ilc_proto::{ClampSummary, ClampTotals, GainSummary, Hold, NextInput, TrialOutcome};
 use serde::{Deserialize, Serialize};
 
 use super::schema_v3::{AxisConfig3, Record3, Stats3};
@@ -79,7 +78,8 @@ pub fn axis_record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
     })?)
 }
 
-/// A schema-2 trial record as schema 3 (and 4) stores it: no drive status, no hash of y.
+/// A schema-2 trial record as schemas 3 to 6 store it (protocol 7's): no drive status, no hash
+/// of y.
 pub fn record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
     let old: Trial2 = decode_value(bytes)?;
     Ok(encode_value(&TrialRecord {

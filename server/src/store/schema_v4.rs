@@ -14,7 +14,8 @@ use ilc_proto::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::axis::{AxisRecord, Stats};
+use super::schema_v6::Record6;
+use crate::axis::Stats;
 use crate::Error;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -55,10 +56,10 @@ impl From<AxisConfig4> for AxisConfig {
     }
 }
 
-/// A schema-4 axis record (unsealed) as the live [`AxisRecord`] encodes it.
+/// A schema-4 axis record (unsealed) as schemas 5 and 6 encode it ([`Record6`]).
 pub fn axis_record(bytes: &[u8]) -> Result<Vec<u8>, Error> {
     let old: Record4 = decode_value(bytes)?;
-    Ok(encode_value(&AxisRecord {
+    Ok(encode_value(&Record6 {
         config: old.config.into(),
         current: old.current,
         stats: old.stats,

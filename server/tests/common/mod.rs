@@ -15,6 +15,7 @@ pub fn plant(input: &NextInput) -> TrialReport {
         y: input.u.iter().map(|u| 0.5 * u).collect(),
         y_clean: None,
         drive: None,
+        task: None,
     }
 }
 
