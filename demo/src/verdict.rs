@@ -68,6 +68,8 @@ mod tests {
                 outcome: TrialOutcome::Learned,
                 drive_status: None,
                 y_hash: None,
+                task: 0,
+                task_start: None,
             })
             .collect()
     }

@@ -61,7 +61,10 @@ async fn request_reaches_a_queryable_and_decodes_the_reply() {
         .unwrap();
 
     let key = client.keys().trial("a1");
-    let msg = Message::from(InputRequest { axis: "a1".into() });
+    let msg = Message::from(InputRequest {
+        axis: "a1".into(),
+        task: None,
+    });
     match client.request(&key, &msg).await.unwrap() {
         Message::NextInput(n) => assert_eq!((n.axis.as_str(), n.iteration), ("a1", 7)),
         other => panic!("unexpected reply {other:?}"),
@@ -101,7 +104,10 @@ async fn a_query_closed_at_once_without_a_reply_is_denied_naming_the_key() {
         .await
         .unwrap();
     let key = client.keys().status("a1");
-    let msg = Message::from(InputRequest { axis: "a1".into() });
+    let msg = Message::from(InputRequest {
+        axis: "a1".into(),
+        task: None,
+    });
     match client.request(&key, &msg).await {
         Err(err @ Error::Denied { .. }) => {
             let Error::Denied {
@@ -132,7 +138,10 @@ async fn a_query_closed_at_once_with_no_server_up_is_no_reply() {
         .await
         .unwrap();
     let key = client.keys().status("a1");
-    let msg = Message::from(InputRequest { axis: "a1".into() });
+    let msg = Message::from(InputRequest {
+        axis: "a1".into(),
+        task: None,
+    });
     match client.request(&key, &msg).await {
         Err(Error::NoReply { key: k, ended, .. }) => {
             assert_eq!(k, key);
@@ -167,7 +176,10 @@ async fn a_queryable_that_never_answers_is_no_reply_naming_the_key() {
         .await
         .unwrap();
     let key = client.keys().status("a1");
-    let msg = Message::from(InputRequest { axis: "a1".into() });
+    let msg = Message::from(InputRequest {
+        axis: "a1".into(),
+        task: None,
+    });
     match client.request(&key, &msg).await {
         Err(Error::NoReply {
             key: k,
@@ -237,7 +249,10 @@ async fn a_cfg_setting_reaches_the_session() {
     let config = short(cli.link.into_config(LinkConfig::client("tcp/127.0.0.1:9")));
     let client = Link::open(config).await.unwrap();
     assert_eq!(client.config().connect, [endpoint], "errors name it");
-    let msg = Message::from(InputRequest { axis: "b".into() });
+    let msg = Message::from(InputRequest {
+        axis: "b".into(),
+        task: None,
+    });
     let reply = client.request(&client.keys().trial("b"), &msg).await;
     assert!(matches!(reply, Ok(Message::NextInput(n)) if n.iteration == 7));
 }

@@ -52,8 +52,11 @@ async fn two_clients_meet_through_the_router() {
     };
     let (server, client) = (open().await.unwrap(), open().await.unwrap());
     let key = server.keys().trial("x");
-    let reply =
-        ilc_proto::encode(&Message::InputRequest(InputRequest { axis: "y".into() })).unwrap();
+    let reply = ilc_proto::encode(&Message::InputRequest(InputRequest {
+        axis: "y".into(),
+        task: None,
+    }))
+    .unwrap();
     let _queryable = server
         .session()
         .declare_queryable(&key)
@@ -69,7 +72,10 @@ async fn two_clients_meet_through_the_router() {
     // The declaration reaches the router a moment after the call returns.
     let mut answer = None;
     for _ in 0..50 {
-        let asked = Message::InputRequest(InputRequest { axis: "x".into() });
+        let asked = Message::InputRequest(InputRequest {
+            axis: "x".into(),
+            task: None,
+        });
         match client.request(&key, &asked).await {
             Ok(m) => {
                 answer = Some(m);
@@ -80,7 +86,10 @@ async fn two_clients_meet_through_the_router() {
     }
     assert_eq!(
         answer,
-        Some(Message::InputRequest(InputRequest { axis: "y".into() }))
+        Some(Message::InputRequest(InputRequest {
+            axis: "y".into(),
+            task: None
+        }))
     );
 }
 
