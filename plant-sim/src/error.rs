@@ -17,6 +17,9 @@ pub enum Error {
     /// The axis id cannot name an axis.
     #[error("{0}")]
     AxisId(ilc_proto::ProtoError),
+    /// The tasks a plant was told to run cannot be run (see `TaskPlan::new`).
+    #[error("{0}")]
+    Tasks(String),
     /// The external drive program could not be started.
     #[error("cannot start drive program `{command}`: {reason}")]
     DriveSpawn { command: String, reason: String },

@@ -34,6 +34,8 @@ pub enum Protocol {
 pub struct ExecDrive {
     command: String,
     axis: String,
+    /// The task the bridge runs, named in protocol 2's header; `None`: the axis's current one.
+    task: Option<String>,
     protocol: Protocol,
     child: Child,
     /// `None` once closed on drop.
@@ -87,6 +89,7 @@ impl ExecDrive {
         Ok(ExecDrive {
             command: command.to_string(),
             axis: axis.to_string(),
+            task: None,
             protocol,
             child,
             stdin: Some(stdin),
@@ -101,6 +104,12 @@ impl ExecDrive {
     /// default, for drives whose trials have no known bound).
     pub fn with_trial_timeout(mut self, timeout: Option<Duration>) -> Self {
         self.trial_timeout = timeout;
+        self
+    }
+
+    /// Names `task` in each protocol-2 header (`task=NAME`): the task the bridge runs.
+    pub fn with_task(mut self, task: Option<String>) -> Self {
+        self.task = task;
         self
     }
 
@@ -152,6 +161,7 @@ impl ExecDrive {
                 n: u.len(),
                 sample_period: reference.sample_period(),
                 reference: reference.path(),
+                task: self.task.as_deref(),
             };
             text = format!("{header}\n");
         }

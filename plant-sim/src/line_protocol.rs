@@ -32,9 +32,10 @@ const KEYS: [&str; 5] = [
 ];
 
 /// The line before each trial's input in protocol 2:
-/// `trial axis=x iteration=12 n=2000 t=0.001 reference=/tmp/…/x.reference.csv`. Every
-/// field is `key=value` with no spaces in the value, so `line.split()` and one split at `=`
-/// read it.
+/// `trial axis=x iteration=12 n=2000 t=0.001 reference=/tmp/…/x.reference.csv`, then
+/// ` task=b` when the bridge runs a named task. Every field is `key=value` with no spaces in
+/// the value (a task name has none: [`ilc_proto::validate_task_name`]), so `line.split()`
+/// and one split at `=` read it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrialHeader<'a> {
     pub axis: &'a str,
@@ -45,6 +46,8 @@ pub struct TrialHeader<'a> {
     pub sample_period: f64,
     /// The axis's reference as CSV (`t,r`), written once by the bridge.
     pub reference: &'a Path,
+    /// The task the bridge runs (`bridge --task`); `None`: the axis's current one, unnamed.
+    pub task: Option<&'a str>,
 }
 
 impl fmt::Display for TrialHeader<'_> {
@@ -57,7 +60,11 @@ impl fmt::Display for TrialHeader<'_> {
             self.n,
             self.sample_period,
             self.reference.display()
-        )
+        )?;
+        match self.task {
+            Some(task) => write!(f, " task={task}"),
+            None => Ok(()),
+        }
     }
 }
 
@@ -330,12 +337,23 @@ mod tests {
             n: 4,
             sample_period: 0.001,
             reference: &reference,
+            task: None,
         };
         let u = [0.0, 0.25, 0.5, 0.25];
         assert_eq!(
             sent,
             [GREETING, &header.to_string(), &format_line(&u)],
             "README's bridge lines"
+        );
+        let with_task = readme_block("v2-bridge-header-task");
+        let header = TrialHeader {
+            task: Some("place"),
+            ..header
+        };
+        assert_eq!(
+            with_task.trim_end(),
+            header.to_string(),
+            "README's task header"
         );
 
         let answer = read_answer(readme_block("v2-drive-answers"), 4).unwrap();

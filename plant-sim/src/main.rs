@@ -12,10 +12,10 @@ use ilc_core::Envelope;
 use ilc_link::{LimitFlags, Link, LinkArgs, LinkConfig};
 use ilc_plant_sim::dry_run::read_previous;
 use ilc_plant_sim::{
-    fetch_definition, fetch_input, run_axis, Backoff, Drive, DryRun, ExecDrive, GuardedDrive,
-    LoopOptions, Protocol, ReferenceFile, SimDrive, StateFile,
+    fetch_definition, fetch_input, fetch_status, run_axis, Backoff, Drive, DryRun, ExecDrive,
+    GuardedDrive, LoopOptions, Protocol, ReferenceFile, SimDrive, StateFile, TaskPlan,
 };
-use ilc_proto::Limits;
+use ilc_proto::{AxisStatus, Limits};
 use tokio::task::JoinSet;
 
 /// Where plants connect when no endpoint is given: a server on this machine.
@@ -59,7 +59,23 @@ struct SimArgs {
     #[command(flatten)]
     limits: LimitFlags,
     #[command(flatten)]
+    tasks: TaskArgs,
+    #[command(flatten)]
     run: RunArgs,
+}
+
+/// The tasks a simulated plant runs on each of its axes.
+#[derive(Args)]
+struct TaskArgs {
+    /// Run this task of the axis (`ilc-client axis task list`), named in every request and
+    /// report; several, separated by commas, in turn with --switch-every (also spelt --tasks)
+    /// [default: the task the axis is on]
+    #[arg(long, alias = "tasks", value_delimiter = ',', value_name = "NAME")]
+    task: Vec<String>,
+    /// With two or more tasks: run K trials of each before switching to the next, from the
+    /// first, round and round
+    #[arg(long, value_name = "K")]
+    switch_every: Option<u64>,
 }
 
 #[derive(Args)]
@@ -78,6 +94,11 @@ struct BridgeArgs {
     /// a new directory under the system's temporary directory, removed at exit
     #[arg(long, value_name = "DIR", conflicts_with = "dry_run")]
     reference_dir: Option<PathBuf>,
+    /// Run this task of the axis, named in every request, report and protocol-2 header
+    /// (`task=NAME`); default: the task the axis is on. Not with --dry-run: asking for a
+    /// task's input switches the axis to it
+    #[arg(long, value_name = "NAME", conflicts_with = "dry_run")]
+    task: Option<String>,
     /// Fail the axis when the program takes longer than this to answer a trial; default: wait
     #[arg(long, value_name = "MS")]
     trial_timeout_ms: Option<u64>,
@@ -237,7 +258,32 @@ impl RunArgs {
                 initial: Duration::from_millis(self.retry_initial_ms.max(1)),
                 max: Duration::from_millis(self.retry_max_ms.max(self.retry_initial_ms)),
             },
+            tasks: TaskPlan::Current,
         }
+    }
+}
+
+/// Refuses a protocol-2 bridge for a task whose reference the server does not send: a
+/// definition (`ConfigRequest`) holds only the reference of the axis's first task (id 0), a
+/// task added later keeps its own, which no message carries.
+fn check_task_reference(status: &AxisStatus, task: &str) -> anyhow::Result<()> {
+    let names = || {
+        let names: Vec<&str> = status.tasks.0.iter().map(|t| t.name.as_str()).collect();
+        names.join(", ")
+    };
+    match status.tasks.0.iter().find(|t| t.name == task) {
+        None => anyhow::bail!(
+            "axis {} has no task {task} (its tasks: {})",
+            status.id,
+            names()
+        ),
+        Some(t) if t.id != 0 => anyhow::bail!(
+            "axis {} task {task}: the server sends the reference of the axis's first task only, \
+             not of one added later, so protocol 2 cannot give the drive program task \
+             {task}'s reference; run it with --protocol 1",
+            status.id
+        ),
+        Some(_) => Ok(()),
     }
 }
 
@@ -266,6 +312,10 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             };
             let plant = spec.build()?;
             let envelope = envelope(&args.limits)?;
+            let options = LoopOptions {
+                tasks: TaskPlan::new(args.tasks.task.clone(), args.tasks.switch_every)?,
+                ..args.run.options()
+            };
             let drives = args
                 .axis
                 .iter()
@@ -280,7 +330,7 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 })
                 .collect::<anyhow::Result<_>>()?;
             let link = connect(&args.run).await?;
-            drive_axes(link, &args.run, drives).await
+            drive_axes(link, options, drives).await
         }
         Command::Bridge(args) => {
             let envelope = envelope(&args.limits)?;
@@ -291,6 +341,10 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 anyhow::bail!("--reference-dir is for --protocol 2; protocol 1 sends no reference");
             }
             args.check_own_limits()?;
+            let options = LoopOptions {
+                tasks: TaskPlan::new(args.task.iter().cloned().collect(), None)?,
+                ..args.run.options()
+            };
             let state = match &args.state_dir {
                 Some(dir) => Some(StateFile::in_dir(dir, &args.axis)?),
                 None => None,
@@ -303,8 +357,12 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let protocol = match args.protocol {
                 LineProtocol::V1 => Protocol::V1,
                 LineProtocol::V2 => {
-                    let config =
-                        fetch_definition(&link, &args.axis, args.run.options().backoff).await?;
+                    let backoff = options.backoff;
+                    if let Some(task) = &args.task {
+                        let status = fetch_status(&link, &args.axis, backoff).await?;
+                        check_task_reference(&status, task)?;
+                    }
+                    let config = fetch_definition(&link, &args.axis, backoff).await?;
                     Protocol::V2(ReferenceFile::write(
                         &config,
                         args.reference_dir.as_deref(),
@@ -312,12 +370,13 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             };
             let drive = ExecDrive::spawn(exec, &args.axis, protocol)?
-                .with_trial_timeout(args.trial_timeout_ms.map(Duration::from_millis));
+                .with_trial_timeout(args.trial_timeout_ms.map(Duration::from_millis))
+                .with_task(args.task.clone());
             let mut drive = GuardedDrive::new(drive, &args.axis, envelope);
             if let Some(state) = state {
                 drive = drive.with_state(state)?;
             }
-            drive_axes(link, &args.run, vec![(args.axis, drive)]).await
+            drive_axes(link, options, vec![(args.axis, drive)]).await
         }
     }
 }
@@ -371,10 +430,9 @@ fn read_plant_file(path: &Path) -> anyhow::Result<PlantSpec> {
 /// Runs every axis concurrently on one link and prints one line per axis as it ends.
 async fn drive_axes<D: Drive>(
     link: Arc<Link>,
-    run: &RunArgs,
+    options: LoopOptions,
     drives: Vec<(String, D)>,
 ) -> anyhow::Result<ExitCode> {
-    let options = run.options();
     let mut tasks = JoinSet::new();
     for (axis, drive) in drives {
         let link = Arc::clone(&link);

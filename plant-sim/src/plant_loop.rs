@@ -6,8 +6,8 @@ use std::time::Duration;
 
 use ilc_link::Link;
 use ilc_proto::{
-    validate_axis_id, AxisConfig, AxisDefinition, ConfigRequest, ErrorCode, Hold, InputRequest,
-    Message, NextInput, ProtoError, TrialReport,
+    validate_axis_id, validate_task_name, AxisConfig, AxisDefinition, AxisStatus, ConfigRequest,
+    ErrorCode, Hold, InputRequest, Message, NextInput, ProtoError, StatusRequest, TrialReport,
 };
 use tokio::time::{interval, MissedTickBehavior};
 
@@ -38,6 +38,85 @@ impl Default for Backoff {
     }
 }
 
+/// Which of its axis's tasks a plant runs (`ilc_proto::tasks`).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub enum TaskPlan {
+    /// The task the axis is on: requests and reports name none, as a plant of protocol 7 did.
+    #[default]
+    Current,
+    /// This task, named in every request and report (the first request switches the axis
+    /// to it).
+    One(String),
+    /// These tasks in turn, `every` trials of each, from the first: after the `every`-th
+    /// trial of one the plant asks for the next one's input, which switches the axis to it.
+    Alternate { tasks: Vec<String>, every: u64 },
+}
+
+impl TaskPlan {
+    /// The plan `tasks` and `switch_every` describe (`sim --task a,b --switch-every 10`),
+    /// refused naming what is wrong: a bad or repeated task name, `switch_every` without two
+    /// tasks to switch between, or two tasks without it, or 0.
+    pub fn new(tasks: Vec<String>, switch_every: Option<u64>) -> Result<TaskPlan, Error> {
+        for (i, name) in tasks.iter().enumerate() {
+            validate_task_name(name).map_err(|e| Error::Tasks(e.to_string()))?;
+            if tasks[..i].contains(name) {
+                return Err(Error::Tasks(format!("task {name} is given twice")));
+            }
+        }
+        match (tasks.len(), switch_every) {
+            (0, None) => Ok(TaskPlan::Current),
+            (1, None) => Ok(TaskPlan::One(tasks.into_iter().next().expect("one task"))),
+            (0 | 1, Some(_)) => Err(Error::Tasks(
+                "switching every K trials needs two or more tasks to switch between (e.g. \
+                 --task a,b --switch-every 10)"
+                    .into(),
+            )),
+            (_, None) => Err(Error::Tasks(format!(
+                "{} tasks given ({}): say how many trials of each to run before switching \
+                 to the next (--switch-every K)",
+                tasks.len(),
+                tasks.join(",")
+            ))),
+            (_, Some(0)) => Err(Error::Tasks(
+                "switching every 0 trials would run no task: K must be 1 or more".into(),
+            )),
+            (_, Some(every)) => Ok(TaskPlan::Alternate { tasks, every }),
+        }
+    }
+
+    /// The task the plant runs first.
+    fn first(&self) -> Option<&str> {
+        self.at(0)
+    }
+
+    /// The `i`-th task of the plan (`None`: the axis's current one).
+    fn at(&self, i: usize) -> Option<&str> {
+        match self {
+            TaskPlan::Current => None,
+            TaskPlan::One(task) => Some(task),
+            TaskPlan::Alternate { tasks, .. } => Some(&tasks[i % tasks.len()]),
+        }
+    }
+
+    /// Whether the plant moves on to the next task after `done` trials of one.
+    fn switch_after(&self, done: u64) -> bool {
+        matches!(self, TaskPlan::Alternate { every, .. } if done >= *every)
+    }
+}
+
+impl fmt::Display for TaskPlan {
+    /// ` task b`, ` tasks a,b every 10 trials`, or nothing for the current task.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            TaskPlan::Current => Ok(()),
+            TaskPlan::One(task) => write!(f, " task {task}"),
+            TaskPlan::Alternate { tasks, every } => {
+                write!(f, " tasks {} every {every} trials", tasks.join(","))
+            }
+        }
+    }
+}
+
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct LoopOptions {
     /// Stop once this trial number has been reported and answered; `None` runs forever.
@@ -46,12 +125,16 @@ pub struct LoopOptions {
     /// Start trials this far apart (a real trial period); `None` runs as fast as possible.
     pub pace: Option<Duration>,
     pub backoff: Backoff,
+    /// The task or tasks to run; every request and report names the one running.
+    pub tasks: TaskPlan,
 }
 
 /// What one [`run_axis`] did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Summary {
     pub axis: String,
+    /// The tasks the run was told to run.
+    pub tasks: TaskPlan,
     /// First and last trial reported and answered by this run; `None` if it ran none.
     pub trials: Option<(u64, u64)>,
     /// The server's current iteration when the loop stopped.
@@ -69,11 +152,15 @@ impl fmt::Display for Summary {
     /// The stable one-line report, e.g. `axis x: trials 1..=50 done`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.trials {
-            Some((first, last)) => write!(f, "axis {}: trials {first}..={last} done", self.axis)?,
+            Some((first, last)) => write!(
+                f,
+                "axis {}{}: trials {first}..={last} done",
+                self.axis, self.tasks
+            )?,
             None => write!(
                 f,
-                "axis {}: no trials run (server is at iteration {})",
-                self.axis, self.next_iteration
+                "axis {}{}: no trials run (server is at iteration {})",
+                self.axis, self.tasks, self.next_iteration
             )?,
         }
         if self.failed > 0 {
@@ -104,6 +191,12 @@ impl fmt::Display for Summary {
 /// [`Error::Refused`] ([`Error::Conflict`] when another plant's trial stands in its place),
 /// except that a report the server calls a future iteration (the axis was reset meanwhile)
 /// makes the loop fetch the current input once and go on.
+///
+/// Every request and report names the task `options.tasks` runs at the time (none for
+/// [`TaskPlan::Current`]); a plan that alternates asks for the next task's input after the
+/// last trial of one, which switches the axis to it. After a `future-iteration` refusal the
+/// input asked for is the running task's again: another plant or client that switched the
+/// axis meanwhile is switched back.
 pub async fn run_axis<D: Drive>(
     link: &Link,
     axis: &str,
@@ -130,9 +223,13 @@ pub async fn run_axis<D: Drive>(
         backoff: options.backoff,
     };
 
-    let mut next = client.fetch_input().await?;
+    let plan = &options.tasks;
+    // The plan's task running now, and its trials answered since the plant switched to it.
+    let (mut task_index, mut task_trials) = (0, 0);
+    let mut next = client.fetch_input(plan.first()).await?;
     let mut summary = Summary {
         axis: axis.to_string(),
+        tasks: plan.clone(),
         trials: None,
         next_iteration: next.iteration,
         last_e_rms: None,
@@ -150,6 +247,15 @@ pub async fn run_axis<D: Drive>(
         .until_trial
         .is_none_or(|last| next.iteration <= last)
     {
+        if plan.switch_after(task_trials) {
+            (task_index, task_trials) = (task_index + 1, 0);
+            let task = plan.at(task_index);
+            tracing::info!(axis, task, trial = next.iteration, "switching task");
+            next = client.fetch_input(task).await?;
+            // The switched-to task's input may start another iteration: check it again.
+            continue;
+        }
+        let task = plan.at(task_index);
         if let Some(ticker) = ticker.as_mut() {
             ticker.tick().await;
         }
@@ -184,6 +290,7 @@ pub async fn run_axis<D: Drive>(
             y: measured.y,
             y_clean: measured.y_clean,
             drive: measured.drive,
+            task: task.map(str::to_string),
         };
         next = match client.report(&report).await {
             Err(Error::Refused {
@@ -191,8 +298,8 @@ pub async fn run_axis<D: Drive>(
                 message,
                 ..
             }) => {
-                tracing::warn!(axis, iteration, %message, "server is behind this trial (axis reset?); fetching its current input");
-                client.fetch_input().await?
+                tracing::warn!(axis, iteration, %message, "server is behind this trial (axis reset, or switched to another task?); fetching its current input");
+                client.fetch_input(task).await?
             }
             // Another plant drives this axis and its trial stands: this one must stop, not
             // retry (a retry would be refused the same way).
@@ -218,11 +325,12 @@ pub async fn run_axis<D: Drive>(
                     reply.iteration,
                     iteration + 1
                 );
-                client.fetch_input().await?
+                client.fetch_input(task).await?
             }
             other => other?,
         };
         if next.iteration == iteration + 1 {
+            task_trials += 1;
             summary.trials = Some(
                 summary
                     .trials
@@ -243,6 +351,7 @@ pub async fn run_axis<D: Drive>(
         summary.next_iteration = next.iteration;
         tracing::info!(
             axis,
+            task,
             trial = iteration,
             e_rms = next.e_rms,
             "trial reported"
@@ -294,7 +403,7 @@ pub async fn fetch_input(link: &Link, axis: &str, backoff: Backoff) -> Result<Ne
         key: link.keys().trial(axis),
         backoff,
     }
-    .fetch_input()
+    .fetch_input(None)
     .await
 }
 
@@ -332,6 +441,35 @@ pub async fn fetch_definition(
     }
 }
 
+/// Asks `axis`'s status key for its status (a `StatusRequest`), resending after each
+/// silence: its tasks, for a bridge to check the one it is told to run.
+pub async fn fetch_status(link: &Link, axis: &str, backoff: Backoff) -> Result<AxisStatus, Error> {
+    validate_axis_id(axis).map_err(Error::AxisId)?;
+    let client = AxisClient {
+        link,
+        axis,
+        key: link.keys().status(axis),
+        backoff,
+    };
+    let msg = Message::from(StatusRequest {
+        axis: Some(axis.to_string()),
+    });
+    let mut wait = backoff.initial;
+    loop {
+        let status: AxisStatus = client.until_answered(&msg).await?;
+        if status.id == axis {
+            return Ok(status);
+        }
+        tracing::warn!(
+            axis,
+            got = status.id,
+            retry_in_ms = wait.as_millis() as u64,
+            "refusing the status of another axis; asking again"
+        );
+        backoff.pause(&mut wait).await;
+    }
+}
+
 /// Requests on one of an axis's keys, resent until answered.
 struct AxisClient<'a> {
     link: &'a Link,
@@ -341,9 +479,12 @@ struct AxisClient<'a> {
 }
 
 impl AxisClient<'_> {
-    async fn fetch_input(&self) -> Result<NextInput, Error> {
+    /// The input of `task` (`None`: of the axis's current task); naming another task than
+    /// the axis's switches it.
+    async fn fetch_input(&self, task: Option<&str>) -> Result<NextInput, Error> {
         let msg = Message::from(InputRequest {
             axis: self.axis.to_string(),
+            task: task.map(str::to_string),
         });
         self.next_input(&msg).await
     }
@@ -435,6 +576,53 @@ impl AxisClient<'_> {
                 }
             }
             self.backoff.pause(&mut wait).await;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(tasks: &[&str], every: Option<u64>) -> Result<TaskPlan, String> {
+        let tasks = tasks.iter().map(|t| t.to_string()).collect();
+        TaskPlan::new(tasks, every).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn a_task_plan_is_none_one_or_several_switched_every_k_trials() {
+        assert_eq!(plan(&[], None), Ok(TaskPlan::Current));
+        assert_eq!(plan(&["b"], None), Ok(TaskPlan::One("b".into())));
+        let both = plan(&["a", "b"], Some(10)).unwrap();
+        assert_eq!(
+            both,
+            TaskPlan::Alternate {
+                tasks: vec!["a".into(), "b".into()],
+                every: 10
+            }
+        );
+        assert_eq!(
+            (both.at(0), both.at(1), both.at(2)),
+            (Some("a"), Some("b"), Some("a"))
+        );
+        assert!(!both.switch_after(9) && both.switch_after(10));
+        assert!(!TaskPlan::One("b".into()).switch_after(1_000));
+        assert_eq!(TaskPlan::Current.first(), None);
+    }
+
+    #[test]
+    fn a_bad_task_plan_is_refused_naming_what_is_wrong() {
+        for (tasks, every, says) in [
+            (&["a/b"][..], None, "invalid task name \"a/b\""),
+            (&[""], None, "is empty"),
+            (&["a", "a"], Some(3), "task a is given twice"),
+            (&["a", "b"], None, "2 tasks given (a,b)"),
+            (&["a", "b"], Some(0), "K must be 1 or more"),
+            (&["a"], Some(5), "two or more tasks"),
+            (&[], Some(5), "two or more tasks"),
+        ] {
+            let err = plan(tasks, every).unwrap_err();
+            assert!(err.contains(says), "{tasks:?} {every:?}: {err}");
         }
     }
 }

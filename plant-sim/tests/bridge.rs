@@ -144,6 +144,7 @@ async fn the_drives_metadata_reaches_the_server_and_a_failed_trial_is_driven_aga
         y: u(driven),
         y_clean: None,
         drive: Some(drive),
+        task: None,
     };
     assert_eq!(
         reports(&server),
@@ -316,4 +317,113 @@ async fn a_reference_dir_without_protocol_2_is_refused_before_connecting() {
         "error: --reference-dir is for --protocol 2; protocol 1 sends no reference\n"
     );
     assert!(!marker.exists());
+}
+
+/// The sample status of axis x: tasks `default` (id 0) and `pick` (id 2).
+fn status_with_tasks() -> Message {
+    let status = ilc_proto::samples::messages()
+        .into_iter()
+        .find_map(|m| match m {
+            Message::AxisStatus(s) => Some(s),
+            _ => None,
+        })
+        .expect("a sample status");
+    assert_eq!(status.id, "x");
+    Message::AxisStatus(status)
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_bridge_told_a_task_names_it_to_the_server_and_in_each_header() {
+    let server = fake_server(
+        "x",
+        Box::new(|msg, _| match msg {
+            Message::StatusRequest(_) => Some(status_with_tasks()),
+            Message::ConfigRequest(_) => Some(common::definition()),
+            Message::InputRequest(_) => Some(input(1)),
+            Message::TrialReport(r) => Some(input(r.iteration + 1)),
+            _ => None,
+        }),
+    )
+    .await;
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("lines.log");
+    let exec = python_drive(dir.path(), &log);
+    let out = plant_sim(
+        &server.endpoint,
+        &[
+            "bridge",
+            "--axis",
+            "x",
+            "--task",
+            "default",
+            "--exec",
+            &exec,
+            "--trials",
+            "1",
+            "--no-limits",
+        ],
+        "off",
+    )
+    .await;
+    assert_eq!(out.code, Some(0), "{}", out.stderr);
+    let lines = std::fs::read_to_string(&log).unwrap();
+    let header = lines.lines().nth(1).unwrap();
+    assert!(
+        header.starts_with("trial axis=x iteration=1 ") && header.ends_with(" task=default"),
+        "{header}"
+    );
+    let received = server.received.lock().unwrap();
+    for m in received.iter() {
+        match m {
+            Message::InputRequest(r) => assert_eq!(r.task.as_deref(), Some("default")),
+            Message::TrialReport(r) => assert_eq!(r.task.as_deref(), Some("default")),
+            _ => {}
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn protocol_2_refuses_a_task_whose_reference_the_server_does_not_send() {
+    let server = fake_server(
+        "x",
+        Box::new(|msg, _| match msg {
+            Message::StatusRequest(_) => Some(status_with_tasks()),
+            Message::ConfigRequest(_) => Some(common::definition()),
+            _ => None,
+        }),
+    )
+    .await;
+    for (task, says) in [
+        (
+            "pick",
+            "axis x task pick: the server sends the reference of the axis's first task only",
+        ),
+        (
+            "place",
+            "axis x has no task place (its tasks: default, pick)",
+        ),
+    ] {
+        let out = plant_sim(
+            &server.endpoint,
+            &[
+                "bridge",
+                "--axis",
+                "x",
+                "--task",
+                task,
+                "--exec",
+                "cat",
+                "--no-limits",
+            ],
+            "off",
+        )
+        .await;
+        assert_eq!(out.code, Some(1), "{}", out.stderr);
+        assert!(out.stderr.contains(says), "{}", out.stderr);
+    }
+    let asked = server.received.lock().unwrap();
+    assert!(
+        asked.iter().all(|m| matches!(m, Message::StatusRequest(_))),
+        "nothing but the status was asked: {asked:?}"
+    );
 }

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use common::{fake_server, input, plant_link, plant_link_to, rogue, N};
 use ilc_core::plant::{OutputNoise, SimulatedPlant, TransferFunction, TrialMode};
-use ilc_plant_sim::{run_axis, Backoff, Error, LoopOptions, SimDrive};
+use ilc_plant_sim::{run_axis, Backoff, Error, LoopOptions, SimDrive, TaskPlan};
 use ilc_proto::{ErrorCode, ErrorReply, Message};
 
 fn plant() -> SimulatedPlant {
@@ -38,7 +38,170 @@ fn options(until_trial: u64) -> LoopOptions {
             initial: Duration::from_millis(10),
             max: Duration::from_millis(100),
         },
+        tasks: TaskPlan::Current,
     }
+}
+
+/// What the plant asked for and reported, in order: `input <task>` or `report <i> <task>`
+/// (`-` for no task).
+fn task_log(server: &common::FakeServer) -> Vec<String> {
+    let name = |t: &Option<String>| t.clone().unwrap_or_else(|| "-".into());
+    server
+        .received
+        .lock()
+        .unwrap()
+        .iter()
+        .filter_map(|m| match m {
+            Message::InputRequest(r) => Some(format!("input {}", name(&r.task))),
+            Message::TrialReport(r) => Some(format!("report {} {}", r.iteration, name(&r.task))),
+            _ => None,
+        })
+        .collect()
+}
+
+/// A server whose axis starts at `iteration`, answers every report with the next input and
+/// every input request (a task switch too) with the input after the last trial reported.
+async fn following_server(iteration: u64) -> common::FakeServer {
+    let next = Arc::new(Mutex::new(iteration));
+    fake_server(
+        "x",
+        Box::new(move |msg, _| {
+            let mut next = next.lock().unwrap();
+            match msg {
+                Message::InputRequest(_) => Some(input(*next)),
+                Message::TrialReport(r) => {
+                    *next = r.iteration + 1;
+                    Some(input(*next))
+                }
+                _ => None,
+            }
+        }),
+    )
+    .await
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn without_a_task_the_plant_names_none_and_with_one_names_it_everywhere() {
+    let server = following_server(1).await;
+    let link = plant_link(&server.endpoint).await;
+    run_axis(&link, "x", drive(), &options(2)).await.unwrap();
+    assert_eq!(task_log(&server), ["input -", "report 1 -", "report 2 -"]);
+
+    let server = following_server(1).await;
+    let link = plant_link(&server.endpoint).await;
+    let one = LoopOptions {
+        tasks: TaskPlan::One("b".into()),
+        ..options(2)
+    };
+    let summary = run_axis(&link, "x", drive(), &one).await.unwrap();
+    assert_eq!(task_log(&server), ["input b", "report 1 b", "report 2 b"]);
+    assert_eq!(
+        summary.to_string(),
+        "axis x task b: trials 1..=2 done, last e_rms 3.333333e-1"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn alternating_tasks_asks_for_the_next_ones_input_after_every_k_trials() {
+    let server = following_server(1).await;
+    let link = plant_link(&server.endpoint).await;
+    let alternate = LoopOptions {
+        tasks: TaskPlan::new(vec!["a".into(), "b".into()], Some(2)).unwrap(),
+        ..options(5)
+    };
+    let summary = run_axis(&link, "x", drive(), &alternate).await.unwrap();
+    assert_eq!(
+        task_log(&server),
+        [
+            "input a",
+            "report 1 a",
+            "report 2 a",
+            "input b",
+            "report 3 b",
+            "report 4 b",
+            "input a",
+            "report 5 a",
+        ]
+    );
+    assert_eq!(summary.trials, Some((1, 5)));
+    assert!(
+        summary
+            .to_string()
+            .starts_with("axis x tasks a,b every 2 trials: trials 1..=5 done"),
+        "{summary}"
+    );
+    // No switch is asked for after the last trial: the axis stays on the task that ran.
+    let server = following_server(1).await;
+    let link = plant_link(&server.endpoint).await;
+    let alternate = LoopOptions {
+        tasks: TaskPlan::new(vec!["a".into(), "b".into()], Some(2)).unwrap(),
+        ..options(4)
+    };
+    run_axis(&link, "x", drive(), &alternate).await.unwrap();
+    assert_eq!(task_log(&server).last().unwrap(), "report 4 b");
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_resent_report_and_a_refetch_after_a_switch_elsewhere_keep_the_task() {
+    let server = fake_server(
+        "x",
+        Box::new(|msg, k| match msg {
+            Message::InputRequest(_) => Some(input(if k == 0 { 1 } else { 2 })),
+            // The first report is busy, the second refused: another client switched the
+            // axis to another task meanwhile.
+            Message::TrialReport(_) if k == 1 => Some(Message::ErrorReply(ErrorReply {
+                code: ErrorCode::Busy,
+                message: "queue full".into(),
+            })),
+            Message::TrialReport(_) if k == 2 => Some(Message::ErrorReply(ErrorReply {
+                code: ErrorCode::FutureIteration,
+                message: "the axis is on task a".into(),
+            })),
+            Message::TrialReport(r) => Some(input(r.iteration + 1)),
+            _ => None,
+        }),
+    )
+    .await;
+    let link = plant_link(&server.endpoint).await;
+    let one = LoopOptions {
+        tasks: TaskPlan::One("b".into()),
+        ..options(2)
+    };
+    run_axis(&link, "x", drive(), &one).await.unwrap();
+    assert_eq!(
+        task_log(&server),
+        [
+            "input b",
+            "report 1 b",
+            "report 1 b",
+            "input b",
+            "report 2 b"
+        ]
+    );
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn an_unknown_task_stops_the_plant_with_the_servers_message() {
+    let server = fake_server(
+        "x",
+        Box::new(|_, _| {
+            Some(Message::ErrorReply(ErrorReply {
+                code: ErrorCode::UnknownTask,
+                message: "axis x has no task c (its tasks: default, b)".into(),
+            }))
+        }),
+    )
+    .await;
+    let link = plant_link(&server.endpoint).await;
+    let one = LoopOptions {
+        tasks: TaskPlan::One("c".into()),
+        ..options(2)
+    };
+    let err = run_axis(&link, "x", drive(), &one).await.unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "axis x: server refused: unknown-task: axis x has no task c (its tasks: default, b)"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -305,7 +468,10 @@ async fn replies_from_a_peer_without_the_owner_token_are_never_driven() {
     // The link's second connection and the stranger's queryable arrive in their own time
     // (the first trial could miss them on a loaded machine): ask until the stranger answers.
     let asked = || stranger.received.lock().unwrap().len();
-    let probe = Message::from(ilc_proto::InputRequest { axis: "x".into() });
+    let probe = Message::from(ilc_proto::InputRequest {
+        axis: "x".into(),
+        task: None,
+    });
     for _ in 0..100 {
         if asked() > 0 {
             break;
