@@ -40,6 +40,13 @@ pub enum Error {
     Plot(String),
     #[error("cannot write output: {0}")]
     Output(String),
+    /// `--task NAME` names a task the axis does not have.
+    #[error("axis {axis} has no task {task} (its tasks: {})", tasks.join(", "))]
+    UnknownTask {
+        axis: String,
+        task: String,
+        tasks: Vec<String>,
+    },
     /// The dashboard shows no axis of this id.
     #[error("no axis {0:?} on this namespace")]
     NoSuchAxis(String),

@@ -6,10 +6,13 @@ use ilc_proto::{AxisConfig, AxisDefinition, ConfigRequest, ExportRequest, NextIn
 use crate::connect;
 use crate::Error;
 
-pub async fn fetch(link: &Link, axis: &str) -> Result<NextInput, Error> {
+/// The learned input of `task` (`None`: of the task the axis is on); asking for it switches
+/// nothing.
+pub async fn fetch(link: &Link, axis: &str, task: Option<&str>) -> Result<NextInput, Error> {
     ilc_proto::validate_axis_id(axis).map_err(|e| Error::Input(e.to_string()))?;
     let request = ExportRequest {
         axis: axis.to_string(),
+        task: task.map(str::to_string),
     };
     connect::request(link, &link.keys().export(axis), request.into()).await
 }

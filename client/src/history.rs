@@ -8,6 +8,7 @@ use ilc_proto::{GainSummary, History, HistoryRequest, TrialRecord, MAX_HISTORY_R
 
 use crate::connect;
 use crate::format::{drive_status, outcome, rms, table};
+use crate::tasks::{self, TaskNames};
 use crate::Error;
 
 /// Records of iterations `from..=to` (to the latest when `to` is `None`) of the run in
@@ -57,7 +58,7 @@ pub async fn fetch_run(
     }
 }
 
-const COLUMNS: [&str; 13] = [
+const COLUMNS: [&str; 15] = [
     "iteration",
     "e_rms",
     "e_rms_noise_free",
@@ -71,13 +72,17 @@ const COLUMNS: [&str; 13] = [
     "clamp_samples",
     "clamp_max_shift",
     "drive_status",
+    "task",
+    "task_start",
 ];
 
 /// CSV with a header row; numbers at full precision, an absent noise-free error left empty,
 /// as are the clamp columns of an input the limits did not change and the drive's status
 /// word (decimal) of a trial whose report carried none. `outcome` is `learned`, `tripped`,
-/// `held`, `restarted` or `failed`.
-pub fn render_csv(records: &[TrialRecord]) -> Result<String, Error> {
+/// `held`, `restarted` or `failed`; `task` is the trial's task by name (`#id` for a task
+/// removed since), `task_start` how a task's first trial after a switch was driven
+/// (`resumed`, `warm M/E`, `fresh`), empty on every other trial.
+pub fn render_csv(records: &[TrialRecord], names: &TaskNames) -> Result<String, Error> {
     let mut writer = csv::Writer::from_writer(Vec::new());
     writer.write_record(COLUMNS).map_err(Error::output)?;
     for r in records {
@@ -100,6 +105,8 @@ pub fn render_csv(records: &[TrialRecord]) -> Result<String, Error> {
                 r.clamp
                     .map_or_else(String::new, |c| c.max_shift.to_string()),
                 r.drive_status.map_or_else(String::new, |d| d.to_string()),
+                names.name(r.task),
+                tasks::start(r.task_start),
             ])
             .map_err(Error::output)?;
     }
@@ -108,7 +115,7 @@ pub fn render_csv(records: &[TrialRecord]) -> Result<String, Error> {
 }
 
 /// An aligned table for reading at a terminal.
-pub fn render_table(records: &[TrialRecord]) -> String {
+pub fn render_table(records: &[TrialRecord], names: &TaskNames) -> String {
     if records.is_empty() {
         return "no trials\n".to_string();
     }
@@ -116,8 +123,10 @@ pub fn render_table(records: &[TrialRecord]) -> String {
         .iter()
         .map(|r| {
             let gain = |f: fn(&GainSummary) -> String| r.gain.as_ref().map_or("-".into(), f);
+            let start = tasks::start(r.task_start);
             vec![
                 r.iteration.to_string(),
+                names.name(r.task),
                 rms(Some(r.e_rms)),
                 rms(r.e_rms_noise_free),
                 gain(|g| format!("{:.4}", g.iteration_gain)),
@@ -128,12 +137,14 @@ pub fn render_table(records: &[TrialRecord]) -> String {
                 r.clamp
                     .map_or("-".into(), |c| format!("{:.3e}", c.max_shift)),
                 drive_status(r.drive_status),
+                if start.is_empty() { "-".into() } else { start },
             ]
         })
         .collect();
     table(
         &[
             "TRIAL",
+            "TASK",
             "E_RMS",
             "E_RMS_CLEAN",
             "GAIN",
@@ -143,6 +154,7 @@ pub fn render_table(records: &[TrialRecord]) -> String {
             "CLAMPED",
             "MAX_SHIFT",
             "DRIVE",
+            "TASK_START",
         ],
         &rows,
     )
@@ -170,6 +182,8 @@ pub(crate) mod tests {
             outcome: TrialOutcome::Learned,
             drive_status: None,
             y_hash: None,
+            task: 0,
+            task_start: None,
         }
     }
 
@@ -185,8 +199,14 @@ pub(crate) mod tests {
         let mut failed = record(3, 0.5, None);
         failed.outcome = TrialOutcome::Failed;
         failed.drive_status = Some(0x8001);
+        failed.task = 3;
+        failed.task_start = Some(ilc_proto::TaskStart::Warm {
+            modelled_bins: 90,
+            excited_bins: 101,
+        });
         let records = [record(1, 1.0 / 3.0, Some(0.1 + 0.2)), held, failed];
-        let text = render_csv(&records).unwrap();
+        let names = TaskNames::of(&crate::status::tests::status("x"));
+        let text = render_csv(&records, &names).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines[0], COLUMNS.join(","));
         // The columns scripts read by position stay first and in order.
@@ -196,15 +216,15 @@ pub(crate) mod tests {
         ));
         assert_eq!(
             lines[1],
-            "1,0.3333333333333333,0.30000000000000004,1,0.25,0.5,1,999,1700000000001,learned,,,"
+            "1,0.3333333333333333,0.30000000000000004,1,0.25,0.5,1,999,1700000000001,learned,,,,default,"
         );
         assert_eq!(
             lines[2],
-            "2,0.02,,0.5,0.25,0.5,1,999,1700000000002,held,7,0.30000000000000004,"
+            "2,0.02,,0.5,0.25,0.5,1,999,1700000000002,held,7,0.30000000000000004,,default,"
         );
         assert_eq!(
             lines[3],
-            "3,0.5,,0.3333333333333333,0.25,0.5,1,999,1700000000003,failed,,,32769"
+            "3,0.5,,0.3333333333333333,0.25,0.5,1,999,1700000000003,failed,,,32769,#3,warm 90/101"
         );
         assert_eq!(lines.len(), 4);
         // Every value reads back to the same bits.
@@ -225,24 +245,27 @@ pub(crate) mod tests {
         let mut failed = record(11, 0.5, None);
         failed.outcome = TrialOutcome::Failed;
         failed.drive_status = Some(0x8001);
-        let text = render_table(&[record(1, 0.5, None), tripped, failed]);
+        failed.task = 7;
+        failed.task_start = Some(ilc_proto::TaskStart::Fresh);
+        let names = TaskNames::of(&crate::status::tests::status("x"));
+        let text = render_table(&[record(1, 0.5, None), tripped, failed], &names);
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(
             lines[0],
-            "TRIAL  E_RMS     E_RMS_CLEAN  GAIN    BIN_GAIN_MEAN  BINS  OUTCOME  CLAMPED  MAX_SHIFT  DRIVE"
+            "TRIAL  TASK     E_RMS     E_RMS_CLEAN  GAIN    BIN_GAIN_MEAN  BINS  OUTCOME  CLAMPED  MAX_SHIFT  DRIVE       TASK_START"
         );
         assert_eq!(
             lines[1],
-            "1      5.000e-1  -            1.0000  0.5000         999   learned  -        -          -"
+            "1      default  5.000e-1  -            1.0000  0.5000         999   learned  -        -          -           -"
         );
         assert_eq!(
             lines[2],
-            "10     2.000e-2  1.000e-2     0.1000  0.5000         999   tripped  12       2.500e-1   -"
+            "10     default  2.000e-2  1.000e-2     0.1000  0.5000         999   tripped  12       2.500e-1   -           -"
         );
         assert_eq!(
             lines[3],
-            "11     5.000e-1  -            0.0909  0.5000         999   failed   -        -          0x00008001"
+            "11     #7       5.000e-1  -            0.0909  0.5000         999   failed   -        -          0x00008001  fresh"
         );
-        assert_eq!(render_table(&[]), "no trials\n");
+        assert_eq!(render_table(&[], &names), "no trials\n");
     }
 }

@@ -1,4 +1,5 @@
-//! `ilc-client`: status, watch, history, plots, exports and axis admin for the ILC server.
+//! `ilc-client`: status, watch, history, plots, exports, axis and task admin for the ILC
+//! server.
 //!
 //! One module per command; each has a `run` that talks to the server and pure functions
 //! that format what it got, so the formatting is tested without a server.
@@ -15,6 +16,7 @@ pub mod limits;
 pub mod plot;
 pub mod signals;
 pub mod status;
+pub mod tasks;
 pub mod watch;
 
 pub use error::Error;

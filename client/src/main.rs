@@ -103,6 +103,61 @@ mod tests {
                 &["axis", "create", "--id", "x", "--law", "no-such-law"],
                 "no-such-law",
             ),
+            (
+                &["axis", "task", "add", "--axis", "x", "--name", "a/b"],
+                "invalid task name \"a/b\"",
+            ),
+            (
+                &[
+                    "axis",
+                    "task",
+                    "add",
+                    "--axis",
+                    "x",
+                    "--name",
+                    "b",
+                    "--samples",
+                    "1",
+                ],
+                "2 samples",
+            ),
+            (
+                &[
+                    "axis",
+                    "task",
+                    "add",
+                    "--axis",
+                    "x",
+                    "--name",
+                    "b",
+                    "--reference-csv",
+                    "/nonexistent/r.csv",
+                ],
+                "r.csv",
+            ),
+            (
+                &["axis", "task", "remove", "--axis", "x", "--name", ""],
+                "invalid task name",
+            ),
+            (
+                &["history", "--axis", "x", "--task", "a b"],
+                "invalid task name",
+            ),
+            (
+                &["export", "--axis", "x", "--task", "a.b"],
+                "invalid task name",
+            ),
+            (
+                &["status", "--axis", "x", "--task", "b!"],
+                "invalid task name",
+            ),
+            (
+                &[
+                    "plot", "--axis", "x", "--task", "b", "--what", "u", "--trial", "3", "-o",
+                    "u.svg",
+                ],
+                "--task goes with --what rms",
+            ),
         ] {
             let cli = parse(&[&["ilc-client"][..], args].concat());
             let refused = match cli.command.check() {
@@ -111,10 +166,100 @@ mod tests {
             };
             assert!(refused.contains(says), "{args:?}: {refused}");
         }
-        for args in [&["status"][..], &["plot", "--axis", "x", "-o", "p.svg"]] {
+        for args in [
+            &["status"][..],
+            &["plot", "--axis", "x", "-o", "p.svg"],
+            &["plot", "--axis", "x", "--task", "b", "-o", "p.svg"],
+            &[
+                "axis",
+                "task",
+                "add",
+                "--axis",
+                "x",
+                "--name",
+                "b",
+                "--chirp-f1",
+                "50",
+            ],
+            &["axis", "task", "list", "--axis", "x"],
+        ] {
             let cli = parse(&[&["ilc-client"][..], args].concat());
             assert!(cli.command.check().is_ok(), "{args:?}");
         }
+    }
+
+    #[test]
+    fn task_commands_and_flags_parse() {
+        let cli = parse(&[
+            "ilc-client",
+            "axis",
+            "task",
+            "add",
+            "--axis",
+            "x",
+            "--name",
+            "place",
+            "--chirp-f1",
+            "50",
+            "--samples",
+            "500",
+        ]);
+        let Command::Axis(AxisCommand::Task(axis::TaskCommand::Add(add))) = cli.command else {
+            panic!("axis task add parsed as something else")
+        };
+        assert_eq!((add.axis.as_str(), add.name.as_str()), ("x", "place"));
+        assert_eq!(
+            (add.reference.chirp_f1, add.reference.samples),
+            (Some(50.0), Some(500))
+        );
+        let cli = parse(&[
+            "ilc-client",
+            "axis",
+            "task",
+            "remove",
+            "--axis",
+            "x",
+            "--name",
+            "b",
+        ]);
+        assert!(matches!(
+            cli.command,
+            Command::Axis(AxisCommand::Task(axis::TaskCommand::Remove(ref r))) if r.name == "b"
+        ));
+        let cli = parse(&[
+            "ilc-client",
+            "axis",
+            "task",
+            "list",
+            "--axis",
+            "x",
+            "--json",
+        ]);
+        assert!(matches!(
+            cli.command,
+            Command::Axis(AxisCommand::Task(axis::TaskCommand::List(ref l))) if l.json
+        ));
+        let cli = parse(&["ilc-client", "history", "--axis", "x", "--task", "b"]);
+        assert!(matches!(
+            cli.command,
+            Command::History(history::History { task: Some(ref t), .. }) if t == "b"
+        ));
+        let cli = parse(&["ilc-client", "export", "--axis", "x", "--task", "b"]);
+        assert!(matches!(
+            cli.command,
+            Command::Export(export::Export { task: Some(ref t), .. }) if t == "b"
+        ));
+        let cli = parse(&["ilc-client", "status", "--axis", "x", "--task", "b"]);
+        assert!(matches!(
+            cli.command,
+            Command::Status(status::Status { task: Some(ref t), .. }) if t == "b"
+        ));
+        assert!(
+            command()
+                .try_get_matches_from(["ilc-client", "status", "--task", "b"])
+                .is_err(),
+            "status --task needs --axis"
+        );
     }
 
     #[test]

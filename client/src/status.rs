@@ -15,10 +15,11 @@ use crate::connect::{self, require_server};
 use crate::format::{age, rms, table};
 use crate::Error;
 
-const HEADER: [&str; 15] = [
+const HEADER: [&str; 16] = [
     "AXIS",
     "SERVER",
     "LAW",
+    "TASK",
     "RUN",
     "ITER",
     "UNITS",
@@ -202,7 +203,7 @@ pub fn render(rows: &[Row], now_ms: u64) -> String {
             };
             let Some(s) = &row.status else {
                 let mut cells = vec![row.id.clone(), server];
-                cells.extend(std::iter::repeat_n("-".to_string(), 9));
+                cells.extend(std::iter::repeat_n("-".to_string(), 10));
                 cells.extend(["online".into(), "-".into(), "-".into(), state(row)]);
                 return cells;
             };
@@ -210,6 +211,7 @@ pub fn render(rows: &[Row], now_ms: u64) -> String {
                 s.id.clone(),
                 server,
                 s.law.clone(),
+                s.task.clone(),
                 s.run.to_string(),
                 s.iteration.to_string(),
                 s.units.clone().unwrap_or_else(|| "-".into()),
@@ -365,6 +367,14 @@ pub(crate) mod tests {
             input_units: None,
             store_bytes: None,
             disk_free_bytes: None,
+            task: ilc_proto::DEFAULT_TASK.into(),
+            tasks: ilc_proto::TaskList(vec![ilc_proto::TaskSummary {
+                id: 0,
+                name: ilc_proto::DEFAULT_TASK.into(),
+                trials: 30,
+                last_e_rms: Some(0.0201),
+                best_e_rms: Some(0.0199),
+            }]),
         }
     }
 
@@ -386,6 +396,7 @@ pub(crate) mod tests {
         y.stopped = Some("max trials".into());
         y.run = 3;
         y.units = Some("mm".into());
+        y.task = "pick".into();
         y.clamps = ClampTotals {
             inputs: 4,
             samples: 40,
@@ -408,15 +419,15 @@ pub(crate) mod tests {
         );
         assert_eq!(
             lines[0],
-            "AXIS    SERVER  LAW       RUN  ITER  UNITS  LAST_E_RMS  BEST_E_RMS  E1        E2        E3  PLANT    LAST_SEEN  CLAMPS  STATE"
+            "AXIS    SERVER  LAW       TASK     RUN  ITER  UNITS  LAST_E_RMS  BEST_E_RMS  E1        E2        E3  PLANT    LAST_SEEN  CLAMPS  STATE"
         );
         assert_eq!(
             lines[1],
-            "x       main    ag-mfiic  1    31    -      2.010e-2    1.990e-2    2.500e-1  2.070e-2  -   online   3s ago     0       -"
+            "x       main    ag-mfiic  default  1    31    -      2.010e-2    1.990e-2    2.500e-1  2.070e-2  -   online   3s ago     0       -"
         );
         assert_eq!(
             lines[2],
-            "y-long  -       ag-mfiic  3    31    mm     2.010e-2    1.990e-2    2.500e-1  2.070e-2  -   offline  -          4       max trials"
+            "y-long  -       ag-mfiic  pick     3    31    mm     2.010e-2    1.990e-2    2.500e-1  2.070e-2  -   offline  -          4       max trials"
         );
     }
 
@@ -516,7 +527,7 @@ pub(crate) mod tests {
         let lost = text.lines().nth(1).unwrap();
         assert_eq!(
             lost,
-            "lost  -       -         -    -     -      -           -           -         -         -   online  -          -       server offline"
+            "lost  -       -         -        -    -     -      -           -           -         -         -   online  -          -       server offline"
         );
     }
 

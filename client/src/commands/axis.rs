@@ -1,13 +1,13 @@
 //! `ilc-client axis …`: create, reset, hold, resume, change the limits of, remove or hand over
-//! an axis, or list its runs.
+//! an axis, list its runs, or add, remove and list its tasks.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
-use ilc_client::{axis, limits, status};
+use ilc_client::{axis, limits, status, tasks};
 use ilc_link::Link;
-use ilc_proto::AxisConfig;
+use ilc_proto::{AxisConfig, ReferenceSpec};
 
 use super::{ready, Run, Running};
 
@@ -32,6 +32,10 @@ pub enum AxisCommand {
     Handover(Handover),
     /// One row per run of an axis: the archived ones, then the run in progress
     Runs(Runs),
+    /// Add, remove or list the tasks of an axis: named references sharing its plant, N and T,
+    /// which its plant switches between (`ilc-plant-sim sim --task`)
+    #[command(subcommand)]
+    Task(TaskCommand),
 }
 
 impl AxisCommand {
@@ -45,7 +49,132 @@ impl AxisCommand {
             AxisCommand::Remove(c) => c.check(),
             AxisCommand::Handover(c) => ready(c),
             AxisCommand::Runs(c) => ready(c),
+            AxisCommand::Task(c) => c.check(),
         }
+    }
+}
+
+#[derive(Subcommand)]
+pub enum TaskCommand {
+    /// Add a task with its own reference (the flags of `axis create`'s reference: a chirp or
+    /// --reference-csv), which must have the axis's N and T; its first trial starts from the
+    /// law's model of the plant
+    Add(Box<AddTask>),
+    /// Remove a task (not the one the axis is on); its trials stay in the history
+    Remove(RemoveTask),
+    /// One row per task: id, name, trials in this run, last and best E_rms, the current one
+    List(ListTasks),
+}
+
+impl TaskCommand {
+    fn check(self) -> anyhow::Result<Box<dyn Run>> {
+        match self {
+            TaskCommand::Add(c) => c.check(),
+            TaskCommand::Remove(c) => {
+                tasks::check_name(&c.name)?;
+                ready(c)
+            }
+            TaskCommand::List(c) => ready(c),
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct AddTask {
+    /// The axis, by id
+    #[arg(long)]
+    pub axis: String,
+    /// The task's name: 1–64 ASCII letters, digits, '-' or '_'
+    #[arg(long)]
+    pub name: String,
+    /// Print the axis's tasks as JSON instead of the table
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub reference: axis::ReferenceFlags,
+}
+
+impl AddTask {
+    /// The name is checked and the reference resolved (a CSV file read) here.
+    fn check(self) -> anyhow::Result<Box<dyn Run>> {
+        ilc_proto::validate_axis_id(&self.axis)?;
+        tasks::check_name(&self.name)?;
+        let reference = tasks::reference(&self.axis, self.reference.clone().into())?;
+        Ok(Box::new(TaskToAdd {
+            axis: self.axis,
+            name: self.name,
+            reference,
+            json: self.json,
+        }))
+    }
+}
+
+/// A task to add, its reference resolved.
+struct TaskToAdd {
+    axis: String,
+    name: String,
+    reference: ReferenceSpec,
+    json: bool,
+}
+
+impl Run for TaskToAdd {
+    fn run(self: Box<Self>, link: Link) -> Running {
+        Box::pin(async move {
+            let status = tasks::add(&link, &self.axis, &self.name, self.reference).await?;
+            print_tasks(&status, self.json);
+            Ok(())
+        })
+    }
+}
+
+fn print_tasks(status: &ilc_proto::AxisStatus, json: bool) {
+    if json {
+        print!("{}", tasks::render_json(status));
+    } else {
+        print!("{}", tasks::render(status));
+    }
+}
+
+#[derive(Args)]
+pub struct RemoveTask {
+    /// The axis, by id
+    #[arg(long)]
+    pub axis: String,
+    /// The task, by name
+    #[arg(long)]
+    pub name: String,
+    /// Print the axis's tasks as JSON instead of the table
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Run for RemoveTask {
+    fn run(self: Box<Self>, link: Link) -> Running {
+        Box::pin(async move {
+            let status = tasks::remove(&link, &self.axis, &self.name).await?;
+            print_tasks(&status, self.json);
+            Ok(())
+        })
+    }
+}
+
+#[derive(Args)]
+pub struct ListTasks {
+    /// The axis, by id
+    #[arg(long)]
+    pub axis: String,
+    /// JSON (an array of task summaries, each with `current`) instead of the table
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Run for ListTasks {
+    fn run(self: Box<Self>, link: Link) -> Running {
+        Box::pin(async move {
+            let status = status::fetch(&link, Some(&self.axis)).await?.remove(0);
+            print_tasks(&status, self.json);
+            Ok(())
+        })
     }
 }
 

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use ilc_client::export;
+use ilc_client::{export, status, tasks};
 use ilc_link::Link;
 
 use super::{Run, Running};
@@ -21,12 +21,19 @@ pub struct Export {
     /// Write to this file instead of stdout
     #[arg(short, long, value_name = "FILE")]
     pub output: Option<PathBuf>,
+    /// The learned input of this task (see `axis task list`) [default: the task the axis is
+    /// on]
+    #[arg(long, value_name = "NAME")]
+    pub task: Option<String>,
 }
 
 impl Export {
     pub fn check(self) -> anyhow::Result<Box<dyn Run>> {
         if let Some(t) = self.sample_period {
             export::check_sample_period(t)?;
+        }
+        if let Some(task) = &self.task {
+            tasks::check_name(task)?;
         }
         Ok(Box::new(self))
     }
@@ -36,7 +43,11 @@ impl Run for Export {
     fn run(self: Box<Self>, link: Link) -> Running {
         Box::pin(async move {
             let axis = &self.axis;
-            let input = export::fetch(&link, axis).await?;
+            if let Some(task) = &self.task {
+                // Refused here naming the axis's tasks, as history and plot refuse it.
+                tasks::find(&status::fetch(&link, Some(axis)).await?[0], task)?;
+            }
+            let input = export::fetch(&link, axis, self.task.as_deref()).await?;
             let sample_period = match self.sample_period {
                 Some(t) => t,
                 None => export::fetch_sample_period(&link, axis).await?,
@@ -46,8 +57,13 @@ impl Run for Export {
                 Some(path) => {
                     std::fs::write(path, text)
                         .with_context(|| format!("cannot write {}", path.display()))?;
+                    let task = self
+                        .task
+                        .as_ref()
+                        .map(|t| format!(" task {t}"))
+                        .unwrap_or_default();
                     println!(
-                        "axis {axis}: wrote the input of iteration {} ({} samples) to {}",
+                        "axis {axis}{task}: wrote the input of iteration {} ({} samples) to {}",
                         input.iteration,
                         input.u.len(),
                         path.display()

@@ -31,7 +31,8 @@ fn ready(command: impl Run + 'static) -> anyhow::Result<Box<dyn Run>> {
 
 #[derive(Subcommand)]
 pub enum Command {
-    /// One row per axis: the server serving it, law, run, iteration, last and best E_rms,
+    /// One row per axis: the server serving it, law, current task, run, iteration, last and
+    /// best E_rms,
     /// E1/E2/E3, plant, last seen, clamped inputs, and its state: held or stopped, two servers
     /// answering for it (duplicate), refused by a server, or no server answering for a plant
     /// that is online (server offline)
@@ -66,10 +67,10 @@ impl Command {
     /// Phase one: everything that needs no server.
     pub fn check(self) -> anyhow::Result<Box<dyn Run>> {
         match self {
-            Command::Status(c) => ready(c),
+            Command::Status(c) => c.check(),
             Command::Watch(c) => ready(c),
             Command::Dashboard(c) => ready(c),
-            Command::History(c) => ready(c),
+            Command::History(c) => c.check(),
             Command::Signals(c) => ready(c),
             Command::Plot(c) => c.check(),
             Command::Frf(c) => ready(c),

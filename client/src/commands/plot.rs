@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use ilc_client::{export, history, plot, signals};
+use ilc_client::{export, history, plot, signals, status, tasks};
 use ilc_link::Link;
 
 use super::{Run, Running};
@@ -35,6 +35,9 @@ pub struct Plot {
     /// E_rms = A [default: none drawn]
     #[arg(long, value_name = "A")]
     pub floor: Option<f64>,
+    /// Only the trials of this task (see `axis task list`), of every axis plotted; for rms
+    #[arg(long, value_name = "NAME")]
+    pub task: Option<String>,
     /// The SVG file to write
     #[arg(short, long, value_name = "FILE.svg")]
     pub output: PathBuf,
@@ -52,6 +55,16 @@ impl Plot {
             log_x: self.log_x,
         };
         plot::check_what(self.what, &self.axis, &request)?;
+        if let Some(task) = &self.task {
+            if self.what != plot::What::Rms {
+                anyhow::bail!(
+                    "--task goes with --what rms; --what {} plots the one trial --trial names, \
+                     of whichever task it ran",
+                    self.what
+                );
+            }
+            tasks::check_name(task)?;
+        }
         Ok(match (self.what, self.trial, &self.axis[..]) {
             (what @ (plot::What::U | plot::What::E | plot::What::Y), Some(trial), [axis]) => {
                 Box::new(TrialPlot {
@@ -80,13 +93,26 @@ impl Run for Plot {
             let mut curves = Vec::with_capacity(self.axis.len() * runs.len());
             for id in &self.axis {
                 let config = export::fetch_config(&link, id).await?;
+                let mut reference = plot::describe_reference(&config.reference);
+                let mut only = None;
+                if let Some(task) = &self.task {
+                    let status = status::fetch(&link, Some(id)).await?.remove(0);
+                    let found = tasks::find(&status, task)?.id;
+                    // The definition holds the first task's reference only.
+                    if found != 0 {
+                        reference.clear();
+                    }
+                    only = Some(found);
+                }
                 for &run in &runs {
-                    let records = history::fetch_run(&link, id, run, from, to).await?;
+                    let mut records = history::fetch_run(&link, id, run, from, to).await?;
+                    records.retain(|r| only.is_none_or(|task| r.task == task));
                     curves.push(plot::AxisTrials {
                         axis: id.clone(),
                         run,
+                        task: self.task.clone(),
                         law: config.law.name().to_string(),
-                        reference: plot::describe_reference(&config.reference),
+                        reference: reference.clone(),
                         units: config.units.clone(),
                         records,
                     });
@@ -100,8 +126,13 @@ impl Run for Plot {
             plot::write_svg(&self.output, &plot::render_svg(&curves, &options)?)?;
             for c in &curves {
                 let run = c.run.map(|k| format!(" run {k}")).unwrap_or_default();
+                let task = c
+                    .task
+                    .as_ref()
+                    .map(|t| format!(" task {t}"))
+                    .unwrap_or_default();
                 println!(
-                    "axis {}{run}: plotted {} trials to {}",
+                    "axis {}{run}{task}: plotted {} trials to {}",
                     c.axis,
                     c.records.len(),
                     self.output.display()

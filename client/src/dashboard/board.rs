@@ -24,6 +24,8 @@ pub const FEED: usize = 200;
 pub struct Tile {
     pub id: String,
     pub law: String,
+    /// The task the axis is on (`-` while no server answers for it).
+    pub task: String,
     pub run: u64,
     pub trials: u64,
     pub last_e_rms: Option<f64>,
@@ -331,6 +333,7 @@ fn tile(entry: &Entry) -> Tile {
     Tile {
         id: row.id.clone(),
         law: s.map_or_else(|| "-".to_string(), |s| s.law.clone()),
+        task: s.map_or_else(|| "-".to_string(), |s| s.task.clone()),
         run: s.map_or(0, |s| s.run),
         trials: s.map_or(0, |s| s.trials_done),
         last_e_rms: s.and_then(|s| s.last_e_rms),
@@ -414,6 +417,7 @@ mod tests {
             (33, Some(0.01), Some(0.01))
         );
         assert_eq!(tile.spark, [0.5, 0.01]);
+        assert_eq!(tile.task, "default", "the task the axis is on");
         // The sparkline keeps the last SPARK trials.
         for i in 0..2 * SPARK as u64 {
             board.seen(progress("a", 34 + i, 1.0 + i as f64), 9);

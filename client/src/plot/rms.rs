@@ -28,8 +28,11 @@ pub struct AxisTrials {
     pub axis: String,
     /// The run these trials are of, when one was asked for (`None`: the run in progress).
     pub run: Option<u64>,
+    /// The task these trials are of, when one was asked for (`None`: every trial).
+    pub task: Option<String>,
     pub law: String,
-    /// The reference, as [`describe_reference`] puts it.
+    /// The reference, as [`describe_reference`] puts it; empty when it is not known (a
+    /// task's own, which the server does not send).
     pub reference: String,
     /// What the axis's r, y and e are measured in, when it says.
     pub units: Option<String>,
@@ -177,12 +180,16 @@ fn check_request(axes: &[AxisTrials], options: &RmsOptions) -> Result<(), Error>
     Ok(())
 }
 
-/// "axis x" or "axis x run 2", for messages.
+/// "axis x", "axis x run 2" or "axis x run 2 task b", for messages.
 fn name(a: &AxisTrials) -> String {
-    match a.run {
-        Some(k) => format!("axis {} run {k}", a.axis),
-        None => format!("axis {}", a.axis),
+    let mut name = format!("axis {}", a.axis);
+    if let Some(k) = a.run {
+        name.push_str(&format!(" run {k}"));
     }
+    if let Some(task) = &a.task {
+        name.push_str(&format!(" task {task}"));
+    }
+    name
 }
 
 fn build(axes: &[AxisTrials], options: &RmsOptions) -> Result<Plot, Error> {
@@ -204,7 +211,12 @@ fn build(axes: &[AxisTrials], options: &RmsOptions) -> Result<Plot, Error> {
         }
         let look = chart::look(i);
         let run = a.run.map(|k| format!(" run {k}")).unwrap_or_default();
-        entries.push((format!("{}{run} ({})", a.axis, a.law), look));
+        let task = a
+            .task
+            .as_ref()
+            .map(|t| format!(" task {t}"))
+            .unwrap_or_default();
+        entries.push((format!("{}{run}{task} ({})", a.axis, a.law), look));
         measured.push(Series { points, look });
         let points = positive(records.iter().map(|r| (r.iteration, r.e_rms_noise_free)));
         if !points.is_empty() {
@@ -290,13 +302,20 @@ fn title(axes: &[AxisTrials], options: &RmsOptions) -> String {
             parts.push(format!("runs {}", runs.join(", ")));
         }
     }
+    let mut tasks: Vec<&str> = axes.iter().filter_map(|a| a.task.as_deref()).collect();
+    tasks.dedup();
+    if let [task] = tasks[..] {
+        parts.push(format!("task {task}"));
+    }
     if let Some(t) = options.trials {
         parts.push(format!("trials {t}"));
     }
     let mut references: Vec<&str> = axes.iter().map(|a| a.reference.as_str()).collect();
     references.dedup();
     if let [reference] = references[..] {
-        parts.push(reference.to_string());
+        if !reference.is_empty() {
+            parts.push(reference.to_string());
+        }
     }
     if let Some(a) = options.floor {
         parts.push(format!("noise floor A = {a}"));
@@ -325,6 +344,7 @@ mod tests {
             units: None,
             axis: id.into(),
             run: None,
+            task: None,
             law: law.into(),
             reference: "chirp 0–100 Hz, 2000 samples at 1 ms".into(),
             records,
@@ -386,6 +406,29 @@ mod tests {
             !none.contains(&hex(chart::FLOOR_COLOR)),
             "no floor line when A is unknown"
         );
+    }
+
+    /// A task's plot says so in its title and legend; a task's own reference is not known,
+    /// so the title names none.
+    #[test]
+    fn a_tasks_trials_are_named_for_the_task() {
+        let of_task = AxisTrials {
+            task: Some("place".into()),
+            reference: String::new(),
+            ..axis("x", "ag-frf", settling(0.1, 30, false))
+        };
+        let plot = Plot::new(std::slice::from_ref(&of_task), &RmsOptions::default()).unwrap();
+        assert_eq!(
+            plot.title,
+            "E_rms per trial: axis x, law ag-frf, task place"
+        );
+        assert_eq!(plot.entries[0].0, "x task place (ag-frf)");
+        let none = AxisTrials {
+            records: Vec::new(),
+            ..of_task
+        };
+        let err = render(&[none], None).unwrap_err().to_string();
+        assert!(err.starts_with("axis x task place has no trials"), "{err}");
     }
 
     /// The y axis says the units when every curve shares them, and nothing it cannot.

@@ -118,7 +118,7 @@ function drawSpark(svg, vals) {
 }
 
 // A tile (overview) / header (axis page). Returns {root, f: fields, spark, actions}.
-const TILE_FIELDS = [['trials', 'trials'], ['last', 'last E_rms'], ['best', 'best E_rms'], ['plant', 'plant'],
+const TILE_FIELDS = [['task', 'task'], ['trials', 'trials'], ['last', 'last E_rms'], ['best', 'best E_rms'], ['plant', 'plant'],
   ['state', 'state'], ['conflicts', 'conflicts'], ['servers', 'servers']];
 function tileView(t, link) {
   const root = el('div', { class: 'tile', 'data-axis': t.id });
@@ -138,6 +138,7 @@ function updateTile(v, t) {
   const f = v.f, u = t.units ? ' ' + t.units : '';
   setText(f.law, t.law || '');
   setText(f.run, 'run ' + fmtG(t.run));
+  setText(f.task, t.task || '-');
   setText(f.trials, fmtG(t.trials));
   setText(f.last, fmt(t.last_e_rms) + (isNum(t.last_e_rms) ? u : ''));
   setText(f.best, fmt(t.best_e_rms) + (isNum(t.best_e_rms) ? u : ''));
