@@ -13,7 +13,15 @@ import ilc
 from ilc.schema import Struct, Variant
 
 # Python variant classes named after the Rust struct a variant wraps, not the variant.
-RUST_NAME = {ilc.InversionSpec: "Inversion", ilc.FrfSpec: "Frf", ilc.LiftedSpec: "Lifted"}
+RUST_NAME = {
+    ilc.InversionSpec: "Inversion",
+    ilc.FrfSpec: "Frf",
+    ilc.LiftedSpec: "Lifted",
+    # TaskStart's variants (kebab-case in serde); AxisEvent has a Resumed of its own.
+    ilc.ResumedStart: "resumed",
+    ilc.WarmStart: "warm",
+    ilc.FreshStart: "fresh",
+}
 # Rust newtype variants whose Python class has one field holding the inner value.
 NEWTYPE = {ilc.CreateAxis: "config", ilc.Held: "hold"}
 KIND_TAGGED = (ilc.Schedule, ilc.ReferenceSpec)

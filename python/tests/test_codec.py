@@ -26,9 +26,9 @@ def test_bad_magic_short_payloads_and_versions():
     for short in (b"", b"I", b"ILC\0\x05"):
         assert "header" in str(wire_error(short))
     data = encoded(ilc.InputRequest(axis="x"))
-    data[4:6] = struct.pack("<H", 8)
+    data[4:6] = struct.pack("<H", 9)
     err = wire_error(data)
-    assert err.code == "bad-version" and "ours is 7, theirs is 8" in str(err)
+    assert err.code == "bad-version" and "ours is 8, theirs is 9" in str(err)
 
 
 def test_trailing_bytes_and_unknown_variants_are_malformed():
@@ -54,7 +54,7 @@ def test_bad_bool_option_tag_and_utf8_are_malformed():
     data[10] = 3
     assert "option tag is 3" in str(wire_error(data))
     data = encoded(ilc.InputRequest(axis="x"))
-    data[-1] = 0xFF
+    data[-2] = 0xFF  # the axis id's one byte, before the task's option tag
     assert "UTF-8" in str(wire_error(data))
 
 
@@ -133,3 +133,26 @@ def test_decoded_arrays_are_float64_and_writable():
     msg = ilc.decode(ilc.encode(ilc.NextInput(axis="x", iteration=1, u=[1, 2, 3])))
     assert msg.u.dtype == np.float64 and msg.u.flags.writeable
     assert msg.u.tolist() == [1.0, 2.0, 3.0]
+
+
+def test_a_task_is_named_in_reports_requests_and_exports_and_left_out_as_none():
+    plain = encoded(ilc.InputRequest(axis="x"))
+    named = encoded(ilc.InputRequest(axis="x", task="place"))
+    # Option<String>: one byte 00 for None, else 01, a u64 length and the bytes.
+    assert named[: len(plain) - 1] == plain[:-1] and plain[-1] == 0
+    assert named[len(plain) - 1 :] == b"\x01" + struct.pack("<Q", 5) + b"place"
+    for msg in (
+        ilc.TrialReport(axis="x", iteration=1, y=[1.0], task="b"),
+        ilc.ExportRequest(axis="x", task="b"),
+        ilc.AddTask(axis="x", name="b", reference=ilc.chirp(n=4)),
+        ilc.RemoveTask(axis="x", name="b"),
+    ):
+        back = ilc.decode(ilc.encode(msg))
+        assert type(back) is type(msg) and ilc.encode(back) == ilc.encode(msg)
+        assert getattr(back, "task", None) == getattr(msg, "task", None)
+    record = ilc.TrialRecord(iteration=3, e_rms=0.5, unix_ms=0, task=2, task_start=ilc.WarmStart(modelled_bins=9, excited_bins=10))
+    back = ilc.decode(ilc.encode(ilc.Progress(axis="x", record=record))).record
+    assert (back.task, back.task_start) == (2, ilc.WarmStart(modelled_bins=9, excited_bins=10))
+    assert ilc.ErrorCode("unknown-task") is ilc.ErrorCode.UNKNOWN_TASK
+    with pytest.raises(ValueError, match="invalid task name 'a/b'"):
+        ilc.validate_task_name("a/b")

@@ -356,3 +356,52 @@ def test_the_trust_region_holds_across_a_restart_through_the_state_file(fake, tm
     # Without the state file the restarted plant could not tell.
     with plant(server, limits=LIMITS) as unaware:
         assert next(iter(unaware)).u.tolist() == [1.0] * 3
+
+
+def with_tasks(msg):
+    """``learning``, on an axis whose tasks are default (id 0) and place (id 2)."""
+    if isinstance(msg, ilc.StatusRequest):
+        tasks = [ilc.TaskSummary(id=0, name="default"), ilc.TaskSummary(id=2, name="place")]
+        return ilc.AxisStatus(id="x", law="mfiic", n=3, iteration=1, trials_done=0, task="place", tasks=tasks)
+    return learning(msg)
+
+
+def test_a_plant_with_a_task_names_it_in_every_request_and_report(fake):
+    def reset_once(msg):
+        if isinstance(msg, ilc.TrialReport) and msg.iteration == 2 and not refused:
+            refused.append(msg)
+            return ilc.ErrorReply(code=ilc.ErrorCode.FUTURE_ITERATION, message="the axis is on default")
+        return with_tasks(msg)
+
+    refused = []
+    server = fake(reset_once)
+    for trial in plant(server, until=2, task="place"):
+        trial.report(trial.u)
+    named = [(type(m).__name__, m.task) for m in server.messages() if isinstance(m, (ilc.InputRequest, ilc.TrialReport))]
+    assert named == [
+        ("InputRequest", "place"),
+        ("TrialReport", "place"),
+        ("TrialReport", "place"),
+        ("InputRequest", "place"),
+        ("TrialReport", "place"),
+        ("TrialReport", "place"),
+    ]
+    untasked = fake()
+    for trial in plant(untasked, until=1):
+        trial.report(trial.u)
+    assert [m.task for m in untasked.messages(ilc.InputRequest)] == [None]
+    assert not untasked.messages(ilc.StatusRequest), "no task, no status asked for"
+
+
+def test_a_tasks_reference_is_known_for_the_first_task_only(fake):
+    server = fake(with_tasks)
+    for trial in plant(server, until=1, task="default"):
+        assert trial.reference.tolist() == [1.0, 2.0, 4.0]
+        trial.report(trial.u)
+    for trial in plant(server, until=1, task="place"):
+        assert trial.sample_period == 0.5
+        with pytest.raises(LookupError, match="axis x task place: the server sends the reference of the axis's first task only"):
+            trial.reference
+        trial.report(trial.u)
+    with pytest.raises(ValueError, match="invalid task name 'a b'"):
+        ilc.Plant("x", task="a b")

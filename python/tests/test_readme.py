@@ -18,8 +18,8 @@ def hex_blocks():
 def test_the_trial_report_example_is_byte_for_byte_ours():
     data = hex_blocks()[0]
     msg = ilc.TrialReport(axis="x", iteration=3, y=[0.5, -1.0])
-    assert "53\nbytes" in README or "53 bytes" in README
-    assert len(data) == 53
+    assert "54\nbytes" in README or "54 bytes" in README
+    assert len(data) == 54
     assert ilc.encode(msg) == data
     assert ilc.decode(data) == msg
 
@@ -48,7 +48,7 @@ def table(heading: str) -> list[tuple[int, str]]:
 
 def test_every_message_variant_has_the_readme_index():
     rows = table("### Message variants")
-    assert len(rows) == 27
+    assert len(rows) == 29
     assert [(i, cls.__name__) for i, cls in enumerate(ilc.Message._variants)] == rows
 
 

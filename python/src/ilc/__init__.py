@@ -11,7 +11,7 @@ and the client's queries.
 
 from .client import PRESETS, Client, HistoryTable, chirp, create_axis, history, preset, signals, status
 from .errors import Denied, IlcError, LinkError, NoReply, NotOwner, ServerError, UnexpectedReply, UnsafeInput
-from .keys import DEFAULT_NAMESPACE, Keys, validate_axis_id
+from .keys import DEFAULT_NAMESPACE, Keys, validate_axis_id, validate_task_name
 from .link import Link
 from .messages import *  # noqa: F401,F403 - every wire type is part of the API
 from .messages import decode, encode, y_hash

@@ -11,12 +11,13 @@ from typing import Optional, Sequence, TypeVar
 import numpy as np
 
 from .errors import ServerError, UnexpectedReply
-from .keys import validate_axis_id
+from .keys import validate_axis_id, validate_task_name
 from .link import Link
 from .messages import (
     AxisConfig,
     AxisDefinition,
     AxisStatus,
+    AddTask,
     Chirp,
     ConfigRequest,
     Constant,
@@ -41,6 +42,7 @@ from .messages import (
     NextInput,
     ReferenceSpec,
     RemoveAxis,
+    RemoveTask,
     ResetAxis,
     ResumeAxis,
     RunsRequest,
@@ -168,9 +170,11 @@ class Client:
     def runs(self, axis: str) -> list[RunSummary]:
         return self._ask(self.keys.history(axis), RunsRequest(axis=axis), Runs).runs
 
-    def export(self, axis: str) -> NextInput:
-        """The learned (current) input."""
-        return self._ask(self.keys.export(axis), ExportRequest(axis=axis), NextInput)
+    def export(self, axis: str, task: Optional[str] = None) -> NextInput:
+        """The learned input of ``task`` (None: of the task the axis is on); switches nothing."""
+        if task is not None:
+            validate_task_name(task)
+        return self._ask(self.keys.export(axis), ExportRequest(axis=axis, task=task), NextInput)
 
     def definition(self, axis: str) -> AxisConfig:
         """The configuration the axis was created with (reference, law, limits)."""
@@ -204,6 +208,18 @@ class Client:
         """Replaces the axis's limits and guard (all of them: read them from :meth:`status`
         first to change one); the current input is projected onto the new limits at once."""
         request = SetLimits(axis=validate_axis_id(axis), limits=limits, guard=guard)
+        return self._ask(self.keys.admin(), request, AxisStatus)
+
+    def add_task(self, axis: str, name: str, reference: ReferenceSpec) -> AxisStatus:
+        """Adds task ``name`` tracking ``reference`` (the axis's N and T) to the axis; its first
+        trial starts from the law's model of the plant. The status lists every task."""
+        request = AddTask(axis=validate_axis_id(axis), name=validate_task_name(name), reference=reference)
+        return self._ask(self.keys.admin(), request, AxisStatus)
+
+    def remove_task(self, axis: str, name: str) -> AxisStatus:
+        """Removes task ``name`` (refused, axis-in-use, for the one the axis is on); its trials
+        stay in the history under its id."""
+        request = RemoveTask(axis=validate_axis_id(axis), name=validate_task_name(name))
         return self._ask(self.keys.admin(), request, AxisStatus)
 
     def remove_axis(self, axis: str) -> list[RunSummary]:

@@ -16,13 +16,22 @@ _SESSION_ID = re.compile(r"[0-9a-f]{1,32}")
 
 def validate_axis_id(axis: str) -> str:
     """``axis`` if it can name an axis (1–64 ASCII letters, digits, ``-``, ``_``), else ValueError."""
-    if not isinstance(axis, str) or not axis:
-        raise ValueError(f"invalid axis id {axis!r}: is empty")
-    if len(axis.encode()) > MAX_AXIS_ID_LEN:
-        raise ValueError(f"invalid axis id {axis[:72]!r}: is longer than {MAX_AXIS_ID_LEN} bytes")
-    if not _AXIS_ID.fullmatch(axis) or not axis.isascii():
-        raise ValueError(f"invalid axis id {axis!r}: may only contain ASCII letters, digits, '-' and '_'")
-    return axis
+    return _validate_name(axis, "axis id")
+
+
+def validate_task_name(task: str) -> str:
+    """``task`` if it can name a task of an axis (the axis-id rule), else ValueError."""
+    return _validate_name(task, "task name")
+
+
+def _validate_name(name: str, what: str) -> str:
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"invalid {what} {name!r}: is empty")
+    if len(name.encode()) > MAX_AXIS_ID_LEN:
+        raise ValueError(f"invalid {what} {name[:72]!r}: is longer than {MAX_AXIS_ID_LEN} bytes")
+    if not _AXIS_ID.fullmatch(name) or not name.isascii():
+        raise ValueError(f"invalid {what} {name!r}: may only contain ASCII letters, digits, '-' and '_'")
+    return name
 
 
 class Keys:

@@ -57,6 +57,7 @@ class ErrorCode(Names):
     OUT_OF_SERVICE = "out-of-service"
     NO_MODEL = "no-model"
     BUSY = "busy"
+    UNKNOWN_TASK = "unknown-task"
 
 
 class TrialOutcome(Names):
@@ -348,6 +349,40 @@ class StageMeans(Struct):
     e3: Optional[float] = wire(Opt(F64), None)
 
 
+class TaskStart(Variant):
+    """How the first trial of a task after a switch was driven (TrialRecord.task_start)."""
+
+
+@variant(0)
+class ResumedStart(TaskStart):
+    """The task's own input, learned on its earlier trials (Rust ``TaskStart::Resumed``)."""
+
+
+@variant(1)
+class WarmStart(TaskStart):
+    """The law's warm start from its model of the plant: ``modelled_bins`` of the
+    ``excited_bins`` bins the reference excites were inverted (Rust ``TaskStart::Warm``)."""
+
+    modelled_bins: int = wire(U32)
+    excited_bins: int = wire(U32)
+
+
+@variant(2)
+class FreshStart(TaskStart):
+    """u = r, as a new axis starts: the model could not be used (Rust ``TaskStart::Fresh``)."""
+
+
+@struct
+class TaskSummary(Struct):
+    """One task of an axis in an AxisStatus; ``trials`` are of the run in progress."""
+
+    id: int = wire(U32)
+    name: str = wire(STR)
+    trials: int = wire(U64, 0)
+    last_e_rms: Optional[float] = wire(Opt(F64), None)
+    best_e_rms: Optional[float] = wire(Opt(F64), None)
+
+
 @struct
 class TrialRecord(Struct):
     iteration: int = wire(U64)
@@ -359,6 +394,10 @@ class TrialRecord(Struct):
     outcome: TrialOutcome = wire(TrialOutcome, TrialOutcome.LEARNED)
     drive_status: Optional[int] = wire(Opt(U32), None)
     y_hash: Optional[int] = wire(Opt(U64), None)
+    #: The id of the trial's task (TaskSummary.id; 0 before protocol 8).
+    task: int = wire(U32, 0)
+    #: Set on a task's first trial after a switch to it.
+    task_start: Optional[TaskStart] = wire(Opt(TaskStart), None)
 
 
 @struct
@@ -393,11 +432,15 @@ class TrialReport(Message):
     y: np.ndarray = wire(F64S)
     y_clean: Optional[np.ndarray] = wire(Opt(F64S), None)
     drive: Optional[DriveReport] = wire(Opt(DriveReport), None)
+    #: The task the trial ran; None: the one the axis is on. Another is refused.
+    task: Optional[str] = wire(Opt(STR), None)
 
 
 @variant(1)
 class InputRequest(Message):
     axis: str = wire(STR)
+    #: The task to run next; None: the one the axis is on. Another switches the axis to it.
+    task: Optional[str] = wire(Opt(STR), None)
 
 
 @variant(2)
@@ -448,6 +491,9 @@ class AxisStatus(Message):
     input_units: Optional[str] = wire(Opt(STR), None)
     store_bytes: Optional[int] = wire(Opt(U64), None)
     disk_free_bytes: Optional[int] = wire(Opt(U64), None)
+    #: The task the axis is on, and every task of the axis (at most 64).
+    task: str = wire(STR, "default")
+    tasks: list = wire(Vec(TaskSummary), factory=list)
 
 
 @variant(6)
@@ -467,6 +513,8 @@ class History(Message):
 @variant(8)
 class ExportRequest(Message):
     axis: str = wire(STR)
+    #: The task whose learned input to send; None: the one the axis is on.
+    task: Optional[str] = wire(Opt(STR), None)
 
 
 @variant(9)
@@ -590,6 +638,25 @@ class FrequencyResponse(Message):
     sample_period: float = wire(F64)
     trials: float = wire(F64)
     bins: list = wire(Vec(FrfBin), factory=list)
+
+
+@variant(27)
+class AddTask(Message):
+    """Add task ``name`` tracking ``reference`` (the axis's N and T) to ``axis`` (admin key);
+    the reply is an AxisStatus."""
+
+    axis: str = wire(STR)
+    name: str = wire(STR)
+    reference: ReferenceSpec = wire(ReferenceSpec)
+
+
+@variant(28)
+class RemoveTask(Message):
+    """Remove task ``name`` (not the current one) from ``axis`` (admin key); its trials stay
+    in the history under its id. The reply is an AxisStatus."""
+
+    axis: str = wire(STR)
+    name: str = wire(STR)
 
 
 def encode(msg: Message) -> bytes:

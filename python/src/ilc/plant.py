@@ -19,6 +19,13 @@ limits) with a ConfigRequest, and yields one :class:`Trial` per input. As the Ru
   future iteration (the axis was reset meanwhile) makes the plant fetch the current input
   once and go on; a denied request raises :class:`Denied`.
 
+With ``task`` the plant runs that task of the axis (``ilc_proto::tasks``): every
+InputRequest and TrialReport, resends included, names it, so the first request switches
+the axis to it, and after a future-iteration refusal (another plant or client switched the
+axis meanwhile) the input asked for is the task's again. Its reference is the definition's
+only for the axis's first task (id 0, looked up with a StatusRequest); the server sends no
+other task's, and ``trial.reference`` then raises :class:`LookupError`.
+
 With ``limits`` (an :class:`ilc.Limits` or a dict of its fields) every input is checked
 before it is yielded: one outside them raises :class:`UnsafeInput`, naming the sample and the
 limit, and is never handed to the drive. ``max_change_rms`` is measured from the last input
@@ -37,11 +44,12 @@ import numpy as np
 from . import drive_check
 from . import reference as reference_mod
 from .errors import LinkError, NoReply, NotOwner, ServerError, UnexpectedReply, UnsafeInput
-from .keys import validate_axis_id
+from .keys import validate_axis_id, validate_task_name
 from .link import Link
 from .messages import (
     AxisConfig,
     AxisDefinition,
+    AxisStatus,
     ConfigRequest,
     DriveReport,
     ErrorCode,
@@ -49,6 +57,7 @@ from .messages import (
     Limits,
     Message,
     NextInput,
+    StatusRequest,
     TrialReport,
     encode,
 )
@@ -71,7 +80,13 @@ class Trial:
 
     @property
     def reference(self) -> np.ndarray:
-        """The reference r the axis tracks (e = r − y)."""
+        """The reference r the axis tracks (e = r − y); LookupError for a task whose
+        reference the server does not send (one added after the axis was created)."""
+        if self._plant.reference is None:
+            raise LookupError(
+                f"axis {self._plant.axis} task {self._plant.task}: the server sends the reference "
+                "of the axis's first task only, not of one added later"
+            )
         return self._plant.reference
 
     @property
@@ -120,7 +135,12 @@ class Trial:
                 message=message,
             )
         report = TrialReport(
-            axis=self._plant.axis, iteration=self.iteration, y=y, y_clean=y_clean, drive=drive
+            axis=self._plant.axis,
+            iteration=self.iteration,
+            y=y,
+            y_clean=y_clean,
+            drive=drive,
+            task=self._plant.task,
         )
         self._plant._driven(self)
         try:
@@ -129,10 +149,11 @@ class Trial:
             if e.code != ErrorCode.FUTURE_ITERATION:
                 raise
             log.warning(
-                "axis %s: server is behind trial %d (axis reset?): %s; fetching its current input",
+                "axis %s: server is behind trial %d (axis reset, or switched to another task?): %s; "
+                "fetching its current input",
                 self._plant.axis, self.iteration, e.message,
             )
-            self.reply = self._plant._trial_request(InputRequest(axis=self._plant.axis))
+            self.reply = self._plant._trial_request(self._plant._input_request())
             return self.reply
         if self.reply.iteration != self.iteration + 1:
             # Not what was asked for: not driven. The server's current input is.
@@ -141,7 +162,7 @@ class Trial:
                 "iteration %d, not %d; asking for the current input",
                 self._plant.axis, self.iteration, self.reply.iteration, self.iteration + 1,
             )
-            self.reply = self._plant._trial_request(InputRequest(axis=self._plant.axis))
+            self.reply = self._plant._trial_request(self._plant._input_request())
         return self.reply
 
 
@@ -161,8 +182,9 @@ class Plant:
     axis already past ``until`` runs nothing, which is logged. ``backoff``: the
     first and the longest wait between resends, in seconds. ``limits``: the drive's own
     limits (:class:`ilc.Limits` or a dict), checked on every input before it is yielded;
-    ``state_file``: where the last input driven is kept for ``max_change_rms`` (see the module
-    docs). The other options are those of :class:`ilc.link.Link` (``mode``, ``namespace``,
+    ``state_file``: where the last input driven is kept for ``max_change_rms``; ``task``: the
+    task of the axis to run, named in every request and report (see the module docs; None:
+    the task the axis is on). The other options are those of :class:`ilc.link.Link` (``mode``, ``namespace``,
     ``timeout``, ``listen``, ``zenoh_config_file``).
     """
 
@@ -176,9 +198,11 @@ class Plant:
         backoff: tuple[float, float] = (0.1, 5.0),
         limits: Optional[Limits | dict] = None,
         state_file=None,
+        task: Optional[str] = None,
         **link_options,
     ):
         self.axis = validate_axis_id(axis)
+        self.task = None if task is None else validate_task_name(task)
         if until is not None and trials is not None:
             raise ValueError("give until (a trial number) or trials (a count), not both")
         if trials is not None and trials < 0:
@@ -225,14 +249,14 @@ class Plant:
                 self._token = self.link.session.liveliness().declare_token(token_key)
             except Exception as e:
                 raise LinkError(f"cannot declare the plant token {token_key}: {e}") from None
-            next_input = self._trial_request(InputRequest(axis=self.axis))
-            definition = self._until_answered(
-                self.link.keys.status(self.axis), ConfigRequest(axis=self.axis), AxisDefinition
-            )
+            next_input = self._trial_request(self._input_request())
+            status_key = self.link.keys.status(self.axis)
+            definition = self._until_answered(status_key, ConfigRequest(axis=self.axis), AxisDefinition)
             self.definition = definition.config
-            self.reference = reference_mod.samples(self.definition.reference)
-            self.reference.setflags(write=False)
             self.sample_period = reference_mod.sample_period(self.definition.reference)
+            if self._tracks_the_definitions_reference(status_key):
+                self.reference = reference_mod.samples(self.definition.reference)
+                self.reference.setflags(write=False)
             last = self.until
             if self.trials is not None:
                 last = next_input.iteration + self.trials - 1
@@ -260,6 +284,18 @@ class Plant:
                 next_input = trial.reply
         finally:
             self.close()
+
+    def _input_request(self) -> InputRequest:
+        return InputRequest(axis=self.axis, task=self.task)
+
+    def _tracks_the_definitions_reference(self, status_key: str) -> bool:
+        """Whether the task run is the axis's first (id 0), whose reference the definition
+        holds; without a task, the plant tracks whatever the axis is on, as before tasks."""
+        if self.task is None:
+            return True
+        status = self._until_answered(status_key, StatusRequest(axis=self.axis), AxisStatus)
+        ids = {t.name: t.id for t in status.tasks}
+        return ids.get(self.task) == 0
 
     def _check(self, next_input: NextInput) -> None:
         """Refuses an input outside ``limits`` before anyone can drive it."""
@@ -310,5 +346,7 @@ class Plant:
 
 
 def _axis_of(reply) -> str:
-    """The axis a NextInput or an AxisDefinition is for."""
-    return reply.config.id if isinstance(reply, AxisDefinition) else reply.axis
+    """The axis a NextInput, an AxisDefinition or an AxisStatus is for."""
+    if isinstance(reply, AxisDefinition):
+        return reply.config.id
+    return reply.id if isinstance(reply, AxisStatus) else reply.axis

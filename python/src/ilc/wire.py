@@ -13,7 +13,7 @@ from typing import Any, Sequence
 import numpy as np
 
 MAGIC = b"ILC\0"
-PROTOCOL_VERSION = 7
+PROTOCOL_VERSION = 8
 HEADER_LEN = 6
 #: Most samples in one array (``y``, ``u``, a reference, timestamps).
 MAX_SAMPLES = 1 << 20
