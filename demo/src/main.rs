@@ -132,6 +132,7 @@ async fn main() -> anyhow::Result<()> {
         all.push(ilc_client::plot::AxisTrials {
             axis: status.id.clone(),
             run: None,
+            task: None,
             law: status.law.clone(),
             reference: ilc_client::plot::describe_reference(&config.reference),
             units: config.units.clone(),
