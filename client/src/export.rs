@@ -22,6 +22,7 @@ pub async fn fetch_config(link: &Link, axis: &str) -> Result<AxisConfig, Error> 
     ilc_proto::validate_axis_id(axis).map_err(|e| Error::Input(e.to_string()))?;
     let request = ConfigRequest {
         axis: axis.to_string(),
+        task: None,
     };
     let definition: AxisDefinition =
         connect::request(link, &link.keys().status(axis), request.into()).await?;

@@ -8,7 +8,7 @@
 
 use std::collections::BTreeMap;
 
-use ilc_core::axis::{AxisParams, ReferenceParams};
+use ilc_core::axis::ReferenceParams;
 use ilc_link::Link;
 use ilc_proto::{AddTask, AxisStatus, ReferenceSpec, RemoveTask, TaskStart, TaskSummary};
 
@@ -23,15 +23,8 @@ pub fn check_name(name: &str) -> Result<(), Error> {
 
 /// The reference `params` describe (the defaults of `axis create`'s, a CSV file read here),
 /// checked as the server checks an axis's.
-pub fn reference(axis: &str, params: ReferenceParams) -> Result<ReferenceSpec, Error> {
-    // The resolver checks a whole axis; only the reference is kept, the default law
-    // around it being one every reference the grammar accepts can have.
-    let axis = AxisParams {
-        id: Some(axis.to_string()),
-        reference: params,
-        ..AxisParams::default()
-    };
-    Ok(ilc_core::axis::resolve(&axis)?.reference)
+pub fn reference(params: &ReferenceParams) -> Result<ReferenceSpec, Error> {
+    Ok(ilc_core::axis::reference_spec(params)?)
 }
 
 /// Adds task `name` tracking `reference` to `axis`; the reply is the axis's status.
@@ -276,7 +269,7 @@ mod tests {
             n: Some(500),
             ..ReferenceParams::default()
         };
-        let ReferenceSpec::Chirp { f1, n, .. } = reference("x", chirp).unwrap() else {
+        let ReferenceSpec::Chirp { f1, n, .. } = reference(&chirp).unwrap() else {
             panic!("a chirp")
         };
         assert_eq!((f1, n), (50.0, 500));
@@ -284,7 +277,7 @@ mod tests {
             n: Some(1),
             ..ReferenceParams::default()
         };
-        let err = reference("x", bad).unwrap_err().to_string();
+        let err = reference(&bad).unwrap_err().to_string();
         assert!(
             err.contains("reference") && err.contains("2 samples"),
             "{err}"

@@ -16,7 +16,7 @@ pub use error::Error;
 pub use exec_drive::{ExecDrive, Protocol};
 pub use guarded_drive::GuardedDrive;
 pub use plant_loop::{
-    fetch_definition, fetch_input, fetch_status, run_axis, Backoff, LoopOptions, Summary, TaskPlan,
+    fetch_definition, fetch_input, run_axis, Backoff, LoopOptions, Summary, TaskPlan,
 };
 pub use reference_file::ReferenceFile;
 pub use state_file::StateFile;

@@ -12,10 +12,10 @@ use ilc_core::Envelope;
 use ilc_link::{LimitFlags, Link, LinkArgs, LinkConfig};
 use ilc_plant_sim::dry_run::read_previous;
 use ilc_plant_sim::{
-    fetch_definition, fetch_input, fetch_status, run_axis, Backoff, Drive, DryRun, ExecDrive,
-    GuardedDrive, LoopOptions, Protocol, ReferenceFile, SimDrive, StateFile, TaskPlan,
+    fetch_definition, fetch_input, run_axis, Backoff, Drive, DryRun, ExecDrive, GuardedDrive,
+    LoopOptions, Protocol, ReferenceFile, SimDrive, StateFile, TaskPlan,
 };
-use ilc_proto::{AxisStatus, Limits};
+use ilc_proto::Limits;
 use tokio::task::JoinSet;
 
 /// Where plants connect when no endpoint is given: a server on this machine.
@@ -263,30 +263,6 @@ impl RunArgs {
     }
 }
 
-/// Refuses a protocol-2 bridge for a task whose reference the server does not send: a
-/// definition (`ConfigRequest`) holds only the reference of the axis's first task (id 0), a
-/// task added later keeps its own, which no message carries.
-fn check_task_reference(status: &AxisStatus, task: &str) -> anyhow::Result<()> {
-    let names = || {
-        let names: Vec<&str> = status.tasks.0.iter().map(|t| t.name.as_str()).collect();
-        names.join(", ")
-    };
-    match status.tasks.0.iter().find(|t| t.name == task) {
-        None => anyhow::bail!(
-            "axis {} has no task {task} (its tasks: {})",
-            status.id,
-            names()
-        ),
-        Some(t) if t.id != 0 => anyhow::bail!(
-            "axis {} task {task}: the server sends the reference of the axis's first task only, \
-             not of one added later, so protocol 2 cannot give the drive program task \
-             {task}'s reference; run it with --protocol 1",
-            status.id
-        ),
-        Some(_) => Ok(()),
-    }
-}
-
 fn main() -> ExitCode {
     ilc_link::logging::init(tracing::Level::INFO);
     let cli = Cli::parse();
@@ -357,12 +333,8 @@ async fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let protocol = match args.protocol {
                 LineProtocol::V1 => Protocol::V1,
                 LineProtocol::V2 => {
-                    let backoff = options.backoff;
-                    if let Some(task) = &args.task {
-                        let status = fetch_status(&link, &args.axis, backoff).await?;
-                        check_task_reference(&status, task)?;
-                    }
-                    let config = fetch_definition(&link, &args.axis, backoff).await?;
+                    let task = args.task.as_deref();
+                    let config = fetch_definition(&link, &args.axis, task, options.backoff).await?;
                     Protocol::V2(ReferenceFile::write(
                         &config,
                         args.reference_dir.as_deref(),

@@ -6,8 +6,8 @@ use std::time::Duration;
 
 use ilc_link::Link;
 use ilc_proto::{
-    validate_axis_id, validate_task_name, AxisConfig, AxisDefinition, AxisStatus, ConfigRequest,
-    ErrorCode, Hold, InputRequest, Message, NextInput, ProtoError, StatusRequest, TrialReport,
+    validate_axis_id, validate_task_name, AxisConfig, AxisDefinition, ConfigRequest, ErrorCode,
+    Hold, InputRequest, Message, NextInput, ProtoError, TrialReport,
 };
 use tokio::time::{interval, MissedTickBehavior};
 
@@ -408,11 +408,12 @@ pub async fn fetch_input(link: &Link, axis: &str, backoff: Backoff) -> Result<Ne
 }
 
 /// Asks `axis`'s status key for the configuration the axis was created with (a
-/// `ConfigRequest`), resending after each silence: its reference and sample period, for a
-/// drive program to arm its trigger and log against.
+/// `ConfigRequest`), resending after each silence: its reference (`task`'s, when it names one)
+/// and sample period, for a drive program to arm its trigger and log against.
 pub async fn fetch_definition(
     link: &Link,
     axis: &str,
+    task: Option<&str>,
     backoff: Backoff,
 ) -> Result<AxisConfig, Error> {
     validate_axis_id(axis).map_err(Error::AxisId)?;
@@ -424,6 +425,7 @@ pub async fn fetch_definition(
     };
     let msg = Message::from(ConfigRequest {
         axis: axis.to_string(),
+        task: task.map(str::to_string),
     });
     let mut wait = backoff.initial;
     loop {
@@ -436,35 +438,6 @@ pub async fn fetch_definition(
             got = definition.config.id,
             retry_in_ms = wait.as_millis() as u64,
             "refusing the definition of another axis; asking again"
-        );
-        backoff.pause(&mut wait).await;
-    }
-}
-
-/// Asks `axis`'s status key for its status (a `StatusRequest`), resending after each
-/// silence: its tasks, for a bridge to check the one it is told to run.
-pub async fn fetch_status(link: &Link, axis: &str, backoff: Backoff) -> Result<AxisStatus, Error> {
-    validate_axis_id(axis).map_err(Error::AxisId)?;
-    let client = AxisClient {
-        link,
-        axis,
-        key: link.keys().status(axis),
-        backoff,
-    };
-    let msg = Message::from(StatusRequest {
-        axis: Some(axis.to_string()),
-    });
-    let mut wait = backoff.initial;
-    loop {
-        let status: AxisStatus = client.until_answered(&msg).await?;
-        if status.id == axis {
-            return Ok(status);
-        }
-        tracing::warn!(
-            axis,
-            got = status.id,
-            retry_in_ms = wait.as_millis() as u64,
-            "refusing the status of another axis; asking again"
         );
         backoff.pause(&mut wait).await;
     }

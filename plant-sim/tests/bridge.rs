@@ -319,25 +319,11 @@ async fn a_reference_dir_without_protocol_2_is_refused_before_connecting() {
     assert!(!marker.exists());
 }
 
-/// The sample status of axis x: tasks `default` (id 0) and `pick` (id 2).
-fn status_with_tasks() -> Message {
-    let status = ilc_proto::samples::messages()
-        .into_iter()
-        .find_map(|m| match m {
-            Message::AxisStatus(s) => Some(s),
-            _ => None,
-        })
-        .expect("a sample status");
-    assert_eq!(status.id, "x");
-    Message::AxisStatus(status)
-}
-
 #[tokio::test(flavor = "multi_thread")]
 async fn a_bridge_told_a_task_names_it_to_the_server_and_in_each_header() {
     let server = fake_server(
         "x",
         Box::new(|msg, _| match msg {
-            Message::StatusRequest(_) => Some(status_with_tasks()),
             Message::ConfigRequest(_) => Some(common::definition()),
             Message::InputRequest(_) => Some(input(1)),
             Message::TrialReport(r) => Some(input(r.iteration + 1)),
@@ -377,53 +363,54 @@ async fn a_bridge_told_a_task_names_it_to_the_server_and_in_each_header() {
         match m {
             Message::InputRequest(r) => assert_eq!(r.task.as_deref(), Some("default")),
             Message::TrialReport(r) => assert_eq!(r.task.as_deref(), Some("default")),
+            // The reference file is the task's.
+            Message::ConfigRequest(r) => assert_eq!(r.task.as_deref(), Some("default")),
             _ => {}
         }
     }
 }
 
 #[tokio::test(flavor = "multi_thread")]
-async fn protocol_2_refuses_a_task_whose_reference_the_server_does_not_send() {
+async fn protocol_2_stops_on_a_task_the_axis_does_not_have_before_any_input() {
     let server = fake_server(
         "x",
         Box::new(|msg, _| match msg {
-            Message::StatusRequest(_) => Some(status_with_tasks()),
-            Message::ConfigRequest(_) => Some(common::definition()),
+            Message::ConfigRequest(_) => Some(Message::ErrorReply(ilc_proto::ErrorReply {
+                code: ilc_proto::ErrorCode::UnknownTask,
+                message: "axis \"x\" has no task \"place\"; its tasks: default, pick".into(),
+            })),
             _ => None,
         }),
     )
     .await;
-    for (task, says) in [
-        (
-            "pick",
-            "axis x task pick: the server sends the reference of the axis's first task only",
-        ),
-        (
+    let out = plant_sim(
+        &server.endpoint,
+        &[
+            "bridge",
+            "--axis",
+            "x",
+            "--task",
             "place",
-            "axis x has no task place (its tasks: default, pick)",
-        ),
-    ] {
-        let out = plant_sim(
-            &server.endpoint,
-            &[
-                "bridge",
-                "--axis",
-                "x",
-                "--task",
-                task,
-                "--exec",
-                "cat",
-                "--no-limits",
-            ],
-            "off",
-        )
-        .await;
-        assert_eq!(out.code, Some(1), "{}", out.stderr);
-        assert!(out.stderr.contains(says), "{}", out.stderr);
-    }
+            "--exec",
+            "cat",
+            "--no-limits",
+        ],
+        "off",
+    )
+    .await;
+    assert_eq!(out.code, Some(1), "{}", out.stderr);
+    assert!(
+        out.stderr
+            .contains("has no task \"place\"; its tasks: default, pick"),
+        "{}",
+        out.stderr
+    );
     let asked = server.received.lock().unwrap();
     assert!(
-        asked.iter().all(|m| matches!(m, Message::StatusRequest(_))),
-        "nothing but the status was asked: {asked:?}"
+        asked.iter().all(|m| matches!(
+            m,
+            Message::ConfigRequest(r) if r.task.as_deref() == Some("place")
+        )),
+        "nothing but the task's definition was asked: {asked:?}"
     );
 }

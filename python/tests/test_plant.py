@@ -2,6 +2,7 @@
 queryables), for what the real server does not do on demand: stay silent, refuse, close a
 query unanswered, answer with any error."""
 
+import dataclasses
 import threading
 import time
 
@@ -359,10 +360,10 @@ def test_the_trust_region_holds_across_a_restart_through_the_state_file(fake, tm
 
 
 def with_tasks(msg):
-    """``learning``, on an axis whose tasks are default (id 0) and place (id 2)."""
-    if isinstance(msg, ilc.StatusRequest):
-        tasks = [ilc.TaskSummary(id=0, name="default"), ilc.TaskSummary(id=2, name="place")]
-        return ilc.AxisStatus(id="x", law="mfiic", n=3, iteration=1, trials_done=0, task="place", tasks=tasks)
+    """``learning``, on an axis of two tasks: default, and place, whose reference is its own."""
+    if isinstance(msg, ilc.ConfigRequest) and msg.task == "place":
+        place = ilc.Samples(sample_period=0.5, values=[0.5, 0.25, 0.0])
+        return ilc.AxisDefinition(config=dataclasses.replace(DEFINITION.config, reference=place))
     return learning(msg)
 
 
@@ -390,18 +391,19 @@ def test_a_plant_with_a_task_names_it_in_every_request_and_report(fake):
     for trial in plant(untasked, until=1):
         trial.report(trial.u)
     assert [m.task for m in untasked.messages(ilc.InputRequest)] == [None]
-    assert not untasked.messages(ilc.StatusRequest), "no task, no status asked for"
+    assert [m.task for m in untasked.messages(ilc.ConfigRequest)] == [None]
 
 
-def test_a_tasks_reference_is_known_for_the_first_task_only(fake):
+def test_a_tasks_reference_is_the_one_its_definition_request_names(fake):
     server = fake(with_tasks)
     for trial in plant(server, until=1, task="default"):
         assert trial.reference.tolist() == [1.0, 2.0, 4.0]
         trial.report(trial.u)
     for trial in plant(server, until=1, task="place"):
         assert trial.sample_period == 0.5
-        with pytest.raises(LookupError, match="axis x task place: the server sends the reference of the axis's first task only"):
-            trial.reference
+        assert trial.reference.tolist() == [0.5, 0.25, 0.0]
         trial.report(trial.u)
+    asked = [m.task for m in server.messages(ilc.ConfigRequest)]
+    assert asked == ["default", "place"]
     with pytest.raises(ValueError, match="invalid task name 'a b'"):
         ilc.Plant("x", task="a b")

@@ -50,7 +50,10 @@ async fn bad_input_is_refused_with_its_reason_and_changes_nothing() {
         Message::NextInput(n) => n,
         other => panic!("expected NextInput, got {}", other.name()),
     };
-    let ask = Message::InputRequest(InputRequest { axis: "x".into(), task: None });
+    let ask = Message::InputRequest(InputRequest {
+        axis: "x".into(),
+        task: None,
+    });
     let first: NextInput = current(link.request(&key, &ask).await.unwrap());
     assert_eq!(first.iteration, 1);
 
@@ -162,7 +165,10 @@ async fn oversized_creates_are_refused_and_the_server_keeps_running() {
     assert_eq!(code, ErrorCode::TooManyAxes, "{message}");
     assert!(message.contains("max_axes"), "{message}");
     // Still serving.
-    let ask = Message::InputRequest(InputRequest { axis: "a".into(), task: None });
+    let ask = Message::InputRequest(InputRequest {
+        axis: "a".into(),
+        task: None,
+    });
     let first = link.request(&link.keys().trial("a"), &ask).await.unwrap();
     assert!(matches!(first, Message::NextInput(_)), "{first:?}");
 }

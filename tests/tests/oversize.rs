@@ -24,7 +24,10 @@ async fn an_oversize_payload_is_not_buffered_and_the_server_keeps_serving() {
         .await
         .unwrap();
     let key = link.keys().trial("x");
-    let ask = Message::InputRequest(InputRequest { axis: "x".into(), task: None });
+    let ask = Message::InputRequest(InputRequest {
+        axis: "x".into(),
+        task: None,
+    });
     assert!(matches!(
         link.request(&key, &ask).await.unwrap(),
         Message::NextInput(_)

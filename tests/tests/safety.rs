@@ -67,7 +67,16 @@ async fn drive(
     trials: u64,
 ) -> (Vec<Vec<f64>>, Vec<f64>) {
     let envelope = Envelope::new(limits).unwrap();
-    let mut input = next_input(link, axis, InputRequest { axis: axis.into(), task: None }.into()).await;
+    let mut input = next_input(
+        link,
+        axis,
+        InputRequest {
+            axis: axis.into(),
+            task: None,
+        }
+        .into(),
+    )
+    .await;
     let mut inputs: Vec<Vec<f64>> = Vec::new();
     let mut e_rms = Vec::new();
     for trial in 1..=trials {
@@ -204,7 +213,16 @@ async fn a_forged_report_holds_the_axis_and_the_reply_is_the_best_input() {
         "the reply is not the best input so far"
     );
     // Held: an input request gets the held input again.
-    let again = next_input(&link, "f", InputRequest { axis: "f".into(), task: None }.into()).await;
+    let again = next_input(
+        &link,
+        "f",
+        InputRequest {
+            axis: "f".into(),
+            task: None,
+        }
+        .into(),
+    )
+    .await;
     assert_eq!((again.iteration, &again.u), (22, &inputs[best]));
     assert_eq!(again.held, Some(hold));
     link.close().await.unwrap();

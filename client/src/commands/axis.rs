@@ -99,7 +99,7 @@ impl AddTask {
     fn check(self) -> anyhow::Result<Box<dyn Run>> {
         ilc_proto::validate_axis_id(&self.axis)?;
         tasks::check_name(&self.name)?;
-        let reference = tasks::reference(&self.axis, self.reference.clone().into())?;
+        let reference = tasks::reference(&self.reference.clone().into())?;
         Ok(Box::new(TaskToAdd {
             axis: self.axis,
             name: self.name,

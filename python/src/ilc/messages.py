@@ -584,6 +584,8 @@ class Signals(Message):
 @variant(19)
 class ConfigRequest(Message):
     axis: str = wire(STR)
+    #: The task whose reference the definition holds; None: the axis's first task's.
+    task: Optional[str] = wire(Opt(STR), None)
 
 
 @variant(20)

@@ -22,9 +22,8 @@ limits) with a ConfigRequest, and yields one :class:`Trial` per input. As the Ru
 With ``task`` the plant runs that task of the axis (``ilc_proto::tasks``): every
 InputRequest and TrialReport, resends included, names it, so the first request switches
 the axis to it, and after a future-iteration refusal (another plant or client switched the
-axis meanwhile) the input asked for is the task's again. Its reference is the definition's
-only for the axis's first task (id 0, looked up with a StatusRequest); the server sends no
-other task's, and ``trial.reference`` then raises :class:`LookupError`.
+axis meanwhile) the input asked for is the task's again, and ``trial.reference`` is the
+task's (a ConfigRequest naming it).
 
 With ``limits`` (an :class:`ilc.Limits` or a dict of its fields) every input is checked
 before it is yielded: one outside them raises :class:`UnsafeInput`, naming the sample and the
@@ -80,13 +79,7 @@ class Trial:
 
     @property
     def reference(self) -> np.ndarray:
-        """The reference r the axis tracks (e = r − y); LookupError for a task whose
-        reference the server does not send (one added after the axis was created)."""
-        if self._plant.reference is None:
-            raise LookupError(
-                f"axis {self._plant.axis} task {self._plant.task}: the server sends the reference "
-                "of the axis's first task only, not of one added later"
-            )
+        """The reference r the task tracks (e = r − y)."""
         return self._plant.reference
 
     @property
@@ -251,12 +244,12 @@ class Plant:
                 raise LinkError(f"cannot declare the plant token {token_key}: {e}") from None
             next_input = self._trial_request(self._input_request())
             status_key = self.link.keys.status(self.axis)
-            definition = self._until_answered(status_key, ConfigRequest(axis=self.axis), AxisDefinition)
+            asked = ConfigRequest(axis=self.axis, task=self.task)
+            definition = self._until_answered(status_key, asked, AxisDefinition)
             self.definition = definition.config
             self.sample_period = reference_mod.sample_period(self.definition.reference)
-            if self._tracks_the_definitions_reference(status_key):
-                self.reference = reference_mod.samples(self.definition.reference)
-                self.reference.setflags(write=False)
+            self.reference = reference_mod.samples(self.definition.reference)
+            self.reference.setflags(write=False)
             last = self.until
             if self.trials is not None:
                 last = next_input.iteration + self.trials - 1
@@ -287,15 +280,6 @@ class Plant:
 
     def _input_request(self) -> InputRequest:
         return InputRequest(axis=self.axis, task=self.task)
-
-    def _tracks_the_definitions_reference(self, status_key: str) -> bool:
-        """Whether the task run is the axis's first (id 0), whose reference the definition
-        holds; without a task, the plant tracks whatever the axis is on, as before tasks."""
-        if self.task is None:
-            return True
-        status = self._until_answered(status_key, StatusRequest(axis=self.axis), AxisStatus)
-        ids = {t.name: t.id for t in status.tasks}
-        return ids.get(self.task) == 0
 
     def _check(self, next_input: NextInput) -> None:
         """Refuses an input outside ``limits`` before anyone can drive it."""
