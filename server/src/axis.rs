@@ -329,7 +329,7 @@ impl Axis {
                 .check(&best.u, None)
                 .map_err(|v| refuse(best.iteration, "the best input", v.to_string()))?;
         }
-        Ok(())
+        self.check_parked()
     }
 
     /// The axis as the store should keep it now.
@@ -740,6 +740,8 @@ impl Axis {
         self.config.limits = limits;
         self.config.guard = guard;
         warn_unchecked_boundary(&self.config);
+        // What the axis keeps to send later meets them too, as a restore checks.
+        self.project_kept_inputs();
         if let Some(summary) = &clamp {
             if let Err(e) = self.law.set_input(&u) {
                 tracing::error!(axis = self.id(), "the law cannot take the input sent: {e}");

@@ -41,6 +41,54 @@ impl Axis {
         self.tasks.find(name).is_some()
     }
 
+    /// Projects onto the current limits every input the axis keeps to send later: the best
+    /// input (the rollback's target) and each other task's input and best input. Each was
+    /// projected onto the limits of its day; new limits must hold for it too, and a restore
+    /// refuses one that does not ([`Axis::check_parked`]).
+    pub(super) fn project_kept_inputs(&mut self) {
+        let envelope = &mut self.envelope;
+        let kept = self.stats.best_input.iter_mut().map(|b| &mut b.u).chain(
+            self.tasks
+                .tasks
+                .iter_mut()
+                .filter_map(|t| t.parked.as_mut())
+                .flat_map(|p| {
+                    std::iter::once(&mut p.input).chain(p.best_input.iter_mut().map(|b| &mut b.u))
+                }),
+        );
+        for u in kept {
+            if let Err(e) = envelope.project(u, None) {
+                tracing::error!(axis = %self.config.id, "a kept input cannot be projected: {e}");
+            }
+        }
+    }
+
+    /// A restored axis's other tasks' inputs must meet its limits, as its own must
+    /// ([`Axis::restore`]): one that does not is damage, and takes the axis out of service.
+    pub(super) fn check_parked(&self) -> Result<(), Error> {
+        let n = self.law.len();
+        for task in &self.tasks.tasks {
+            let Some(parked) = &task.parked else {
+                continue;
+            };
+            let inputs = std::iter::once(("input", &parked.input))
+                .chain(parked.best_input.iter().map(|b| ("best input", &b.u)));
+            for (what, u) in inputs {
+                let violation = ilc_core::law::check_len(what, u, n)
+                    .map_err(|e| e.to_string())
+                    .and_then(|()| self.envelope.check(u, None).map_err(|v| v.to_string()));
+                if let Err(violation) = violation {
+                    return Err(Error::RestoredInput {
+                        axis: self.id().to_string(),
+                        iteration: self.current.iteration,
+                        violation: format!("task {:?}'s {what}: {violation}", task.name),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// The configuration, with the reference of task `name` in place of the first task's when
     /// one is named.
     pub fn definition(&self, name: Option<&str>) -> Result<ilc_proto::AxisConfig, Error> {
@@ -364,6 +412,41 @@ mod tests {
             axis.status().tasks.0[1].best_e_rms.is_some(),
             "b learned since"
         );
+    }
+
+    #[test]
+    fn tightened_limits_reach_every_kept_input_and_a_restore_refuses_one_outside_them() {
+        let mut c = config("a", StopRule::default());
+        c.law = ilc_core::law::grammar::preset("ag-frf").unwrap();
+        // A guard keeps each task's best input, the rollback's target.
+        c.guard.diverge_factor = Some(100.0);
+        let mut axis = Axis::create(c).unwrap();
+        axis.add_task("b", chirp(40.0, 64, 1e-3)).unwrap();
+        for task in ["default", "b", "default"] {
+            axis.switch_task(task).unwrap();
+            for _ in 0..4 {
+                trial(&mut axis);
+            }
+        }
+        let tight = Limits {
+            u_min: Some(-0.3),
+            u_max: Some(0.3),
+            ..Limits::default()
+        };
+        axis.set_limits(tight, axis.config().guard).unwrap();
+        let restored = Axis::restore(&axis.stored().unwrap()).unwrap();
+        let envelope = Envelope::new(&tight).unwrap();
+        let parked = restored.tasks.find("b").unwrap().parked.clone().unwrap();
+        envelope.check(&parked.input, None).unwrap();
+        envelope.check(&parked.best_input.unwrap().u, None).unwrap();
+        envelope
+            .check(&restored.stats.best_input.clone().unwrap().u, None)
+            .unwrap();
+        // A kept input outside the stored limits is damage: the axis is not restored.
+        let mut damaged = restored;
+        damaged.tasks.tasks[1].parked.as_mut().unwrap().input[3] = 0.5;
+        let err = Axis::restore(&damaged.stored().unwrap()).err().unwrap();
+        assert!(err.to_string().contains("task \"b\"'s input"), "{err}");
     }
 
     #[test]
