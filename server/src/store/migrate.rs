@@ -261,6 +261,16 @@ fn v3_to_v4(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
 /// changes. A record that fails its checksum, or does not decode, is left as it is: it stays
 /// unreadable, so its axis is out of service (as it was) while the others serve on.
 fn v4_to_v5(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
+    rewrite_axes(txn, path, schema_v4::axis_record)
+}
+
+/// Unseals, converts and seals again every axis record; one that fails its checksum or does
+/// not convert is left as it is.
+fn rewrite_axes(
+    txn: &WriteTransaction,
+    path: &Path,
+    convert: fn(&[u8]) -> Result<Vec<u8>, Error>,
+) -> Result<(), Error> {
     let mut buf = Vec::new();
     let mut axes = txn
         .open_table(AXES)
@@ -269,7 +279,7 @@ fn v4_to_v5(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
         let key = Key::Axis(&id);
         let Some(record) = unseal(AXES.name(), key, &stored)
             .ok()
-            .and_then(|old| schema_v4::axis_record(old).ok())
+            .and_then(|old| convert(old).ok())
         else {
             continue;
         };
@@ -332,22 +342,7 @@ fn versioned(record: Option<&[u8]>, stored: &[u8], key: Key<'_>) -> Result<Vec<u
 /// checksum, or does not decode, is left as it is: it stays unreadable, as it was, and says so
 /// when it is read.
 fn v6_to_v7(txn: &WriteTransaction, path: &Path) -> Result<(), Error> {
-    let mut buf = Vec::new();
-    let mut axes = txn
-        .open_table(AXES)
-        .map_err(failed(path, "open the axes table"))?;
-    for (id, stored) in every_axis(&axes, path)? {
-        let key = Key::Axis(&id);
-        let Some(record) = unseal(AXES.name(), key, &stored)
-            .ok()
-            .and_then(|old| schema_v6::axis_record(old).ok())
-        else {
-            continue;
-        };
-        seal(AXES.name(), key, &record, &mut buf);
-        axes.insert(id.as_str(), buf.as_slice())
-            .map_err(failed(path, "write an axis record"))?;
-    }
+    rewrite_axes(txn, path, schema_v6::axis_record)?;
     rewrite_by_trial(txn, TRIALS, path, |table, key, sealed, buf| {
         let Some(record) = unseal(table, key, sealed)
             .ok()
@@ -649,6 +644,101 @@ mod tests {
         let txn = db.begin_read().unwrap();
         let laws = txn.open_table(LAW_STATE).unwrap();
         assert_eq!(laws.get("b").unwrap().unwrap().value(), damaged.as_slice());
+    }
+
+    /// Schema 6 had no tasks: each axis gets its one task, each trial record task 0, and a
+    /// trial record that fails its checksum is left as it was.
+    #[test]
+    fn the_upgrade_to_schema_7_gives_every_axis_one_task_and_every_trial_task_0() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(DB_FILE);
+        let mut axis = Axis::create(config("a", StopRule::default())).unwrap();
+        let records: Vec<ilc_proto::TrialRecord> = (0..2)
+            .map(|_| {
+                let y = ilc_core::law::testing::circular_plant(&axis.current().u);
+                let report = ilc_proto::TrialReport {
+                    axis: "a".into(),
+                    iteration: axis.current().iteration,
+                    y,
+                    y_clean: None,
+                    drive: None,
+                    task: None,
+                };
+                crate::axis::tests::learn(&mut axis, &report)
+            })
+            .collect();
+        let live: crate::axis::AxisRecord = decode_value(&axis.stored().unwrap().record).unwrap();
+        Store::open(dir.path())
+            .unwrap()
+            .commit(
+                &[Write::Axis {
+                    id: "a".into(),
+                    stored: axis.stored().unwrap(),
+                }],
+                true,
+            )
+            .unwrap();
+        {
+            let db = Database::open(&path).unwrap();
+            let txn = db.begin_write().unwrap();
+            let mut sealed = Vec::new();
+            let old = ilc_proto::codec::encode_value(&schema_v6::Record6 {
+                config: live.config,
+                current: live.current,
+                stats: live.stats,
+            })
+            .unwrap();
+            seal(AXES.name(), Key::Axis("a"), &old, &mut sealed);
+            txn.open_table(AXES)
+                .unwrap()
+                .insert("a", sealed.as_slice())
+                .unwrap();
+            let mut trials = txn.open_table(TRIALS).unwrap();
+            for r in &records {
+                let old =
+                    ilc_proto::codec::encode_value(&ilc_proto::v7::TrialRecord::from(*r)).unwrap();
+                seal(
+                    TRIALS.name(),
+                    Key::Trial("a", 1, r.iteration),
+                    &old,
+                    &mut sealed,
+                );
+                if r.iteration == 2 {
+                    *sealed.last_mut().unwrap() ^= 1;
+                }
+                trials
+                    .insert(("a", 1, r.iteration), sealed.as_slice())
+                    .unwrap();
+            }
+            drop(trials);
+            txn.commit().unwrap();
+        }
+        let damaged = {
+            let db = Database::open(&path).unwrap();
+            let txn = db.begin_read().unwrap();
+            let trials = txn.open_table(TRIALS).unwrap();
+            let bytes = trials.get(("a", 1, 2)).unwrap().unwrap().value().to_vec();
+            bytes
+        };
+        stamp(&path, 6);
+
+        let store = Store::open(dir.path()).unwrap();
+        assert_eq!(store.schema().unwrap(), STORE_SCHEMA);
+        let restored = Axis::restore(store.each_axis().unwrap()[0].1.as_ref().unwrap()).unwrap();
+        let status = restored.status();
+        assert_eq!(status.task, ilc_proto::DEFAULT_TASK);
+        assert_eq!(status.tasks.0.len(), 1);
+        assert_eq!(status.tasks.0[0].trials, 2);
+        assert_eq!(store.history("a", 1, 1, Some(1)).unwrap(), records[..1]);
+        assert!(
+            store.history("a", 1, 2, Some(2)).is_err(),
+            "trial 2 stays damaged"
+        );
+        drop(store);
+        let db = Database::open(&path).unwrap();
+        let txn = db.begin_read().unwrap();
+        let trials = txn.open_table(TRIALS).unwrap();
+        assert_eq!(trials.get(("a", 1, 2)).unwrap().unwrap().value(), damaged);
     }
 
     #[test]
