@@ -27,11 +27,18 @@ fn axis_tables(text: &str) -> Vec<toml::Table> {
     axes.iter().filter_map(|a| a.as_table().cloned()).collect()
 }
 
-/// Whether an `[[axis]]` reference is a CSV file, which the parser reads from disk: the file
-/// system's business, and an input naming `/dev/zero` would only measure that.
+/// Whether an `[[axis]]` or `[[axis.task]]` reference is a CSV file, which the parser reads
+/// from disk: the file system's business, and an input naming `/dev/zero` would only measure
+/// that.
 fn reads_a_file(tables: &[toml::Table]) -> bool {
+    let tasks = tables
+        .iter()
+        .filter_map(|a| a.get("task")?.as_array())
+        .flatten()
+        .filter_map(toml::Value::as_table);
     tables
         .iter()
+        .chain(tasks)
         .filter_map(|a| a.get("reference")?.as_table())
         .any(|r| r.contains_key("csv"))
 }

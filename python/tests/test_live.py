@@ -1,6 +1,7 @@
 """The package against the real ilc-server: an axis created from Python, a Python plant
 learning for 30 trials, and what status, history and the server's refusals say about it."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -254,3 +255,37 @@ def test_a_rogue_peer_racing_the_server_is_never_driven(server, client):
     assert len(driven) == 10 and max(driven) <= 3.0, driven
     assert rogue.answered >= 10, "the rogue raced every request"
     assert client.status("raced").iteration == 10
+
+
+def test_a_python_plant_runs_a_task_added_from_python_on_its_own_reference(server, client):
+    frf = ilc.FrfSpec(name="ag-frf", gain=ilc.GainSpec(schedule=ilc.Harmonic()), forgetting=1.0)
+    client.create_axis(dataclasses.replace(config("tasked"), law=frf, detector=None))
+    place = ilc.Chirp(amplitude=0.5, f0=0.0, f1=20.0, n=N, sample_period=T)
+    added = client.add_task("tasked", "place", place)
+    assert [t.name for t in added.tasks] == ["default", "place"] and added.task == "default"
+    with pytest.raises(ilc.ServerError) as e:
+        client.add_task("tasked", "slow", dataclasses.replace(place, n=N // 2))
+    assert e.value.code == "invalid-config" and str(N // 2) in str(e.value)
+    drive = delayed_motor(4)
+    for task, until in [("default", 10), ("place", 12)]:
+        for trial in ilc.Plant("tasked", server.endpoint, until=until, task=task):
+            y = drive(trial.u)
+            e_rms = rms(trial.reference - y)
+            trial.report(y)
+    # The first trial of place, warm from default's ten trials: at the noise floor, where
+    # u = r would leave the plant's delay and gain in the error, several times the floor.
+    records = client.history("tasked").records
+    first = records[10]
+    assert (first.task, first.task_start.__class__.__name__) == (1, "WarmStart")
+    reference = ilc.reference_samples(place)
+    cold = rms(reference - drive(reference))
+    assert first.e_rms < 1.5 * NOISE < cold / 3, (first.e_rms, cold)
+    assert e_rms < 1.5 * NOISE
+    status = client.status("tasked")
+    assert status.task == "place" and [t.trials for t in status.tasks] == [10, 2]
+    with pytest.raises(ilc.ServerError) as e:
+        client.remove_task("tasked", "place")
+    assert e.value.code == "axis-in-use"
+    with pytest.raises(ilc.ServerError) as e:
+        list(ilc.Plant("tasked", server.endpoint, until=13, task="nope", timeout=TIMEOUT))
+    assert e.value.code == "unknown-task"
