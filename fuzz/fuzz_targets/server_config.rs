@@ -58,8 +58,15 @@ fuzz_target!(|data: &[u8]| {
         let bytes = encode(&Message::CreateAxis(axis.clone())).expect("an accepted axis encodes");
         let back = decode(&bytes).expect("an encoded axis decodes");
         assert_eq!(encode(&back).unwrap(), bytes, "CreateAxis round trip");
-        // Retention is the server's own; the rest is the axis file's grammar.
+        // Retention and tasks are the server's own; the rest is the axis file's grammar, with
+        // the first task's reference the axis's.
         table.remove("retention");
+        let first_task = table
+            .remove("task")
+            .and_then(|t| t.as_array()?.first()?.get("reference").cloned());
+        if let Some(reference) = first_task {
+            table.insert("reference".into(), reference);
+        }
         let file = toml::to_string(&table).expect("a parsed table prints");
         let params = parse_file(&file, Path::new("/nonexistent"))
             .expect("a server's [[axis]] table is an axis file");
