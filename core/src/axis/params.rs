@@ -153,9 +153,23 @@ pub struct ReferenceParams {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StageParams {
+    #[serde(default, deserialize_with = "first_last")]
     pub e1: Option<(u64, u64)>,
+    #[serde(default, deserialize_with = "first_last")]
     pub e2: Option<(u64, u64)>,
+    #[serde(default, deserialize_with = "first_last")]
     pub e3: Option<(u64, u64)>,
+}
+
+/// A stage's `[first, last]`, exactly two trials: toml reads a longer array into a pair
+/// silently from a file's text but refuses it from a table, and the two readings of one file
+/// must agree.
+fn first_last<'de, D: Deserializer<'de>>(d: D) -> Result<Option<(u64, u64)>, D::Error> {
+    let trials = Vec::<u64>::deserialize(d)?;
+    match trials[..] {
+        [first, last] => Ok(Some((first, last))),
+        _ => Err(de::Error::invalid_length(trials.len(), &"[first, last]")),
+    }
 }
 
 impl StageParams {
@@ -184,6 +198,20 @@ mod tests {
 
     fn parse(text: &str) -> Result<AxisParams, String> {
         toml::from_str(text).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn a_stage_is_exactly_two_trials_from_text_and_from_a_table() {
+        let text = "[stages]\ne3 = [101, 100, 0]";
+        let err = parse(text).unwrap_err();
+        assert!(err.contains("[first, last]"), "{err}");
+        let table: toml::Table = text.parse().unwrap();
+        let from_table = toml::Value::Table(table).try_into::<AxisParams>();
+        assert!(from_table.is_err());
+        assert_eq!(
+            parse("stages = { e1 = [1, 5] }").unwrap().stages.e1,
+            Some((1, 5))
+        );
     }
 
     #[test]
