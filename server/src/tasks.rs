@@ -53,9 +53,8 @@ pub struct Task {
 pub struct Parked {
     /// The input its next trial is to be driven with.
     pub input: Vec<f64>,
-    /// Its best learned E_rms and the input of that trial, which the guard compares with and
-    /// rolls back to.
-    pub best_e_rms: Option<f64>,
+    /// The input of its best learned trial, which the guard rolls back to (its E_rms, which
+    /// the guard compares with, is [`Task::best_e_rms`]).
     pub best_input: Option<BestInput>,
     pub detector: Option<ChangeDetector>,
     /// Its apparent plant gain ‖y‖/‖u‖, which depends on the input's spectrum.

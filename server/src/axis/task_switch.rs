@@ -211,10 +211,10 @@ impl Axis {
             return Ok(false);
         };
         let task = self.task_named(name)?;
-        let resumed = task.parked.clone();
+        let (resumed, best_e_rms) = (task.parked.clone(), task.best_e_rms);
         let target = reference::samples(self.reference_of(task))?;
-        let detector = match &resumed {
-            Some(parked) => parked.detector.clone(),
+        let fresh_detector = match &resumed {
+            Some(_) => None,
             None => self.config.detector.map(ChangeDetector::new).transpose()?,
         };
         let mut u = vec![0.0; target.len()];
@@ -247,17 +247,20 @@ impl Axis {
         let leaving = Parked {
             // Mid-way to its start after a reset or a switch, the task's input is the start.
             input: stats.start.take().unwrap_or_else(|| self.current.u.clone()),
-            best_e_rms: stats.best_e_rms.take(),
             best_input: stats.best_input.take(),
             detector: stats.detector.take(),
             gain_estimate: std::mem::take(&mut stats.gain_estimate),
         };
         self.tasks.current_mut().parked = Some(leaving);
-        let resumed = self.tasks.by_id_mut(id).and_then(|t| t.parked.take());
-        stats.best_e_rms = resumed.as_ref().and_then(|p| p.best_e_rms);
-        stats.best_input = resumed.as_ref().and_then(|p| p.best_input.clone());
-        stats.gain_estimate = resumed.map_or(GainEstimate::default(), |p| p.gain_estimate);
-        stats.detector = detector;
+        if let Some(task) = self.tasks.by_id_mut(id) {
+            task.parked = None;
+        }
+        // The guard compares with the task's own best, which its counts keep.
+        stats.best_e_rms = best_e_rms;
+        (stats.best_input, stats.detector, stats.gain_estimate) = match resumed {
+            Some(p) => (p.best_input, p.detector, p.gain_estimate),
+            None => (None, fresh_detector, GainEstimate::default()),
+        };
         self.tasks.current = id;
         self.tasks.start = Some(start_note(&start));
         self.limited = Limited::default();
@@ -350,6 +353,9 @@ mod tests {
         axis.switch_task("default").unwrap();
         // a resumes where it left off (through the law's spectra, to within rounding).
         assert!(max_off(&axis.current().u, &a_next) < 1e-12);
+        // The guard compares with a's own best again, not b's.
+        assert!(axis.stats.best_e_rms.is_some());
+        assert_eq!(axis.stats.best_e_rms, axis.tasks.current().best_e_rms);
         let back = trial(&mut axis);
         assert_eq!((back.task, back.task_start), (0, Some(TaskStart::Resumed)));
         let tasks = axis.status().tasks.0;
