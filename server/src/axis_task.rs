@@ -159,12 +159,8 @@ impl AxisHandle {
         self.ask(Command::Status).await
     }
 
-    /// The configuration the axis was created with.
-    pub async fn config(&self) -> Result<AxisConfig, Error> {
-        self.definition(None).await
-    }
-
-    /// [`AxisHandle::config`] with the reference of `task` when it names one.
+    /// The configuration the axis was created with, with the reference of `task` when it
+    /// names one (the first task's when `None`).
     pub async fn definition(&self, task: Option<String>) -> Result<AxisConfig, Error> {
         self.ask(|reply| Command::Config(task, reply)).await?
     }

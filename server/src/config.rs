@@ -236,12 +236,7 @@ impl AxisSection {
         }
         let params = params.in_dir(base);
         for (_, reference) in &mut tasks {
-            *reference = AxisParams {
-                reference: std::mem::take(reference),
-                ..AxisParams::default()
-            }
-            .in_dir(base)
-            .reference;
+            *reference = std::mem::take(reference).in_dir(base);
         }
         Ok(AxisSection {
             params,

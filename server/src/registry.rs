@@ -314,7 +314,6 @@ impl Registry {
             ));
         }
         let handle = self.get(&axis)?;
-        let config = handle.config().await?;
         let store = self.shared.store.clone();
         let id = axis.clone();
         let (stored, record) = off_worker("the signals read", move || {
@@ -342,7 +341,8 @@ impl Registry {
             axis,
             run,
             iteration,
-            sample_period: config.reference.sample_period(),
+            // Every task of an axis has its T.
+            sample_period: reference.sample_period(),
             reference: ilc_core::reference::samples(&reference)?,
             u: stored.u,
             y: stored.y,

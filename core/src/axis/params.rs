@@ -30,7 +30,16 @@ impl AxisParams {
     /// These parameters with a relative `reference.csv` taken from `dir`, the folder of the
     /// file that names it.
     pub fn in_dir(mut self, dir: &Path) -> Self {
-        if let Some(csv) = self.reference.csv.as_mut() {
+        self.reference = self.reference.in_dir(dir);
+        self
+    }
+}
+
+impl ReferenceParams {
+    /// This reference with a relative `csv` taken from `dir`, the folder of the file that
+    /// names it.
+    pub fn in_dir(mut self, dir: &Path) -> Self {
+        if let Some(csv) = self.csv.as_mut() {
             if csv.is_relative() {
                 *csv = dir.join(&*csv);
             }
