@@ -323,16 +323,20 @@ async fn run(mut axis: Axis, shared: Shared, mut rx: mpsc::Receiver<Command>) {
                 let _ = reply.send(result);
             }
             Command::AddTask(name, reference, reply) => {
-                let change = |axis: &mut Axis| axis.add_task(&name, reference);
-                let result = commit_change(&mut axis, &shared, change).await;
+                let result = match axis.add_task(&name, reference) {
+                    Ok(()) => store_or_undo(&mut axis, &shared).await,
+                    Err(e) => Err(e),
+                };
                 if result.is_ok() {
                     tracing::info!(axis = axis.id(), task = name, "task added");
                 }
                 let _ = reply.send(result.map(|()| status(&axis, &shared)));
             }
             Command::RemoveTask(name, reply) => {
-                let change = |axis: &mut Axis| axis.remove_task(&name);
-                let result = commit_change(&mut axis, &shared, change).await;
+                let result = match axis.remove_task(&name) {
+                    Ok(()) => store_or_undo(&mut axis, &shared).await,
+                    Err(e) => Err(e),
+                };
                 if result.is_ok() {
                     tracing::info!(axis = axis.id(), task = name, "task removed");
                 }
@@ -686,14 +690,7 @@ async fn set_limits(
 ) -> Result<AxisStatus, Error> {
     let old = (axis.config().limits, axis.config().guard);
     axis.set_limits(limits, guard)?;
-    let write = Write::Axis {
-        id: axis.id().to_string(),
-        stored: axis.stored()?,
-    };
-    if let Err(e) = shared.committer.commit(vec![write]).await {
-        back_to_stored(axis, shared).await;
-        return Err(e);
-    }
+    store_or_undo(axis, shared).await?;
     tracing::warn!(
         axis = axis.id(),
         "limits changed by an operator: {:?} -> {limits:?}; guard {:?} -> {guard:?}",
@@ -733,33 +730,35 @@ async fn switch_task(axis: &mut Axis, name: &str, shared: &Shared) -> Result<(),
         return Ok(());
     }
     let from = axis.task().to_string();
-    commit_change(axis, shared, |axis| axis.switch_task(name).map(drop)).await?;
+    // Refused above; an error now is the law's or the projection's, after the switch began.
+    if let Err(e) = axis.switch_task(name) {
+        back_to_stored(axis, shared).await;
+        return Err(e);
+    }
+    store_or_undo(axis, shared).await?;
     tracing::info!(axis = axis.id(), from, to = name, "task switched");
     Ok(())
 }
 
-/// Makes `change` to the axis and stores it; the axis goes back to the stored state if either
-/// fails (a refused change has changed nothing, and reads the store back all the same).
-async fn commit_change<T>(
-    axis: &mut Axis,
-    shared: &Shared,
-    change: impl FnOnce(&mut Axis) -> Result<T, Error>,
-) -> Result<T, Error> {
-    let done = change(axis).and_then(|value| {
-        let write = Write::Axis {
-            id: axis.id().to_string(),
-            stored: axis.stored()?,
-        };
-        Ok((value, write))
-    });
-    let result = match done {
-        Ok((value, write)) => shared.committer.commit(vec![write]).await.map(|()| value),
-        Err(e) => Err(e),
+/// Stores the axis as a change just made left it; if that fails, the axis goes back to the
+/// stored state, so that what it answers from is always what is stored.
+async fn store_or_undo(axis: &mut Axis, shared: &Shared) -> Result<(), Error> {
+    let stored = match axis.stored() {
+        Ok(stored) => stored,
+        Err(e) => {
+            back_to_stored(axis, shared).await;
+            return Err(e);
+        }
     };
-    if result.is_err() {
+    let write = Write::Axis {
+        id: axis.id().to_string(),
+        stored,
+    };
+    if let Err(e) = shared.committer.commit(vec![write]).await {
         back_to_stored(axis, shared).await;
+        return Err(e);
     }
-    result
+    Ok(())
 }
 
 /// Holds or resumes the axis; the change is stored before it is answered or published, and
@@ -770,14 +769,7 @@ async fn change_hold(
     change: fn(&mut Axis, u64) -> Result<AxisEvent, Error>,
 ) -> Result<AxisStatus, Error> {
     let event = change(axis, unix_ms())?;
-    let write = Write::Axis {
-        id: axis.id().to_string(),
-        stored: axis.stored()?,
-    };
-    if let Err(e) = shared.committer.commit(vec![write]).await {
-        back_to_stored(axis, shared).await;
-        return Err(e);
-    }
+    store_or_undo(axis, shared).await?;
     // An operator's own hold or resume: news, not a fault (a guard's hold is a warning).
     tracing::info!(axis = axis.id(), "{event}");
     publish(axis.id(), notice(axis, event), shared).await;
